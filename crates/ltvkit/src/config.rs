@@ -1,0 +1,413 @@
+//! Every tunable number of the study in one serde tree, with the documented defaults.
+//!
+//! Each section uses `#[serde(default, deny_unknown_fields)]`: a partial TOML overrides only what
+//! it names, and a misspelt key is an error rather than silently ignored. Parsing TOML is the
+//! CLI's job; the library only sees the structs.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The whole configuration of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Master seed of every random draw.
+    pub seed: u64,
+    pub plant: PlantConfig,
+    pub excitation: ExcitationConfig,
+    pub splits: SplitsConfig,
+    pub control: ControlConfig,
+    pub tuning: TuningConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            seed: 42,
+            plant: PlantConfig::default(),
+            excitation: ExcitationConfig::default(),
+            splits: SplitsConfig::default(),
+            control: ControlConfig::default(),
+            tuning: TuningConfig::default(),
+        }
+    }
+}
+
+/// One reconfiguration frame's constant parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Frame {
+    pub mass: f64,
+    pub spring: f64,
+    pub damping: f64,
+}
+
+/// Spring-mass-damper plant parameters (DESIGN.md section 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Sample time [s].
+    pub dt: f64,
+    /// Horizon T [s]; N = T / dt steps.
+    pub horizon: f64,
+    /// Nominal mass m.
+    pub mass: f64,
+    /// Nominal spring constant C_s.
+    pub spring: f64,
+    /// Nominal linear damping C_d.
+    pub damping: f64,
+    /// Cubic damping C_d3 (NL, NLD).
+    pub cubic_damping: f64,
+    /// Parameter variation frequency ω_p [rad/s].
+    pub omega_p: f64,
+    /// Input saturation U (NL, NLD).
+    pub saturation: f64,
+    /// NLD impulsive disturbance standard deviation σ_d.
+    pub disturbance_std: f64,
+    /// NLD disturbance centre z_d.
+    pub disturbance_center: f64,
+    /// NLD disturbance width w_d.
+    pub disturbance_width: f64,
+    /// Velocity jump standard deviation σ_v at frame boundaries.
+    pub velocity_jump_std: f64,
+    /// Reconfiguration frame length [s]; must be a multiple of dt.
+    pub frame_length: f64,
+    /// Frame table (cycled if the horizon has more frames).
+    pub frames: Vec<Frame>,
+    /// RK4 substeps per sample period.
+    pub substeps: usize,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        let frame = |mass, spring, damping| Frame {
+            mass,
+            spring,
+            damping,
+        };
+        PlantConfig {
+            dt: 0.01,
+            horizon: 10.0,
+            mass: 1.0,
+            spring: 2.0,
+            damping: 0.5,
+            cubic_damping: 0.5,
+            omega_p: 0.5,
+            saturation: 10.0,
+            disturbance_std: 5.0,
+            disturbance_center: 2.0,
+            disturbance_width: 0.1,
+            velocity_jump_std: 0.5,
+            frame_length: 2.0,
+            frames: vec![
+                frame(1.0, 2.0, 0.5),
+                frame(1.5, 3.0, 0.3),
+                frame(0.7, 1.5, 0.8),
+                frame(1.2, 4.0, 0.4),
+                frame(0.9, 2.5, 0.6),
+            ],
+            substeps: 10,
+        }
+    }
+}
+
+/// Whole number of sample periods in `length` seconds, or an error naming `field`.
+pub fn steps_in(length: f64, dt: f64, field: &str) -> Result<usize> {
+    let ratio = length / dt;
+    let steps = ratio.round();
+    if !(ratio.is_finite() && steps >= 1.0 && (ratio - steps).abs() <= 1e-9 * steps.max(1.0)) {
+        return Err(Error::Config(format!(
+            "plant.{field} = {length} s is not a positive multiple of plant.dt = {dt} s"
+        )));
+    }
+    Ok(steps as usize)
+}
+
+impl PlantConfig {
+    /// Number of sample steps N in the horizon.
+    pub fn steps(&self) -> Result<usize> {
+        steps_in(self.horizon, self.dt, "horizon")
+    }
+
+    /// Number of sample steps in one reconfiguration frame.
+    pub fn frame_steps(&self) -> Result<usize> {
+        steps_in(self.frame_length, self.dt, "frame_length")
+    }
+
+    /// Checks ranges and that horizon and frame length are whole numbers of samples.
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("dt", self.dt),
+            ("mass", self.mass),
+            ("saturation", self.saturation),
+            ("disturbance_width", self.disturbance_width),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::Config(format!(
+                    "plant.{name} must be finite and > 0, got {v}"
+                )));
+            }
+        }
+        let finite = [
+            ("spring", self.spring),
+            ("damping", self.damping),
+            ("cubic_damping", self.cubic_damping),
+            ("omega_p", self.omega_p),
+            ("disturbance_center", self.disturbance_center),
+        ];
+        for (name, v) in finite {
+            if !v.is_finite() {
+                return Err(Error::Config(format!(
+                    "plant.{name} must be finite, got {v}"
+                )));
+            }
+        }
+        for (name, v) in [
+            ("disturbance_std", self.disturbance_std),
+            ("velocity_jump_std", self.velocity_jump_std),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!(
+                    "plant.{name} must be finite and >= 0, got {v}"
+                )));
+            }
+        }
+        if self.substeps == 0 {
+            return Err(Error::Config("plant.substeps must be >= 1".into()));
+        }
+        if self.frames.is_empty() {
+            return Err(Error::Config(
+                "plant.frames must hold at least one frame".into(),
+            ));
+        }
+        for (i, f) in self.frames.iter().enumerate() {
+            if !(f.mass.is_finite()
+                && f.mass > 0.0
+                && f.spring.is_finite()
+                && f.damping.is_finite())
+            {
+                return Err(Error::Config(format!(
+                    "plant.frames[{i}] needs a finite mass > 0 and finite spring and damping"
+                )));
+            }
+        }
+        self.steps()?;
+        self.frame_steps()?;
+        Ok(())
+    }
+}
+
+/// The chirp excitation `u(t) = A sin((ω1 - ω0)/T t² + ω0 t + φ) + d_c(t)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExcitationConfig {
+    /// Chirp amplitude A.
+    pub amplitude: f64,
+    /// Standard deviation σ_c of the additive input noise d_c, drawn per sample.
+    pub noise_std: f64,
+}
+
+impl Default for ExcitationConfig {
+    fn default() -> Self {
+        ExcitationConfig {
+            amplitude: 4.0,
+            noise_std: 0.5,
+        }
+    }
+}
+
+/// One dataset split: forced chirp runs and free responses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SplitConfig {
+    /// Number of forced (chirp-excited) runs.
+    pub forced: usize,
+    /// Number of free-response runs (u = 0).
+    pub free: usize,
+    /// Chirp start frequency ω0 [rad/s].
+    pub omega0: f64,
+    /// Chirp end frequency ω1 [rad/s].
+    pub omega1: f64,
+    /// Forced runs start from x0 ~ N(0, std²) per state (0 gives x0 = 0).
+    pub forced_x0_std: f64,
+    /// Free runs start from x0 ~ U(-range, range) per state.
+    pub free_x0_range: f64,
+    /// Measurement noise N(0, σ_m²) added to every state sample.
+    pub measurement_noise_std: f64,
+}
+
+impl Default for SplitConfig {
+    fn default() -> Self {
+        SplitsConfig::default().train
+    }
+}
+
+/// The four splits of DESIGN.md section 3.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SplitsConfig {
+    pub train: SplitConfig,
+    pub validation: SplitConfig,
+    pub test: SplitConfig,
+    pub ensemble: SplitConfig,
+}
+
+impl Default for SplitsConfig {
+    fn default() -> Self {
+        let split = |forced, free, omega0, omega1, forced_x0_std, noise| SplitConfig {
+            forced,
+            free,
+            omega0,
+            omega1,
+            forced_x0_std,
+            free_x0_range: 2.0,
+            measurement_noise_std: noise,
+        };
+        SplitsConfig {
+            train: split(40, 0, 0.1, 3.0, 0.5, 1e-3),
+            validation: split(8, 4, 0.2, 2.5, 0.5, 0.0),
+            test: split(8, 4, 0.3, 3.5, 0.5, 0.0),
+            ensemble: split(40, 40, 0.1, 3.0, 0.0, 1e-3),
+        }
+    }
+}
+
+/// LQR weights, reference and closed-loop initial conditions (DESIGN.md section 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Position weight q_x.
+    pub q_x: f64,
+    /// Velocity weight relative to position, q_v / q_x.
+    pub q_v_ratio: f64,
+    /// Input weight relative to position, r / q_x.
+    pub r_ratio: f64,
+    /// Reference position as a sum of sines: `r1(t) = Σ amplitude sin(frequency t)`.
+    pub reference: Vec<Sine>,
+    /// Closed-loop initial states.
+    pub initial_conditions: Vec<[f64; 2]>,
+}
+
+/// One term `amplitude · sin(frequency · t)` of the reference.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sine {
+    pub amplitude: f64,
+    /// [rad/s]
+    pub frequency: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        ControlConfig {
+            q_x: 1.0,
+            q_v_ratio: 0.1,
+            r_ratio: 1e-3,
+            reference: vec![
+                Sine {
+                    amplitude: 2.0,
+                    frequency: 0.6,
+                },
+                Sine {
+                    amplitude: 0.5,
+                    frequency: 1.7,
+                },
+            ],
+            initial_conditions: vec![[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
+        }
+    }
+}
+
+/// A logarithmic grid `10^start ..= 10^stop` with `points` values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogGrid {
+    pub start: f64,
+    pub stop: f64,
+    pub points: usize,
+}
+
+impl LogGrid {
+    pub fn values(&self) -> Vec<f64> {
+        match self.points {
+            0 => vec![],
+            1 => vec![10f64.powf(self.start)],
+            n => (0..n)
+                .map(|i| {
+                    10f64.powf(self.start + (self.stop - self.start) * i as f64 / (n - 1) as f64)
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Hyperparameter grids searched on the validation split (DESIGN.md section 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TuningConfig {
+    /// COSMIC λ grid (log10 bounds).
+    pub cosmic_lambda: LogGrid,
+    /// LTVModels λ grid (log10 bounds).
+    pub tv_lambda: LogGrid,
+    /// TVERA Hankel sizes, p = q.
+    pub tvera_pq: Vec<usize>,
+    /// TVOKID observer orders.
+    pub tvokid_order: Vec<usize>,
+}
+
+impl Default for TuningConfig {
+    fn default() -> Self {
+        TuningConfig {
+            cosmic_lambda: LogGrid {
+                start: -6.0,
+                stop: 6.0,
+                points: 25,
+            },
+            tv_lambda: LogGrid {
+                start: -6.0,
+                stop: 2.0,
+                points: 17,
+            },
+            tvera_pq: vec![4, 6, 8, 10, 15, 20],
+            tvokid_order: vec![4, 6, 8, 10, 15],
+        }
+    }
+}
+
+impl Config {
+    /// Checks every section that has constraints.
+    pub fn validate(&self) -> Result<()> {
+        self.plant.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_is_valid_and_has_1000_steps() {
+        let c = Config::default();
+        c.validate().unwrap();
+        assert_eq!(c.plant.steps().unwrap(), 1000);
+        assert_eq!(c.plant.frame_steps().unwrap(), 200);
+    }
+
+    #[test]
+    fn frame_not_multiple_of_dt_is_rejected() {
+        let mut c = Config::default();
+        c.plant.frame_length = 2.005;
+        c.plant.dt = 0.01;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("frame_length"), "{err}");
+    }
+
+    #[test]
+    fn log_grid_endpoints() {
+        let g = TuningConfig::default().cosmic_lambda.values();
+        assert_eq!(g.len(), 25);
+        assert!((g[0] - 1e-6).abs() < 1e-20 && (g[24] - 1e6).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,4 @@
+//! Finite-horizon LQR and closed-loop simulation on the true plants.
+
+pub mod closed_loop;
+pub mod lqr;

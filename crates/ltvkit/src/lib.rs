@@ -1,0 +1,24 @@
+//! ltvkit: identification of linear time-varying (LTV) models from trajectory data, finite-horizon
+//! LQR on them, and the benchmark that compares methods by prediction and tracking on the true
+//! (simulated) plants.
+//!
+//! The library does no file I/O and prints nothing; the `ltvkit` CLI crate does.
+
+pub mod config;
+pub mod control;
+pub mod data;
+pub mod error;
+pub mod excite;
+pub mod experiment;
+pub mod identify;
+pub mod linalg;
+pub mod metrics;
+pub mod model;
+pub mod plant;
+pub mod tune;
+
+pub use config::Config;
+pub use data::{Dataset, Trajectory};
+pub use error::{Error, Result};
+pub use identify::{Identifier, Method};
+pub use model::LtvModel;

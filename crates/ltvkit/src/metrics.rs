@@ -1,0 +1,199 @@
+//! How good a model is: trajectory prediction loss, residual ECDF, tracking error statistics.
+
+use serde::Serialize;
+
+use crate::data::Dataset;
+use crate::error::Result;
+use crate::model::LtvModel;
+
+/// Trajectory prediction loss over a set (paper eq. trajectory-loss).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PredictionLoss {
+    /// Mean of the per-trajectory RMSE; +inf when any trajectory diverged.
+    pub mean: f64,
+    /// Population standard deviation of the per-trajectory RMSE; +inf when any diverged.
+    pub std: f64,
+    /// `RMSE_l = sqrt(1/N Σ_{k=1..N} ‖x̂(k) - x(k)‖²)`; +inf for a diverged rollout.
+    pub per_trajectory: Vec<f64>,
+    /// How many trajectories diverged.
+    pub diverged: usize,
+}
+
+/// Rolls the model out open loop from each trajectory's true `x(0)` with its recorded inputs.
+pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLoss> {
+    let per_trajectory = data
+        .trajectories
+        .iter()
+        .map(|t| {
+            let predicted = model.predict(t)?;
+            let n = t.len();
+            let mut sum = 0.0;
+            for k in 1..=n {
+                for i in 0..t.n_states() {
+                    let e = predicted[(i, k)] - t.x[(i, k)];
+                    sum += e * e;
+                }
+            }
+            let rmse = (sum / n as f64).sqrt();
+            Ok(if rmse.is_finite() {
+                rmse
+            } else {
+                f64::INFINITY
+            })
+        })
+        .collect::<Result<Vec<f64>>>()?;
+    let diverged = per_trajectory.iter().filter(|v| v.is_infinite()).count();
+    let (mean, std) = mean_std(&per_trajectory);
+    Ok(PredictionLoss {
+        mean,
+        std,
+        per_trajectory,
+        diverged,
+    })
+}
+
+/// Mean and population standard deviation; both +inf if any value is infinite, 0 for no values.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (0.0, 0.0);
+    }
+    if values.iter().any(|v| !v.is_finite()) {
+        return (f64::INFINITY, f64::INFINITY);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Relative absolute position residuals `|x̂1(k) - x1(k)| / mean_k |x1(k)|`, k = 1..N, pooled over
+/// the trajectories and sorted ascending: the sample of the residual ECDF. A trajectory whose
+/// mean absolute position is zero contributes no samples (the ratio is undefined); a diverged
+/// rollout contributes +inf samples.
+pub fn position_residuals(model: &LtvModel, data: &Dataset) -> Result<Vec<f64>> {
+    let mut samples = Vec::new();
+    for t in &data.trajectories {
+        let predicted = model.predict(t)?;
+        let n = t.len();
+        let scale = (1..=n).map(|k| t.x[(0, k)].abs()).sum::<f64>() / n as f64;
+        if scale <= 0.0 {
+            continue;
+        }
+        samples.extend((1..=n).map(|k| {
+            let r = (predicted[(0, k)] - t.x[(0, k)]).abs() / scale;
+            if r.is_finite() {
+                r
+            } else {
+                f64::INFINITY
+            }
+        }));
+    }
+    samples.sort_by(f64::total_cmp);
+    Ok(samples)
+}
+
+/// Empirical CDF points `(value, fraction <= value)` of a sorted sample.
+pub fn ecdf(sorted: &[f64]) -> Vec<(f64, f64)> {
+    let n = sorted.len() as f64;
+    sorted
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| (v, (i + 1) as f64 / n))
+        .collect()
+}
+
+/// Tracking statistics of absolute errors `e = |x1 - r1|`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrackingStats {
+    pub mean: f64,
+    pub std: f64,
+    pub rmse: f64,
+}
+
+impl TrackingStats {
+    /// From absolute errors; non-finite errors make every statistic +inf.
+    pub fn from_errors(errors: &[f64]) -> Self {
+        let (mean, std) = mean_std(errors);
+        let rmse = if errors.is_empty() {
+            0.0
+        } else {
+            (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt()
+        };
+        let rmse = if rmse.is_finite() {
+            rmse
+        } else {
+            f64::INFINITY
+        };
+        TrackingStats { mean, std, rmse }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Trajectory;
+    use nalgebra::DMatrix;
+
+    #[test]
+    fn loss_of_exact_model_is_zero_and_of_offset_is_known() {
+        let a = DMatrix::from_element(1, 1, 0.9);
+        let b = DMatrix::from_element(1, 1, 1.0);
+        let model = LtvModel::time_invariant(a, b, 3, 0.1).unwrap();
+        let u = DMatrix::from_row_slice(1, 3, &[1.0, 0.0, -1.0]);
+        let x = model
+            .rollout(DMatrix::from_element(1, 1, 1.0).column(0), &u)
+            .unwrap();
+        let mut shifted = x.clone();
+        for k in 1..4 {
+            shifted[(0, k)] += 2.0;
+        }
+        let data = Dataset::new(
+            vec![
+                Trajectory::new(x, u.clone()).unwrap(),
+                Trajectory::new(shifted, u).unwrap(),
+            ],
+            0.1,
+            0.0,
+        )
+        .unwrap();
+        let loss = prediction_loss(&model, &data).unwrap();
+        assert!(loss.per_trajectory[0].abs() < 1e-15);
+        assert!((loss.per_trajectory[1] - 2.0).abs() < 1e-12);
+        assert!((loss.mean - 1.0).abs() < 1e-12 && (loss.std - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn diverged_rollout_gives_inf_not_nan() {
+        let model = LtvModel::time_invariant(
+            DMatrix::from_element(1, 1, 1e200),
+            DMatrix::from_element(1, 1, 0.0),
+            4,
+            0.1,
+        )
+        .unwrap();
+        let x = DMatrix::from_row_slice(1, 5, &[1.0, 1.0, 1.0, 1.0, 1.0]);
+        let data = Dataset::new(
+            vec![Trajectory::new(x, DMatrix::zeros(1, 4)).unwrap()],
+            0.1,
+            0.0,
+        )
+        .unwrap();
+        let loss = prediction_loss(&model, &data).unwrap();
+        assert_eq!(loss.diverged, 1);
+        assert!(loss.mean.is_infinite() && loss.std.is_infinite());
+    }
+
+    #[test]
+    fn tracking_stats_match_hand_computation() {
+        let s = TrackingStats::from_errors(&[1.0, 3.0]);
+        assert_eq!((s.mean, s.std), (2.0, 1.0));
+        assert!((s.rmse - 5f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn ecdf_reaches_one() {
+        let e = ecdf(&[0.1, 0.2, 0.4, 0.8]);
+        assert_eq!(e[0], (0.1, 0.25));
+        assert_eq!(e[3], (0.8, 1.0));
+    }
+}

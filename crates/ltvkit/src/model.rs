@@ -1,0 +1,244 @@
+//! The discrete linear time-varying model `x(k+1) = A(k) x(k) + B(k) u(k)` that every method
+//! produces and every controller is designed on.
+
+use nalgebra::{DMatrix, DVector, DVectorView};
+
+use crate::data::Trajectory;
+use crate::error::{Error, Result};
+
+/// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LtvModel {
+    a: Vec<DMatrix<f64>>,
+    b: Vec<DMatrix<f64>>,
+    dt: f64,
+}
+
+impl LtvModel {
+    /// Validates: at least one step, `A(k)` p x p, `B(k)` p x q for every k, finite, `dt > 0`.
+    pub fn new(a: Vec<DMatrix<f64>>, b: Vec<DMatrix<f64>>, dt: f64) -> Result<Self> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::param(
+                "dt",
+                format!("must be finite and > 0, got {dt}"),
+            ));
+        }
+        if a.is_empty() {
+            return Err(Error::InsufficientData("model has no steps".into()));
+        }
+        if a.len() != b.len() {
+            return Err(Error::shape("model B steps", a.len(), b.len()));
+        }
+        let p = a[0].nrows();
+        let q = b[0].ncols();
+        if p == 0 {
+            return Err(Error::shape("model A(0)", "at least 1 x 1", "0 x 0"));
+        }
+        for (k, (ak, bk)) in a.iter().zip(&b).enumerate() {
+            if ak.shape() != (p, p) {
+                return Err(Error::shape(
+                    format!("model A({k})"),
+                    format!("{p} x {p}"),
+                    format!("{} x {}", ak.nrows(), ak.ncols()),
+                ));
+            }
+            if bk.shape() != (p, q) {
+                return Err(Error::shape(
+                    format!("model B({k})"),
+                    format!("{p} x {q}"),
+                    format!("{} x {}", bk.nrows(), bk.ncols()),
+                ));
+            }
+            if ak.iter().any(|v| !v.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: format!("model A({k})"),
+                });
+            }
+            if bk.iter().any(|v| !v.is_finite()) {
+                return Err(Error::NonFinite {
+                    what: format!("model B({k})"),
+                });
+            }
+        }
+        Ok(LtvModel { a, b, dt })
+    }
+
+    /// The same `(A, B)` at each of `horizon` steps.
+    pub fn time_invariant(
+        a: DMatrix<f64>,
+        b: DMatrix<f64>,
+        horizon: usize,
+        dt: f64,
+    ) -> Result<Self> {
+        LtvModel::new(vec![a; horizon], vec![b; horizon], dt)
+    }
+
+    pub fn a(&self, k: usize) -> &DMatrix<f64> {
+        &self.a[k]
+    }
+
+    pub fn b(&self, k: usize) -> &DMatrix<f64> {
+        &self.b[k]
+    }
+
+    pub fn a_all(&self) -> &[DMatrix<f64>] {
+        &self.a
+    }
+
+    pub fn b_all(&self) -> &[DMatrix<f64>] {
+        &self.b
+    }
+
+    /// Number of steps N.
+    pub fn horizon(&self) -> usize {
+        self.a.len()
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.a[0].nrows()
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.b[0].ncols()
+    }
+
+    /// `C(k) = [A(k)ᵀ; B(k)ᵀ]`, the d x p unknown of the least-squares methods.
+    pub fn stacked(&self, k: usize) -> DMatrix<f64> {
+        let (p, q) = (self.n_states(), self.n_inputs());
+        let mut c = DMatrix::zeros(p + q, p);
+        c.rows_mut(0, p).copy_from(&self.a[k].transpose());
+        c.rows_mut(p, q).copy_from(&self.b[k].transpose());
+        c
+    }
+
+    /// Builds a model from the stacked `C(k)` blocks (inverse of [`LtvModel::stacked`]).
+    pub fn from_stacked(c: &[DMatrix<f64>], n_states: usize, dt: f64) -> Result<Self> {
+        let p = n_states;
+        let mut a = Vec::with_capacity(c.len());
+        let mut b = Vec::with_capacity(c.len());
+        for (k, ck) in c.iter().enumerate() {
+            if ck.ncols() != p || ck.nrows() < p {
+                return Err(Error::shape(
+                    format!("stacked C({k})"),
+                    format!("(p + q) x {p}"),
+                    format!("{} x {}", ck.nrows(), ck.ncols()),
+                ));
+            }
+            a.push(ck.rows(0, p).transpose());
+            b.push(ck.rows(p, ck.nrows() - p).transpose());
+        }
+        LtvModel::new(a, b, dt)
+    }
+
+    /// `‖C(k) - C(k-1)‖_F` for k = 1..N-1: how fast the model varies.
+    pub fn variation(&self) -> Vec<f64> {
+        (1..self.horizon())
+            .map(|k| {
+                ((&self.a[k] - &self.a[k - 1]).norm_squared()
+                    + (&self.b[k] - &self.b[k - 1]).norm_squared())
+                .sqrt()
+            })
+            .collect()
+    }
+
+    /// Open-loop rollout from `x0` under the inputs `u` (q x n, n <= horizon): returns the
+    /// `p x (n+1)` predicted states. A diverging rollout yields non-finite values, never a panic.
+    pub fn rollout(&self, x0: DVectorView<'_, f64>, u: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+        let (p, q) = (self.n_states(), self.n_inputs());
+        if x0.len() != p {
+            return Err(Error::shape("rollout initial state", p, x0.len()));
+        }
+        if u.nrows() != q {
+            return Err(Error::shape(
+                "rollout inputs",
+                format!("{q} rows"),
+                u.nrows(),
+            ));
+        }
+        let n = u.ncols();
+        if n > self.horizon() {
+            return Err(Error::shape(
+                "rollout inputs",
+                format!("at most {} steps (model horizon)", self.horizon()),
+                format!("{n} steps"),
+            ));
+        }
+        let mut x = DMatrix::zeros(p, n + 1);
+        x.column_mut(0).copy_from(&x0);
+        let mut next = DVector::zeros(p);
+        for k in 0..n {
+            next.gemv(1.0, &self.a[k], &x.column(k), 0.0);
+            next.gemv(1.0, &self.b[k], &u.column(k), 1.0);
+            x.column_mut(k + 1).copy_from(&next);
+        }
+        Ok(x)
+    }
+
+    /// Rollout of a recorded trajectory from its true initial state with its recorded inputs.
+    pub fn predict(&self, trajectory: &Trajectory) -> Result<DMatrix<f64>> {
+        if trajectory.n_states() != self.n_states() || trajectory.n_inputs() != self.n_inputs() {
+            return Err(Error::shape(
+                "trajectory dimensions (states, inputs)",
+                format!("({}, {}) as the model", self.n_states(), self.n_inputs()),
+                format!("({}, {})", trajectory.n_states(), trajectory.n_inputs()),
+            ));
+        }
+        self.rollout(trajectory.state(0), &trajectory.u)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rollout_of_scalar_system_is_geometric() {
+        let m = LtvModel::time_invariant(
+            DMatrix::from_element(1, 1, 0.5),
+            DMatrix::from_element(1, 1, 1.0),
+            4,
+            0.1,
+        )
+        .unwrap();
+        let x = m
+            .rollout(
+                DVector::from_element(1, 8.0).as_view(),
+                &DMatrix::zeros(1, 4),
+            )
+            .unwrap();
+        assert_eq!(x.as_slice(), &[8.0, 4.0, 2.0, 1.0, 0.5]);
+    }
+
+    #[test]
+    fn stacked_round_trip_and_shape_errors() {
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 3.0, 4.0]);
+        let b = DMatrix::from_row_slice(2, 1, &[5.0, 6.0]);
+        let m = LtvModel::time_invariant(a, b, 3, 0.1).unwrap();
+        let c: Vec<_> = (0..3).map(|k| m.stacked(k)).collect();
+        assert_eq!(LtvModel::from_stacked(&c, 2, 0.1).unwrap(), m);
+        let err = LtvModel::new(vec![DMatrix::zeros(2, 2)], vec![DMatrix::zeros(3, 1)], 0.1);
+        assert!(err.unwrap_err().to_string().contains("model B(0)"));
+    }
+
+    #[test]
+    fn diverging_rollout_is_not_a_panic() {
+        let m = LtvModel::time_invariant(
+            DMatrix::from_element(1, 1, 1e300),
+            DMatrix::from_element(1, 1, 0.0),
+            5,
+            0.1,
+        )
+        .unwrap();
+        let x = m
+            .rollout(
+                DVector::from_element(1, 1e300).as_view(),
+                &DMatrix::zeros(1, 5),
+            )
+            .unwrap();
+        assert!(x[(0, 5)].is_infinite());
+    }
+}
