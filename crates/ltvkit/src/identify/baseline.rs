@@ -1,1 +1,66 @@
-//! (in progress)
+//! The two model-based baselines of the paper, built from the plant rather than from data:
+//! the linearization (L-LTV) and the nominal time-invariant model.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::error::{Error, Result};
+use crate::model::LtvModel;
+use crate::plant::Plant;
+
+/// Which baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BaselineKind {
+    /// Linear part with the parameters frozen at each `t_k`, zero-order hold ("Linearization").
+    Linearization,
+    /// Nominal constant parameters at every step ("Time-invariant").
+    NominalLti,
+}
+
+impl BaselineKind {
+    pub const ALL: [BaselineKind; 2] = [BaselineKind::Linearization, BaselineKind::NominalLti];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BaselineKind::Linearization => "linearization",
+            BaselineKind::NominalLti => "nominal-lti",
+        }
+    }
+
+    /// The name used in the paper's tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            BaselineKind::Linearization => "Linearization",
+            BaselineKind::NominalLti => "Time-invariant",
+        }
+    }
+}
+
+impl fmt::Display for BaselineKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for BaselineKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        BaselineKind::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| {
+                Error::param(
+                    "baseline",
+                    format!("unknown baseline `{s}` (expected linearization or nominal-lti)"),
+                )
+            })
+    }
+}
+
+/// The baseline model of `plant` over its horizon.
+pub fn baseline(plant: &Plant, kind: BaselineKind) -> Result<LtvModel> {
+    match kind {
+        BaselineKind::Linearization => plant.linearization(),
+        BaselineKind::NominalLti => plant.nominal_lti(),
+    }
+}
