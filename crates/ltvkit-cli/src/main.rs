@@ -1,1 +1,64 @@
-fn main() {}
+//! `ltvkit`: identify linear time-varying models from trajectory data, design LQR on them, and
+//! benchmark the methods. A thin shell over the `ltvkit` library: argument parsing, files,
+//! printing.
+
+mod commands;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use commands::{baseline, config, convert, predict, simulate};
+
+/// Linear time-varying system identification and LQR benchmarks.
+#[derive(Debug, Parser)]
+#[command(name = "ltvkit", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the configuration as TOML: the defaults, or a file merged over them.
+    Config(config::Args),
+    /// Simulate a dataset split of a scenario (.npz or .csv by extension).
+    Simulate(simulate::Args),
+    /// Build a plant-derived model: the linearization (L-LTV) or the nominal time-invariant model.
+    Baseline(baseline::Args),
+    /// Open-loop trajectory prediction loss of a model on a dataset.
+    Predict(predict::Args),
+    /// Convert a dataset between .npz and .csv.
+    Convert(convert::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            if !e.use_stderr() {
+                // --help and --version
+                let _ = e.print();
+                return ExitCode::SUCCESS;
+            }
+            let text = e.render().to_string();
+            let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("error");
+            eprintln!("{first} (see `ltvkit --help`)");
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Config(args) => config::run(args),
+        Command::Simulate(args) => simulate::run(args),
+        Command::Baseline(args) => baseline::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::Convert(args) => convert::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,49 @@
+//! One file per subcommand; each has clap `Args` and `run(args) -> CliResult<()>`.
+
+pub mod baseline;
+pub mod config;
+pub mod convert;
+pub mod predict;
+pub mod simulate;
+
+use ltvkit::{Dataset, LtvModel};
+
+/// A JSON number, or `null` for NaN / ±inf (JSON has no such numbers).
+pub fn json_number(v: f64) -> serde_json::Value {
+    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, serde_json::Value::Number)
+}
+
+/// Prints exactly one JSON object on stdout.
+pub fn print_json(value: &serde_json::Value) {
+    println!("{value}");
+}
+
+/// One-line description of a dataset for human output.
+pub fn describe_dataset(data: &Dataset) -> String {
+    let free = data.trajectories.iter().filter(|t| t.free).count();
+    let lengths = if data.is_uniform() {
+        format!("N = {} steps", data.horizon())
+    } else {
+        let min = data.trajectories.iter().map(|t| t.len()).min().unwrap_or(0);
+        format!("N = {min}..{} steps", data.horizon())
+    };
+    format!(
+        "{} trajectories ({} forced, {free} free), {lengths}, p = {}, q = {}, dt = {}",
+        data.len(),
+        data.len() - free,
+        data.n_states(),
+        data.n_inputs(),
+        data.dt
+    )
+}
+
+/// One-line description of a model for human output.
+pub fn describe_model(model: &LtvModel) -> String {
+    format!(
+        "N = {} steps, p = {}, q = {}, dt = {}",
+        model.horizon(),
+        model.n_states(),
+        model.n_inputs(),
+        model.dt()
+    )
+}

@@ -1,0 +1,99 @@
+//! `ltvkit predict`: open-loop trajectory prediction loss (mean, std, per trajectory).
+
+use std::path::PathBuf;
+
+use serde_json::json;
+
+use ltvkit::metrics::prediction_loss;
+use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::{bail, io};
+
+use super::{describe_dataset, describe_model, json_number, print_json};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Model (.npz with a, b, dt).
+    #[arg(long, value_name = "MODEL.npz")]
+    model: PathBuf,
+    /// Dataset (.npz or .csv).
+    #[arg(long, value_name = "FILE")]
+    data: PathBuf,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> CliResult<()> {
+    let model = io::read_model(&args.model)?;
+    let data = io::read_dataset(&args.data)?;
+    let (mfile, dfile) = (args.model.display(), args.data.display());
+    if (model.n_states(), model.n_inputs()) != (data.n_states(), data.n_inputs()) {
+        bail!(
+            "{mfile} has p = {}, q = {} but {dfile} has p = {}, q = {}",
+            model.n_states(),
+            model.n_inputs(),
+            data.n_states(),
+            data.n_inputs()
+        );
+    }
+    if let Some((l, t)) = data
+        .trajectories
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.len() > model.horizon())
+    {
+        bail!(
+            "{mfile} covers {} steps but trajectory {l} of {dfile} has {}",
+            model.horizon(),
+            t.len()
+        );
+    }
+    if (model.dt() - data.dt).abs() > 1e-9 * data.dt {
+        bail!(
+            "{mfile} has dt = {} but {dfile} has dt = {}",
+            model.dt(),
+            data.dt
+        );
+    }
+    let loss = prediction_loss(&model, &data).context(format!("predict {dfile}"))?;
+    if args.json {
+        print_json(&json!({
+            "mean": json_number(loss.mean),
+            "std": json_number(loss.std),
+            "per_trajectory": loss.per_trajectory.iter().map(|&v| json_number(v)).collect::<Vec<_>>(),
+            "diverged": loss.diverged,
+            "trajectories": data.len(),
+        }));
+        return Ok(());
+    }
+    println!("model: {mfile} ({})", describe_model(&model));
+    println!("data:  {dfile} ({})", describe_dataset(&data));
+    println!("trajectory  rmse");
+    for (l, v) in loss.per_trajectory.iter().enumerate() {
+        let kind = if data.trajectories[l].free {
+            " (free)"
+        } else {
+            ""
+        };
+        if v.is_finite() {
+            println!("{l:>10}  {v:.6e}{kind}");
+        } else {
+            println!("{l:>10}  diverged{kind}");
+        }
+    }
+    if loss.diverged > 0 {
+        println!(
+            "prediction loss: diverged ({} of {} trajectories)",
+            loss.diverged,
+            data.len()
+        );
+    } else {
+        println!(
+            "prediction loss: mean {:.6e}, std {:.6e} over {} trajectories",
+            loss.mean,
+            loss.std,
+            data.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,57 @@
+//! `ltvkit simulate`: one dataset split of one scenario, deterministic in the seed.
+
+use std::path::PathBuf;
+
+use ltvkit::experiment::{self, Split};
+use ltvkit::plant::Scenario;
+use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::{config_file, io};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Plant: ltv, nl, nld, inst-reconfig or reconfig.
+    #[arg(long)]
+    scenario: Scenario,
+    /// Split: train, validation, test or ensemble.
+    #[arg(long)]
+    split: Split,
+    /// Number of forced (chirp-excited) runs [default: the split's, from the configuration].
+    #[arg(long, value_name = "L")]
+    trajectories: Option<usize>,
+    /// Number of free-response runs (u = 0) [default: the split's, from the configuration].
+    #[arg(long, value_name = "M")]
+    free: Option<usize>,
+    /// Master seed [default: `seed` of the configuration, 42].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// TOML configuration merged over the defaults.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output dataset, .npz or .csv.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+pub fn run(args: Args) -> CliResult<()> {
+    io::Format::of(&args.out)?;
+    let config = config_file::load_or_default(args.config.as_deref())?;
+    let seed = args.seed.unwrap_or(config.seed);
+    let data = experiment::generate_with(
+        &config,
+        args.scenario,
+        args.split,
+        seed,
+        args.trajectories,
+        args.free,
+    )
+    .context(format!("simulate {} {}", args.scenario, args.split))?;
+    io::write_dataset(&args.out, &data)?;
+    println!(
+        "wrote {}: {} {} split, seed {seed}, {}",
+        args.out.display(),
+        args.scenario,
+        args.split,
+        super::describe_dataset(&data)
+    );
+    Ok(())
+}

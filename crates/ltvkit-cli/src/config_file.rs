@@ -1,0 +1,79 @@
+//! TOML configuration files: parse into [`ltvkit::Config`] and explain mistakes in one line.
+//!
+//! Every section denies unknown keys and defaults what it omits, so a file naming only
+//! `[plant] dt = 0.005` changes just that value. Errors name the file, line and dotted key.
+
+use std::path::Path;
+
+use ltvkit::Config;
+
+use crate::error::{CliError, CliResult};
+
+/// Reads and validates a configuration file.
+pub fn load(path: &Path) -> CliResult<Config> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::new(format!("{file}: cannot read configuration: {e}")))?;
+    parse(&file, &text)
+}
+
+/// The configuration of `--config` if given, else the defaults.
+pub fn load_or_default(path: Option<&Path>) -> CliResult<Config> {
+    match path {
+        Some(p) => load(p),
+        None => Ok(Config::default()),
+    }
+}
+
+/// Parses and validates TOML text; `file` names the source in messages.
+pub fn parse(file: &str, text: &str) -> CliResult<Config> {
+    let config: Config = toml::from_str(text).map_err(|e| describe(file, text, &e))?;
+    config
+        .validate()
+        .map_err(|e| CliError::new(format!("{file}: {e}")))?;
+    Ok(config)
+}
+
+/// The full default configuration as TOML, with a short header.
+pub fn default_toml() -> CliResult<String> {
+    let body = toml::to_string(&Config::default())
+        .map_err(|e| CliError::new(format!("cannot serialize the default configuration: {e}")))?;
+    Ok(format!(
+        "# ltvkit configuration (defaults). Every key is optional: a file that names only some\n\
+         # keys overrides just those. Unknown keys are errors.\n\n{body}"
+    ))
+}
+
+/// One-line description of a TOML error: file, line, dotted key and the parser's message.
+fn describe(file: &str, text: &str, error: &toml::de::Error) -> CliError {
+    let message = error.message().trim().to_string();
+    let Some(span) = error.span() else {
+        return CliError::new(format!("{file}: {message}"));
+    };
+    let start = span.start.min(text.len());
+    let line_no = text[..start].matches('\n').count() + 1;
+    let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[start..].find('\n').map_or(text.len(), |i| start + i);
+    let line = &text[line_start..line_end];
+    let section = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim().trim_matches('"').to_string())
+        .filter(|k| !k.is_empty() && !k.starts_with('['));
+    let dotted = match (section, key) {
+        (Some(s), Some(k)) => Some(format!("{s}.{k}")),
+        (None, Some(k)) => Some(k),
+        (Some(_), None) if line.trim_start().starts_with('[') => None,
+        (Some(s), None) => Some(s),
+        (None, None) => None,
+    };
+    match dotted {
+        Some(k) => CliError::new(format!("{file} line {line_no}: key `{k}`: {message}")),
+        None => CliError::new(format!("{file} line {line_no}: {message}")),
+    }
+}

@@ -1,0 +1,369 @@
+//! Long-format CSV datasets (DESIGN.md section 6): one row per state sample,
+//! header `trajectory,k,t,x1..xp,u1..uq`; the u cells are empty on the last row (k = N) of each
+//! trajectory, which has no input. Trajectories may have different lengths.
+//!
+//! An optional `free` column (0/1, constant within a trajectory) marks free-response runs; it is
+//! written only when the dataset has any. `dt` and `t0` come from the `t` column (bit-exact
+//! when t0 = 0, as the writer computes `t = t0 + k dt`). Floats are written in Rust's shortest
+//! round-trip form, so a write/read cycle reproduces every value bit for bit.
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use nalgebra::DMatrix;
+
+use ltvkit::{Dataset, Trajectory};
+
+use crate::bail;
+use crate::error::{CliError, CliResult, Context};
+use crate::io::atomic::write_atomically;
+
+/// Column positions of a parsed header.
+struct Columns {
+    trajectory: usize,
+    k: usize,
+    t: usize,
+    x: Vec<usize>,
+    u: Vec<usize>,
+    free: Option<usize>,
+    width: usize,
+}
+
+const EXPECTED_HEADER: &str = "trajectory,k,t,x1..xp,u1..uq (and optionally free)";
+
+fn parse_header(file: &str, header: &csv::StringRecord) -> CliResult<Columns> {
+    let mut named: HashMap<String, usize> = HashMap::new();
+    let mut xs: HashMap<usize, usize> = HashMap::new();
+    let mut us: HashMap<usize, usize> = HashMap::new();
+    for (i, raw) in header.iter().enumerate() {
+        let name = raw.trim().trim_start_matches('\u{feff}');
+        let numbered = |prefix: char| {
+            name.strip_prefix(prefix)
+                .filter(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+                .and_then(|d| d.parse::<usize>().ok())
+                .filter(|&n| n >= 1)
+        };
+        let duplicate = match (name, numbered('x'), numbered('u')) {
+            ("trajectory" | "k" | "t" | "free", _, _) => {
+                named.insert(name.to_string(), i).is_some()
+            }
+            (_, Some(n), _) => xs.insert(n, i).is_some(),
+            (_, _, Some(n)) => us.insert(n, i).is_some(),
+            _ => {
+                return Err(CliError::new(format!(
+                    "{file}: unknown column `{name}` in the header (expected {EXPECTED_HEADER})"
+                )))
+            }
+        };
+        if duplicate {
+            return Err(CliError::new(format!(
+                "{file}: column `{name}` appears twice in the header"
+            )));
+        }
+    }
+    let need = |name: &str| {
+        named.get(name).copied().ok_or_else(|| {
+            CliError::new(format!(
+                "{file}: missing column `{name}` (expected {EXPECTED_HEADER})"
+            ))
+        })
+    };
+    let (trajectory, k, t) = (need("trajectory")?, need("k")?, need("t")?);
+    let numbered = |map: &HashMap<usize, usize>, prefix: char, at_least: usize| {
+        let count = map.keys().copied().max().unwrap_or(0).max(at_least);
+        (1..=count)
+            .map(|n| {
+                map.get(&n).copied().ok_or_else(|| {
+                    CliError::new(format!(
+                        "{file}: missing column `{prefix}{n}` (expected {EXPECTED_HEADER})"
+                    ))
+                })
+            })
+            .collect::<CliResult<Vec<usize>>>()
+    };
+    Ok(Columns {
+        trajectory,
+        k,
+        t,
+        x: numbered(&xs, 'x', 1)?,
+        u: numbered(&us, 'u', 0)?,
+        free: named.get("free").copied(),
+        width: header.len(),
+    })
+}
+
+/// One trajectory's rows while it is being read.
+struct Block {
+    id: i64,
+    first_line: u64,
+    times: Vec<f64>,
+    x: Vec<f64>,
+    /// Inputs of each row; `None` for a row with empty u cells.
+    u: Vec<Option<Vec<f64>>>,
+    /// Line number of each row, for messages.
+    lines: Vec<u64>,
+    free: bool,
+}
+
+/// Reads a CSV dataset, naming the line and column of every problem.
+pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
+    let file = path.display().to_string();
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .context(format!("{file}: cannot open"))?;
+    let header = reader.headers().context(&file)?.clone();
+    if header.is_empty() || (header.len() == 1 && header[0].is_empty()) {
+        return Err(CliError::new(format!(
+            "{file}: empty file (expected the header {EXPECTED_HEADER})"
+        )));
+    }
+    let cols = parse_header(&file, &header)?;
+    let (p, q) = (cols.x.len(), cols.u.len());
+    let mut blocks: Vec<Block> = Vec::new();
+    let mut seen: HashSet<i64> = HashSet::new();
+    let mut record = csv::StringRecord::new();
+    loop {
+        match reader.read_record(&mut record) {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => return Err(CliError::new(format!("{file}: {e}"))),
+        }
+        let line = record.position().map_or(0, |pos| pos.line());
+        let at = format!("{file} line {line}");
+        if record.len() == 1 && record[0].is_empty() {
+            continue; // blank line
+        }
+        if record.len() != cols.width {
+            return Err(CliError::new(format!(
+                "{at}: {} fields, but the header has {} (ragged row)",
+                record.len(),
+                cols.width
+            )));
+        }
+        let cell = |i: usize| record[i].trim();
+        let id: i64 = cell(cols.trajectory).parse().map_err(|_| {
+            CliError::new(format!(
+                "{at}: column `trajectory` = `{}` is not an integer",
+                cell(cols.trajectory)
+            ))
+        })?;
+        let k: u64 = cell(cols.k).parse().map_err(|_| {
+            CliError::new(format!(
+                "{at}: column `k` = `{}` is not a non-negative integer",
+                cell(cols.k)
+            ))
+        })?;
+        let number = |i: usize, name: &str| -> CliResult<f64> {
+            let text = cell(i);
+            let v: f64 = text.parse().map_err(|_| {
+                CliError::new(format!("{at}: column `{name}` = `{text}` is not a number"))
+            })?;
+            if !v.is_finite() {
+                bail!("{at} (trajectory {id}, k = {k}): column `{name}` is {text}, values must be finite");
+            }
+            Ok(v)
+        };
+        let start_new = blocks.last().map_or(true, |b| b.id != id);
+        if start_new {
+            if !seen.insert(id) {
+                bail!("{at}: trajectory {id} appears again after other trajectories (the rows of a trajectory must be contiguous)");
+            }
+            if k != 0 {
+                bail!("{at}: trajectory {id} starts at k = {k}, expected k = 0");
+            }
+            blocks.push(Block {
+                id,
+                first_line: line,
+                times: Vec::new(),
+                x: Vec::new(),
+                u: Vec::new(),
+                lines: Vec::new(),
+                free: false,
+            });
+        }
+        let block = blocks.last_mut().expect("a block was pushed above");
+        let expected_k = block.times.len() as u64;
+        if k != expected_k {
+            bail!(
+                "{at}: trajectory {id} jumps from k = {} to k = {k} (k must be contiguous: 0, 1, 2, ...)",
+                expected_k - 1
+            );
+        }
+        block.times.push(number(cols.t, "t")?);
+        for (j, &c) in cols.x.iter().enumerate() {
+            block.x.push(number(c, &format!("x{}", j + 1))?);
+        }
+        let empty = cols.u.iter().filter(|&&c| cell(c).is_empty()).count();
+        block.u.push(if q > 0 && empty == q {
+            None
+        } else {
+            Some(
+                cols.u
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &c)| {
+                        let name = format!("u{}", j + 1);
+                        if cell(c).is_empty() {
+                            bail!("{at} (trajectory {id}, k = {k}): column `{name}` is empty while other u cells are not");
+                        }
+                        number(c, &name)
+                    })
+                    .collect::<CliResult<Vec<f64>>>()?,
+            )
+        });
+        block.lines.push(line);
+        if let Some(c) = cols.free {
+            let flag = match cell(c) {
+                "0" | "false" | "False" => false,
+                "1" | "true" | "True" => true,
+                other => bail!("{at}: column `free` = `{other}`, expected 0 or 1"),
+            };
+            if start_new {
+                block.free = flag;
+            } else if flag != block.free {
+                bail!("{at}: column `free` changes within trajectory {id} (it must be constant per trajectory)");
+            }
+        }
+    }
+    if blocks.is_empty() {
+        bail!("{file}: no data rows after the header");
+    }
+    let (t0, dt) = sample_times(&file, &blocks)?;
+    let mut trajectories = Vec::with_capacity(blocks.len());
+    for b in blocks {
+        let n1 = b.times.len();
+        if n1 < 2 {
+            bail!(
+                "{file} line {}: trajectory {} has a single row; at least two (k = 0 and 1) are needed",
+                b.first_line,
+                b.id
+            );
+        }
+        let n = n1 - 1;
+        let mut u = DMatrix::zeros(q, n);
+        for (k, row) in b.u.iter().take(n).enumerate() {
+            match row {
+                Some(values) => u.column_mut(k).copy_from_slice(values),
+                None => bail!(
+                    "{file} line {} (trajectory {}, k = {k}): the u cells are empty; only the last row (k = N) of a trajectory may leave them empty",
+                    b.lines[k],
+                    b.id
+                ),
+            }
+        }
+        trajectories.push(Trajectory {
+            x: DMatrix::from_column_slice(p, n1, &b.x),
+            u,
+            free: b.free,
+        });
+    }
+    Dataset::new(trajectories, dt, t0).context(file)
+}
+
+/// Recovers `t0` and `dt` from the `t` column and checks that it is uniform, `t = t0 + k dt`.
+fn sample_times(file: &str, blocks: &[Block]) -> CliResult<(f64, f64)> {
+    let t0 = blocks[0].times[0];
+    let longest = blocks
+        .iter()
+        .max_by_key(|b| b.times.len())
+        .expect("at least one block");
+    let steps = longest.times.len() - 1;
+    if steps == 0 {
+        bail!(
+            "{file} line {}: trajectory {} has a single row; at least two (k = 0 and 1) are needed",
+            longest.first_line,
+            longest.id
+        );
+    }
+    let span = (longest.times[steps] - t0) / steps as f64;
+    let first = longest.times[1] - longest.times[0];
+    let mut candidates = vec![first, span];
+    if span > 0.0 && span.is_finite() {
+        // The neighbouring doubles of the averaged step, one of which is usually the exact dt.
+        let bits = span.to_bits();
+        for d in 1..=3 {
+            candidates.extend([f64::from_bits(bits + d), f64::from_bits(bits - d)]);
+        }
+    }
+    let exact = |dt: f64| {
+        blocks.iter().all(|b| {
+            b.times
+                .iter()
+                .enumerate()
+                .all(|(k, &t)| t0 + k as f64 * dt == t)
+        })
+    };
+    if let Some(&dt) = candidates.iter().find(|&&dt| dt > 0.0 && exact(dt)) {
+        return Ok((t0, dt));
+    }
+    let dt = span;
+    if !(dt > 0.0 && dt.is_finite()) {
+        bail!("{file}: column `t` does not increase (t0 = {t0}, dt estimated as {dt})");
+    }
+    for b in blocks {
+        for (k, &t) in b.times.iter().enumerate() {
+            let expected = t0 + k as f64 * dt;
+            if (t - expected).abs() > 1e-6 * dt {
+                bail!(
+                    "{file} line {} (trajectory {}, k = {k}): t = {t}, but uniform sampling from t0 = {t0} with dt = {dt} gives {expected}",
+                    b.lines[k],
+                    b.id
+                );
+            }
+        }
+    }
+    Ok((t0, dt))
+}
+
+/// Shortest text that parses back to the same f64.
+pub fn format_f64(v: f64) -> String {
+    let magnitude = v.abs();
+    if v == 0.0 || (1e-5..1e16).contains(&magnitude) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// Writes a dataset as long-format CSV.
+pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
+    let shown = path.display().to_string();
+    let (p, q) = (data.n_states(), data.n_inputs());
+    let any_free = data.trajectories.iter().any(|t| t.free);
+    write_atomically(path, |out| {
+        let mut w = csv::WriterBuilder::new().from_writer(out);
+        let fail = |e: csv::Error| CliError::new(format!("{shown}: write failed: {e}"));
+        let mut header: Vec<String> = ["trajectory", "k", "t"].map(String::from).to_vec();
+        header.extend((1..=p).map(|i| format!("x{i}")));
+        header.extend((1..=q).map(|i| format!("u{i}")));
+        if any_free {
+            header.push("free".into());
+        }
+        w.write_record(&header).map_err(fail)?;
+        let mut row: Vec<String> = Vec::with_capacity(header.len());
+        for (l, t) in data.trajectories.iter().enumerate() {
+            let n = t.len();
+            for k in 0..=n {
+                row.clear();
+                row.push(l.to_string());
+                row.push(k.to_string());
+                row.push(format_f64(data.t0 + k as f64 * data.dt));
+                row.extend(t.x.column(k).iter().map(|&v| format_f64(v)));
+                if k < n {
+                    row.extend(t.u.column(k).iter().map(|&v| format_f64(v)));
+                } else {
+                    row.extend((0..q).map(|_| String::new()));
+                }
+                if any_free {
+                    row.push(if t.free { "1" } else { "0" }.into());
+                }
+                w.write_record(&row).map_err(fail)?;
+            }
+        }
+        w.flush()
+            .map_err(|e| CliError::new(format!("{shown}: write failed: {e}")))
+    })
+}

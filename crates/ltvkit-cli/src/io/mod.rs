@@ -1,0 +1,79 @@
+//! Dataset and model files. The format follows the extension: `.npz` (NumPy archive) or `.csv`
+//! (datasets only).
+
+pub mod atomic;
+pub mod csv;
+pub mod npz;
+
+use std::path::Path;
+
+use ltvkit::{Dataset, LtvModel};
+
+use crate::error::{CliError, CliResult};
+
+/// A file format chosen by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Npz,
+    Csv,
+}
+
+impl Format {
+    /// The format of `path`, or an error naming the unsupported extension.
+    pub fn of(path: &Path) -> CliResult<Format> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        match ext.as_deref() {
+            Some("npz") => Ok(Format::Npz),
+            Some("csv") => Ok(Format::Csv),
+            Some(other) => Err(CliError::new(format!(
+                "{}: unsupported extension `.{other}` (expected .npz or .csv)",
+                path.display()
+            ))),
+            None => Err(CliError::new(format!(
+                "{}: no file extension (expected .npz or .csv)",
+                path.display()
+            ))),
+        }
+    }
+}
+
+/// Checks before any work is done that `path` can name a model file (`.npz`).
+pub fn check_model_path(path: &Path) -> CliResult<()> {
+    match Format::of(path)? {
+        Format::Npz => Ok(()),
+        Format::Csv => Err(CliError::new(format!(
+            "{}: models are stored as .npz (arrays a, b, dt), not .csv",
+            path.display()
+        ))),
+    }
+}
+
+/// Reads a dataset (`.npz` or `.csv`).
+pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
+    match Format::of(path)? {
+        Format::Npz => npz::read_dataset(path),
+        Format::Csv => csv::read_dataset(path),
+    }
+}
+
+/// Writes a dataset (`.npz` or `.csv`), atomically.
+pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
+    match Format::of(path)? {
+        Format::Npz => npz::write_dataset(path, data),
+        Format::Csv => csv::write_dataset(path, data),
+    }
+}
+
+/// Reads a model (`.npz`).
+pub fn read_model(path: &Path) -> CliResult<LtvModel> {
+    check_model_path(path)?;
+    npz::read_model(path)
+}
+
+/// Writes a model (`.npz`), atomically.
+pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
+    check_model_path(path)?;
+    npz::write_model(path, model)
+}

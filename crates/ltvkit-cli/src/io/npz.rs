@@ -1,0 +1,493 @@
+//! NumPy `.npz` archives for datasets and models (DESIGN.md section 6).
+//!
+//! dataset: `x` float64 (L, N+1, p), `u` float64 (L, N, q), `dt` float64 scalar, optional `free`
+//! (L,) uint8 (1 = free-response run) and optional `t0` float64 scalar (start time, written only
+//! when it is not 0).
+//! model: `a` float64 (N, p, p), `b` float64 (N, p, q), `dt` float64 scalar.
+//!
+//! Arrays are written uncompressed in C order (as `numpy.savez`); reading also accepts
+//! compressed archives (`numpy.savez_compressed`), Fortran order and big-endian data.
+
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Seek, Write};
+use std::path::Path;
+
+use nalgebra::DMatrix;
+use npyz::npz::{NpzArchive, NpzWriter};
+use npyz::zip::write::FileOptions;
+use npyz::zip::CompressionMethod;
+use npyz::{DType, Deserialize, Order, TypeChar, TypeStr, WriterBuilder};
+
+use ltvkit::{Dataset, LtvModel, Trajectory};
+
+use crate::error::{CliError, CliResult, Context};
+use crate::io::atomic::write_atomically;
+
+/// An n-d array in C (row-major) order.
+struct Array<T> {
+    shape: Vec<usize>,
+    data: Vec<T>,
+}
+
+/// An open archive with the file name used in every message.
+struct Archive {
+    file: String,
+    npz: NpzArchive<BufReader<File>>,
+    names: Vec<String>,
+}
+
+impl Archive {
+    fn open(path: &Path) -> CliResult<Self> {
+        let file = path.display().to_string();
+        let handle = File::open(path).context(format!("{file}: cannot open"))?;
+        let npz = NpzArchive::new(BufReader::new(handle)).map_err(|e| {
+            CliError::new(format!(
+                "{file}: not a valid .npz archive (truncated or not a zip file: {e})"
+            ))
+        })?;
+        let mut names: Vec<String> = npz.array_names().map(str::to_string).collect();
+        names.sort();
+        Ok(Archive { file, npz, names })
+    }
+
+    fn found(&self) -> String {
+        if self.names.is_empty() {
+            "the archive holds no arrays".to_string()
+        } else {
+            format!("found: {}", self.names.join(", "))
+        }
+    }
+
+    fn has(&self, name: &str) -> bool {
+        self.names.iter().any(|n| n == name)
+    }
+
+    /// Reads array `name` if present, checking its dtype with `accept`.
+    fn read<T: Deserialize + Copy>(
+        &mut self,
+        name: &str,
+        expected: &str,
+        accept: impl Fn(&TypeStr) -> bool,
+    ) -> CliResult<Option<Array<T>>> {
+        let file = &self.file;
+        let npy = match self.npz.by_name(name) {
+            Ok(Some(npy)) => npy,
+            Ok(None) => return Ok(None),
+            Err(e) => {
+                return Err(CliError::new(format!(
+                    "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
+                )))
+            }
+        };
+        let dtype = npy.dtype();
+        match &dtype {
+            DType::Plain(ts) if accept(ts) => {}
+            other => {
+                return Err(CliError::new(format!(
+                    "{file}: array `{name}` has dtype {}, expected {expected}",
+                    dtype_name(other)
+                )))
+            }
+        }
+        let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+        let order = npy.order();
+        let count: usize = shape.iter().product();
+        let data: Vec<T> = npy.into_vec().map_err(|e| {
+            CliError::new(format!(
+                "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
+            ))
+        })?;
+        if data.len() != count {
+            return Err(CliError::new(format!(
+                "{file}: array `{name}` holds {} values, its shape {} needs {count}",
+                data.len(),
+                shape_text(&shape)
+            )));
+        }
+        let data = match order {
+            Order::C => data,
+            Order::Fortran => fortran_to_c(&shape, &data),
+        };
+        Ok(Some(Array { shape, data }))
+    }
+
+    fn f64_array(&mut self, name: &str) -> CliResult<Option<Array<f64>>> {
+        self.read(name, "float64", |ts| {
+            ts.type_char() == TypeChar::Float && ts.size_field() == 8
+        })
+    }
+
+    fn require_f64(&mut self, name: &str, what: &str) -> CliResult<Array<f64>> {
+        match self.f64_array(name)? {
+            Some(a) => Ok(a),
+            None => Err(CliError::new(format!(
+                "{}: missing array `{name}` ({}; expected {what})",
+                self.file,
+                self.found()
+            ))),
+        }
+    }
+
+    /// A float64 scalar (shape `()` or `(1,)`).
+    fn scalar(&mut self, name: &str, what: &str, required: bool) -> CliResult<Option<f64>> {
+        let array = if required {
+            Some(self.require_f64(name, what)?)
+        } else {
+            self.f64_array(name)?
+        };
+        match array {
+            None => Ok(None),
+            Some(a) if a.data.len() == 1 && a.shape.len() <= 1 => Ok(Some(a.data[0])),
+            Some(a) => Err(CliError::new(format!(
+                "{}: array `{name}` has shape {}, expected a scalar",
+                self.file,
+                shape_text(&a.shape)
+            ))),
+        }
+    }
+
+    /// A 0/1 flag vector stored as bool or any integer dtype.
+    fn flags(&mut self, name: &str) -> CliResult<Option<Array<bool>>> {
+        const EXPECTED: &str = "uint8 (or bool / another integer type)";
+        let (char, size) = {
+            let Some(npy) = self.npz.by_name(name).map_err(|e| {
+                CliError::new(format!(
+                    "{}: array `{name}` cannot be read (truncated or corrupt: {e})",
+                    self.file
+                ))
+            })?
+            else {
+                return Ok(None);
+            };
+            match npy.dtype() {
+                DType::Plain(ts) => (ts.type_char(), ts.size_field()),
+                other => {
+                    return Err(CliError::new(format!(
+                        "{}: array `{name}` has dtype {}, expected {EXPECTED}",
+                        self.file,
+                        dtype_name(&other)
+                    )))
+                }
+            }
+        };
+        let ints: Option<Array<i128>> = match (char, size) {
+            (TypeChar::Bool, 1) => self
+                .read::<bool>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, |v| v as i128)),
+            (TypeChar::Uint, 1) => self.read::<u8>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 2) => self.read::<u16>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 4) => self.read::<u32>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 8) => self.read::<u64>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 1) => self.read::<i8>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 2) => self.read::<i16>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 4) => self.read::<i32>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 8) => self.read::<i64>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            _ => {
+                let found = type_name(char, size)
+                    .unwrap_or_else(|| format!("{}{size}", char.to_str()));
+                return Err(CliError::new(format!(
+                    "{}: array `{name}` has dtype {found}, expected {EXPECTED}",
+                    self.file
+                )));
+            }
+        };
+        let Some(ints) = ints else { return Ok(None) };
+        let mut data = Vec::with_capacity(ints.data.len());
+        for (i, &v) in ints.data.iter().enumerate() {
+            match v {
+                0 => data.push(false),
+                1 => data.push(true),
+                _ => {
+                    return Err(CliError::new(format!(
+                        "{}: array `{name}`[{i}] = {v}, expected 0 (forced run) or 1 (free response)",
+                        self.file
+                    )))
+                }
+            }
+        }
+        Ok(Some(Array {
+            shape: ints.shape,
+            data,
+        }))
+    }
+}
+
+fn widen<T: Copy>(a: Array<T>, f: impl Fn(T) -> i128) -> Array<i128> {
+    Array {
+        shape: a.shape,
+        data: a.data.into_iter().map(f).collect(),
+    }
+}
+
+fn type_name(char: TypeChar, size: u64) -> Option<String> {
+    let bits = size * 8;
+    Some(match char {
+        TypeChar::Float => format!("float{bits}"),
+        TypeChar::Int => format!("int{bits}"),
+        TypeChar::Uint => format!("uint{bits}"),
+        TypeChar::Complex => format!("complex{bits}"),
+        TypeChar::Bool => "bool".to_string(),
+        _ => return None,
+    })
+}
+
+fn dtype_name(dtype: &DType) -> String {
+    match dtype {
+        DType::Plain(ts) => type_name(ts.type_char(), ts.size_field())
+            .map(|n| format!("{n} ({ts})"))
+            .unwrap_or_else(|| ts.to_string()),
+        other => format!("{} (structured)", other.descr()),
+    }
+}
+
+fn shape_text(shape: &[usize]) -> String {
+    match shape {
+        [] => "()".to_string(),
+        [n] => format!("({n},)"),
+        _ => format!(
+            "({})",
+            shape
+                .iter()
+                .map(usize::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    }
+}
+
+/// Reorders Fortran-order (first index fastest) data into C order (last index fastest).
+fn fortran_to_c<T: Copy>(shape: &[usize], data: &[T]) -> Vec<T> {
+    let mut fortran_stride = vec![1usize; shape.len()];
+    for j in 1..shape.len() {
+        fortran_stride[j] = fortran_stride[j - 1] * shape[j - 1];
+    }
+    let mut index = vec![0usize; shape.len()];
+    let mut out = Vec::with_capacity(data.len());
+    for _ in 0..data.len() {
+        let at: usize = index.iter().zip(&fortran_stride).map(|(i, s)| i * s).sum();
+        out.push(data[at]);
+        for j in (0..shape.len()).rev() {
+            index[j] += 1;
+            if index[j] < shape[j] {
+                break;
+            }
+            index[j] = 0;
+        }
+    }
+    out
+}
+
+const DATASET_ARRAYS: &str = "a dataset with x (L, N+1, p), u (L, N, q) and dt";
+const MODEL_ARRAYS: &str = "a model with a (N, p, p), b (N, p, q) and dt";
+
+/// Reads a dataset archive; every problem is reported with the file, array and index.
+pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
+    let mut ar = Archive::open(path)?;
+    if !ar.has("x") && ar.has("a") && ar.has("b") {
+        return Err(CliError::new(format!(
+            "{}: missing array `x` ({}): this looks like a model file, expected {DATASET_ARRAYS}",
+            ar.file,
+            ar.found()
+        )));
+    }
+    let x = ar.require_f64("x", DATASET_ARRAYS)?;
+    let u = ar.require_f64("u", DATASET_ARRAYS)?;
+    let dt = ar.scalar("dt", DATASET_ARRAYS, true)?.unwrap_or_default();
+    let t0 = ar.scalar("t0", DATASET_ARRAYS, false)?.unwrap_or(0.0);
+    let file = ar.file.clone();
+    let [l, n1, p] = x.shape[..] else {
+        return Err(CliError::new(format!(
+            "{file}: array `x` has shape {}, expected 3 dimensions (L, N+1, p)",
+            shape_text(&x.shape)
+        )));
+    };
+    if l == 0 || n1 < 2 || p == 0 {
+        return Err(CliError::new(format!(
+            "{file}: array `x` has shape {}, expected (L, N+1, p) with L >= 1, N >= 1, p >= 1",
+            shape_text(&x.shape)
+        )));
+    }
+    let n = n1 - 1;
+    let [lu, nu, q] = u.shape[..] else {
+        return Err(CliError::new(format!(
+            "{file}: array `u` has shape {}, expected 3 dimensions (L, N, q) = ({l}, {n}, q)",
+            shape_text(&u.shape)
+        )));
+    };
+    if lu != l || nu != n {
+        return Err(CliError::new(format!(
+            "{file}: array `u` has shape {} but `x` has shape {}: expected ({l}, {n}, q)",
+            shape_text(&u.shape),
+            shape_text(&x.shape)
+        )));
+    }
+    let free = match ar.flags("free")? {
+        None => vec![false; l],
+        Some(f) if f.shape == [l] => f.data,
+        Some(f) => {
+            return Err(CliError::new(format!(
+                "{file}: array `free` has shape {}, expected ({l},) (one flag per trajectory)",
+                shape_text(&f.shape)
+            )))
+        }
+    };
+    let trajectories = (0..l)
+        .map(|i| Trajectory {
+            x: DMatrix::from_column_slice(p, n1, &x.data[i * n1 * p..(i + 1) * n1 * p]),
+            u: DMatrix::from_column_slice(q, n, &u.data[i * n * q..(i + 1) * n * q]),
+            free: free[i],
+        })
+        .collect();
+    Dataset::new(trajectories, dt, t0).context(file)
+}
+
+/// Reads a model archive.
+pub fn read_model(path: &Path) -> CliResult<LtvModel> {
+    let mut ar = Archive::open(path)?;
+    if !ar.has("a") && ar.has("x") && ar.has("u") {
+        return Err(CliError::new(format!(
+            "{}: missing array `a` ({}): this looks like a dataset file, expected {MODEL_ARRAYS}",
+            ar.file,
+            ar.found()
+        )));
+    }
+    let a = ar.require_f64("a", MODEL_ARRAYS)?;
+    let b = ar.require_f64("b", MODEL_ARRAYS)?;
+    let dt = ar.scalar("dt", MODEL_ARRAYS, true)?.unwrap_or_default();
+    let file = ar.file.clone();
+    let (n, p) = match a.shape[..] {
+        [n, p, p2] if p == p2 && n >= 1 && p >= 1 => (n, p),
+        _ => {
+            return Err(CliError::new(format!(
+                "{file}: array `a` has shape {}, expected (N, p, p) with N >= 1, p >= 1",
+                shape_text(&a.shape)
+            )))
+        }
+    };
+    let q = match b.shape[..] {
+        [nb, pb, q] if nb == n && pb == p => q,
+        _ => {
+            return Err(CliError::new(format!(
+                "{file}: array `b` has shape {} but `a` has shape {}: expected ({n}, {p}, q)",
+                shape_text(&b.shape),
+                shape_text(&a.shape)
+            )))
+        }
+    };
+    let am = (0..n)
+        .map(|k| DMatrix::from_row_slice(p, p, &a.data[k * p * p..(k + 1) * p * p]))
+        .collect();
+    let bm = (0..n)
+        .map(|k| DMatrix::from_row_slice(p, q, &b.data[k * p * q..(k + 1) * p * q]))
+        .collect();
+    LtvModel::new(am, bm, dt).context(file)
+}
+
+/// Writes one float64 or uint8 array into the archive.
+fn put<T, W>(
+    npz: &mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+    values: impl IntoIterator<Item = T>,
+) -> std::io::Result<()>
+where
+    T: npyz::AutoSerialize,
+    W: Write + Seek,
+{
+    let count: usize = shape.iter().product();
+    let bytes = (count * std::mem::size_of::<T>()) as u64;
+    let options = FileOptions::default()
+        .compression_method(CompressionMethod::Stored)
+        .large_file(bytes >= u64::from(u32::MAX) / 2);
+    let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+    let mut w = npz
+        .array::<T>(name, options)?
+        .default_dtype()
+        .shape(&shape)
+        .begin_nd()?;
+    w.extend(values)?;
+    w.finish()
+}
+
+fn write_archive<F>(path: &Path, fill: F) -> CliResult<()>
+where
+    F: FnOnce(&mut NpzWriter<&mut BufWriter<File>>) -> std::io::Result<()>,
+{
+    write_atomically(path, |out| {
+        let mut npz = NpzWriter::new(out);
+        let shown = path.display();
+        fill(&mut npz).map_err(|e| CliError::new(format!("{shown}: write failed: {e}")))?;
+        npz.zip_writer()
+            .finish()
+            .map(|_| ())
+            .map_err(|e| CliError::new(format!("{shown}: write failed: {e}")))
+    })
+}
+
+/// Writes a dataset archive. NPZ arrays are rectangular, so every trajectory must have the same
+/// length (CSV holds ragged data).
+pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
+    let shown = path.display();
+    let n = data.horizon();
+    if let Some((l, t)) = data
+        .trajectories
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.len() != n)
+    {
+        return Err(CliError::new(format!(
+            "{shown}: .npz needs equal-length trajectories, but trajectory {l} has {} steps and the longest {n}; write .csv for ragged data",
+            t.len()
+        )));
+    }
+    let (l, p, q) = (data.len(), data.n_states(), data.n_inputs());
+    let any_free = data.trajectories.iter().any(|t| t.free);
+    write_archive(path, |npz| {
+        put(
+            npz,
+            "x",
+            &[l, n + 1, p],
+            data.trajectories.iter().flat_map(|t| t.x.iter().copied()),
+        )?;
+        put(
+            npz,
+            "u",
+            &[l, n, q],
+            data.trajectories.iter().flat_map(|t| t.u.iter().copied()),
+        )?;
+        put(npz, "dt", &[], [data.dt])?;
+        if data.t0 != 0.0 {
+            put(npz, "t0", &[], [data.t0])?;
+        }
+        if any_free {
+            put(
+                npz,
+                "free",
+                &[l],
+                data.trajectories.iter().map(|t| u8::from(t.free)),
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes a model archive.
+pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
+    let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
+    write_archive(path, |npz| {
+        put(npz, "a", &[n, p, p], row_major(model.a_all()))?;
+        put(npz, "b", &[n, p, q], row_major(model.b_all()))?;
+        put(npz, "dt", &[], [model.dt()])
+    })
+}
+
+/// The matrices' entries in C order of the stacked (N, rows, cols) array.
+fn row_major(matrices: &[DMatrix<f64>]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(matrices.iter().map(|m| m.len()).sum());
+    for m in matrices {
+        for i in 0..m.nrows() {
+            out.extend(m.row(i).iter().copied());
+        }
+    }
+    out
+}
