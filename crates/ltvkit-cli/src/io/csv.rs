@@ -285,7 +285,10 @@ fn sample_times(file: &str, blocks: &[Block]) -> CliResult<(f64, f64)> {
         // The neighbouring doubles of the averaged step, one of which is usually the exact dt.
         let bits = span.to_bits();
         for d in 1..=3 {
-            candidates.extend([f64::from_bits(bits + d), f64::from_bits(bits - d)]);
+            candidates.extend([
+                f64::from_bits(bits + d),
+                f64::from_bits(bits.saturating_sub(d)),
+            ]);
         }
     }
     let exact = |dt: f64| {

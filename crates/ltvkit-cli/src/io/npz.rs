@@ -9,14 +9,15 @@
 //! compressed archives (`numpy.savez_compressed`), Fortran order and big-endian data.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Seek, Write};
+use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
 use nalgebra::DMatrix;
 use npyz::npz::{NpzArchive, NpzWriter};
+use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
 use npyz::zip::CompressionMethod;
-use npyz::{DType, Deserialize, Order, TypeChar, TypeStr, WriterBuilder};
+use npyz::{DType, Deserialize, NpyFile, Order, TypeChar, TypeStr, WriterBuilder};
 
 use ltvkit::{Dataset, LtvModel, Trajectory};
 
@@ -62,6 +63,29 @@ impl Archive {
         self.names.iter().any(|n| n == name)
     }
 
+    /// The raw `.npy` bytes of array `name`, or `None` when the archive has no such array.
+    /// Reading the entry in one go keeps the per-element decoding off the zip stream.
+    fn entry_bytes(&mut self, name: &str) -> CliResult<Option<Vec<u8>>> {
+        let corrupt = |e: &dyn std::fmt::Display| {
+            CliError::new(format!(
+                "{}: array `{name}` cannot be read (truncated or corrupt: {e})",
+                self.file
+            ))
+        };
+        let mut entry = match self
+            .npz
+            .zip_archive()
+            .by_name(&npyz::npz::file_name_from_array_name(name))
+        {
+            Ok(entry) => entry,
+            Err(ZipError::FileNotFound) => return Ok(None),
+            Err(e) => return Err(corrupt(&e)),
+        };
+        let mut bytes = Vec::with_capacity(entry.size().min(1 << 30) as usize);
+        entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
+        Ok(Some(bytes))
+    }
+
     /// Reads array `name` if present, checking its dtype with `accept`.
     fn read<T: Deserialize + Copy>(
         &mut self,
@@ -69,16 +93,15 @@ impl Archive {
         expected: &str,
         accept: impl Fn(&TypeStr) -> bool,
     ) -> CliResult<Option<Array<T>>> {
-        let file = &self.file;
-        let npy = match self.npz.by_name(name) {
-            Ok(Some(npy)) => npy,
-            Ok(None) => return Ok(None),
-            Err(e) => {
-                return Err(CliError::new(format!(
-                    "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
-                )))
-            }
+        let Some(bytes) = self.entry_bytes(name)? else {
+            return Ok(None);
         };
+        let file = &self.file;
+        let npy = NpyFile::new(bytes.as_slice()).map_err(|e| {
+            CliError::new(format!(
+                "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
+            ))
+        })?;
         let dtype = npy.dtype();
         match &dtype {
             DType::Plain(ts) if accept(ts) => {}
@@ -91,7 +114,15 @@ impl Archive {
         }
         let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
         let order = npy.order();
-        let count: usize = shape.iter().product();
+        let count = shape
+            .iter()
+            .try_fold(1usize, |acc, &s| acc.checked_mul(s))
+            .ok_or_else(|| {
+                CliError::new(format!(
+                    "{file}: array `{name}` has an impossible shape {}",
+                    shape_text(&shape)
+                ))
+            })?;
         let data: Vec<T> = npy.into_vec().map_err(|e| {
             CliError::new(format!(
                 "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
@@ -150,15 +181,15 @@ impl Archive {
     fn flags(&mut self, name: &str) -> CliResult<Option<Array<bool>>> {
         const EXPECTED: &str = "uint8 (or bool / another integer type)";
         let (char, size) = {
-            let Some(npy) = self.npz.by_name(name).map_err(|e| {
+            let Some(bytes) = self.entry_bytes(name)? else {
+                return Ok(None);
+            };
+            let npy = NpyFile::new(bytes.as_slice()).map_err(|e| {
                 CliError::new(format!(
                     "{}: array `{name}` cannot be read (truncated or corrupt: {e})",
                     self.file
                 ))
-            })?
-            else {
-                return Ok(None);
-            };
+            })?;
             match npy.dtype() {
                 DType::Plain(ts) => (ts.type_char(), ts.size_field()),
                 other => {
@@ -174,17 +205,33 @@ impl Archive {
             (TypeChar::Bool, 1) => self
                 .read::<bool>(name, EXPECTED, |_| true)?
                 .map(|a| widen(a, |v| v as i128)),
-            (TypeChar::Uint, 1) => self.read::<u8>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Uint, 2) => self.read::<u16>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Uint, 4) => self.read::<u32>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Uint, 8) => self.read::<u64>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Int, 1) => self.read::<i8>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Int, 2) => self.read::<i16>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Int, 4) => self.read::<i32>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
-            (TypeChar::Int, 8) => self.read::<i64>(name, EXPECTED, |_| true)?.map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 1) => self
+                .read::<u8>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 2) => self
+                .read::<u16>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 4) => self
+                .read::<u32>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Uint, 8) => self
+                .read::<u64>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 1) => self
+                .read::<i8>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 2) => self
+                .read::<i16>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 4) => self
+                .read::<i32>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
+            (TypeChar::Int, 8) => self
+                .read::<i64>(name, EXPECTED, |_| true)?
+                .map(|a| widen(a, i128::from)),
             _ => {
-                let found = type_name(char, size)
-                    .unwrap_or_else(|| format!("{}{size}", char.to_str()));
+                let found =
+                    type_name(char, size).unwrap_or_else(|| format!("{}{size}", char.to_str()));
                 return Err(CliError::new(format!(
                     "{}: array `{name}` has dtype {found}, expected {EXPECTED}",
                     self.file
@@ -197,12 +244,10 @@ impl Archive {
             match v {
                 0 => data.push(false),
                 1 => data.push(true),
-                _ => {
-                    return Err(CliError::new(format!(
-                        "{}: array `{name}`[{i}] = {v}, expected 0 (forced run) or 1 (free response)",
-                        self.file
-                    )))
-                }
+                _ => return Err(CliError::new(format!(
+                    "{}: array `{name}`[{i}] = {v}, expected 0 (forced run) or 1 (free response)",
+                    self.file
+                ))),
             }
         }
         Ok(Some(Array {
@@ -383,7 +428,8 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
     LtvModel::new(am, bm, dt).context(file)
 }
 
-/// Writes one float64 or uint8 array into the archive.
+/// Writes one float64 or uint8 array into the archive (encoded in memory first, so the zip
+/// stream sees one large write instead of one per element).
 fn put<T, W>(
     npz: &mut NpzWriter<W>,
     name: &str,
@@ -395,18 +441,24 @@ where
     W: Write + Seek,
 {
     let count: usize = shape.iter().product();
-    let bytes = (count * std::mem::size_of::<T>()) as u64;
-    let options = FileOptions::default()
-        .compression_method(CompressionMethod::Stored)
-        .large_file(bytes >= u64::from(u32::MAX) / 2);
     let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
-    let mut w = npz
-        .array::<T>(name, options)?
+    let mut bytes = Vec::with_capacity(count * std::mem::size_of::<T>() + 128);
+    let mut w = npyz::WriteOptions::<T>::new()
         .default_dtype()
         .shape(&shape)
+        .writer(&mut bytes)
         .begin_nd()?;
     w.extend(values)?;
-    w.finish()
+    w.finish()?;
+    // A fixed timestamp (1980-01-01, the zip epoch) makes equal data give byte-identical files.
+    let options = FileOptions::default()
+        .compression_method(CompressionMethod::Stored)
+        .last_modified_time(npyz::zip::DateTime::default())
+        .large_file(bytes.len() as u64 >= u64::from(u32::MAX) / 2);
+    let zip = npz.zip_writer();
+    zip.start_file(npyz::npz::file_name_from_array_name(name), options)
+        .map_err(std::io::Error::other)?;
+    zip.write_all(&bytes)
 }
 
 fn write_archive<F>(path: &Path, fill: F) -> CliResult<()>
