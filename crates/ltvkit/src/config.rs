@@ -245,8 +245,11 @@ impl Default for SplitConfig {
 }
 
 /// The four splits of DESIGN.md section 3.
+///
+/// Each split has its own defaults, so a file naming one key of `[splits.test]` keeps the other
+/// test defaults (not the train ones): deserialization goes through [`PartialSplits`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(from = "PartialSplits")]
 pub struct SplitsConfig {
     pub train: SplitConfig,
     pub validation: SplitConfig,
@@ -270,6 +273,56 @@ impl Default for SplitsConfig {
             validation: split(8, 4, 0.2, 2.5, 0.5, 0.0),
             test: split(8, 4, 0.3, 3.5, 0.5, 0.0),
             ensemble: split(40, 40, 0.1, 3.0, 0.0, 1e-3),
+        }
+    }
+}
+
+/// The keys a file gives for one split; the rest come from that split's defaults.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PartialSplit {
+    forced: Option<usize>,
+    free: Option<usize>,
+    omega0: Option<f64>,
+    omega1: Option<f64>,
+    forced_x0_std: Option<f64>,
+    free_x0_range: Option<f64>,
+    measurement_noise_std: Option<f64>,
+}
+
+impl PartialSplit {
+    fn over(self, base: SplitConfig) -> SplitConfig {
+        SplitConfig {
+            forced: self.forced.unwrap_or(base.forced),
+            free: self.free.unwrap_or(base.free),
+            omega0: self.omega0.unwrap_or(base.omega0),
+            omega1: self.omega1.unwrap_or(base.omega1),
+            forced_x0_std: self.forced_x0_std.unwrap_or(base.forced_x0_std),
+            free_x0_range: self.free_x0_range.unwrap_or(base.free_x0_range),
+            measurement_noise_std: self
+                .measurement_noise_std
+                .unwrap_or(base.measurement_noise_std),
+        }
+    }
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct PartialSplits {
+    train: PartialSplit,
+    validation: PartialSplit,
+    test: PartialSplit,
+    ensemble: PartialSplit,
+}
+
+impl From<PartialSplits> for SplitsConfig {
+    fn from(p: PartialSplits) -> Self {
+        let d = SplitsConfig::default();
+        SplitsConfig {
+            train: p.train.over(d.train),
+            validation: p.validation.over(d.validation),
+            test: p.test.over(d.test),
+            ensemble: p.ensemble.over(d.ensemble),
         }
     }
 }
