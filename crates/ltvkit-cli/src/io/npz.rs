@@ -244,10 +244,12 @@ impl Archive {
             match v {
                 0 => data.push(false),
                 1 => data.push(true),
-                _ => return Err(CliError::new(format!(
+                _ => {
+                    return Err(CliError::new(format!(
                     "{}: array `{name}`[{i}] = {v}, expected 0 (forced run) or 1 (free response)",
                     self.file
-                ))),
+                )))
+                }
             }
         }
         Ok(Some(Array {
