@@ -15,6 +15,7 @@ pub mod linalg;
 pub mod metrics;
 pub mod model;
 pub mod plant;
+pub mod study;
 pub mod tune;
 
 pub use config::Config;
