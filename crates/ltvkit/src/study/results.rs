@@ -67,9 +67,11 @@ pub enum ModelKind {
 /// One model on one scenario: how it was chosen, how it predicts, how its LQR tracks.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelResults {
-    /// Table name, e.g. `COSMIC`, `COSMIC single trajectory`, `TVERA/TVOKID`, `Linearization`.
+    /// Table name: `COSMIC`, `COSMIC single trajectory`, `LTVModels`, `TVERA`, `TVERA/TVOKID`,
+    /// `LTI least squares`, `Linearization`, `Time-invariant` (the nominal-parameter baseline).
     pub name: String,
-    /// Short machine name, e.g. `cosmic`, `cosmic-single`, `tvokid`, `linearization`.
+    /// Short machine name: `cosmic`, `cosmic-single`, `tv`, `tvera`, `tvokid`, `lti`,
+    /// `linearization`, `nominal-lti`.
     pub key: String,
     pub kind: ModelKind,
     /// The chosen hyperparameters in short form (`lambda=1e-2`), empty for baselines.
