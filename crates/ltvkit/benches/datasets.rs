@@ -1,1 +1,61 @@
-fn main() {}
+//! Dataset generation cost: every default split of every scenario, and one plant step.
+
+use divan::{black_box, Bencher};
+use ltvkit::config::Config;
+use ltvkit::experiment::{generate, generate_on, Split};
+use ltvkit::plant::{Plant, Scenario};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+fn main() {
+    divan::main();
+}
+
+/// The whole study's data: 5 scenarios x 4 default splits (144 trajectories of 1000 steps each).
+#[divan::bench(sample_count = 10)]
+fn all_default_splits_of_all_scenarios() -> usize {
+    let config = Config::default();
+    let mut trajectories = 0;
+    for scenario in Scenario::ALL {
+        for split in Split::ALL {
+            trajectories += generate(&config, scenario, split).unwrap().len();
+        }
+    }
+    trajectories
+}
+
+/// One default split on a prebuilt plant, per scenario.
+#[divan::bench(args = Scenario::ALL, sample_count = 20)]
+fn train_split(bencher: Bencher, scenario: Scenario) {
+    let config = Config::default();
+    let plant = Plant::new(scenario, &config.plant).unwrap();
+    bencher.bench(|| generate_on(&plant, &config, Split::Train, config.seed, None, None).unwrap());
+}
+
+/// Building a plant (schedule tabulated at every RK4 node of the horizon).
+#[divan::bench(args = Scenario::ALL)]
+fn plant_new(scenario: Scenario) -> Plant {
+    Plant::new(scenario, &Config::default().plant).unwrap()
+}
+
+/// One sample period (10 RK4 substeps), per scenario.
+#[divan::bench(args = Scenario::ALL)]
+fn plant_step(bencher: Bencher, scenario: Scenario) {
+    let plant = Plant::new(scenario, &Config::default().plant).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    bencher.bench_local(|| {
+        plant.step(
+            black_box(400),
+            black_box([0.3, 0.1]),
+            black_box(1.5),
+            &mut rng,
+        )
+    });
+}
+
+/// The L-LTV baseline: 1000 augmented-matrix exponentials.
+#[divan::bench]
+fn linearization(bencher: Bencher) {
+    let plant = Plant::new(Scenario::Ltv, &Config::default().plant).unwrap();
+    bencher.bench(|| plant.linearization().unwrap());
+}

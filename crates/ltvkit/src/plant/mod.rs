@@ -82,7 +82,7 @@ impl Scenario {
 
 impl fmt::Display for Scenario {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 
@@ -188,7 +188,7 @@ impl Plant {
 
     /// True when a reconfiguration (switch and velocity jump) happens at the start of step `k`.
     pub fn is_frame_boundary(&self, k: usize) -> bool {
-        self.scenario.is_reconfiguring() && k > 0 && k % self.schedule.frame_steps() == 0
+        self.scenario.is_reconfiguring() && k > 0 && k.is_multiple_of(self.schedule.frame_steps())
     }
 
     /// One sample period of the TRUE plant from step `k`, state `x`, command `u`:
