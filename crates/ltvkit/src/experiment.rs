@@ -30,6 +30,9 @@ pub mod stream {
     pub const PLANT: u64 = 2;
     /// Measurement noise on the recorded states.
     pub const MEASUREMENT: u64 = 3;
+    /// Plant disturbances of closed-loop runs on the true plant (control study).
+    pub const CLOSED_LOOP: u64 = 4;
+    // Streams from 16 on are free for other purposes.
 }
 
 /// A dataset split.

@@ -116,7 +116,9 @@ proptest! {
         mass in 0.3f64..3.0,
         spring in 0.0f64..8.0,
         damping in -0.2f64..2.0,
-        dt_ms in 1u32..40,
+        // h = dt / 20 <= 1 ms keeps the RK4 truncation error (≈ N (ω h)^5 / 120 for the
+        // fastest ω ≈ 5.2 rad/s of this range) well below the 1e-9 tolerance.
+        dt_ms in 1u32..=20,
         x0 in prop::array::uniform2(-2.0f64..2.0),
         seed in 0u64..1000,
     ) {
@@ -539,4 +541,19 @@ fn steps_beyond_the_horizon_follow_the_same_schedule() {
             "step {k}"
         );
     }
+}
+
+#[test]
+fn plant_is_shareable_across_threads() {
+    fn assert_traits<T: Clone + std::fmt::Debug + Send + Sync>() {}
+    assert_traits::<Plant>();
+    let debug = format!(
+        "{:?}",
+        Plant::new(Scenario::Nld, &PlantConfig::default()).unwrap()
+    );
+    assert!(
+        debug.contains("Nld") && debug.len() < 2000,
+        "{}",
+        debug.len()
+    );
 }

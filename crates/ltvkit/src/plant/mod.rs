@@ -1,6 +1,20 @@
 //! The ground-truth plants: five perturbed or reconfiguring spring-mass-damper systems
 //! (DESIGN.md section 2, paper section "spring-mass-damper"), their true simulation and their
 //! linearized / time-invariant discrete models.
+//!
+//! Modelling decisions where the paper is silent:
+//! - The true plant's parameters vary continuously inside a sample period (RK4 evaluates the
+//!   schedule at every substep node); only the linearization freezes them at `t_k`, which is
+//!   the modelling error of the "Linearization" baseline.
+//! - Frame switches happen at the sample instants `k · frame_steps`; the frame of a sample
+//!   period is `k / frame_steps`, never `floor(t / 2)` of a rounded time.
+//! - The velocity jump `x2 += d_v` is applied to the state at the start of the first period of
+//!   a new frame (`k > 0`), so the recorded `x(k)` is the pre-jump state and the jump shows in
+//!   `x(k+1)`, as an impulsive disturbance the models cannot anticipate.
+//! - The NLD disturbance `σ_d ξ_k exp(-(x1(t_k) - z_d)² / (2 w_d²))` uses the position at the
+//!   start of the period and is held over it; `ξ_k` is drawn every step wherever the mass is,
+//!   so the random stream does not depend on the trajectory.
+//! - The saturation acts on the force seen by the plant; datasets record the command.
 
 use std::fmt;
 use std::str::FromStr;
