@@ -1,0 +1,200 @@
+//! The block-tridiagonal factor/solve against a dense Cholesky solve of the assembled matrix.
+
+use ltvkit::linalg::BlockTridiag;
+use ltvkit::Error;
+use nalgebra::DMatrix;
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn random_matrix(rng: &mut ChaCha8Rng, r: usize, c: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0))
+}
+
+/// Random PSD Gram blocks (rank `rank` each) and couplings in [0.01, 10].
+fn random_problem(seed: u64, d: usize, n: usize, rank: usize) -> (Vec<DMatrix<f64>>, Vec<f64>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gram = (0..n)
+        .map(|_| {
+            let v = random_matrix(&mut rng, d, rank);
+            &v * v.transpose()
+        })
+        .collect();
+    let coupling = (1..n)
+        .map(|_| 10f64.powf(rng.random_range(-2.0..1.0)))
+        .collect();
+    (gram, coupling)
+}
+
+fn laplacian_diag(gram: &[DMatrix<f64>], w: &[f64]) -> Vec<DMatrix<f64>> {
+    let d = gram[0].nrows();
+    let n = gram.len();
+    (0..n)
+        .map(|k| {
+            let left = if k > 0 { w[k - 1] } else { 0.0 };
+            let right = if k + 1 < n { w[k] } else { 0.0 };
+            &gram[k] + DMatrix::identity(d, d) * (left + right)
+        })
+        .collect()
+}
+
+fn assemble(diag: &[DMatrix<f64>], coupling: &[f64]) -> DMatrix<f64> {
+    let d = diag[0].nrows();
+    let n = diag.len();
+    let mut m = DMatrix::zeros(n * d, n * d);
+    for k in 0..n {
+        m.view_mut((k * d, k * d), (d, d)).copy_from(&diag[k]);
+        if k > 0 {
+            for i in 0..d {
+                m[(k * d + i, (k - 1) * d + i)] = -coupling[k - 1];
+                m[((k - 1) * d + i, k * d + i)] = -coupling[k - 1];
+            }
+        }
+    }
+    m
+}
+
+fn stack(blocks: &[DMatrix<f64>]) -> DMatrix<f64> {
+    let d = blocks[0].nrows();
+    let m = blocks[0].ncols();
+    let mut out = DMatrix::zeros(blocks.len() * d, m);
+    for (k, b) in blocks.iter().enumerate() {
+        out.view_mut((k * d, 0), (d, m)).copy_from(b);
+    }
+    out
+}
+
+fn relative_error(x: &[DMatrix<f64>], reference: &DMatrix<f64>) -> f64 {
+    (stack(x) - reference).norm() / reference.norm().max(f64::MIN_POSITIVE)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn solve_equals_dense_cholesky(seed in any::<u64>(), d in 1usize..7, n in 1usize..30, m in 1usize..4) {
+        let (gram, coupling) = random_problem(seed, d, n, 1);
+        // Diagonally dominant blocks: PD for any couplings.
+        let diag: Vec<_> = laplacian_diag(&gram, &coupling)
+            .into_iter()
+            .map(|b| b + DMatrix::identity(d, d) * 0.1)
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
+        let dense = assemble(&diag, &coupling).cholesky().unwrap().solve(&stack(&rhs));
+        let factor = BlockTridiag::new(&diag, &coupling).unwrap();
+        prop_assert_eq!(factor.blocks(), n);
+        prop_assert_eq!(factor.block_size(), d);
+        let x = factor.solve(&rhs);
+        prop_assert!(relative_error(&x, &dense) < 1e-10, "{}", relative_error(&x, &dense));
+
+        // In place with a reused workspace, twice: same answer.
+        let mut ws = factor.workspace(m);
+        for _ in 0..2 {
+            let mut y = rhs.clone();
+            factor.solve_in_place(&mut y, &mut ws);
+            prop_assert_eq!(&y, &x);
+        }
+        // Flat storage gives the same bits.
+        let mut flat: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        factor.solve_flat_in_place(&mut flat, m, &mut ws);
+        let from_blocks: Vec<f64> = x.iter().flat_map(|b| b.iter().copied()).collect();
+        prop_assert_eq!(flat, from_blocks);
+    }
+
+    #[test]
+    fn laplacian_form_equals_dense_cholesky(seed in any::<u64>(), d in 1usize..7, n in 2usize..30, m in 1usize..4) {
+        // Rank-one Gram blocks: the matrix is PD only through the coupling (as in COSMIC with
+        // one trajectory), as long as the blocks together span R^d.
+        let (gram, coupling) = random_problem(seed, d, n.max(d), 1);
+        let n = gram.len();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xbeef);
+        let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
+        let diag = laplacian_diag(&gram, &coupling);
+        let dense = assemble(&diag, &coupling).lu().solve(&stack(&rhs)).unwrap();
+        let x = BlockTridiag::laplacian(&gram, &coupling).unwrap().solve(&rhs);
+        let generic = BlockTridiag::new(&diag, &coupling).unwrap().solve(&rhs);
+        let scale = dense.norm();
+        let err = relative_error(&x, &dense);
+        let generic_err = (stack(&generic) - &dense).norm() / scale;
+        prop_assert!(err < 1e-9, "laplacian {err}");
+        prop_assert!(generic_err < 1e-9, "generic {generic_err}");
+    }
+}
+
+/// With weights 1e12 the solution is constant across blocks and equals the pooled solve
+/// `(Σ G_k)⁻¹ Σ B_k` up to O(1/w); the Laplacian recursion keeps that to 1e-8 where the generic
+/// one loses about 12 digits.
+#[test]
+fn huge_weights_tend_to_the_pooled_solution() {
+    let (d, n) = (3, 40);
+    let (gram, _) = random_problem(7, d, n, 2);
+    let weights = vec![1e12; n - 1];
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, 2)).collect();
+    let pooled_g = gram.iter().fold(DMatrix::zeros(d, d), |a, g| a + g);
+    let pooled_b = rhs.iter().fold(DMatrix::zeros(d, 2), |a, b| a + b);
+    let pooled = pooled_g.cholesky().unwrap().solve(&pooled_b);
+    let x = BlockTridiag::laplacian(&gram, &weights)
+        .unwrap()
+        .solve(&rhs);
+    for (k, xk) in x.iter().enumerate() {
+        let err = (xk - &pooled).norm() / pooled.norm();
+        assert!(err < 1e-8, "block {k}: {err}");
+    }
+}
+
+#[test]
+fn single_block_is_a_plain_cholesky_solve() {
+    let g = DMatrix::from_row_slice(2, 2, &[4.0, 1.0, 1.0, 3.0]);
+    let b = DMatrix::from_row_slice(2, 1, &[1.0, 2.0]);
+    let x = BlockTridiag::new(std::slice::from_ref(&g), &[])
+        .unwrap()
+        .solve(std::slice::from_ref(&b));
+    assert!((&g * &x[0] - &b).norm() < 1e-14);
+}
+
+#[test]
+fn not_positive_definite_names_the_block() {
+    let d = 2;
+    let diag = vec![
+        DMatrix::identity(d, d),
+        DMatrix::identity(d, d),
+        DMatrix::identity(d, d),
+    ];
+    // Coupling 1 between identity blocks: the second pivot is I - I = 0.
+    let err = BlockTridiag::new(&diag, &[1.0, 0.1]).unwrap_err();
+    match &err {
+        Error::Numerical(msg) => assert!(msg.contains("pivot block 1"), "{msg}"),
+        other => panic!("unexpected {other:?}"),
+    }
+    // Zero Gram blocks: the Laplacian alone is singular (constant vectors), last block fails.
+    let zero = vec![DMatrix::zeros(d, d); 3];
+    let err = BlockTridiag::laplacian(&zero, &[1.0, 1.0]).unwrap_err();
+    assert!(err.to_string().contains("pivot block 2"), "{err}");
+}
+
+#[test]
+fn bad_shapes_and_values_are_errors() {
+    let i2 = DMatrix::<f64>::identity(2, 2);
+    assert!(matches!(
+        BlockTridiag::new(&[], &[]),
+        Err(Error::Shape { .. })
+    ));
+    assert!(matches!(
+        BlockTridiag::new(&[i2.clone(), i2.clone()], &[]),
+        Err(Error::Shape { .. })
+    ));
+    assert!(matches!(
+        BlockTridiag::new(&[i2.clone(), DMatrix::identity(3, 3)], &[0.1]),
+        Err(Error::Shape { .. })
+    ));
+    assert!(matches!(
+        BlockTridiag::new(&[i2.clone(), i2.clone()], &[f64::NAN]),
+        Err(Error::NonFinite { .. })
+    ));
+    let mut bad = i2.clone();
+    bad[(1, 0)] = f64::INFINITY;
+    let err = BlockTridiag::laplacian(&[i2, bad], &[0.1]).unwrap_err();
+    assert!(err.to_string().contains("block 1"), "{err}");
+}
