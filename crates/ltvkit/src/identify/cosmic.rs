@@ -1,1 +1,585 @@
-//! (in progress)
+//! COSMIC: closed-form identification of an LTV model from many trajectories.
+//!
+//! It minimizes (DESIGN.md section 4)
+//!
+//! ```text
+//! f(C) = 1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²  +  1/2 Σ_{k=1}^{N-1} λ_k ‖C(k) - C(k-1)‖_F²
+//! ```
+//!
+//! with `v_l(k) = [x_l(k); u_l(k)]` and `C(k) = [A(k)ᵀ; B(k)ᵀ]`. The data enter only through the
+//! per-step sufficient statistics `S_k = Σ_l v vᵀ`, `Θ_k = Σ_l v x'ᵀ` (and `Σ_l ‖x'‖²` for the
+//! cost), collected in [`CosmicStats`]: they add across trajectories, so shards can be reduced
+//! independently and merged, and every λ is solved without touching the data again.
+//!
+//! The stationarity condition is the block-tridiagonal system
+//! `(S_k/N + (λ_k + λ_{k+1}) I) C(k) - λ_k C(k-1) - λ_{k+1} C(k+1) = Θ_k/N`, i.e.
+//! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) by
+//! [`BlockTridiag::laplacian_flat`].
+//!
+//! Existence: with every `λ_k > 0`, `Σ_k cₖᵀ (S_k/N) cₖ + Σ_k λ_k ‖c_k - c_{k-1}‖² = 0` forces all
+//! `c_k` equal to one `c` (the path is connected) with `cᵀ (Σ_k S_k) c = 0`; so the system is
+//! positive definite (the minimizer unique) iff `Σ_k S_k` is, i.e. iff all the `v_l(k)` together
+//! span R^d. [`CosmicStats::span_rank`] checks exactly that.
+
+use nalgebra::{DMatrix, SymmetricEigen};
+use rayon::prelude::*;
+
+use crate::data::{Dataset, Trajectory};
+use crate::error::{Error, Result};
+use crate::identify::Identifier;
+use crate::linalg::BlockTridiag;
+use crate::model::LtvModel;
+
+/// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
+/// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
+/// scaled regressors have a singular-value ratio below 1e-6.
+pub const SPAN_RTOL: f64 = 1e-12;
+
+/// Steps per parallel task when accumulating statistics.
+const STEP_CHUNK: usize = 2048;
+
+/// The smoothness weights: one λ for every step, or `λ_1 .. λ_{N-1}` (the weight of
+/// `‖C(k) - C(k-1)‖²`, length N-1).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Lambda {
+    Scalar(f64),
+    PerStep(Vec<f64>),
+}
+
+impl Lambda {
+    /// The `horizon - 1` weights, validated: finite and > 0.
+    pub fn weights(&self, horizon: usize) -> Result<Vec<f64>> {
+        let n = horizon.saturating_sub(1);
+        let weights = match self {
+            Lambda::Scalar(l) => {
+                check_lambda("lambda", *l)?;
+                vec![*l; n]
+            }
+            Lambda::PerStep(w) => {
+                if w.len() != n {
+                    return Err(Error::shape(
+                        "per-step lambda",
+                        format!("{n} values (horizon - 1)"),
+                        w.len(),
+                    ));
+                }
+                for (k, &l) in w.iter().enumerate() {
+                    check_lambda(&format!("lambda[{k}] (between steps {k} and {})", k + 1), l)?;
+                }
+                w.clone()
+            }
+        };
+        Ok(weights)
+    }
+}
+
+fn check_lambda(name: &str, lambda: f64) -> Result<()> {
+    if lambda.is_finite() && lambda > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::param(
+            name,
+            format!("must be finite and > 0, got {lambda}"),
+        ))
+    }
+}
+
+/// Per-step sufficient statistics of the COSMIC least-squares problem.
+///
+/// Storage is flat and column-major per step: `S_k` is `d x d` (symmetric), `Θ_k` is `d x p`.
+/// A trajectory of `n` steps contributes to steps `0..n`; the horizon is the longest one seen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CosmicStats {
+    p: usize,
+    q: usize,
+    horizon: usize,
+    trajectories: usize,
+    gram: Vec<f64>,
+    cross: Vec<f64>,
+    target_sq: Vec<f64>,
+    count: Vec<usize>,
+}
+
+impl CosmicStats {
+    /// Empty statistics for `p` states and `q` inputs.
+    pub fn new(n_states: usize, n_inputs: usize) -> Self {
+        CosmicStats {
+            p: n_states,
+            q: n_inputs,
+            horizon: 0,
+            trajectories: 0,
+            gram: Vec::new(),
+            cross: Vec::new(),
+            target_sq: Vec::new(),
+            count: Vec::new(),
+        }
+    }
+
+    /// Statistics of every trajectory of the dataset.
+    pub fn from_dataset(data: &Dataset) -> Result<Self> {
+        let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
+        stats.accumulate_chunk(&data.trajectories)?;
+        Ok(stats)
+    }
+
+    /// Adds one trajectory.
+    pub fn accumulate(&mut self, trajectory: &Trajectory) -> Result<()> {
+        self.accumulate_chunk(std::slice::from_ref(trajectory))
+    }
+
+    /// Adds a chunk of trajectories (parallel over steps; the result does not depend on the
+    /// thread count: every step sums its trajectories in the given order).
+    pub fn accumulate_chunk(&mut self, trajectories: &[Trajectory]) -> Result<()> {
+        if self.p == 0 {
+            return Err(Error::shape("COSMIC statistics states", "at least 1", 0));
+        }
+        for (l, t) in trajectories.iter().enumerate() {
+            self.check_trajectory(l, t)?;
+        }
+        let longest = trajectories.iter().map(Trajectory::len).max().unwrap_or(0);
+        self.grow(longest);
+        let (p, d) = (self.p, self.d());
+        let (dd, dp) = (d * d, d * p);
+        self.gram
+            .par_chunks_mut(STEP_CHUNK * dd)
+            .zip(self.cross.par_chunks_mut(STEP_CHUNK * dp))
+            .zip(self.target_sq.par_chunks_mut(STEP_CHUNK))
+            .zip(self.count.par_chunks_mut(STEP_CHUNK))
+            .enumerate()
+            .for_each(|(chunk, (((gram, cross), target_sq), count))| {
+                let first = chunk * STEP_CHUNK;
+                if first >= longest {
+                    return;
+                }
+                let mut v = vec![0.0; d];
+                for (i, (((s, th), xx), n)) in gram
+                    .chunks_exact_mut(dd)
+                    .zip(cross.chunks_exact_mut(dp))
+                    .zip(target_sq.iter_mut())
+                    .zip(count.iter_mut())
+                    .enumerate()
+                {
+                    let k = first + i;
+                    if k >= longest {
+                        break;
+                    }
+                    let mut added = 0;
+                    for t in trajectories.iter().filter(|t| t.len() > k) {
+                        let x = t.x.as_slice();
+                        v[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
+                        v[p..].copy_from_slice(&t.u.as_slice()[k * (d - p)..(k + 1) * (d - p)]);
+                        let next = &x[(k + 1) * p..(k + 2) * p];
+                        add_outer_upper(s, &v, d);
+                        for (j, &xj) in next.iter().enumerate() {
+                            for (tij, &vi) in th[j * d..(j + 1) * d].iter_mut().zip(&v) {
+                                *tij += vi * xj;
+                            }
+                        }
+                        *xx += next.iter().map(|x| x * x).sum::<f64>();
+                        added += 1;
+                    }
+                    if added > 0 {
+                        mirror_upper(s, d);
+                        *n += added;
+                    }
+                }
+            });
+        self.trajectories += trajectories.len();
+        Ok(())
+    }
+
+    /// Adds the statistics of another shard (same p, q; horizons may differ).
+    pub fn merge(&mut self, other: &CosmicStats) -> Result<()> {
+        if (other.p, other.q) != (self.p, self.q) {
+            return Err(Error::shape(
+                "merged COSMIC statistics (states, inputs)",
+                format!("({}, {})", self.p, self.q),
+                format!("({}, {})", other.p, other.q),
+            ));
+        }
+        self.grow(other.horizon);
+        add_into(&mut self.gram, &other.gram);
+        add_into(&mut self.cross, &other.cross);
+        add_into(&mut self.target_sq, &other.target_sq);
+        for (a, b) in self.count.iter_mut().zip(&other.count) {
+            *a += b;
+        }
+        self.trajectories += other.trajectories;
+        Ok(())
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.p
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.q
+    }
+
+    /// Number of steps N covered (the longest trajectory accumulated).
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    /// Number of trajectories accumulated.
+    pub fn trajectories(&self) -> usize {
+        self.trajectories
+    }
+
+    /// Number of trajectories that cover step `k`.
+    pub fn count(&self, k: usize) -> usize {
+        self.count[k]
+    }
+
+    /// `S_k = Σ_l v_l(k) v_l(k)ᵀ` (`d x d`).
+    pub fn gram(&self, k: usize) -> DMatrix<f64> {
+        let dd = self.d() * self.d();
+        DMatrix::from_column_slice(self.d(), self.d(), &self.gram[k * dd..(k + 1) * dd])
+    }
+
+    /// `Θ_k = Σ_l v_l(k) x_l(k+1)ᵀ` (`d x p`).
+    pub fn cross(&self, k: usize) -> DMatrix<f64> {
+        let dp = self.d() * self.p;
+        DMatrix::from_column_slice(self.d(), self.p, &self.cross[k * dp..(k + 1) * dp])
+    }
+
+    /// `Σ_l ‖x_l(k+1)‖²`.
+    pub fn target_sq(&self, k: usize) -> f64 {
+        self.target_sq[k]
+    }
+
+    /// `Σ_k S_k`: the normal matrix of the time-invariant least squares.
+    pub fn pooled_gram(&self) -> DMatrix<f64> {
+        let d = self.d();
+        pooled(&self.gram, d, d)
+    }
+
+    /// `Σ_k Θ_k`.
+    pub fn pooled_cross(&self) -> DMatrix<f64> {
+        pooled(&self.cross, self.d(), self.p)
+    }
+
+    /// Rank of the span of all `v_l(k)`: the eigenvalues of the pooled Gram matrix, equilibrated
+    /// to unit diagonal (so the check does not depend on the units of states and inputs), above
+    /// [`SPAN_RTOL`] times the largest.
+    pub fn span_rank(&self) -> usize {
+        let g = self.pooled_gram();
+        let d = self.d();
+        let active: Vec<usize> = (0..d).filter(|&i| g[(i, i)] > 0.0).collect();
+        if active.is_empty() {
+            return 0;
+        }
+        let scale: Vec<f64> = active.iter().map(|&i| g[(i, i)].sqrt().recip()).collect();
+        let m = active.len();
+        let scaled = DMatrix::from_fn(m, m, |i, j| g[(active[i], active[j])] * scale[i] * scale[j]);
+        let eig = SymmetricEigen::new(scaled).eigenvalues;
+        let largest = eig.iter().copied().fold(0.0, f64::max);
+        eig.iter().filter(|&&e| e > SPAN_RTOL * largest).count()
+    }
+
+    /// `RankDeficient { rank, needed: d, step: None }` unless the regressors span R^d; also
+    /// `InsufficientData` for empty statistics.
+    pub fn check_span(&self) -> Result<()> {
+        if self.horizon == 0 {
+            return Err(Error::InsufficientData(
+                "COSMIC statistics are empty (no trajectory accumulated)".into(),
+            ));
+        }
+        let rank = self.span_rank();
+        if rank < self.d() {
+            return Err(Error::RankDeficient {
+                rank,
+                needed: self.d(),
+                step: None,
+            });
+        }
+        Ok(())
+    }
+
+    /// The COSMIC model for smoothness weights `lambda` over the statistics' horizon.
+    pub fn solve(&self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+        let weights = lambda.weights(self.horizon)?;
+        self.check_span()?;
+        self.solve_weights(&weights, dt)
+    }
+
+    /// The solutions for several scalar λ (in parallel, results in the order of `lambdas`),
+    /// reusing the statistics and the span check.
+    pub fn sweep(&self, lambdas: &[f64], dt: f64) -> Vec<Result<LtvModel>> {
+        if let Err(e) = self.check_span() {
+            return lambdas.iter().map(|_| Err(e.clone())).collect();
+        }
+        lambdas
+            .par_iter()
+            .map(|&l| {
+                let weights = Lambda::Scalar(l).weights(self.horizon)?;
+                self.solve_weights(&weights, dt)
+            })
+            .collect()
+    }
+
+    fn solve_weights(&self, weights: &[f64], dt: f64) -> Result<LtvModel> {
+        let (n, p, d) = (self.horizon, self.p, self.d());
+        let (dd, dp) = (d * d, d * p);
+        let inv_n = 1.0 / n as f64;
+        let factor = BlockTridiag::laplacian_flat(
+            d,
+            n,
+            |k| &self.gram[k * dd..(k + 1) * dd],
+            inv_n,
+            weights,
+        )?;
+        let mut c: Vec<f64> = self.cross.iter().map(|t| t * inv_n).collect();
+        let mut ws = factor.workspace(p);
+        factor.solve_flat_in_place(&mut c, p, &mut ws);
+        let (a, b): (Vec<_>, Vec<_>) = c
+            .par_chunks_exact(dp)
+            .map(|ck| split_stacked(ck, p, d))
+            .unzip();
+        LtvModel::new(a, b, dt)
+    }
+
+    /// The cost terms of `model` on these statistics (see [`CosmicCost`]); `model` must cover the
+    /// statistics' horizon with the same dimensions.
+    pub fn cost(&self, model: &LtvModel, lambda: &Lambda) -> Result<CosmicCost> {
+        let weights = lambda.weights(self.horizon)?;
+        let fidelity = self.data_fidelity(model)?;
+        let steps = step_variations(model);
+        let regularizer = 0.5 * steps.iter().sum::<f64>();
+        let penalty = 0.5 * steps.iter().zip(&weights).map(|(s, w)| s * w).sum::<f64>();
+        Ok(CosmicCost {
+            fidelity,
+            regularizer,
+            penalty,
+            total: fidelity + penalty,
+        })
+    }
+
+    /// `1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²`, from the statistics as
+    /// `1/(2N) Σ_k [tr(Cᵀ S_k C) - 2 tr(Cᵀ Θ_k) + Σ_l ‖x_l(k+1)‖²]`. Being a difference of
+    /// sums, it is accurate to about 1e-16 of `Σ ‖x'‖²/(2N)`, not relative to a tiny residual.
+    pub fn data_fidelity(&self, model: &LtvModel) -> Result<f64> {
+        self.check_model(model)?;
+        let (p, d) = (self.p, self.d());
+        let (dd, dp) = (d * d, d * p);
+        let mut c = vec![0.0; dp];
+        let mut sc = vec![0.0; d];
+        let mut total = 0.0;
+        for k in 0..self.horizon {
+            stack_into(model, k, &mut c, d);
+            let s = &self.gram[k * dd..(k + 1) * dd];
+            let th = &self.cross[k * dp..(k + 1) * dp];
+            let mut step = self.target_sq[k];
+            for j in 0..p {
+                let cj = &c[j * d..(j + 1) * d];
+                for (i, sci) in sc.iter_mut().enumerate() {
+                    *sci = (0..d).map(|m| s[i + m * d] * cj[m]).sum();
+                }
+                let quad: f64 = cj.iter().zip(&sc).map(|(a, b)| a * b).sum();
+                let lin: f64 = cj
+                    .iter()
+                    .zip(&th[j * d..(j + 1) * d])
+                    .map(|(a, b)| a * b)
+                    .sum();
+                step += quad - 2.0 * lin;
+            }
+            total += step;
+        }
+        Ok(0.5 * total / self.horizon as f64)
+    }
+
+    fn check_model(&self, model: &LtvModel) -> Result<()> {
+        if model.horizon() != self.horizon
+            || model.n_states() != self.p
+            || model.n_inputs() != self.q
+        {
+            return Err(Error::shape(
+                "model for COSMIC cost (horizon, states, inputs)",
+                format!("({}, {}, {})", self.horizon, self.p, self.q),
+                format!(
+                    "({}, {}, {})",
+                    model.horizon(),
+                    model.n_states(),
+                    model.n_inputs()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn check_trajectory(&self, index: usize, t: &Trajectory) -> Result<()> {
+        if t.n_states() != self.p || t.n_inputs() != self.q {
+            return Err(Error::shape(
+                format!("trajectory {index} (states, inputs) for COSMIC statistics"),
+                format!("({}, {})", self.p, self.q),
+                format!("({}, {})", t.n_states(), t.n_inputs()),
+            ));
+        }
+        if t.x.ncols() != t.len() + 1 {
+            return Err(Error::shape(
+                format!("trajectory {index} states"),
+                format!("{} samples (inputs + 1)", t.len() + 1),
+                t.x.ncols(),
+            ));
+        }
+        if t.x.iter().chain(t.u.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: format!("trajectory {index}"),
+            });
+        }
+        Ok(())
+    }
+
+    fn d(&self) -> usize {
+        self.p + self.q
+    }
+
+    fn grow(&mut self, horizon: usize) {
+        if horizon > self.horizon {
+            let (d, p) = (self.d(), self.p);
+            self.gram.resize(horizon * d * d, 0.0);
+            self.cross.resize(horizon * d * p, 0.0);
+            self.target_sq.resize(horizon, 0.0);
+            self.count.resize(horizon, 0);
+            self.horizon = horizon;
+        }
+    }
+}
+
+/// The terms of the COSMIC objective at one model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CosmicCost {
+    /// `1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²`.
+    pub fidelity: f64,
+    /// `1/2 Σ_k ‖C(k) - C(k-1)‖_F²`, without λ (what the report plots against λ).
+    pub regularizer: f64,
+    /// `1/2 Σ_k λ_k ‖C(k) - C(k-1)‖_F²`.
+    pub penalty: f64,
+    /// `fidelity + penalty`: the objective f.
+    pub total: f64,
+}
+
+/// `1/2 Σ_k ‖C(k) - C(k-1)‖_F²` of a model, without λ.
+pub fn regularizer(model: &LtvModel) -> f64 {
+    0.5 * step_variations(model).iter().sum::<f64>()
+}
+
+/// `‖C(k) - C(k-1)‖_F²` for k = 1..N-1.
+fn step_variations(model: &LtvModel) -> Vec<f64> {
+    (1..model.horizon())
+        .map(|k| {
+            (model.a(k) - model.a(k - 1)).norm_squared()
+                + (model.b(k) - model.b(k - 1)).norm_squared()
+        })
+        .collect()
+}
+
+/// COSMIC hyperparameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CosmicParams {
+    /// Smoothness weight λ (> 0). Default 1.0, the centre of the default tuning grid
+    /// logspace(-6, 6, 25); tune it on validation data.
+    pub lambda: f64,
+}
+
+impl Default for CosmicParams {
+    fn default() -> Self {
+        CosmicParams { lambda: 1.0 }
+    }
+}
+
+impl CosmicParams {
+    /// Validates λ (finite, > 0).
+    pub fn check(self) -> Result<Cosmic> {
+        check_lambda("lambda", self.lambda)?;
+        Ok(Cosmic { params: self })
+    }
+}
+
+/// The COSMIC identifier with validated parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cosmic {
+    params: CosmicParams,
+}
+
+impl Cosmic {
+    /// Shorthand for `CosmicParams { lambda }.check()`.
+    pub fn new(lambda: f64) -> Result<Self> {
+        CosmicParams { lambda }.check()
+    }
+
+    pub fn params(&self) -> &CosmicParams {
+        &self.params
+    }
+}
+
+impl Identifier for Cosmic {
+    fn name(&self) -> &'static str {
+        "cosmic"
+    }
+
+    fn hyperparameters(&self) -> String {
+        format!("lambda={:e}", self.params.lambda)
+    }
+
+    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
+        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt)
+    }
+}
+
+/// `s += v vᵀ` on the upper triangle (column-major `d x d`).
+#[inline]
+fn add_outer_upper(s: &mut [f64], v: &[f64], d: usize) {
+    for (j, &vj) in v.iter().enumerate() {
+        for (sij, &vi) in s[j * d..j * d + j + 1].iter_mut().zip(v) {
+            *sij += vi * vj;
+        }
+    }
+}
+
+/// Copies the upper triangle onto the lower one.
+fn mirror_upper(s: &mut [f64], d: usize) {
+    for j in 0..d {
+        for i in j + 1..d {
+            s[i + j * d] = s[j + i * d];
+        }
+    }
+}
+
+fn add_into(a: &mut [f64], b: &[f64]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+}
+
+/// Sum of the per-step `r x c` blocks of a flat store.
+fn pooled(store: &[f64], r: usize, c: usize) -> DMatrix<f64> {
+    let mut sum = DMatrix::zeros(r, c);
+    for block in store.chunks_exact(r * c) {
+        for (s, b) in sum.as_mut_slice().iter_mut().zip(block) {
+            *s += b;
+        }
+    }
+    sum
+}
+
+/// `(A, B)` from a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).
+fn split_stacked(c: &[f64], p: usize, d: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+    let a = DMatrix::from_fn(p, p, |r, col| c[col + r * d]);
+    let b = DMatrix::from_fn(p, d - p, |r, col| c[p + col + r * d]);
+    (a, b)
+}
+
+/// Writes `C(k) = [A(k)ᵀ; B(k)ᵀ]` of the model into the flat `d x p` buffer.
+fn stack_into(model: &LtvModel, k: usize, c: &mut [f64], d: usize) {
+    let (a, b) = (model.a(k), model.b(k));
+    let p = a.nrows();
+    for j in 0..p {
+        for i in 0..p {
+            c[i + j * d] = a[(j, i)];
+        }
+        for i in 0..b.ncols() {
+            c[p + i + j * d] = b[(j, i)];
+        }
+    }
+}
