@@ -30,6 +30,9 @@ pub mod stream {
     pub const PLANT: u64 = 2;
     /// Measurement noise on the recorded states.
     pub const MEASUREMENT: u64 = 3;
+    /// Plant disturbances of closed-loop runs on the true plant (control study).
+    pub const CLOSED_LOOP: u64 = 4;
+    // Streams from 16 on are free for other purposes.
 }
 
 /// A dataset split.
@@ -82,7 +85,7 @@ impl Split {
 
 impl fmt::Display for Split {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 
