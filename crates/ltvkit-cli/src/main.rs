@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use commands::{baseline, config, convert, predict, simulate};
+use commands::{baseline, config, convert, identify, predict, simulate};
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
@@ -24,6 +24,8 @@ enum Command {
     Config(config::Args),
     /// Simulate a dataset split of a scenario (.npz or .csv by extension).
     Simulate(simulate::Args),
+    /// Fit one model from a dataset (cosmic, tv, tvera, tvokid, lti).
+    Identify(identify::Args),
     /// Build a plant-derived model: the linearization (L-LTV) or the nominal time-invariant model.
     Baseline(baseline::Args),
     /// Open-loop trajectory prediction loss of a model on a dataset.
@@ -53,6 +55,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Config(args) => config::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Identify(args) => identify::run(args),
         Command::Baseline(args) => baseline::run(args),
         Command::Predict(args) => predict::run(args),
         Command::Convert(args) => convert::run(args),

@@ -113,7 +113,8 @@ fn missing_arrays_and_wrong_file_kind() {
 #[test]
 fn wrong_shapes() {
     let dir = tempfile::tempdir().unwrap();
-    let cases: Vec<(&str, Vec<(&str, Arr)>, Vec<&str>)> = vec![
+    type Case = (&'static str, Vec<(&'static str, Arr)>, Vec<&'static str>);
+    let cases: Vec<Case> = vec![
         (
             "x2d.npz",
             vec![

@@ -42,8 +42,10 @@ fn partial_config_overrides_only_what_it_names() {
         "seed = 7\n[plant]\ndt = 0.02\n[splits.test]\nfree = 1\n",
     )
     .unwrap();
-    let mut expected = Config::default();
-    expected.seed = 7;
+    let mut expected = Config {
+        seed: 7,
+        ..Config::default()
+    };
     expected.plant.dt = 0.02;
     expected.splits.test.free = 1;
     assert_eq!(config_file::load(&path).unwrap(), expected);

@@ -35,7 +35,9 @@ fn reference_dataset() -> Dataset {
 
 fn reference_model() -> LtvModel {
     let entry = |k: usize, i: usize, j: usize| k as f64 + i as f64 * 0.5 + j as f64 * 0.25;
-    let a = (0..N).map(|k| DMatrix::from_fn(P, P, |i, j| entry(k, i, j))).collect();
+    let a = (0..N)
+        .map(|k| DMatrix::from_fn(P, P, |i, j| entry(k, i, j)))
+        .collect();
     let b = (0..N)
         .map(|k| DMatrix::from_fn(P, Q, |i, j| -entry(k, i, j) - 100.0))
         .collect();
@@ -88,10 +90,33 @@ fn numpy_reads_ltvkit_files() {
     io::write_model(&d.join("model.npz"), &reference_model()).unwrap();
     ok(&ltvkit(
         d,
-        &["simulate", "--scenario", "ltv", "--split", "ensemble", "--trajectories", "3", "--free", "2", "--out", "sim.npz"],
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "ensemble",
+            "--trajectories",
+            "3",
+            "--free",
+            "2",
+            "--out",
+            "sim.npz",
+        ],
     ));
     ok(&ltvkit(d, &["convert", "sim.npz", "sim.csv"]));
-    ok(&ltvkit(d, &["baseline", "--scenario", "ltv", "--kind", "linearization", "--out", "lin.npz"]));
+    ok(&ltvkit(
+        d,
+        &[
+            "baseline",
+            "--scenario",
+            "ltv",
+            "--kind",
+            "linearization",
+            "--out",
+            "lin.npz",
+        ],
+    ));
     python("check-ltvkit", d);
 }
 
@@ -114,7 +139,14 @@ fn ltvkit_reads_numpy_files() {
     // And through the binary: predict reads both numpy files.
     let out = ok(&ltvkit(
         d,
-        &["predict", "--model", "np_model.npz", "--data", "np_variant.npz", "--json"],
+        &[
+            "predict",
+            "--model",
+            "np_model.npz",
+            "--data",
+            "np_variant.npz",
+            "--json",
+        ],
     ));
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["trajectories"], 3);

@@ -3,7 +3,9 @@
 pub mod baseline;
 pub mod config;
 pub mod convert;
+pub mod identify;
 pub mod predict;
+pub mod settings;
 pub mod simulate;
 
 use ltvkit::{Dataset, LtvModel};
@@ -27,8 +29,9 @@ pub fn describe_dataset(data: &Dataset) -> String {
         let min = data.trajectories.iter().map(|t| t.len()).min().unwrap_or(0);
         format!("N = {min}..{} steps", data.horizon())
     };
+    let plural = if data.len() == 1 { "y" } else { "ies" };
     format!(
-        "{} trajectories ({} forced, {free} free), {lengths}, p = {}, q = {}, dt = {}",
+        "{} trajector{plural} ({} forced, {free} free), {lengths}, p = {}, q = {}, dt = {}",
         data.len(),
         data.len() - free,
         data.n_states(),

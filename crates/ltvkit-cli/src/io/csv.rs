@@ -166,7 +166,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
             }
             Ok(v)
         };
-        let start_new = blocks.last().map_or(true, |b| b.id != id);
+        let start_new = !matches!(blocks.last(), Some(b) if b.id == id);
         if start_new {
             if !seen.insert(id) {
                 bail!("{at}: trajectory {id} appears again after other trajectories (the rows of a trajectory must be contiguous)");
