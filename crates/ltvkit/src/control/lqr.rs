@@ -1,1 +1,500 @@
-//! (in progress)
+//! Finite-horizon LTV LQR with an affine tracking term (paper Algorithm 1, DESIGN.md section 5).
+//!
+//! Minimizes, on the model `x(k+1) = A(k) x(k) + B(k) u(k)`,
+//!
+//! ```text
+//! J = ½ (x_N - r_N)ᵀ H (x_N - r_N) + ½ Σ_{k<N} [(x_k - r_k)ᵀ Q (x_k - r_k) + u_kᵀ R u_k]
+//! ```
+//!
+//! by the backward dynamic-programming recursion on the value function
+//! `V_k(x) = ½ xᵀ P_k x - s_kᵀ x + c_k`:
+//!
+//! ```text
+//! P_N = H, s_N = H r_N, c_N = ½ r_Nᵀ H r_N;  for k = N-1 .. 0:
+//! G = R + B_kᵀ P_{k+1} B_k,  K_k = G⁻¹ B_kᵀ P_{k+1} A_k,  f_k = G⁻¹ B_kᵀ s_{k+1}
+//! P_k = Q + K_kᵀ R K_k + (A_k - B_k K_k)ᵀ P_{k+1} (A_k - B_k K_k)      (Joseph form, symmetrized)
+//! s_k = Q r_k + (A_k - B_k K_k)ᵀ s_{k+1},  c_k = c_{k+1} + ½ r_kᵀ Q r_k - ½ f_kᵀ B_kᵀ s_{k+1}
+//! ```
+//!
+//! and the optimal control is `u_k = -K_k x_k + f_k`.
+
+use nalgebra::{DMatrix, DVector, DVectorView};
+
+use crate::config::ControlConfig;
+use crate::error::{Error, Result};
+use crate::model::LtvModel;
+
+/// The quadratic weights: state `Q` (p x p), input `R` (q x q), terminal `H` (p x p).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LqrWeights {
+    pub q: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+    pub h: DMatrix<f64>,
+}
+
+impl LqrWeights {
+    /// Validates: square, matching, finite, symmetric; `Q` and `H` positive semi-definite, `R`
+    /// positive semi-definite (positive definiteness of `R + BᵀPB` is checked per step by the
+    /// design, so a singular `R` is allowed where `B(k)` has full column rank).
+    pub fn new(q: DMatrix<f64>, r: DMatrix<f64>, h: DMatrix<f64>) -> Result<Self> {
+        let p = q.nrows();
+        if p == 0 {
+            return Err(Error::shape("LQR weight Q", "at least 1 x 1", "0 x 0"));
+        }
+        check_weight(&q, "Q", p)?;
+        check_weight(&h, "H", p)?;
+        check_weight(&r, "R", r.nrows())?;
+        if r.nrows() == 0 {
+            return Err(Error::shape("LQR weight R", "at least 1 x 1", "0 x 0"));
+        }
+        Ok(LqrWeights { q, r, h })
+    }
+
+    /// The paper's diagonal weights for the 2-state (position, velocity) plant:
+    /// `Q = diag(q_x, q_x·q_v_ratio)`, `R = q_x·r_ratio·I_q`, `H = Q`.
+    ///
+    /// Only `n_states = 2` has a meaning for these settings; any other state dimension needs
+    /// explicit weights via [`LqrWeights::new`].
+    pub fn from_config(config: &ControlConfig, n_states: usize, n_inputs: usize) -> Result<Self> {
+        if n_states != 2 {
+            return Err(Error::param(
+                "control weights",
+                format!(
+                    "q_x / q_v_ratio describe a (position, velocity) state; the model has \
+                     {n_states} states, so give Q, R, H explicitly with LqrWeights::new"
+                ),
+            ));
+        }
+        if n_inputs == 0 {
+            return Err(Error::param("control weights", "the model has no inputs"));
+        }
+        let positive = [
+            ("control.q_x", config.q_x),
+            ("control.r_ratio", config.r_ratio),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::param(name, format!("must be finite and > 0, got {v}")));
+            }
+        }
+        if !(config.q_v_ratio.is_finite() && config.q_v_ratio >= 0.0) {
+            return Err(Error::param(
+                "control.q_v_ratio",
+                format!("must be finite and >= 0, got {}", config.q_v_ratio),
+            ));
+        }
+        let q = DMatrix::from_diagonal(&DVector::from_column_slice(&[
+            config.q_x,
+            config.q_x * config.q_v_ratio,
+        ]));
+        let r = DMatrix::identity(n_inputs, n_inputs) * (config.q_x * config.r_ratio);
+        LqrWeights::new(q.clone(), r, q)
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.q.nrows()
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.r.nrows()
+    }
+}
+
+fn check_weight(m: &DMatrix<f64>, name: &str, n: usize) -> Result<()> {
+    if m.shape() != (n, n) {
+        return Err(Error::shape(
+            format!("LQR weight {name}"),
+            format!("{n} x {n}"),
+            format!("{} x {}", m.nrows(), m.ncols()),
+        ));
+    }
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NonFinite {
+            what: format!("LQR weight {name}"),
+        });
+    }
+    let scale = m.amax().max(f64::MIN_POSITIVE);
+    if (m - m.transpose()).amax() > 1e-12 * scale {
+        return Err(Error::param(
+            format!("LQR weight {name}"),
+            "must be symmetric",
+        ));
+    }
+    let min_eig = m.clone().symmetric_eigenvalues().min();
+    if min_eig < -1e-12 * scale {
+        return Err(Error::param(
+            format!("LQR weight {name}"),
+            format!("must be positive semi-definite, smallest eigenvalue {min_eig:e}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The designed controller: per step `k = 0..N-1` the gain `K_k` (q x p) and feedforward `f_k`
+/// (q), and per step `k = 0..N` the value function `V_k(x) = ½ xᵀ P_k x - s_kᵀ x + c_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lqr {
+    pub k: Vec<DMatrix<f64>>,
+    pub f: Vec<DVector<f64>>,
+    pub p: Vec<DMatrix<f64>>,
+    pub s: Vec<DVector<f64>>,
+    pub c: Vec<f64>,
+}
+
+impl Lqr {
+    /// Zero-filled storage for a horizon of `horizon` steps, to be filled by [`design_with`].
+    pub fn zeros(n_states: usize, n_inputs: usize, horizon: usize) -> Self {
+        Lqr {
+            k: vec![DMatrix::zeros(n_inputs, n_states); horizon],
+            f: vec![DVector::zeros(n_inputs); horizon],
+            p: vec![DMatrix::zeros(n_states, n_states); horizon + 1],
+            s: vec![DVector::zeros(n_states); horizon + 1],
+            c: vec![0.0; horizon + 1],
+        }
+    }
+
+    /// Number of control steps N.
+    pub fn horizon(&self) -> usize {
+        self.k.len()
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.p[0].nrows()
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.f.first().map_or(0, |f| f.len())
+    }
+
+    /// `u_k = -K_k x + f_k`. Panics if `k >= N` or `x` has the wrong length (programming errors).
+    pub fn control(&self, k: usize, x: &DVector<f64>) -> DVector<f64> {
+        let mut u = self.f[k].clone();
+        u.gemv(-1.0, &self.k[k], x, 1.0);
+        u
+    }
+
+    /// Allocation-free [`Lqr::control`] into `u` (length q).
+    pub fn control_into(&self, k: usize, x: DVectorView<'_, f64>, u: &mut DVector<f64>) {
+        u.copy_from(&self.f[k]);
+        u.gemv(-1.0, &self.k[k], &x, 1.0);
+    }
+
+    /// Optimal cost-to-go `V_k(x) = ½ xᵀ P_k x - s_kᵀ x + c_k` from state `x` at step `k`.
+    pub fn cost_to_go(&self, k: usize, x: &DVector<f64>) -> f64 {
+        0.5 * (x.transpose() * &self.p[k] * x)[(0, 0)] - self.s[k].dot(x) + self.c[k]
+    }
+
+    fn fits(&self, p: usize, q: usize, horizon: usize) -> bool {
+        self.k.len() == horizon
+            && self.p.len() == horizon + 1
+            && self.s.len() == horizon + 1
+            && self.c.len() == horizon + 1
+            && self.k.iter().all(|m| m.shape() == (q, p))
+            && self.f.iter().all(|v| v.len() == q)
+            && self.p.iter().all(|m| m.shape() == (p, p))
+            && self.s.iter().all(|v| v.len() == p)
+    }
+}
+
+/// Scratch matrices of one recursion step, allocated once for a (p, q) pair.
+#[derive(Debug, Clone)]
+pub struct LqrWorkspace {
+    /// `P_{k+1} B` (p x q).
+    pb: DMatrix<f64>,
+    /// `G = R + Bᵀ P B`, then its Cholesky factor (q x q).
+    g: DMatrix<f64>,
+    /// `Bᵀ s_{k+1}` (q).
+    bts: DVector<f64>,
+    /// `A - B K` (p x p).
+    acl: DMatrix<f64>,
+    /// `R K` (q x p).
+    rk: DMatrix<f64>,
+    /// `P_{k+1} (A - B K)` (p x p).
+    pacl: DMatrix<f64>,
+}
+
+impl LqrWorkspace {
+    pub fn new(n_states: usize, n_inputs: usize) -> Self {
+        let (p, q) = (n_states, n_inputs);
+        LqrWorkspace {
+            pb: DMatrix::zeros(p, q),
+            g: DMatrix::zeros(q, q),
+            bts: DVector::zeros(q),
+            acl: DMatrix::zeros(p, p),
+            rk: DMatrix::zeros(q, p),
+            pacl: DMatrix::zeros(p, p),
+        }
+    }
+
+    fn fits(&self, p: usize, q: usize) -> bool {
+        self.pb.shape() == (p, q)
+    }
+}
+
+/// Designs the tracking LQR for `model` and the reference `reference` (p x (N+1), column k is
+/// `r_k`). Allocating convenience over [`design_with`].
+pub fn design(model: &LtvModel, weights: &LqrWeights, reference: &DMatrix<f64>) -> Result<Lqr> {
+    let (p, q, n) = (model.n_states(), model.n_inputs(), model.horizon());
+    let mut workspace = LqrWorkspace::new(p, q);
+    let mut lqr = Lqr::zeros(p, q, n);
+    design_with(model, weights, reference, &mut workspace, &mut lqr)?;
+    Ok(lqr)
+}
+
+/// The backward recursion into preallocated storage: `out` is reused when its shapes already fit
+/// (no allocation at all then) and reallocated otherwise; `workspace` likewise.
+pub fn design_with(
+    model: &LtvModel,
+    weights: &LqrWeights,
+    reference: &DMatrix<f64>,
+    workspace: &mut LqrWorkspace,
+    out: &mut Lqr,
+) -> Result<()> {
+    let (p, q, n) = (model.n_states(), model.n_inputs(), model.horizon());
+    check_shapes(model, weights, reference)?;
+    if !workspace.fits(p, q) {
+        *workspace = LqrWorkspace::new(p, q);
+    }
+    if !out.fits(p, q, n) {
+        *out = Lqr::zeros(p, q, n);
+    }
+    let LqrWorkspace {
+        pb,
+        g,
+        bts,
+        acl,
+        rk,
+        pacl,
+    } = workspace;
+    let (wq, wr) = (&weights.q, &weights.r);
+
+    // Terminal value: P_N = H, s_N = H r_N, c_N = ½ r_Nᵀ H r_N.
+    let r_n = reference.column(n);
+    out.p[n].copy_from(&weights.h);
+    out.s[n].gemv(1.0, &weights.h, &r_n, 0.0);
+    out.c[n] = 0.5 * r_n.dot(&out.s[n]);
+
+    for k in (0..n).rev() {
+        let (a, b) = (model.a(k), model.b(k));
+        let (p_now, p_later) = out.p.split_at_mut(k + 1);
+        let (p_k, p_next) = (&mut p_now[k], &p_later[0]);
+        let (s_now, s_later) = out.s.split_at_mut(k + 1);
+        let (s_k, s_next) = (&mut s_now[k], &s_later[0]);
+        let (k_k, f_k) = (&mut out.k[k], &mut out.f[k]);
+
+        // G = R + Bᵀ P B; K = G⁻¹ (P B)ᵀ A (P is kept exactly symmetric); f = G⁻¹ Bᵀ s.
+        pb.gemm(1.0, p_next, b, 0.0);
+        g.copy_from(wr);
+        g.gemm_tr(1.0, b, pb, 1.0);
+        bts.gemv_tr(1.0, b, s_next, 0.0);
+        cholesky_in_place(g).map_err(|(column, pivot)| {
+            Error::Numerical(format!(
+                "LQR step {k}: G = R + B(k)ᵀ P(k+1) B(k) is not positive definite \
+                 (pivot {pivot:e} in column {column}); R must be positive definite unless \
+                 B(k) has full column rank, and the model must be finite"
+            ))
+        })?;
+        k_k.gemm_tr(1.0, pb, a, 0.0);
+        for column in k_k.as_mut_slice().chunks_exact_mut(q) {
+            cholesky_solve_in_place(g, column);
+        }
+        f_k.copy_from(bts);
+        cholesky_solve_in_place(g, f_k.as_mut_slice());
+
+        // P_k = Q + Kᵀ R K + (A - B K)ᵀ P (A - B K), then symmetrized against round-off.
+        acl.copy_from(a);
+        acl.gemm(-1.0, b, k_k, 1.0);
+        rk.gemm(1.0, wr, k_k, 0.0);
+        pacl.gemm(1.0, p_next, acl, 0.0);
+        p_k.copy_from(wq);
+        p_k.gemm_tr(1.0, k_k, rk, 1.0);
+        p_k.gemm_tr(1.0, acl, pacl, 1.0);
+        symmetrize(p_k);
+
+        // s_k = Q r_k + (A - B K)ᵀ s_{k+1};  c_k = c_{k+1} + ½ r_kᵀ Q r_k - ½ f_kᵀ Bᵀ s_{k+1}.
+        let r_k = reference.column(k);
+        s_k.gemv(1.0, wq, &r_k, 0.0);
+        let r_q_r = r_k.dot(s_k);
+        s_k.gemv_tr(1.0, acl, s_next, 1.0);
+        out.c[k] = out.c[k + 1] + 0.5 * r_q_r - 0.5 * f_k.dot(bts);
+    }
+    if let Some(k) = out.p.iter().position(|m| m.iter().any(|v| !v.is_finite())) {
+        return Err(Error::NonFinite {
+            what: format!("LQR cost-to-go P({k}) (the model diverges over the horizon)"),
+        });
+    }
+    Ok(())
+}
+
+fn check_shapes(model: &LtvModel, weights: &LqrWeights, reference: &DMatrix<f64>) -> Result<()> {
+    let (p, q, n) = (model.n_states(), model.n_inputs(), model.horizon());
+    if weights.n_states() != p {
+        return Err(Error::shape(
+            "LQR weights Q, H",
+            format!("{p} x {p} (model states)"),
+            format!("{0} x {0}", weights.n_states()),
+        ));
+    }
+    if weights.n_inputs() != q {
+        return Err(Error::shape(
+            "LQR weight R",
+            format!("{q} x {q} (model inputs)"),
+            format!("{0} x {0}", weights.n_inputs()),
+        ));
+    }
+    if reference.shape() != (p, n + 1) {
+        return Err(Error::shape(
+            "LQR reference",
+            format!("{p} x {} (states x model horizon + 1)", n + 1),
+            format!("{} x {}", reference.nrows(), reference.ncols()),
+        ));
+    }
+    if let Some(i) = reference.iter().position(|v| !v.is_finite()) {
+        return Err(Error::NonFinite {
+            what: format!("LQR reference, step {}, r{}", i / p, i % p + 1),
+        });
+    }
+    Ok(())
+}
+
+/// Lower Cholesky factor of the symmetric matrix `g`, in place (upper triangle left as is).
+/// On failure returns the column and the offending pivot.
+fn cholesky_in_place(g: &mut DMatrix<f64>) -> std::result::Result<(), (usize, f64)> {
+    let n = g.nrows();
+    for j in 0..n {
+        let mut d = g[(j, j)];
+        for l in 0..j {
+            d -= g[(j, l)] * g[(j, l)];
+        }
+        if !(d > f64::EPSILON * g[(j, j)].abs() && d.is_finite()) {
+            return Err((j, d));
+        }
+        let d = d.sqrt();
+        g[(j, j)] = d;
+        for i in j + 1..n {
+            let mut v = g[(i, j)];
+            for l in 0..j {
+                v -= g[(i, l)] * g[(j, l)];
+            }
+            g[(i, j)] = v / d;
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
+fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut v = b[i];
+        for j in 0..i {
+            v -= l[(i, j)] * b[j];
+        }
+        b[i] = v / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for j in i + 1..n {
+            v -= l[(j, i)] * b[j];
+        }
+        b[i] = v / l[(i, i)];
+    }
+}
+
+fn symmetrize(m: &mut DMatrix<f64>) {
+    let n = m.nrows();
+    for j in 0..n {
+        for i in j + 1..n {
+            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scalar_model(a: f64, b: f64, n: usize) -> LtvModel {
+        LtvModel::time_invariant(
+            DMatrix::from_element(1, 1, a),
+            DMatrix::from_element(1, 1, b),
+            n,
+            0.1,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn one_step_scalar_gain_matches_hand_solution() {
+        // min ½ q x0² + ½ r u² + ½ h (a x0 + b u)²  =>  u = -h a b / (r + h b²) x0.
+        let (a, b, q, r, h) = (0.9, 0.5, 2.0, 0.3, 4.0);
+        let w = LqrWeights::new(
+            DMatrix::from_element(1, 1, q),
+            DMatrix::from_element(1, 1, r),
+            DMatrix::from_element(1, 1, h),
+        )
+        .unwrap();
+        let lqr = design(&scalar_model(a, b, 1), &w, &DMatrix::zeros(1, 2)).unwrap();
+        let gain = h * a * b / (r + h * b * b);
+        assert!((lqr.k[0][(0, 0)] - gain).abs() < 1e-15);
+        let p0 = q + gain * r * gain + (a - b * gain).powi(2) * h;
+        assert!((lqr.p[0][(0, 0)] - p0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn bad_shapes_and_singular_g_are_named_errors() {
+        let w = LqrWeights::new(
+            DMatrix::from_element(1, 1, 1.0),
+            DMatrix::zeros(1, 1),
+            DMatrix::from_element(1, 1, 1.0),
+        )
+        .unwrap();
+        let err = design(&scalar_model(1.0, 1.0, 3), &w, &DMatrix::zeros(1, 3)).unwrap_err();
+        assert!(err.to_string().contains("LQR reference"), "{err}");
+        let err = design(&scalar_model(1.0, 0.0, 3), &w, &DMatrix::zeros(1, 4)).unwrap_err();
+        assert!(err.to_string().contains("LQR step 2"), "{err}");
+        let err = LqrWeights::new(
+            DMatrix::from_row_slice(2, 2, &[1.0, 0.5, 0.0, 1.0]),
+            DMatrix::identity(1, 1),
+            DMatrix::identity(2, 2),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("symmetric"), "{err}");
+        let err = LqrWeights::new(
+            DMatrix::from_diagonal_element(2, 2, -1.0),
+            DMatrix::identity(1, 1),
+            DMatrix::identity(2, 2),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("semi-definite"), "{err}");
+    }
+
+    #[test]
+    fn config_weights_are_the_paper_defaults_and_need_two_states() {
+        let w = LqrWeights::from_config(&ControlConfig::default(), 2, 1).unwrap();
+        assert_eq!(w.q, DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])));
+        assert_eq!(w.r, DMatrix::from_element(1, 1, 1e-3));
+        assert_eq!(w.h, w.q);
+        let err = LqrWeights::from_config(&ControlConfig::default(), 3, 1).unwrap_err();
+        assert!(err.to_string().contains("3 states"), "{err}");
+    }
+
+    #[test]
+    fn reused_storage_gives_identical_results() {
+        let w = LqrWeights::new(
+            DMatrix::from_element(1, 1, 1.0),
+            DMatrix::from_element(1, 1, 0.1),
+            DMatrix::from_element(1, 1, 1.0),
+        )
+        .unwrap();
+        let reference = DMatrix::from_fn(1, 6, |_, k| k as f64);
+        let fresh = design(&scalar_model(1.1, 0.4, 5), &w, &reference).unwrap();
+        let mut ws = LqrWorkspace::new(3, 2);
+        let mut out = Lqr::zeros(1, 1, 5);
+        design_with(&scalar_model(0.2, 2.0, 5), &w, &reference, &mut ws, &mut out).unwrap();
+        design_with(&scalar_model(1.1, 0.4, 5), &w, &reference, &mut ws, &mut out).unwrap();
+        assert_eq!(out, fresh);
+    }
+}

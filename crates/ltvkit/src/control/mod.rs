@@ -2,3 +2,5 @@
 
 pub mod closed_loop;
 pub mod lqr;
+
+pub use lqr::{design, design_with, Lqr, LqrWeights, LqrWorkspace};
