@@ -74,7 +74,10 @@ impl LqrWeights {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::param(name, format!("must be finite and > 0, got {v}")));
+                return Err(Error::param(
+                    name,
+                    format!("must be finite and > 0, got {v}"),
+                ));
             }
         }
         if !(config.q_v_ratio.is_finite() && config.q_v_ratio >= 0.0) {
@@ -258,6 +261,41 @@ pub fn design_with(
     if !out.fits(p, q, n) {
         *out = Lqr::zeros(p, q, n);
     }
+    // Terminal value: P_N = H, s_N = H r_N, c_N = ½ r_Nᵀ H r_N.
+    let r_n = reference.column(n);
+    out.p[n].copy_from(&weights.h);
+    out.s[n].gemv(1.0, &weights.h, &r_n, 0.0);
+    out.c[n] = 0.5 * r_n.dot(&out.s[n]);
+
+    // Literal dimensions for the common small cases let the compiler unroll the tiny products.
+    match (p, q) {
+        (1, 1) => backward_pass(1, 1, model, weights, reference, workspace, out)?,
+        (2, 1) => backward_pass(2, 1, model, weights, reference, workspace, out)?,
+        (2, 2) => backward_pass(2, 2, model, weights, reference, workspace, out)?,
+        (4, 2) => backward_pass(4, 2, model, weights, reference, workspace, out)?,
+        _ => backward_pass(p, q, model, weights, reference, workspace, out)?,
+    }
+    if let Some(k) = out.p.iter().position(|m| m.iter().any(|v| !v.is_finite())) {
+        return Err(Error::NonFinite {
+            what: format!("LQR cost-to-go P({k}) (the model diverges over the horizon)"),
+        });
+    }
+    Ok(())
+}
+
+/// Steps `k = N-1 .. 0` of the recursion; `P_N`, `s_N`, `c_N` are already in `out`. Always
+/// inlined so that literal `p`, `q` at the call site become compile-time loop bounds.
+#[inline(always)]
+fn backward_pass(
+    p: usize,
+    q: usize,
+    model: &LtvModel,
+    weights: &LqrWeights,
+    reference: &DMatrix<f64>,
+    workspace: &mut LqrWorkspace,
+    out: &mut Lqr,
+) -> Result<()> {
+    let n = model.horizon();
     let LqrWorkspace {
         pb,
         g,
@@ -268,12 +306,6 @@ pub fn design_with(
     } = workspace;
     let (wq, wr) = (&weights.q, &weights.r);
 
-    // Terminal value: P_N = H, s_N = H r_N, c_N = ½ r_Nᵀ H r_N.
-    let r_n = reference.column(n);
-    out.p[n].copy_from(&weights.h);
-    out.s[n].gemv(1.0, &weights.h, &r_n, 0.0);
-    out.c[n] = 0.5 * r_n.dot(&out.s[n]);
-
     for k in (0..n).rev() {
         let (a, b) = (model.a(k), model.b(k));
         let (p_now, p_later) = out.p.split_at_mut(k + 1);
@@ -283,45 +315,81 @@ pub fn design_with(
         let (k_k, f_k) = (&mut out.k[k], &mut out.f[k]);
 
         // G = R + Bᵀ P B; K = G⁻¹ (P B)ᵀ A (P is kept exactly symmetric); f = G⁻¹ Bᵀ s.
-        pb.gemm(1.0, p_next, b, 0.0);
+        let (a, b, p_next, s_next) = (
+            a.as_slice(),
+            b.as_slice(),
+            p_next.as_slice(),
+            s_next.as_slice(),
+        );
+        mul_nn(pb.as_mut_slice(), 1.0, p_next, b, (p, p, q), 0.0);
         g.copy_from(wr);
-        g.gemm_tr(1.0, b, pb, 1.0);
-        bts.gemv_tr(1.0, b, s_next, 0.0);
-        cholesky_in_place(g).map_err(|(column, pivot)| {
+        mul_tn(g.as_mut_slice(), 1.0, b, pb.as_slice(), (q, p, q), 1.0);
+        mul_tn(bts.as_mut_slice(), 1.0, b, s_next, (q, p, 1), 0.0);
+        cholesky_in_place(g.as_mut_slice(), q).map_err(|(column, pivot)| {
             Error::Numerical(format!(
                 "LQR step {k}: G = R + B(k)ᵀ P(k+1) B(k) is not positive definite \
                  (pivot {pivot:e} in column {column}); R must be positive definite unless \
                  B(k) has full column rank, and the model must be finite"
             ))
         })?;
-        k_k.gemm_tr(1.0, pb, a, 0.0);
+        mul_tn(k_k.as_mut_slice(), 1.0, pb.as_slice(), a, (q, p, p), 0.0);
         for column in k_k.as_mut_slice().chunks_exact_mut(q) {
-            cholesky_solve_in_place(g, column);
+            cholesky_solve_in_place(g.as_slice(), q, column);
         }
         f_k.copy_from(bts);
-        cholesky_solve_in_place(g, f_k.as_mut_slice());
+        cholesky_solve_in_place(g.as_slice(), q, f_k.as_mut_slice());
 
         // P_k = Q + Kᵀ R K + (A - B K)ᵀ P (A - B K), then symmetrized against round-off.
-        acl.copy_from(a);
-        acl.gemm(-1.0, b, k_k, 1.0);
-        rk.gemm(1.0, wr, k_k, 0.0);
-        pacl.gemm(1.0, p_next, acl, 0.0);
+        acl.as_mut_slice().copy_from_slice(a);
+        mul_nn(acl.as_mut_slice(), -1.0, b, k_k.as_slice(), (p, q, p), 1.0);
+        mul_nn(
+            rk.as_mut_slice(),
+            1.0,
+            wr.as_slice(),
+            k_k.as_slice(),
+            (q, q, p),
+            0.0,
+        );
+        mul_nn(
+            pacl.as_mut_slice(),
+            1.0,
+            p_next,
+            acl.as_slice(),
+            (p, p, p),
+            0.0,
+        );
         p_k.copy_from(wq);
-        p_k.gemm_tr(1.0, k_k, rk, 1.0);
-        p_k.gemm_tr(1.0, acl, pacl, 1.0);
-        symmetrize(p_k);
+        mul_tn(
+            p_k.as_mut_slice(),
+            1.0,
+            k_k.as_slice(),
+            rk.as_slice(),
+            (p, q, p),
+            1.0,
+        );
+        mul_tn(
+            p_k.as_mut_slice(),
+            1.0,
+            acl.as_slice(),
+            pacl.as_slice(),
+            (p, p, p),
+            1.0,
+        );
+        symmetrize(p_k.as_mut_slice(), p);
 
         // s_k = Q r_k + (A - B K)ᵀ s_{k+1};  c_k = c_{k+1} + ½ r_kᵀ Q r_k - ½ f_kᵀ Bᵀ s_{k+1}.
-        let r_k = reference.column(k);
-        s_k.gemv(1.0, wq, &r_k, 0.0);
-        let r_q_r = r_k.dot(s_k);
-        s_k.gemv_tr(1.0, acl, s_next, 1.0);
+        let r_k = &reference.as_slice()[k * p..(k + 1) * p];
+        mul_nn(s_k.as_mut_slice(), 1.0, wq.as_slice(), r_k, (p, p, 1), 0.0);
+        let r_q_r: f64 = r_k.iter().zip(s_k.iter()).map(|(x, y)| x * y).sum();
+        mul_tn(
+            s_k.as_mut_slice(),
+            1.0,
+            acl.as_slice(),
+            s_next,
+            (p, p, 1),
+            1.0,
+        );
         out.c[k] = out.c[k + 1] + 0.5 * r_q_r - 0.5 * f_k.dot(bts);
-    }
-    if let Some(k) = out.p.iter().position(|m| m.iter().any(|v| !v.is_finite())) {
-        return Err(Error::NonFinite {
-            what: format!("LQR cost-to-go P({k}) (the model diverges over the horizon)"),
-        });
     }
     Ok(())
 }
@@ -357,57 +425,102 @@ fn check_shapes(model: &LtvModel, weights: &LqrWeights, reference: &DMatrix<f64>
     Ok(())
 }
 
-/// Lower Cholesky factor of the symmetric matrix `g`, in place (upper triangle left as is).
-/// On failure returns the column and the offending pivot.
-fn cholesky_in_place(g: &mut DMatrix<f64>) -> std::result::Result<(), (usize, f64)> {
-    let n = g.nrows();
+/// Lower Cholesky factor of the symmetric n x n column-major `g`, in place (upper triangle left
+/// as is). On failure returns the column and the offending pivot.
+#[inline(always)]
+fn cholesky_in_place(g: &mut [f64], n: usize) -> std::result::Result<(), (usize, f64)> {
     for j in 0..n {
-        let mut d = g[(j, j)];
+        let diagonal = g[j + j * n];
+        let mut d = diagonal;
         for l in 0..j {
-            d -= g[(j, l)] * g[(j, l)];
+            d -= g[j + l * n] * g[j + l * n];
         }
-        if !(d > f64::EPSILON * g[(j, j)].abs() && d.is_finite()) {
+        if !(d > f64::EPSILON * diagonal.abs() && d.is_finite()) {
             return Err((j, d));
         }
         let d = d.sqrt();
-        g[(j, j)] = d;
+        g[j + j * n] = d;
         for i in j + 1..n {
-            let mut v = g[(i, j)];
+            let mut v = g[i + j * n];
             for l in 0..j {
-                v -= g[(i, l)] * g[(j, l)];
+                v -= g[i + l * n] * g[j + l * n];
             }
-            g[(i, j)] = v / d;
+            g[i + j * n] = v / d;
         }
     }
     Ok(())
 }
 
 /// Solves `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
-fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut [f64]) {
-    let n = l.nrows();
+#[inline(always)]
+fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64]) {
     for i in 0..n {
         let mut v = b[i];
         for j in 0..i {
-            v -= l[(i, j)] * b[j];
+            v -= l[i + j * n] * b[j];
         }
-        b[i] = v / l[(i, i)];
+        b[i] = v / l[i + i * n];
     }
     for i in (0..n).rev() {
         let mut v = b[i];
         for j in i + 1..n {
-            v -= l[(j, i)] * b[j];
+            v -= l[j + i * n] * b[j];
         }
-        b[i] = v / l[(i, i)];
+        b[i] = v / l[i + i * n];
     }
 }
 
-fn symmetrize(m: &mut DMatrix<f64>) {
-    let n = m.nrows();
+/// `C = α A B + β C` on column-major slices, `A` m x l, `B` l x n (`dims` = (m, l, n)). The
+/// matrices of the recursion are tiny (p, q of a few), where these plain loops beat a general
+/// gemm's dispatch.
+#[inline(always)]
+fn mul_nn(c: &mut [f64], alpha: f64, a: &[f64], b: &[f64], dims: (usize, usize, usize), beta: f64) {
+    let (m, l, n) = dims;
+    for j in 0..n {
+        let c_j = &mut c[j * m..(j + 1) * m];
+        if beta == 0.0 {
+            c_j.fill(0.0);
+        } else if beta != 1.0 {
+            c_j.iter_mut().for_each(|v| *v *= beta);
+        }
+        for t in 0..l {
+            let scale = alpha * b[t + j * l];
+            for (c_ij, a_it) in c_j.iter_mut().zip(&a[t * m..(t + 1) * m]) {
+                *c_ij += scale * a_it;
+            }
+        }
+    }
+}
+
+/// `C = α Aᵀ B + β C` on column-major slices, `A` l x m, `B` l x n (`dims` = (m, l, n)).
+#[inline(always)]
+fn mul_tn(c: &mut [f64], alpha: f64, a: &[f64], b: &[f64], dims: (usize, usize, usize), beta: f64) {
+    let (m, l, n) = dims;
+    for j in 0..n {
+        let b_j = &b[j * l..(j + 1) * l];
+        for i in 0..m {
+            let dot: f64 = a[i * l..(i + 1) * l]
+                .iter()
+                .zip(b_j)
+                .map(|(x, y)| x * y)
+                .sum();
+            let c_ij = &mut c[i + j * m];
+            *c_ij = if beta == 0.0 {
+                alpha * dot
+            } else {
+                alpha * dot + beta * *c_ij
+            };
+        }
+    }
+}
+
+#[inline(always)]
+fn symmetrize(m: &mut [f64], n: usize) {
     for j in 0..n {
         for i in j + 1..n {
-            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
-            m[(i, j)] = v;
-            m[(j, i)] = v;
+            let v = 0.5 * (m[i + j * n] + m[j + i * n]);
+            m[i + j * n] = v;
+            m[j + i * n] = v;
         }
     }
 }
@@ -474,7 +587,10 @@ mod tests {
     #[test]
     fn config_weights_are_the_paper_defaults_and_need_two_states() {
         let w = LqrWeights::from_config(&ControlConfig::default(), 2, 1).unwrap();
-        assert_eq!(w.q, DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1])));
+        assert_eq!(
+            w.q,
+            DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1]))
+        );
         assert_eq!(w.r, DMatrix::from_element(1, 1, 1e-3));
         assert_eq!(w.h, w.q);
         let err = LqrWeights::from_config(&ControlConfig::default(), 3, 1).unwrap_err();
@@ -493,8 +609,49 @@ mod tests {
         let fresh = design(&scalar_model(1.1, 0.4, 5), &w, &reference).unwrap();
         let mut ws = LqrWorkspace::new(3, 2);
         let mut out = Lqr::zeros(1, 1, 5);
-        design_with(&scalar_model(0.2, 2.0, 5), &w, &reference, &mut ws, &mut out).unwrap();
-        design_with(&scalar_model(1.1, 0.4, 5), &w, &reference, &mut ws, &mut out).unwrap();
+        design_with(
+            &scalar_model(0.2, 2.0, 5),
+            &w,
+            &reference,
+            &mut ws,
+            &mut out,
+        )
+        .unwrap();
+        design_with(
+            &scalar_model(1.1, 0.4, 5),
+            &w,
+            &reference,
+            &mut ws,
+            &mut out,
+        )
+        .unwrap();
         assert_eq!(out, fresh);
+    }
+    #[test]
+    fn small_kernels_match_nalgebra_products() {
+        let a = DMatrix::from_fn(3, 4, |i, j| (i as f64 + 1.0) * 0.7 - j as f64 * 0.3);
+        let b = DMatrix::from_fn(4, 2, |i, j| (i * j) as f64 * 0.5 - 1.0);
+        let c0 = DMatrix::from_fn(3, 2, |i, j| i as f64 - j as f64);
+        let mut c = c0.clone();
+        mul_nn(
+            c.as_mut_slice(),
+            2.0,
+            a.as_slice(),
+            b.as_slice(),
+            (3, 4, 2),
+            0.5,
+        );
+        assert!((c - (&a * &b * 2.0 + &c0 * 0.5)).amax() < 1e-14);
+        let at = a.transpose();
+        let mut c = c0.clone();
+        mul_tn(
+            c.as_mut_slice(),
+            -1.0,
+            at.as_slice(),
+            b.as_slice(),
+            (3, 4, 2),
+            1.0,
+        );
+        assert!((c - (&c0 - &a * &b)).amax() < 1e-14);
     }
 }
