@@ -185,3 +185,20 @@ fn mismatched_model_or_config_is_a_named_error() {
     let err = track(&plant, &model, &empty, 0).unwrap_err().to_string();
     assert!(err.contains("initial_conditions"), "{err}");
 }
+
+#[test]
+fn track_uses_the_documented_closed_loop_stream() {
+    use ltvkit::control::run;
+    use ltvkit::experiment::{rng_for, stream, Split};
+    let plant = Plant::new(Scenario::Nld, &PlantConfig::default()).unwrap();
+    let model = plant.linearization().unwrap();
+    let config = ControlConfig::default();
+    let tracking = track(&plant, &model, &config, 11).unwrap();
+    let weights = LqrWeights::from_config(&config, 2, 1).unwrap();
+    let lqr = design(&model, &weights, &tracking.reference).unwrap();
+    for (i, &x0) in config.initial_conditions.iter().enumerate() {
+        let mut rng = rng_for(11, Scenario::Nld, Split::Test, i, stream::CLOSED_LOOP);
+        let alone = run(&plant, &lqr, &tracking.reference, x0, &mut rng).unwrap();
+        assert_eq!(alone, tracking.runs[i]);
+    }
+}

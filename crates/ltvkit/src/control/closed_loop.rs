@@ -16,10 +16,6 @@ use crate::metrics::TrackingStats;
 use crate::model::LtvModel;
 use crate::plant::Plant;
 
-/// Closed-loop runs draw their plant disturbances with trajectory indices from here on (in the
-/// test split's key space), so they never coincide with the disturbances of a dataset trajectory.
-pub const CLOSED_LOOP_TRAJECTORY_OFFSET: usize = 1 << 24;
-
 /// The reference over `steps` sample periods from `t = 0`, `2 x (steps + 1)`: position
 /// `r1(t) = Σ a sin(ω t)` and velocity `r2(t) = ṙ1(t) = Σ a ω cos(ω t)` at `t = k dt`.
 pub fn reference(config: &ControlConfig, dt: f64, steps: usize) -> DMatrix<f64> {
@@ -122,8 +118,8 @@ pub struct Tracking {
 
 /// Designs the LQR of `config` on `model` (horizon and sample time of the model) and runs it on
 /// `plant` from every initial condition of `config`, in parallel. Initial condition `i` draws
-/// its disturbances from [`rng_for`]`(seed, scenario, Test, CLOSED_LOOP_TRAJECTORY_OFFSET + i,
-/// PLANT)`, so the result is the same for any number of threads.
+/// its disturbances from [`rng_for`]`(seed, scenario, Test, i, CLOSED_LOOP)`, a stream no
+/// dataset uses, so the result is the same for any number of threads.
 pub fn track(
     plant: &Plant,
     model: &LtvModel,
@@ -149,13 +145,7 @@ pub fn track(
         .par_iter()
         .enumerate()
         .map(|(i, &x0)| {
-            let mut rng = rng_for(
-                seed,
-                plant.scenario(),
-                Split::Test,
-                CLOSED_LOOP_TRAJECTORY_OFFSET + i,
-                stream::PLANT,
-            );
+            let mut rng = rng_for(seed, plant.scenario(), Split::Test, i, stream::CLOSED_LOOP);
             run(plant, &lqr, &reference, x0, &mut rng)
         })
         .collect::<Result<Vec<_>>>()?;
