@@ -1,0 +1,76 @@
+//! The tuned COSMIC model against the linearization in closed loop (paper Table 2): tune λ on
+//! the validation split, design the LQR on the chosen model, track on the true plant.
+
+use ltvkit::config::Config;
+use ltvkit::control::{track, Tracking};
+use ltvkit::experiment::{generate, Split};
+use ltvkit::identify::cosmic::CosmicParams;
+use ltvkit::metrics::TrackingStats;
+use ltvkit::plant::{Plant, Scenario};
+use ltvkit::tune::{tune, TuneResult};
+use ltvkit::Identifier;
+
+fn tuned_cosmic(config: &Config, scenario: Scenario) -> TuneResult<f64> {
+    let train = generate(config, scenario, Split::Train).unwrap();
+    let validation = generate(config, scenario, Split::Validation).unwrap();
+    let grid = config.tuning.cosmic_lambda.values();
+    tune(
+        &grid,
+        |&lambda| CosmicParams { lambda }.check()?.fit(&train),
+        &validation,
+    )
+    .unwrap()
+}
+
+fn compare(scenario: Scenario) -> (f64, Tracking, Tracking, Tracking) {
+    let config = Config::default();
+    let plant = Plant::new(scenario, &config.plant).unwrap();
+    let tuned = tuned_cosmic(&config, scenario);
+    let cosmic = track(&plant, &tuned.model, &config.control, config.seed).unwrap();
+    let linear = track(
+        &plant,
+        &plant.linearization().unwrap(),
+        &config.control,
+        config.seed,
+    )
+    .unwrap();
+    let lti = track(
+        &plant,
+        &plant.nominal_lti().unwrap(),
+        &config.control,
+        config.seed,
+    )
+    .unwrap();
+    (tuned.params, cosmic, linear, lti)
+}
+
+fn line(name: &str, s: &TrackingStats) -> String {
+    format!(
+        "{name:<14} mean |e| {:.4e}  std {:.4e}  RMSE {:.4e}",
+        s.mean, s.std, s.rmse
+    )
+}
+
+#[test]
+fn tuned_cosmic_tracks_the_ltv_plant_within_twice_the_linearization() {
+    let (lambda, cosmic, linear, lti) = compare(Scenario::Ltv);
+    eprintln!("ltv, COSMIC λ = {lambda:e}");
+    eprintln!("{}", line("COSMIC", &cosmic.stats));
+    eprintln!("{}", line("Linearization", &linear.stats));
+    eprintln!("{}", line("LTI", &lti.stats));
+    assert!(cosmic.stats.mean <= 2.0 * linear.stats.mean, "mean");
+    assert!(cosmic.stats.rmse <= 2.0 * linear.stats.rmse, "RMSE");
+}
+
+/// All five scenarios, for the figures of a report (`cargo test -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn tracking_table_of_every_scenario() {
+    for scenario in Scenario::ALL {
+        let (lambda, cosmic, linear, lti) = compare(scenario);
+        eprintln!("{} (COSMIC λ = {lambda:e})", scenario.label());
+        eprintln!("  {}", line("COSMIC", &cosmic.stats));
+        eprintln!("  {}", line("Linearization", &linear.stats));
+        eprintln!("  {}", line("LTI", &lti.stats));
+    }
+}
