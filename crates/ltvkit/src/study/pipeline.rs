@@ -14,7 +14,7 @@ use crate::error::Result;
 use crate::experiment::{generate, Split};
 use crate::identify::baseline::{baseline, BaselineKind};
 use crate::identify::cosmic::{CosmicStats, Lambda};
-use crate::identify::lti::{Lti, LtiParams};
+use crate::identify::lti::LtiParams;
 use crate::identify::tv::{self, TvParams};
 use crate::identify::tvera::{Tvera, TveraParams};
 use crate::identify::tvokid::{Tvokid, TvokidParams};
@@ -197,26 +197,20 @@ fn choose<P: Clone + Send + Sync>(
     validation: &Dataset,
     started: Instant,
 ) -> Fitted {
-    let result = tune(grid, fit, validation);
-    let tuning = result
-        .points
-        .iter()
-        .map(|p| GridPoint {
-            hyperparameters: describe(&p.params),
-            validation_loss: p.loss,
-            error: p.error.clone(),
-        })
-        .collect();
-    let (model, hyperparameters) = match result.best {
-        Some(best) => (Ok(best.model), describe(&best.params)),
-        None => (
-            Err(result
+    let (model, hyperparameters, tuning) = match tune(grid, fit, validation) {
+        Ok(result) => {
+            let tuning = result
                 .points
                 .iter()
-                .find_map(|p| p.error.clone())
-                .unwrap_or_else(|| "no grid point gave a model".into())),
-            String::new(),
-        ),
+                .map(|p| GridPoint {
+                    hyperparameters: describe(&p.params),
+                    validation_loss: p.loss,
+                    error: p.outcome.as_ref().err().cloned(),
+                })
+                .collect();
+            (Ok(result.model), describe(&result.params), tuning)
+        }
+        Err(e) => (Err(e.to_string()), String::new(), Vec::new()),
     };
     Fitted {
         name,
@@ -257,7 +251,7 @@ fn fit_cosmic(
                     .map(|t| t.stats.rmse);
                 Some(LambdaPoint {
                     lambda,
-                    data_fidelity: cost.data_fidelity,
+                    data_fidelity: cost.fidelity,
                     regularizer: cost.regularizer,
                     total: cost.total,
                     validation_loss: point.validation_loss,
@@ -333,8 +327,9 @@ fn fit_tvokid(config: &Config, d: &ScenarioData) -> Fitted {
 
 fn fit_lti(d: &ScenarioData) -> Fitted {
     let started = Instant::now();
-    let model = Lti::new(LtiParams::default())
-        .fit(&d.train)
+    let model = LtiParams::default()
+        .check()
+        .and_then(|lti| lti.fit(&d.train))
         .map_err(|e| e.to_string());
     Fitted {
         name: "LTI least squares",
