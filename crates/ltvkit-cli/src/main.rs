@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use commands::{baseline, config, convert, identify, predict, simulate};
+use commands::{baseline, config, convert, identify, predict, simulate, track};
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
@@ -30,6 +30,8 @@ enum Command {
     Baseline(baseline::Args),
     /// Open-loop trajectory prediction loss of a model on a dataset.
     Predict(predict::Args),
+    /// Design LQR on a model and track the reference on the true plant.
+    Track(track::Args),
     /// Convert a dataset between .npz and .csv.
     Convert(convert::Args),
 }
@@ -58,6 +60,7 @@ fn main() -> ExitCode {
         Command::Identify(args) => identify::run(args),
         Command::Baseline(args) => baseline::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Track(args) => track::run(args),
         Command::Convert(args) => convert::run(args),
     };
     match result {

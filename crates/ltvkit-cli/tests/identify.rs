@@ -231,3 +231,232 @@ fn identify_errors_are_one_line_and_keep_the_output() {
     );
     fails_with(&run, &["models are stored as .npz"]);
 }
+
+#[test]
+fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--tune",
+            "val.npz",
+            "--grid",
+            "-4:2:7",
+            "--out",
+            "tuned.npz",
+            "--json",
+        ],
+    ));
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let grid = v["tuning"]["grid"].as_array().unwrap();
+    assert_eq!(grid.len(), 7);
+    let lambdas: Vec<f64> = grid.iter().map(|p| p["lambda"].as_f64().unwrap()).collect();
+    for (i, l) in lambdas.iter().enumerate() {
+        let expected = 10f64.powi(i as i32 - 4);
+        assert!(
+            (l - expected).abs() <= 1e-12 * expected,
+            "grid point {i}: {l}"
+        );
+    }
+    let losses: Vec<f64> = grid.iter().map(|p| p["loss"].as_f64().unwrap()).collect();
+    let best = (0..7)
+        .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
+        .unwrap();
+    assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
+    assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
+    assert_eq!(
+        v["tuning"]["validation_loss"].as_f64().unwrap(),
+        losses[best]
+    );
+    // The chosen point's validation loss is what predict reports for the tuned model.
+    let p = ok(&ltvkit(
+        d,
+        &[
+            "predict",
+            "--model",
+            "tuned.npz",
+            "--data",
+            "val.npz",
+            "--json",
+        ],
+    ));
+    let p: serde_json::Value = serde_json::from_str(&p).unwrap();
+    assert_eq!(p["mean"].as_f64().unwrap(), losses[best]);
+    // Nothing is refitted: a direct fit at the chosen λ writes the identical file.
+    let chosen = grid[best]["lambda"].as_f64().unwrap().to_string();
+    ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--lambda",
+            &chosen,
+            "--out",
+            "direct.npz",
+        ],
+    ));
+    assert_eq!(
+        fs::read(d.join("tuned.npz")).unwrap(),
+        fs::read(d.join("direct.npz")).unwrap()
+    );
+    // Human output marks the chosen point.
+    let human = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--tune",
+            "val.npz",
+            "--grid",
+            "-4:2:7",
+            "--out",
+            "tuned.npz",
+        ],
+    ));
+    assert_eq!(
+        human.lines().filter(|l| l.starts_with('*')).count(),
+        1,
+        "{human}"
+    );
+}
+
+#[test]
+fn tuning_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--trajectories",
+            "3",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    let short = d.join("short.toml");
+    fs::write(&short, "[plant]\nhorizon = 5.0\n").unwrap();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--trajectories",
+            "3",
+            "--config",
+            short.to_str().unwrap(),
+            "--out",
+            "short.npz",
+        ],
+    ));
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--lambda", "1"],
+            &["--lambda and --tune exclude each other"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "1:2"],
+            &["--grid `1:2`", "a:b:n"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "a:2:3"],
+            &["--grid `a:2:3`"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "0:1:0"],
+            &["--grid `0:1:0`"],
+        ),
+        (
+            &["--method", "cosmic", "--grid", "0:1:3", "--lambda", "1"],
+            &["--grid needs --tune"],
+        ),
+        (
+            &["--method", "lti", "--tune", "val.npz"],
+            &["lti has no hyperparameter to tune"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "absent.npz"],
+            &["absent.npz", "cannot open"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let out = Sentinel::new(d, "model.npz");
+        let mut all = vec!["identify", "--data", "train.npz"];
+        all.extend_from_slice(args);
+        all.extend(["--out", out.arg()]);
+        fails_with(&ltvkit(d, &all), needles);
+        out.assert_intact();
+    }
+    let out = Sentinel::new(d, "model.npz");
+    let run = ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "short.npz",
+            "--tune",
+            "val.npz",
+            "--out",
+            out.arg(),
+        ],
+    );
+    fails_with(&run, &["val.npz", "1000 steps", "500 steps of short.npz"]);
+    out.assert_intact();
+}

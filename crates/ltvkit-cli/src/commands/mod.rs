@@ -7,6 +7,7 @@ pub mod identify;
 pub mod predict;
 pub mod settings;
 pub mod simulate;
+pub mod track;
 
 use ltvkit::{Dataset, LtvModel};
 

@@ -58,7 +58,7 @@ impl Settings {
     }
 
     /// Fails if any key was not taken by the method.
-    pub fn finish(self) -> CliResult<()> {
+    pub fn finish(&self) -> CliResult<()> {
         if let Some((key, _)) = self.pairs.first() {
             let accepted = if self.accepted.is_empty() {
                 "no --set keys".to_string()

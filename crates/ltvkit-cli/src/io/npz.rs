@@ -481,6 +481,24 @@ where
 /// Writes a dataset archive. NPZ arrays are rectangular, so every trajectory must have the same
 /// length (CSV holds ragged data).
 pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
+    write_dataset_with(path, data, &[])
+}
+
+/// An extra float64 array stored beside a dataset: name, shape (C order), values.
+pub type ExtraArray<'a> = (&'a str, Vec<usize>, Vec<f64>);
+
+/// As [`write_dataset`], plus extra float64 arrays (which dataset readers ignore).
+pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]) -> CliResult<()> {
+    for (name, shape, values) in extras {
+        if ["x", "u", "dt", "t0", "free"].contains(name)
+            || shape.iter().product::<usize>() != values.len()
+        {
+            return Err(CliError::new(format!(
+                "{}: extra array `{name}` clashes with a dataset array or does not match its shape",
+                path.display()
+            )));
+        }
+    }
     let shown = path.display();
     let n = data.horizon();
     if let Some((l, t)) = data
@@ -520,6 +538,9 @@ pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
                 &[l],
                 data.trajectories.iter().map(|t| u8::from(t.free)),
             )?;
+        }
+        for (name, shape, values) in extras {
+            put(npz, name, shape, values.iter().copied())?;
         }
         Ok(())
     })

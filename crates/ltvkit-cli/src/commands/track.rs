@@ -1,0 +1,157 @@
+//! `ltvkit track`: LQR designed on a model, run in closed loop on the true plant.
+
+use std::path::PathBuf;
+
+use serde_json::json;
+
+use ltvkit::control::track;
+use ltvkit::plant::{Plant, Scenario};
+use ltvkit::{Dataset, Trajectory};
+use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::{bail, config_file, io};
+
+use super::{describe_model, json_number, print_json};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Model (.npz) to design the controller on.
+    #[arg(long, value_name = "MODEL.npz")]
+    model: PathBuf,
+    /// True plant: ltv, nl, nld, inst-reconfig or reconfig.
+    #[arg(long)]
+    scenario: Scenario,
+    /// TOML configuration merged over the defaults (plant, `[control]` weights, reference,
+    /// initial conditions).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Seed of the plant's disturbances [default: `seed` of the configuration, 42].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write the closed-loop runs (one trajectory per initial condition) as a dataset, .npz or
+    /// .csv; the .npz also holds `reference` (N+1, 2) and `error` (L, N+1).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Print the statistics as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> CliResult<()> {
+    if let Some(out) = &args.out {
+        io::Format::of(out)?;
+    }
+    let config = config_file::load_or_default(args.config.as_deref())?;
+    let seed = args.seed.unwrap_or(config.seed);
+    let model = io::read_model(&args.model)?;
+    let mfile = args.model.display().to_string();
+    let context = format!("track {} on {}", mfile, args.scenario);
+    let plant = Plant::new(args.scenario, &config.plant).context(&context)?;
+    if (model.n_states(), model.n_inputs()) != (2, 1) {
+        bail!(
+            "{mfile} has p = {}, q = {}; the spring-mass-damper plants have p = 2, q = 1",
+            model.n_states(),
+            model.n_inputs()
+        );
+    }
+    if model.horizon() > plant.steps() {
+        bail!(
+            "{mfile} covers {} steps but the plant horizon is {} steps (plant.horizon = {} s, plant.dt = {} s)",
+            model.horizon(),
+            plant.steps(),
+            config.plant.horizon,
+            config.plant.dt
+        );
+    }
+    let result = track(&plant, &model, &config.control, seed).context(&context)?;
+    if let Some(out) = &args.out {
+        let trajectories = result
+            .runs
+            .iter()
+            .map(|r| Trajectory {
+                x: r.x.clone(),
+                u: r.u.clone(),
+                free: false,
+            })
+            .collect();
+        let runs = Dataset::new(trajectories, model.dt(), 0.0).context(&context)?;
+        let n1 = model.horizon() + 1;
+        let reference: Vec<f64> = (0..n1)
+            .flat_map(|k| [result.reference[(0, k)], result.reference[(1, k)]])
+            .collect();
+        let errors: Vec<f64> = result
+            .runs
+            .iter()
+            .flat_map(|r| r.error.iter().copied())
+            .collect();
+        match io::Format::of(out)? {
+            io::Format::Npz => io::npz::write_dataset_with(
+                out,
+                &runs,
+                &[
+                    ("reference", vec![n1, 2], reference),
+                    ("error", vec![runs.len(), n1], errors),
+                ],
+            )?,
+            io::Format::Csv => io::csv::write_dataset(out, &runs)?,
+        }
+    }
+    let stats = &result.stats;
+    if args.json {
+        let per_run: Vec<_> = config
+            .control
+            .initial_conditions
+            .iter()
+            .zip(&result.per_run)
+            .map(|(x0, s)| {
+                json!({
+                    "x0": x0,
+                    "mean": json_number(s.mean),
+                    "std": json_number(s.std),
+                    "rmse": json_number(s.rmse),
+                })
+            })
+            .collect();
+        print_json(&json!({
+            "scenario": args.scenario.name(),
+            "model": mfile,
+            "mean": json_number(stats.mean),
+            "std": json_number(stats.std),
+            "rmse": json_number(stats.rmse),
+            "per_initial_condition": per_run,
+            "seed": seed,
+        }));
+        return Ok(());
+    }
+    println!("model: {mfile} ({})", describe_model(&model));
+    println!("plant: {} (seed {seed})", args.scenario);
+    println!(
+        "{:>16}  {:>12}  {:>12}  {:>12}",
+        "x0", "mean |e|", "std", "rmse"
+    );
+    for (x0, s) in config
+        .control
+        .initial_conditions
+        .iter()
+        .zip(&result.per_run)
+    {
+        println!(
+            "{:>16}  {:>12.4e}  {:>12.4e}  {:>12.4e}",
+            format!("({}, {})", x0[0], x0[1]),
+            s.mean,
+            s.std,
+            s.rmse
+        );
+    }
+    println!(
+        "tracking |x1 - r1|: mean {:.4e}, std {:.4e}, rmse {:.4e}",
+        stats.mean, stats.std, stats.rmse
+    );
+    if let Some(out) = &args.out {
+        println!(
+            "wrote {}: {} closed-loop runs",
+            out.display(),
+            result.runs.len()
+        );
+    }
+    Ok(())
+}
