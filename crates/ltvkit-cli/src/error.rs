@@ -50,3 +50,25 @@ macro_rules! bail {
         return Err($crate::error::CliError::new(format!($($arg)*)))
     };
 }
+
+/// `println!` that ends the process quietly when stdout is a closed pipe
+/// (`ltvkit config | head`), instead of panicking.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            $crate::error::stdout_failed(e);
+        }
+    }};
+}
+
+/// Handles a failed write to stdout: a closed pipe ends the process successfully, anything
+/// else is reported on stderr.
+pub fn stdout_failed(e: std::io::Error) {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: cannot write to stdout: {e}");
+    std::process::exit(1);
+}

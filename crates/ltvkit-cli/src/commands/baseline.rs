@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use ltvkit::identify::baseline::{baseline, BaselineKind};
 use ltvkit::plant::{Plant, Scenario};
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};
 
 #[derive(Debug, clap::Args)]
@@ -30,7 +31,7 @@ pub fn run(args: Args) -> CliResult<()> {
     let plant = Plant::new(args.scenario, &config.plant).context(&what)?;
     let model = baseline(&plant, args.kind).context(&what)?;
     io::write_model(&args.out, &model)?;
-    println!(
+    say!(
         "wrote {}: {} model of {}, {}",
         args.out.display(),
         args.kind,

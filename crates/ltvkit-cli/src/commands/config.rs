@@ -14,13 +14,21 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult<()> {
     match args.config {
-        None => print!("{}", config_file::default_toml()?),
+        None => print_text(&config_file::default_toml()?),
         Some(path) => {
             let config = config_file::load(&path)?;
             let text = toml::to_string(&config)
                 .map_err(|e| CliError::new(format!("cannot serialize the configuration: {e}")))?;
-            print!("{text}");
+            print_text(&text);
         }
     }
     Ok(())
+}
+
+/// Writes `text` to stdout, ending quietly on a closed pipe.
+fn print_text(text: &str) {
+    use std::io::Write as _;
+    if let Err(e) = std::io::stdout().write_all(text.as_bytes()) {
+        ltvkit_cli::error::stdout_failed(e);
+    }
 }

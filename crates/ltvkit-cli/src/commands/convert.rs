@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use ltvkit_cli::error::CliResult;
 use ltvkit_cli::io;
+use ltvkit_cli::say;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -17,7 +18,7 @@ pub fn run(args: Args) -> CliResult<()> {
     io::Format::of(&args.output)?;
     let data = io::read_dataset(&args.input)?;
     io::write_dataset(&args.output, &data)?;
-    println!(
+    say!(
         "wrote {}: {}",
         args.output.display(),
         super::describe_dataset(&data)

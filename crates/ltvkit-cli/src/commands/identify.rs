@@ -12,6 +12,7 @@ use ltvkit::identify::lti::LtiParams;
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::{Dataset, Identifier, LtvModel, Method};
 use ltvkit_cli::error::{CliError, CliResult, Context};
+use ltvkit_cli::say;
 use ltvkit_cli::{bail, config_file, io};
 
 use super::settings::Settings;
@@ -350,10 +351,10 @@ pub fn run(args: Args) -> CliResult<()> {
         print_json(&summary);
         return Ok(());
     }
-    println!("data:  {file} ({})", describe_dataset(&data));
+    say!("data:  {file} ({})", describe_dataset(&data));
     if let Some(t) = &outcome.tuning {
-        println!("tuning {} on {}:", t.key, t.validation);
-        println!("  {:>12}  validation loss", t.key);
+        say!("tuning {} on {}:", t.key, t.validation);
+        say!("  {:>12}  validation loss", t.key);
         for i in 0..t.values.len() {
             let mark = if i == t.best { "*" } else { " " };
             let loss = match (&t.errors[i], t.losses[i]) {
@@ -361,16 +362,16 @@ pub fn run(args: Args) -> CliResult<()> {
                 (None, l) if l.is_finite() => format!("{l:.6e}"),
                 (None, _) => "diverged".to_string(),
             };
-            println!("{mark} {:>12}  {loss}", t.labels[i]);
+            say!("{mark} {:>12}  {loss}", t.labels[i]);
         }
     }
-    println!(
+    say!(
         "fit:   {} ({}) in {:.3} ms",
         args.method,
         outcome.description,
         outcome.seconds * 1e3
     );
-    println!(
+    say!(
         "wrote {}: {}",
         args.out.display(),
         describe_model(&outcome.model)

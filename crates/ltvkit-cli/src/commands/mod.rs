@@ -18,7 +18,7 @@ pub fn json_number(v: f64) -> serde_json::Value {
 
 /// Prints exactly one JSON object on stdout.
 pub fn print_json(value: &serde_json::Value) {
-    println!("{value}");
+    ltvkit_cli::say!("{value}");
 }
 
 /// One-line description of a dataset for human output.

@@ -6,6 +6,7 @@ use serde_json::json;
 
 use ltvkit::metrics::prediction_loss;
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::say;
 use ltvkit_cli::{bail, io};
 
 use super::{describe_dataset, describe_model, json_number, print_json};
@@ -66,9 +67,9 @@ pub fn run(args: Args) -> CliResult<()> {
         }));
         return Ok(());
     }
-    println!("model: {mfile} ({})", describe_model(&model));
-    println!("data:  {dfile} ({})", describe_dataset(&data));
-    println!("trajectory  rmse");
+    say!("model: {mfile} ({})", describe_model(&model));
+    say!("data:  {dfile} ({})", describe_dataset(&data));
+    say!("trajectory  rmse");
     for (l, v) in loss.per_trajectory.iter().enumerate() {
         let kind = if data.trajectories[l].free {
             " (free)"
@@ -76,19 +77,19 @@ pub fn run(args: Args) -> CliResult<()> {
             ""
         };
         if v.is_finite() {
-            println!("{l:>10}  {v:.6e}{kind}");
+            say!("{l:>10}  {v:.6e}{kind}");
         } else {
-            println!("{l:>10}  diverged{kind}");
+            say!("{l:>10}  diverged{kind}");
         }
     }
     if loss.diverged > 0 {
-        println!(
+        say!(
             "prediction loss: diverged ({} of {} trajectories)",
             loss.diverged,
             data.len()
         );
     } else {
-        println!(
+        say!(
             "prediction loss: mean {:.6e}, std {:.6e} over {} trajectories",
             loss.mean,
             loss.std,

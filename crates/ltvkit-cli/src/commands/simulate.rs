@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use ltvkit::experiment::{self, Split};
 use ltvkit::plant::Scenario;
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};
 
 #[derive(Debug, clap::Args)]
@@ -46,7 +47,7 @@ pub fn run(args: Args) -> CliResult<()> {
     )
     .context(format!("simulate {} {}", args.scenario, args.split))?;
     io::write_dataset(&args.out, &data)?;
-    println!(
+    say!(
         "wrote {}: {} {} split, seed {seed}, {}",
         args.out.display(),
         args.scenario,

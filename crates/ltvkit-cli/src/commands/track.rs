@@ -8,6 +8,7 @@ use ltvkit::control::track;
 use ltvkit::plant::{Plant, Scenario};
 use ltvkit::{Dataset, Trajectory};
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::say;
 use ltvkit_cli::{bail, config_file, io};
 
 use super::{describe_model, json_number, print_json};
@@ -122,11 +123,14 @@ pub fn run(args: Args) -> CliResult<()> {
         }));
         return Ok(());
     }
-    println!("model: {mfile} ({})", describe_model(&model));
-    println!("plant: {} (seed {seed})", args.scenario);
-    println!(
+    say!("model: {mfile} ({})", describe_model(&model));
+    say!("plant: {} (seed {seed})", args.scenario);
+    say!(
         "{:>16}  {:>12}  {:>12}  {:>12}",
-        "x0", "mean |e|", "std", "rmse"
+        "x0",
+        "mean |e|",
+        "std",
+        "rmse"
     );
     for (x0, s) in config
         .control
@@ -134,7 +138,7 @@ pub fn run(args: Args) -> CliResult<()> {
         .iter()
         .zip(&result.per_run)
     {
-        println!(
+        say!(
             "{:>16}  {:>12.4e}  {:>12.4e}  {:>12.4e}",
             format!("({}, {})", x0[0], x0[1]),
             s.mean,
@@ -142,12 +146,14 @@ pub fn run(args: Args) -> CliResult<()> {
             s.rmse
         );
     }
-    println!(
+    say!(
         "tracking |x1 - r1|: mean {:.4e}, std {:.4e}, rmse {:.4e}",
-        stats.mean, stats.std, stats.rmse
+        stats.mean,
+        stats.std,
+        stats.rmse
     );
     if let Some(out) = &args.out {
-        println!(
+        say!(
             "wrote {}: {} closed-loop runs",
             out.display(),
             result.runs.len()
