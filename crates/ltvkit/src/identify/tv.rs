@@ -1,1 +1,384 @@
-//! (in progress)
+//! LTVModels (Bagge Carlson et al. 2018): LTV identification with a total-variation penalty,
+//!
+//! ```text
+//! f_TV(C) = 1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²  +  λ Σ_{k=1}^{N-1} ‖C(k) - C(k-1)‖_F
+//! ```
+//!
+//! with `C(k) = [A(k)ᵀ; B(k)ᵀ]` and `v_l(k) = [x_l(k); u_l(k)]`. The non-squared norm (a group
+//! lasso on the differences) makes most differences exactly zero: piecewise-constant dynamics,
+//! which suits plants that reconfigure. Solved by ADMM ([`admm`]) whose C-step is the COSMIC
+//! block-tridiagonal system; one trajectory (as in the paper) or many, of any lengths.
+//! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
+//! between detected change points ([`refit`]). [`sweep`] solves a λ grid with warm starts.
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::identify::Identifier;
+use crate::model::LtvModel;
+
+mod admm;
+mod banded;
+mod difference;
+mod refit;
+mod stats;
+
+pub use difference::DifferenceOrder;
+
+use admm::{Admm, AdmmSettings, AdmmState};
+use stats::StepStats;
+
+/// Settings of the debiasing refit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefitParams {
+    /// A change point is a step where `‖(DC)(k)‖_F` exceeds this (in the units of C).
+    /// Default 1e-3.
+    pub threshold: f64,
+    /// Each detected change is moved up to this many steps to the split with the least
+    /// least-squares residual. Default 2.
+    pub window: usize,
+}
+
+impl Default for RefitParams {
+    fn default() -> Self {
+        RefitParams {
+            threshold: 1e-3,
+            window: 2,
+        }
+    }
+}
+
+/// Hyperparameters and solver settings (unchecked; see [`TvParams::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TvParams {
+    /// Penalty weight λ > 0. Default 1e-2.
+    pub lambda: f64,
+    /// Penalize first (default) or second differences.
+    pub order: DifferenceOrder,
+    /// Over-relaxation α in (0, 2). Default 1.6 (Boyd et al. recommend 1.5–1.8; 1.6 was
+    /// fastest on the paper's plants).
+    pub alpha: f64,
+    /// Absolute tolerance (per entry, scaled by the square root of the dimension). Default 1e-6.
+    pub eps_abs: f64,
+    /// Relative tolerance. Default 1e-6.
+    pub eps_rel: f64,
+    /// Iteration cap; reaching it is [`Error::NotConverged`]. Default 20000.
+    pub max_iter: usize,
+    /// Starting penalty ρ; `None` (default) uses the mean eigenvalue of the Gram blocks S_k/N.
+    pub rho: Option<f64>,
+    /// Rebalance ρ when the relative primal and dual residuals differ by more than 5x
+    /// (refactoring the C-step). Default true.
+    pub adaptive_rho: bool,
+    /// Iterations between rebalancing checks. Default 25.
+    pub adapt_interval: usize,
+    /// Debiasing refit between detected change points; `None` (default) returns the TV solution.
+    pub refit: Option<RefitParams>,
+}
+
+impl Default for TvParams {
+    fn default() -> Self {
+        TvParams {
+            lambda: 1e-2,
+            order: DifferenceOrder::First,
+            alpha: 1.6,
+            eps_abs: 1e-6,
+            eps_rel: 1e-6,
+            max_iter: 20_000,
+            rho: None,
+            adaptive_rho: true,
+            adapt_interval: 25,
+            refit: None,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::param(name, format!("must be finite and > 0, got {v}")))
+    }
+}
+
+impl TvParams {
+    /// Validates every field.
+    pub fn check(&self) -> Result<Tv> {
+        positive("lambda", self.lambda)?;
+        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 2.0) {
+            return Err(Error::param(
+                "alpha",
+                format!("over-relaxation must be in (0, 2), got {}", self.alpha),
+            ));
+        }
+        if !(self.eps_abs.is_finite() && self.eps_abs >= 0.0)
+            || !(self.eps_rel.is_finite() && self.eps_rel >= 0.0)
+            || self.eps_abs + self.eps_rel <= 0.0
+        {
+            return Err(Error::param(
+                "eps_abs/eps_rel",
+                format!(
+                    "tolerances must be finite, >= 0 and not both 0, got {} and {}",
+                    self.eps_abs, self.eps_rel
+                ),
+            ));
+        }
+        if self.max_iter == 0 {
+            return Err(Error::param("max_iter", "must be at least 1"));
+        }
+        if let Some(rho) = self.rho {
+            positive("rho", rho)?;
+        }
+        if self.adapt_interval == 0 {
+            return Err(Error::param("adapt_interval", "must be at least 1"));
+        }
+        if let Some(r) = &self.refit {
+            if !(r.threshold.is_finite() && r.threshold >= 0.0) {
+                return Err(Error::param(
+                    "refit.threshold",
+                    format!("must be finite and >= 0, got {}", r.threshold),
+                ));
+            }
+        }
+        Ok(Tv { params: *self })
+    }
+
+    fn settings(&self) -> AdmmSettings {
+        AdmmSettings {
+            alpha: self.alpha,
+            eps_abs: self.eps_abs,
+            eps_rel: self.eps_rel,
+            max_iter: self.max_iter,
+            rho: self.rho,
+            adaptive_rho: self.adaptive_rho,
+            adapt_interval: self.adapt_interval,
+        }
+    }
+}
+
+/// The validated LTVModels identifier.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tv {
+    params: TvParams,
+}
+
+/// A fit with the solver's diagnostics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TvFit {
+    /// The identified model: the refit if one was asked for, otherwise the TV solution.
+    pub model: LtvModel,
+    /// The ADMM (penalized) solution.
+    pub penalized: LtvModel,
+    /// `f_TV` of the penalized solution.
+    pub objective: f64,
+    /// Change points (first step of each new segment) of the refit; empty without a refit.
+    pub change_points: Vec<usize>,
+    pub iterations: usize,
+    /// Final primal residual `‖DC - Z‖`.
+    pub primal: f64,
+    /// Final dual residual `ρ ‖Dᵀ(Z - Z_old)‖`.
+    pub dual: f64,
+    /// Final ρ (after balancing).
+    pub rho: f64,
+    /// Number of C-step factorizations (1 + ρ changes).
+    pub factorizations: usize,
+}
+
+impl Tv {
+    pub fn new(params: TvParams) -> Result<Self> {
+        params.check()
+    }
+
+    pub fn params(&self) -> &TvParams {
+        &self.params
+    }
+
+    /// Fits and returns the diagnostics.
+    pub fn solve(&self, data: &Dataset) -> Result<TvFit> {
+        let stats = prepare(data)?;
+        let mut admm = Admm::new(&stats, self.params.order);
+        let (fit, _) = fit_one(data, &stats, &mut admm, &self.params, None)?;
+        Ok(fit)
+    }
+}
+
+impl Identifier for Tv {
+    fn name(&self) -> &'static str {
+        "tv"
+    }
+
+    fn hyperparameters(&self) -> String {
+        let mut s = format!("lambda={:e}", self.params.lambda);
+        if self.params.order == DifferenceOrder::Second {
+            s.push_str(", order=2");
+        }
+        if let Some(r) = &self.params.refit {
+            s.push_str(&format!(", refit={:e}", r.threshold));
+        }
+        s
+    }
+
+    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
+        self.solve(data).map(|f| f.model)
+    }
+}
+
+fn prepare(data: &Dataset) -> Result<StepStats> {
+    let stats = StepStats::from_dataset(data);
+    let rank = stats.total_rank();
+    if rank < stats.dim() {
+        return Err(Error::RankDeficient {
+            rank,
+            needed: stats.dim(),
+            step: None,
+        });
+    }
+    Ok(stats)
+}
+
+fn fit_one(
+    data: &Dataset,
+    stats: &StepStats,
+    admm: &mut Admm<'_>,
+    params: &TvParams,
+    warm: Option<&AdmmState>,
+) -> Result<(TvFit, AdmmState)> {
+    let (state, report) = admm.solve(params.lambda, &params.settings(), warm)?;
+    let p = data.n_states();
+    let penalized = LtvModel::from_stacked(&state.c, p, data.dt)?;
+    let objective = objective(data, &state.c, params.lambda, params.order)?;
+    let (model, change_points) = match &params.refit {
+        Some(r) => {
+            let (c, points) = refit::refit(stats, &state.c, params.order, r.threshold, r.window)?;
+            (LtvModel::from_stacked(&c, p, data.dt)?, points)
+        }
+        None => (penalized.clone(), Vec::new()),
+    };
+    let fit = TvFit {
+        model,
+        penalized,
+        objective,
+        change_points,
+        iterations: report.iterations,
+        primal: report.primal,
+        dual: report.dual,
+        rho: report.rho,
+        factorizations: report.factorizations,
+    };
+    Ok((fit, state))
+}
+
+/// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
+/// The grid is walked from the largest λ down, each solve warm-started from the previous
+/// solution (its dual scaled by the λ ratio), which is much cheaper than cold solves.
+pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<LtvModel>> {
+    sweep_fits(data, lambdas, params)
+        .into_iter()
+        .map(|r| r.map(|f| f.model))
+        .collect()
+}
+
+/// [`sweep`] with the diagnostics of every fit.
+pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<TvFit>> {
+    let stats = match prepare(data) {
+        Ok(s) => s,
+        Err(e) => return lambdas.iter().map(|_| Err(e.clone())).collect(),
+    };
+    let mut admm = Admm::new(&stats, params.order);
+    let mut order: Vec<usize> = (0..lambdas.len()).collect();
+    order.sort_by(|&a, &b| lambdas[b].total_cmp(&lambdas[a]));
+    let mut results: Vec<Option<Result<TvFit>>> = (0..lambdas.len()).map(|_| None).collect();
+    let mut warm: Option<AdmmState> = None;
+    for i in order {
+        let p = TvParams {
+            lambda: lambdas[i],
+            ..*params
+        };
+        let r = p
+            .check()
+            .and_then(|_| fit_one(data, &stats, &mut admm, &p, warm.as_ref()));
+        results[i] = Some(match r {
+            Ok((fit, state)) => {
+                warm = Some(state);
+                Ok(fit)
+            }
+            Err(e) => Err(e),
+        });
+    }
+    results
+        .into_iter()
+        .map(|r| r.expect("every index visited"))
+        .collect()
+}
+
+/// `f_TV(C)` evaluated directly from the data (not from the sufficient statistics), for
+/// reports and tests: the data term `1/(2N) Σ ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²` with N the horizon,
+/// plus `λ Σ ‖(DC)(k)‖_F` for the chosen difference order.
+pub fn objective(
+    data: &Dataset,
+    c: &[DMatrix<f64>],
+    lambda: f64,
+    order: DifferenceOrder,
+) -> Result<f64> {
+    let n = data.horizon();
+    let (p, q) = (data.n_states(), data.n_inputs());
+    let d = p + q;
+    if c.len() != n {
+        return Err(Error::shape("TV objective C blocks", n, c.len()));
+    }
+    for (k, ck) in c.iter().enumerate() {
+        if ck.shape() != (d, p) {
+            return Err(Error::shape(
+                format!("TV objective C({k})"),
+                format!("{d} x {p}"),
+                format!("{} x {}", ck.nrows(), ck.ncols()),
+            ));
+        }
+    }
+    let mut data_term = 0.0;
+    for t in &data.trajectories {
+        for (k, ck) in c.iter().enumerate().take(t.len()) {
+            for j in 0..p {
+                let mut pred = 0.0;
+                for i in 0..p {
+                    pred += ck[(i, j)] * t.x[(i, k)];
+                }
+                for i in 0..q {
+                    pred += ck[(p + i, j)] * t.u[(i, k)];
+                }
+                let e = pred - t.x[(j, k + 1)];
+                data_term += e * e;
+            }
+        }
+    }
+    let w = order.stencil();
+    let mut penalty = 0.0;
+    for r in 0..order.rows(n) {
+        let mut diff = DMatrix::zeros(d, p);
+        for (i, &wi) in w.iter().enumerate() {
+            diff += &c[r + i] * wi;
+        }
+        penalty += diff.norm();
+    }
+    Ok(data_term / (2.0 * n as f64) + lambda * penalty)
+}
+
+/// The change points of a model sequence: the first step of each new segment, where
+/// `‖(DC)‖_F` exceeds `threshold` (runs of consecutive large differences count once, at the
+/// largest).
+pub fn change_points(c: &[DMatrix<f64>], order: DifferenceOrder, threshold: f64) -> Vec<usize> {
+    let w = order.stencil();
+    let jumps: Vec<f64> = (0..order.rows(c.len()))
+        .map(|r| {
+            let mut diff = DMatrix::zeros(c[r].nrows(), c[r].ncols());
+            for (i, &wi) in w.iter().enumerate() {
+                diff += &c[r + i] * wi;
+            }
+            diff.norm()
+        })
+        .collect();
+    refit::detect(&jumps, threshold)
+}

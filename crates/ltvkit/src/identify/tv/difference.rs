@@ -1,0 +1,81 @@
+//! The difference operator `D` penalized by the total variation, applied to sequences of d x p
+//! blocks stored contiguously (block `k` at `[k*dp, (k+1)*dp)`, column-major like `DMatrix`).
+//!
+//! First differences `(DC)_r = C(r+1) - C(r)`, r = 0..N-2, favour piecewise-constant dynamics;
+//! second differences `(DC)_r = C(r+2) - 2 C(r+1) + C(r)`, r = 0..N-3, piecewise-linear ones.
+
+use serde::{Deserialize, Serialize};
+
+/// Which finite difference of the model sequence the penalty acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DifferenceOrder {
+    /// `‖C(k) - C(k-1)‖_F`: piecewise-constant dynamics (the paper's LTVModels).
+    #[default]
+    First,
+    /// `‖C(k+1) - 2 C(k) + C(k-1)‖_F`: piecewise-linear dynamics.
+    Second,
+}
+
+impl DifferenceOrder {
+    /// The stencil weights `w_i` of `(DC)_r = Σ_i w_i C(r+i)`.
+    pub fn stencil(self) -> &'static [f64] {
+        match self {
+            DifferenceOrder::First => &[-1.0, 1.0],
+            DifferenceOrder::Second => &[1.0, -2.0, 1.0],
+        }
+    }
+
+    /// The order m: `D` has N - m rows for N blocks.
+    pub fn order(self) -> usize {
+        self.stencil().len() - 1
+    }
+
+    /// Number of differences for a horizon of `n` blocks.
+    pub fn rows(self, n: usize) -> usize {
+        n.saturating_sub(self.order())
+    }
+
+    /// `out = D c`; `c` holds n blocks of size `block`, `out` n - m blocks.
+    pub fn apply(self, c: &[f64], block: usize, out: &mut [f64]) {
+        let w = self.stencil();
+        for (r, o) in out.chunks_exact_mut(block).enumerate() {
+            o.fill(0.0);
+            for (i, &wi) in w.iter().enumerate() {
+                let src = &c[(r + i) * block..(r + i + 1) * block];
+                for (oj, sj) in o.iter_mut().zip(src) {
+                    *oj += wi * sj;
+                }
+            }
+        }
+    }
+
+    /// `out += scale * Dᵀ z`; `z` holds n - m blocks, `out` n blocks.
+    pub fn apply_transpose_add(self, z: &[f64], block: usize, scale: f64, out: &mut [f64]) {
+        let w = self.stencil();
+        for (r, zr) in z.chunks_exact(block).enumerate() {
+            for (i, &wi) in w.iter().enumerate() {
+                let dst = &mut out[(r + i) * block..(r + i + 1) * block];
+                for (dj, zj) in dst.iter_mut().zip(zr) {
+                    *dj += scale * wi * zj;
+                }
+            }
+        }
+    }
+
+    /// The band of `DᵀD` (n x n): `band[j][k]` is entry `(k, k - j)` for j = 0..=m (zero where
+    /// `k < j`).
+    pub fn gram_band(self, n: usize) -> Vec<Vec<f64>> {
+        let w = self.stencil();
+        let m = self.order();
+        let mut band = vec![vec![0.0; n]; m + 1];
+        for r in 0..self.rows(n) {
+            for (a, &wa) in w.iter().enumerate() {
+                for (b, &wb) in w.iter().enumerate().take(a + 1) {
+                    band[a - b][r + a] += wa * wb;
+                }
+            }
+        }
+        band
+    }
+}
