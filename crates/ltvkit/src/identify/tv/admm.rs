@@ -18,6 +18,7 @@ use nalgebra::DMatrix;
 use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
 use super::stats::StepStats;
+use crate::linalg::block_tridiag::{BlockTridiag, BlockTridiagWorkspace};
 use crate::error::{Error, Result};
 
 /// The loop's settings (validated by `TvParams::check`).
@@ -57,13 +58,17 @@ pub(crate) struct AdmmReport {
 
 /// The factored C-step matrix `S/N + ρ DᵀD`.
 enum CStep {
+    /// First differences: the shared block-tridiagonal solver (`S/N` plus a path Laplacian).
+    Tridiag(BlockTridiag, BlockTridiagWorkspace),
+    /// Second differences: a block-pentadiagonal band.
     Banded(BlockBanded),
 }
 
 impl CStep {
-    fn solve_in_place(&mut self, rhs: &mut [DMatrix<f64>]) {
+    fn solve_flat_in_place(&mut self, rhs: &mut [f64], cols: usize) {
         match self {
-            CStep::Banded(f) => f.solve_in_place(rhs),
+            CStep::Tridiag(f, ws) => f.solve_flat_in_place(rhs, cols, ws),
+            CStep::Banded(f) => f.solve_flat_in_place(rhs, cols),
         }
     }
 }
@@ -79,7 +84,6 @@ pub(crate) struct Admm<'a> {
     linear: Vec<f64>,
     factor: Option<(f64, CStep)>,
     factorizations: usize,
-    mats: Vec<DMatrix<f64>>,
     c: Vec<f64>,
     dc: Vec<f64>,
     z: Vec<f64>,
@@ -113,7 +117,6 @@ impl<'a> Admm<'a> {
             linear,
             factor: None,
             factorizations: 0,
-            mats: vec![DMatrix::zeros(d, p); n],
             c: vec![0.0; n * block],
             dc: vec![0.0; n_diff * block],
             z: vec![0.0; n_diff * block],
@@ -143,21 +146,36 @@ impl<'a> Admm<'a> {
             return Ok(());
         }
         let inv_n = 1.0 / self.n as f64;
-        let d = self.stats.dim();
-        let band = self.order.gram_band(self.n);
-        let diag: Vec<DMatrix<f64>> = self
-            .stats
-            .gram
-            .iter()
-            .zip(&band[0])
-            .map(|(s, &deg)| s * inv_n + DMatrix::identity(d, d) * (rho * deg))
-            .collect();
-        let step = {
-            let off: Vec<Vec<f64>> = band[1..]
-                .iter()
-                .map(|b| b.iter().map(|&a| a * rho).collect())
-                .collect();
-            CStep::Banded(BlockBanded::new(&diag, &off).map_err(|e| c_step_error(e, rho))?)
+        let (d, p) = (self.stats.dim(), self.stats.n_states);
+        let step = match self.order {
+            DifferenceOrder::First => {
+                let weights = vec![rho; self.n - 1];
+                let f = BlockTridiag::laplacian_flat(
+                    d,
+                    self.n,
+                    |k| self.stats.gram[k].as_slice(),
+                    inv_n,
+                    &weights,
+                )
+                .map_err(|e| c_step_error(e, rho))?;
+                let ws = f.workspace(p);
+                CStep::Tridiag(f, ws)
+            }
+            DifferenceOrder::Second => {
+                let band = self.order.gram_band(self.n);
+                let diag: Vec<DMatrix<f64>> = self
+                    .stats
+                    .gram
+                    .iter()
+                    .zip(&band[0])
+                    .map(|(s, &deg)| s * inv_n + DMatrix::identity(d, d) * (rho * deg))
+                    .collect();
+                let off: Vec<Vec<f64>> = band[1..]
+                    .iter()
+                    .map(|b| b.iter().map(|&a| a * rho).collect())
+                    .collect();
+                CStep::Banded(BlockBanded::new(&diag, &off).map_err(|e| c_step_error(e, rho))?)
+            }
         };
         self.factor = Some((rho, step));
         self.factorizations += 1;
@@ -172,6 +190,7 @@ impl<'a> Admm<'a> {
         warm: Option<&AdmmState>,
     ) -> Result<(AdmmState, AdmmReport)> {
         let block = self.block;
+        let (d, p) = (self.stats.dim(), self.stats.n_states);
         let rho0 = match warm {
             Some(w) => w.rho,
             None => settings.rho.unwrap_or_else(|| self.default_rho()),
@@ -198,20 +217,14 @@ impl<'a> Admm<'a> {
         let (mut primal, mut dual) = (f64::INFINITY, f64::INFINITY);
         for iter in 1..=settings.max_iter {
             // C-step.
-            self.n_buf.copy_from_slice(&self.linear);
+            self.c.copy_from_slice(&self.linear);
             for ((t, z), u) in self.diff_buf.iter_mut().zip(&self.z).zip(&self.u) {
                 *t = z - u;
             }
             self.order
-                .apply_transpose_add(&self.diff_buf, block, rho, &mut self.n_buf);
-            for (m, chunk) in self.mats.iter_mut().zip(self.n_buf.chunks_exact(block)) {
-                m.as_mut_slice().copy_from_slice(chunk);
-            }
+                .apply_transpose_add(&self.diff_buf, block, rho, &mut self.c);
             let (_, step) = self.factor.as_mut().expect("factored above");
-            step.solve_in_place(&mut self.mats);
-            for (m, chunk) in self.mats.iter().zip(self.c.chunks_exact_mut(block)) {
-                chunk.copy_from_slice(m.as_slice());
-            }
+            step.solve_flat_in_place(&mut self.c, p);
             self.order.apply(&self.c, block, &mut self.dc);
 
             // Z-step (group soft threshold of the over-relaxed point) and dual update.
@@ -264,8 +277,13 @@ impl<'a> Admm<'a> {
             let eps_dual = sqrt_nc * settings.eps_abs + settings.eps_rel * dual_scale;
             if primal <= eps_pri && dual <= eps_dual {
                 let y: Vec<f64> = self.u.iter().map(|u| u * rho).collect();
+                let c = self
+                    .c
+                    .chunks_exact(block)
+                    .map(|b| DMatrix::from_column_slice(d, p, b))
+                    .collect();
                 let state = AdmmState {
-                    c: self.mats.clone(),
+                    c,
                     z: self.z.clone(),
                     y,
                     rho,

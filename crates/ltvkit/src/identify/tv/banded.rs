@@ -105,19 +105,21 @@ impl BlockBanded {
         Ok(BlockBanded { n, d, m, l })
     }
 
-    /// Overwrites `rhs[k]` (d x cols each) with the solution; no allocation.
-    pub fn solve_in_place(&self, rhs: &mut [DMatrix<f64>]) {
+    /// Overwrites the flat right-hand side (N consecutive column-major d x `cols` blocks)
+    /// with the solution; no allocation.
+    pub fn solve_flat_in_place(&self, rhs: &mut [f64], cols: usize) {
         let (n, d, m) = (self.n, self.d, self.m);
         let dd = d * d;
+        let len = d * cols;
+        debug_assert_eq!(rhs.len(), n * len);
         let at = |k: usize, j: usize| (k * (m + 1) + j) * dd;
         let l = &self.l;
         // Forward: L y = r.
         for k in 0..n {
-            let (lo, hi) = rhs.split_at_mut(k);
-            let cols = hi[0].ncols();
-            let y = hi[0].as_mut_slice();
+            let (lo, hi) = rhs.split_at_mut(k * len);
+            let y = &mut hi[..len];
             for j in 1..=m.min(k) {
-                let prev = lo[k - j].as_slice();
+                let prev = &lo[(k - j) * len..(k - j + 1) * len];
                 let b = at(k, j);
                 for c in 0..cols {
                     for t in 0..d {
@@ -141,11 +143,10 @@ impl BlockBanded {
         }
         // Backward: Lᵀ x = y.
         for k in (0..n).rev() {
-            let (lo, hi) = rhs.split_at_mut(k + 1);
-            let cols = lo[k].ncols();
-            let x = lo[k].as_mut_slice();
+            let (lo, hi) = rhs.split_at_mut((k + 1) * len);
+            let x = &mut lo[k * len..];
             for j in 1..=m.min(n - 1 - k) {
-                let next = hi[j - 1].as_slice();
+                let next = &hi[(j - 1) * len..j * len];
                 let b = at(k + j, j);
                 for c in 0..cols {
                     for r in 0..d {
@@ -209,11 +210,12 @@ mod tests {
         }
         let want = dense.cholesky().unwrap().solve(&flat);
         let f = BlockBanded::new(&diag, &off).unwrap();
-        let mut got = rhs.clone();
-        f.solve_in_place(&mut got);
+        let mut got: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        f.solve_flat_in_place(&mut got, cols);
         for k in 0..n {
             let w = want.view((k * d, 0), (d, cols));
-            assert!((&got[k] - w).amax() < 1e-10, "n={n} d={d} m={m} block {k}");
+            let g = DMatrix::from_column_slice(d, cols, &got[k * d * cols..(k + 1) * d * cols]);
+            assert!((g - w).amax() < 1e-10, "n={n} d={d} m={m} block {k}");
         }
     }
 
