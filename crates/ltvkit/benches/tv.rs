@@ -1,1 +1,212 @@
-fn main() {}
+//! LTVModels ADMM: one solve on a single trajectory (N = 1000, p = 2, q = 1, tolerance 1e-6),
+//! the 17-point λ sweep of the tuning grid with warm starts (and cold, for comparison), and
+//! clarabel on the same problem as a second-order-cone program.
+//!
+//! Before the timings, `main` prints the objective accuracy of each solver against a tightly
+//! converged reference, so that the speed ratio is read at equal accuracy.
+
+use std::sync::OnceLock;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
+use divan::Bencher;
+use ltvkit::identify::tv::{self, DifferenceOrder, Tv, TvParams};
+use ltvkit::{Dataset, Trajectory};
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+const N: usize = 1000;
+const LAMBDA: f64 = 1e-2;
+
+fn main() {
+    report();
+    divan::main();
+}
+
+/// A lightly damped 2-state oscillator whose stiffness and input gain jump at N/2, driven by
+/// white noise, with process noise 1e-2.
+fn dataset() -> &'static Dataset {
+    static DATA: OnceLock<Dataset> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let dt = 0.05;
+        let system = |k: usize| {
+            let (w, g) = if k < N / 2 { (2.0, 1.0) } else { (3.5, 0.6) };
+            let a = DMatrix::from_row_slice(2, 2, &[1.0, dt, -w * w * dt, 1.0 - 0.2 * dt]);
+            let b = DMatrix::from_row_slice(2, 1, &[0.0, g * dt]);
+            (a, b)
+        };
+        let mut x = DMatrix::zeros(2, N + 1);
+        let u = DMatrix::from_fn(1, N, |_, _| rng.sample::<f64, _>(StandardNormal));
+        x[(0, 0)] = 1.0;
+        for k in 0..N {
+            let (a, b) = system(k);
+            let next = &a * x.column(k) + &b * u.column(k);
+            for i in 0..2 {
+                x[(i, k + 1)] = next[i] + 1e-2 * rng.sample::<f64, _>(StandardNormal);
+            }
+        }
+        Dataset::new(vec![Trajectory::new(x, u).unwrap()], dt, 0.0).unwrap()
+    })
+}
+
+fn params(lambda: f64, tol: f64) -> TvParams {
+    TvParams {
+        lambda,
+        eps_abs: tol,
+        eps_rel: tol,
+        max_iter: 1_000_000,
+        ..TvParams::default()
+    }
+}
+
+fn grid() -> Vec<f64> {
+    (0..17).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect()
+}
+
+/// The clarabel SOCP of the same problem (variables `[vec C(k).., t_r..]`).
+struct Socp {
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    constant: f64,
+}
+
+fn socp(data: &Dataset, lambda: f64) -> Socp {
+    let (p, q) = (data.n_states(), data.n_inputs());
+    let d = p + q;
+    let dp = d * p;
+    let n = data.horizon();
+    let inv_n = 1.0 / n as f64;
+    let tr = &data.trajectories[0];
+    let rows = n - 1;
+    let nc = n * dp;
+    let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
+    let mut lin = vec![0.0; nc + rows];
+    let mut constant = 0.0;
+    for k in 0..n {
+        let v = DVector::from_iterator(
+            d,
+            tr.x.column(k).iter().chain(tr.u.column(k).iter()).copied(),
+        );
+        let next = tr.x.column(k + 1);
+        constant += 0.5 * inv_n * next.norm_squared();
+        for j in 0..p {
+            let base = k * dp + j * d;
+            for a in 0..d {
+                for b in a..d {
+                    pi.push(base + a);
+                    pj.push(base + b);
+                    pv.push(v[a] * v[b] * inv_n);
+                }
+                lin[base + a] = -v[a] * next[j] * inv_n;
+            }
+        }
+    }
+    lin[nc..].fill(lambda);
+    let (mut ai, mut aj, mut av) = (vec![], vec![], vec![]);
+    for r in 0..rows {
+        let row0 = r * (1 + dp);
+        ai.push(row0);
+        aj.push(nc + r);
+        av.push(-1.0);
+        for e in 0..dp {
+            ai.extend([row0 + 1 + e, row0 + 1 + e]);
+            aj.extend([r * dp + e, (r + 1) * dp + e]);
+            av.extend([1.0, -1.0]);
+        }
+    }
+    let m = rows * (1 + dp);
+    Socp {
+        p: CscMatrix::new_from_triplets(nc + rows, nc + rows, pi, pj, pv),
+        q: lin,
+        a: CscMatrix::new_from_triplets(m, nc + rows, ai, aj, av),
+        b: vec![0.0; m],
+        cones: vec![SupportedConeT::SecondOrderConeT(1 + dp); rows],
+        constant,
+    }
+}
+
+fn clarabel_solve(s: &Socp, tol: Option<f64>) -> (Vec<DMatrix<f64>>, f64) {
+    let mut settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    if let Some(t) = tol {
+        settings.tol_gap_abs = t;
+        settings.tol_gap_rel = t;
+        settings.tol_feas = t;
+    }
+    let mut solver = DefaultSolver::new(&s.p, &s.q, &s.a, &s.b, &s.cones, settings).unwrap();
+    solver.solve();
+    let dp = 6;
+    let c = (0..N)
+        .map(|k| DMatrix::from_column_slice(3, 2, &solver.solution.x[k * dp..(k + 1) * dp]))
+        .collect();
+    (c, solver.solution.obj_val + s.constant)
+}
+
+fn report() {
+    let data = dataset();
+    let reference = Tv::new(params(LAMBDA, 1e-11)).unwrap().solve(data).unwrap();
+    let f_ref = reference.objective;
+    let fit = Tv::new(params(LAMBDA, 1e-6)).unwrap().solve(data).unwrap();
+    let (c_cl, _) = clarabel_solve(&socp(data, LAMBDA), None);
+    let f_cl = tv::objective(data, &c_cl, LAMBDA, DifferenceOrder::First).unwrap();
+    eprintln!("tv bench: N = {N}, p = 2, q = 1, λ = {LAMBDA:e}; f_ref = {f_ref:.12e} (ADMM at 1e-11, {} iterations)", reference.iterations);
+    eprintln!(
+        "  ADMM tol 1e-6: {} iterations, {} factorizations, ρ = {:.3e}, |f - f_ref|/f_ref = {:.2e}",
+        fit.iterations,
+        fit.factorizations,
+        fit.rho,
+        (fit.objective - f_ref).abs() / f_ref
+    );
+    eprintln!(
+        "  clarabel (default tolerances): |f - f_ref|/f_ref = {:.2e}",
+        (f_cl - f_ref).abs() / f_ref
+    );
+    let sweep = tv::sweep_fits(data, &grid(), &params(0.0, 1e-6));
+    let warm: usize = sweep.iter().map(|r| r.as_ref().unwrap().iterations).sum();
+    let cold: usize = grid()
+        .iter()
+        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap().iterations)
+        .sum();
+    eprintln!("  17-point sweep: {warm} iterations warm-started, {cold} cold");
+}
+
+#[divan::bench(sample_count = 20)]
+fn admm_single_trajectory(bencher: Bencher) {
+    let data = dataset();
+    let tv = Tv::new(params(LAMBDA, 1e-6)).unwrap();
+    bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
+}
+
+#[divan::bench(sample_count = 10)]
+fn admm_sweep_17_warm(bencher: Bencher) {
+    let data = dataset();
+    let grid = grid();
+    let p = params(1.0, 1e-6);
+    bencher.bench(|| tv::sweep(divan::black_box(data), &grid, &p));
+}
+
+#[divan::bench(sample_count = 5)]
+fn admm_sweep_17_cold(bencher: Bencher) {
+    let data = dataset();
+    let grid = grid();
+    bencher.bench(|| {
+        grid.iter()
+            .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(divan::black_box(data)))
+            .collect::<Vec<_>>()
+    });
+}
+
+#[divan::bench(sample_count = 5)]
+fn clarabel_single_trajectory(bencher: Bencher) {
+    let data = dataset();
+    let problem = socp(data, LAMBDA);
+    bencher.bench(|| clarabel_solve(divan::black_box(&problem), None));
+}

@@ -20,8 +20,10 @@ use crate::identify::Identifier;
 use crate::model::LtvModel;
 
 mod admm;
+mod anderson;
 mod banded;
 mod difference;
+mod polish;
 mod refit;
 mod stats;
 
@@ -75,6 +77,11 @@ pub struct TvParams {
     pub adaptive_rho: bool,
     /// Iterations between rebalancing checks. Default 25.
     pub adapt_interval: usize,
+    /// Anderson acceleration memory (0 turns it off). Default 5: extrapolating the ADMM
+    /// fixed-point iteration from its last 5 steps, with a safeguard that falls back to the
+    /// plain step whenever the fixed-point residual grows, cuts the iteration count several
+    /// times on the slowly converging single-trajectory problems.
+    pub anderson: usize,
     /// Debiasing refit between detected change points; `None` (default) returns the TV solution.
     pub refit: Option<RefitParams>,
 }
@@ -91,6 +98,7 @@ impl Default for TvParams {
             rho: None,
             adaptive_rho: true,
             adapt_interval: 25,
+            anderson: 5,
             refit: None,
         }
     }
@@ -155,6 +163,7 @@ impl TvParams {
             rho: self.rho,
             adaptive_rho: self.adaptive_rho,
             adapt_interval: self.adapt_interval,
+            anderson: self.anderson,
         }
     }
 }
@@ -199,7 +208,7 @@ impl Tv {
     /// Fits and returns the diagnostics.
     pub fn solve(&self, data: &Dataset) -> Result<TvFit> {
         let stats = prepare(data)?;
-        let mut admm = Admm::new(&stats, self.params.order);
+        let mut admm = Admm::new(&stats, self.params.order, self.params.anderson);
         let (fit, _) = fit_one(data, &stats, &mut admm, &self.params, None)?;
         Ok(fit)
     }
@@ -248,11 +257,19 @@ fn fit_one(
 ) -> Result<(TvFit, AdmmState)> {
     let (state, report) = admm.solve(params.lambda, &params.settings(), warm)?;
     let p = data.n_states();
-    let penalized = LtvModel::from_stacked(&state.c, p, data.dt)?;
-    let objective = objective(data, &state.c, params.lambda, params.order)?;
+    let mut c = state.c.clone();
+    let mut objective = objective(data, &c, params.lambda, params.order)?;
+    if let Some(polished) = polish::consistent_with(stats, &state.z, params.order) {
+        let f = self::objective(data, &polished, params.lambda, params.order)?;
+        if f < objective {
+            c = polished;
+            objective = f;
+        }
+    }
+    let penalized = LtvModel::from_stacked(&c, p, data.dt)?;
     let (model, change_points) = match &params.refit {
         Some(r) => {
-            let (c, points) = refit::refit(stats, &state.c, params.order, r.threshold, r.window)?;
+            let (c, points) = refit::refit(stats, &c, params.order, r.threshold, r.window)?;
             (LtvModel::from_stacked(&c, p, data.dt)?, points)
         }
         None => (penalized.clone(), Vec::new()),
@@ -287,7 +304,7 @@ pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Res
         Ok(s) => s,
         Err(e) => return lambdas.iter().map(|_| Err(e.clone())).collect(),
     };
-    let mut admm = Admm::new(&stats, params.order);
+    let mut admm = Admm::new(&stats, params.order, params.anderson);
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
     order.sort_by(|&a, &b| lambdas[b].total_cmp(&lambdas[a]));
     let mut results: Vec<Option<Result<TvFit>>> = (0..lambdas.len()).map(|_| None).collect();

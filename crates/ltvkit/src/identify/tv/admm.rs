@@ -15,10 +15,10 @@
 
 use nalgebra::DMatrix;
 
+use super::anderson::Anderson;
 use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
 use super::stats::StepStats;
-use crate::linalg::block_tridiag::{BlockTridiag, BlockTridiagWorkspace};
 use crate::error::{Error, Result};
 
 /// The loop's settings (validated by `TvParams::check`).
@@ -31,6 +31,8 @@ pub(crate) struct AdmmSettings {
     pub rho: Option<f64>,
     pub adaptive_rho: bool,
     pub adapt_interval: usize,
+    /// Anderson memory (0 = plain ADMM).
+    pub anderson: usize,
 }
 
 /// Primal and dual iterates, kept between solves for warm starts along a λ grid.
@@ -56,21 +58,10 @@ pub(crate) struct AdmmReport {
     pub factorizations: usize,
 }
 
-/// The factored C-step matrix `S/N + ρ DᵀD`.
-enum CStep {
-    /// First differences: the shared block-tridiagonal solver (`S/N` plus a path Laplacian).
-    Tridiag(BlockTridiag, BlockTridiagWorkspace),
-    /// Second differences: a block-pentadiagonal band.
-    Banded(BlockBanded),
-}
-
-impl CStep {
-    fn solve_flat_in_place(&mut self, rhs: &mut [f64], cols: usize) {
-        match self {
-            CStep::Tridiag(f, ws) => f.solve_flat_in_place(rhs, cols, ws),
-            CStep::Banded(f) => f.solve_flat_in_place(rhs, cols),
-        }
-    }
+/// The factored C-step matrix `S/N + ρ DᵀD` with its solve scratch.
+struct CStep {
+    factor: BlockBanded,
+    scratch: Vec<f64>,
 }
 
 /// The solver for one dataset's statistics; reusable across λ values.
@@ -84,21 +75,44 @@ pub(crate) struct Admm<'a> {
     linear: Vec<f64>,
     factor: Option<(f64, CStep)>,
     factorizations: usize,
+    anderson: Anderson,
     c: Vec<f64>,
     dc: Vec<f64>,
-    z: Vec<f64>,
-    u: Vec<f64>,
-    z_old: Vec<f64>,
+    /// Fixed-point variable `W = Z + U` (input of the current iteration).
+    w: Vec<f64>,
+    /// `T(W)`.
+    w_out: Vec<f64>,
+    /// The plain `T(W)` kept while an extrapolated point is being tried.
+    w_plain: Vec<f64>,
+    z_in: Vec<f64>,
+    u_in: Vec<f64>,
+    z_out: Vec<f64>,
     diff_buf: Vec<f64>,
-    n_buf: Vec<f64>,
+    block_buf: Vec<f64>,
 }
 
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
+/// `z = prox_{κ‖·‖}(w)` blockwise (group soft threshold), `u = w - z`.
+fn group_threshold(w: &[f64], block: usize, kappa: f64, z: &mut [f64], u: &mut [f64]) {
+    for ((wb, zb), ub) in w
+        .chunks_exact(block)
+        .zip(z.chunks_exact_mut(block))
+        .zip(u.chunks_exact_mut(block))
+    {
+        let nrm = wb.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let shrink = if nrm > kappa { 1.0 - kappa / nrm } else { 0.0 };
+        for ((&wi, zi), ui) in wb.iter().zip(zb.iter_mut()).zip(ub.iter_mut()) {
+            *zi = shrink * wi;
+            *ui = wi - *zi;
+        }
+    }
+}
+
 impl<'a> Admm<'a> {
-    pub fn new(stats: &'a StepStats, order: DifferenceOrder) -> Self {
+    pub fn new(stats: &'a StepStats, order: DifferenceOrder, memory: usize) -> Self {
         let n = stats.horizon();
         let (d, p) = (stats.dim(), stats.n_states);
         let block = d * p;
@@ -108,6 +122,7 @@ impl<'a> Admm<'a> {
         for t in &stats.cross {
             linear.extend(t.iter().map(|v| v * inv_n));
         }
+        let nz = n_diff * block;
         Admm {
             stats,
             order,
@@ -117,13 +132,17 @@ impl<'a> Admm<'a> {
             linear,
             factor: None,
             factorizations: 0,
+            anderson: Anderson::new(memory, nz),
             c: vec![0.0; n * block],
-            dc: vec![0.0; n_diff * block],
-            z: vec![0.0; n_diff * block],
-            u: vec![0.0; n_diff * block],
-            z_old: vec![0.0; n_diff * block],
-            diff_buf: vec![0.0; n_diff * block],
-            n_buf: vec![0.0; n * block],
+            dc: vec![0.0; nz],
+            w: vec![0.0; nz],
+            w_out: vec![0.0; nz],
+            w_plain: vec![0.0; nz],
+            z_in: vec![0.0; nz],
+            u_in: vec![0.0; nz],
+            z_out: vec![0.0; nz],
+            diff_buf: vec![0.0; nz],
+            block_buf: vec![0.0; block],
         }
     }
 
@@ -146,40 +165,78 @@ impl<'a> Admm<'a> {
             return Ok(());
         }
         let inv_n = 1.0 / self.n as f64;
-        let (d, p) = (self.stats.dim(), self.stats.n_states);
-        let step = match self.order {
-            DifferenceOrder::First => {
-                let weights = vec![rho; self.n - 1];
-                let f = BlockTridiag::laplacian_flat(
-                    d,
-                    self.n,
-                    |k| self.stats.gram[k].as_slice(),
-                    inv_n,
-                    &weights,
-                )
-                .map_err(|e| c_step_error(e, rho))?;
-                let ws = f.workspace(p);
-                CStep::Tridiag(f, ws)
-            }
-            DifferenceOrder::Second => {
-                let band = self.order.gram_band(self.n);
-                let diag: Vec<DMatrix<f64>> = self
-                    .stats
-                    .gram
-                    .iter()
-                    .zip(&band[0])
-                    .map(|(s, &deg)| s * inv_n + DMatrix::identity(d, d) * (rho * deg))
-                    .collect();
-                let off: Vec<Vec<f64>> = band[1..]
-                    .iter()
-                    .map(|b| b.iter().map(|&a| a * rho).collect())
-                    .collect();
-                CStep::Banded(BlockBanded::new(&diag, &off).map_err(|e| c_step_error(e, rho))?)
-            }
-        };
-        self.factor = Some((rho, step));
+        let d = self.stats.dim();
+        let band = self.order.gram_band(self.n);
+        let diag: Vec<DMatrix<f64>> = self
+            .stats
+            .gram
+            .iter()
+            .zip(&band[0])
+            .map(|(s, &deg)| s * inv_n + DMatrix::identity(d, d) * (rho * deg))
+            .collect();
+        let off: Vec<Vec<f64>> = band[1..]
+            .iter()
+            .map(|b| b.iter().map(|&a| a * rho).collect())
+            .collect();
+        let factor = BlockBanded::new(&diag, &off).map_err(|e| c_step_error(e, rho))?;
+        self.factor = Some((
+            rho,
+            CStep {
+                factor,
+                scratch: vec![0.0; d],
+            },
+        ));
         self.factorizations += 1;
         Ok(())
+    }
+
+    /// `‖scale · Dᵀ x‖` without forming `Dᵀ x`.
+    fn transpose_norm(&mut self, x: &[f64], scale: f64) -> f64 {
+        let w = self.order.stencil();
+        let block = self.block;
+        let mut sum = 0.0;
+        for k in 0..self.n {
+            self.block_buf.fill(0.0);
+            for (i, &wi) in w.iter().enumerate() {
+                if k >= i && k - i < self.n_diff {
+                    let r = k - i;
+                    for (b, v) in self.block_buf.iter_mut().zip(&x[r * block..(r + 1) * block]) {
+                        *b += wi * v;
+                    }
+                }
+            }
+            sum += self.block_buf.iter().map(|v| v * v).sum::<f64>();
+        }
+        scale * sum.sqrt()
+    }
+
+    /// One ADMM iteration from `w`: writes `T(w)` to `w_out`, C to `c`, `DC` to `dc` and the
+    /// iteration's `Z`, `U` to `z_in`, `u_in`.
+    fn iterate(&mut self, rho: f64, kappa: f64, alpha: f64) {
+        let block = self.block;
+        group_threshold(&self.w, block, kappa, &mut self.z_in, &mut self.u_in);
+        // C-step: (S/N + ρ DᵀD) C = Θ/N + ρ Dᵀ(Z - U).
+        self.c.copy_from_slice(&self.linear);
+        for ((t, z), u) in self.diff_buf.iter_mut().zip(&self.z_in).zip(&self.u_in) {
+            *t = rho * (z - u);
+        }
+        self.order
+            .apply_transpose_add(&self.diff_buf, block, 1.0, &mut self.c);
+        let cols = self.stats.n_states;
+        let (_, step) = self.factor.as_mut().expect("factored before iterating");
+        step.factor
+            .solve_flat_in_place(&mut self.c, cols, &mut step.scratch);
+        self.order.apply(&self.c, block, &mut self.dc);
+        // Over-relaxed Z-step input: T(W) = α DC + (1-α) Z + U.
+        for (((o, dc), z), u) in self
+            .w_out
+            .iter_mut()
+            .zip(&self.dc)
+            .zip(&self.z_in)
+            .zip(&self.u_in)
+        {
+            *o = alpha * dc + (1.0 - alpha) * z + u;
+        }
     }
 
     /// Solves for one λ, starting from `warm` (its dual rescaled by the λ ratio) or from zero.
@@ -198,121 +255,128 @@ impl<'a> Admm<'a> {
         let mut rho = rho0;
         match warm {
             Some(w) => {
-                self.z.copy_from_slice(&w.z);
                 let scale = lambda / w.lambda / rho;
-                for (u, y) in self.u.iter_mut().zip(&w.y) {
-                    *u = y * scale;
+                for ((wi, z), y) in self.w.iter_mut().zip(&w.z).zip(&w.y) {
+                    *wi = z + y * scale;
                 }
             }
-            None => {
-                self.z.fill(0.0);
-                self.u.fill(0.0);
-            }
+            None => self.w.fill(0.0),
         }
         self.factorizations = 0;
         self.factor(rho)?;
+        self.anderson.reset();
         let alpha = settings.alpha;
-        let sqrt_nz = ((self.n_diff * block) as f64).sqrt();
-        let sqrt_nc = ((self.n * block) as f64).sqrt();
         let (mut primal, mut dual) = (f64::INFINITY, f64::INFINITY);
+        let mut trying_extrapolation = false;
+        let mut last_residual = f64::INFINITY;
         for iter in 1..=settings.max_iter {
-            // C-step.
-            self.c.copy_from_slice(&self.linear);
-            for ((t, z), u) in self.diff_buf.iter_mut().zip(&self.z).zip(&self.u) {
-                *t = z - u;
-            }
-            self.order
-                .apply_transpose_add(&self.diff_buf, block, rho, &mut self.c);
-            let (_, step) = self.factor.as_mut().expect("factored above");
-            step.solve_flat_in_place(&mut self.c, p);
-            self.order.apply(&self.c, block, &mut self.dc);
-
-            // Z-step (group soft threshold of the over-relaxed point) and dual update.
-            self.z_old.copy_from_slice(&self.z);
             let kappa = lambda / rho;
-            for r in 0..self.n_diff {
-                let span = r * block..(r + 1) * block;
-                let (dc, z, u) = (
-                    &self.dc[span.clone()],
-                    &mut self.z[span.clone()],
-                    &mut self.u[span],
-                );
-                let mut w_sq = 0.0;
-                for i in 0..block {
-                    let w = alpha * dc[i] + (1.0 - alpha) * z[i] + u[i];
-                    u[i] = w;
-                    w_sq += w * w;
-                }
-                let w_norm = w_sq.sqrt();
-                let shrink = if w_norm > kappa {
-                    1.0 - kappa / w_norm
-                } else {
-                    0.0
-                };
-                for i in 0..block {
-                    z[i] = shrink * u[i];
-                    u[i] -= z[i];
-                }
+            self.iterate(rho, kappa, alpha);
+            let residual = self
+                .w_out
+                .iter()
+                .zip(&self.w)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            if trying_extrapolation && !(residual <= last_residual) {
+                // Safeguard: the extrapolated point made things worse; resume from the plain
+                // iterate it replaced and forget the history.
+                std::mem::swap(&mut self.w, &mut self.w_plain);
+                self.anderson.reset();
+                trying_extrapolation = false;
+                continue;
             }
+            last_residual = residual;
 
-            // Residuals and tolerances.
+            // Certificates at (C, Z_out = prox(T(W)), U_out = T(W) - Z_out): the primal
+            // residual DC - Z_out and the exact stationarity residual
+            // ∇g(C) + ρ DᵀU_out = ρ Dᵀ((α-1)(DC - Z) + (Z - Z_out)).
+            group_threshold(&self.w_out, block, kappa, &mut self.z_out, &mut self.diff_buf);
             let mut r_sq = 0.0;
-            for (a, b) in self.dc.iter().zip(&self.z) {
+            for (a, b) in self.dc.iter().zip(&self.z_out) {
                 r_sq += (a - b) * (a - b);
             }
             primal = r_sq.sqrt();
-            for ((t, z), zo) in self.diff_buf.iter_mut().zip(&self.z).zip(&self.z_old) {
-                *t = z - zo;
-            }
-            self.n_buf.fill(0.0);
-            self.order
-                .apply_transpose_add(&self.diff_buf, block, rho, &mut self.n_buf);
-            dual = norm(&self.n_buf);
-            self.n_buf.fill(0.0);
-            self.order
-                .apply_transpose_add(&self.u, block, rho, &mut self.n_buf);
-            let dual_scale = norm(&self.n_buf);
-            let primal_scale = norm(&self.dc).max(norm(&self.z));
-            let eps_pri = sqrt_nz * settings.eps_abs + settings.eps_rel * primal_scale;
-            let eps_dual = sqrt_nc * settings.eps_abs + settings.eps_rel * dual_scale;
-            if primal <= eps_pri && dual <= eps_dual {
-                let y: Vec<f64> = self.u.iter().map(|u| u * rho).collect();
-                let c = self
-                    .c
-                    .chunks_exact(block)
-                    .map(|b| DMatrix::from_column_slice(d, p, b))
-                    .collect();
-                let state = AdmmState {
-                    c,
-                    z: self.z.clone(),
-                    y,
-                    rho,
-                    lambda,
-                };
-                let report = AdmmReport {
-                    iterations: iter,
-                    primal,
-                    dual,
-                    rho,
-                    factorizations: self.factorizations,
-                };
-                return Ok((state, report));
-            }
-
-            // Residual balancing on the relative residuals.
-            if settings.adaptive_rho && iter % settings.adapt_interval == 0 {
-                let rel_p = primal / primal_scale.max(f64::MIN_POSITIVE);
-                let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
-                let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
-                if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
-                    let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
-                    if new_rho != rho {
-                        let s = rho / new_rho;
-                        self.u.iter_mut().for_each(|u| *u *= s);
-                        rho = new_rho;
-                        self.factor(rho)?;
+            let primal_scale = norm(&self.dc).max(norm(&self.z_out));
+            let eps_pri = settings.eps_abs + settings.eps_rel * primal_scale;
+            let adapt = settings.adaptive_rho && iter % settings.adapt_interval == 0;
+            if primal <= eps_pri || adapt {
+                let u_out = std::mem::take(&mut self.diff_buf);
+                let dual_scale = self.transpose_norm(&u_out, rho);
+                self.diff_buf = u_out;
+                let mut s_vec = std::mem::take(&mut self.diff_buf);
+                // Reuse the buffer: s = (α-1)(DC - Z) + (Z - Z_out); U_out is recomputed below.
+                for (((s, dc), z), zo) in s_vec
+                    .iter_mut()
+                    .zip(&self.dc)
+                    .zip(&self.z_in)
+                    .zip(&self.z_out)
+                {
+                    *s = (alpha - 1.0) * (dc - z) + (z - zo);
+                }
+                dual = self.transpose_norm(&s_vec, rho);
+                self.diff_buf = s_vec;
+                let eps_dual = settings.eps_abs + settings.eps_rel * dual_scale;
+                if primal <= eps_pri && dual <= eps_dual {
+                    let c = self
+                        .c
+                        .chunks_exact(block)
+                        .map(|b| DMatrix::from_column_slice(d, p, b))
+                        .collect();
+                    let y = self
+                        .w_out
+                        .iter()
+                        .zip(&self.z_out)
+                        .map(|(w, z)| rho * (w - z))
+                        .collect();
+                    let state = AdmmState {
+                        c,
+                        z: self.z_out.clone(),
+                        y,
+                        rho,
+                        lambda,
+                    };
+                    let report = AdmmReport {
+                        iterations: iter,
+                        primal,
+                        dual,
+                        rho,
+                        factorizations: self.factorizations,
+                    };
+                    return Ok((state, report));
+                }
+                if adapt {
+                    // Residual balancing on the relative residuals.
+                    let rel_p = primal / primal_scale.max(f64::MIN_POSITIVE);
+                    let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
+                    let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
+                    if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
+                        let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
+                        if new_rho != rho {
+                            // Keep Z and the unscaled dual ρU: W = Z + U (ρ_old / ρ_new).
+                            let s = rho / new_rho;
+                            for (w, z) in self.w_out.iter_mut().zip(&self.z_out) {
+                                *w = z + (*w - z) * s;
+                            }
+                            rho = new_rho;
+                            self.factor(rho)?;
+                            self.anderson.reset();
+                            last_residual = f64::INFINITY;
+                        }
                     }
                 }
+            }
+
+            // Next input: the Anderson extrapolation when available, else T(W).
+            if self.anderson.step(&self.w, &self.w_out, &mut self.w_plain) {
+                // w_plain now holds the extrapolated point; keep T(W) for the safeguard.
+                std::mem::swap(&mut self.w, &mut self.w_plain);
+                self.w_plain.copy_from_slice(&self.w_out);
+                trying_extrapolation = true;
+            } else {
+                std::mem::swap(&mut self.w, &mut self.w_out);
+                trying_extrapolation = false;
             }
         }
         Err(Error::NotConverged {

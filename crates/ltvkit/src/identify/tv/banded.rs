@@ -15,7 +15,8 @@ pub(crate) struct BlockBanded {
     n: usize,
     d: usize,
     m: usize,
-    /// Block `(k, k-j)` of L at `(k*(m+1)+j)*d*d`, column-major d x d.
+    /// Block `(k, k-j)` of L at `(k*(m+1)+j)*d*d`, column-major d x d; the diagonal blocks
+    /// hold `L_kk⁻¹` instead of `L_kk`.
     l: Vec<f64>,
 }
 
@@ -102,70 +103,172 @@ impl BlockBanded {
                 }
             }
         }
+        // Replace each diagonal factor by its (lower-triangular) inverse: the solves then
+        // multiply instead of dividing, which is what bounds their speed on small blocks.
+        let mut inv = vec![0.0; dd];
+        for k in 0..n {
+            let b = at(k, 0);
+            let lkk = &l[b..b + dd];
+            inv.fill(0.0);
+            for c in 0..d {
+                inv[c + c * d] = 1.0 / lkk[c + c * d];
+                for r in c + 1..d {
+                    let mut v = 0.0;
+                    for t in c..r {
+                        v -= lkk[r + t * d] * inv[t + c * d];
+                    }
+                    inv[r + c * d] = v / lkk[r + r * d];
+                }
+            }
+            l[b..b + dd].copy_from_slice(&inv);
+        }
         Ok(BlockBanded { n, d, m, l })
     }
 
     /// Overwrites the flat right-hand side (N consecutive column-major d x `cols` blocks)
-    /// with the solution; no allocation.
-    pub fn solve_flat_in_place(&self, rhs: &mut [f64], cols: usize) {
+    /// with the solution; `tmp` is scratch of at least d entries (no allocation).
+    pub fn solve_flat_in_place(&self, rhs: &mut [f64], cols: usize, tmp: &mut [f64]) {
+        // Small blocks (the usual case: d = p + q of a few states and inputs) get a kernel
+        // with the block size known at compile time, fully unrolled.
+        match self.d {
+            1 => self.solve_fixed::<1>(rhs, cols),
+            2 => self.solve_fixed::<2>(rhs, cols),
+            3 => self.solve_fixed::<3>(rhs, cols),
+            4 => self.solve_fixed::<4>(rhs, cols),
+            5 => self.solve_fixed::<5>(rhs, cols),
+            6 => self.solve_fixed::<6>(rhs, cols),
+            _ => self.solve_dynamic(rhs, cols, tmp),
+        }
+    }
+
+    fn solve_fixed<const D: usize>(&self, rhs: &mut [f64], cols: usize) {
+        let (n, m) = (self.n, self.m);
+        let dd = D * D;
+        let len = D * cols;
+        debug_assert_eq!(rhs.len(), n * len);
+        let l = &self.l;
+        for k in 0..n {
+            let (lo, hi) = rhs.split_at_mut(k * len);
+            for c in 0..cols {
+                let mut t = [0.0; D];
+                t.copy_from_slice(&hi[c * D..(c + 1) * D]);
+                for j in 1..=m.min(k) {
+                    let at = (k * (m + 1) + j) * dd;
+                    let b = &l[at..at + dd];
+                    let off = (k - j) * len + c * D;
+                    let prev = &lo[off..off + D];
+                    for tt in 0..D {
+                        let pv = prev[tt];
+                        for r in 0..D {
+                            t[r] -= b[r + tt * D] * pv;
+                        }
+                    }
+                }
+                let at = k * (m + 1) * dd;
+                let inv = &l[at..at + dd];
+                let y = &mut hi[c * D..(c + 1) * D];
+                for r in 0..D {
+                    let mut v = 0.0;
+                    for tt in 0..=r {
+                        v += inv[r + tt * D] * t[tt];
+                    }
+                    y[r] = v;
+                }
+            }
+        }
+        for k in (0..n).rev() {
+            let (lo, hi) = rhs.split_at_mut((k + 1) * len);
+            for c in 0..cols {
+                let mut t = [0.0; D];
+                t.copy_from_slice(&lo[k * len + c * D..k * len + (c + 1) * D]);
+                for j in 1..=m.min(n - 1 - k) {
+                    let at = ((k + j) * (m + 1) + j) * dd;
+                    let b = &l[at..at + dd];
+                    let off = (j - 1) * len + c * D;
+                    let next = &hi[off..off + D];
+                    for r in 0..D {
+                        let mut sum = 0.0;
+                        for tt in 0..D {
+                            sum += b[tt + r * D] * next[tt];
+                        }
+                        t[r] -= sum;
+                    }
+                }
+                let at = k * (m + 1) * dd;
+                let inv = &l[at..at + dd];
+                let x = &mut lo[k * len + c * D..k * len + (c + 1) * D];
+                for r in 0..D {
+                    let mut v = 0.0;
+                    for tt in r..D {
+                        v += inv[tt + r * D] * t[tt];
+                    }
+                    x[r] = v;
+                }
+            }
+        }
+    }
+
+    fn solve_dynamic(&self, rhs: &mut [f64], cols: usize, tmp: &mut [f64]) {
         let (n, d, m) = (self.n, self.d, self.m);
         let dd = d * d;
         let len = d * cols;
         debug_assert_eq!(rhs.len(), n * len);
         let at = |k: usize, j: usize| (k * (m + 1) + j) * dd;
         let l = &self.l;
-        // Forward: L y = r.
+        let tmp = &mut tmp[..d];
+        // Forward: y_k = L_kk⁻¹ (r_k - Σ_j L_{k,k-j} y_{k-j}).
         for k in 0..n {
             let (lo, hi) = rhs.split_at_mut(k * len);
             let y = &mut hi[..len];
-            for j in 1..=m.min(k) {
-                let prev = &lo[(k - j) * len..(k - j + 1) * len];
-                let b = at(k, j);
-                for c in 0..cols {
-                    for t in 0..d {
-                        let pv = prev[t + c * d];
-                        for r in 0..d {
-                            y[r + c * d] -= l[b + r + t * d] * pv;
+            for c in 0..cols {
+                let yc = &mut y[c * d..(c + 1) * d];
+                tmp.copy_from_slice(yc);
+                for j in 1..=m.min(k) {
+                    let prev = &lo[(k - j) * len + c * d..(k - j) * len + (c + 1) * d];
+                    let b = &l[at(k, j)..at(k, j) + dd];
+                    for (t, &pv) in prev.iter().enumerate() {
+                        let col = &b[t * d..(t + 1) * d];
+                        for (o, &lv) in tmp.iter_mut().zip(col) {
+                            *o -= lv * pv;
                         }
                     }
                 }
-            }
-            let b = at(k, 0);
-            for c in 0..cols {
-                for r in 0..d {
-                    let mut v = y[r + c * d];
-                    for t in 0..r {
-                        v -= l[b + r + t * d] * y[t + c * d];
+                let inv = &l[at(k, 0)..at(k, 0) + dd];
+                yc.fill(0.0);
+                for (t, &tv) in tmp.iter().enumerate() {
+                    for r in t..d {
+                        yc[r] += inv[r + t * d] * tv;
                     }
-                    y[r + c * d] = v / l[b + r + r * d];
                 }
             }
         }
-        // Backward: Lᵀ x = y.
+        // Backward: x_k = L_kk⁻ᵀ (y_k - Σ_j L_{k+j,k}ᵀ x_{k+j}).
         for k in (0..n).rev() {
             let (lo, hi) = rhs.split_at_mut((k + 1) * len);
             let x = &mut lo[k * len..];
-            for j in 1..=m.min(n - 1 - k) {
-                let next = &hi[(j - 1) * len..j * len];
-                let b = at(k + j, j);
-                for c in 0..cols {
-                    for r in 0..d {
+            for c in 0..cols {
+                let xc = &mut x[c * d..(c + 1) * d];
+                tmp.copy_from_slice(xc);
+                for j in 1..=m.min(n - 1 - k) {
+                    let next = &hi[(j - 1) * len + c * d..(j - 1) * len + (c + 1) * d];
+                    let b = &l[at(k + j, j)..at(k + j, j) + dd];
+                    for (r, o) in tmp.iter_mut().enumerate() {
+                        let col = &b[r * d..(r + 1) * d];
                         let mut sum = 0.0;
-                        for t in 0..d {
-                            sum += l[b + t + r * d] * next[t + c * d];
+                        for (&lv, &nv) in col.iter().zip(next) {
+                            sum += lv * nv;
                         }
-                        x[r + c * d] -= sum;
+                        *o -= sum;
                     }
                 }
-            }
-            let b = at(k, 0);
-            for c in 0..cols {
-                for r in (0..d).rev() {
-                    let mut v = x[r + c * d];
-                    for t in r + 1..d {
-                        v -= l[b + t + r * d] * x[t + c * d];
+                let inv = &l[at(k, 0)..at(k, 0) + dd];
+                for (r, o) in xc.iter_mut().enumerate() {
+                    let col = &inv[r * d..(r + 1) * d];
+                    let mut sum = 0.0;
+                    for t in r..d {
+                        sum += col[t] * tmp[t];
                     }
-                    x[r + c * d] = v / l[b + r + r * d];
+                    *o = sum;
                 }
             }
         }
@@ -211,7 +314,7 @@ mod tests {
         let want = dense.cholesky().unwrap().solve(&flat);
         let f = BlockBanded::new(&diag, &off).unwrap();
         let mut got: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
-        f.solve_flat_in_place(&mut got, cols);
+        f.solve_flat_in_place(&mut got, cols, &mut [0.0; 8]);
         for k in 0..n {
             let w = want.view((k * d, 0), (d, cols));
             let g = DMatrix::from_column_slice(d, cols, &got[k * d * cols..(k + 1) * d * cols]);
@@ -221,7 +324,7 @@ mod tests {
 
     #[test]
     fn matches_dense_cholesky() {
-        for (i, &(n, d, m)) in [(1, 1, 1), (5, 3, 1), (7, 2, 2), (12, 4, 2), (3, 3, 2), (9, 1, 3)]
+        for (i, &(n, d, m)) in [(1, 1, 1), (5, 3, 1), (7, 2, 2), (12, 4, 2), (3, 3, 2), (9, 1, 3), (6, 7, 1), (5, 8, 2), (4, 6, 2)]
             .iter()
             .enumerate()
         {

@@ -1,0 +1,72 @@
+//! Polishing of the ADMM point. ADMM stops with `DC ≈ Z` but not equal; since the penalty is
+//! a sum of non-squared norms, the many tiny differences `(DC)_r` left where `Z_r = 0` add up
+//! linearly in the objective. The sequence whose differences are exactly `Z`,
+//! `C(k) = P_k(Z) + Σ_{j<m} (k/N)^j B_j` (a particular solution plus the null space of D),
+//! with the null-space coefficients `B_j` fitted by least squares to the data, costs O(N d² p)
+//! and usually has a lower objective; the caller keeps whichever is lower.
+
+use nalgebra::DMatrix;
+
+use super::difference::DifferenceOrder;
+use super::stats::StepStats;
+
+pub(crate) fn consistent_with(
+    stats: &StepStats,
+    z: &[f64],
+    order: DifferenceOrder,
+) -> Option<Vec<DMatrix<f64>>> {
+    let n = stats.horizon();
+    let (d, p) = (stats.dim(), stats.n_states);
+    let block = d * p;
+    let m = order.order();
+    if n <= m {
+        return None;
+    }
+    // Particular solution with P_0 = .. = P_{m-1} = 0.
+    let mut part = vec![DMatrix::<f64>::zeros(d, p); n];
+    for (r, zr) in z.chunks_exact(block).enumerate() {
+        let zr = DMatrix::from_column_slice(d, p, zr);
+        part[r + m] = match order {
+            DifferenceOrder::First => &part[r] + zr,
+            DifferenceOrder::Second => zr + &part[r + 1] * 2.0 - &part[r],
+        };
+    }
+    // Normal equations of the null-space coefficients.
+    let mut gram = DMatrix::zeros(m * d, m * d);
+    let mut rhs = DMatrix::zeros(m * d, p);
+    for k in 0..n {
+        let tau = k as f64 / n as f64;
+        let resid = &stats.cross[k] - &stats.gram[k] * &part[k];
+        for a in 0..m {
+            let ta = tau.powi(a as i32);
+            for b in 0..m {
+                let tab = ta * tau.powi(b as i32);
+                let mut view = gram.view_mut((a * d, b * d), (d, d));
+                for (g, s) in view.iter_mut().zip(stats.gram[k].iter()) {
+                    *g += tab * s;
+                }
+            }
+            let mut view = rhs.view_mut((a * d, 0), (d, p));
+            for (g, r) in view.iter_mut().zip(resid.iter()) {
+                *g += ta * r;
+            }
+        }
+    }
+    let coef: DMatrix<f64> = gram.cholesky()?.solve(&rhs);
+    if coef.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    Some(
+        part.into_iter()
+            .enumerate()
+            .map(|(k, pk)| {
+                let tau = k as f64 / n as f64;
+                let mut ck = pk;
+                for a in 0..m {
+                    ck += coef.rows(a * d, d) * tau.powi(a as i32);
+                }
+                ck
+            })
+            .collect(),
+    )
+}
