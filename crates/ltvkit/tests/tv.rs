@@ -60,3 +60,262 @@ fn matches_clarabel_second_differences() {
         assert!(diff <= 1e-4, "seed {seed}: solution diff {diff:e}");
     }
 }
+
+/// Stationarity `∇g(C) + λ DᵀΓ = 0` with `Γ_r ∈ ∂‖(DC)_r‖_F`: Γ is the least-squares solution of
+/// `DᵀΓ = -∇g/λ` computed densely here (D has full row rank), independently of the solver's dual.
+/// Returns (stationarity residual, max ‖Γ_r‖ - 1, max misalignment on the active differences).
+fn subgradient_check(
+    data: &Dataset,
+    c: &[DMatrix<f64>],
+    lambda: f64,
+    order: DifferenceOrder,
+) -> (f64, f64, f64) {
+    let (s, t, _) = step_stats(data);
+    let n = c.len();
+    let inv_n = 1.0 / n as f64;
+    let grad: Vec<DMatrix<f64>> = (0..n).map(|k| (&s[k] * &c[k] - &t[k]) * inv_n).collect();
+    let w: &[f64] = match order {
+        DifferenceOrder::First => &[-1.0, 1.0],
+        DifferenceOrder::Second => &[1.0, -2.0, 1.0],
+    };
+    let rows = n - (w.len() - 1);
+    let mut dmat = DMatrix::zeros(rows, n);
+    for r in 0..rows {
+        for (i, &wi) in w.iter().enumerate() {
+            dmat[(r, r + i)] = wi;
+        }
+    }
+    let ddt = (&dmat * dmat.transpose()).cholesky().unwrap();
+    let (d, p) = c[0].shape();
+    let mut gamma = vec![DMatrix::zeros(d, p); rows];
+    let mut stat_sq = 0.0;
+    for i in 0..d {
+        for j in 0..p {
+            let g = nalgebra::DVector::from_fn(n, |k, _| grad[k][(i, j)] / lambda);
+            let ge = ddt.solve(&(-(&dmat * &g)));
+            let res = dmat.transpose() * &ge + &g;
+            stat_sq += res.norm_squared();
+            for r in 0..rows {
+                gamma[r][(i, j)] = ge[r];
+            }
+        }
+    }
+    let mut norm_excess = f64::NEG_INFINITY;
+    let mut misalign: f64 = 0.0;
+    for r in 0..rows {
+        let mut diff = DMatrix::zeros(d, p);
+        for (i, &wi) in w.iter().enumerate() {
+            diff += &c[r + i] * wi;
+        }
+        norm_excess = norm_excess.max(gamma[r].norm() - 1.0);
+        if diff.norm() > 1e-4 {
+            misalign = misalign.max((&gamma[r] - &diff / diff.norm()).norm());
+        }
+    }
+    (stat_sq.sqrt(), norm_excess, misalign)
+}
+
+#[test]
+fn subgradient_conditions_hold() {
+    let cases = [
+        (31, vec![60], 1e-2, DifferenceOrder::First),
+        (32, vec![40, 40, 25], 3e-3, DifferenceOrder::First),
+        (33, vec![50, 50], 1e-2, DifferenceOrder::Second),
+    ];
+    for (seed, lengths, lambda, order) in cases {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let fit = Tv::new(tight(lambda, order)).unwrap().solve(&data).unwrap();
+        let (stat, excess, misalign) =
+            subgradient_check(&data, &stacked(&fit.penalized), lambda, order);
+        println!("seed {seed}: stationarity {stat:.2e}, ‖Γ‖-1 {excess:.2e}, misalignment {misalign:.2e}");
+        // Γ = -(DDᵀ)⁻¹D∇g/λ amplifies the solver's error by cond(DDᵀ) (~N² for first and ~N⁴
+        // for second differences), hence the looser bounds for second differences.
+        let (norm_tol, align_tol) = match order {
+            DifferenceOrder::First => (1e-6, 1e-5),
+            DifferenceOrder::Second => (1e-4, 1e-3),
+        };
+        assert!(stat <= 1e-9, "seed {seed}: stationarity residual {stat:e}");
+        assert!(excess <= norm_tol, "seed {seed}: ‖Γ_r‖ exceeds 1 by {excess:e}");
+        assert!(misalign <= align_tol, "seed {seed}: subgradient misaligned by {misalign:e}");
+    }
+}
+
+/// Noise-free data of a system whose (A, B) jumps once at step 100 of 200.
+fn single_jump(seed: u64) -> (Dataset, [(DMatrix<f64>, DMatrix<f64>); 2]) {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let first = random_system(&mut rng, 2, 1);
+    let second = random_system(&mut rng, 2, 1);
+    let (f, s) = (first.clone(), second.clone());
+    let systems = move |k: usize| if k < 100 { f.clone() } else { s.clone() };
+    let traj = simulate(&mut rng, &systems, 2, 1, 200, 0.0);
+    (Dataset::new(vec![traj], 0.1, 0.0).unwrap(), [first, second])
+}
+
+#[test]
+fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
+    for seed in [41, 42, 43] {
+        let (data, truth) = single_jump(seed);
+        let params = TvParams {
+            refit: Some(RefitParams {
+                threshold: 1e-2,
+                window: 2,
+            }),
+            ..tight(1e-3, DifferenceOrder::First)
+        };
+        let fit = Tv::new(params).unwrap().solve(&data).unwrap();
+        let jumps = fit.penalized.variation();
+        let (at, _) = jumps
+            .iter()
+            .enumerate()
+            .fold((0, 0.0), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+        let located = at + 1;
+        assert!(located.abs_diff(100) <= 2, "seed {seed}: largest jump at step {located}");
+        assert_eq!(fit.change_points, vec![100], "seed {seed}");
+        for k in [0, 57, 99, 100, 150, 199] {
+            let (a, b) = &truth[usize::from(k >= 100)];
+            let ea = (fit.model.a(k) - a).amax();
+            let eb = (fit.model.b(k) - b).amax();
+            assert!(ea <= 1e-6 && eb <= 1e-6, "seed {seed}, step {k}: A err {ea:e}, B err {eb:e}");
+        }
+    }
+}
+
+/// Time-invariant least squares from the stacked regressors, by SVD.
+fn lti_least_squares(data: &Dataset) -> DMatrix<f64> {
+    let (p, q) = (data.n_states(), data.n_inputs());
+    let rows: usize = data.trajectories.iter().map(|t| t.len()).sum();
+    let mut v = DMatrix::zeros(rows, p + q);
+    let mut y = DMatrix::zeros(rows, p);
+    let mut i = 0;
+    for t in &data.trajectories {
+        for k in 0..t.len() {
+            for a in 0..p {
+                v[(i, a)] = t.x[(a, k)];
+                y[(i, a)] = t.x[(a, k + 1)];
+            }
+            for a in 0..q {
+                v[(i, p + a)] = t.u[(a, k)];
+            }
+            i += 1;
+        }
+    }
+    v.svd(true, true).solve(&y, 1e-14).unwrap()
+}
+
+#[test]
+fn large_lambda_gives_the_time_invariant_least_squares_model() {
+    for (seed, lengths) in [(51, vec![80]), (52, vec![50, 35, 50])] {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let c_ls = lti_least_squares(&data);
+        // The smallest λ at which the constant model is optimal: max_r ‖Σ_{k<=r} ∇g_k‖.
+        let (s, t, _) = step_stats(&data);
+        let n = data.horizon();
+        let mut partial = DMatrix::zeros(3, 2);
+        let mut lambda_max: f64 = 0.0;
+        for k in 0..n - 1 {
+            partial += (&s[k] * &c_ls - &t[k]) / n as f64;
+            lambda_max = lambda_max.max(partial.norm());
+        }
+        let fit = Tv::new(tight(2.0 * lambda_max, DifferenceOrder::First))
+            .unwrap()
+            .solve(&data)
+            .unwrap();
+        for k in 0..n {
+            let err = (fit.penalized.stacked(k) - &c_ls).amax();
+            assert!(err <= 1e-6, "seed {seed}, step {k}: {err:e}");
+        }
+    }
+}
+
+#[test]
+fn warm_started_sweep_matches_independent_solves() {
+    let data = jump_dataset(61, 2, 1, &[150], 0.05);
+    let grid: Vec<f64> = (0..9).map(|i| 10f64.powf(-5.0 + 0.5 * i as f64)).collect();
+    let params = tight(1.0, DifferenceOrder::First);
+    let sweep = tv::sweep_fits(&data, &grid, &params);
+    let models = tv::sweep(&data, &grid, &params);
+    assert_eq!(sweep.len(), grid.len());
+    let (mut warm, mut cold) = (0, 0);
+    for ((&lambda, fit), model) in grid.iter().zip(&sweep).zip(&models) {
+        let fit = fit.as_ref().unwrap();
+        assert_eq!(&fit.model, model.as_ref().unwrap());
+        let alone = Tv::new(TvParams { lambda, ..params }).unwrap().solve(&data).unwrap();
+        let rel = (fit.objective - alone.objective).abs() / alone.objective;
+        assert!(rel <= 1e-7, "λ = {lambda:e}: {rel:e}");
+        let f = tv::objective(&data, &stacked(&fit.model), lambda, DifferenceOrder::First).unwrap();
+        assert!((f - fit.objective).abs() <= 1e-12 * f, "objective reported for the wrong λ");
+        warm += fit.iterations;
+        cold += alone.iterations;
+    }
+    println!("sweep iterations: warm {warm}, cold {cold}");
+    assert!(warm < cold, "warm starts took {warm} iterations, cold solves {cold}");
+}
+
+#[test]
+fn bad_input_gets_clear_errors() {
+    for lambda in [0.0, -1.0, f64::NAN] {
+        let err = Tv::new(TvParams {
+            lambda,
+            ..TvParams::default()
+        })
+        .unwrap_err();
+        assert!(matches!(&err, Error::InvalidParameter { name, .. } if name == "lambda"), "{err}");
+    }
+    let err = TvParams {
+        alpha: 2.0,
+        ..TvParams::default()
+    }
+    .check()
+    .unwrap_err();
+    assert!(err.to_string().contains("alpha"), "{err}");
+    // The sweep reports a bad λ for its own grid point only.
+    let data = jump_dataset(71, 2, 1, &[40], 0.05);
+    let results = tv::sweep(&data, &[1e-2, -1.0], &TvParams::default());
+    assert!(results[0].is_ok());
+    assert!(matches!(&results[1], Err(Error::InvalidParameter { .. })));
+    // Iteration cap.
+    let err = Tv::new(TvParams {
+        max_iter: 3,
+        anderson: 0,
+        ..tight(1e-2, DifferenceOrder::First)
+    })
+    .unwrap()
+    .solve(&data)
+    .unwrap_err();
+    match err {
+        Error::NotConverged {
+            iterations,
+            primal,
+            dual,
+        } => {
+            assert_eq!(iterations, 3);
+            assert!(primal.is_finite() && dual.is_finite());
+        }
+        other => panic!("expected NotConverged, got {other}"),
+    }
+    // Regressors that never excite the second state direction nor the input.
+    let x = DMatrix::from_fn(2, 21, |i, k| if i == 0 { 0.9f64.powi(k as i32) } else { 0.0 });
+    let u = DMatrix::zeros(1, 20);
+    let flat = Dataset::new(vec![ltvkit::Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
+    let err = Tv::new(TvParams::default()).unwrap().fit(&flat).unwrap_err();
+    assert!(
+        matches!(err, Error::RankDeficient { rank: 1, needed: 3, .. }),
+        "{err}"
+    );
+}
+
+#[test]
+fn identifier_names_and_hyperparameters() {
+    let tv = Tv::new(TvParams {
+        lambda: 0.01,
+        ..TvParams::default()
+    })
+    .unwrap();
+    assert_eq!(tv.name(), "tv");
+    assert_eq!(tv.hyperparameters(), "lambda=1e-2");
+    let data = jump_dataset(81, 2, 1, &[30, 20], 0.05);
+    let model = tv.fit(&data).unwrap();
+    assert_eq!(model.horizon(), 30);
+    assert_eq!((model.n_states(), model.n_inputs()), (2, 1));
+}

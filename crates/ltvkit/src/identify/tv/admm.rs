@@ -301,7 +301,7 @@ impl<'a> Admm<'a> {
             let primal_scale = norm(&self.dc).max(norm(&self.z_out));
             let eps_pri = settings.eps_abs + settings.eps_rel * primal_scale;
             let adapt = settings.adaptive_rho && iter % settings.adapt_interval == 0;
-            if primal <= eps_pri || adapt {
+            if primal <= eps_pri || adapt || iter == settings.max_iter {
                 let u_out = std::mem::take(&mut self.diff_buf);
                 let dual_scale = self.transpose_norm(&u_out, rho);
                 self.diff_buf = u_out;
