@@ -34,8 +34,14 @@ fn dataset() -> &'static Dataset {
         let dt = 0.05;
         let system = |k: usize| {
             let (w, g) = if k < N / 2 { (2.0, 1.0) } else { (3.5, 0.6) };
-            let a = DMatrix::from_row_slice(2, 2, &[1.0, dt, -w * w * dt, 1.0 - 0.2 * dt]);
-            let b = DMatrix::from_row_slice(2, 1, &[0.0, g * dt]);
+            // Symplectic Euler of x'' = -w² x - c x' + g u (c = 0.5): stable, det A = 1 - c dt.
+            let c = 0.5;
+            let a = DMatrix::from_row_slice(
+                2,
+                2,
+                &[1.0 - w * w * dt * dt, dt * (1.0 - c * dt), -w * w * dt, 1.0 - c * dt],
+            );
+            let b = DMatrix::from_row_slice(2, 1, &[g * dt * dt, g * dt]);
             (a, b)
         };
         let mut x = DMatrix::zeros(2, N + 1);

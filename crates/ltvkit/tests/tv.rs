@@ -24,9 +24,10 @@ fn compare_with_clarabel(data: &Dataset, lambda: f64, order: DifferenceOrder) ->
     let fit = Tv::new(tight(lambda, order)).unwrap().solve(data).unwrap();
     let (c_ref, f_ref) = clarabel_tv(data, lambda, order, 1e-10);
     let c = stacked(&fit.penalized);
-    // The reference objective recomputed from the data at clarabel's point.
+    // The reference objective recomputed from the data at clarabel's point (clarabel's own
+    // value includes the slack of its epigraph variables).
     let f_ref_data = tv::objective(data, &c_ref, lambda, order).unwrap();
-    assert!((f_ref - f_ref_data).abs() <= 1e-8 * f_ref.abs(), "{f_ref} vs {f_ref_data}");
+    assert!((f_ref - f_ref_data).abs() <= 1e-6 * f_ref.abs(), "{f_ref} vs {f_ref_data}");
     let rel = (fit.objective - f_ref_data).abs() / f_ref_data.abs();
     (rel, max_block_diff(&c, &c_ref))
 }
@@ -318,4 +319,40 @@ fn identifier_names_and_hyperparameters() {
     let model = tv.fit(&data).unwrap();
     assert_eq!(model.horizon(), 30);
     assert_eq!((model.n_states(), model.n_inputs()), (2, 1));
+}
+
+mod random_shapes {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+        /// Random state / input counts, trajectory counts and lengths, λ and difference order.
+        /// The objective must always agree; the solution is compared when it is unique for
+        /// sure, i.e. the data term is strictly convex (every step has at least d = p + q
+        /// trajectories). Otherwise the problem can be flat along some directions, where any
+        /// two solvers may return different minimizers of equal objective.
+        #[test]
+        fn admm_matches_clarabel(
+            p in 1usize..4,
+            q in 0usize..3,
+            n in 12usize..30,
+            count in 1usize..7,
+            ragged in any::<bool>(),
+            log_lambda in -3.0f64..-1.0,
+            second in any::<bool>(),
+            seed in 0u64..10_000,
+        ) {
+            let order = if second { DifferenceOrder::Second } else { DifferenceOrder::First };
+            let lengths: Vec<usize> =
+                (0..count).map(|l| if ragged { n - (l * 3) % 7 } else { n }).collect();
+            let data = jump_dataset(seed, p, q, &lengths, 0.05);
+            let (rel, diff) = compare_with_clarabel(&data, 10f64.powf(log_lambda), order);
+            prop_assert!(rel <= 1e-6, "objective rel diff {:e}", rel);
+            let strictly_convex = count >= p + q && !(ragged && count > 1);
+            if strictly_convex {
+                prop_assert!(diff <= 1e-4, "solution diff {:e}", diff);
+            }
+        }
+    }
 }

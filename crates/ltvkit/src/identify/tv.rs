@@ -70,7 +70,8 @@ pub struct TvParams {
     pub eps_rel: f64,
     /// Iteration cap; reaching it is [`Error::NotConverged`]. Default 20000.
     pub max_iter: usize,
-    /// Starting penalty ρ; `None` (default) uses the mean eigenvalue of the Gram blocks S_k/N.
+    /// Starting penalty ρ; `None` (default) picks `ρ = λ / (0.01 ‖C_LS‖_F)` with `C_LS` the
+    /// time-invariant least-squares model (the group threshold λ/ρ starts at 1% of the model).
     pub rho: Option<f64>,
     /// Rebalance ρ when the relative primal and dual residuals differ by more than 5x
     /// (refactoring the C-step). Default true.
@@ -289,8 +290,10 @@ fn fit_one(
 }
 
 /// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
-/// The grid is walked from the largest λ down, each solve warm-started from the previous
-/// solution (its dual scaled by the λ ratio), which is much cheaper than cold solves.
+/// The grid is walked from the smallest λ up, each solve warm-started from the previous
+/// solution (its dual and ρ scaled by the λ ratio). On the test problems this saves 10–50%
+/// of the iterations of independent solves (which are already cheap thanks to the λ-scaled
+/// starting ρ); the ascending order was the better one on the tuning grid.
 pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<LtvModel>> {
     sweep_fits(data, lambdas, params)
         .into_iter()
@@ -306,7 +309,7 @@ pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Res
     };
     let mut admm = Admm::new(&stats, params.order, params.anderson);
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
-    order.sort_by(|&a, &b| lambdas[b].total_cmp(&lambdas[a]));
+    order.sort_by(|&a, &b| lambdas[a].total_cmp(&lambdas[b]));
     let mut results: Vec<Option<Result<TvFit>>> = (0..lambdas.len()).map(|_| None).collect();
     let mut warm: Option<AdmmState> = None;
     for i in order {

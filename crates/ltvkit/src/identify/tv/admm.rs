@@ -146,17 +146,27 @@ impl<'a> Admm<'a> {
         }
     }
 
-    /// A data-scaled starting ρ: the mean eigenvalue of the Gram blocks `S_k / N`, so that
-    /// the two terms of the C-step matrix start out comparable.
-    pub fn default_rho(&self) -> f64 {
-        let d = self.stats.dim() as f64;
-        let trace: f64 = self.stats.gram.iter().map(|s| s.trace()).sum();
-        let n = self.n as f64;
-        let rho = trace / (n * n * d);
+    /// The starting ρ for a cold solve. `κ = λ/ρ` is the group threshold, in the units of C,
+    /// so ρ = λ / κ with κ one hundredth of the size of the time-invariant least-squares
+    /// model: differences below about 1% of the model count as noise at first. Residual
+    /// balancing corrects it from there.
+    pub fn default_rho(&self, lambda: f64) -> f64 {
+        let d = self.stats.dim();
+        let mut gram = DMatrix::zeros(d, d);
+        let mut cross = DMatrix::zeros(d, self.stats.n_states);
+        for (s, t) in self.stats.gram.iter().zip(&self.stats.cross) {
+            gram += s;
+            cross += t;
+        }
+        let scale = gram
+            .cholesky()
+            .map(|ch| ch.solve(&cross).norm())
+            .unwrap_or(1.0);
+        let rho = lambda / (1e-2 * scale);
         if rho.is_finite() && rho > 0.0 {
             rho
         } else {
-            1.0
+            lambda
         }
     }
 
@@ -248,9 +258,10 @@ impl<'a> Admm<'a> {
     ) -> Result<(AdmmState, AdmmReport)> {
         let block = self.block;
         let (d, p) = (self.stats.dim(), self.stats.n_states);
+        // Warm starts keep the previous ρ scaled like λ (so κ = λ/ρ and U = Y/ρ carry over).
         let rho0 = match warm {
-            Some(w) => w.rho,
-            None => settings.rho.unwrap_or_else(|| self.default_rho()),
+            Some(w) => w.rho * lambda / w.lambda,
+            None => settings.rho.unwrap_or_else(|| self.default_rho(lambda)),
         };
         let mut rho = rho0;
         match warm {

@@ -79,3 +79,63 @@ impl DifferenceOrder {
         band
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use proptest::prelude::*;
+
+    fn dense(order: DifferenceOrder, n: usize) -> DMatrix<f64> {
+        let w = order.stencil();
+        let rows = order.rows(n);
+        DMatrix::from_fn(rows, n, |r, k| {
+            if k >= r && k - r < w.len() {
+                w[k - r]
+            } else {
+                0.0
+            }
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn apply_transpose_and_band_match_dense(
+            n in 1usize..12,
+            block in 1usize..4,
+            second in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let order = if second { DifferenceOrder::Second } else { DifferenceOrder::First };
+            let rows = order.rows(n);
+            let dm = dense(order, n);
+            let val = |i: usize| ((i as u64 * 7919 + seed) % 101) as f64 / 50.0 - 1.0;
+            let c: Vec<f64> = (0..n * block).map(val).collect();
+            let z: Vec<f64> = (0..rows * block).map(|i| val(i + 13)).collect();
+            let mut dc = vec![0.0; rows * block];
+            order.apply(&c, block, &mut dc);
+            let mut dtz = vec![0.5; n * block];
+            order.apply_transpose_add(&z, block, 2.0, &mut dtz);
+            for e in 0..block {
+                let ce = nalgebra::DVector::from_fn(n, |k, _| c[k * block + e]);
+                let ze = nalgebra::DVector::from_fn(rows, |r, _| z[r * block + e]);
+                let want_dc = &dm * ce;
+                let want_dtz = dm.transpose() * ze * 2.0;
+                for r in 0..rows {
+                    prop_assert!((dc[r * block + e] - want_dc[r]).abs() < 1e-12);
+                }
+                for k in 0..n {
+                    prop_assert!((dtz[k * block + e] - 0.5 - want_dtz[k]).abs() < 1e-12);
+                }
+            }
+            let gram = dm.transpose() * &dm;
+            let band = order.gram_band(n);
+            for k in 0..n {
+                for j in 0..band.len() {
+                    let want = if k >= j { gram[(k, k - j)] } else { 0.0 };
+                    prop_assert_eq!(band[j][k], want);
+                }
+            }
+        }
+    }
+}

@@ -70,3 +70,58 @@ pub(crate) fn consistent_with(
             .collect(),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::{Dataset, Trajectory};
+
+    /// The polished sequence has differences exactly Z, and among such sequences the least
+    /// data residual: perturbing its null-space part (a constant, or a line in k) increases it.
+    #[test]
+    fn differences_equal_z_and_null_space_part_is_optimal() {
+        let n = 25;
+        let x = DMatrix::from_fn(2, n + 1, |i, k| ((k * (i + 3)) as f64 * 0.37).sin());
+        let u = DMatrix::from_fn(1, n, |_, k| ((k * 5) as f64 * 0.21).cos());
+        let data = Dataset::new(vec![Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
+        let stats = StepStats::from_dataset(&data);
+        for order in [DifferenceOrder::First, DifferenceOrder::Second] {
+            let block = 6;
+            let rows = order.rows(n);
+            let z: Vec<f64> = (0..rows * block)
+                .map(|i| if (i / block) % 7 == 3 { 0.1 * (i % 5) as f64 } else { 0.0 })
+                .collect();
+            let c = consistent_with(&stats, &z, order).unwrap();
+            let flat: Vec<f64> = c.iter().flat_map(|m| m.iter().copied()).collect();
+            let mut dc = vec![0.0; rows * block];
+            order.apply(&flat, block, &mut dc);
+            let err = dc.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-12, "{order:?}: {err}");
+            let data_term = |c: &[DMatrix<f64>]| {
+                super::super::objective(&data, c, 1.0, order).unwrap()
+                    - c.windows(order.order() + 1)
+                        .map(|w| match order {
+                            DifferenceOrder::First => (&w[1] - &w[0]).norm(),
+                            DifferenceOrder::Second => (&w[2] - &w[1] * 2.0 + &w[0]).norm(),
+                        })
+                        .sum::<f64>()
+            };
+            let base = data_term(&c);
+            for (i, j) in [(0, 0), (2, 1), (1, 0)] {
+                for slope in [0.0, 1.0] {
+                    let shifted: Vec<DMatrix<f64>> = c
+                        .iter()
+                        .enumerate()
+                        .map(|(k, ck)| {
+                            let mut s = ck.clone();
+                            let t = if order == DifferenceOrder::Second { slope * k as f64 / n as f64 } else { 0.0 };
+                            s[(i, j)] += 1e-3 * (1.0 + t);
+                            s
+                        })
+                        .collect();
+                    assert!(data_term(&shifted) > base, "{order:?}");
+                }
+            }
+        }
+    }
+}

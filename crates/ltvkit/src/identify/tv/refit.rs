@@ -206,3 +206,16 @@ pub(crate) fn refit(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn consecutive_large_differences_count_once_at_their_largest() {
+        let jumps = [0.0, 0.5, 2.0, 0.7, 0.0, 0.0, 3.0, 0.0, 0.2];
+        assert_eq!(detect(&jumps, 0.1), vec![3, 7, 9]);
+        assert_eq!(detect(&jumps, 5.0), Vec::<usize>::new());
+        assert_eq!(detect(&[], 0.0), Vec::<usize>::new());
+    }
+}
