@@ -18,15 +18,16 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 const N: usize = 1000;
-const LAMBDA: f64 = 1e-2;
+const LAMBDA: f64 = 1e-3;
 
 fn main() {
     report();
     divan::main();
 }
 
-/// A lightly damped 2-state oscillator whose stiffness and input gain jump at N/2, driven by
-/// white noise, with process noise 1e-2.
+/// A damped 2-state oscillator (position, velocity) whose stiffness and input gain jump at
+/// N/2, driven by white noise, with process noise 1e-2. At λ = 1e-3 the TV solution has its
+/// change at the jump (the tuning grid's interesting range is 1e-4 .. 1e-2).
 fn dataset() -> &'static Dataset {
     static DATA: OnceLock<Dataset> = OnceLock::new();
     DATA.get_or_init(|| {
@@ -39,7 +40,12 @@ fn dataset() -> &'static Dataset {
             let a = DMatrix::from_row_slice(
                 2,
                 2,
-                &[1.0 - w * w * dt * dt, dt * (1.0 - c * dt), -w * w * dt, 1.0 - c * dt],
+                &[
+                    1.0 - w * w * dt * dt,
+                    dt * (1.0 - c * dt),
+                    -w * w * dt,
+                    1.0 - c * dt,
+                ],
             );
             let b = DMatrix::from_row_slice(2, 1, &[g * dt * dt, g * dt]);
             (a, b)
@@ -179,7 +185,13 @@ fn report() {
     let warm: usize = sweep.iter().map(|r| r.as_ref().unwrap().iterations).sum();
     let cold: usize = grid()
         .iter()
-        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap().iterations)
+        .map(|&l| {
+            Tv::new(params(l, 1e-6))
+                .unwrap()
+                .solve(data)
+                .unwrap()
+                .iterations
+        })
         .sum();
     eprintln!("  17-point sweep: {warm} iterations warm-started, {cold} cold");
 }
@@ -205,7 +217,11 @@ fn admm_sweep_17_cold(bencher: Bencher) {
     let grid = grid();
     bencher.bench(|| {
         grid.iter()
-            .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(divan::black_box(data)))
+            .map(|&l| {
+                Tv::new(params(l, 1e-6))
+                    .unwrap()
+                    .solve(divan::black_box(data))
+            })
             .collect::<Vec<_>>()
     });
 }

@@ -27,7 +27,10 @@ fn compare_with_clarabel(data: &Dataset, lambda: f64, order: DifferenceOrder) ->
     // The reference objective recomputed from the data at clarabel's point (clarabel's own
     // value includes the slack of its epigraph variables).
     let f_ref_data = tv::objective(data, &c_ref, lambda, order).unwrap();
-    assert!((f_ref - f_ref_data).abs() <= 1e-6 * f_ref.abs(), "{f_ref} vs {f_ref_data}");
+    assert!(
+        (f_ref - f_ref_data).abs() <= 1e-6 * f_ref.abs(),
+        "{f_ref} vs {f_ref_data}"
+    );
     let rel = (fit.objective - f_ref_data).abs() / f_ref_data.abs();
     (rel, max_block_diff(&c, &c_ref))
 }
@@ -128,7 +131,9 @@ fn subgradient_conditions_hold() {
         let fit = Tv::new(tight(lambda, order)).unwrap().solve(&data).unwrap();
         let (stat, excess, misalign) =
             subgradient_check(&data, &stacked(&fit.penalized), lambda, order);
-        println!("seed {seed}: stationarity {stat:.2e}, ‖Γ‖-1 {excess:.2e}, misalignment {misalign:.2e}");
+        println!(
+            "seed {seed}: stationarity {stat:.2e}, ‖Γ‖-1 {excess:.2e}, misalignment {misalign:.2e}"
+        );
         // Γ = -(DDᵀ)⁻¹D∇g/λ amplifies the solver's error by cond(DDᵀ) (~N² for first and ~N⁴
         // for second differences), hence the looser bounds for second differences.
         let (norm_tol, align_tol) = match order {
@@ -136,13 +141,21 @@ fn subgradient_conditions_hold() {
             DifferenceOrder::Second => (1e-4, 1e-3),
         };
         assert!(stat <= 1e-9, "seed {seed}: stationarity residual {stat:e}");
-        assert!(excess <= norm_tol, "seed {seed}: ‖Γ_r‖ exceeds 1 by {excess:e}");
-        assert!(misalign <= align_tol, "seed {seed}: subgradient misaligned by {misalign:e}");
+        assert!(
+            excess <= norm_tol,
+            "seed {seed}: ‖Γ_r‖ exceeds 1 by {excess:e}"
+        );
+        assert!(
+            misalign <= align_tol,
+            "seed {seed}: subgradient misaligned by {misalign:e}"
+        );
     }
 }
 
 /// Noise-free data of a system whose (A, B) jumps once at step 100 of 200.
-fn single_jump(seed: u64) -> (Dataset, [(DMatrix<f64>, DMatrix<f64>); 2]) {
+type System = (DMatrix<f64>, DMatrix<f64>);
+
+fn single_jump(seed: u64) -> (Dataset, [System; 2]) {
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let first = random_system(&mut rng, 2, 1);
@@ -171,13 +184,19 @@ fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
             .enumerate()
             .fold((0, 0.0), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
         let located = at + 1;
-        assert!(located.abs_diff(100) <= 2, "seed {seed}: largest jump at step {located}");
+        assert!(
+            located.abs_diff(100) <= 2,
+            "seed {seed}: largest jump at step {located}"
+        );
         assert_eq!(fit.change_points, vec![100], "seed {seed}");
         for k in [0, 57, 99, 100, 150, 199] {
             let (a, b) = &truth[usize::from(k >= 100)];
             let ea = (fit.model.a(k) - a).amax();
             let eb = (fit.model.b(k) - b).amax();
-            assert!(ea <= 1e-6 && eb <= 1e-6, "seed {seed}, step {k}: A err {ea:e}, B err {eb:e}");
+            assert!(
+                ea <= 1e-6 && eb <= 1e-6,
+                "seed {seed}, step {k}: A err {ea:e}, B err {eb:e}"
+            );
         }
     }
 }
@@ -241,16 +260,25 @@ fn warm_started_sweep_matches_independent_solves() {
     for ((&lambda, fit), model) in grid.iter().zip(&sweep).zip(&models) {
         let fit = fit.as_ref().unwrap();
         assert_eq!(&fit.model, model.as_ref().unwrap());
-        let alone = Tv::new(TvParams { lambda, ..params }).unwrap().solve(&data).unwrap();
+        let alone = Tv::new(TvParams { lambda, ..params })
+            .unwrap()
+            .solve(&data)
+            .unwrap();
         let rel = (fit.objective - alone.objective).abs() / alone.objective;
         assert!(rel <= 1e-7, "λ = {lambda:e}: {rel:e}");
         let f = tv::objective(&data, &stacked(&fit.model), lambda, DifferenceOrder::First).unwrap();
-        assert!((f - fit.objective).abs() <= 1e-12 * f, "objective reported for the wrong λ");
+        assert!(
+            (f - fit.objective).abs() <= 1e-12 * f,
+            "objective reported for the wrong λ"
+        );
         warm += fit.iterations;
         cold += alone.iterations;
     }
     println!("sweep iterations: warm {warm}, cold {cold}");
-    assert!(warm < cold, "warm starts took {warm} iterations, cold solves {cold}");
+    assert!(
+        warm < cold,
+        "warm starts took {warm} iterations, cold solves {cold}"
+    );
 }
 
 #[test]
@@ -261,7 +289,10 @@ fn bad_input_gets_clear_errors() {
             ..TvParams::default()
         })
         .unwrap_err();
-        assert!(matches!(&err, Error::InvalidParameter { name, .. } if name == "lambda"), "{err}");
+        assert!(
+            matches!(&err, Error::InvalidParameter { name, .. } if name == "lambda"),
+            "{err}"
+        );
     }
     let err = TvParams {
         alpha: 2.0,
@@ -296,12 +327,26 @@ fn bad_input_gets_clear_errors() {
         other => panic!("expected NotConverged, got {other}"),
     }
     // Regressors that never excite the second state direction nor the input.
-    let x = DMatrix::from_fn(2, 21, |i, k| if i == 0 { 0.9f64.powi(k as i32) } else { 0.0 });
+    let x = DMatrix::from_fn(
+        2,
+        21,
+        |i, k| if i == 0 { 0.9f64.powi(k as i32) } else { 0.0 },
+    );
     let u = DMatrix::zeros(1, 20);
     let flat = Dataset::new(vec![ltvkit::Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
-    let err = Tv::new(TvParams::default()).unwrap().fit(&flat).unwrap_err();
+    let err = Tv::new(TvParams::default())
+        .unwrap()
+        .fit(&flat)
+        .unwrap_err();
     assert!(
-        matches!(err, Error::RankDeficient { rank: 1, needed: 3, .. }),
+        matches!(
+            err,
+            Error::RankDeficient {
+                rank: 1,
+                needed: 3,
+                ..
+            }
+        ),
         "{err}"
     );
 }
@@ -354,5 +399,48 @@ mod random_shapes {
                 prop_assert!(diff <= 1e-4, "solution diff {:e}", diff);
             }
         }
+    }
+}
+
+/// Second differences with the refit: noise-free data of a system whose (A, B) drift linearly
+/// in time and jump once at step 100; the refit (affine in time per segment) recovers it.
+#[test]
+fn second_differences_refit_recovers_piecewise_linear_dynamics() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(91);
+    let (a0, b0) = random_system(&mut rng, 2, 1);
+    let (_, b1) = random_system(&mut rng, 2, 1);
+    let (a2, b2) = random_system(&mut rng, 2, 1);
+    let truth = move |k: usize| {
+        let t = k as f64 / 200.0;
+        if k < 100 {
+            (&a0 * (1.0 - 0.3 * t), &b0 + &b1 * t)
+        } else {
+            (&a2 * (0.8 + 0.2 * t), &b2 - &b1 * t)
+        }
+    };
+    let trajectories = (0..3)
+        .map(|_| simulate(&mut rng, &truth, 2, 1, 200, 0.0))
+        .collect();
+    let data = Dataset::new(trajectories, 0.1, 0.0).unwrap();
+    let params = TvParams {
+        refit: Some(RefitParams {
+            threshold: 1e-1,
+            window: 2,
+        }),
+        ..tight(1e-3, DifferenceOrder::Second)
+    };
+    let fit = Tv::new(params).unwrap().solve(&data).unwrap();
+    // The jump must be found exactly; an extra split inside an affine piece is harmless
+    // (both parts still fit exactly), so only membership is required.
+    assert!(fit.change_points.contains(&100), "{:?}", fit.change_points);
+    for k in [0, 40, 99, 100, 160, 199] {
+        let (a, b) = truth(k);
+        let ea = (fit.model.a(k) - a).amax();
+        let eb = (fit.model.b(k) - b).amax();
+        assert!(
+            ea <= 1e-6 && eb <= 1e-6,
+            "step {k}: A err {ea:e}, B err {eb:e}"
+        );
     }
 }

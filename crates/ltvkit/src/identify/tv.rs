@@ -23,6 +23,7 @@ mod admm;
 mod anderson;
 mod banded;
 mod difference;
+mod kernels;
 mod polish;
 mod refit;
 mod stats;
@@ -109,7 +110,10 @@ fn positive(name: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(Error::param(name, format!("must be finite and > 0, got {v}")))
+        Err(Error::param(
+            name,
+            format!("must be finite and > 0, got {v}"),
+        ))
     }
 }
 
@@ -123,10 +127,8 @@ impl TvParams {
                 format!("over-relaxation must be in (0, 2), got {}", self.alpha),
             ));
         }
-        if !(self.eps_abs.is_finite() && self.eps_abs >= 0.0)
-            || !(self.eps_rel.is_finite() && self.eps_rel >= 0.0)
-            || self.eps_abs + self.eps_rel <= 0.0
-        {
+        let valid = |v: f64| v.is_finite() && v >= 0.0;
+        if !valid(self.eps_abs) || !valid(self.eps_rel) || self.eps_abs + self.eps_rel <= 0.0 {
             return Err(Error::param(
                 "eps_abs/eps_rel",
                 format!(

@@ -2,9 +2,7 @@
 #![allow(dead_code)]
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use ltvkit::identify::tv::DifferenceOrder;
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::{DMatrix, DVector};

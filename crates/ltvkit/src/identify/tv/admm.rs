@@ -5,19 +5,30 @@
 //! g(C) = 1/(2N) Σ_k [tr(C(k)ᵀ S_k C(k)) - 2 tr(C(k)ᵀ Θ_k) + Σ_l ‖x_l(k+1)‖²]
 //! ```
 //!
-//! in scaled form (Boyd et al. 2011, sections 3.1, 3.3 and 3.4): the C-step solves
-//! `(S/N + ρ DᵀD) C = Θ/N + ρ Dᵀ(Z - U)`, a banded SPD system whose factorization is kept
-//! until ρ changes; the Z-step is the group soft threshold of the over-relaxed `α DC +
-//! (1-α) Z_old + U` at `λ/ρ`; then the dual update. It stops when the primal residual
-//! `‖DC - Z‖` and the dual residual `ρ‖Dᵀ(Z - Z_old)‖` are below their absolute + relative
-//! tolerances. Optionally ρ is rebalanced so that the two relative residuals stay within a
-//! factor of each other (refactoring on every change).
+//! in scaled form (Boyd et al. 2011, sections 3.1, 3.3, 3.4), written as a fixed-point
+//! iteration on `W = Z + U`: `Z = prox_{(λ/ρ)‖·‖}(W)` (group soft threshold), `U = W - Z`; the
+//! C-step solves `(S/N + ρ DᵀD) C = Θ/N + ρ Dᵀ(Z - U)`, a banded SPD system factored once per
+//! ρ; then `T(W) = α DC + (1-α) Z + U` (over-relaxation α). Anderson acceleration
+//! extrapolates `W` from the last few iterations, with a safeguard that falls back to the plain
+//! step whenever the fixed-point residual `‖T(W) - W‖` grows.
+//!
+//! Stopping uses the certificates of the point `(C, Z⁺ = prox(T(W)), Y = ρ (T(W) - Z⁺))`, for
+//! which `‖Y_r‖ <= λ` and `Y_r ∈ λ ∂‖Z⁺_r‖` hold exactly: the primal residual `‖DC - Z⁺‖` and the
+//! stationarity (dual) residual `‖∇g(C) + DᵀY‖ = ρ ‖Dᵀ((α-1)(DC - Z) + (Z - Z⁺))‖`, which for
+//! α = 1 is Boyd's `ρ ‖Dᵀ(Z⁺ - Z)‖`. Both must be below `eps_abs + eps_rel · scale` with scales
+//! `max(‖DC‖, ‖Z⁺‖)` and `‖DᵀY‖`. The absolute part bounds the norms themselves (not per
+//! entry, as in Boyd's `√n eps_abs`), so the test does not loosen as N grows.
+//!
+//! Residual balancing: every `adapt_interval` iterations, when the relative primal and dual
+//! residuals differ by more than 5x, ρ is multiplied by the square root of their ratio (Z and
+//! Y kept, the C-step refactored, the Anderson history reset).
 
 use nalgebra::DMatrix;
 
 use super::anderson::Anderson;
 use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
+use super::kernels::{dist_sq, norm};
 use super::stats::StepStats;
 use crate::error::{Error, Result};
 
@@ -58,6 +69,9 @@ pub(crate) struct AdmmReport {
     pub factorizations: usize,
 }
 
+/// Iterations between evaluations of the stopping test.
+const CHECK_EVERY: usize = 4;
+
 /// The factored C-step matrix `S/N + ρ DᵀD` with its solve scratch.
 struct CStep {
     factor: BlockBanded,
@@ -89,10 +103,6 @@ pub(crate) struct Admm<'a> {
     z_out: Vec<f64>,
     diff_buf: Vec<f64>,
     block_buf: Vec<f64>,
-}
-
-fn norm(v: &[f64]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
 /// `z = prox_{κ‖·‖}(w)` blockwise (group soft threshold), `u = w - z`.
@@ -210,7 +220,11 @@ impl<'a> Admm<'a> {
             for (i, &wi) in w.iter().enumerate() {
                 if k >= i && k - i < self.n_diff {
                     let r = k - i;
-                    for (b, v) in self.block_buf.iter_mut().zip(&x[r * block..(r + 1) * block]) {
+                    for (b, v) in self
+                        .block_buf
+                        .iter_mut()
+                        .zip(&x[r * block..(r + 1) * block])
+                    {
                         *b += wi * v;
                     }
                 }
@@ -283,14 +297,8 @@ impl<'a> Admm<'a> {
         for iter in 1..=settings.max_iter {
             let kappa = lambda / rho;
             self.iterate(rho, kappa, alpha);
-            let residual = self
-                .w_out
-                .iter()
-                .zip(&self.w)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt();
-            if trying_extrapolation && !(residual <= last_residual) {
+            let residual = dist_sq(&self.w_out, &self.w).sqrt();
+            if trying_extrapolation && (residual > last_residual || residual.is_nan()) {
                 // Safeguard: the extrapolated point made things worse; resume from the plain
                 // iterate it replaced and forget the history.
                 std::mem::swap(&mut self.w, &mut self.w_plain);
@@ -302,78 +310,83 @@ impl<'a> Admm<'a> {
 
             // Certificates at (C, Z_out = prox(T(W)), U_out = T(W) - Z_out): the primal
             // residual DC - Z_out and the exact stationarity residual
-            // ∇g(C) + ρ DᵀU_out = ρ Dᵀ((α-1)(DC - Z) + (Z - Z_out)).
-            group_threshold(&self.w_out, block, kappa, &mut self.z_out, &mut self.diff_buf);
-            let mut r_sq = 0.0;
-            for (a, b) in self.dc.iter().zip(&self.z_out) {
-                r_sq += (a - b) * (a - b);
-            }
-            primal = r_sq.sqrt();
-            let primal_scale = norm(&self.dc).max(norm(&self.z_out));
-            let eps_pri = settings.eps_abs + settings.eps_rel * primal_scale;
+            // ∇g(C) + ρ DᵀU_out = ρ Dᵀ((α-1)(DC - Z) + (Z - Z_out)). Evaluated every
+            // CHECK_EVERY iterations (they cost about a third of an iteration).
             let adapt = settings.adaptive_rho && iter % settings.adapt_interval == 0;
-            if primal <= eps_pri || adapt || iter == settings.max_iter {
-                let u_out = std::mem::take(&mut self.diff_buf);
-                let dual_scale = self.transpose_norm(&u_out, rho);
-                self.diff_buf = u_out;
-                let mut s_vec = std::mem::take(&mut self.diff_buf);
-                // Reuse the buffer: s = (α-1)(DC - Z) + (Z - Z_out); U_out is recomputed below.
-                for (((s, dc), z), zo) in s_vec
-                    .iter_mut()
-                    .zip(&self.dc)
-                    .zip(&self.z_in)
-                    .zip(&self.z_out)
-                {
-                    *s = (alpha - 1.0) * (dc - z) + (z - zo);
-                }
-                dual = self.transpose_norm(&s_vec, rho);
-                self.diff_buf = s_vec;
-                let eps_dual = settings.eps_abs + settings.eps_rel * dual_scale;
-                if primal <= eps_pri && dual <= eps_dual {
-                    let c = self
-                        .c
-                        .chunks_exact(block)
-                        .map(|b| DMatrix::from_column_slice(d, p, b))
-                        .collect();
-                    let y = self
-                        .w_out
-                        .iter()
+            if iter % CHECK_EVERY == 0 || adapt || iter == settings.max_iter {
+                group_threshold(
+                    &self.w_out,
+                    block,
+                    kappa,
+                    &mut self.z_out,
+                    &mut self.diff_buf,
+                );
+                primal = dist_sq(&self.dc, &self.z_out).sqrt();
+                let primal_scale = norm(&self.dc).max(norm(&self.z_out));
+                let eps_pri = settings.eps_abs + settings.eps_rel * primal_scale;
+                if primal <= eps_pri || adapt || iter == settings.max_iter {
+                    let u_out = std::mem::take(&mut self.diff_buf);
+                    let dual_scale = self.transpose_norm(&u_out, rho);
+                    self.diff_buf = u_out;
+                    let mut s_vec = std::mem::take(&mut self.diff_buf);
+                    // Reuse the buffer: s = (α-1)(DC - Z) + (Z - Z_out); U_out is recomputed below.
+                    for (((s, dc), z), zo) in s_vec
+                        .iter_mut()
+                        .zip(&self.dc)
+                        .zip(&self.z_in)
                         .zip(&self.z_out)
-                        .map(|(w, z)| rho * (w - z))
-                        .collect();
-                    let state = AdmmState {
-                        c,
-                        z: self.z_out.clone(),
-                        y,
-                        rho,
-                        lambda,
-                    };
-                    let report = AdmmReport {
-                        iterations: iter,
-                        primal,
-                        dual,
-                        rho,
-                        factorizations: self.factorizations,
-                    };
-                    return Ok((state, report));
-                }
-                if adapt {
-                    // Residual balancing on the relative residuals.
-                    let rel_p = primal / primal_scale.max(f64::MIN_POSITIVE);
-                    let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
-                    let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
-                    if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
-                        let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
-                        if new_rho != rho {
-                            // Keep Z and the unscaled dual ρU: W = Z + U (ρ_old / ρ_new).
-                            let s = rho / new_rho;
-                            for (w, z) in self.w_out.iter_mut().zip(&self.z_out) {
-                                *w = z + (*w - z) * s;
+                    {
+                        *s = (alpha - 1.0) * (dc - z) + (z - zo);
+                    }
+                    dual = self.transpose_norm(&s_vec, rho);
+                    self.diff_buf = s_vec;
+                    let eps_dual = settings.eps_abs + settings.eps_rel * dual_scale;
+                    if primal <= eps_pri && dual <= eps_dual {
+                        let c = self
+                            .c
+                            .chunks_exact(block)
+                            .map(|b| DMatrix::from_column_slice(d, p, b))
+                            .collect();
+                        let y = self
+                            .w_out
+                            .iter()
+                            .zip(&self.z_out)
+                            .map(|(w, z)| rho * (w - z))
+                            .collect();
+                        let state = AdmmState {
+                            c,
+                            z: self.z_out.clone(),
+                            y,
+                            rho,
+                            lambda,
+                        };
+                        let report = AdmmReport {
+                            iterations: iter,
+                            primal,
+                            dual,
+                            rho,
+                            factorizations: self.factorizations,
+                        };
+                        return Ok((state, report));
+                    }
+                    if adapt {
+                        // Residual balancing on the relative residuals.
+                        let rel_p = primal / primal_scale.max(f64::MIN_POSITIVE);
+                        let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
+                        let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
+                        if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
+                            let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
+                            if new_rho != rho {
+                                // Keep Z and the unscaled dual ρU: W = Z + U (ρ_old / ρ_new).
+                                let s = rho / new_rho;
+                                for (w, z) in self.w_out.iter_mut().zip(&self.z_out) {
+                                    *w = z + (*w - z) * s;
+                                }
+                                rho = new_rho;
+                                self.factor(rho)?;
+                                self.anderson.reset();
+                                last_residual = f64::INFINITY;
                             }
-                            rho = new_rho;
-                            self.factor(rho)?;
-                            self.anderson.reset();
-                            last_residual = f64::INFINITY;
                         }
                     }
                 }

@@ -5,6 +5,7 @@
 //! input is `T(w) - (ΔW + ΔF) γ`, `γ = argmin ‖f - ΔF γ‖²` (lightly regularized). The caller
 //! safeguards: an extrapolated point whose residual grows is rejected and the memory reset.
 
+use super::kernels::dot;
 use crate::linalg::small::{cholesky_in_place, cholesky_solve_in_place};
 
 pub(crate) struct Anderson {
@@ -61,24 +62,29 @@ impl Anderson {
             let slot = self.next_slot;
             let df = &mut self.df[slot * dim..(slot + 1) * dim];
             let dg = &mut self.dg[slot * dim..(slot + 1) * dim];
-            for i in 0..dim {
-                let f = tw[i] - w[i];
-                df[i] = f - self.prev_f[i];
-                dg[i] = (w[i] - self.prev_w[i]) + df[i];
+            for ((((dfi, dgi), (&twi, &wi)), &pf), &pw) in df
+                .iter_mut()
+                .zip(dg.iter_mut())
+                .zip(tw.iter().zip(w))
+                .zip(&self.prev_f)
+                .zip(&self.prev_w)
+            {
+                *dfi = (twi - wi) - pf;
+                *dgi = (wi - pw) + *dfi;
             }
             self.filled = (self.filled + 1).min(m);
             self.next_slot = (slot + 1) % m;
             let df = &self.df[slot * dim..(slot + 1) * dim];
             for j in 0..self.filled {
                 let other = &self.df[j * dim..(j + 1) * dim];
-                let dot: f64 = df.iter().zip(other).map(|(a, b)| a * b).sum();
-                self.gram[slot + j * m] = dot;
-                self.gram[j + slot * m] = dot;
+                let g = dot(df, other);
+                self.gram[slot + j * m] = g;
+                self.gram[j + slot * m] = g;
             }
         }
-        for i in 0..dim {
-            self.prev_w[i] = w[i];
-            self.prev_f[i] = tw[i] - w[i];
+        self.prev_w.copy_from_slice(w);
+        for ((pf, &twi), &wi) in self.prev_f.iter_mut().zip(tw).zip(w) {
+            *pf = twi - wi;
         }
         self.has_prev = true;
         let k = self.filled;
@@ -105,7 +111,7 @@ impl Anderson {
         }
         for j in 0..k {
             let col = &self.df[j * dim..(j + 1) * dim];
-            self.gamma[j] = col.iter().zip(&self.prev_f).map(|(a, b)| a * b).sum();
+            self.gamma[j] = dot(col, &self.prev_f);
         }
         cholesky_solve_in_place(&self.chol[..k * k], k, &mut self.gamma[..k], 1);
         out.copy_from_slice(tw);

@@ -308,8 +308,8 @@ mod tests {
             .map(|_| DMatrix::from_fn(d, cols, |_, _| rng.random_range(-1.0..1.0)))
             .collect();
         let mut flat = DMatrix::zeros(n * d, cols);
-        for k in 0..n {
-            flat.view_mut((k * d, 0), (d, cols)).copy_from(&rhs[k]);
+        for (k, r) in rhs.iter().enumerate() {
+            flat.view_mut((k * d, 0), (d, cols)).copy_from(r);
         }
         let want = dense.cholesky().unwrap().solve(&flat);
         let f = BlockBanded::new(&diag, &off).unwrap();
@@ -324,9 +324,19 @@ mod tests {
 
     #[test]
     fn matches_dense_cholesky() {
-        for (i, &(n, d, m)) in [(1, 1, 1), (5, 3, 1), (7, 2, 2), (12, 4, 2), (3, 3, 2), (9, 1, 3), (6, 7, 1), (5, 8, 2), (4, 6, 2)]
-            .iter()
-            .enumerate()
+        for (i, &(n, d, m)) in [
+            (1, 1, 1),
+            (5, 3, 1),
+            (7, 2, 2),
+            (12, 4, 2),
+            (3, 3, 2),
+            (9, 1, 3),
+            (6, 7, 1),
+            (5, 8, 2),
+            (4, 6, 2),
+        ]
+        .iter()
+        .enumerate()
         {
             check(n, d, m, i as u64);
         }
@@ -348,7 +358,9 @@ mod tests {
         for k in 1..n {
             off[k] = -c[k - 1];
         }
-        let rhs: Vec<f64> = (0..n * d * cols).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let rhs: Vec<f64> = (0..n * d * cols)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
         let tri = crate::linalg::block_tridiag::BlockTridiag::new(&diag, &c).unwrap();
         let mut want = rhs.clone();
         tri.solve_flat_in_place(&mut want, cols, &mut tri.workspace(cols));
@@ -356,7 +368,11 @@ mod tests {
         BlockBanded::new(&diag, &[off])
             .unwrap()
             .solve_flat_in_place(&mut got, cols, &mut [0.0; 3]);
-        let err = want.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = want
+            .iter()
+            .zip(&got)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-12, "{err}");
     }
 
@@ -370,4 +386,3 @@ mod tests {
         ));
     }
 }
-

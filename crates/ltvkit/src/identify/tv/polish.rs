@@ -34,15 +34,15 @@ pub(crate) fn consistent_with(
     // Normal equations of the null-space coefficients.
     let mut gram = DMatrix::zeros(m * d, m * d);
     let mut rhs = DMatrix::zeros(m * d, p);
-    for k in 0..n {
+    for (k, ((s_k, t_k), p_k)) in stats.gram.iter().zip(&stats.cross).zip(&part).enumerate() {
         let tau = k as f64 / n as f64;
-        let resid = &stats.cross[k] - &stats.gram[k] * &part[k];
+        let resid = t_k - s_k * p_k;
         for a in 0..m {
             let ta = tau.powi(a as i32);
             for b in 0..m {
                 let tab = ta * tau.powi(b as i32);
                 let mut view = gram.view_mut((a * d, b * d), (d, d));
-                for (g, s) in view.iter_mut().zip(stats.gram[k].iter()) {
+                for (g, s) in view.iter_mut().zip(s_k.iter()) {
                     *g += tab * s;
                 }
             }
@@ -89,13 +89,23 @@ mod tests {
             let block = 6;
             let rows = order.rows(n);
             let z: Vec<f64> = (0..rows * block)
-                .map(|i| if (i / block) % 7 == 3 { 0.1 * (i % 5) as f64 } else { 0.0 })
+                .map(|i| {
+                    if (i / block) % 7 == 3 {
+                        0.1 * (i % 5) as f64
+                    } else {
+                        0.0
+                    }
+                })
                 .collect();
             let c = consistent_with(&stats, &z, order).unwrap();
             let flat: Vec<f64> = c.iter().flat_map(|m| m.iter().copied()).collect();
             let mut dc = vec![0.0; rows * block];
             order.apply(&flat, block, &mut dc);
-            let err = dc.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let err = dc
+                .iter()
+                .zip(&z)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
             assert!(err < 1e-12, "{order:?}: {err}");
             let data_term = |c: &[DMatrix<f64>]| {
                 super::super::objective(&data, c, 1.0, order).unwrap()
@@ -114,7 +124,11 @@ mod tests {
                         .enumerate()
                         .map(|(k, ck)| {
                             let mut s = ck.clone();
-                            let t = if order == DifferenceOrder::Second { slope * k as f64 / n as f64 } else { 0.0 };
+                            let t = if order == DifferenceOrder::Second {
+                                slope * k as f64 / n as f64
+                            } else {
+                                0.0
+                            };
                             s[(i, j)] += 1e-3 * (1.0 + t);
                             s
                         })

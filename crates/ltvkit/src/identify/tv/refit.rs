@@ -87,8 +87,12 @@ fn fit_segment(stats: &StepStats, start: usize, end: usize, degree: usize) -> Op
     // Rank check relative to the segment's own scale, then a Cholesky solve.
     let eig = gram.clone().symmetric_eigen();
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
-    let min = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
-    if !(max > 0.0) || min <= max * (m as f64) * 1e3 * f64::EPSILON {
+    let min = eig
+        .eigenvalues
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    if max.is_nan() || max <= 0.0 || min <= max * (m as f64) * 1e3 * f64::EPSILON {
         return None;
     }
     let coef = gram.clone().cholesky()?.solve(&cross);
