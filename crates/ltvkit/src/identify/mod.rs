@@ -11,6 +11,7 @@ use crate::model::LtvModel;
 pub mod baseline;
 pub mod cosmic;
 pub mod lti;
+pub mod markov;
 pub mod tv;
 pub mod tvera;
 pub mod tvokid;
