@@ -1,1 +1,487 @@
-//! (in progress)
+//! TVERA, the time-varying eigensystem realization algorithm (Majji, Juang and Junkins, 2010).
+//!
+//! From the generalized Markov parameters `h_{k,i}` of an ensemble of forced runs from rest, each
+//! step's generalized Hankel matrix `H_k = [h_{k+a, k-1-b}]` (`a = 0..=p`, `b = 0..q-1`) factors as
+//! `O_k R_k` (observability times controllability); a truncated SVD to the order n gives both up
+//! to a per-step change of frame, and `(A_k, B_k, C_k)` follow by shifting. The first q steps
+//! lack q past inputs, so they come from the free responses (SVD of stacked outputs gives
+//! observability matrices and state estimates) and are moved into the forced part's frame at
+//! the junction `k = q`. With full-state outputs the realization is finally mapped to physical
+//! coordinates by `C_k`, which removes every per-step frame. The last p steps have no future
+//! outputs to build `O_{k+1}` from; they copy the nearest realized step, and the fit summary
+//! says how many were copied.
+
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+
+use crate::data::{Dataset, Trajectory};
+use crate::error::{Error, Result};
+use crate::identify::markov::{pinv, Ensemble, MarkovParameters, SortedSvd};
+use crate::identify::Identifier;
+use crate::model::LtvModel;
+
+/// TVERA hyperparameters (unchecked). Defaults: `p = 10`, `q = 10`, `order = 2`,
+/// `window = None` (meaning `p + q + 1`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TveraParams {
+    /// Block rows of the Hankel matrix beyond the first (future outputs used per step).
+    pub p: usize,
+    /// Block columns of the Hankel matrix (past inputs used per step).
+    pub q: usize,
+    /// Realization order n (the state dimension of the realized model).
+    pub order: usize,
+    /// Input lags of the direct Markov-parameter regression; `None` for `p + q + 1`.
+    /// It must be at least `p + q`, the largest lag a Hankel matrix uses.
+    pub window: Option<usize>,
+}
+
+impl Default for TveraParams {
+    fn default() -> Self {
+        TveraParams {
+            p: 10,
+            q: 10,
+            order: 2,
+            window: None,
+        }
+    }
+}
+
+impl TveraParams {
+    /// Validates the parameters that do not depend on the data.
+    pub fn check(&self) -> Result<Tvera> {
+        let hankel = HankelShape {
+            p: self.p,
+            q: self.q,
+            order: self.order,
+        };
+        hankel.check()?;
+        let window = self.window.unwrap_or(self.p + self.q + 1);
+        if window < hankel.max_lag() {
+            return Err(Error::param(
+                "window",
+                format!(
+                    "must be at least p + q = {} (the largest lag in a Hankel matrix), got {window}",
+                    hankel.max_lag()
+                ),
+            ));
+        }
+        Ok(Tvera { hankel, window })
+    }
+}
+
+/// Sizes of the generalized Hankel matrices and the realization order, shared by TVERA and
+/// TVOKID/TVERA.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HankelShape {
+    pub p: usize,
+    pub q: usize,
+    pub order: usize,
+}
+
+impl HankelShape {
+    /// The largest lag `k - i` of a Markov parameter the realization reads.
+    pub fn max_lag(&self) -> usize {
+        self.p + self.q
+    }
+
+    /// `p, q, order >= 1`.
+    pub fn check(&self) -> Result<()> {
+        for (name, value) in [("p", self.p), ("q", self.q), ("order", self.order)] {
+            if value == 0 {
+                return Err(Error::param(name, "must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The data-dependent conditions: `p·m >= n`, `q·r >= n`, `n <= m` (full-state outputs),
+    /// a horizon of at least `p + q + 1` steps, and at least n free responses.
+    pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
+        let (m, r, n) = (ensemble.outputs, ensemble.inputs, self.order);
+        if self.p * m < n {
+            return Err(Error::param(
+                "p",
+                format!(
+                    "p·m = {}·{m} = {} is below the order n = {n}: the shifted observability \
+                     matrix cannot have rank n",
+                    self.p,
+                    self.p * m
+                ),
+            ));
+        }
+        if self.q * r < n {
+            return Err(Error::param(
+                "q",
+                format!(
+                    "q·r = {}·{r} = {} is below the order n = {n}: the Hankel matrix cannot \
+                     have rank n",
+                    self.q,
+                    self.q * r
+                ),
+            ));
+        }
+        if n > m {
+            return Err(Error::param(
+                "order",
+                format!(
+                    "order n = {n} exceeds the {m} measured states; with full-state outputs the \
+                     realization cannot be mapped to physical coordinates"
+                ),
+            ));
+        }
+        if ensemble.horizon < self.p + self.q + 1 {
+            return Err(Error::InsufficientData(format!(
+                "the ensemble has {} steps; TVERA with p = {}, q = {} needs at least p + q + 1 = {}",
+                ensemble.horizon,
+                self.p,
+                self.q,
+                self.p + self.q + 1
+            )));
+        }
+        if ensemble.free.len() < n {
+            return Err(Error::InsufficientData(format!(
+                "TVERA realizes its first q steps from the free responses and needs at least \
+                 order n = {n} of them (trajectories with free = true), got {}",
+                ensemble.free.len()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Whether the free-response steps are moved into the forced part's frame at `k = q`.
+/// Skipping it is only for showing that it matters: the realization is then inconsistent at the
+/// junction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Junction {
+    Transform,
+    Skip,
+}
+
+/// What a realization did, for reports and order selection.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealizationSummary {
+    /// Realization order n.
+    pub order: usize,
+    /// Steps `0..realized_steps` realized from data.
+    pub realized_steps: usize,
+    /// Steps at the end copied from the last realized step (`horizon - realized_steps`).
+    pub copied_steps: usize,
+    /// Singular values of the stacked free outputs `[y_k; …; y_{k+p-1}]`, `k = 0..=q`.
+    pub free_singular_values: Vec<Vec<f64>>,
+    /// Singular values of `H_k` for `k = hankel_first_step ..`; a gap after the n-th says n is
+    /// the right order.
+    pub hankel_singular_values: Vec<Vec<f64>>,
+    /// The step of `hankel_singular_values[0]` (= q).
+    pub hankel_first_step: usize,
+    /// The junction transformation `T = pinv(O_q^forced) O_q^free` (n x n).
+    pub junction: DMatrix<f64>,
+}
+
+/// A raw realization `(Â_k, B̂_k, Ĉ_k)` in its own per-step frames: `x̂(k+1) = Â_k x̂(k) + B̂_k
+/// u(k)`, `y(k) = Ĉ_k x̂(k)`. `a` and `b` hold the realized steps, `c` one step more.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Realization {
+    pub a: Vec<DMatrix<f64>>,
+    pub b: Vec<DMatrix<f64>>,
+    pub c: Vec<DMatrix<f64>>,
+    pub summary: RealizationSummary,
+}
+
+impl Realization {
+    /// The model in physical coordinates, `A_k ← Ĉ_{k+1} Â_k Ĉ_k⁺`, `B_k ← Ĉ_{k+1} B̂_k`
+    /// (exact when the order equals the state dimension), over `horizon` steps: the steps
+    /// beyond the realized ones copy the last realized step.
+    pub fn physical(&self, horizon: usize, dt: f64) -> Result<LtvModel> {
+        let realized = self.a.len().min(horizon);
+        let mut a = Vec::with_capacity(horizon);
+        let mut b = Vec::with_capacity(horizon);
+        for k in 0..realized {
+            let c_inv = pinv(&self.c[k], k)?;
+            let c_next = &self.c[k + 1];
+            a.push(c_next * &self.a[k] * c_inv);
+            b.push(c_next * &self.b[k]);
+        }
+        for _ in realized..horizon {
+            a.push(a[realized - 1].clone());
+            b.push(b[realized - 1].clone());
+        }
+        LtvModel::new(a, b, dt)
+    }
+}
+
+/// Runs TVERA on Markov parameters (lags up to `p + q` at least) and the free responses.
+pub fn realize(
+    markov: &MarkovParameters,
+    free: &[&Trajectory],
+    shape: HankelShape,
+    junction: Junction,
+) -> Result<Realization> {
+    let HankelShape { p, q, order: n } = shape;
+    let (m, horizon) = (markov.outputs(), markov.horizon());
+    if markov.max_lag() < shape.max_lag() {
+        return Err(Error::param(
+            "Markov parameters",
+            format!(
+                "lags up to p + q = {} needed, {} stored",
+                shape.max_lag(),
+                markov.max_lag()
+            ),
+        ));
+    }
+    if horizon < p + q + 1 {
+        return Err(Error::InsufficientData(format!(
+            "{horizon} steps of Markov parameters; p + q + 1 = {} needed",
+            p + q + 1
+        )));
+    }
+    if free.len() < n {
+        return Err(Error::InsufficientData(format!(
+            "{} free responses; order n = {n} needed",
+            free.len()
+        )));
+    }
+    let last_hankel = horizon - p;
+    let forced = forced_factors(markov, shape)?;
+    let free_part = free_factors(free, markov, shape)?;
+
+    let realized = last_hankel; // steps 0..N-p: each needs O_{k+1}, so k + 1 <= N - p
+    let mut a = Vec::with_capacity(realized);
+    let mut b = Vec::with_capacity(realized);
+    let mut c = Vec::with_capacity(realized + 1);
+    a.extend(free_part.a);
+    b.extend(free_part.b);
+    c.extend(free_part.c);
+
+    let o_q = &forced.observability[0];
+    let junction_t = pinv(&o_q.rows(0, p * m).into_owned(), q)? * &free_part.observability_q;
+    if junction == Junction::Transform {
+        a[q - 1] = &junction_t * &a[q - 1];
+        b[q - 1] = &junction_t * &b[q - 1];
+    }
+
+    for k in q..realized {
+        let j = k - q;
+        let (o_k, o_next) = (&forced.observability[j], &forced.observability[j + 1]);
+        let upper = pinv(&o_next.rows(0, p * m).into_owned(), k)?;
+        a.push(upper * o_k.rows(m, p * m));
+        b.push(forced.first_input_column[j + 1].clone());
+    }
+    for o_k in &forced.observability {
+        c.push(o_k.rows(0, m).into_owned());
+    }
+    debug_assert_eq!(c.len(), realized + 1);
+
+    Ok(Realization {
+        a,
+        b,
+        c,
+        summary: RealizationSummary {
+            order: n,
+            realized_steps: realized,
+            copied_steps: horizon - realized,
+            free_singular_values: free_part.singular_values,
+            hankel_singular_values: forced.singular_values,
+            hankel_first_step: q,
+            junction: junction_t,
+        },
+    })
+}
+
+/// `O_k` and the first block column of `R_k` for `k = q..=N-p`, from the truncated SVD of `H_k`.
+struct ForcedFactors {
+    observability: Vec<DMatrix<f64>>,
+    first_input_column: Vec<DMatrix<f64>>,
+    singular_values: Vec<Vec<f64>>,
+}
+
+fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<ForcedFactors> {
+    let HankelShape { p, q, order: n } = shape;
+    let (m, r) = (markov.outputs(), markov.inputs());
+    let steps: Vec<usize> = (q..=markov.horizon() - p).collect();
+    let factors: Vec<(DMatrix<f64>, DMatrix<f64>, Vec<f64>)> = steps
+        .par_iter()
+        .map_init(
+            || DMatrix::zeros((p + 1) * m, q * r),
+            |hankel, &k| {
+                for a in 0..=p {
+                    for bcol in 0..q {
+                        hankel
+                            .view_mut((a * m, bcol * r), (m, r))
+                            .copy_from(&markov.get(k + a, k - 1 - bcol));
+                    }
+                }
+                let svd = SortedSvd::new(hankel.clone(), k)?;
+                let (o, r_k) = svd.balanced_factors(n);
+                let r0 = r_k.columns(0, r).into_owned();
+                Ok((o, r0, svd.singular_values))
+            },
+        )
+        .collect::<Result<_>>()?;
+    let mut out = ForcedFactors {
+        observability: Vec::with_capacity(factors.len()),
+        first_input_column: Vec::with_capacity(factors.len()),
+        singular_values: Vec::with_capacity(factors.len()),
+    };
+    for (o, r0, s) in factors {
+        out.observability.push(o);
+        out.first_input_column.push(r0);
+        out.singular_values.push(s);
+    }
+    Ok(out)
+}
+
+/// Steps `0..q` from the free responses, in the free part's frames.
+struct FreeFactors {
+    a: Vec<DMatrix<f64>>,
+    b: Vec<DMatrix<f64>>,
+    c: Vec<DMatrix<f64>>,
+    /// `O_q^free` (`p·m x n`), for the junction.
+    observability_q: DMatrix<f64>,
+    singular_values: Vec<Vec<f64>>,
+}
+
+fn free_factors(
+    free: &[&Trajectory],
+    markov: &MarkovParameters,
+    shape: HankelShape,
+) -> Result<FreeFactors> {
+    let HankelShape { p, q, order: n } = shape;
+    let (m, r, runs) = (markov.outputs(), markov.inputs(), free.len());
+    let mut stacked = DMatrix::zeros(p * m, runs);
+    let mut observability = Vec::with_capacity(q + 1);
+    let mut states = Vec::with_capacity(q + 1);
+    let mut singular_values = Vec::with_capacity(q + 1);
+    for k in 0..=q {
+        for (l, run) in free.iter().enumerate() {
+            for a in 0..p {
+                stacked
+                    .view_mut((a * m, l), (m, 1))
+                    .copy_from(&run.x.column(k + a));
+            }
+        }
+        let svd = SortedSvd::new(stacked.clone(), k)?;
+        let (o, x) = svd.balanced_factors(n);
+        observability.push(o);
+        states.push(x);
+        singular_values.push(svd.singular_values);
+    }
+    let mut a = Vec::with_capacity(q);
+    let mut b = Vec::with_capacity(q);
+    let mut c = Vec::with_capacity(q);
+    let mut responses = DMatrix::zeros(p * m, r);
+    for k in 0..q {
+        a.push(&states[k + 1] * pinv(&states[k], k)?);
+        for a_row in 0..p {
+            responses
+                .view_mut((a_row * m, 0), (m, r))
+                .copy_from(&markov.get(k + 1 + a_row, k));
+        }
+        b.push(pinv(&observability[k + 1], k)? * &responses);
+        c.push(observability[k].rows(0, m).into_owned());
+    }
+    Ok(FreeFactors {
+        a,
+        b,
+        c,
+        observability_q: observability.swap_remove(q),
+        singular_values,
+    })
+}
+
+/// TVERA with the Markov parameters estimated directly from the forced runs (validated
+/// parameters; build it with [`TveraParams::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tvera {
+    hankel: HankelShape,
+    window: usize,
+}
+
+impl Default for Tvera {
+    fn default() -> Self {
+        TveraParams::default()
+            .check()
+            .expect("default TVERA parameters are valid")
+    }
+}
+
+impl Tvera {
+    /// Same as [`TveraParams::check`].
+    pub fn new(params: TveraParams) -> Result<Self> {
+        params.check()
+    }
+
+    pub fn hankel(&self) -> HankelShape {
+        self.hankel
+    }
+
+    /// The regression window w (resolved default).
+    pub fn window(&self) -> usize {
+        self.window
+    }
+
+    /// The data-dependent checks: those of [`HankelShape::check_data`], a window no longer than
+    /// the data, and at least `(w + 1)·r` forced runs.
+    pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
+        self.hankel.check_data(ensemble)?;
+        if self.window > ensemble.horizon {
+            return Err(Error::param(
+                "window",
+                format!(
+                    "window w = {} is longer than the data ({} steps)",
+                    self.window, ensemble.horizon
+                ),
+            ));
+        }
+        let needed = (self.window + 1) * ensemble.inputs;
+        if ensemble.forced.len() < needed {
+            return Err(Error::InsufficientData(format!(
+                "TVERA's direct Markov-parameter regression with window w = {} and {} input(s) \
+                 needs at least (w + 1)·r = {needed} forced runs, got {}",
+                self.window,
+                ensemble.inputs,
+                ensemble.forced.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// The directly estimated Markov parameters (lags up to p + q).
+    pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
+        let ensemble = Ensemble::new(data)?;
+        self.check_data(&ensemble)?;
+        MarkovParameters::direct(&ensemble, self.window, self.hankel.max_lag())
+    }
+
+    /// The raw realization (per-step frames), with or without the junction transformation.
+    pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
+        let ensemble = Ensemble::new(data)?;
+        self.check_data(&ensemble)?;
+        let markov = MarkovParameters::direct(&ensemble, self.window, self.hankel.max_lag())?;
+        realize(&markov, &ensemble.free, self.hankel, junction)
+    }
+
+    /// The model in physical coordinates over the data horizon, and what the realization did.
+    pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
+        let realization = self.realize(data, Junction::Transform)?;
+        let model = realization.physical(data.horizon(), data.dt)?;
+        Ok((model, realization.summary))
+    }
+}
+
+impl Identifier for Tvera {
+    fn name(&self) -> &'static str {
+        "tvera"
+    }
+
+    fn hyperparameters(&self) -> String {
+        format!(
+            "p={} q={} order={} window={}",
+            self.hankel.p, self.hankel.q, self.hankel.order, self.window
+        )
+    }
+
+    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
+        self.fit_detailed(data).map(|(model, _)| model)
+    }
+}

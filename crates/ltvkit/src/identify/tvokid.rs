@@ -1,1 +1,311 @@
-//! (in progress)
+//! TVOKID/TVERA: time-varying observer/Kalman filter identification (Majji, Juang and Junkins,
+//! 2010) to get the generalized Markov parameters, then the TVERA realization.
+//!
+//! With an observer `G_k`, the system reads `x(k+1) = Ā_k x(k) + (B_k + G_k D_k) u(k) - G_k y(k)`,
+//! `Ā_k = A_k + G_k C_k`. For a deadbeat observer of order o the products of o consecutive `Ā`
+//! vanish, so `y(k)` depends on the last o inputs and outputs only:
+//! `y(k) = D_k u(k) + Σ_{j=1}^{o} h̄¹_{k,k-j} u(k-j) - h̄²_{k,k-j} y(k-j)`. Per step this is one
+//! least-squares problem across the forced runs with a short regressor, whatever the length of
+//! the past (for `k < o` fewer lags exist, which is exact because the runs start from rest). The
+//! system Markov parameters follow by the recursion
+//! `h_{k,i} = h̄¹_{k,i} - h̄²_{k,i} D_i - Σ_{l=i+1}^{k-1} h̄²_{k,l} h_{l,i}`.
+//!
+//! When the observer has more lags than the state needs (`o·m > n`), the observer parameters are
+//! not unique and the regressors are rank-deficient; any exact fit gives the same system Markov
+//! parameters, and the minimum-norm one is taken.
+
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::identify::markov::{Ensemble, MarkovParameters, StepRegression};
+use crate::identify::tvera::{realize, HankelShape, Junction, Realization, RealizationSummary};
+use crate::identify::Identifier;
+use crate::model::LtvModel;
+
+/// TVOKID/TVERA hyperparameters (unchecked). Defaults: `p = 10`, `q = 10`, `order = 2`,
+/// `observer_order = 10`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TvokidParams {
+    /// Hankel block rows beyond the first (as TVERA).
+    pub p: usize,
+    /// Hankel block columns (as TVERA).
+    pub q: usize,
+    /// Realization order n.
+    pub order: usize,
+    /// Observer order o: the input/output lags of the per-step regression. A deadbeat observer
+    /// exists from `o >= ceil(n / m)`.
+    pub observer_order: usize,
+}
+
+impl Default for TvokidParams {
+    fn default() -> Self {
+        TvokidParams {
+            p: 10,
+            q: 10,
+            order: 2,
+            observer_order: 10,
+        }
+    }
+}
+
+impl TvokidParams {
+    /// Validates the parameters that do not depend on the data.
+    pub fn check(&self) -> Result<Tvokid> {
+        let hankel = HankelShape {
+            p: self.p,
+            q: self.q,
+            order: self.order,
+        };
+        hankel.check()?;
+        if self.observer_order == 0 {
+            return Err(Error::param("observer_order", "must be at least 1"));
+        }
+        Ok(Tvokid {
+            hankel,
+            observer_order: self.observer_order,
+        })
+    }
+}
+
+/// Observer Markov parameters per output step `k = 0..=N`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObserverMarkov {
+    order: usize,
+    /// `D_k` for `k < N`.
+    feedthrough: Vec<DMatrix<f64>>,
+    /// `[h̄¹_{k,k-1}, …, h̄¹_{k,k-o}]` (`m x o·r`), zero where `k - j < 0`.
+    input_terms: Vec<DMatrix<f64>>,
+    /// `[h̄²_{k,k-1}, …, h̄²_{k,k-o}]` (`m x o·m`), zero where `k - j < 0`.
+    output_terms: Vec<DMatrix<f64>>,
+}
+
+impl ObserverMarkov {
+    /// Least squares at each step across the forced runs of `y(k)` on
+    /// `[u(k); u(k-1); y(k-1); …; u(k-o); y(k-o)]` (the lags that exist).
+    pub fn estimate(ensemble: &Ensemble<'_>, observer_order: usize) -> Result<Self> {
+        let (m, r, n) = (ensemble.outputs, ensemble.inputs, ensemble.horizon);
+        let o = observer_order;
+        let forced = &ensemble.forced;
+        let runs = forced.len();
+        let per_step: Vec<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> = (0..=n)
+            .into_par_iter()
+            .map_init(
+                || StepRegression::new(runs, r + o * (r + m), m),
+                |ws, k| {
+                    let current = usize::from(k < n) * r;
+                    let lags = o.min(k);
+                    ws.reset(current + lags * (r + m));
+                    for (l, run) in forced.iter().enumerate() {
+                        for c in 0..current {
+                            ws.phi[(l, c)] = run.u[(c, k)];
+                        }
+                        for j in 1..=lags {
+                            let base = current + (j - 1) * (r + m);
+                            for c in 0..r {
+                                ws.phi[(l, base + c)] = run.u[(c, k - j)];
+                            }
+                            for s in 0..m {
+                                ws.phi[(l, base + r + s)] = run.x[(s, k - j)];
+                            }
+                        }
+                        for s in 0..m {
+                            ws.y[(l, s)] = run.x[(s, k)];
+                        }
+                    }
+                    let theta = ws.solve(k)?;
+                    let feed = theta.rows(0, current).transpose();
+                    let mut inputs = DMatrix::zeros(m, o * r);
+                    let mut outputs = DMatrix::zeros(m, o * m);
+                    for j in 1..=lags {
+                        let base = current + (j - 1) * (r + m);
+                        inputs
+                            .columns_mut((j - 1) * r, r)
+                            .tr_copy_from(&theta.rows(base, r));
+                        // The regression coefficient of y(k-j) is -h̄²_{k,k-j}.
+                        outputs
+                            .columns_mut((j - 1) * m, m)
+                            .tr_copy_from(&theta.rows(base + r, m));
+                        outputs.columns_mut((j - 1) * m, m).neg_mut();
+                    }
+                    Ok((feed, inputs, outputs))
+                },
+            )
+            .collect::<Result<_>>()?;
+        let mut out = ObserverMarkov {
+            order: o,
+            feedthrough: Vec::with_capacity(n),
+            input_terms: Vec::with_capacity(n + 1),
+            output_terms: Vec::with_capacity(n + 1),
+        };
+        for (k, (feed, inputs, outputs)) in per_step.into_iter().enumerate() {
+            if k < n {
+                out.feedthrough.push(feed);
+            }
+            out.input_terms.push(inputs);
+            out.output_terms.push(outputs);
+        }
+        Ok(out)
+    }
+
+    /// Observer order o.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// `D_k` for `k < N`.
+    pub fn feedthrough(&self, k: usize) -> &DMatrix<f64> {
+        &self.feedthrough[k]
+    }
+
+    /// `[h̄¹_{k,k-1}, …, h̄¹_{k,k-o}]`.
+    pub fn input_terms(&self, k: usize) -> &DMatrix<f64> {
+        &self.input_terms[k]
+    }
+
+    /// `[h̄²_{k,k-1}, …, h̄²_{k,k-o}]`.
+    pub fn output_terms(&self, k: usize) -> &DMatrix<f64> {
+        &self.output_terms[k]
+    }
+
+    /// The system Markov parameters with lags `1..=max_lag`, by
+    /// `h_{k,i} = h̄¹_{k,i} - h̄²_{k,i} D_i - Σ_{l=i+1}^{k-1} h̄²_{k,l} h_{l,i}` (h̄ = 0 beyond lag o).
+    pub fn system_markov(&self, max_lag: usize) -> Result<MarkovParameters> {
+        let n = self.feedthrough.len();
+        let o = self.order;
+        let (m, r) = match self.feedthrough.first() {
+            Some(d) => d.shape(),
+            None => {
+                return Err(Error::InsufficientData(
+                    "observer Markov parameters cover no steps".into(),
+                ))
+            }
+        };
+        let mut rows: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
+        for k in 0..=n {
+            let bar1 = &self.input_terms[k];
+            let bar2 = &self.output_terms[k];
+            let mut row = DMatrix::zeros(m, max_lag * r);
+            for s in 1..=max_lag.min(k) {
+                let i = k - s;
+                let mut h = row.columns_mut((s - 1) * r, r);
+                if s <= o {
+                    h.copy_from(&bar1.columns((s - 1) * r, r));
+                    h.gemm(-1.0, &bar2.columns((s - 1) * m, m), &self.feedthrough[i], 1.0);
+                }
+                // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
+                for t in 1..=o.min(s - 1) {
+                    let previous = rows[k - t].columns((s - t - 1) * r, r);
+                    h.gemm(-1.0, &bar2.columns((t - 1) * m, m), &previous, 1.0);
+                }
+            }
+            rows.push(row);
+        }
+        MarkovParameters::new(m, r, max_lag, rows, self.feedthrough.clone())
+    }
+}
+
+/// TVOKID/TVERA (validated parameters; build it with [`TvokidParams::check`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tvokid {
+    hankel: HankelShape,
+    observer_order: usize,
+}
+
+impl Default for Tvokid {
+    fn default() -> Self {
+        TvokidParams::default()
+            .check()
+            .expect("default TVOKID parameters are valid")
+    }
+}
+
+impl Tvokid {
+    /// Same as [`TvokidParams::check`].
+    pub fn new(params: TvokidParams) -> Result<Self> {
+        params.check()
+    }
+
+    pub fn hankel(&self) -> HankelShape {
+        self.hankel
+    }
+
+    pub fn observer_order(&self) -> usize {
+        self.observer_order
+    }
+
+    /// The data-dependent checks: those of [`HankelShape::check_data`], an observer order no
+    /// longer than the data, and at least `(o + 1)·r + n` forced runs (the rank of the
+    /// observer regressors: o + 1 inputs and the state o steps back).
+    pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
+        self.hankel.check_data(ensemble)?;
+        let o = self.observer_order;
+        if o > ensemble.horizon {
+            return Err(Error::param(
+                "observer_order",
+                format!(
+                    "observer order o = {o} is longer than the data ({} steps)",
+                    ensemble.horizon
+                ),
+            ));
+        }
+        let needed = (o + 1) * ensemble.inputs + self.hankel.order;
+        if ensemble.forced.len() < needed {
+            return Err(Error::InsufficientData(format!(
+                "TVOKID with observer order o = {o}, {} input(s) and order n = {} needs at least \
+                 (o + 1)·r + n = {needed} forced runs, got {}",
+                ensemble.inputs,
+                self.hankel.order,
+                ensemble.forced.len()
+            )));
+        }
+        Ok(())
+    }
+
+    /// The observer Markov parameters of the forced runs.
+    pub fn observer_markov(&self, data: &Dataset) -> Result<ObserverMarkov> {
+        let ensemble = Ensemble::new(data)?;
+        self.check_data(&ensemble)?;
+        ObserverMarkov::estimate(&ensemble, self.observer_order)
+    }
+
+    /// The system Markov parameters (lags up to p + q) recovered from the observer ones.
+    pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
+        self.observer_markov(data)?
+            .system_markov(self.hankel.max_lag())
+    }
+
+    /// The raw realization (per-step frames), with or without the junction transformation.
+    pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
+        let ensemble = Ensemble::new(data)?;
+        self.check_data(&ensemble)?;
+        let markov = ObserverMarkov::estimate(&ensemble, self.observer_order)?
+            .system_markov(self.hankel.max_lag())?;
+        realize(&markov, &ensemble.free, self.hankel, junction)
+    }
+
+    /// The model in physical coordinates over the data horizon, and what the realization did.
+    pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
+        let realization = self.realize(data, Junction::Transform)?;
+        let model = realization.physical(data.horizon(), data.dt)?;
+        Ok((model, realization.summary))
+    }
+}
+
+impl Identifier for Tvokid {
+    fn name(&self) -> &'static str {
+        "tvokid"
+    }
+
+    fn hyperparameters(&self) -> String {
+        format!(
+            "p={} q={} order={} o={}",
+            self.hankel.p, self.hankel.q, self.hankel.order, self.observer_order
+        )
+    }
+
+    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
+        self.fit_detailed(data).map(|(model, _)| model)
+    }
+}

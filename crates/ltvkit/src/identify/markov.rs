@@ -1,0 +1,374 @@
+//! Generalized Markov parameters of an LTV system and their direct least-squares estimate.
+//!
+//! For `x(k+1) = A_k x(k) + B_k u(k)`, `y(k) = C_k x(k) + D_k u(k)` started from `x(0) = 0`, the
+//! output is `y(k) = D_k u(k) + Σ_{i<k} h_{k,i} u(i)` with the generalized Markov parameters
+//! `h_{k,i} = C_k A_{k-1} ⋯ A_{i+1} B_i`. They are what the TVERA realization needs, and they can
+//! be read off an ensemble of forced runs from rest by one least-squares problem per step.
+//!
+//! In ltvkit the outputs are the full state (`y = x`, so `C_k = I`, `D_k = 0`), but the estimators
+//! keep `D_k` as an unknown, as the classical methods do.
+
+use nalgebra::{DMatrix, DMatrixView, SVD};
+use rayon::prelude::*;
+
+use crate::data::{Dataset, Trajectory};
+use crate::error::{Error, Result};
+
+/// Singular values below `RCOND · σ_max` count as zero in the least-squares and
+/// pseudo-inverse solves: it keeps noisy or rank-deficient data (observer regressors with more
+/// lags than the state needs) finite, and is far below any singular value of exact data.
+pub const RCOND: f64 = 1e-10;
+
+/// `h_{k,i}` for every output step `k = 0..=N` and lags `k - i = 1..=max_lag`, plus `D_k`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkovParameters {
+    outputs: usize,
+    inputs: usize,
+    max_lag: usize,
+    /// `rows[k] = [h_{k,k-1}, h_{k,k-2}, …, h_{k,k-max_lag}]` (`m x max_lag·r`); blocks with
+    /// `i < 0` are zero.
+    rows: Vec<DMatrix<f64>>,
+    /// `D_k` (`m x r`) for `k = 0..N-1` (no input is recorded at the last output step).
+    feedthrough: Vec<DMatrix<f64>>,
+}
+
+impl MarkovParameters {
+    /// Validates the block shapes: `rows` has `N + 1` entries of `m x max_lag·r`, `feedthrough`
+    /// `N` entries of `m x r`.
+    pub fn new(
+        outputs: usize,
+        inputs: usize,
+        max_lag: usize,
+        rows: Vec<DMatrix<f64>>,
+        feedthrough: Vec<DMatrix<f64>>,
+    ) -> Result<Self> {
+        if rows.len() != feedthrough.len() + 1 {
+            return Err(Error::shape(
+                "Markov parameter steps",
+                format!("{} output steps (feedthrough steps + 1)", feedthrough.len() + 1),
+                rows.len(),
+            ));
+        }
+        for (k, row) in rows.iter().enumerate() {
+            if row.shape() != (outputs, max_lag * inputs) {
+                return Err(Error::shape(
+                    format!("Markov parameters at step {k}"),
+                    format!("{outputs} x {}", max_lag * inputs),
+                    format!("{} x {}", row.nrows(), row.ncols()),
+                ));
+            }
+        }
+        for (k, d) in feedthrough.iter().enumerate() {
+            if d.shape() != (outputs, inputs) {
+                return Err(Error::shape(
+                    format!("feedthrough D at step {k}"),
+                    format!("{outputs} x {inputs}"),
+                    format!("{} x {}", d.nrows(), d.ncols()),
+                ));
+            }
+        }
+        Ok(MarkovParameters {
+            outputs,
+            inputs,
+            max_lag,
+            rows,
+            feedthrough,
+        })
+    }
+
+    /// Number of outputs m.
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// Number of inputs r.
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    /// The largest lag `k - i` stored.
+    pub fn max_lag(&self) -> usize {
+        self.max_lag
+    }
+
+    /// The data horizon N (output steps run `0..=N`).
+    pub fn horizon(&self) -> usize {
+        self.feedthrough.len()
+    }
+
+    /// `h_{k,i}` (`m x r`). Panics unless `i < k <= N` and `k - i <= max_lag`.
+    pub fn get(&self, k: usize, i: usize) -> DMatrixView<'_, f64> {
+        assert!(i < k && k - i <= self.max_lag, "h_({k},{i}) not stored");
+        self.rows[k].columns((k - i - 1) * self.inputs, self.inputs)
+    }
+
+    /// `[h_{k,k-1}, …, h_{k,k-max_lag}]` (`m x max_lag·r`).
+    pub fn row(&self, k: usize) -> &DMatrix<f64> {
+        &self.rows[k]
+    }
+
+    /// `D_k` for `k < N`.
+    pub fn feedthrough(&self, k: usize) -> &DMatrix<f64> {
+        &self.feedthrough[k]
+    }
+
+    /// Direct estimate across the forced runs: at each step `k`, `y(k)` is regressed on the last
+    /// inputs `u(k), u(k-1), …, u(k-window)` (those that exist). Exact for noise-free data when
+    /// the window covers the whole past (`window >= N`) and the runs excite every regressor;
+    /// with a shorter window the older inputs act as noise on the estimate — the classical
+    /// method's known weakness. Lags beyond `max_lag` are estimated but not stored.
+    pub fn direct(ensemble: &Ensemble<'_>, window: usize, max_lag: usize) -> Result<Self> {
+        let (m, r, n) = (ensemble.outputs, ensemble.inputs, ensemble.horizon);
+        let forced = &ensemble.forced;
+        let runs = forced.len();
+        let solved: Vec<DMatrix<f64>> = (0..=n)
+            .into_par_iter()
+            .map_init(
+                || StepRegression::new(runs, (window + 1) * r, m),
+                |ws, k| {
+                    let first = if k < n { 0 } else { 1 };
+                    let lags = first..=window.min(k);
+                    ws.reset(lags.clone().count() * r);
+                    for (l, run) in forced.iter().enumerate() {
+                        for (slot, j) in lags.clone().enumerate() {
+                            for c in 0..r {
+                                ws.phi[(l, slot * r + c)] = run.u[(c, k - j)];
+                            }
+                        }
+                        for o in 0..m {
+                            ws.y[(l, o)] = run.x[(o, k)];
+                        }
+                    }
+                    let theta = ws.solve(k)?;
+                    // theta rows: lag `first + slot`, input c.
+                    let mut row = DMatrix::zeros(m, max_lag * r + r);
+                    for (slot, j) in lags.enumerate() {
+                        if j > max_lag {
+                            break;
+                        }
+                        for c in 0..r {
+                            for o in 0..m {
+                                row[(o, j * r + c)] = theta[(slot * r + c, o)];
+                            }
+                        }
+                    }
+                    Ok(row)
+                },
+            )
+            .collect::<Result<_>>()?;
+        // Column block 0 of each solved row is D_k (lag 0); the rest are lags 1..=max_lag.
+        let mut rows = Vec::with_capacity(n + 1);
+        let mut feedthrough = Vec::with_capacity(n);
+        for (k, full) in solved.into_iter().enumerate() {
+            if k < n {
+                feedthrough.push(full.columns(0, r).into_owned());
+            }
+            rows.push(full.columns(r, max_lag * r).into_owned());
+        }
+        MarkovParameters::new(m, r, max_lag, rows, feedthrough)
+    }
+
+    /// Largest `‖ĥ_{k,i} - h_{k,i}‖_F / ‖h_{k,i}‖_F` over the steps `k` in `steps` and lags
+    /// `1..=lags` (with `i >= 0`): how far an estimate is from a reference.
+    pub fn max_relative_error(
+        &self,
+        reference: &MarkovParameters,
+        steps: std::ops::RangeInclusive<usize>,
+        lags: usize,
+    ) -> f64 {
+        let mut worst: f64 = 0.0;
+        for k in steps {
+            for lag in 1..=lags.min(k) {
+                let (a, b) = (self.get(k, k - lag), reference.get(k, k - lag));
+                let scale = b.norm().max(f64::MIN_POSITIVE);
+                worst = worst.max((a - b).norm() / scale);
+            }
+        }
+        worst
+    }
+}
+
+/// An ensemble split into its forced runs (from `x0 = 0`) and free responses (`u = 0`), all
+/// with the same number of steps N. Outputs are the recorded states.
+#[derive(Debug, Clone)]
+pub struct Ensemble<'a> {
+    pub forced: Vec<&'a Trajectory>,
+    pub free: Vec<&'a Trajectory>,
+    /// Number of steps N of every run.
+    pub horizon: usize,
+    /// Outputs m (the state dimension).
+    pub outputs: usize,
+    /// Inputs r.
+    pub inputs: usize,
+}
+
+impl<'a> Ensemble<'a> {
+    /// Splits the dataset; errors when there is no forced run, when the runs differ in length,
+    /// or when a run marked free has a nonzero input.
+    pub fn new(data: &'a Dataset) -> Result<Self> {
+        let horizon = data.trajectories[0].len();
+        for (l, t) in data.trajectories.iter().enumerate() {
+            if t.len() != horizon {
+                return Err(Error::shape(
+                    format!("ensemble trajectory {l} length"),
+                    format!("{horizon} steps (as trajectory 0; ensemble runs share one window)"),
+                    format!("{} steps", t.len()),
+                ));
+            }
+            if t.free {
+                if let Some((k, _)) = t
+                    .u
+                    .column_iter()
+                    .enumerate()
+                    .find(|(_, col)| col.iter().any(|&v| v != 0.0))
+                {
+                    return Err(Error::InsufficientData(format!(
+                        "trajectory {l} is marked as a free response but has a nonzero input at \
+                         step {k} (free responses need u = 0)"
+                    )));
+                }
+            }
+        }
+        let ensemble = Ensemble {
+            forced: data.forced(),
+            free: data.free(),
+            horizon,
+            outputs: data.n_states(),
+            inputs: data.n_inputs(),
+        };
+        if ensemble.forced.is_empty() {
+            return Err(Error::InsufficientData(
+                "the ensemble has no forced runs (trajectories with free = false)".into(),
+            ));
+        }
+        Ok(ensemble)
+    }
+}
+
+/// Workspace of one per-step least-squares problem `Φ θ ≈ Y` across runs: `Φ` is
+/// `runs x regressors` (the first `active` columns of a buffer sized for the largest step), `Y`
+/// is `runs x m`. Allocated once per worker, reused for every step.
+pub(crate) struct StepRegression {
+    pub(crate) phi: DMatrix<f64>,
+    pub(crate) y: DMatrix<f64>,
+    active: usize,
+}
+
+impl StepRegression {
+    pub(crate) fn new(runs: usize, max_regressors: usize, outputs: usize) -> Self {
+        StepRegression {
+            phi: DMatrix::zeros(runs, max_regressors),
+            y: DMatrix::zeros(runs, outputs),
+            active: 0,
+        }
+    }
+
+    /// Uses the first `regressors` columns of the buffer for the next solve.
+    pub(crate) fn reset(&mut self, regressors: usize) {
+        assert!(regressors <= self.phi.ncols(), "regressor buffer too small");
+        self.active = regressors;
+    }
+
+    /// Minimum-norm least-squares `θ` (`regressors x m`); no regressor gives an empty θ.
+    pub(crate) fn solve(&self, step: usize) -> Result<DMatrix<f64>> {
+        min_norm_solve(self.phi.columns(0, self.active), &self.y, step)
+    }
+}
+
+/// `argmin ‖θ‖` among the minimizers of `‖Φ θ - Y‖_F`, by SVD with the [`RCOND`] cut-off. For a
+/// tall `Φ` a QR factorization first reduces the SVD to the small triangular factor.
+pub(crate) fn min_norm_solve(
+    phi: DMatrixView<'_, f64>,
+    y: &DMatrix<f64>,
+    step: usize,
+) -> Result<DMatrix<f64>> {
+    let (runs, d) = phi.shape();
+    if d == 0 {
+        return Ok(DMatrix::zeros(0, y.ncols()));
+    }
+    if runs >= 2 * d {
+        let qr = phi.into_owned().qr();
+        let qty = qr.q().tr_mul(y);
+        let r = qr.unpack_r();
+        svd_solve(r, &qty, step)
+    } else {
+        svd_solve(phi.into_owned(), y, step)
+    }
+}
+
+fn svd_solve(m: DMatrix<f64>, rhs: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
+    let svd = checked_svd(m, step)?;
+    let cut = RCOND * svd.singular_values.max();
+    svd.solve(rhs, cut)
+        .map_err(|e| Error::Numerical(format!("least squares at step {step}: {e}")))
+}
+
+/// SVD with singular vectors, in the order the algorithm produced them (enough for solves and
+/// pseudo-inverses); a failure to converge is an error.
+pub(crate) fn checked_svd(
+    m: DMatrix<f64>,
+    step: usize,
+) -> Result<SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    let iterations = 1000 * (m.nrows() + m.ncols()).max(1);
+    SVD::try_new_unordered(m, true, true, f64::EPSILON, iterations).ok_or_else(|| {
+        Error::Numerical(format!(
+            "singular value decomposition did not converge at step {step}"
+        ))
+    })
+}
+
+/// A thin SVD `M = U diag(s) Vᵀ` with the singular values in descending order. The ordering is
+/// done here, not by nalgebra's `SVD::new` (whose sort, in 0.33, can pair a singular value
+/// with another one's vectors when the permutation has a 3-cycle).
+pub(crate) struct SortedSvd {
+    pub(crate) u: DMatrix<f64>,
+    pub(crate) singular_values: Vec<f64>,
+    pub(crate) v_t: DMatrix<f64>,
+}
+
+impl SortedSvd {
+    pub(crate) fn new(m: DMatrix<f64>, step: usize) -> Result<Self> {
+        let svd = checked_svd(m, step)?;
+        let (u, v_t) = match (svd.u, svd.v_t) {
+            (Some(u), Some(v_t)) => (u, v_t),
+            _ => {
+                return Err(Error::Numerical(format!(
+                    "singular vectors missing at step {step}"
+                )))
+            }
+        };
+        let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+        order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
+        let mut sorted = SortedSvd {
+            u: DMatrix::zeros(u.nrows(), order.len()),
+            singular_values: Vec::with_capacity(order.len()),
+            v_t: DMatrix::zeros(order.len(), v_t.ncols()),
+        };
+        for (to, &from) in order.iter().enumerate() {
+            sorted.u.column_mut(to).copy_from(&u.column(from));
+            sorted.v_t.row_mut(to).copy_from(&v_t.row(from));
+            sorted.singular_values.push(svd.singular_values[from]);
+        }
+        Ok(sorted)
+    }
+
+    /// `(U_n Σ_n^½, Σ_n^½ V_nᵀ)`: the balanced rank-n factors.
+    pub(crate) fn balanced_factors(&self, n: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut left = self.u.columns(0, n).into_owned();
+        let mut right = self.v_t.rows(0, n).into_owned();
+        for i in 0..n {
+            let s = self.singular_values[i].sqrt();
+            left.column_mut(i).scale_mut(s);
+            right.row_mut(i).scale_mut(s);
+        }
+        (left, right)
+    }
+}
+
+/// Moore–Penrose pseudo-inverse with the [`RCOND`] cut-off.
+pub(crate) fn pinv(m: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
+    let svd = checked_svd(m.clone(), step)?;
+    let cut = RCOND * svd.singular_values.max();
+    svd.pseudo_inverse(cut)
+        .map_err(|e| Error::Numerical(format!("pseudo-inverse at step {step}: {e}")))
+}
