@@ -3,12 +3,12 @@
 mod tvera_support;
 
 use ltvkit::identify::markov::MarkovParameters;
-use ltvkit::identify::tvera::{Junction, Realization, Tvera, TveraParams};
+use ltvkit::identify::tvera::{Junction, Tvera, TveraParams};
 use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
 use nalgebra::DMatrix;
 use tvera_support::{
-    ensemble, eigenvalue_distance, max_relative, oscillator, random_system, transition,
-    true_markov,
+    eigenvalue_distance, ensemble, oscillator, physical_errors, random_system,
+    raw_output_transition, raw_step_invariant, transition, true_markov,
 };
 
 /// (states n, inputs r) of the acceptance cases.
@@ -29,34 +29,6 @@ fn short_horizon_case(n: usize, r: usize, seed: u64) -> (LtvModel, Dataset, Tver
     .check()
     .unwrap();
     (truth, data, tvera)
-}
-
-/// Physical-coordinate error of each realized step.
-fn physical_errors(model: &LtvModel, truth: &LtvModel, steps: usize) -> (Vec<f64>, Vec<f64>) {
-    (0..steps)
-        .map(|k| {
-            (
-                max_relative(&[model.a(k).clone()], &[truth.a(k).clone()]),
-                max_relative(&[model.b(k).clone()], &[truth.b(k).clone()]),
-            )
-        })
-        .unzip()
-}
-
-/// `Ĉ_{k2} Â_{k2-1} ⋯ Â_{k1} Ĉ_{k1}⁺`: the raw realization's transition seen from the outputs,
-/// similar to the true `Φ(k2, k1)` whatever the per-step frames (for order = state dimension).
-fn raw_output_transition(real: &Realization, k1: usize, k2: usize) -> DMatrix<f64> {
-    let mut phi = real.c[k1].clone().pseudo_inverse(1e-12).unwrap();
-    for k in k1..k2 {
-        phi = &real.a[k] * phi;
-    }
-    &real.c[k2] * phi
-}
-
-/// `Â_k Ĉ_k⁺ Ĉ_{k+1}`: built from the raw realization only, similar to `A_k` (with C = I) by the
-/// frame at k + 1, so its eigenvalues do not depend on the frames.
-fn raw_step_invariant(real: &Realization, k: usize) -> DMatrix<f64> {
-    &real.a[k] * real.c[k].clone().pseudo_inverse(1e-12).unwrap() * &real.c[k + 1]
 }
 
 #[test]

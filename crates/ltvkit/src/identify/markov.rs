@@ -8,11 +8,17 @@
 //! In ltvkit the outputs are the full state (`y = x`, so `C_k = I`, `D_k = 0`), but the estimators
 //! keep `D_k` as an unknown, as the classical methods do.
 
-use nalgebra::{DMatrix, DMatrixView, SVD};
+use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
+
+mod lstsq;
+pub mod svd;
+
+pub(crate) use lstsq::StepRegression;
+pub use svd::Svd;
 
 /// Singular values below `RCOND · σ_max` count as zero in the least-squares and
 /// pseudo-inverse solves: it keeps noisy or rank-deficient data (observer regressors with more
@@ -245,130 +251,8 @@ impl<'a> Ensemble<'a> {
     }
 }
 
-/// Workspace of one per-step least-squares problem `Φ θ ≈ Y` across runs: `Φ` is
-/// `runs x regressors` (the first `active` columns of a buffer sized for the largest step), `Y`
-/// is `runs x m`. Allocated once per worker, reused for every step.
-pub(crate) struct StepRegression {
-    pub(crate) phi: DMatrix<f64>,
-    pub(crate) y: DMatrix<f64>,
-    active: usize,
-}
-
-impl StepRegression {
-    pub(crate) fn new(runs: usize, max_regressors: usize, outputs: usize) -> Self {
-        StepRegression {
-            phi: DMatrix::zeros(runs, max_regressors),
-            y: DMatrix::zeros(runs, outputs),
-            active: 0,
-        }
-    }
-
-    /// Uses the first `regressors` columns of the buffer for the next solve.
-    pub(crate) fn reset(&mut self, regressors: usize) {
-        assert!(regressors <= self.phi.ncols(), "regressor buffer too small");
-        self.active = regressors;
-    }
-
-    /// Minimum-norm least-squares `θ` (`regressors x m`); no regressor gives an empty θ.
-    pub(crate) fn solve(&self, step: usize) -> Result<DMatrix<f64>> {
-        min_norm_solve(self.phi.columns(0, self.active), &self.y, step)
-    }
-}
-
-/// `argmin ‖θ‖` among the minimizers of `‖Φ θ - Y‖_F`, by SVD with the [`RCOND`] cut-off. For a
-/// tall `Φ` a QR factorization first reduces the SVD to the small triangular factor.
-pub(crate) fn min_norm_solve(
-    phi: DMatrixView<'_, f64>,
-    y: &DMatrix<f64>,
-    step: usize,
-) -> Result<DMatrix<f64>> {
-    let (runs, d) = phi.shape();
-    if d == 0 {
-        return Ok(DMatrix::zeros(0, y.ncols()));
-    }
-    if runs >= 2 * d {
-        let qr = phi.into_owned().qr();
-        let qty = qr.q().tr_mul(y);
-        let r = qr.unpack_r();
-        svd_solve(r, &qty, step)
-    } else {
-        svd_solve(phi.into_owned(), y, step)
-    }
-}
-
-fn svd_solve(m: DMatrix<f64>, rhs: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
-    let svd = checked_svd(m, step)?;
-    let cut = RCOND * svd.singular_values.max();
-    svd.solve(rhs, cut)
-        .map_err(|e| Error::Numerical(format!("least squares at step {step}: {e}")))
-}
-
-/// SVD with singular vectors, in the order the algorithm produced them (enough for solves and
-/// pseudo-inverses); a failure to converge is an error.
-pub(crate) fn checked_svd(
-    m: DMatrix<f64>,
-    step: usize,
-) -> Result<SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
-    let iterations = 1000 * (m.nrows() + m.ncols()).max(1);
-    SVD::try_new_unordered(m, true, true, f64::EPSILON, iterations).ok_or_else(|| {
-        Error::Numerical(format!(
-            "singular value decomposition did not converge at step {step}"
-        ))
-    })
-}
-
-/// A thin SVD `M = U diag(s) Vᵀ` with the singular values in descending order. The ordering is
-/// done here, not by nalgebra's `SVD::new` (whose sort, in 0.33, can pair a singular value
-/// with another one's vectors when the permutation has a 3-cycle).
-pub(crate) struct SortedSvd {
-    pub(crate) u: DMatrix<f64>,
-    pub(crate) singular_values: Vec<f64>,
-    pub(crate) v_t: DMatrix<f64>,
-}
-
-impl SortedSvd {
-    pub(crate) fn new(m: DMatrix<f64>, step: usize) -> Result<Self> {
-        let svd = checked_svd(m, step)?;
-        let (u, v_t) = match (svd.u, svd.v_t) {
-            (Some(u), Some(v_t)) => (u, v_t),
-            _ => {
-                return Err(Error::Numerical(format!(
-                    "singular vectors missing at step {step}"
-                )))
-            }
-        };
-        let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
-        order.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
-        let mut sorted = SortedSvd {
-            u: DMatrix::zeros(u.nrows(), order.len()),
-            singular_values: Vec::with_capacity(order.len()),
-            v_t: DMatrix::zeros(order.len(), v_t.ncols()),
-        };
-        for (to, &from) in order.iter().enumerate() {
-            sorted.u.column_mut(to).copy_from(&u.column(from));
-            sorted.v_t.row_mut(to).copy_from(&v_t.row(from));
-            sorted.singular_values.push(svd.singular_values[from]);
-        }
-        Ok(sorted)
-    }
-
-    /// `(U_n Σ_n^½, Σ_n^½ V_nᵀ)`: the balanced rank-n factors.
-    pub(crate) fn balanced_factors(&self, n: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-        let mut left = self.u.columns(0, n).into_owned();
-        let mut right = self.v_t.rows(0, n).into_owned();
-        for i in 0..n {
-            let s = self.singular_values[i].sqrt();
-            left.column_mut(i).scale_mut(s);
-            right.row_mut(i).scale_mut(s);
-        }
-        (left, right)
-    }
-}
-
 /// Moore–Penrose pseudo-inverse with the [`RCOND`] cut-off.
 pub(crate) fn pinv(m: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
-    let svd = checked_svd(m.clone(), step)?;
-    let cut = RCOND * svd.singular_values.max();
-    svd.pseudo_inverse(cut)
-        .map_err(|e| Error::Numerical(format!("pseudo-inverse at step {step}: {e}")))
+    let svd = Svd::new(m, step)?;
+    Ok(svd.pseudo_inverse(RCOND * svd.max()))
 }

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
-use crate::identify::markov::{pinv, Ensemble, MarkovParameters, SortedSvd};
+use crate::identify::markov::{pinv, Ensemble, MarkovParameters, Svd};
 use crate::identify::Identifier;
 use crate::model::LtvModel;
 
@@ -311,7 +311,7 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
                             .copy_from(&markov.get(k + a, k - 1 - bcol));
                     }
                 }
-                let svd = SortedSvd::new(hankel.clone(), k)?;
+                let svd = Svd::new(hankel, k)?;
                 let (o, r_k) = svd.balanced_factors(n);
                 let r0 = r_k.columns(0, r).into_owned();
                 Ok((o, r0, svd.singular_values))
@@ -360,7 +360,7 @@ fn free_factors(
                     .copy_from(&run.x.column(k + a));
             }
         }
-        let svd = SortedSvd::new(stacked.clone(), k)?;
+        let svd = Svd::new(&stacked, k)?;
         let (o, x) = svd.balanced_factors(n);
         observability.push(o);
         states.push(x);

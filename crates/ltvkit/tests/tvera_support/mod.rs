@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 use ltvkit::identify::markov::MarkovParameters;
+use ltvkit::identify::tvera::Realization;
 use ltvkit::{Dataset, LtvModel, Trajectory};
 use nalgebra::{Complex, DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -138,3 +139,32 @@ pub fn eigenvalue_distance(estimated: &DMatrix<f64>, truth: &DMatrix<f64>) -> f6
     }
     worst
 }
+
+/// Physical-coordinate error of each realized step.
+pub fn physical_errors(model: &LtvModel, truth: &LtvModel, steps: usize) -> (Vec<f64>, Vec<f64>) {
+    (0..steps)
+        .map(|k| {
+            (
+                max_relative(&[model.a(k).clone()], &[truth.a(k).clone()]),
+                max_relative(&[model.b(k).clone()], &[truth.b(k).clone()]),
+            )
+        })
+        .unzip()
+}
+
+/// `Ĉ_{k2} Â_{k2-1} ⋯ Â_{k1} Ĉ_{k1}⁻¹`: the raw realization's transition seen from the outputs,
+/// similar to the true `Φ(k2, k1)` whatever the per-step frames (for order = state dimension).
+pub fn raw_output_transition(real: &Realization, k1: usize, k2: usize) -> DMatrix<f64> {
+    let mut phi = real.c[k1].clone().try_inverse().unwrap();
+    for k in k1..k2 {
+        phi = &real.a[k] * phi;
+    }
+    &real.c[k2] * phi
+}
+
+/// `Â_k Ĉ_k⁻¹ Ĉ_{k+1}`: built from the raw realization only, similar to `A_k` (with C = I) by the
+/// frame at k + 1, so its eigenvalues do not depend on the frames.
+pub fn raw_step_invariant(real: &Realization, k: usize) -> DMatrix<f64> {
+    &real.a[k] * real.c[k].clone().try_inverse().unwrap() * &real.c[k + 1]
+}
+

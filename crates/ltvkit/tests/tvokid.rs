@@ -1,0 +1,227 @@
+//! TVOKID/TVERA: observer Markov parameters, their recursion to system Markov parameters, and
+//! the realization, on ensembles of random known LTV systems.
+
+mod tvera_support;
+
+use ltvkit::identify::tvera::Junction;
+use ltvkit::identify::tvokid::{Tvokid, TvokidParams};
+use ltvkit::{Dataset, Error, Identifier, LtvModel};
+use tvera_support::{
+    eigenvalue_distance, ensemble, oscillator, physical_errors, random_system,
+    raw_output_transition, raw_step_invariant, transition, true_markov,
+};
+
+const SHAPES: [(usize, usize); 4] = [(2, 1), (2, 2), (3, 1), (3, 2)];
+
+/// A long horizon (far beyond any regression window) with enough runs for observer order `o`.
+fn long_horizon_case(
+    n: usize,
+    r: usize,
+    o: usize,
+    seed: u64,
+) -> (LtvModel, Dataset, Tvokid) {
+    let horizon = 200;
+    let truth = random_system(n, r, horizon, seed);
+    let forced = (o + 1) * r + n + 6;
+    let data = ensemble(&truth, forced, 2 * n + 4, 1.0, 0.0, seed + 100);
+    let tvokid = TvokidParams {
+        p: 4,
+        q: 4,
+        order: n,
+        observer_order: o,
+    }
+    .check()
+    .unwrap();
+    (truth, data, tvokid)
+}
+
+fn worst(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |m: f64, &v| m.max(v))
+}
+
+#[test]
+fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
+    for (case, &(n, r)) in SHAPES.iter().enumerate() {
+        // o = ceil(n/m) = 1 with full-state outputs (the deadbeat minimum), and more lags than
+        // needed (rank-deficient regressors, minimum-norm observer parameters).
+        for o in [1, 3, 10] {
+            let (truth, data, tvokid) = long_horizon_case(n, r, o, 50 + case as u64);
+            let markov = tvokid.markov_parameters(&data).unwrap();
+            let reference = true_markov(&truth, markov.max_lag());
+            let err =
+                markov.max_relative_error(&reference, 1..=truth.horizon(), markov.max_lag());
+            assert!(err < 1e-8, "n={n} r={r} o={o}: Markov relative error {err:e}");
+            for k in 0..truth.horizon() {
+                assert!(markov.feedthrough(k).norm() < 1e-8, "D_{k} should vanish");
+            }
+        }
+    }
+}
+
+#[test]
+fn realized_model_matches_the_true_system_at_every_realized_step() {
+    for (case, &(n, r)) in SHAPES.iter().enumerate() {
+        let (truth, data, tvokid) = long_horizon_case(n, r, 2, 60 + case as u64);
+        let (model, summary) = tvokid.fit_detailed(&data).unwrap();
+        assert_eq!(model.horizon(), truth.horizon());
+        assert_eq!(summary.copied_steps, tvokid.hankel().p);
+        let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
+        assert!(
+            worst(&ea) < 1e-6 && worst(&eb) < 1e-6,
+            "n={n} r={r}: A err {:e}, B err {:e}",
+            worst(&ea),
+            worst(&eb)
+        );
+        let real = tvokid.realize(&data, Junction::Transform).unwrap();
+        for k in 0..real.a.len() {
+            let d = eigenvalue_distance(&raw_step_invariant(&real, k), truth.a(k));
+            assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
+        }
+        let q = tvokid.hankel().q;
+        let d = eigenvalue_distance(
+            &raw_output_transition(&real, 1, q + 5),
+            &transition(&truth, q + 5, 1),
+        );
+        assert!(d < 1e-6, "transition across the junction: {d:e}");
+    }
+}
+
+#[test]
+fn the_junction_transformation_matters_for_tvokid_too() {
+    let (truth, data, tvokid) = long_horizon_case(3, 1, 2, 70);
+    let q = tvokid.hankel().q;
+    let skipped = tvokid.realize(&data, Junction::Skip).unwrap();
+    let model = skipped.physical(truth.horizon(), truth.dt()).unwrap();
+    let (ea, eb) = physical_errors(&model, &truth, skipped.a.len());
+    assert!(ea[q - 1].max(eb[q - 1]) > 1e-2);
+    assert!(worst(&ea[q..]) < 1e-6 && worst(&eb[q..]) < 1e-6);
+}
+
+#[test]
+fn observer_markov_parameters_reproduce_the_outputs() {
+    // Independent of the recursion: the per-step observer model must predict y(k) of a fresh
+    // run from its own inputs and outputs.
+    let truth = random_system(2, 1, 60, 80);
+    let data = ensemble(&truth, 20, 4, 1.0, 0.0, 81);
+    let fresh = ensemble(&truth, 1, 0, 1.0, 0.0, 82);
+    let tvokid = TvokidParams {
+        p: 3,
+        q: 3,
+        order: 2,
+        observer_order: 4,
+    }
+    .check()
+    .unwrap();
+    let observer = tvokid.observer_markov(&data).unwrap();
+    let run = &fresh.trajectories[0];
+    for k in 1..=60 {
+        let mut y = if k < 60 {
+            observer.feedthrough(k) * run.u.column(k)
+        } else {
+            nalgebra::DVector::zeros(2)
+        };
+        for j in 1..=4.min(k) {
+            y += observer.input_terms(k).columns(j - 1, 1) * run.u.column(k - j);
+            y -= observer.output_terms(k).columns(2 * (j - 1), 2) * run.x.column(k - j);
+        }
+        let err = (&y - run.x.column(k)).norm() / run.x.column(k).norm().max(1e-12);
+        assert!(err < 1e-8, "step {k}: observer prediction error {err:e}");
+    }
+}
+
+#[test]
+fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
+    let truth = oscillator(1000);
+    let data = ensemble(&truth, 40, 40, 4.0, 1e-3, 5);
+    let test = ensemble(&truth, 8, 0, 4.0, 0.0, 6);
+    let (model, summary) = Tvokid::default().fit_detailed(&data).unwrap();
+    assert_eq!(model.horizon(), 1000);
+    assert_eq!(summary.copied_steps, 10);
+    let loss = ltvkit::metrics::prediction_loss(&model, &test).unwrap();
+    assert_eq!(loss.diverged, 0);
+    assert!(loss.mean.is_finite(), "{loss:?}");
+}
+
+#[test]
+fn too_few_runs_and_bad_parameters_are_clear_errors() {
+    let truth = random_system(2, 1, 40, 90);
+    // (o + 1)·r + n = 4·1 + 2 = 6 runs needed for o = 3.
+    let params = TvokidParams {
+        p: 3,
+        q: 3,
+        order: 2,
+        observer_order: 3,
+    };
+    let few = ensemble(&truth, 5, 4, 1.0, 0.0, 91);
+    let err = params.check().unwrap().fit(&few).unwrap_err();
+    assert!(matches!(err, Error::InsufficientData(_)), "{err}");
+    assert!(
+        err.to_string().contains("needs at least (o + 1)·r + n = 6 forced runs, got 5"),
+        "{err}"
+    );
+    let enough = ensemble(&truth, 6, 4, 1.0, 0.0, 91);
+    assert!(params.check().unwrap().fit(&enough).is_ok());
+
+    let err = TvokidParams { observer_order: 0, ..params }.check().unwrap_err();
+    assert!(err.to_string().contains("`observer_order`"), "{err}");
+    let err = TvokidParams { observer_order: 41, ..params }
+        .check()
+        .unwrap()
+        .fit(&enough)
+        .unwrap_err();
+    assert!(err.to_string().contains("longer than the data"), "{err}");
+    let err = TvokidParams { q: 1, ..params }.check().unwrap().fit(&enough).unwrap_err();
+    assert!(err.to_string().contains("q·r"), "{err}");
+    let no_free = ensemble(&truth, 10, 0, 1.0, 0.0, 92);
+    let err = params.check().unwrap().fit(&no_free).unwrap_err();
+    assert!(err.to_string().contains("free responses"), "{err}");
+}
+
+#[test]
+fn names_and_hyperparameters() {
+    let tvokid = Tvokid::default();
+    assert_eq!(tvokid.name(), "tvokid");
+    assert_eq!(tvokid.hyperparameters(), "p=10 q=10 order=2 o=10");
+}
+
+#[test]
+fn identical_results_for_any_thread_count() {
+    let (_, data, tvokid) = long_horizon_case(3, 2, 3, 95);
+    let fit_with = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| tvokid.fit(&data).unwrap())
+    };
+    assert_eq!(fit_with(1), fit_with(4));
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(16))]
+
+        /// Random shapes, observer orders and Hankel sizes: noise-free TVOKID/TVERA is exact.
+        #[test]
+        fn tvokid_is_exact_for_random_shapes(
+            n in 1usize..=3,
+            r in 1usize..=2,
+            o in 1usize..=4,
+            extra_q in 0usize..3,
+            horizon in 20usize..60,
+            seed in 0u64..1000,
+        ) {
+            let (p, q) = (2, n.div_ceil(r) + extra_q);
+            let truth = random_system(n, r, horizon, seed);
+            let data = ensemble(&truth, (o + 1) * r + n + 3, n + 3, 1.0, 0.0, seed + 1);
+            let tvokid = TvokidParams { p, q, order: n, observer_order: o }.check().unwrap();
+            let (model, summary) = tvokid.fit_detailed(&data).unwrap();
+            let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
+            let w = worst(&ea).max(worst(&eb));
+            prop_assert!(w < 1e-6, "worst relative error {:e}", w);
+        }
+    }
+}
