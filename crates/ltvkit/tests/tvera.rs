@@ -55,8 +55,14 @@ fn realized_model_matches_the_true_system_in_physical_coordinates() {
         assert_eq!(summary.realized_steps, truth.horizon() - p);
         assert_eq!(summary.copied_steps, p);
         let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
-        let (wa, wb) = (ea.iter().fold(0.0, |m: f64, &v| m.max(v)), eb.iter().fold(0.0, |m: f64, &v| m.max(v)));
-        assert!(wa < 1e-6 && wb < 1e-6, "n={n} r={r}: A err {wa:e}, B err {wb:e}");
+        let (wa, wb) = (
+            ea.iter().fold(0.0, |m: f64, &v| m.max(v)),
+            eb.iter().fold(0.0, |m: f64, &v| m.max(v)),
+        );
+        assert!(
+            wa < 1e-6 && wb < 1e-6,
+            "n={n} r={r}: A err {wa:e}, B err {wb:e}"
+        );
         // Copied steps repeat the last realized one.
         let last = summary.realized_steps - 1;
         for k in summary.realized_steps..model.horizon() {
@@ -65,7 +71,10 @@ fn realized_model_matches_the_true_system_in_physical_coordinates() {
         }
         // Singular values: n significant ones, the rest at rounding level.
         for s in &summary.hankel_singular_values {
-            assert!(s[n - 1] > 1e-3 * s[0], "order-n singular value too small: {s:?}");
+            assert!(
+                s[n - 1] > 1e-3 * s[0],
+                "order-n singular value too small: {s:?}"
+            );
             if s.len() > n {
                 assert!(s[n] < 1e-9 * s[0], "rank above n: {s:?}");
             }
@@ -89,7 +98,10 @@ fn raw_realization_has_the_true_frame_independent_eigenvalues() {
             &raw_output_transition(&real, k1, k2),
             &transition(&truth, k2, k1),
         );
-        assert!(d < 1e-6, "n={n} r={r}: transition eigenvalue distance {d:e}");
+        assert!(
+            d < 1e-6,
+            "n={n} r={r}: transition eigenvalue distance {d:e}"
+        );
     }
 }
 
@@ -109,13 +121,19 @@ fn skipping_the_junction_transformation_breaks_the_model_at_the_junction() {
             eb[q - 1]
         );
         for k in (0..skipped.a.len()).filter(|&k| k != q - 1) {
-            assert!(ea[k] < 1e-6 && eb[k] < 1e-6, "step {k} should not be affected");
+            assert!(
+                ea[k] < 1e-6 && eb[k] < 1e-6,
+                "step {k} should not be affected"
+            );
         }
         let d = eigenvalue_distance(
             &raw_output_transition(&skipped, 0, q + 3),
             &transition(&truth, q + 3, 0),
         );
-        assert!(d > 1e-3, "n={n} r={r}: transition across the junction still matches ({d:e})");
+        assert!(
+            d > 1e-3,
+            "n={n} r={r}: transition across the junction still matches ({d:e})"
+        );
         // The transformation is a genuine change of frame, not the identity.
         let t = &skipped.summary.junction;
         assert!((t - DMatrix::identity(n, n)).norm() > 1e-2);
@@ -141,8 +159,14 @@ fn a_short_window_on_a_long_horizon_leaves_the_older_inputs_as_noise() {
     let reference = true_markov(&truth, markov.max_lag());
     let early = markov.max_relative_error(&reference, 1..=7, 6);
     let late = markov.max_relative_error(&reference, 20..=80, 6);
-    assert!(early < 1e-8, "the window covers the past up to step 7: {early:e}");
-    assert!(late > 1e-3, "older inputs should bias the estimate: {late:e}");
+    assert!(
+        early < 1e-8,
+        "the window covers the past up to step 7: {early:e}"
+    );
+    assert!(
+        late > 1e-3,
+        "older inputs should bias the estimate: {late:e}"
+    );
 }
 
 #[test]
@@ -197,7 +221,13 @@ fn bad_parameters_and_data_are_clear_errors() {
         (TveraParams { p: 0, ..params }, "`p`"),
         (TveraParams { q: 0, ..params }, "`q`"),
         (TveraParams { order: 0, ..params }, "`order`"),
-        (TveraParams { window: Some(5), ..params }, "at least p + q = 6"),
+        (
+            TveraParams {
+                window: Some(5),
+                ..params
+            },
+            "at least p + q = 6",
+        ),
     ] {
         let err = bad.check().unwrap_err();
         assert!(err.to_string().contains(needle), "`{err}` lacks `{needle}`");
@@ -206,17 +236,49 @@ fn bad_parameters_and_data_are_clear_errors() {
     let truth = random_system(2, 1, 12, 1);
     let data = ensemble(&truth, 30, 6, 1.0, 0.0, 2);
     let fit = |p: TveraParams| p.check().unwrap().fit(&data);
-    expect_err(fit(TveraParams { window: Some(13), ..params }), "longer than the data");
-    expect_err(fit(TveraParams { p: 1, order: 3, window: Some(10), ..params }), "p·m");
-    expect_err(fit(TveraParams { q: 1, window: Some(10), ..params }), "q·r");
-    expect_err(fit(TveraParams { order: 3, ..params }), "exceeds the 2 measured states");
     expect_err(
-        fit(TveraParams { p: 6, q: 6, window: Some(12), ..params }),
+        fit(TveraParams {
+            window: Some(13),
+            ..params
+        }),
+        "longer than the data",
+    );
+    expect_err(
+        fit(TveraParams {
+            p: 1,
+            order: 3,
+            window: Some(10),
+            ..params
+        }),
+        "p·m",
+    );
+    expect_err(
+        fit(TveraParams {
+            q: 1,
+            window: Some(10),
+            ..params
+        }),
+        "q·r",
+    );
+    expect_err(
+        fit(TveraParams { order: 3, ..params }),
+        "exceeds the 2 measured states",
+    );
+    expect_err(
+        fit(TveraParams {
+            p: 6,
+            q: 6,
+            window: Some(12),
+            ..params
+        }),
         "needs at least p + q + 1 = 13",
     );
 
     let few = ensemble(&truth, 10, 6, 1.0, 0.0, 2);
-    let err = expect_err(params.check().unwrap().fit(&few), "needs at least (w + 1)·r = 11");
+    let err = expect_err(
+        params.check().unwrap().fit(&few),
+        "needs at least (w + 1)·r = 11",
+    );
     assert!(matches!(err, Error::InsufficientData(_)));
 
     let no_free = ensemble(&truth, 30, 0, 1.0, 0.0, 2);
@@ -228,7 +290,10 @@ fn bad_parameters_and_data_are_clear_errors() {
     let last = runs.len() - 1;
     runs[last].u[(0, 4)] = 1.0;
     let bad_free = Dataset::new(runs, data.dt, 0.0).unwrap();
-    expect_err(params.check().unwrap().fit(&bad_free), "trajectory 35 is marked as a free");
+    expect_err(
+        params.check().unwrap().fit(&bad_free),
+        "trajectory 35 is marked as a free",
+    );
 
     let mut runs = data.trajectories.clone();
     runs[3] = Trajectory::new(DMatrix::zeros(2, 11), DMatrix::zeros(1, 10)).unwrap();
@@ -248,7 +313,10 @@ fn markov_parameter_blocks_are_validated() {
         vec![DMatrix::zeros(2, 1)],
     )
     .unwrap_err();
-    assert!(err.to_string().contains("Markov parameters at step 1"), "{err}");
+    assert!(
+        err.to_string().contains("Markov parameters at step 1"),
+        "{err}"
+    );
 }
 
 mod properties {

@@ -14,12 +14,7 @@ use tvera_support::{
 const SHAPES: [(usize, usize); 4] = [(2, 1), (2, 2), (3, 1), (3, 2)];
 
 /// A long horizon (far beyond any regression window) with enough runs for observer order `o`.
-fn long_horizon_case(
-    n: usize,
-    r: usize,
-    o: usize,
-    seed: u64,
-) -> (LtvModel, Dataset, Tvokid) {
+fn long_horizon_case(n: usize, r: usize, o: usize, seed: u64) -> (LtvModel, Dataset, Tvokid) {
     let horizon = 200;
     let truth = random_system(n, r, horizon, seed);
     let forced = (o + 1) * r + n + 6;
@@ -48,9 +43,11 @@ fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
             let (truth, data, tvokid) = long_horizon_case(n, r, o, 50 + case as u64);
             let markov = tvokid.markov_parameters(&data).unwrap();
             let reference = true_markov(&truth, markov.max_lag());
-            let err =
-                markov.max_relative_error(&reference, 1..=truth.horizon(), markov.max_lag());
-            assert!(err < 1e-8, "n={n} r={r} o={o}: Markov relative error {err:e}");
+            let err = markov.max_relative_error(&reference, 1..=truth.horizon(), markov.max_lag());
+            assert!(
+                err < 1e-8,
+                "n={n} r={r} o={o}: Markov relative error {err:e}"
+            );
             for k in 0..truth.horizon() {
                 assert!(markov.feedthrough(k).norm() < 1e-8, "D_{k} should vanish");
             }
@@ -156,21 +153,34 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     let err = params.check().unwrap().fit(&few).unwrap_err();
     assert!(matches!(err, Error::InsufficientData(_)), "{err}");
     assert!(
-        err.to_string().contains("needs at least (o + 1)·r + n = 6 forced runs, got 5"),
+        err.to_string()
+            .contains("needs at least (o + 1)·r + n = 6 forced runs, got 5"),
         "{err}"
     );
     let enough = ensemble(&truth, 6, 4, 1.0, 0.0, 91);
     assert!(params.check().unwrap().fit(&enough).is_ok());
 
-    let err = TvokidParams { observer_order: 0, ..params }.check().unwrap_err();
+    let err = TvokidParams {
+        observer_order: 0,
+        ..params
+    }
+    .check()
+    .unwrap_err();
     assert!(err.to_string().contains("`observer_order`"), "{err}");
-    let err = TvokidParams { observer_order: 41, ..params }
+    let err = TvokidParams {
+        observer_order: 41,
+        ..params
+    }
+    .check()
+    .unwrap()
+    .fit(&enough)
+    .unwrap_err();
+    assert!(err.to_string().contains("longer than the data"), "{err}");
+    let err = TvokidParams { q: 1, ..params }
         .check()
         .unwrap()
         .fit(&enough)
         .unwrap_err();
-    assert!(err.to_string().contains("longer than the data"), "{err}");
-    let err = TvokidParams { q: 1, ..params }.check().unwrap().fit(&enough).unwrap_err();
     assert!(err.to_string().contains("q·r"), "{err}");
     let no_free = ensemble(&truth, 10, 0, 1.0, 0.0, 92);
     let err = params.check().unwrap().fit(&no_free).unwrap_err();

@@ -51,7 +51,10 @@ impl MarkovParameters {
         if rows.len() != feedthrough.len() + 1 {
             return Err(Error::shape(
                 "Markov parameter steps",
-                format!("{} output steps (feedthrough steps + 1)", feedthrough.len() + 1),
+                format!(
+                    "{} output steps (feedthrough steps + 1)",
+                    feedthrough.len() + 1
+                ),
                 rows.len(),
             ));
         }
@@ -222,11 +225,10 @@ impl<'a> Ensemble<'a> {
                 ));
             }
             if t.free {
-                if let Some((k, _)) = t
-                    .u
-                    .column_iter()
-                    .enumerate()
-                    .find(|(_, col)| col.iter().any(|&v| v != 0.0))
+                if let Some((k, _)) =
+                    t.u.column_iter()
+                        .enumerate()
+                        .find(|(_, col)| col.iter().any(|&v| v != 0.0))
                 {
                     return Err(Error::InsufficientData(format!(
                         "trajectory {l} is marked as a free response but has a nonzero input at \

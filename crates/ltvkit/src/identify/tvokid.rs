@@ -192,7 +192,12 @@ impl ObserverMarkov {
                 let mut h = row.columns_mut((s - 1) * r, r);
                 if s <= o {
                     h.copy_from(&bar1.columns((s - 1) * r, r));
-                    h.gemm(-1.0, &bar2.columns((s - 1) * m, m), &self.feedthrough[i], 1.0);
+                    h.gemm(
+                        -1.0,
+                        &bar2.columns((s - 1) * m, m),
+                        &self.feedthrough[i],
+                        1.0,
+                    );
                 }
                 // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
                 for t in 1..=o.min(s - 1) {

@@ -125,7 +125,10 @@ pub fn max_relative(estimated: &[DMatrix<f64>], truth: &[DMatrix<f64>]) -> f64 {
 pub fn eigenvalue_distance(estimated: &DMatrix<f64>, truth: &DMatrix<f64>) -> f64 {
     let est: Vec<Complex<f64>> = estimated.complex_eigenvalues().iter().copied().collect();
     let mut tru: Vec<Complex<f64>> = truth.complex_eigenvalues().iter().copied().collect();
-    let scale = tru.iter().map(|z| z.norm()).fold(f64::MIN_POSITIVE, f64::max);
+    let scale = tru
+        .iter()
+        .map(|z| z.norm())
+        .fold(f64::MIN_POSITIVE, f64::max);
     let mut worst: f64 = 0.0;
     for e in est {
         let (idx, d) = tru
@@ -167,4 +170,3 @@ pub fn raw_output_transition(real: &Realization, k1: usize, k2: usize) -> DMatri
 pub fn raw_step_invariant(real: &Realization, k: usize) -> DMatrix<f64> {
     &real.a[k] * real.c[k].clone().try_inverse().unwrap() * &real.c[k + 1]
 }
-

@@ -29,6 +29,8 @@ pub(crate) struct StepRegression {
     rhs: DMatrix<f64>,
     reflector: Vec<f64>,
     permutation: Vec<usize>,
+    norms: Vec<f64>,
+    reference_norms: Vec<f64>,
 }
 
 impl StepRegression {
@@ -41,6 +43,8 @@ impl StepRegression {
             rhs: DMatrix::zeros(runs, outputs),
             reflector: vec![0.0; runs],
             permutation: Vec::with_capacity(max_regressors),
+            norms: Vec::with_capacity(max_regressors),
+            reference_norms: Vec::with_capacity(max_regressors),
         }
     }
 
@@ -70,18 +74,35 @@ impl StepRegression {
         let work = self.work.as_mut_slice();
         let rhs = self.rhs.as_mut_slice();
         let v = &mut self.reflector;
+        // Squared norms of the trailing part of each column, downdated row by row and
+        // recomputed when cancellation has eaten most of them.
+        let norms = &mut self.norms;
+        norms.clear();
+        norms.extend((0..d).map(|c| {
+            work[c * ld..(c + 1) * ld]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>()
+        }));
+        let exact = |c: usize, j: usize, w: &[f64]| {
+            w[c * ld + j..(c + 1) * ld]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>()
+        };
+        let reference = &mut self.reference_norms;
+        reference.clear();
+        reference.extend_from_slice(norms);
         for j in 0..k {
             // Pivot: the column with the largest remaining norm.
-            let trailing_norm =
-                |c: usize, w: &[f64]| w[c * ld + j..(c + 1) * ld].iter().map(|x| x * x).sum::<f64>();
-            let (pivot, _) = (j..d)
-                .map(|c| (c, trailing_norm(c, work)))
-                .fold((j, -1.0), |best, cur| if cur.1 > best.1 { cur } else { best });
+            let pivot = (j..d).fold(j, |best, c| if norms[c] > norms[best] { c } else { best });
             if pivot != j {
                 for r in 0..runs {
                     work.swap(j * ld + r, pivot * ld + r);
                 }
                 self.permutation.swap(j, pivot);
+                norms.swap(j, pivot);
+                reference.swap(j, pivot);
             }
             // Reflector of work[j..runs, j] onto α e_1.
             let len = runs - j;
@@ -113,6 +134,14 @@ impl StepRegression {
             }
             for c in 0..m {
                 apply(&mut rhs[c * ld + j..(c + 1) * ld]);
+            }
+            for c in j + 1..d {
+                let top = work[c * ld + j];
+                norms[c] -= top * top;
+                if norms[c] <= 1e-3 * reference[c] {
+                    norms[c] = exact(c, j + 1, work);
+                    reference[c] = norms[c];
+                }
             }
         }
         let r00 = work[0].abs();

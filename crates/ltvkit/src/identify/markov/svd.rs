@@ -15,7 +15,8 @@ use crate::error::{Error, Result};
 const MAX_SWEEPS: usize = 80;
 
 /// `M = U diag(s) Vᵀ` with `s` descending; `U` is `rows x k`, `V` is `cols x k`,
-/// `k = min(rows, cols)`. Columns of `U` belonging to zero singular values are zero.
+/// `k = min(rows, cols)`. Singular vectors of zero singular values may be zero columns
+/// (they never matter for truncation or pseudo-inverses).
 #[derive(Debug, Clone)]
 pub struct Svd {
     pub u: DMatrix<f64>,
@@ -26,7 +27,18 @@ pub struct Svd {
 impl Svd {
     /// Decomposes `m`; `step` names the time step in a (rare) convergence error.
     pub fn new(m: &DMatrix<f64>, step: usize) -> Result<Self> {
-        if m.nrows() >= m.ncols() {
+        if m.nrows() >= 2 * m.ncols() {
+            // Tall: Jacobi on the transposed triangular factor of `M = Q R` — fewer rows to
+            // rotate, and `Rᵀ` has better separated columns, so fewer sweeps (Drmač's
+            // preconditioning). `Rᵀ = U' Σ V'ᵀ` gives `M = (Q V') Σ U'ᵀ`.
+            let qr = m.clone().qr();
+            let inner = one_sided_jacobi(qr.r().transpose(), step)?;
+            Ok(Svd {
+                u: qr.q() * inner.v,
+                singular_values: inner.singular_values,
+                v: inner.u,
+            })
+        } else if m.nrows() >= m.ncols() {
             one_sided_jacobi(m.clone(), step)
         } else {
             let t = one_sided_jacobi(m.transpose(), step)?;
@@ -78,26 +90,29 @@ fn one_sided_jacobi(mut a: DMatrix<f64>, step: usize) -> Result<Svd> {
     // subnormal range, where rotations can no longer make them orthogonal.
     let negligible = (a.norm() * 1e-100).powi(2);
     let mut converged = cols < 2;
+    let mut squares = vec![0.0; cols];
     for _ in 0..MAX_SWEEPS {
         if converged {
             break;
         }
+        // Exact squared column norms once a sweep; updated in closed form after each rotation.
+        for (i, sq) in squares.iter_mut().enumerate() {
+            *sq = a.column(i).norm_squared();
+        }
         let mut rotated = false;
         for i in 0..cols {
             for j in i + 1..cols {
-                let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-                {
-                    let (ci, cj) = (a.column(i), a.column(j));
-                    for r in 0..rows {
-                        alpha += ci[r] * ci[r];
-                        beta += cj[r] * cj[r];
-                        gamma += ci[r] * cj[r];
-                    }
+                let (alpha, beta) = (squares[i], squares[j]);
+                if alpha <= negligible || beta <= negligible {
+                    continue;
                 }
-                if alpha <= negligible
-                    || beta <= negligible
-                    || gamma.abs() <= tol * (alpha.sqrt() * beta.sqrt())
-                {
+                let data = a.as_slice();
+                let gamma: f64 = data[i * rows..(i + 1) * rows]
+                    .iter()
+                    .zip(&data[j * rows..(j + 1) * rows])
+                    .map(|(x, y)| x * y)
+                    .sum();
+                if gamma.abs() <= tol * (alpha.sqrt() * beta.sqrt()) {
                     continue;
                 }
                 rotated = true;
@@ -107,6 +122,8 @@ fn one_sided_jacobi(mut a: DMatrix<f64>, step: usize) -> Result<Svd> {
                 let s = c * t;
                 rotate(&mut a, i, j, c, s);
                 rotate(&mut v, i, j, c, s);
+                squares[i] = (alpha - t * gamma).max(0.0);
+                squares[j] = beta + t * gamma;
             }
         }
         converged = !rotated;
@@ -168,12 +185,17 @@ mod tests {
         let svd = Svd::new(m, 0).unwrap();
         let k = m.nrows().min(m.ncols());
         assert_eq!(svd.singular_values.len(), k);
-        let sigma = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(svd.singular_values.clone()));
+        let sigma =
+            DMatrix::from_diagonal(&nalgebra::DVector::from_vec(svd.singular_values.clone()));
         let rebuilt = &svd.u * sigma * svd.v.transpose();
         let scale = m.norm().max(1.0);
         assert!((rebuilt - m).norm() < 1e-13 * scale, "reconstruction");
         // Singular vectors of the nonzero singular values are orthonormal.
-        let rank = svd.singular_values.iter().filter(|&&s| s > 1e-12 * svd.max()).count();
+        let rank = svd
+            .singular_values
+            .iter()
+            .filter(|&&s| s > 1e-12 * svd.max())
+            .count();
         for f in [&svd.u, &svd.v] {
             let basis = f.columns(0, rank);
             let gram = basis.transpose() * basis;
@@ -193,6 +215,7 @@ mod tests {
         for seed in 0..300 {
             check(&pseudo_random(8, 3, seed));
             check(&pseudo_random(3, 8, seed));
+            check(&pseudo_random(5, 3, seed));
         }
     }
 
