@@ -302,6 +302,22 @@ fn bad_parameters_and_data_are_clear_errors() {
 }
 
 #[test]
+fn an_empty_realization_is_an_error_not_a_panic() {
+    let (_, data, tvera) = short_horizon_case(2, 1, 3);
+    let mut real = tvera.realize(&data, Junction::Transform).unwrap();
+    real.a.clear();
+    let err = real.physical(14, 0.01).unwrap_err();
+    assert!(err.to_string().contains("cannot cover 14 steps"), "{err}");
+    let empty = Dataset {
+        trajectories: vec![],
+        dt: 0.01,
+        t0: 0.0,
+    };
+    let err = tvera.fit(&empty).unwrap_err();
+    assert!(err.to_string().contains("no trajectories"), "{err}");
+}
+
+#[test]
 fn markov_parameter_blocks_are_validated() {
     let err = MarkovParameters::new(2, 1, 3, vec![DMatrix::zeros(2, 3); 4], vec![]).unwrap_err();
     assert!(err.to_string().contains("Markov parameter steps"), "{err}");

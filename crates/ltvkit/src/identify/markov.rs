@@ -215,7 +215,14 @@ impl<'a> Ensemble<'a> {
     /// Splits the dataset; errors when there is no forced run, when the runs differ in length,
     /// or when a run marked free has a nonzero input.
     pub fn new(data: &'a Dataset) -> Result<Self> {
-        let horizon = data.trajectories[0].len();
+        let horizon = match data.trajectories.first() {
+            Some(t) => t.len(),
+            None => {
+                return Err(Error::InsufficientData(
+                    "the ensemble has no trajectories".into(),
+                ))
+            }
+        };
         for (l, t) in data.trajectories.iter().enumerate() {
             if t.len() != horizon {
                 return Err(Error::shape(

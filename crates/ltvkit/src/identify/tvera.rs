@@ -194,6 +194,15 @@ impl Realization {
     /// beyond the realized ones copy the last realized step.
     pub fn physical(&self, horizon: usize, dt: f64) -> Result<LtvModel> {
         let realized = self.a.len().min(horizon);
+        if realized == 0 || self.b.len() < realized || self.c.len() < realized + 1 {
+            return Err(Error::InsufficientData(format!(
+                "a realization with {} A, {} B and {} C steps cannot cover {horizon} steps \
+                 (at least one realized step and one more C needed)",
+                self.a.len(),
+                self.b.len(),
+                self.c.len()
+            )));
+        }
         let mut a = Vec::with_capacity(horizon);
         let mut b = Vec::with_capacity(horizon);
         for k in 0..realized {
