@@ -2,12 +2,18 @@
 //!
 //! Each step solves `min ‖Φ θ - Y‖_F` across the runs (`Φ`: runs x regressors) for the
 //! minimum-norm `θ`. The regressors can be exactly rank-deficient (observer lags beyond what the
-//! state needs, a zero initial output, fewer runs than regressors), so the solve is rank
-//! revealing: Householder QR with column pivoting, `Φ P = Q R`, without forming `ΦᵀΦ` (which
-//! would square the condition number). When every `|R_jj| > RCOND·|R_00|` the triangular solve
-//! gives the (unique) least-squares solution; otherwise `θ = P R⁺ Qᵀ Y` with `R⁺` from the
-//! Jacobi SVD cut at `RCOND·σ_max`, the pseudo-inverse solution. Noisy data is full rank and
-//! takes the fast path. The QR runs in place in buffers sized once for the largest step.
+//! state needs, a zero initial output) or outnumber the runs, so the solve is rank revealing,
+//! by Householder QR with column pivoting and without forming `ΦᵀΦ` (which would square the
+//! condition number):
+//! - at least as many runs as regressors: `Φ P = Q R`; when every `|R_jj| > RCOND·|R_00|`,
+//!   `θ = P R⁻¹ Qᵀ Y`, the unique least-squares solution;
+//! - fewer runs than regressors: `Φᵀ P = Q R`; when R is well conditioned (the runs are
+//!   independent), `θ = Q R⁻ᵀ Pᵀ Y`, the minimum-norm interpolant;
+//! - otherwise (numerically rank-deficient): `θ = Φ⁺ Y` with the pseudo-inverse from the Jacobi
+//!   SVD cut at `RCOND·σ_max`.
+//!
+//! Noisy data is full rank and takes one of the fast paths. The factorizations run in place in
+//! buffers sized once for the largest step.
 
 use nalgebra::DMatrix;
 
@@ -23,14 +29,138 @@ pub(crate) struct StepRegression {
     /// `runs x m`.
     pub(crate) y: DMatrix<f64>,
     active: usize,
-    /// `Φ`, overwritten by the Householder factorization (R on and above the diagonal).
-    work: DMatrix<f64>,
-    /// `Y`, overwritten by `Qᵀ Y`.
-    rhs: DMatrix<f64>,
-    reflector: Vec<f64>,
+    /// `Φ` (or `Φᵀ`), overwritten by the factorization: R on and above the diagonal, the
+    /// Householder vectors below it.
+    work: Vec<f64>,
+    /// `Y`, overwritten by `Qᵀ Y` (overdetermined case).
+    rhs: Vec<f64>,
+    qr: PivotedQr,
+}
+
+/// Bookkeeping of an in-place Householder QR with column pivoting.
+#[derive(Default)]
+struct PivotedQr {
     permutation: Vec<usize>,
+    /// First entries and squared norms of the Householder vectors.
+    heads: Vec<f64>,
+    betas: Vec<f64>,
     norms: Vec<f64>,
     reference_norms: Vec<f64>,
+    scratch: Vec<f64>,
+}
+
+impl PivotedQr {
+    /// Factors the `rows x cols` column-major `a` (leading dimension `rows`) in place as
+    /// `A P = Q R`, applying `Qᵀ` to the `rhs_cols` columns of `rhs` on the way. Returns the
+    /// number of reflectors, `min(rows, cols)`.
+    fn factor(
+        &mut self,
+        a: &mut [f64],
+        rows: usize,
+        cols: usize,
+        rhs: &mut [f64],
+        rhs_cols: usize,
+    ) -> usize {
+        let ld = rows;
+        let k = rows.min(cols);
+        self.permutation.clear();
+        self.permutation.extend(0..cols);
+        self.heads.clear();
+        self.heads.resize(k, 0.0);
+        self.betas.clear();
+        self.betas.resize(k, 0.0);
+        self.scratch.clear();
+        self.scratch.resize(rows, 0.0);
+        // Squared norms of the trailing part of each column, downdated row by row and
+        // recomputed when cancellation has eaten most of them.
+        self.norms.clear();
+        self.norms
+            .extend((0..cols).map(|c| a[c * ld..(c + 1) * ld].iter().map(|x| x * x).sum::<f64>()));
+        self.reference_norms.clear();
+        self.reference_norms.extend_from_slice(&self.norms);
+        let (norms, reference) = (&mut self.norms, &mut self.reference_norms);
+        for j in 0..k {
+            let pivot = (j..cols).fold(j, |best, c| if norms[c] > norms[best] { c } else { best });
+            if pivot != j {
+                for r in 0..rows {
+                    a.swap(j * ld + r, pivot * ld + r);
+                }
+                self.permutation.swap(j, pivot);
+                norms.swap(j, pivot);
+                reference.swap(j, pivot);
+            }
+            // Reflector H = I - v vᵀ (2 / vᵀv) of a[j..rows, j] onto α e_1.
+            let len = rows - j;
+            let col = &a[j * ld + j..(j + 1) * ld];
+            let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                continue;
+            }
+            let alpha = if col[0] > 0.0 { -norm } else { norm };
+            let v = &mut self.scratch[..len];
+            v.copy_from_slice(col);
+            v[0] -= alpha;
+            let vv: f64 = v.iter().map(|x| x * x).sum();
+            self.heads[j] = v[0];
+            self.betas[j] = vv;
+            a[j * ld + j] = alpha;
+            a[j * ld + j + 1..(j + 1) * ld].copy_from_slice(&v[1..]);
+            if vv == 0.0 {
+                continue;
+            }
+            let v = &self.scratch[..len];
+            let apply = |target: &mut [f64]| {
+                let s: f64 = target.iter().zip(v).map(|(t, w)| t * w).sum();
+                let f = 2.0 * s / vv;
+                for (t, w) in target.iter_mut().zip(v) {
+                    *t -= f * w;
+                }
+            };
+            for c in j + 1..cols {
+                apply(&mut a[c * ld + j..(c + 1) * ld]);
+            }
+            for c in 0..rhs_cols {
+                apply(&mut rhs[c * ld + j..(c + 1) * ld]);
+            }
+            for c in j + 1..cols {
+                let top = a[c * ld + j];
+                norms[c] -= top * top;
+                if norms[c] <= 1e-3 * reference[c] {
+                    norms[c] = a[c * ld + j + 1..(c + 1) * ld].iter().map(|x| x * x).sum();
+                    reference[c] = norms[c];
+                }
+            }
+        }
+        k
+    }
+
+    /// True when the first `k` diagonal entries of R stay above `RCOND·|R_00|`.
+    fn well_conditioned(a: &[f64], ld: usize, k: usize) -> bool {
+        let r00 = a[0].abs();
+        r00 > 0.0 && (0..k).all(|i| a[i * ld + i].abs() > RCOND * r00)
+    }
+
+    /// Overwrites the `rows`-vector `x` (leading part filled, rest zero) by `Q x`.
+    fn apply_q(&self, a: &[f64], ld: usize, k: usize, x: &mut [f64]) {
+        for j in (0..k).rev() {
+            let vv = self.betas[j];
+            if vv == 0.0 {
+                continue;
+            }
+            let tail = &a[j * ld + j + 1..(j + 1) * ld];
+            let mut s = self.heads[j] * x[j];
+            s += tail
+                .iter()
+                .zip(&x[j + 1..ld])
+                .map(|(v, t)| v * t)
+                .sum::<f64>();
+            let f = 2.0 * s / vv;
+            x[j] -= f * self.heads[j];
+            for (t, v) in x[j + 1..ld].iter_mut().zip(tail) {
+                *t -= f * v;
+            }
+        }
+    }
 }
 
 impl StepRegression {
@@ -39,12 +169,9 @@ impl StepRegression {
             phi: DMatrix::zeros(runs, max_regressors),
             y: DMatrix::zeros(runs, outputs),
             active: 0,
-            work: DMatrix::zeros(runs, max_regressors),
-            rhs: DMatrix::zeros(runs, outputs),
-            reflector: vec![0.0; runs],
-            permutation: Vec::with_capacity(max_regressors),
-            norms: Vec::with_capacity(max_regressors),
-            reference_norms: Vec::with_capacity(max_regressors),
+            work: vec![0.0; runs * max_regressors],
+            rhs: vec![0.0; runs.max(max_regressors) * outputs],
+            qr: PivotedQr::default(),
         }
     }
 
@@ -57,117 +184,81 @@ impl StepRegression {
     /// The minimum-norm least-squares `θ` (`regressors x m`); zeros when `Φ` is zero. `step`
     /// names the time step in a (rare) SVD convergence error.
     pub(crate) fn solve(&mut self, step: usize) -> Result<DMatrix<f64>> {
-        let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
-        let mut theta = DMatrix::zeros(d, m);
+        let (runs, d) = (self.phi.nrows(), self.active);
         if d == 0 || self.phi.columns(0, d).iter().all(|&v| v == 0.0) {
-            return Ok(theta);
+            return Ok(DMatrix::zeros(d, self.y.ncols()));
         }
-        let ld = runs;
-        self.work
-            .columns_mut(0, d)
-            .copy_from(&self.phi.columns(0, d));
-        self.rhs.copy_from(&self.y);
-        self.permutation.clear();
-        self.permutation.extend(0..d);
-
-        let k = runs.min(d);
-        let work = self.work.as_mut_slice();
-        let rhs = self.rhs.as_mut_slice();
-        let v = &mut self.reflector;
-        // Squared norms of the trailing part of each column, downdated row by row and
-        // recomputed when cancellation has eaten most of them.
-        let norms = &mut self.norms;
-        norms.clear();
-        norms.extend((0..d).map(|c| {
-            work[c * ld..(c + 1) * ld]
-                .iter()
-                .map(|x| x * x)
-                .sum::<f64>()
-        }));
-        let exact = |c: usize, j: usize, w: &[f64]| {
-            w[c * ld + j..(c + 1) * ld]
-                .iter()
-                .map(|x| x * x)
-                .sum::<f64>()
-        };
-        let reference = &mut self.reference_norms;
-        reference.clear();
-        reference.extend_from_slice(norms);
-        for j in 0..k {
-            // Pivot: the column with the largest remaining norm.
-            let pivot = (j..d).fold(j, |best, c| if norms[c] > norms[best] { c } else { best });
-            if pivot != j {
-                for r in 0..runs {
-                    work.swap(j * ld + r, pivot * ld + r);
-                }
-                self.permutation.swap(j, pivot);
-                norms.swap(j, pivot);
-                reference.swap(j, pivot);
-            }
-            // Reflector of work[j..runs, j] onto α e_1.
-            let len = runs - j;
-            let col = &work[j * ld + j..(j + 1) * ld];
-            let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
-            if norm == 0.0 {
-                continue;
-            }
-            let alpha = if col[0] > 0.0 { -norm } else { norm };
-            v[..len].copy_from_slice(col);
-            v[0] -= alpha;
-            let vv: f64 = v[..len].iter().map(|x| x * x).sum();
-            work[j * ld + j] = alpha;
-            for x in &mut work[j * ld + j + 1..(j + 1) * ld] {
-                *x = 0.0;
-            }
-            if vv == 0.0 {
-                continue;
-            }
-            let apply = |target: &mut [f64]| {
-                let s: f64 = target.iter().zip(&v[..len]).map(|(t, w)| t * w).sum();
-                let f = 2.0 * s / vv;
-                for (t, w) in target.iter_mut().zip(&v[..len]) {
-                    *t -= f * w;
-                }
-            };
-            for c in j + 1..d {
-                apply(&mut work[c * ld + j..(c + 1) * ld]);
-            }
-            for c in 0..m {
-                apply(&mut rhs[c * ld + j..(c + 1) * ld]);
-            }
-            for c in j + 1..d {
-                let top = work[c * ld + j];
-                norms[c] -= top * top;
-                if norms[c] <= 1e-3 * reference[c] {
-                    norms[c] = exact(c, j + 1, work);
-                    reference[c] = norms[c];
-                }
-            }
-        }
-        let r00 = work[0].abs();
-        let full_rank = k == d && (0..d).all(|i| work[i * ld + i].abs() > RCOND * r00);
-        let mut permuted = DMatrix::zeros(d, m);
-        if full_rank {
-            for c in 0..m {
-                for i in (0..d).rev() {
-                    let mut acc = rhs[c * ld + i];
-                    for col in i + 1..d {
-                        acc -= work[col * ld + i] * permuted[(col, c)];
-                    }
-                    permuted[(i, c)] = acc / work[i * ld + i];
-                }
-            }
+        let fast = if runs >= d {
+            self.overdetermined()
         } else {
-            // Φ P = Q_k R_k with orthonormal Q_k, so Φ⁺ = P R_k⁺ Q_kᵀ.
-            let r_k = DMatrix::from_fn(k, d, |i, c| if i <= c { work[c * ld + i] } else { 0.0 });
-            let svd = Svd::new(&r_k, step)?;
-            let top = DMatrix::from_fn(k, m, |i, c| rhs[c * ld + i]);
-            permuted = svd.pseudo_inverse(RCOND * svd.max()) * top;
+            self.underdetermined()
+        };
+        match fast {
+            Some(theta) => Ok(theta),
+            None => {
+                let svd = Svd::new(&self.phi.columns(0, d).into_owned(), step)?;
+                Ok(svd.pseudo_inverse(RCOND * svd.max()) * &self.y)
+            }
         }
-        for (i, &original) in self.permutation.iter().enumerate() {
+    }
+
+    /// `Φ P = Q R`, `θ = P R⁻¹ (Qᵀ Y)[0..d]`; `None` when R is ill-conditioned.
+    fn overdetermined(&mut self) -> Option<DMatrix<f64>> {
+        let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
+        let work = &mut self.work[..runs * d];
+        work.copy_from_slice(&self.phi.as_slice()[..runs * d]);
+        let rhs = &mut self.rhs[..runs * m];
+        rhs.copy_from_slice(self.y.as_slice());
+        let k = self.qr.factor(work, runs, d, rhs, m);
+        if !PivotedQr::well_conditioned(work, runs, k) {
+            return None;
+        }
+        let mut permuted = DMatrix::zeros(d, m);
+        for c in 0..m {
+            for i in (0..d).rev() {
+                let mut acc = rhs[c * runs + i];
+                for col in i + 1..d {
+                    acc -= work[col * runs + i] * permuted[(col, c)];
+                }
+                permuted[(i, c)] = acc / work[i * runs + i];
+            }
+        }
+        let mut theta = DMatrix::zeros(d, m);
+        for (i, &original) in self.qr.permutation.iter().enumerate() {
             theta.row_mut(original).copy_from(&permuted.row(i));
         }
-        Ok(theta)
+        Some(theta)
+    }
+
+    /// `Φᵀ P = Q R` (`Φᵀ` is d x runs), `θ = Q [R⁻ᵀ Pᵀ Y; 0]`; `None` when R is ill-conditioned.
+    fn underdetermined(&mut self) -> Option<DMatrix<f64>> {
+        let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
+        let work = &mut self.work[..runs * d];
+        for r in 0..runs {
+            for c in 0..d {
+                work[r * d + c] = self.phi[(r, c)];
+            }
+        }
+        let k = self.qr.factor(work, d, runs, &mut [], 0);
+        if !PivotedQr::well_conditioned(work, d, k) {
+            return None;
+        }
+        let mut theta = DMatrix::zeros(d, m);
+        let x = &mut self.rhs[..d];
+        for c in 0..m {
+            // Rᵀ z = Pᵀ Y: forward substitution (Rᵀ is lower triangular).
+            x.fill(0.0);
+            for i in 0..runs {
+                let mut acc = self.y[(self.qr.permutation[i], c)];
+                for (l, &xl) in x.iter().enumerate().take(i) {
+                    acc -= work[i * d + l] * xl;
+                }
+                x[i] = acc / work[i * d + i];
+            }
+            self.qr.apply_q(work, d, k, x);
+            theta.column_mut(c).copy_from_slice(x);
+        }
+        Some(theta)
     }
 }
 
@@ -231,11 +322,24 @@ mod tests {
     }
 
     #[test]
-    fn fewer_runs_than_regressors_is_finite_and_consistent() {
-        let phi = pseudo_random(4, 9, 9);
-        let y = pseudo_random(4, 2, 10);
+    fn fewer_runs_than_regressors_gives_the_minimum_norm_interpolant() {
+        for (runs, d) in [(4, 9), (7, 8), (1, 5)] {
+            let phi = pseudo_random(runs, d, 9);
+            let y = pseudo_random(runs, 2, 10);
+            let theta = solve(&phi, &y);
+            // Reference: Φᵀ (Φ Φᵀ)⁻¹ Y by a dense solve.
+            let gram = &phi * phi.transpose();
+            let reference = phi.transpose() * gram.lu().solve(&y).unwrap();
+            assert!((&theta - &reference).norm() < 1e-10 * reference.norm());
+            assert!((&phi * &theta - &y).norm() < 1e-10 * y.norm());
+        }
+        // Dependent runs: falls back to the pseudo-inverse.
+        let base = pseudo_random(3, 9, 11);
+        let phi = DMatrix::from_fn(5, 9, |i, j| base[(i % 3, j)] * (1.0 + (i / 3) as f64));
+        let y = pseudo_random(5, 2, 12);
         let theta = solve(&phi, &y);
-        assert!(theta.iter().all(|v| v.is_finite()));
-        assert!((&phi * &theta - &y).norm() < 1e-8 * y.norm());
+        let svd = Svd::new(&phi, 0).unwrap();
+        let reference = svd.pseudo_inverse(1e-10 * svd.max()) * &y;
+        assert!((&theta - &reference).norm() < 1e-8 * reference.norm());
     }
 }
