@@ -3,7 +3,7 @@
 mod tvera_support;
 
 use ltvkit::identify::markov::MarkovParameters;
-use ltvkit::identify::tvera::{Junction, Tvera, TveraParams};
+use ltvkit::identify::tvera::{realize, HankelShape, Junction, Tvera, TveraParams};
 use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
 use nalgebra::DMatrix;
 use tvera_support::{
@@ -315,6 +315,34 @@ fn an_empty_realization_is_an_error_not_a_panic() {
     };
     let err = tvera.fit(&empty).unwrap_err();
     assert!(err.to_string().contains("no trajectories"), "{err}");
+}
+
+#[test]
+fn realize_validates_its_inputs() {
+    let (truth, data, tvera) = short_horizon_case(2, 1, 4);
+    let markov = tvera.markov_parameters(&data).unwrap();
+    let free = data.free();
+    let shape = tvera.hankel();
+    let zero_q = HankelShape { q: 0, ..shape };
+    let err = realize(&markov, &free, zero_q, Junction::Transform).unwrap_err();
+    assert!(err.to_string().contains("`q`"), "{err}");
+    let too_wide = HankelShape {
+        p: 5,
+        q: 5,
+        ..shape
+    };
+    let err = realize(&markov, &free, too_wide, Junction::Transform).unwrap_err();
+    assert!(err.to_string().contains("lags up to p + q = 10"), "{err}");
+    let short = ensemble(&random_system(2, 1, 5, 9), 0, 4, 1.0, 0.0, 9);
+    let err = realize(&markov, &short.free(), shape, Junction::Transform).unwrap_err();
+    assert!(err.to_string().contains("free response 0"), "{err}");
+    // The happy path agrees with the identifier.
+    let real = realize(&markov, &free, shape, Junction::Transform).unwrap();
+    assert_eq!(real, tvera.realize(&data, Junction::Transform).unwrap());
+    assert_eq!(
+        real.physical(truth.horizon(), truth.dt()).unwrap(),
+        tvera.fit(&data).unwrap()
+    );
 }
 
 #[test]

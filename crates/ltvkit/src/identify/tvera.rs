@@ -97,7 +97,18 @@ impl HankelShape {
     /// The data-dependent conditions: `p·m >= n`, `q·r >= n`, `n <= m` (full-state outputs),
     /// a horizon of at least `p + q + 1` steps, and at least n free responses.
     pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
-        let (m, r, n) = (ensemble.outputs, ensemble.inputs, self.order);
+        self.check_sizes(
+            ensemble.outputs,
+            ensemble.inputs,
+            ensemble.horizon,
+            ensemble.free.len(),
+        )
+    }
+
+    /// [`HankelShape::check_data`] on bare sizes: m outputs, r inputs, N steps, free runs.
+    fn check_sizes(&self, m: usize, r: usize, horizon: usize, free_runs: usize) -> Result<()> {
+        self.check()?;
+        let n = self.order;
         if self.p * m < n {
             return Err(Error::param(
                 "p",
@@ -129,20 +140,19 @@ impl HankelShape {
                 ),
             ));
         }
-        if ensemble.horizon < self.p + self.q + 1 {
+        if horizon < self.p + self.q + 1 {
             return Err(Error::InsufficientData(format!(
-                "the ensemble has {} steps; TVERA with p = {}, q = {} needs at least p + q + 1 = {}",
-                ensemble.horizon,
+                "the ensemble has {horizon} steps; TVERA with p = {}, q = {} needs at least \
+                 p + q + 1 = {}",
                 self.p,
                 self.q,
                 self.p + self.q + 1
             )));
         }
-        if ensemble.free.len() < n {
+        if free_runs < n {
             return Err(Error::InsufficientData(format!(
                 "TVERA realizes its first q steps from the free responses and needs at least \
-                 order n = {n} of them (trajectories with free = true), got {}",
-                ensemble.free.len()
+                 order n = {n} of them (trajectories with free = true), got {free_runs}"
             )));
         }
         Ok(())
@@ -228,6 +238,7 @@ pub fn realize(
 ) -> Result<Realization> {
     let HankelShape { p, q, order: n } = shape;
     let (m, horizon) = (markov.outputs(), markov.horizon());
+    shape.check_sizes(m, markov.inputs(), horizon, free.len())?;
     if markov.max_lag() < shape.max_lag() {
         return Err(Error::param(
             "Markov parameters",
@@ -238,17 +249,14 @@ pub fn realize(
             ),
         ));
     }
-    if horizon < p + q + 1 {
-        return Err(Error::InsufficientData(format!(
-            "{horizon} steps of Markov parameters; p + q + 1 = {} needed",
-            p + q + 1
-        )));
-    }
-    if free.len() < n {
-        return Err(Error::InsufficientData(format!(
-            "{} free responses; order n = {n} needed",
-            free.len()
-        )));
+    for (l, run) in free.iter().enumerate() {
+        if run.n_states() != m || run.len() < p + q {
+            return Err(Error::shape(
+                format!("free response {l}"),
+                format!("{m} states over at least p + q = {} steps", p + q),
+                format!("{} states over {} steps", run.n_states(), run.len()),
+            ));
+        }
     }
     let last_hankel = horizon - p;
     let forced = forced_factors(markov, shape)?;
