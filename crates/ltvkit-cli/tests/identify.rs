@@ -1,0 +1,462 @@
+//! `ltvkit identify`: fits through the binary, the JSON summary, and clean errors.
+
+mod common;
+
+use std::fs;
+
+use common::{fails_with, ltvkit, ok, Sentinel};
+use ltvkit_cli::io;
+
+fn predict_mean(dir: &std::path::Path, model: &str, data: &str) -> f64 {
+    let out = ok(&ltvkit(
+        dir,
+        &["predict", "--model", model, "--data", data, "--json"],
+    ));
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    v["mean"].as_f64().unwrap()
+}
+
+#[test]
+fn cosmic_beats_time_invariant_least_squares_on_ltv() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "test",
+            "--out",
+            "test.csv",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--lambda",
+            "1e-2",
+            "--out",
+            "cosmic.npz",
+            "--json",
+        ],
+    ));
+    assert_eq!(out.trim().lines().count(), 1);
+    let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(summary["method"], "cosmic");
+    assert_eq!(summary["hyperparameters"]["lambda"], 1e-2);
+    assert_eq!(summary["trajectories"], 40);
+    assert_eq!(summary["horizon"], 1000);
+    assert!(summary["fit_seconds"].as_f64().unwrap() >= 0.0);
+    ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "lti",
+            "--data",
+            "train.npz",
+            "--out",
+            "lti.npz",
+        ],
+    ));
+    let model = io::read_model(&d.join("lti.npz")).unwrap();
+    assert!(
+        model.variation().iter().all(|&v| v == 0.0),
+        "lti is time-invariant"
+    );
+    let cosmic = predict_mean(d, "cosmic.npz", "test.csv");
+    let lti = predict_mean(d, "lti.npz", "test.csv");
+    assert!(
+        cosmic.is_finite() && cosmic < 0.1,
+        "cosmic test loss {cosmic}"
+    );
+    assert!(lti > 3.0 * cosmic, "lti {lti} vs cosmic {cosmic}");
+    // Single-trajectory fit on the first trajectory only.
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--lambda",
+            "1",
+            "--trajectories",
+            "1",
+            "--out",
+            "one.npz",
+            "--json",
+        ],
+    ));
+    let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(summary["trajectories"], 1);
+}
+
+#[test]
+fn identify_errors_are_one_line_and_keep_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    // One free-response trajectory: u ≡ 0, so [x; u] cannot span R^3.
+    fs::write(
+        d.join("zero_u.csv"),
+        "trajectory,k,t,x1,x2,u1\n0,0,0,1,0,0\n0,1,0.1,0.9,-0.1,0\n0,2,0.2,0.8,-0.2,0\n0,3,0.3,0.7,-0.25,\n",
+    )
+    .unwrap();
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--method", "cosmic", "--data", "val.npz"],
+            &["needs --lambda"],
+        ),
+        (
+            &["--method", "cosmic", "--data", "val.npz", "--lambda", "0"],
+            &["lambda", "> 0"],
+        ),
+        (
+            &["--method", "cosmic", "--data", "val.npz", "--lambda", "-2"],
+            &["lambda", "> 0"],
+        ),
+        (
+            &[
+                "--method", "cosmic", "--data", "val.npz", "--lambda", "1", "--set", "lambda=2",
+            ],
+            &["give λ once"],
+        ),
+        (
+            &[
+                "--method", "cosmic", "--data", "val.npz", "--lambda", "1", "--set", "rho=2",
+            ],
+            &["unknown --set key `rho`", "accepted keys: lambda"],
+        ),
+        (
+            &["--method", "lti", "--data", "val.npz", "--set", "ridge"],
+            &["`ridge` is not of the form key=value"],
+        ),
+        (
+            &["--method", "lti", "--data", "val.npz", "--set", "ridge=abc"],
+            &["--set ridge=abc", "expected a number"],
+        ),
+        (
+            &["--method", "lti", "--data", "val.npz", "--set", "ridge=-1"],
+            &["ridge", ">= 0"],
+        ),
+        (
+            &["--method", "lti", "--data", "val.npz", "--lambda", "1"],
+            &["--lambda does not apply to lti"],
+        ),
+        (
+            &[
+                "--method",
+                "cosmic",
+                "--data",
+                "zero_u.csv",
+                "--lambda",
+                "1",
+            ],
+            &["zero_u.csv", "rank-deficient", "rank 2, 3 needed"],
+        ),
+        (
+            &[
+                "--method",
+                "cosmic",
+                "--data",
+                "val.npz",
+                "--lambda",
+                "1",
+                "--trajectories",
+                "13",
+            ],
+            &["holds only 12"],
+        ),
+        (
+            &[
+                "--method",
+                "cosmic",
+                "--data",
+                "absent.npz",
+                "--lambda",
+                "1",
+            ],
+            &["absent.npz", "cannot open"],
+        ),
+        (
+            &["--method", "magic", "--data", "val.npz"],
+            &["unknown method `magic`"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let out = Sentinel::new(d, "model.npz");
+        let mut all = vec!["identify"];
+        all.extend_from_slice(args);
+        all.extend(["--out", out.arg()]);
+        fails_with(&ltvkit(d, &all), needles);
+        out.assert_intact();
+    }
+    let run = ltvkit(
+        d,
+        &[
+            "identify", "--method", "lti", "--data", "val.npz", "--out", "m.csv",
+        ],
+    );
+    fails_with(&run, &["models are stored as .npz"]);
+}
+
+#[test]
+fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--tune",
+            "val.npz",
+            "--grid",
+            "-4:2:7",
+            "--out",
+            "tuned.npz",
+            "--json",
+        ],
+    ));
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let grid = v["tuning"]["grid"].as_array().unwrap();
+    assert_eq!(grid.len(), 7);
+    let lambdas: Vec<f64> = grid.iter().map(|p| p["lambda"].as_f64().unwrap()).collect();
+    for (i, l) in lambdas.iter().enumerate() {
+        let expected = 10f64.powi(i as i32 - 4);
+        assert!(
+            (l - expected).abs() <= 1e-12 * expected,
+            "grid point {i}: {l}"
+        );
+    }
+    let losses: Vec<f64> = grid.iter().map(|p| p["loss"].as_f64().unwrap()).collect();
+    let best = (0..7)
+        .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
+        .unwrap();
+    assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
+    assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
+    assert_eq!(
+        v["tuning"]["validation_loss"].as_f64().unwrap(),
+        losses[best]
+    );
+    // The chosen point's validation loss is what predict reports for the tuned model.
+    let p = ok(&ltvkit(
+        d,
+        &[
+            "predict",
+            "--model",
+            "tuned.npz",
+            "--data",
+            "val.npz",
+            "--json",
+        ],
+    ));
+    let p: serde_json::Value = serde_json::from_str(&p).unwrap();
+    assert_eq!(p["mean"].as_f64().unwrap(), losses[best]);
+    // Nothing is refitted: a direct fit at the chosen λ writes the identical file.
+    let chosen = grid[best]["lambda"].as_f64().unwrap().to_string();
+    ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--lambda",
+            &chosen,
+            "--out",
+            "direct.npz",
+        ],
+    ));
+    assert_eq!(
+        fs::read(d.join("tuned.npz")).unwrap(),
+        fs::read(d.join("direct.npz")).unwrap()
+    );
+    // Human output marks the chosen point.
+    let human = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--tune",
+            "val.npz",
+            "--grid",
+            "-4:2:7",
+            "--out",
+            "tuned.npz",
+        ],
+    ));
+    assert_eq!(
+        human.lines().filter(|l| l.starts_with('*')).count(),
+        1,
+        "{human}"
+    );
+}
+
+#[test]
+fn tuning_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--trajectories",
+            "3",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    let short = d.join("short.toml");
+    fs::write(&short, "[plant]\nhorizon = 5.0\n").unwrap();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--trajectories",
+            "3",
+            "--config",
+            short.to_str().unwrap(),
+            "--out",
+            "short.npz",
+        ],
+    ));
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--lambda", "1"],
+            &["--lambda and --tune exclude each other"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "1:2"],
+            &["--grid `1:2`", "a:b:n"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "a:2:3"],
+            &["--grid `a:2:3`"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "val.npz", "--grid", "0:1:0"],
+            &["--grid `0:1:0`"],
+        ),
+        (
+            &["--method", "cosmic", "--grid", "0:1:3", "--lambda", "1"],
+            &["--grid needs --tune"],
+        ),
+        (
+            &["--method", "lti", "--tune", "val.npz"],
+            &["lti has no hyperparameter to tune"],
+        ),
+        (
+            &["--method", "cosmic", "--tune", "absent.npz"],
+            &["absent.npz", "cannot open"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let out = Sentinel::new(d, "model.npz");
+        let mut all = vec!["identify", "--data", "train.npz"];
+        all.extend_from_slice(args);
+        all.extend(["--out", out.arg()]);
+        fails_with(&ltvkit(d, &all), needles);
+        out.assert_intact();
+    }
+    let out = Sentinel::new(d, "model.npz");
+    let run = ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "short.npz",
+            "--tune",
+            "val.npz",
+            "--out",
+            out.arg(),
+        ],
+    );
+    fails_with(&run, &["val.npz", "1000 steps", "500 steps of short.npz"]);
+    out.assert_intact();
+}
