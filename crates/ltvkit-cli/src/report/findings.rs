@@ -1,0 +1,209 @@
+//! Findings generated from the numbers: which method predicts best per scenario and by how much,
+//! and how COSMIC's controller tracks compared with the paper's two baselines. No claim here is
+//! written by hand; every sentence is computed from `StudyResults`.
+
+use ltvkit::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
+
+use super::format::{ratio, value};
+use super::tables::{Prediction, Tracking};
+
+/// The generated text: a summary and one sentence per scenario for each table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Findings {
+    pub summary: String,
+    pub prediction: Vec<String>,
+    pub tracking: Vec<String>,
+}
+
+/// The best identified model of a scenario by mean test loss, with its loss.
+pub fn best_identified(s: &ScenarioResults) -> Option<(&ModelResults, f64)> {
+    ranked_identified(s).into_iter().next()
+}
+
+/// Identified models with a finite test loss, best first (ties keep table order).
+fn ranked_identified(s: &ScenarioResults) -> Vec<(&ModelResults, f64)> {
+    let mut ranked: Vec<(&ModelResults, f64)> = s
+        .models
+        .iter()
+        .filter(|m| m.kind == ModelKind::Identified)
+        .filter_map(|m| Prediction::of(m).mean().map(|v| (m, v)))
+        .collect();
+    ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
+    ranked
+}
+
+/// "3.20× lower than X (0.0400)" or "1.50× higher than X (...)" or "equal to X (...)".
+fn compare(best: f64, name: &str, other: f64) -> String {
+    if value(best) == value(other) {
+        return format!("equal to {name} ({})", value(other));
+    }
+    if best == 0.0 {
+        return format!("against {} for {name}", value(other));
+    }
+    if best < other {
+        format!(
+            "{}× lower than {name} ({})",
+            ratio(other / best),
+            value(other)
+        )
+    } else {
+        format!(
+            "{}× higher than {name} ({})",
+            ratio(best / other),
+            value(other)
+        )
+    }
+}
+
+fn prediction_sentence(s: &ScenarioResults) -> String {
+    let ranked = ranked_identified(s);
+    let mut sentence = match ranked.as_slice() {
+        [] => format!(
+            "{}: no identified model produced a finite test loss.",
+            s.label
+        ),
+        [(best, v), rest @ ..] => {
+            let mut text = format!(
+                "{}: {} has the lowest mean test loss among the identified models ({})",
+                s.label,
+                best.name,
+                value(*v)
+            );
+            match rest.first() {
+                Some((second, v2)) => {
+                    let runner_up = format!("the runner-up {}", second.name);
+                    text.push_str(&format!(", {}", compare(*v, &runner_up, *v2)));
+                }
+                None => text.push_str(", the only identified model with a finite loss"),
+            }
+            if let Some(lin) = s.models.iter().find(|m| m.key == "linearization") {
+                match Prediction::of(lin) {
+                    Prediction::Ok { mean, .. } => {
+                        text.push_str(&format!(", and {}", compare(*v, &lin.name, mean)))
+                    }
+                    Prediction::Diverged { .. } => {
+                        text.push_str(&format!(", while {} diverged", lin.name))
+                    }
+                    Prediction::Failed(_) => {
+                        text.push_str(&format!(", while {} has no result", lin.name))
+                    }
+                }
+            }
+            text.push('.');
+            text
+        }
+    };
+    let diverged: Vec<&str> = s
+        .models
+        .iter()
+        .filter(|m| matches!(Prediction::of(m), Prediction::Diverged { .. }))
+        .map(|m| m.name.as_str())
+        .collect();
+    let failed: Vec<&str> = s
+        .models
+        .iter()
+        .filter(|m| matches!(Prediction::of(m), Prediction::Failed(_)))
+        .map(|m| m.name.as_str())
+        .collect();
+    if !diverged.is_empty() {
+        sentence.push_str(&format!(" Diverged: {}.", diverged.join(", ")));
+    }
+    if !failed.is_empty() {
+        sentence.push_str(&format!(" Failed: {}.", failed.join(", ")));
+    }
+    sentence
+}
+
+fn tracking_rmse<'a>(s: &'a ScenarioResults, key: &str) -> Option<(&'a ModelResults, Tracking)> {
+    s.models
+        .iter()
+        .find(|m| m.key == key)
+        .map(|m| (m, Tracking::of(m)))
+}
+
+fn tracking_sentence(s: &ScenarioResults) -> String {
+    let Some((cosmic, t)) = tracking_rmse(s, "cosmic") else {
+        return format!("{}: there is no COSMIC controller.", s.label);
+    };
+    let Some([_, _, rmse]) = t.values() else {
+        return match t {
+            Tracking::Diverged => format!("{}: the COSMIC closed loop diverged.", s.label),
+            _ => format!("{}: the COSMIC controller has no tracking result.", s.label),
+        };
+    };
+    let mut parts = Vec::new();
+    for key in ["linearization", "nominal-lti"] {
+        if let Some((m, other)) = tracking_rmse(s, key) {
+            parts.push(match other.values() {
+                Some([_, _, r]) if r > 0.0 => {
+                    format!("{}× that of {} ({})", ratio(rmse / r), m.name, value(r))
+                }
+                Some([_, _, r]) => format!("against {} for {}", value(r), m.name),
+                None => format!("{} has no finite result", m.name),
+            });
+        }
+    }
+    let mut text = format!(
+        "{}: the tracking RMSE of the {} controller is {}",
+        s.label,
+        cosmic.name,
+        value(rmse)
+    );
+    if !parts.is_empty() {
+        text.push_str(", ");
+        text.push_str(&parts.join(" and "));
+    }
+    let best = s
+        .models
+        .iter()
+        .filter_map(|m| Tracking::of(m).values().map(|v| (m, v[2])))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    if let Some((m, r)) = best {
+        if value(r) != value(rmse) {
+            text.push_str(&format!(
+                "; the lowest RMSE is that of {} ({})",
+                m.name,
+                value(r)
+            ));
+        } else {
+            text.push_str("; no controller tracks better");
+        }
+    }
+    text.push('.');
+    text
+}
+
+/// How often each model is the best identified one, as a sentence.
+fn summary(results: &StudyResults) -> String {
+    let mut wins: Vec<(String, Vec<String>)> = Vec::new();
+    for s in &results.scenarios {
+        if let Some((m, _)) = best_identified(s) {
+            match wins.iter_mut().find(|(name, _)| *name == m.name) {
+                Some((_, labels)) => labels.push(s.label.clone()),
+                None => wins.push((m.name.clone(), vec![s.label.clone()])),
+            }
+        }
+    }
+    if wins.is_empty() {
+        return "No identified model produced a finite test loss in any scenario.".to_string();
+    }
+    wins.sort_by(|a, b| b.1.len().cmp(&a.1.len()));
+    let n = results.scenarios.len();
+    let parts: Vec<String> = wins
+        .iter()
+        .map(|(name, labels)| format!("{name} in {} of {n} ({})", labels.len(), labels.join(", ")))
+        .collect();
+    format!(
+        "Lowest mean test prediction loss among the identified models: {}.",
+        parts.join("; ")
+    )
+}
+
+/// All findings of a study.
+pub fn findings(results: &StudyResults) -> Findings {
+    Findings {
+        summary: summary(results),
+        prediction: results.scenarios.iter().map(prediction_sentence).collect(),
+        tracking: results.scenarios.iter().map(tracking_sentence).collect(),
+    }
+}
