@@ -6,9 +6,10 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use plotters::coord::combinators::IntoLogRange;
+use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
+use plotters::element::IntoDynElement;
 use plotters::prelude::*;
 
 use super::format::csv_value;
@@ -61,9 +62,12 @@ impl Series {
 /// Where the legend goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Legend {
+    /// The corner with the fewest data points.
+    Auto,
     UpperRight,
-    LowerRight,
     UpperLeft,
+    LowerRight,
+    LowerLeft,
 }
 
 /// One set of axes.
@@ -90,7 +94,7 @@ impl Panel {
             y_log: false,
             series: Vec::new(),
             vlines: Vec::new(),
-            legend: Legend::UpperRight,
+            legend: Legend::Auto,
         }
     }
 }
@@ -163,8 +167,68 @@ fn tick(v: &f64) -> String {
         let s = s.trim_end_matches('0').trim_end_matches('.');
         s.to_string()
     } else {
-        format!("{v:.0e}")
+        format!("{v:.1e}").replace(".0e", "e")
     }
+}
+
+/// Tick positions of a logarithmic axis: powers of ten (thinned to at most 8), or 1-2-5
+/// multiples when the range spans less than two decades, or the ends for a very narrow range.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let decades: Vec<f64> = (d0..=d1)
+        .map(|d| 10f64.powi(d))
+        .filter(|v| *v >= lo && *v <= hi)
+        .collect();
+    if decades.len() >= 2 {
+        let stride = decades.len().div_ceil(8);
+        return decades.into_iter().step_by(stride).collect();
+    }
+    for mantissas in [
+        &[1.0, 2.0, 5.0][..],
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0][..],
+    ] {
+        let ticks: Vec<f64> = (d0..=d1)
+            .flat_map(|d| mantissas.iter().map(move |m| m * 10f64.powi(d)))
+            .filter(|v| *v >= lo && *v <= hi)
+            .collect();
+        if ticks.len() >= 2 {
+            return ticks;
+        }
+    }
+    nice_ticks(lo, hi)
+}
+
+/// Evenly spaced ticks at a 1-2-5 step giving 3 to 7 ticks inside `[lo, hi]`.
+fn nice_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = hi - lo;
+    if !(span.is_finite() && span > 0.0) {
+        return vec![lo];
+    }
+    let mut step = 10f64.powf((span / 5.0).log10().floor());
+    for factor in [1.0, 2.0, 5.0, 10.0] {
+        if span / (step * factor) <= 6.0 {
+            step *= factor;
+            break;
+        }
+    }
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|i| i as f64 * step).collect()
+}
+
+/// Light grid lines of a logarithmic axis: 1..9 times each power of ten (decades only when the
+/// range is wide).
+fn log_light(lo: f64, hi: f64) -> Vec<f64> {
+    let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let mantissas: &[f64] = if d1 - d0 > 8 {
+        &[1.0]
+    } else {
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
+    };
+    (d0..=d1)
+        .flat_map(|d| mantissas.iter().map(move |m| m * 10f64.powi(d)))
+        .filter(|v| *v >= lo && *v <= hi)
+        .collect()
 }
 
 fn color(c: Option<usize>) -> RGBColor {
@@ -198,6 +262,7 @@ fn err<E: std::fmt::Display>(e: E) -> String {
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
+    bitmap: bool,
 ) -> Result<(), String> {
     let xs = panel
         .series
@@ -209,18 +274,96 @@ fn draw_panel<DB: DrawingBackend>(
         .flat_map(|s| s.points.iter().map(|p| p.1));
     let (x0, x1) = axis_range(xs, panel.x_log);
     let (y0, y1) = axis_range(ys, panel.y_log);
+    let logx = || {
+        (x0..x1)
+            .log_scale()
+            .with_key_points(log_ticks(x0, x1))
+            .with_light_points(log_light(x0, x1))
+    };
+    let logy = || {
+        (y0..y1)
+            .log_scale()
+            .with_key_points(log_ticks(y0, y1))
+            .with_light_points(log_light(y0, y1))
+    };
+    let y = (y0, y1);
+    let legend = legend_position(panel, (x0, x1), (y0, y1));
     match (panel.x_log, panel.y_log) {
-        (false, false) => draw_in(area, panel, x0..x1, y0..y1, (y0, y1)),
-        (true, false) => draw_in(area, panel, (x0..x1).log_scale(), y0..y1, (y0, y1)),
-        (false, true) => draw_in(area, panel, x0..x1, (y0..y1).log_scale(), (y0, y1)),
-        (true, true) => draw_in(
-            area,
-            panel,
-            (x0..x1).log_scale(),
-            (y0..y1).log_scale(),
-            (y0, y1),
-        ),
+        (false, false) => draw_in(area, panel, x0..x1, y0..y1, y, legend, bitmap),
+        (true, false) => draw_in(area, panel, logx(), y0..y1, y, legend, bitmap),
+        (false, true) => draw_in(area, panel, x0..x1, logy(), y, legend, bitmap),
+        (true, true) => draw_in(area, panel, logx(), logy(), y, legend, bitmap),
     }
+}
+
+/// Position in `[0, 1]` along an axis (log axes in log space).
+fn normalized(v: f64, (lo, hi): (f64, f64), log: bool) -> f64 {
+    if log {
+        (v.log10() - lo.log10()) / (hi.log10() - lo.log10())
+    } else {
+        (v - lo) / (hi - lo)
+    }
+}
+
+/// The requested legend corner, or for `Auto` the corner box (40% x 35% of the axes) holding
+/// the fewest drawable points.
+fn legend_position(panel: &Panel, xr: (f64, f64), yr: (f64, f64)) -> SeriesLabelPosition {
+    use SeriesLabelPosition as P;
+    let corners = [
+        (P::UpperRight, Legend::UpperRight, (0.6, 1.0), (0.65, 1.0)),
+        (P::UpperLeft, Legend::UpperLeft, (0.0, 0.4), (0.65, 1.0)),
+        (P::LowerRight, Legend::LowerRight, (0.6, 1.0), (0.0, 0.35)),
+        (P::LowerLeft, Legend::LowerLeft, (0.0, 0.4), (0.0, 0.35)),
+    ];
+    if let Some((p, ..)) = corners.iter().find(|c| c.1 == panel.legend) {
+        return p.clone();
+    }
+    // Count the points and 7 samples along each segment between drawable neighbours, so
+    // sparse lines crossing a corner count too.
+    let mut counts = [0usize; 4];
+    let mut count = |nx: f64, ny: f64| {
+        for (count, (_, _, bx, by)) in counts.iter_mut().zip(&corners) {
+            if nx >= bx.0 && nx <= bx.1 && ny >= by.0 && ny <= by.1 {
+                *count += 1;
+            }
+        }
+    };
+    for s in &panel.series {
+        let mut previous: Option<(f64, f64)> = None;
+        for &(x, y) in &s.points {
+            if !(drawable(x, panel.x_log) && drawable(y, panel.y_log)) {
+                previous = None;
+                continue;
+            }
+            let p = (
+                normalized(x, xr, panel.x_log),
+                normalized(y, yr, panel.y_log),
+            );
+            if let Some(q) = previous {
+                for i in 1..8 {
+                    let f = i as f64 / 8.0;
+                    count(q.0 + f * (p.0 - q.0), q.1 + f * (p.1 - q.1));
+                }
+            }
+            count(p.0, p.1);
+            previous = Some(p);
+        }
+    }
+    let best = (0..4).min_by_key(|&i| (counts[i], i)).unwrap_or(0);
+    corners[best].0.clone()
+}
+
+/// The legend sample of a series: a short line, with a gap in the middle when dashed.
+fn legend_line<'a, DB: DrawingBackend + 'a>(
+    x: i32,
+    y: i32,
+    dashed: bool,
+    style: ShapeStyle,
+) -> impl IntoDynElement<'a, DB, (i32, i32)> {
+    let gap = if dashed { 3 } else { 0 };
+    EmptyElement::at((x, y))
+        + PathElement::new(vec![(0, 0), (9 - gap, 0)], style)
+        + PathElement::new(vec![(9 + gap, 0), (18, 0)], style)
 }
 
 fn draw_in<DB, X, Y>(
@@ -229,6 +372,8 @@ fn draw_in<DB, X, Y>(
     x: X,
     y: Y,
     (y0, y1): (f64, f64),
+    legend: SeriesLabelPosition,
+    bitmap: bool,
 ) -> Result<(), String>
 where
     DB: DrawingBackend,
@@ -281,6 +426,7 @@ where
         let c = color(s.color);
         let style = c.stroke_width(2);
         let mut labelled = false;
+        let dashed = s.stroke == Stroke::Dashed;
         for seg in segments(&s.points, panel.x_log, panel.y_log) {
             let annotation = if seg.len() == 1 {
                 chart
@@ -288,6 +434,14 @@ where
                     .map_err(err)?
             } else {
                 match s.stroke {
+                    // The bitmap rasterizer joins thick polylines with unbounded miters, which
+                    // spike at sharp turns: draw each segment on its own there.
+                    Stroke::Solid if bitmap => chart
+                        .draw_series(
+                            seg.windows(2)
+                                .map(|w| PathElement::new(vec![w[0], w[1]], style)),
+                        )
+                        .map_err(err)?,
                     Stroke::Solid => chart
                         .draw_series(LineSeries::new(seg.iter().copied(), style))
                         .map_err(err)?,
@@ -299,7 +453,7 @@ where
             if !labelled && !s.label.is_empty() {
                 annotation
                     .label(s.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                    .legend(move |(x, y)| legend_line(x, y, dashed, style));
                 labelled = true;
                 any_label = true;
             }
@@ -310,16 +464,12 @@ where
                 .draw_series(LineSeries::new(std::iter::empty::<(f64, f64)>(), style))
                 .map_err(err)?
                 .label(format!("{} (no drawable data)", s.label))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+                .legend(move |(x, y)| legend_line(x, y, dashed, style));
             any_label = true;
         }
     }
     if any_label {
-        let position = match panel.legend {
-            Legend::UpperRight => SeriesLabelPosition::UpperRight,
-            Legend::LowerRight => SeriesLabelPosition::LowerRight,
-            Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
-        };
+        let position = legend;
         chart
             .configure_series_labels()
             .position(position)
@@ -335,13 +485,14 @@ where
 fn draw_chart<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     chart: &Chart,
+    bitmap: bool,
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(err)?;
     let body = root.titled(&chart.title, ("sans-serif", 20)).map_err(err)?;
     if !chart.panels.is_empty() {
         let areas = body.split_evenly((chart.panels.len(), 1));
         for (area, panel) in areas.iter().zip(&chart.panels) {
-            draw_panel(area, panel)?;
+            draw_panel(area, panel, bitmap)?;
         }
     }
     root.present().map_err(err)?;
@@ -354,7 +505,7 @@ pub fn svg(chart: &Chart) -> Result<String, String> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, size(chart)).into_drawing_area();
-        draw_chart(root, chart)?;
+        draw_chart(root, chart, false)?;
     }
     Ok(out)
 }
@@ -364,7 +515,7 @@ pub fn svg(chart: &Chart) -> Result<String, String> {
 pub fn png(chart: &Chart, path: &Path) -> Result<(), String> {
     register_font()?;
     let root = BitMapBackend::new(path, size(chart)).into_drawing_area();
-    draw_chart(root, chart)
+    draw_chart(root, chart, true)
 }
 
 /// The plotted numbers in long form: `panel,series,x,y` (panel = its y label).
@@ -418,6 +569,45 @@ mod tests {
             ]
         );
         assert_eq!(segments(&pts, false, false).len(), 2);
+    }
+
+    #[test]
+    fn log_ticks_are_nice_and_inside() {
+        assert_eq!(log_ticks(8.9e-6, 2.2e-4), vec![1e-5, 1e-4]);
+        assert_eq!(log_ticks(1.5, 30.0), vec![2.0, 5.0, 10.0, 20.0]);
+        assert_eq!(log_ticks(1e-6, 1e6).len(), 7);
+        let narrow = log_ticks(0.179, 0.205);
+        assert_eq!(narrow.len(), 6);
+        assert!((narrow[0] - 0.18).abs() < 1e-12 && (narrow[5] - 0.205).abs() < 1e-12);
+        assert_eq!(tick(&1.5e-5), "1.5e-5");
+        assert_eq!(tick(&1e-6), "1e-6");
+        assert_eq!(tick(&0.25), "0.25");
+    }
+
+    #[test]
+    fn auto_legend_avoids_the_data() {
+        // A rising ECDF-like curve leaves the upper left corner free.
+        let mut panel = Panel::new("x", "y");
+        panel.series.push(Series::new(
+            "rising",
+            (0..100)
+                .map(|i| (i as f64, (i as f64 / 99.0).powi(4)))
+                .collect(),
+            0,
+        ));
+        let pos = legend_position(&panel, (0.0, 99.0), (0.0, 1.0));
+        assert!(matches!(pos, SeriesLabelPosition::UpperLeft));
+        // A falling curve leaves the upper right corner free.
+        panel.series[0].points = (0..100)
+            .map(|i| (i as f64, 1.0 - i as f64 / 99.0))
+            .collect();
+        let pos = legend_position(&panel, (0.0, 99.0), (0.0, 1.0));
+        assert!(matches!(pos, SeriesLabelPosition::UpperRight));
+        panel.legend = Legend::LowerLeft;
+        assert!(matches!(
+            legend_position(&panel, (0.0, 99.0), (0.0, 1.0)),
+            SeriesLabelPosition::LowerLeft
+        ));
     }
 
     #[test]

@@ -3,12 +3,14 @@
 
 use ltvkit::study::{ScenarioResults, StudyResults};
 
-use super::chart::{Chart, Legend, Panel, Series, Stroke};
+use super::chart::{Chart, Panel, Series, Stroke};
 use super::format::slug;
 
 /// One figure: file stem (under `figures/` and `data/`), caption for the report, the chart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Figure {
+    /// Report section the figure belongs to.
+    pub group: &'static str,
     pub stem: String,
     pub caption: String,
     pub chart: Chart,
@@ -44,6 +46,7 @@ fn schedule(s: &ScenarioResults) -> Figure {
         p
     };
     Figure {
+        group: "Parameter schedules",
         stem: format!("schedule_{}", slug(&s.scenario)),
         caption: format!(
             "Parameter schedules of the {} scenario: mass m, spring constant C_s and damping C_d",
@@ -84,6 +87,7 @@ fn variation(s: &ScenarioResults, dt: f64) -> Figure {
     panel.series.push(series("COSMIC", &s.variation_cosmic, 1));
     panel.vlines = s.reconfiguration_times.clone();
     Figure {
+        group: "Model variation",
         stem: format!("variation_{}", slug(&s.scenario)),
         caption: format!(
             "Step-to-step variation of the model matrices C(k) = [A(k)ᵀ; B(k)ᵀ] of the linearization \
@@ -124,13 +128,13 @@ pub fn ecdf_points(sorted: &[f64]) -> Vec<(f64, f64)> {
 fn ecdf(s: &ScenarioResults) -> Figure {
     let mut panel = Panel::new("relative absolute position residual [-]", "ECDF [-]");
     panel.x_log = true;
-    panel.legend = Legend::UpperLeft;
     for (i, m) in s.models.iter().enumerate() {
         panel
             .series
             .push(Series::new(m.name.clone(), ecdf_points(&m.residuals), i));
     }
     Figure {
+        group: "Residual ECDFs",
         stem: format!("ecdf_{}", slug(&s.scenario)),
         caption: format!(
             "ECDFs of the relative absolute position residuals |x̂1(k) − x1(k)| / mean_k |x1(k)| on the \
@@ -147,18 +151,6 @@ fn ecdf(s: &ScenarioResults) -> Figure {
 fn response(s: &ScenarioResults, results: &StudyResults) -> Figure {
     let mut panel = Panel::new("t [s]", "position x1 [m]");
     panel.vlines = s.reconfiguration_times.clone();
-    let mut reference = Series::new(
-        "reference r1",
-        s.time
-            .iter()
-            .copied()
-            .zip(s.reference.iter().copied())
-            .collect(),
-        0,
-    );
-    reference.color = None;
-    reference.stroke = Stroke::Dashed;
-    panel.series.push(reference);
     let cosmic = s.models.iter().find(|m| m.key == "cosmic");
     let responses = cosmic.map(|m| m.responses.as_slice()).unwrap_or_default();
     let ics = &results.config.control.initial_conditions;
@@ -178,7 +170,21 @@ fn response(s: &ScenarioResults, results: &StudyResults) -> Figure {
             .series
             .push(Series::new("COSMIC closed loop", Vec::new(), 3));
     }
+    // The reference goes last so it stays visible on top of the converged responses.
+    let mut reference = Series::new(
+        "reference r1",
+        s.time
+            .iter()
+            .copied()
+            .zip(s.reference.iter().copied())
+            .collect(),
+        0,
+    );
+    reference.color = None;
+    reference.stroke = Stroke::Dashed;
+    panel.series.push(reference);
     Figure {
+        group: "Closed-loop responses",
         stem: format!("response_{}", slug(&s.scenario)),
         caption: format!(
             "Position responses of the LQR designed on the COSMIC model, applied to the true {} plant \
@@ -258,7 +264,8 @@ fn lambda_figures(results: &StudyResults) -> [Figure; 2] {
     }
     [
         Figure {
-            stem: "lambda_cost".to_string(),
+            group: "COSMIC λ sweep",
+        stem: "lambda_cost".to_string(),
             caption: format!(
                 "COSMIC cost terms versus λ, {label} scenario: data fidelity, regularizer without λ and \
                  total cost"
@@ -269,7 +276,8 @@ fn lambda_figures(results: &StudyResults) -> [Figure; 2] {
             },
         },
         Figure {
-            stem: "lambda_scores".to_string(),
+            group: "COSMIC λ sweep",
+        stem: "lambda_scores".to_string(),
             caption: format!(
                 "Validation prediction loss and closed-loop tracking RMSE versus λ, {label} scenario \
                  (dashed line: λ with the lowest validation loss)"

@@ -135,11 +135,8 @@ fn tracking_sentence(s: &ScenarioResults) -> String {
     for key in ["linearization", "nominal-lti"] {
         if let Some((m, other)) = tracking_rmse(s, key) {
             parts.push(match other.values() {
-                Some([_, _, r]) if r > 0.0 => {
-                    format!("{}× that of {} ({})", ratio(rmse / r), m.name, value(r))
-                }
-                Some([_, _, r]) => format!("against {} for {}", value(r), m.name),
-                None => format!("{} has no finite result", m.name),
+                Some([_, _, r]) => compare(rmse, &m.name, r),
+                None => format!("while {} has no finite result", m.name),
             });
         }
     }
@@ -187,7 +184,7 @@ fn summary(results: &StudyResults) -> String {
     if wins.is_empty() {
         return "No identified model produced a finite test loss in any scenario.".to_string();
     }
-    wins.sort_by(|a, b| b.1.len().cmp(&a.1.len()));
+    wins.sort_by_key(|w| std::cmp::Reverse(w.1.len()));
     let n = results.scenarios.len();
     let parts: Vec<String> = wins
         .iter()

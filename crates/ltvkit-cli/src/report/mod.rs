@@ -34,13 +34,6 @@ pub struct ReportFiles {
     pub files: Vec<PathBuf>,
 }
 
-impl ReportFiles {
-    /// The full path of `report.md`.
-    pub fn report_md(&self) -> PathBuf {
-        self.dir.join("report.md")
-    }
-}
-
 /// A report file that could not be written or rendered; names the file.
 #[derive(Debug)]
 pub enum ReportError {
@@ -130,6 +123,7 @@ fn write_png(chart: &chart::Chart, path: &Path) -> Result<(), ReportError> {
 
 /// A rendered figure: its document entry and the relative paths of its three files.
 struct RenderedFigure {
+    group: &'static str,
     figure: FigureRef,
     files: [PathBuf; 3],
 }
@@ -151,6 +145,7 @@ fn render_figure(fig: &figures::Figure, out_dir: &Path) -> Result<RenderedFigure
     )?;
     let slash = |p: &Path| p.to_string_lossy().replace('\\', "/");
     Ok(RenderedFigure {
+        group: fig.group,
         figure: FigureRef {
             caption: fig.caption.clone(),
             svg_path: slash(&svg_rel),
@@ -295,23 +290,33 @@ fn timing_tables(results: &StudyResults) -> (Table, Table) {
         Cell::bold_if(format::seconds(total), true),
     ]);
 
+    // Models as rows, scenarios as columns; a model absent from a scenario shows "-".
     let mut fits = Table {
-        header: vec![
-            "Scenario".into(),
-            "Model".into(),
-            "Tuning + fit seconds".into(),
-        ],
+        header: std::iter::once("Model (tuning + fit seconds)".to_string())
+            .chain(results.scenarios.iter().map(|s| s.label.clone()))
+            .collect(),
         ..Table::default()
     };
+    let mut keys: Vec<(&str, &str)> = Vec::new();
     for s in &results.scenarios {
-        fits.group_starts.push(fits.rows.len());
         for m in &s.models {
-            fits.rows.push(vec![
-                Cell::plain(&s.label),
-                Cell::plain(&m.name),
-                Cell::plain(format::seconds(m.fit_seconds)),
-            ]);
+            if !keys.iter().any(|(k, _)| *k == m.key) {
+                keys.push((&m.key, &m.name));
+            }
         }
+    }
+    for (key, name) in keys {
+        let mut row = vec![Cell::plain(name)];
+        for s in &results.scenarios {
+            row.push(Cell::plain(
+                s.models
+                    .iter()
+                    .find(|m| m.key == key)
+                    .map(|m| format::seconds(m.fit_seconds))
+                    .unwrap_or_else(|| "-".to_string()),
+            ));
+        }
+        fits.rows.push(row);
     }
     (stages, fits)
 }
@@ -358,7 +363,12 @@ fn build_document(
         Block::Table(table2.clone()),
         Block::Heading(2, "Figures".into()),
     ];
+    let mut group = "";
     for r in rendered {
+        if r.group != group {
+            group = r.group;
+            blocks.push(Block::Heading(3, group.to_string()));
+        }
         blocks.push(Block::Figure(r.figure.clone()));
     }
     let (stages, fits) = timing_tables(results);
@@ -368,7 +378,7 @@ fn build_document(
             "Wall-clock seconds (not deterministic; they appear only here and in run.json).".into(),
         ),
         Block::Table(stages),
-        Block::Heading(3, "Tuning and fit time per model".into()),
+        Block::Heading(3, "Tuning and fit time per model and scenario".into()),
         Block::Table(fits),
         Block::Heading(2, "Configuration".into()),
         Block::Paragraph("The full configuration the study ran with (also in run.json).".into()),
@@ -466,7 +476,11 @@ mod tests {
         assert!(html.contains("<table>") && html.contains("COSMIC"));
         let md = read(&files, "report.md");
         assert!(md.contains("(figures/ecdf_ltv.svg)"));
-        assert!(md.contains("| tuning | 20.500 |") && md.contains("seed: 42"));
+        assert!(
+            md.contains("| tuning | 20.500 |")
+                && md.contains("| COSMIC | 0.050 | 0.050 |")
+                && md.contains("seed: 42")
+        );
         let run: serde_json::Value = serde_json::from_str(&read(&files, "run.json")).unwrap();
         assert_eq!(run["seed"], 42);
         assert_eq!(run["version"], env!("CARGO_PKG_VERSION"));
@@ -531,7 +545,10 @@ mod tests {
         let tex1 = read(&files, "table1_prediction.tex");
         assert_eq!(tex1.lines().filter(|l| l.contains(" & mean & ")).count(), 5);
         assert!(tex1.contains("\\textbf{Time-invariant least squares}"));
-        let ltv_mean = tex1.lines().find(|l| l.starts_with("LTV & mean")).unwrap();
+        let ltv_mean = tex1
+            .lines()
+            .find(|l| l.starts_with("LTV \\eqref{eq:LTV:cont} & mean"))
+            .unwrap();
         assert_eq!(ltv_mean.matches(" & ").count(), 1 + MODELS.len());
         assert!(ltv_mean.contains("\\textbf{0.0145}"));
         assert!(tex1.contains("& failed &") && tex1.contains("& diverged &"));
@@ -628,8 +645,8 @@ mod tests {
         let ti = (590.0f64 / 3.0).sqrt();
         let cosmic = TrackingForTest::rmse(4, 1.0 + 0.25 * 4.0);
         let expected = format!(
-            "{}× that of Time-invariant ({})",
-            format::ratio(cosmic / ti),
+            "{}× lower than Time-invariant ({})",
+            format::ratio(ti / cosmic),
             format::value(ti)
         );
         assert!(
@@ -637,17 +654,21 @@ mod tests {
             "{}\n{expected}",
             f.tracking[4]
         );
-        let (c, l) = (TrackingForTest::rmse(4, 1.0), TrackingForTest::rmse(6, 1.0));
+        let (c, l, ti0) = (
+            TrackingForTest::rmse(4, 1.0),
+            TrackingForTest::rmse(6, 1.0),
+            TrackingForTest::rmse(7, 1.0),
+        );
         assert_eq!(
             f.tracking[0],
             format!(
-                "LTV: the tracking RMSE of the COSMIC controller is {}, {}× that of Linearization ({}) \
-                 and {}× that of Time-invariant ({}); the lowest RMSE is that of TVERA ({}).",
+                "LTV: the tracking RMSE of the COSMIC controller is {}, {}× lower than Linearization \
+                 ({}) and {}× lower than Time-invariant ({}); the lowest RMSE is that of TVERA ({}).",
                 format::value(c),
-                format::ratio(c / l),
+                format::ratio(l / c),
                 format::value(l),
-                format::ratio(c / TrackingForTest::rmse(7, 1.0)),
-                format::value(TrackingForTest::rmse(7, 1.0)),
+                format::ratio(ti0 / c),
+                format::value(ti0),
                 format::value(TrackingForTest::rmse(0, 1.0)),
             )
         );
@@ -678,7 +699,7 @@ mod tests {
         results.timings.clear();
         let dir = tempfile::tempdir().unwrap();
         let files = write_report(&results, dir.path()).unwrap();
-        assert!(files.report_md().exists());
+        assert!(files.dir.join("report.md").exists());
         assert!(
             read(&files, "report.md").contains("No identified model produced a finite test loss")
         );

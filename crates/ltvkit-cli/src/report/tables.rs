@@ -309,7 +309,11 @@ fn prediction_tex(results: &StudyResults) -> String {
                 }
             }
         };
-        let mut mean_row = format!("{} & mean", tex(&s.label));
+        let system = match equation_label(&s.scenario) {
+            Some(label) => format!("{} \\eqref{{{label}}}", tex(&s.label)),
+            None => tex(&s.label),
+        };
+        let mut mean_row = format!("{system} & mean");
         let mut std_row = " & std".to_string();
         let mut hyper_row = " & hyper.".to_string();
         for (key, _) in &columns {
