@@ -204,3 +204,44 @@ pub fn findings(results: &StudyResults) -> Findings {
         tracking: results.scenarios.iter().map(tracking_sentence).collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn comparisons_read_correctly() {
+        assert_eq!(compare(0.01, "B", 0.05), "5.00× lower than B (0.0500)");
+        assert_eq!(compare(0.3, "B", 0.1), "3.00× higher than B (0.1000)");
+        assert_eq!(compare(0.10001, "B", 0.1), "equal to B (0.1000)");
+        assert_eq!(compare(0.0, "B", 0.1), "against 0.1000 for B");
+    }
+
+    #[test]
+    fn ties_and_lone_models_are_worded_from_the_numbers() {
+        let mut results = crate::report::testdata::results(10);
+        let s = &mut results.scenarios[0];
+        // Only COSMIC and the baselines keep a loss: COSMIC is the only finite identified model.
+        for m in s.models.iter_mut() {
+            if m.kind == ModelKind::Identified && m.key != "cosmic" {
+                m.test_loss = None;
+                m.failure = Some("rank deficient".into());
+            }
+        }
+        let text = prediction_sentence(s);
+        assert!(
+            text.contains("COSMIC has the lowest mean test loss among the identified models (0.0145), the only identified model with a finite loss"),
+            "{text}"
+        );
+        assert!(text.ends_with(
+            "Failed: TVERA, TVERA/TVOKID, LTVModels, COSMIC single trajectory, Time-invariant least squares."
+        ));
+        // No identified model at all.
+        s.models.retain(|m| m.kind == ModelKind::Baseline);
+        assert_eq!(
+            prediction_sentence(s),
+            "LTV: no identified model produced a finite test loss."
+        );
+        assert_eq!(tracking_sentence(s), "LTV: there is no COSMIC controller.");
+    }
+}
