@@ -195,6 +195,15 @@ pub fn write_report(results: &StudyResults, out_dir: &Path) -> Result<ReportFile
     write_atomic(&out_dir.join("report.html"), html::render(&doc).as_bytes())?;
     files.push(PathBuf::from("report.html"));
 
+    // The configuration as TOML, reusable as `ltvkit paper --config config.toml`.
+    let config_path = out_dir.join("config.toml");
+    let config_toml = toml::to_string(&results.config).map_err(|e| ReportError::Render {
+        path: config_path.clone(),
+        message: e.to_string(),
+    })?;
+    write_atomic(&config_path, config_toml.as_bytes())?;
+    files.push(PathBuf::from("config.toml"));
+
     files.push(PathBuf::from("run.json"));
     let run = run_json::run_json(results, &files);
     let json_path = out_dir.join("run.json");
@@ -381,7 +390,11 @@ fn build_document(
         Block::Heading(3, "Tuning and fit time per model and scenario".into()),
         Block::Table(fits),
         Block::Heading(2, "Configuration".into()),
-        Block::Paragraph("The full configuration the study ran with (also in run.json).".into()),
+        Block::Paragraph(
+            "The full configuration the study ran with (also in run.json, and in config.toml, \
+             which ltvkit paper --config accepts)."
+                .into(),
+        ),
         Block::Code {
             language: "toml".into(),
             text: toml::to_string(&results.config).unwrap_or_else(|e| {
@@ -425,9 +438,10 @@ mod tests {
         let start = std::time::Instant::now();
         let (_dir, files) = written(1000);
         eprintln!("report written in {:.2} s", start.elapsed().as_secs_f64());
-        for name in TABLE_FILES
-            .iter()
-            .chain(&["report.md", "report.html", "run.json"])
+        for name in
+            TABLE_FILES
+                .iter()
+                .chain(&["report.md", "report.html", "run.json", "config.toml"])
         {
             assert!(
                 files.files.contains(&PathBuf::from(name)),
@@ -486,6 +500,8 @@ mod tests {
         assert_eq!(run["version"], env!("CARGO_PKG_VERSION"));
         assert_eq!(run["config"]["plant"]["dt"], 0.01);
         assert_eq!(run["timings"][1]["seconds"], 20.5);
+        let config: ltvkit::Config = toml::from_str(&read(&files, "config.toml")).unwrap();
+        assert_eq!(config, ltvkit::Config::default());
         assert_eq!(
             run["scenarios"][2]["models"][0]["prediction_status"],
             "diverged"
