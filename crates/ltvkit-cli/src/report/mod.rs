@@ -709,6 +709,39 @@ mod tests {
     }
 
     #[test]
+    fn degenerate_scenario_data_renders_without_panic() {
+        let mut results = testdata::results(20);
+        for s in results.scenarios.iter_mut() {
+            s.schedule.time.clear();
+            s.schedule.mass = vec![f64::NAN];
+            s.time.clear();
+            s.reference.clear();
+            s.variation_cosmic = vec![0.0, f64::INFINITY, -1.0];
+            s.variation_linearization.clear();
+            s.cosmic_sweep.clear();
+            s.reconfiguration_times = vec![f64::NAN, 1e300];
+            for m in s.models.iter_mut() {
+                m.residuals = vec![0.0, f64::INFINITY];
+                m.responses = vec![vec![f64::NAN; 3]];
+                if let Some(l) = m.test_loss.as_mut() {
+                    l.mean = f64::NAN;
+                }
+                m.tracking = Some(ltvkit::metrics::TrackingStats {
+                    mean: f64::NAN,
+                    std: 0.0,
+                    rmse: f64::INFINITY,
+                });
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let files = write_report(&results, dir.path()).unwrap();
+        let md = read(&files, "report.md");
+        assert!(md.contains("no identified model produced a finite test loss"));
+        assert!(md.contains("the COSMIC closed loop diverged"));
+        assert!(read(&files, "table2_tracking.tex").contains("diverged"));
+    }
+
+    #[test]
     fn empty_study_still_writes_a_report() {
         let mut results = testdata::results(20);
         results.scenarios.clear();
