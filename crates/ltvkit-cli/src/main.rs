@@ -3,6 +3,7 @@
 //! printing.
 
 mod commands;
+mod report;
 
 use std::process::ExitCode;
 
