@@ -9,7 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use commands::{baseline, config, convert, identify, predict, simulate, track};
+use commands::{baseline, config, convert, identify, paper, predict, simulate, track};
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
@@ -21,6 +21,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the paper's whole study (five plants, every method, LQR tracking) into a report.
+    Paper(paper::Args),
     /// Print the configuration as TOML: the defaults, or a file merged over them.
     Config(config::Args),
     /// Simulate a dataset split of a scenario (.npz or .csv by extension).
@@ -56,6 +58,7 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
+        Command::Paper(args) => paper::run(args),
         Command::Config(args) => config::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Identify(args) => identify::run(args),

@@ -16,8 +16,8 @@ use crate::identify::baseline::{baseline, BaselineKind};
 use crate::identify::cosmic::{CosmicStats, Lambda};
 use crate::identify::lti::LtiParams;
 use crate::identify::tv::{self, TvParams};
-use crate::identify::tvera::{Tvera, TveraParams};
-use crate::identify::tvokid::{Tvokid, TvokidParams};
+use crate::identify::tvera::TveraParams;
+use crate::identify::tvokid::TvokidParams;
 use crate::identify::Identifier;
 use crate::metrics::{position_residuals, prediction_loss};
 use crate::model::LtvModel;
@@ -100,7 +100,10 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
 
     let mut fitted: Vec<Vec<Fitted>> = data.iter().map(|_| Vec::new()).collect();
     let mut sweeps: Vec<Vec<LambdaPoint>> = data.iter().map(|_| Vec::new()).collect();
-    type Stage<'a> = (&'a str, Box<dyn Fn(&ScenarioData, &mut Vec<LambdaPoint>) -> Fitted + 'a>);
+    type Stage<'a> = (
+        &'a str,
+        Box<dyn Fn(&ScenarioData, &mut Vec<LambdaPoint>) -> Fitted + 'a>,
+    );
     let stages: Vec<Stage> = vec![
         (
             "COSMIC",
@@ -140,7 +143,11 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
     }
     for (i, d) in data.iter().enumerate() {
         for (kind, name, key) in [
-            (BaselineKind::Linearization, "Linearization", "linearization"),
+            (
+                BaselineKind::Linearization,
+                "Linearization",
+                "linearization",
+            ),
             (BaselineKind::NominalLti, "Time-invariant", "nominal-lti"),
         ] {
             let started = Instant::now();
@@ -238,7 +245,15 @@ fn fit_cosmic(
     };
     let grid = config.tuning.cosmic_lambda.values();
     let fit = |&lambda: &f64| stats.solve(&Lambda::Scalar(lambda), train.dt);
-    let fitted = choose(name, key, &grid, |l| format!("lambda={l:.0e}"), fit, &d.validation, started);
+    let fitted = choose(
+        name,
+        key,
+        &grid,
+        |l| format!("lambda={l:.0e}"),
+        fit,
+        &d.validation,
+        started,
+    );
     if let Some(sweep) = sweep {
         *sweep = grid
             .iter()
@@ -290,14 +305,18 @@ fn fit_tvera(config: &Config, d: &ScenarioData) -> Fitted {
         .tuning
         .tvera_pq
         .iter()
-        .map(|&pq| TveraParams::with_hankel_size(pq))
+        .map(|&pq| TveraParams {
+            p: pq,
+            q: pq,
+            ..TveraParams::default()
+        })
         .collect();
     choose(
         "TVERA",
         "tvera",
         &grid,
         |p| format!("p=q={}", p.p),
-        |p| Tvera::new(p.clone()).fit(&d.ensemble),
+        |p| p.check()?.fit(&d.ensemble),
         &d.validation,
         started,
     )
@@ -319,7 +338,7 @@ fn fit_tvokid(config: &Config, d: &ScenarioData) -> Fitted {
         "tvokid",
         &grid,
         |p| format!("o={}", p.observer_order),
-        |p| Tvokid::new(p.clone()).fit(&d.ensemble),
+        |p| p.check()?.fit(&d.ensemble),
         &d.validation,
         started,
     )
@@ -381,7 +400,11 @@ fn evaluate_scenario(
                 match track(plant, &model, &config.control, config.seed) {
                     Ok(t) => {
                         row.tracking = Some(t.stats);
-                        row.responses = t.runs.iter().map(|r| r.x.row(0).iter().copied().collect()).collect();
+                        row.responses = t
+                            .runs
+                            .iter()
+                            .map(|r| r.x.row(0).iter().copied().collect())
+                            .collect();
                     }
                     Err(e) => row.failure = Some(format!("LQR design failed: {e}")),
                 }

@@ -1,0 +1,109 @@
+//! `ltvkit paper`: the whole study of the paper in one command, written as a report directory.
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use ltvkit::study::{quick_config, run_study, Progress};
+use ltvkit_cli::config_file;
+use ltvkit_cli::error::{CliResult, Context};
+
+use crate::report::write_report;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// TOML configuration merged over the embedded defaults (`ltvkit config` prints them).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Report directory (created if missing; files in it are replaced).
+    #[arg(long, value_name = "DIR", default_value = "report")]
+    out: PathBuf,
+    /// Small grids and fewer trajectories: runs in seconds (first contact, CI).
+    #[arg(long)]
+    quick: bool,
+    /// Master seed [default: `seed` of the configuration, 42].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(args: Args) -> CliResult<()> {
+    let mut config = config_file::load_or_default(args.config.as_deref())?;
+    if let Some(seed) = args.seed {
+        config.seed = seed;
+    }
+    if args.quick {
+        config = quick_config(&config);
+    }
+    let started = Instant::now();
+    let progress = Bars::new(args.quiet);
+    let results = run_study(&config, args.quick, &progress).context("paper")?;
+    let files = write_report(&results, &args.out).context("paper")?;
+    let dir = args.out.display();
+    for table in ["table1_prediction.md", "table2_tracking.md"] {
+        if let Ok(text) = std::fs::read_to_string(args.out.join(table)) {
+            println!("{text}");
+        }
+    }
+    println!(
+        "wrote {} files to {dir}/ in {:.1} s; open {dir}/report.html or {dir}/report.md",
+        files.files.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// One indicatif bar per stage on stderr; hidden with `--quiet` or when stderr is no terminal.
+struct Bars {
+    quiet: bool,
+    current: Mutex<Option<ProgressBar>>,
+}
+
+impl Bars {
+    fn new(quiet: bool) -> Self {
+        Bars {
+            quiet,
+            current: Mutex::new(None),
+        }
+    }
+
+    fn with_bar(&self, f: impl FnOnce(&ProgressBar)) {
+        if let Ok(guard) = self.current.lock() {
+            if let Some(bar) = guard.as_ref() {
+                f(bar);
+            }
+        }
+    }
+}
+
+impl Progress for Bars {
+    fn start(&self, stage: &str, total: u64) {
+        let target = if self.quiet {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        };
+        let bar = ProgressBar::with_draw_target(Some(total), target);
+        if let Ok(style) =
+            ProgressStyle::with_template("{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise}")
+        {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_prefix(stage.to_string());
+        if let Ok(mut guard) = self.current.lock() {
+            *guard = Some(bar);
+        }
+    }
+
+    fn advance(&self) {
+        self.with_bar(|bar| bar.inc(1));
+    }
+
+    fn finish(&self) {
+        self.with_bar(ProgressBar::finish);
+    }
+}
