@@ -6,15 +6,12 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use ltvkit::config::LogGrid;
-use ltvkit::identify::cosmic::{CosmicParams, CosmicStats, Lambda};
-use ltvkit::identify::lti::LtiParams;
-use ltvkit::tune::{tune, TuneResult};
-use ltvkit::{Dataset, Identifier, LtvModel, Method};
-use ltvkit_cli::error::{CliError, CliResult, Context};
+use ltvkit::{Dataset, LtvModel, Method};
+use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{bail, config_file, io};
 
+use super::methods::{self, Tuning};
 use super::settings::Settings;
 use super::{describe_dataset, describe_model, json_number, print_json};
 
@@ -29,14 +26,17 @@ pub struct Args {
     /// Regularization weight λ (cosmic, tv).
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     lambda: Option<f64>,
-    /// Tune the hyperparameter on this validation dataset (smallest mean prediction loss).
+    /// Tune the main hyperparameter on this validation dataset (smallest mean prediction loss):
+    /// λ for cosmic and tv, p = q for tvera, the observer order for tvokid.
     #[arg(long, value_name = "VALFILE")]
     tune: Option<PathBuf>,
-    /// Tuning grid: `a:b:n` = n values of λ log-spaced from 10^a to 10^b
-    /// [default: the configuration's, e.g. -6:6:25 for cosmic].
-    #[arg(long, value_name = "a:b:n", allow_hyphen_values = true)]
+    /// Tuning grid: `a:b:n` (n values of λ log-spaced from 10^a to 10^b) for cosmic and tv, a
+    /// list `4,6,8` for tvera and tvokid [default: the configuration's `[tuning]` grids].
+    #[arg(long, value_name = "GRID", allow_hyphen_values = true)]
     grid: Option<String>,
-    /// Method hyperparameters, `key=value` (repeatable or comma-separated), e.g. `--set ridge=1e-9`.
+    /// Method hyperparameters, `key=value` (repeatable or comma-separated), e.g.
+    /// `--set p=10,q=10,o=10` (tvera, tvokid), `--set order=second,refit=true` (tv),
+    /// `--set ridge=1e-9` (lti).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Use only the first L trajectories of the data (e.g. 1 for a single-trajectory fit).
@@ -53,41 +53,6 @@ pub struct Args {
     json: bool,
 }
 
-/// The tuning record: every grid point's validation loss and the chosen one.
-struct Tuning {
-    validation: String,
-    key: &'static str,
-    values: Vec<Value>,
-    labels: Vec<String>,
-    losses: Vec<f64>,
-    errors: Vec<Option<String>>,
-    best: usize,
-}
-
-impl Tuning {
-    fn new<P>(
-        validation: String,
-        key: &'static str,
-        result: &TuneResult<P>,
-        to_json: impl Fn(&P) -> Value,
-        label: impl Fn(&P) -> String,
-    ) -> Tuning {
-        Tuning {
-            validation,
-            key,
-            values: result.points.iter().map(|p| to_json(&p.params)).collect(),
-            labels: result.points.iter().map(|p| label(&p.params)).collect(),
-            losses: result.points.iter().map(|p| p.loss).collect(),
-            errors: result
-                .points
-                .iter()
-                .map(|p| p.outcome.as_ref().err().cloned())
-                .collect(),
-            best: result.best,
-        }
-    }
-}
-
 /// A fitted model with what produced it.
 struct Outcome {
     model: LtvModel,
@@ -95,136 +60,6 @@ struct Outcome {
     description: String,
     seconds: f64,
     tuning: Option<Tuning>,
-}
-
-/// λ from `--lambda` or `--set lambda` (not both), for the methods that have one.
-fn lambda_of(
-    method: Method,
-    lambda: Option<f64>,
-    settings: &mut Settings,
-    context: &str,
-) -> CliResult<Option<f64>> {
-    if matches!(method, Method::Cosmic | Method::Tv) {
-        match (lambda, settings.take::<f64>("lambda", "a number > 0")?) {
-            (Some(_), Some(_)) => bail!("{context}: give λ once, as --lambda or --set lambda"),
-            (a, b) => Ok(a.or(b)),
-        }
-    } else if lambda.is_some() {
-        bail!("{context}: --lambda does not apply to {method}")
-    } else {
-        Ok(None)
-    }
-}
-
-/// A validated identifier with fixed hyperparameters.
-fn build(
-    method: Method,
-    lambda: Option<f64>,
-    settings: &mut Settings,
-    context: &str,
-) -> CliResult<(Box<dyn Identifier>, Map<String, Value>)> {
-    let mut hyper = Map::new();
-    let identifier: Box<dyn Identifier> = match method {
-        Method::Cosmic => {
-            let Some(lambda) = lambda else {
-                bail!(
-                    "{context}: needs --lambda X (the smoothness weight λ > 0) or --tune VALFILE"
-                );
-            };
-            hyper.insert("lambda".into(), json_number(lambda));
-            Box::new(CosmicParams { lambda }.check().context(context)?)
-        }
-        Method::Lti => {
-            let ridge = settings
-                .take::<f64>("ridge", "a number >= 0")?
-                .unwrap_or(LtiParams::default().ridge);
-            hyper.insert("ridge".into(), json_number(ridge));
-            Box::new(LtiParams { ridge }.check().context(context)?)
-        }
-        Method::Tv | Method::Tvera | Method::Tvokid => {
-            bail!("{context}: this method is not part of this build yet")
-        }
-    };
-    Ok((identifier, hyper))
-}
-
-/// Parses `a:b:n` into a log grid.
-fn parse_log_grid(text: &str) -> CliResult<LogGrid> {
-    let bad = || {
-        CliError::new(format!(
-            "--grid `{text}`: expected a:b:n (log10 bounds and the number of points), e.g. -6:6:25"
-        ))
-    };
-    let parts: Vec<&str> = text.split(':').collect();
-    let [a, b, n] = parts[..] else {
-        return Err(bad());
-    };
-    let grid = LogGrid {
-        start: a.trim().parse().map_err(|_| bad())?,
-        stop: b.trim().parse().map_err(|_| bad())?,
-        points: n.trim().parse().map_err(|_| bad())?,
-    };
-    if grid.points == 0 || !grid.start.is_finite() || !grid.stop.is_finite() {
-        return Err(bad());
-    }
-    Ok(grid)
-}
-
-fn tuned(
-    args: &Args,
-    settings: &mut Settings,
-    config: &ltvkit::Config,
-    data: &Dataset,
-    validation: &Dataset,
-    context: &str,
-) -> CliResult<Outcome> {
-    let valfile = args
-        .tune
-        .as_ref()
-        .map(|p| p.display().to_string())
-        .unwrap_or_default();
-    if lambda_of(args.method, args.lambda, settings, context)?.is_some() {
-        bail!("{context}: --lambda and --tune exclude each other (--grid sets the tuned values)");
-    }
-    match args.method {
-        Method::Cosmic => {
-            let grid = match &args.grid {
-                Some(text) => parse_log_grid(text)?,
-                None => config.tuning.cosmic_lambda,
-            }
-            .values();
-            settings.finish()?;
-            let start = Instant::now();
-            // The statistics are accumulated once; every λ is a solve on them.
-            let stats = CosmicStats::from_dataset(data).context(context)?;
-            let result = tune(
-                &grid,
-                |&lambda| stats.solve(&Lambda::Scalar(lambda), data.dt),
-                validation,
-            )
-            .context(context)?;
-            let seconds = start.elapsed().as_secs_f64();
-            let mut hyper = Map::new();
-            hyper.insert("lambda".into(), json_number(result.params));
-            Ok(Outcome {
-                description: format!("lambda={:e}", result.params),
-                tuning: Some(Tuning::new(
-                    valfile,
-                    "lambda",
-                    &result,
-                    |&l| json_number(l),
-                    |l| format!("{l:.3e}"),
-                )),
-                model: result.model,
-                hyperparameters: hyper,
-                seconds,
-            })
-        }
-        Method::Lti => bail!("{context}: lti has no hyperparameter to tune"),
-        Method::Tv | Method::Tvera | Method::Tvokid => {
-            bail!("{context}: this method is not part of this build yet")
-        }
-    }
 }
 
 fn select(data: Dataset, count: Option<usize>, file: &str) -> CliResult<Dataset> {
@@ -281,80 +116,64 @@ pub fn run(args: Args) -> CliResult<()> {
     if args.grid.is_some() && args.tune.is_none() {
         bail!("{context}: --grid needs --tune VALFILE");
     }
+    let lambda = methods::lambda_of(args.method, args.lambda, &mut settings, &context)?;
     let config = config_file::load_or_default(args.config.as_deref())?;
     let file = args.data.display().to_string();
-    let outcome = match &args.tune {
+    let (data, outcome) = match &args.tune {
         None => {
-            let lambda = lambda_of(args.method, args.lambda, &mut settings, &context)?;
-            let (identifier, hyperparameters) =
-                build(args.method, lambda, &mut settings, &context)?;
-            settings.finish()?;
+            let fixed = methods::fixed(args.method, lambda, &mut settings, &context)?;
             let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
             let start = Instant::now();
-            let model = identifier
+            let model = fixed
+                .identifier
                 .fit(&data)
                 .context(format!("{context} on {file}"))?;
-            (
-                data,
-                Outcome {
-                    model,
-                    hyperparameters,
-                    description: identifier.hyperparameters(),
-                    seconds: start.elapsed().as_secs_f64(),
-                    tuning: None,
-                },
-            )
+            let outcome = Outcome {
+                model,
+                hyperparameters: fixed.hyperparameters,
+                description: fixed.identifier.hyperparameters(),
+                seconds: start.elapsed().as_secs_f64(),
+                tuning: None,
+            };
+            (data, outcome)
         }
         Some(valpath) => {
+            if lambda.is_some() {
+                bail!("{context}: --lambda and --tune exclude each other (--grid sets the tuned values)");
+            }
             let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
             let validation = io::read_dataset(valpath)?;
             let valfile = valpath.display().to_string();
             check_validation(&data, &validation, &file, &valfile)?;
-            let context = format!("{context} on {file}");
-            let outcome = tuned(&args, &mut settings, &config, &data, &validation, &context)?;
+            let tuned = methods::tuned(
+                args.method,
+                args.grid.as_deref(),
+                &mut settings,
+                &config,
+                &data,
+                &validation,
+                &valfile,
+                &format!("{context} on {file}"),
+            )?;
+            let outcome = Outcome {
+                model: tuned.model,
+                hyperparameters: tuned.hyperparameters,
+                description: tuned.description,
+                seconds: tuned.seconds,
+                tuning: Some(tuned.tuning),
+            };
             (data, outcome)
         }
     };
-    let (data, outcome) = outcome;
     io::write_model(&args.out, &outcome.model)?;
     if args.json {
-        let mut summary = json!({
-            "method": args.method.name(),
-            "hyperparameters": Value::Object(outcome.hyperparameters),
-            "fit_seconds": outcome.seconds,
-            "data": file,
-            "trajectories": data.len(),
-            "out": args.out.display().to_string(),
-            "horizon": outcome.model.horizon(),
-            "n_states": outcome.model.n_states(),
-            "n_inputs": outcome.model.n_inputs(),
-            "dt": outcome.model.dt(),
-        });
-        if let Some(t) = &outcome.tuning {
-            let grid: Vec<Value> = (0..t.values.len())
-                .map(|i| {
-                    json!({
-                        t.key: t.values[i].clone(),
-                        "loss": json_number(t.losses[i]),
-                        "error": t.errors[i],
-                    })
-                })
-                .collect();
-            summary["tuning"] = json!({
-                "validation": t.validation,
-                "parameter": t.key,
-                "grid": grid,
-                "chosen": t.values[t.best].clone(),
-                "validation_loss": json_number(t.losses[t.best]),
-            });
-        }
-        print_json(&summary);
+        print_json(&summary_json(&args, &file, &data, outcome));
         return Ok(());
     }
     say!("data:  {file} ({})", describe_dataset(&data));
     if let Some(t) = &outcome.tuning {
         say!("tuning {} on {}:", t.key, t.validation);
-        say!("  {:>12}  validation loss", t.key);
+        say!("  {:>14}  validation loss", t.key);
         for i in 0..t.values.len() {
             let mark = if i == t.best { "*" } else { " " };
             let loss = match (&t.errors[i], t.losses[i]) {
@@ -362,7 +181,7 @@ pub fn run(args: Args) -> CliResult<()> {
                 (None, l) if l.is_finite() => format!("{l:.6e}"),
                 (None, _) => "diverged".to_string(),
             };
-            say!("{mark} {:>12}  {loss}", t.labels[i]);
+            say!("{mark} {:>14}  {loss}", t.labels[i]);
         }
     }
     say!(
@@ -377,4 +196,38 @@ pub fn run(args: Args) -> CliResult<()> {
         describe_model(&outcome.model)
     );
     Ok(())
+}
+
+fn summary_json(args: &Args, file: &str, data: &Dataset, outcome: Outcome) -> Value {
+    let mut summary = json!({
+        "method": args.method.name(),
+        "hyperparameters": Value::Object(outcome.hyperparameters),
+        "fit_seconds": outcome.seconds,
+        "data": file,
+        "trajectories": data.len(),
+        "out": args.out.display().to_string(),
+        "horizon": outcome.model.horizon(),
+        "n_states": outcome.model.n_states(),
+        "n_inputs": outcome.model.n_inputs(),
+        "dt": outcome.model.dt(),
+    });
+    if let Some(t) = &outcome.tuning {
+        let grid: Vec<Value> = (0..t.values.len())
+            .map(|i| {
+                json!({
+                    t.key: t.values[i].clone(),
+                    "loss": json_number(t.losses[i]),
+                    "error": t.errors[i],
+                })
+            })
+            .collect();
+        summary["tuning"] = json!({
+            "validation": t.validation,
+            "parameter": t.key,
+            "grid": grid,
+            "chosen": t.values[t.best].clone(),
+            "validation_loss": json_number(t.losses[t.best]),
+        });
+    }
+    summary
 }

@@ -57,6 +57,12 @@ impl Settings {
         })
     }
 
+    /// Removes and returns every remaining pair (for parameter structs parsed by serde, which
+    /// report unknown keys themselves).
+    pub fn drain(&mut self) -> Vec<(String, String)> {
+        std::mem::take(&mut self.pairs)
+    }
+
     /// Fails if any key was not taken by the method.
     pub fn finish(&self) -> CliResult<()> {
         if let Some((key, _)) = self.pairs.first() {

@@ -1,0 +1,377 @@
+//! `ltvkit identify` for the iterative and realization methods (tv, tvera, tvokid): their
+//! `--set` keys, tuning grids and errors, through the binary.
+
+mod common;
+
+use common::{fails_with, ltvkit, ok, Sentinel};
+
+fn json(out: &str) -> serde_json::Value {
+    assert_eq!(out.trim().lines().count(), 1, "one JSON object: {out}");
+    serde_json::from_str(out).unwrap()
+}
+
+fn test_loss(dir: &std::path::Path, model: &str) -> f64 {
+    let out = ok(&ltvkit(
+        dir,
+        &["predict", "--model", model, "--data", "test.npz", "--json"],
+    ));
+    json(&out)["mean"].as_f64().unwrap_or(f64::INFINITY)
+}
+
+#[test]
+fn tv_settings_go_through_the_parameter_struct() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "inst-reconfig",
+            "--split",
+            "train",
+            "--trajectories",
+            "4",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "inst-reconfig",
+            "--split",
+            "test",
+            "--out",
+            "test.npz",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "tv",
+            "--data",
+            "train.npz",
+            "--lambda",
+            "1e-3",
+            "--set",
+            "order=second,refit.threshold=1e-2,max_iter=50000",
+            "--out",
+            "tv.npz",
+            "--json",
+        ],
+    ));
+    let v = json(&out);
+    let h = &v["hyperparameters"];
+    assert_eq!(h["lambda"], 1e-3);
+    assert_eq!(h["order"], "second");
+    assert_eq!(h["max_iter"], 50000);
+    assert_eq!(h["refit"]["threshold"], 1e-2);
+    assert_eq!(
+        h["refit"]["window"], 2,
+        "unnamed refit keys keep their defaults"
+    );
+    assert!(test_loss(d, "tv.npz").is_finite());
+
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["--set", "foo=1", "--lambda", "1"],
+            &["unknown field `foo`", "expected one of"],
+        ),
+        (
+            &["--set", "order=third", "--lambda", "1"],
+            &["unknown variant `third`"],
+        ),
+        (
+            &["--set", "alpha=2.5", "--lambda", "1"],
+            &["alpha", "(0, 2)"],
+        ),
+        (
+            &["--set", "refit=maybe", "--lambda", "1"],
+            &["--set refit=maybe", "true or false"],
+        ),
+        (
+            &["--set", "refit=false,refit.window=3", "--lambda", "1"],
+            &["contradicts"],
+        ),
+        (&[], &["needs --lambda"]),
+        (&["--lambda", "0"], &["lambda", "> 0"]),
+    ];
+    for (args, needles) in cases {
+        let out = Sentinel::new(d, "model.npz");
+        let mut all = vec!["identify", "--method", "tv", "--data", "train.npz"];
+        all.extend_from_slice(args);
+        all.extend(["--out", out.arg()]);
+        fails_with(&ltvkit(d, &all), needles);
+        out.assert_intact();
+    }
+}
+
+#[test]
+fn tv_tuning_scores_every_lambda_of_the_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "inst-reconfig",
+            "--split",
+            "train",
+            "--trajectories",
+            "4",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "inst-reconfig",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "tv",
+            "--data",
+            "train.npz",
+            "--tune",
+            "val.npz",
+            "--grid",
+            "-4:-1:4",
+            "--out",
+            "tv.npz",
+            "--json",
+        ],
+    ));
+    let v = json(&out);
+    let grid = v["tuning"]["grid"].as_array().unwrap();
+    assert_eq!(grid.len(), 4);
+    let losses: Vec<f64> = grid
+        .iter()
+        .map(|p| p["loss"].as_f64().unwrap_or(f64::INFINITY))
+        .collect();
+    let best = (0..4)
+        .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
+        .unwrap();
+    assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
+    assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
+    let p = ok(&ltvkit(
+        d,
+        &[
+            "predict", "--model", "tv.npz", "--data", "val.npz", "--json",
+        ],
+    ));
+    assert_eq!(json(&p)["mean"].as_f64().unwrap(), losses[best]);
+}
+
+#[test]
+fn realization_methods_fit_and_tune_on_the_ensemble() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "ensemble",
+            "--out",
+            "ens.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "test",
+            "--out",
+            "test.npz",
+        ],
+    ));
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "tvokid",
+            "--data",
+            "ens.npz",
+            "--set",
+            "o=6,p=8,q=8",
+            "--out",
+            "tvokid.npz",
+            "--json",
+        ],
+    ));
+    let h = json(&out)["hyperparameters"].clone();
+    assert_eq!(
+        (
+            h["observer_order"].as_u64(),
+            h["p"].as_u64(),
+            h["q"].as_u64(),
+            h["order"].as_u64()
+        ),
+        (Some(6), Some(8), Some(8), Some(2))
+    );
+    assert!(test_loss(d, "tvokid.npz").is_finite());
+    let out = ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "tvera",
+            "--data",
+            "ens.npz",
+            "--set",
+            "n=2,w=25",
+            "--out",
+            "tvera.npz",
+            "--json",
+        ],
+    ));
+    let h = json(&out)["hyperparameters"].clone();
+    assert_eq!(
+        (h["p"].as_u64(), h["window"].as_u64()),
+        (Some(10), Some(25))
+    );
+    assert!(test_loss(d, "tvera.npz").is_finite());
+
+    for (method, grid, key) in [("tvera", "4,6,8", "p"), ("tvokid", "4,6", "observer_order")] {
+        let out = ok(&ltvkit(
+            d,
+            &[
+                "identify",
+                "--method",
+                method,
+                "--data",
+                "ens.npz",
+                "--tune",
+                "val.npz",
+                "--grid",
+                grid,
+                "--out",
+                "tuned.npz",
+                "--json",
+            ],
+        ));
+        let v = json(&out);
+        assert_eq!(v["tuning"]["parameter"], key);
+        let points = v["tuning"]["grid"].as_array().unwrap();
+        let values: Vec<u64> = points.iter().map(|p| p[key].as_u64().unwrap()).collect();
+        let expected: Vec<u64> = grid.split(',').map(|s| s.parse().unwrap()).collect();
+        assert_eq!(values, expected);
+        let losses: Vec<f64> = points
+            .iter()
+            .map(|p| p["loss"].as_f64().unwrap_or(f64::INFINITY))
+            .collect();
+        let best = (0..losses.len())
+            .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
+            .unwrap();
+        assert_eq!(v["tuning"]["chosen"], points[best][key], "{method}");
+    }
+}
+
+#[test]
+fn realization_method_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "train",
+            "--trajectories",
+            "12",
+            "--out",
+            "train.npz",
+        ],
+    ));
+    ok(&ltvkit(
+        d,
+        &[
+            "simulate",
+            "--scenario",
+            "ltv",
+            "--split",
+            "validation",
+            "--out",
+            "val.npz",
+        ],
+    ));
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["--method", "tvera"], &["train.npz", "free"]),
+        (&["--method", "tvokid"], &["train.npz", "free"]),
+        (
+            &["--method", "tvera", "--set", "n=2,order=2"],
+            &["give `order` or `n`, not both"],
+        ),
+        (
+            &["--method", "tvokid", "--set", "o=0"],
+            &["observer_order", "at least 1"],
+        ),
+        (
+            &["--method", "tvokid", "--set", "o=-1"],
+            &["--set o=-1", "non-negative integer"],
+        ),
+        (
+            &["--method", "tvera", "--set", "lambda=3"],
+            &["unknown --set key `lambda`"],
+        ),
+        (
+            &["--method", "tvera", "--lambda", "3"],
+            &["--lambda does not apply to tvera"],
+        ),
+        (
+            &["--method", "tvera", "--tune", "val.npz", "--grid", "4,x"],
+            &["--grid `4,x`", "comma-separated"],
+        ),
+        (
+            &[
+                "--method", "tvokid", "--tune", "val.npz", "--grid", "-6:6:25",
+            ],
+            &["--grid `-6:6:25`"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let out = Sentinel::new(d, "model.npz");
+        let mut all = vec!["identify", "--data", "train.npz"];
+        all.extend_from_slice(args);
+        all.extend(["--out", out.arg()]);
+        fails_with(&ltvkit(d, &all), needles);
+        out.assert_intact();
+    }
+}
