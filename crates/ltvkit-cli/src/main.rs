@@ -13,7 +13,7 @@ use commands::{baseline, config, convert, identify, paper, predict, simulate, tr
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
-#[command(name = "ltvkit", version, about, long_about = None)]
+#[command(name = "ltvkit", version, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
