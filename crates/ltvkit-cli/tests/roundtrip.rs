@@ -225,3 +225,28 @@ fn failed_write_keeps_the_old_file_and_leaves_no_temporary() {
     assert_eq!(fs::read(&path).unwrap(), b"new");
     assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
 }
+
+#[test]
+fn hand_written_csv_variants_read_as_expected() {
+    // Byte-order mark, CRLF line ends, spaces, reordered columns, 1-based trajectory ids, a free
+    // column spelled true/false, u cells filled on the last row (ignored).
+    let text = "\u{feff}k, trajectory ,t,u1,x2,x1,free\r\n\
+                0,1,0.0,0.5,10,1,false\r\n\
+                1,1,0.5,0.25,11,2,false\r\n\
+                2,1,1.0,9,12,3,false\r\n\
+                0,2,0,0,20,4,true\r\n\
+                1,2,0.5,0,21,5,true\r\n";
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hand.csv");
+    fs::write(&path, text).unwrap();
+    let data = io::read_dataset(&path).unwrap();
+    assert_eq!((data.dt, data.t0, data.len()), (0.5, 0.0, 2));
+    let t0 = &data.trajectories[0];
+    assert_eq!(
+        t0.x,
+        DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 3.0, 10.0, 11.0, 12.0])
+    );
+    assert_eq!(t0.u, DMatrix::from_row_slice(1, 2, &[0.5, 0.25]));
+    assert!(!t0.free && data.trajectories[1].free);
+    assert_eq!(data.trajectories[1].len(), 1);
+}
