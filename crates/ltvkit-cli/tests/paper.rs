@@ -1,0 +1,129 @@
+//! `ltvkit paper --quick` end to end: every report file is written and valid, the tables cover
+//! every scenario and method, and the table files do not depend on the thread count.
+
+use std::fs;
+use std::path::Path;
+use std::process::Command;
+
+const SCENARIOS: [&str; 5] = ["ltv", "nl", "nld", "inst-reconfig", "reconfig"];
+const MODELS: [&str; 8] = [
+    "cosmic",
+    "cosmic-single",
+    "tv",
+    "tvera",
+    "tvokid",
+    "lti",
+    "linearization",
+    "nominal-lti",
+];
+const TABLES: [&str; 6] = [
+    "table1_prediction.md",
+    "table1_prediction.tex",
+    "table1_prediction.csv",
+    "table2_tracking.md",
+    "table2_tracking.tex",
+    "table2_tracking.csv",
+];
+
+fn run_quick(out: &Path, threads: usize) {
+    let output = Command::new(env!("CARGO_BIN_EXE_ltvkit"))
+        .args(["paper", "--quick", "--quiet", "--out"])
+        .arg(out)
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .output()
+        .expect("run ltvkit");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "ltvkit paper failed: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+/// `(scenario, key)` of every row of a table CSV, whose first column is the scenario and whose
+/// column named `key` is the model.
+fn rows(csv: &str) -> Vec<(String, String)> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let key = header.iter().position(|h| *h == "key").expect("key column");
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (cells[0].to_string(), cells[key].to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn quick_report_is_complete_valid_and_thread_independent() {
+    let dir = tempfile::tempdir().unwrap();
+    let one = dir.path().join("one");
+    let two = dir.path().join("two");
+    run_quick(&one, 1);
+    run_quick(&two, 2);
+
+    for file in TABLES
+        .iter()
+        .chain(&["report.md", "report.html", "run.json", "config.toml"])
+    {
+        let bytes = fs::read(one.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(!bytes.is_empty(), "{file} is empty");
+    }
+    for table in TABLES {
+        assert_eq!(
+            fs::read(one.join(table)).unwrap(),
+            fs::read(two.join(table)).unwrap(),
+            "{table} differs between 1 and 2 threads"
+        );
+    }
+
+    for table in ["table1_prediction.csv", "table2_tracking.csv"] {
+        let found = rows(&fs::read_to_string(one.join(table)).unwrap());
+        for s in SCENARIOS {
+            for m in MODELS {
+                let hit = found.iter().any(|(fs, fm)| fs == s && fm == m);
+                assert!(hit, "{table} has no row for scenario {s}, model {m}");
+            }
+        }
+        assert_eq!(found.len(), SCENARIOS.len() * MODELS.len(), "{table}");
+    }
+
+    let mut figures = fs::read_dir(one.join("figures"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect::<Vec<_>>();
+    figures.sort();
+    let expected_stems = SCENARIOS
+        .iter()
+        .flat_map(|s| ["schedule", "variation", "ecdf", "response"].map(|f| format!("{f}_{s}")))
+        .chain(["lambda_cost".to_string(), "lambda_scores".to_string()]);
+    for stem in expected_stems {
+        let svg = fs::read_to_string(one.join("figures").join(format!("{stem}.svg")))
+            .unwrap_or_else(|e| panic!("{stem}.svg: {e}"));
+        assert!(
+            svg.contains("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{stem}.svg"
+        );
+        assert!(svg.len() > 1000, "{stem}.svg is nearly empty");
+        let png = fs::read(one.join("figures").join(format!("{stem}.png")))
+            .unwrap_or_else(|e| panic!("{stem}.png: {e}"));
+        assert!(
+            png.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{stem}.png signature"
+        );
+        assert!(png.len() > 1000, "{stem}.png is nearly empty");
+    }
+    assert!(figures.len() >= 44, "{} figure files", figures.len());
+
+    let html = fs::read_to_string(one.join("report.html")).unwrap();
+    for external in ["<script", "<link", "src=\"http", "href=\"http", "url(http"] {
+        assert!(
+            !html.contains(external),
+            "report.html is not self-contained: {external}"
+        );
+    }
+    assert!(
+        html.matches("<svg").count() >= 22,
+        "report.html inlines the figures"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(one.join("run.json")).unwrap()).unwrap();
+    assert_eq!(json["quick"], serde_json::Value::Bool(true));
+}
