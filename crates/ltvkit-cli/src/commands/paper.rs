@@ -46,10 +46,10 @@ pub fn run(args: Args) -> CliResult<()> {
     let dir = args.out.display();
     for table in ["table1_prediction.md", "table2_tracking.md"] {
         if let Ok(text) = std::fs::read_to_string(args.out.join(table)) {
-            println!("{text}");
+            ltvkit_cli::say!("{text}");
         }
     }
-    println!(
+    ltvkit_cli::say!(
         "wrote {} files to {dir}/ in {:.1} s; open {dir}/report.html or {dir}/report.md",
         files.files.len(),
         started.elapsed().as_secs_f64()
