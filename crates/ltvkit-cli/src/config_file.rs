@@ -65,12 +65,16 @@ fn describe(file: &str, text: &str, error: &toml::de::Error) -> CliError {
         .split_once('=')
         .map(|(k, _)| k.trim().trim_matches('"').to_string())
         .filter(|k| !k.is_empty() && !k.starts_with('['));
-    let dotted = match (section, key) {
-        (Some(s), Some(k)) => Some(format!("{s}.{k}")),
-        (None, Some(k)) => Some(k),
-        (Some(_), None) if line.trim_start().starts_with('[') => None,
-        (Some(s), None) => Some(s),
-        (None, None) => None,
+    let header = line
+        .trim()
+        .strip_prefix('[')
+        .map(|h| h.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    let dotted = match (header, section, key) {
+        (Some(h), _, _) => Some(h),
+        (None, Some(s), Some(k)) => Some(format!("{s}.{k}")),
+        (None, None, Some(k)) => Some(k),
+        (None, Some(s), None) => Some(s),
+        (None, None, None) => None,
     };
     match dotted {
         Some(k) => CliError::new(format!("{file} line {line_no}: key `{k}`: {message}")),
