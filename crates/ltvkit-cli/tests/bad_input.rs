@@ -518,6 +518,15 @@ fn config_errors_name_file_and_key() {
         ),
         ("syntax.toml", "[plant\ndt = 0.01\n", &["line 1"]),
         (
+            "grid.toml",
+            "[tuning.cosmic_lambda]\npoints = 13\n",
+            &[
+                "line 1",
+                "key `tuning.cosmic_lambda`",
+                "missing field `start`",
+            ],
+        ),
+        (
             "frame.toml",
             "[plant]\nframe_length = 2.005\n",
             &["plant.frame_length", "multiple of plant.dt"],
