@@ -177,10 +177,16 @@ fn report() {
         fit.rho,
         (fit.objective - f_ref).abs() / f_ref
     );
-    eprintln!(
-        "  clarabel (default tolerances): |f - f_ref|/f_ref = {:.2e}",
-        (f_cl - f_ref).abs() / f_ref
-    );
+    let clarabel_err = (f_cl - f_ref).abs() / f_ref;
+    eprintln!("  clarabel (default tolerances): |f - f_ref|/f_ref = {clarabel_err:.2e}");
+    for tol in [1e-3, 1e-4, 1e-5] {
+        let f = Tv::new(params(LAMBDA, tol)).unwrap().solve(data).unwrap();
+        eprintln!(
+            "  ADMM tol {tol:e}: {} iterations, |f - f_ref|/f_ref = {:.2e}",
+            f.iterations,
+            (f.objective - f_ref).abs() / f_ref
+        );
+    }
     let sweep = tv::sweep_fits(data, &grid(), &params(0.0, 1e-6));
     let warm: usize = sweep.iter().map(|r| r.as_ref().unwrap().iterations).sum();
     let cold: usize = grid()
@@ -200,6 +206,14 @@ fn report() {
 fn admm_single_trajectory(bencher: Bencher) {
     let data = dataset();
     let tv = Tv::new(params(LAMBDA, 1e-6)).unwrap();
+    bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
+}
+
+/// The loosest tolerance whose objective error is still at most clarabel's (see the report).
+#[divan::bench(sample_count = 20, args = [1e-3, 1e-4, 1e-5])]
+fn admm_single_trajectory_tol(bencher: Bencher, tol: f64) {
+    let data = dataset();
+    let tv = Tv::new(params(LAMBDA, tol)).unwrap();
     bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
 }
 

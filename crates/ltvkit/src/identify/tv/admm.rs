@@ -99,7 +99,6 @@ pub(crate) struct Admm<'a> {
     /// The plain `T(W)` kept while an extrapolated point is being tried.
     w_plain: Vec<f64>,
     z_in: Vec<f64>,
-    u_in: Vec<f64>,
     z_out: Vec<f64>,
     diff_buf: Vec<f64>,
     block_buf: Vec<f64>,
@@ -149,7 +148,6 @@ impl<'a> Admm<'a> {
             w_out: vec![0.0; nz],
             w_plain: vec![0.0; nz],
             z_in: vec![0.0; nz],
-            u_in: vec![0.0; nz],
             z_out: vec![0.0; nz],
             diff_buf: vec![0.0; nz],
             block_buf: vec![0.0; block],
@@ -234,33 +232,68 @@ impl<'a> Admm<'a> {
         scale * sum.sqrt()
     }
 
-    /// One ADMM iteration from `w`: writes `T(w)` to `w_out`, C to `c`, `DC` to `dc` and the
-    /// iteration's `Z`, `U` to `z_in`, `u_in`.
-    fn iterate(&mut self, rho: f64, kappa: f64, alpha: f64) {
+    /// One ADMM iteration from `w`: `Z = prox(W)` into `z_in`, the C-step into `c`, `DC` into
+    /// `dc` and `T(W) = α DC + (1-α) Z + U = α DC + W - α Z` into `w_out`; returns
+    /// `‖T(W) - W‖`. Each stage is one pass over the iterates.
+    fn iterate(&mut self, rho: f64, kappa: f64, alpha: f64) -> f64 {
         let block = self.block;
-        group_threshold(&self.w, block, kappa, &mut self.z_in, &mut self.u_in);
-        // C-step: (S/N + ρ DᵀD) C = Θ/N + ρ Dᵀ(Z - U).
-        self.c.copy_from_slice(&self.linear);
-        for ((t, z), u) in self.diff_buf.iter_mut().zip(&self.z_in).zip(&self.u_in) {
-            *t = rho * (z - u);
+        let stencil = self.order.stencil();
+        // Z = prox(W) and t = ρ (Z - U) = ρ (2Z - W), blockwise.
+        for ((wb, zb), tb) in self
+            .w
+            .chunks_exact(block)
+            .zip(self.z_in.chunks_exact_mut(block))
+            .zip(self.diff_buf.chunks_exact_mut(block))
+        {
+            let nrm = wb.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let shrink = if nrm > kappa { 1.0 - kappa / nrm } else { 0.0 };
+            for ((&wi, zi), ti) in wb.iter().zip(zb.iter_mut()).zip(tb.iter_mut()) {
+                *zi = shrink * wi;
+                *ti = rho * (2.0 * *zi - wi);
+            }
         }
-        self.order
-            .apply_transpose_add(&self.diff_buf, block, 1.0, &mut self.c);
+        // C-step right-hand side Θ/N + Dᵀ t, then the banded solve.
+        for (k, (cb, lb)) in self
+            .c
+            .chunks_exact_mut(block)
+            .zip(self.linear.chunks_exact(block))
+            .enumerate()
+        {
+            cb.copy_from_slice(lb);
+            for (i, &wi) in stencil.iter().enumerate() {
+                if k >= i && k - i < self.n_diff {
+                    let r = k - i;
+                    for (c, t) in cb.iter_mut().zip(&self.diff_buf[r * block..(r + 1) * block]) {
+                        *c += wi * t;
+                    }
+                }
+            }
+        }
         let cols = self.stats.n_states;
         let (_, step) = self.factor.as_mut().expect("factored before iterating");
         step.factor
             .solve_flat_in_place(&mut self.c, cols, &mut step.scratch);
-        self.order.apply(&self.c, block, &mut self.dc);
-        // Over-relaxed Z-step input: T(W) = α DC + (1-α) Z + U.
-        for (((o, dc), z), u) in self
-            .w_out
-            .iter_mut()
-            .zip(&self.dc)
-            .zip(&self.z_in)
-            .zip(&self.u_in)
+        // DC, T(W) and the fixed-point residual.
+        let mut res_sq = 0.0;
+        for (r, ((db, ob), (wb, zb))) in self
+            .dc
+            .chunks_exact_mut(block)
+            .zip(self.w_out.chunks_exact_mut(block))
+            .zip(self.w.chunks_exact(block).zip(self.z_in.chunks_exact(block)))
+            .enumerate()
         {
-            *o = alpha * dc + (1.0 - alpha) * z + u;
+            db.fill(0.0);
+            for (i, &wi) in stencil.iter().enumerate() {
+                for (dv, cv) in db.iter_mut().zip(&self.c[(r + i) * block..(r + i + 1) * block]) {
+                    *dv += wi * cv;
+                }
+            }
+            for (((o, &dv), &wv), &zv) in ob.iter_mut().zip(db.iter()).zip(wb).zip(zb) {
+                *o = alpha * (dv - zv) + wv;
+                res_sq += (*o - wv) * (*o - wv);
+            }
         }
+        res_sq.sqrt()
     }
 
     /// Solves for one λ, starting from `warm` (its dual rescaled by the λ ratio) or from zero.
@@ -296,8 +329,7 @@ impl<'a> Admm<'a> {
         let mut last_residual = f64::INFINITY;
         for iter in 1..=settings.max_iter {
             let kappa = lambda / rho;
-            self.iterate(rho, kappa, alpha);
-            let residual = dist_sq(&self.w_out, &self.w).sqrt();
+            let residual = self.iterate(rho, kappa, alpha);
             if trying_extrapolation && (residual > last_residual || residual.is_nan()) {
                 // Safeguard: the extrapolated point made things worse; resume from the plain
                 // iterate it replaced and forget the history.

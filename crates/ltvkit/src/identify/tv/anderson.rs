@@ -5,7 +5,7 @@
 //! input is `T(w) - (ΔW + ΔF) γ`, `γ = argmin ‖f - ΔF γ‖²` (lightly regularized). The caller
 //! safeguards: an extrapolated point whose residual grows is rejected and the memory reset.
 
-use super::kernels::dot;
+use super::kernels::dot2;
 use crate::linalg::small::{cholesky_in_place, cholesky_solve_in_place};
 
 pub(crate) struct Anderson {
@@ -58,7 +58,7 @@ impl Anderson {
         if m == 0 {
             return false;
         }
-        if self.has_prev {
+        let new_slot = if self.has_prev {
             let slot = self.next_slot;
             let df = &mut self.df[slot * dim..(slot + 1) * dim];
             let dg = &mut self.dg[slot * dim..(slot + 1) * dim];
@@ -74,19 +74,26 @@ impl Anderson {
             }
             self.filled = (self.filled + 1).min(m);
             self.next_slot = (slot + 1) % m;
-            let df = &self.df[slot * dim..(slot + 1) * dim];
-            for j in 0..self.filled {
-                let other = &self.df[j * dim..(j + 1) * dim];
-                let g = dot(df, other);
-                self.gram[slot + j * m] = g;
-                self.gram[j + slot * m] = g;
-            }
-        }
+            Some(slot)
+        } else {
+            None
+        };
         self.prev_w.copy_from_slice(w);
         for ((pf, &twi), &wi) in self.prev_f.iter_mut().zip(tw).zip(w) {
             *pf = twi - wi;
         }
         self.has_prev = true;
+        let Some(slot) = new_slot else {
+            return false;
+        };
+        // The new row of ΔFᵀΔF and the right-hand side ΔFᵀ f, one pass over each column.
+        for j in 0..self.filled {
+            let col = &self.df[j * dim..(j + 1) * dim];
+            let (g, h) = dot2(col, &self.df[slot * dim..(slot + 1) * dim], &self.prev_f);
+            self.gram[slot + j * m] = g;
+            self.gram[j + slot * m] = g;
+            self.gamma[j] = h;
+        }
         let k = self.filled;
         if k == 0 {
             return false;
@@ -108,10 +115,6 @@ impl Anderson {
         }
         if cholesky_in_place(&mut self.chol[..k * k], k).is_err() {
             return false;
-        }
-        for j in 0..k {
-            let col = &self.df[j * dim..(j + 1) * dim];
-            self.gamma[j] = dot(col, &self.prev_f);
         }
         cholesky_solve_in_place(&self.chol[..k * k], k, &mut self.gamma[..k], 1);
         out.copy_from_slice(tw);

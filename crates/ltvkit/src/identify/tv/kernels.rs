@@ -22,6 +22,26 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     acc.iter().sum::<f64>() + tail
 }
 
+/// `(Σ a_i b_i, Σ a_i c_i)` in one pass over `a`.
+pub(crate) fn dot2(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
+    debug_assert!(a.len() == b.len() && a.len() == c.len());
+    let (mut ab, mut ac) = ([0.0; LANES], [0.0; LANES]);
+    let (ca, cb, cc) = (a.chunks_exact(LANES), b.chunks_exact(LANES), c.chunks_exact(LANES));
+    let (ra, rb, rc) = (ca.remainder(), cb.remainder(), cc.remainder());
+    for ((x, y), z) in ca.zip(cb).zip(cc) {
+        for l in 0..LANES {
+            ab[l] += x[l] * y[l];
+            ac[l] += x[l] * z[l];
+        }
+    }
+    let (mut tb, mut tc) = (0.0, 0.0);
+    for ((x, y), z) in ra.iter().zip(rb).zip(rc) {
+        tb += x * y;
+        tc += x * z;
+    }
+    (ab.iter().sum::<f64>() + tb, ac.iter().sum::<f64>() + tc)
+}
+
 /// `Σ (a_i - b_i)²`.
 pub(crate) fn dist_sq(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
@@ -58,6 +78,8 @@ mod tests {
             let d: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
             let s: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
             assert!((dot(&a, &b) - d).abs() < 1e-12);
+            let (x, y) = dot2(&a, &b, &a);
+            assert!((x - d).abs() < 1e-12 && (y - dot(&a, &a)).abs() < 1e-12);
             assert!((dist_sq(&a, &b) - s).abs() < 1e-12);
             assert!((norm(&a) - a.iter().map(|x| x * x).sum::<f64>().sqrt()).abs() < 1e-12);
         }
