@@ -162,6 +162,30 @@ fn clarabel_solve(s: &Socp, tol: Option<f64>) -> (Vec<DMatrix<f64>>, f64) {
     (c, solver.solution.obj_val + s.constant)
 }
 
+/// CPU time of this thread in seconds (Linux `/proc`, 10 ms ticks), immune to the wall-clock
+/// noise of a shared machine; `None` elsewhere.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    let fields: Vec<&str> = stat.rsplit(')').next()?.split_whitespace().collect();
+    let utime: f64 = fields.get(11)?.parse().ok()?;
+    let stime: f64 = fields.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+/// Mean CPU time per call over at least one CPU second.
+fn cpu_time_per_call(mut f: impl FnMut()) -> Option<f64> {
+    let start = thread_cpu_seconds()?;
+    let mut calls = 0;
+    loop {
+        f();
+        calls += 1;
+        let spent = thread_cpu_seconds()? - start;
+        if spent >= 1.0 && calls >= 3 {
+            return Some(spent / calls as f64);
+        }
+    }
+}
+
 fn report() {
     let data = dataset();
     let reference = Tv::new(params(LAMBDA, 1e-11)).unwrap().solve(data).unwrap();
@@ -185,6 +209,26 @@ fn report() {
             "  ADMM tol {tol:e}: {} iterations, |f - f_ref|/f_ref = {:.2e}",
             f.iterations,
             (f.objective - f_ref).abs() / f_ref
+        );
+    }
+    let ms = |t: Option<f64>| t.map_or("n/a".to_string(), |t| format!("{:.2} ms", t * 1e3));
+    let problem = socp(data, LAMBDA);
+    let cl = cpu_time_per_call(|| {
+        clarabel_solve(&problem, None);
+    });
+    eprintln!("  CPU time per solve: clarabel {}", ms(cl));
+    for tol in [1e-5, 1e-6] {
+        let tv = Tv::new(params(LAMBDA, tol)).unwrap();
+        let t = cpu_time_per_call(|| {
+            tv.solve(data).unwrap();
+        });
+        let ratio = match (cl, t) {
+            (Some(c), Some(t)) => format!("{:.1}x", c / t),
+            _ => "n/a".into(),
+        };
+        eprintln!(
+            "  CPU time per solve: ADMM tol {tol:e} {} (clarabel / ADMM = {ratio})",
+            ms(t)
         );
     }
     let sweep = tv::sweep_fits(data, &grid(), &params(0.0, 1e-6));

@@ -252,19 +252,39 @@ impl<'a> Admm<'a> {
                 *ti = rho * (2.0 * *zi - wi);
             }
         }
-        // C-step right-hand side Θ/N + Dᵀ t, then the banded solve.
+        // C-step right-hand side Θ/N + Dᵀ t (each entry written once: writing a block and
+        // re-reading it at once stalls on store forwarding), then the banded solve.
         for (k, (cb, lb)) in self
             .c
             .chunks_exact_mut(block)
             .zip(self.linear.chunks_exact(block))
             .enumerate()
         {
-            cb.copy_from_slice(lb);
-            for (i, &wi) in stencil.iter().enumerate() {
-                if k >= i && k - i < self.n_diff {
-                    let r = k - i;
-                    for (c, t) in cb.iter_mut().zip(&self.diff_buf[r * block..(r + 1) * block]) {
-                        *c += wi * t;
+            let term = |i: usize| {
+                (k >= i && k - i < self.n_diff).then(|| {
+                    (
+                        stencil[i],
+                        &self.diff_buf[(k - i) * block..(k - i + 1) * block],
+                    )
+                })
+            };
+            match (term(0), term(1), stencil.get(2).and_then(|_| term(2))) {
+                (Some((w0, t0)), Some((w1, t1)), None) => {
+                    for (((c, &l), &a), &b) in cb.iter_mut().zip(lb).zip(t0).zip(t1) {
+                        *c = l + w0 * a + w1 * b;
+                    }
+                }
+                (Some((w0, t0)), Some((w1, t1)), Some((w2, t2))) => {
+                    for ((((c, &l), &a), &b), &e) in cb.iter_mut().zip(lb).zip(t0).zip(t1).zip(t2) {
+                        *c = l + w0 * a + w1 * b + w2 * e;
+                    }
+                }
+                (a, b, e) => {
+                    cb.copy_from_slice(lb);
+                    for (w, t) in [a, b, e].into_iter().flatten() {
+                        for (c, &v) in cb.iter_mut().zip(t) {
+                            *c += w * v;
+                        }
                     }
                 }
             }
@@ -279,13 +299,23 @@ impl<'a> Admm<'a> {
             .dc
             .chunks_exact_mut(block)
             .zip(self.w_out.chunks_exact_mut(block))
-            .zip(self.w.chunks_exact(block).zip(self.z_in.chunks_exact(block)))
+            .zip(
+                self.w
+                    .chunks_exact(block)
+                    .zip(self.z_in.chunks_exact(block)),
+            )
             .enumerate()
         {
-            db.fill(0.0);
-            for (i, &wi) in stencil.iter().enumerate() {
-                for (dv, cv) in db.iter_mut().zip(&self.c[(r + i) * block..(r + i + 1) * block]) {
-                    *dv += wi * cv;
+            let c0 = &self.c[r * block..(r + 1) * block];
+            let c1 = &self.c[(r + 1) * block..(r + 2) * block];
+            if let Some(&w2) = stencil.get(2) {
+                let c2 = &self.c[(r + 2) * block..(r + 3) * block];
+                for (((dv, &a), &b), &e) in db.iter_mut().zip(c0).zip(c1).zip(c2) {
+                    *dv = stencil[0] * a + stencil[1] * b + w2 * e;
+                }
+            } else {
+                for ((dv, &a), &b) in db.iter_mut().zip(c0).zip(c1) {
+                    *dv = stencil[0] * a + stencil[1] * b;
                 }
             }
             for (((o, &dv), &wv), &zv) in ob.iter_mut().zip(db.iter()).zip(wb).zip(zb) {

@@ -26,7 +26,11 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 pub(crate) fn dot2(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
     debug_assert!(a.len() == b.len() && a.len() == c.len());
     let (mut ab, mut ac) = ([0.0; LANES], [0.0; LANES]);
-    let (ca, cb, cc) = (a.chunks_exact(LANES), b.chunks_exact(LANES), c.chunks_exact(LANES));
+    let (ca, cb, cc) = (
+        a.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+        c.chunks_exact(LANES),
+    );
     let (ra, rb, rc) = (ca.remainder(), cb.remainder(), cc.remainder());
     for ((x, y), z) in ca.zip(cb).zip(cc) {
         for l in 0..LANES {
