@@ -444,3 +444,18 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
         );
     }
 }
+
+/// Horizons too short to have any difference: the problem is per-step least squares.
+#[test]
+fn horizons_without_differences_are_per_step_least_squares() {
+    for (n, order) in [(1, DifferenceOrder::First), (2, DifferenceOrder::Second)] {
+        let data = jump_dataset(101, 2, 1, &[n; 5], 0.05);
+        let fit = Tv::new(tight(1e-2, order)).unwrap().solve(&data).unwrap();
+        let (s, t, _) = step_stats(&data);
+        for k in 0..n {
+            let want = s[k].clone().cholesky().unwrap().solve(&t[k]);
+            let err = (fit.model.stacked(k) - want).amax();
+            assert!(err <= 1e-8, "N = {n}, step {k}: {err:e}");
+        }
+    }
+}

@@ -6,10 +6,22 @@
 //!
 //! with `C(k) = [A(k)ᵀ; B(k)ᵀ]` and `v_l(k) = [x_l(k); u_l(k)]`. The non-squared norm (a group
 //! lasso on the differences) makes most differences exactly zero: piecewise-constant dynamics,
-//! which suits plants that reconfigure. Solved by ADMM ([`admm`]) whose C-step is the COSMIC
-//! block-tridiagonal system; one trajectory (as in the paper) or many, of any lengths.
+//! which suits plants that reconfigure. One trajectory (as in the paper) or many, of any
+//! lengths (N is the longest; a step's data term sums the trajectories that reach it).
+//!
+//! Solver (module `admm`): ADMM on the split `Z = DC`, whose C-step is the COSMIC-like banded
+//! system `S/N + ρ DᵀD` factored once per ρ, with over-relaxation, residual balancing of ρ and
+//! Anderson acceleration (safeguarded). The returned point is polished: the sequence whose
+//! differences are exactly the final Z, with its constant part refitted, is kept when its
+//! objective is lower (it removes the `λ Σ ‖(DC)_r‖` of the tiny differences ADMM leaves
+//! where `Z_r = 0`, which otherwise dominate the objective error).
+//!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
-//! between detected change points ([`refit`]). [`sweep`] solves a λ grid with warm starts.
+//! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
+//!
+//! Measured (benches/tv.rs, single trajectory, N = 1000, p = 2, q = 1, λ = 1e-3, shared
+//! 2-core machine): 150 iterations and about 14–20 ms of CPU time per solve at tolerance 1e-6,
+//! objective within 3e-8 of a 1e-11 reference; clarabel on the same SOCP: about 85 ms, 2.7e-6.
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
