@@ -237,13 +237,16 @@ fn large_lambda_gives_the_time_invariant_least_squares_model() {
             partial += (&s[k] * &c_ls - &t[k]) / n as f64;
             lambda_max = lambda_max.max(partial.norm());
         }
-        let fit = Tv::new(tight(2.0 * lambda_max, DifferenceOrder::First))
-            .unwrap()
-            .solve(&data)
-            .unwrap();
-        for k in 0..n {
-            let err = (fit.penalized.stacked(k) - &c_ls).amax();
-            assert!(err <= 1e-6, "seed {seed}, step {k}: {err:e}");
+        // Just above λ_max, and far beyond (where ρ must stay bounded for the C-step).
+        for lambda in [2.0 * lambda_max, 1e12] {
+            let fit = Tv::new(tight(lambda, DifferenceOrder::First))
+                .unwrap()
+                .solve(&data)
+                .unwrap();
+            for k in 0..n {
+                let err = (fit.penalized.stacked(k) - &c_ls).amax();
+                assert!(err <= 1e-6, "seed {seed}, λ {lambda:e}, step {k}: {err:e}");
+            }
         }
     }
 }

@@ -172,9 +172,24 @@ impl<'a> Admm<'a> {
             .unwrap_or(1.0);
         let rho = lambda / (1e-2 * scale);
         if rho.is_finite() && rho > 0.0 {
-            rho
+            rho.min(self.max_rho())
         } else {
-            lambda
+            lambda.min(self.max_rho())
+        }
+    }
+
+    /// The largest ρ used: 1e6 times the mean eigenvalue of the Gram blocks `S_k / N`. The
+    /// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
+    /// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
+    fn max_rho(&self) -> f64 {
+        let d = self.stats.dim() as f64;
+        let trace: f64 = self.stats.gram.iter().map(|s| s.trace()).sum();
+        let n = self.n as f64;
+        let mean = trace / (n * n * d);
+        if mean.is_finite() && mean > 0.0 {
+            1e6 * mean
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -337,7 +352,7 @@ impl<'a> Admm<'a> {
         let (d, p) = (self.stats.dim(), self.stats.n_states);
         // Warm starts keep the previous ρ scaled like λ (so κ = λ/ρ and U = Y/ρ carry over).
         let rho0 = match warm {
-            Some(w) => w.rho * lambda / w.lambda,
+            Some(w) => (w.rho * lambda / w.lambda).min(self.max_rho().max(w.rho)),
             None => settings.rho.unwrap_or_else(|| self.default_rho(lambda)),
         };
         let mut rho = rho0;
@@ -437,7 +452,8 @@ impl<'a> Admm<'a> {
                         let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
                         let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
                         if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
-                            let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
+                            let new_rho =
+                                (rho * ratio).clamp(rho0 * 1e-8, self.max_rho().max(rho0));
                             if new_rho != rho {
                                 // Keep Z and the unscaled dual ρU: W = Z + U (ρ_old / ρ_new).
                                 let s = rho / new_rho;
