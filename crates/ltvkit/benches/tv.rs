@@ -217,7 +217,7 @@ fn report() {
         clarabel_solve(&problem, None);
     });
     eprintln!("  CPU time per solve: clarabel {}", ms(cl));
-    for tol in [1e-5, 1e-6] {
+    for tol in [1e-3, 1e-5, 1e-6] {
         let tv = Tv::new(params(LAMBDA, tol)).unwrap();
         let t = cpu_time_per_call(|| {
             tv.solve(data).unwrap();
@@ -253,7 +253,7 @@ fn admm_single_trajectory(bencher: Bencher) {
     bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
 }
 
-/// The loosest tolerance whose objective error is still at most clarabel's (see the report).
+/// Looser tolerances (the objective error of each is printed by the report).
 #[divan::bench(sample_count = 20, args = [1e-3, 1e-4, 1e-5])]
 fn admm_single_trajectory_tol(bencher: Bencher, tol: f64) {
     let data = dataset();

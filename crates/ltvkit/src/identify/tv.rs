@@ -11,17 +11,18 @@
 //!
 //! Solver (module `admm`): ADMM on the split `Z = DC`, whose C-step is the COSMIC-like banded
 //! system `S/N + ρ DᵀD` factored once per ρ, with over-relaxation, residual balancing of ρ and
-//! Anderson acceleration (safeguarded). The returned point is polished: the sequence whose
-//! differences are exactly the final Z, with its constant part refitted, is kept when its
-//! objective is lower (it removes the `λ Σ ‖(DC)_r‖` of the tiny differences ADMM leaves
-//! where `Z_r = 0`, which otherwise dominate the objective error).
+//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`):
+//! first the sequence whose differences are exactly the final Z (removing the `λ Σ ‖(DC)_r‖`
+//! of the tiny differences ADMM leaves where `Z_r = 0`); then, for first differences, the
+//! exact minimizer on ADMM's support by Newton's method with a small active-set correction,
+//! kept only when the subgradient conditions of the full problem verify it (to 1e-9). When
+//! that succeeds the result is optimal to machine precision whatever the ADMM tolerance;
+//! the tolerance then only has to be tight enough for ADMM to find the support.
 //!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
 //! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
 //!
-//! Measured (benches/tv.rs, single trajectory, N = 1000, p = 2, q = 1, λ = 1e-3, shared
-//! 2-core machine): 150 iterations and about 14–20 ms of CPU time per solve at tolerance 1e-6,
-//! objective within 3e-8 of a 1e-11 reference; clarabel on the same SOCP: about 85 ms, 2.7e-6.
+//! Measured: see `benches/tv.rs` (single trajectory, N = 1000, p = 2, q = 1, λ = 1e-3).
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -279,6 +280,15 @@ fn fit_one(
         if f < objective {
             c = polished;
             objective = f;
+        }
+    }
+    if params.order == DifferenceOrder::First {
+        if let Some(exact) = polish::newton_on_support(stats, &c, &state.z, params.lambda) {
+            let f = self::objective(data, &exact, params.lambda, params.order)?;
+            if f <= objective {
+                c = exact;
+                objective = f;
+            }
         }
     }
     let penalized = LtvModel::from_stacked(&c, p, data.dt)?;

@@ -1,11 +1,20 @@
-//! Polishing of the ADMM point. ADMM stops with `DC ≈ Z` but not equal; since the penalty is
-//! a sum of non-squared norms, the many tiny differences `(DC)_r` left where `Z_r = 0` add up
-//! linearly in the objective. The sequence whose differences are exactly `Z`,
-//! `C(k) = P_k(Z) + Σ_{j<m} (k/N)^j B_j` (a particular solution plus the null space of D),
-//! with the null-space coefficients `B_j` fitted by least squares to the data, costs O(N d² p)
-//! and usually has a lower objective; the caller keeps whichever is lower.
+//! Polishing of the ADMM point, in two stages.
+//!
+//! 1. [`consistent_with`]: ADMM stops with `DC ≈ Z` but not equal; since the penalty is a sum
+//!    of non-squared norms, the many tiny differences `(DC)_r` left where `Z_r = 0` add up
+//!    linearly in the objective. The sequence whose differences are exactly `Z`,
+//!    `C(k) = P_k(Z) + Σ_{j<m} (k/N)^j B_j` (a particular solution plus the null space of D),
+//!    with the null-space coefficients `B_j` fitted by least squares, costs O(N d² p) and
+//!    usually has a lower objective. Any difference order.
+//! 2. [`newton_on_support`] (first differences): the exact minimizer for the support (set of
+//!    nonzero differences) that ADMM found, corrected by an active-set loop and accepted only
+//!    when the subgradient conditions of the full problem verify it.
+//!
+//! The caller keeps whichever candidate has the lowest objective.
 
-use nalgebra::DMatrix;
+use std::ops::{AddAssign, SubAssign};
+
+use nalgebra::{DMatrix, DVector};
 
 use super::difference::DifferenceOrder;
 use super::stats::StepStats;
@@ -69,6 +78,209 @@ pub(crate) fn consistent_with(
             })
             .collect(),
     )
+}
+
+/// Exact solution on the support found by ADMM (first differences), refined by a small
+/// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
+/// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
+/// (S̄, Θ̄ the segment sums over N), smooth while no difference vanishes: damped Newton solves
+/// it to machine precision. A difference that Newton drives to zero is removed from the
+/// support; after convergence the subgradients `Γ_r = Σ_{k<=r} ∇g_k / λ` recovered from the
+/// gradient are checked on the zero differences, and the worst one with `‖Γ_r‖ > 1` (a
+/// missing change) is added. The result is returned only once it passes that check, i.e. is
+/// verifiably optimal for the full problem; None after `MAX_SUPPORT_CHANGES` changes or when
+/// the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
+pub(crate) fn newton_on_support(
+    stats: &StepStats,
+    c: &[DMatrix<f64>],
+    z: &[f64],
+    lambda: f64,
+) -> Option<Vec<DMatrix<f64>>> {
+    const MAX_SEGMENT_UNKNOWNS: usize = 240;
+    const MAX_SUPPORT_CHANGES: usize = 20;
+    let n = stats.horizon();
+    let (d, p) = (stats.dim(), stats.n_states);
+    let block = d * p;
+    let inv_n = 1.0 / n as f64;
+    let mut starts = vec![0];
+    for (r, zr) in z.chunks_exact(block).enumerate() {
+        if zr.iter().any(|&v| v != 0.0) {
+            starts.push(r + 1);
+        }
+    }
+    // Newton's starting point: the ADMM solution, then the last converged one.
+    let mut start = c.to_vec();
+    for _ in 0..MAX_SUPPORT_CHANGES {
+        if starts.len() * block > MAX_SEGMENT_UNKNOWNS {
+            return None;
+        }
+        let out = match newton(stats, &start, &starts, lambda)? {
+            Newton::Collapsed(j) => {
+                starts.remove(j + 1);
+                continue;
+            }
+            Newton::Converged(out) => out,
+        };
+        // Subgradients on the zero differences; add the worst violation, if any.
+        let mut gamma = DMatrix::<f64>::zeros(d, p);
+        let mut next = 1;
+        let mut worst: Option<(f64, usize, DMatrix<f64>)> = None;
+        for (k, ((s_k, t_k), c_k)) in stats
+            .gram
+            .iter()
+            .zip(&stats.cross)
+            .zip(&out)
+            .enumerate()
+            .take(n - 1)
+        {
+            gamma += (s_k * c_k - t_k) * (inv_n / lambda);
+            if next < starts.len() && starts[next] == k + 1 {
+                next += 1;
+            } else {
+                let g = gamma.norm();
+                if g > 1.0 + 1e-9 && worst.as_ref().is_none_or(|(w, _, _)| g > *w) {
+                    worst = Some((g, k + 1, gamma.clone() / g));
+                }
+            }
+        }
+        match worst {
+            None => return Some(out),
+            Some((_, k, direction)) => {
+                // Open the new difference along Γ (the descent direction when ‖Γ‖ > 1) by
+                // shifting everything after it, which leaves the other differences unchanged.
+                let size = out.iter().map(|m| m.norm()).fold(1.0, f64::max);
+                start = out;
+                for ck in &mut start[k..] {
+                    *ck += &direction * (1e-6 * size);
+                }
+                let at = starts.partition_point(|&s| s < k);
+                starts.insert(at, k);
+            }
+        }
+    }
+    None
+}
+
+enum Newton {
+    Converged(Vec<DMatrix<f64>>),
+    /// Difference j (between segments j and j+1) went to zero.
+    Collapsed(usize),
+}
+
+fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) -> Option<Newton> {
+    let n = stats.horizon();
+    let (d, p) = (stats.dim(), stats.n_states);
+    let block = d * p;
+    let inv_n = 1.0 / n as f64;
+    let s = starts.len();
+    let dim = s * block;
+    let bounds: Vec<(usize, usize)> = (0..s)
+        .map(|j| (starts[j], starts.get(j + 1).copied().unwrap_or(n)))
+        .collect();
+    let mut gram = vec![DMatrix::<f64>::zeros(d, d); s];
+    let mut cross = vec![DMatrix::<f64>::zeros(d, p); s];
+    let mut x = DVector::<f64>::zeros(dim);
+    for (j, &(a, b)) in bounds.iter().enumerate() {
+        for ((s_k, t_k), c_k) in stats.gram[a..b]
+            .iter()
+            .zip(&stats.cross[a..b])
+            .zip(&c[a..b])
+        {
+            gram[j] += s_k * inv_n;
+            cross[j] += t_k * inv_n;
+            for (i, v) in c_k.iter().enumerate() {
+                x[j * block + i] += v / (b - a) as f64;
+            }
+        }
+    }
+    let gaps = |x: &DVector<f64>| -> Vec<f64> {
+        (0..s - 1)
+            .map(|j| (x.rows((j + 1) * block, block) - x.rows(j * block, block)).norm())
+            .collect()
+    };
+    let value = |x: &DVector<f64>| -> f64 {
+        let mut f = 0.0;
+        for j in 0..s {
+            let cj = DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
+            f += 0.5 * (cj.transpose() * &gram[j] * &cj).trace()
+                - (cj.transpose() * &cross[j]).trace();
+        }
+        f + lambda * gaps(x).iter().sum::<f64>()
+    };
+    let smallest = |x: &DVector<f64>| -> Option<(usize, f64)> {
+        gaps(x)
+            .into_iter()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    };
+    let size = x.norm().max(1.0);
+    let mut f = value(&x);
+    for iteration in 0..60 {
+        if let Some((j, g)) = smallest(&x) {
+            if iteration > 0 && g <= 1e-9 * size {
+                return Some(Newton::Collapsed(j));
+            }
+        }
+        let mut grad = DVector::<f64>::zeros(dim);
+        let mut hess = DMatrix::<f64>::zeros(dim, dim);
+        for j in 0..s {
+            let cj = DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
+            let gj = &gram[j] * &cj - &cross[j];
+            for (i, v) in gj.iter().enumerate() {
+                grad[j * block + i] += v;
+            }
+            for col in 0..p {
+                let o = j * block + col * d;
+                hess.view_mut((o, o), (d, d)).add_assign(&gram[j]);
+            }
+        }
+        for j in 0..s - 1 {
+            let delta = x.rows((j + 1) * block, block) - x.rows(j * block, block);
+            let nd = delta.norm();
+            let u = &delta / nd;
+            let m = (DMatrix::identity(block, block) - &u * u.transpose()) * (lambda / nd);
+            for i in 0..block {
+                grad[j * block + i] -= lambda * u[i];
+                grad[(j + 1) * block + i] += lambda * u[i];
+            }
+            let (a, b) = (j * block, (j + 1) * block);
+            hess.view_mut((a, a), (block, block)).add_assign(&m);
+            hess.view_mut((b, b), (block, block)).add_assign(&m);
+            hess.view_mut((a, b), (block, block)).sub_assign(&m);
+            hess.view_mut((b, a), (block, block)).sub_assign(&m);
+        }
+        let scale = size * (gram.iter().map(|g| g.norm()).sum::<f64>() + lambda);
+        if grad.norm() <= 1e-13 * scale {
+            let mut out = Vec::with_capacity(n);
+            for (j, &(a, b)) in bounds.iter().enumerate() {
+                let cj =
+                    DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
+                out.extend(std::iter::repeat_n(cj, b - a));
+            }
+            return Some(Newton::Converged(out));
+        }
+        let step = hess.cholesky()?.solve(&(-&grad));
+        let slope = grad.dot(&step);
+        if slope.is_nan() || slope >= 0.0 {
+            return None;
+        }
+        // Backtracking (Armijo); a stalled search means a difference is collapsing.
+        let mut t = 1.0;
+        loop {
+            let trial = &x + &step * t;
+            let ft = value(&trial);
+            if ft <= f + 1e-4 * t * slope {
+                x = trial;
+                f = ft;
+                break;
+            }
+            t *= 0.5;
+            if t < 1e-12 {
+                return smallest(&x).map(|(j, _)| Newton::Collapsed(j));
+            }
+        }
+    }
+    smallest(&x).map(|(j, _)| Newton::Collapsed(j))
 }
 
 #[cfg(test)]
