@@ -462,3 +462,36 @@ fn horizons_without_differences_are_per_step_least_squares() {
         }
     }
 }
+
+/// The verified support polish makes the result exact even from a loose ADMM tolerance.
+#[test]
+fn loose_tolerance_is_polished_to_the_exact_optimum() {
+    for (seed, lengths, lambda) in [(111, vec![60], 1e-2), (112, vec![40, 40], 3e-3)] {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let loose = TvParams {
+            lambda,
+            eps_abs: 1e-3,
+            eps_rel: 1e-3,
+            ..TvParams::default()
+        };
+        let fit = Tv::new(loose).unwrap().solve(&data).unwrap();
+        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
+        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+        let rel = (fit.objective - f_ref) / f_ref;
+        assert!(
+            rel <= 1e-9,
+            "seed {seed}: objective {:e} above clarabel's",
+            rel
+        );
+        let (stat, excess, _) = subgradient_check(
+            &data,
+            &stacked(&fit.penalized),
+            lambda,
+            DifferenceOrder::First,
+        );
+        assert!(
+            stat <= 1e-9 && excess <= 1e-9,
+            "seed {seed}: {stat:e}, {excess:e}"
+        );
+    }
+}
