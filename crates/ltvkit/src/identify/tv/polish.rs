@@ -43,9 +43,11 @@ pub(crate) fn consistent_with(
     // Normal equations of the null-space coefficients.
     let mut gram = DMatrix::zeros(m * d, m * d);
     let mut rhs = DMatrix::zeros(m * d, p);
+    let mut resid = DMatrix::zeros(d, p);
     for (k, ((s_k, t_k), p_k)) in stats.gram.iter().zip(&stats.cross).zip(&part).enumerate() {
         let tau = k as f64 / n as f64;
-        let resid = t_k - s_k * p_k;
+        resid.copy_from(t_k);
+        resid.gemm(-1.0, s_k, p_k, 1.0);
         for a in 0..m {
             let ta = tau.powi(a as i32);
             for b in 0..m {
@@ -110,10 +112,15 @@ pub(crate) fn newton_on_support(
     }
     // Newton's starting point: the ADMM solution, then the last converged one.
     let mut start = c.to_vec();
+    let mut seen: Vec<Vec<usize>> = Vec::new();
     for _ in 0..MAX_SUPPORT_CHANGES {
-        if starts.len() * block > MAX_SEGMENT_UNKNOWNS {
+        // A support seen twice before means the loop cycles (the starting points differ
+        // between visits, so a second visit can still succeed): give up.
+        let visits = seen.iter().filter(|v| **v == starts).count();
+        if starts.len() * block > MAX_SEGMENT_UNKNOWNS || visits >= 2 {
             return None;
         }
+        seen.push(starts.clone());
         let out = match newton(stats, &start, &starts, lambda)? {
             Newton::Collapsed(j) => {
                 starts.remove(j + 1);
@@ -133,7 +140,20 @@ pub(crate) fn newton_on_support(
             .enumerate()
             .take(n - 1)
         {
-            gamma += (s_k * c_k - t_k) * (inv_n / lambda);
+            // Γ += (S_k C_k - Θ_k) / (N λ), on the raw column-major slices.
+            let w = inv_n / lambda;
+            let (sk, ck, tk) = (s_k.as_slice(), c_k.as_slice(), t_k.as_slice());
+            let g = gamma.as_mut_slice();
+            for col in 0..p {
+                let cc = &ck[col * d..(col + 1) * d];
+                for a in 0..d {
+                    let mut v = -tk[a + col * d];
+                    for (b, &cb) in cc.iter().enumerate() {
+                        v += sk[a + b * d] * cb;
+                    }
+                    g[a + col * d] += w * v;
+                }
+            }
             if next < starts.len() && starts[next] == k + 1 {
                 next += 1;
             } else {
@@ -186,8 +206,12 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
             .zip(&stats.cross[a..b])
             .zip(&c[a..b])
         {
-            gram[j] += s_k * inv_n;
-            cross[j] += t_k * inv_n;
+            for (g, v) in gram[j].iter_mut().zip(s_k.iter()) {
+                *g += inv_n * v;
+            }
+            for (g, v) in cross[j].iter_mut().zip(t_k.iter()) {
+                *g += inv_n * v;
+            }
             for (i, v) in c_k.iter().enumerate() {
                 x[j * block + i] += v / (b - a) as f64;
             }
@@ -199,13 +223,28 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
             .collect()
     };
     let value = |x: &DVector<f64>| -> f64 {
+        // Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖, allocation free.
+        let xs = x.as_slice();
         let mut f = 0.0;
         for j in 0..s {
-            let cj = DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
-            f += 0.5 * (cj.transpose() * &gram[j] * &cj).trace()
-                - (cj.transpose() * &cross[j]).trace();
+            let cj = &xs[j * block..(j + 1) * block];
+            for col in 0..p {
+                let v = &cj[col * d..(col + 1) * d];
+                for a in 0..d {
+                    let mut sv = 0.0;
+                    for b in 0..d {
+                        sv += gram[j][(a, b)] * v[b];
+                    }
+                    f += 0.5 * v[a] * sv - v[a] * cross[j][(a, col)];
+                }
+            }
+            if j + 1 < s {
+                let next = &xs[(j + 1) * block..(j + 2) * block];
+                let gap: f64 = next.iter().zip(cj).map(|(a, b)| (a - b) * (a - b)).sum();
+                f += lambda * gap.sqrt();
+            }
         }
-        f + lambda * gaps(x).iter().sum::<f64>()
+        f
     };
     let smallest = |x: &DVector<f64>| -> Option<(usize, f64)> {
         gaps(x)
