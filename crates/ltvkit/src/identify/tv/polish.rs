@@ -12,7 +12,7 @@
 //!
 //! The caller keeps whichever candidate has the lowest objective.
 
-use std::ops::{AddAssign, SubAssign};
+use std::ops::AddAssign;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -98,7 +98,7 @@ pub(crate) fn newton_on_support(
     z: &[f64],
     lambda: f64,
 ) -> Option<Vec<DMatrix<f64>>> {
-    const MAX_SEGMENT_UNKNOWNS: usize = 240;
+    const MAX_SEGMENT_UNKNOWNS: usize = 600;
     const MAX_SUPPORT_CHANGES: usize = 20;
     let n = stats.horizon();
     let (d, p) = (stats.dim(), stats.n_states);
@@ -181,6 +181,46 @@ pub(crate) fn newton_on_support(
     None
 }
 
+/// Solves the SPD block-tridiagonal system (diagonal blocks `diag`, blocks `(j+1, j)` in
+/// `lower`) by block Cholesky: O(s b³) instead of the O((s b)³) of a dense factorization.
+fn block_tridiagonal_solve(
+    diag: Vec<DMatrix<f64>>,
+    lower: &[DMatrix<f64>],
+    rhs: &DVector<f64>,
+) -> Option<DVector<f64>> {
+    let s = diag.len();
+    let b = diag.first()?.nrows();
+    let mut factors: Vec<DMatrix<f64>> = Vec::with_capacity(s);
+    let mut couplings: Vec<DMatrix<f64>> = Vec::with_capacity(s.saturating_sub(1));
+    for (j, mut dj) in diag.into_iter().enumerate() {
+        if j > 0 {
+            // F = E L⁻ᵀ, i.e. L F ᵀ = Eᵀ; then D_j -= F Fᵀ.
+            let ft = factors[j - 1].solve_lower_triangular(&lower[j - 1].transpose())?;
+            dj -= ft.transpose() * &ft;
+            couplings.push(ft);
+        }
+        factors.push(dj.cholesky()?.l());
+    }
+    let mut y: Vec<DVector<f64>> = Vec::with_capacity(s);
+    for j in 0..s {
+        let mut r = rhs.rows(j * b, b).into_owned();
+        if j > 0 {
+            r -= couplings[j - 1].transpose() * &y[j - 1];
+        }
+        y.push(factors[j].solve_lower_triangular(&r)?);
+    }
+    let mut x = DVector::<f64>::zeros(s * b);
+    for j in (0..s).rev() {
+        let mut r = y[j].clone();
+        if j + 1 < s {
+            r -= &couplings[j] * x.rows((j + 1) * b, b);
+        }
+        let xj = factors[j].tr_solve_lower_triangular(&r)?;
+        x.rows_mut(j * b, b).copy_from(&xj);
+    }
+    Some(x)
+}
+
 enum Newton {
     Converged(Vec<DMatrix<f64>>),
     /// Difference j (between segments j and j+1) went to zero.
@@ -260,19 +300,24 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
                 return Some(Newton::Collapsed(j));
             }
         }
+        // Gradient and the block-tridiagonal Hessian (diagonal blocks `diag`, blocks
+        // `(j+1, j)` in `lower`).
         let mut grad = DVector::<f64>::zeros(dim);
-        let mut hess = DMatrix::<f64>::zeros(dim, dim);
+        let mut diag: Vec<DMatrix<f64>> = Vec::with_capacity(s);
         for j in 0..s {
             let cj = DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
             let gj = &gram[j] * &cj - &cross[j];
             for (i, v) in gj.iter().enumerate() {
                 grad[j * block + i] += v;
             }
+            let mut dj = DMatrix::<f64>::zeros(block, block);
             for col in 0..p {
-                let o = j * block + col * d;
-                hess.view_mut((o, o), (d, d)).add_assign(&gram[j]);
+                let o = col * d;
+                dj.view_mut((o, o), (d, d)).add_assign(&gram[j]);
             }
+            diag.push(dj);
         }
+        let mut lower: Vec<DMatrix<f64>> = Vec::with_capacity(s.saturating_sub(1));
         for j in 0..s - 1 {
             let delta = x.rows((j + 1) * block, block) - x.rows(j * block, block);
             let nd = delta.norm();
@@ -282,11 +327,9 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
                 grad[j * block + i] -= lambda * u[i];
                 grad[(j + 1) * block + i] += lambda * u[i];
             }
-            let (a, b) = (j * block, (j + 1) * block);
-            hess.view_mut((a, a), (block, block)).add_assign(&m);
-            hess.view_mut((b, b), (block, block)).add_assign(&m);
-            hess.view_mut((a, b), (block, block)).sub_assign(&m);
-            hess.view_mut((b, a), (block, block)).sub_assign(&m);
+            diag[j].add_assign(&m);
+            diag[j + 1].add_assign(&m);
+            lower.push(-m);
         }
         let scale = size * (gram.iter().map(|g| g.norm()).sum::<f64>() + lambda);
         if grad.norm() <= 1e-13 * scale {
@@ -298,7 +341,7 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
             }
             return Some(Newton::Converged(out));
         }
-        let step = hess.cholesky()?.solve(&(-&grad));
+        let step = block_tridiagonal_solve(diag, &lower, &(-&grad))?;
         let slope = grad.dot(&step);
         if slope.is_nan() || slope >= 0.0 {
             return None;
