@@ -37,7 +37,7 @@ impl DifferenceOrder {
     }
 
     /// `out = D c`; `c` holds n blocks of size `block`, `out` n - m blocks.
-    pub fn apply(self, c: &[f64], block: usize, out: &mut [f64]) {
+    pub(crate) fn apply(self, c: &[f64], block: usize, out: &mut [f64]) {
         let w = self.stencil();
         for (r, o) in out.chunks_exact_mut(block).enumerate() {
             o.fill(0.0);
@@ -51,7 +51,7 @@ impl DifferenceOrder {
     }
 
     /// `out += scale * Dᵀ z`; `z` holds n - m blocks, `out` n blocks.
-    pub fn apply_transpose_add(self, z: &[f64], block: usize, scale: f64, out: &mut [f64]) {
+    pub(crate) fn apply_transpose_add(self, z: &[f64], block: usize, scale: f64, out: &mut [f64]) {
         let w = self.stencil();
         for (r, zr) in z.chunks_exact(block).enumerate() {
             for (i, &wi) in w.iter().enumerate() {
@@ -65,7 +65,7 @@ impl DifferenceOrder {
 
     /// The band of `DᵀD` (n x n): `band[j][k]` is entry `(k, k - j)` for j = 0..=m (zero where
     /// `k < j`).
-    pub fn gram_band(self, n: usize) -> Vec<Vec<f64>> {
+    pub(crate) fn gram_band(self, n: usize) -> Vec<Vec<f64>> {
         let w = self.stencil();
         let m = self.order();
         let mut band = vec![vec![0.0; n]; m + 1];
