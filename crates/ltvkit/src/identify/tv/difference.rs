@@ -50,7 +50,9 @@ impl DifferenceOrder {
         }
     }
 
-    /// `out += scale * Dᵀ z`; `z` holds n - m blocks, `out` n blocks.
+    /// `out += scale * Dᵀ z`; `z` holds n - m blocks, `out` n blocks. (The ADMM loop fuses this
+    /// into its C-step; kept as the reference the tests check the band of `DᵀD` with.)
+    #[cfg(test)]
     pub(crate) fn apply_transpose_add(self, z: &[f64], block: usize, scale: f64, out: &mut [f64]) {
         let w = self.stencil();
         for (r, zr) in z.chunks_exact(block).enumerate() {
