@@ -237,13 +237,16 @@ fn large_lambda_gives_the_time_invariant_least_squares_model() {
             partial += (&s[k] * &c_ls - &t[k]) / n as f64;
             lambda_max = lambda_max.max(partial.norm());
         }
-        let fit = Tv::new(tight(2.0 * lambda_max, DifferenceOrder::First))
-            .unwrap()
-            .solve(&data)
-            .unwrap();
-        for k in 0..n {
-            let err = (fit.penalized.stacked(k) - &c_ls).amax();
-            assert!(err <= 1e-6, "seed {seed}, step {k}: {err:e}");
+        // Just above λ_max, and far beyond (where ρ must stay bounded for the C-step).
+        for lambda in [2.0 * lambda_max, 1e12] {
+            let fit = Tv::new(tight(lambda, DifferenceOrder::First))
+                .unwrap()
+                .solve(&data)
+                .unwrap();
+            for k in 0..n {
+                let err = (fit.penalized.stacked(k) - &c_ls).amax();
+                assert!(err <= 1e-6, "seed {seed}, λ {lambda:e}, step {k}: {err:e}");
+            }
         }
     }
 }
@@ -441,6 +444,54 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
         assert!(
             ea <= 1e-6 && eb <= 1e-6,
             "step {k}: A err {ea:e}, B err {eb:e}"
+        );
+    }
+}
+
+/// Horizons too short to have any difference: the problem is per-step least squares.
+#[test]
+fn horizons_without_differences_are_per_step_least_squares() {
+    for (n, order) in [(1, DifferenceOrder::First), (2, DifferenceOrder::Second)] {
+        let data = jump_dataset(101, 2, 1, &[n; 5], 0.05);
+        let fit = Tv::new(tight(1e-2, order)).unwrap().solve(&data).unwrap();
+        let (s, t, _) = step_stats(&data);
+        for k in 0..n {
+            let want = s[k].clone().cholesky().unwrap().solve(&t[k]);
+            let err = (fit.model.stacked(k) - want).amax();
+            assert!(err <= 1e-8, "N = {n}, step {k}: {err:e}");
+        }
+    }
+}
+
+/// The verified support polish makes the result exact even from a loose ADMM tolerance.
+#[test]
+fn loose_tolerance_is_polished_to_the_exact_optimum() {
+    for (seed, lengths, lambda) in [(111, vec![60], 1e-2), (112, vec![40, 40], 3e-3)] {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let loose = TvParams {
+            lambda,
+            eps_abs: 1e-3,
+            eps_rel: 1e-3,
+            ..TvParams::default()
+        };
+        let fit = Tv::new(loose).unwrap().solve(&data).unwrap();
+        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
+        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+        let rel = (fit.objective - f_ref) / f_ref;
+        assert!(
+            rel <= 1e-9,
+            "seed {seed}: objective {:e} above clarabel's",
+            rel
+        );
+        let (stat, excess, _) = subgradient_check(
+            &data,
+            &stacked(&fit.penalized),
+            lambda,
+            DifferenceOrder::First,
+        );
+        assert!(
+            stat <= 1e-9 && excess <= 1e-9,
+            "seed {seed}: {stat:e}, {excess:e}"
         );
     }
 }

@@ -6,10 +6,23 @@
 //!
 //! with `C(k) = [A(k)ᵀ; B(k)ᵀ]` and `v_l(k) = [x_l(k); u_l(k)]`. The non-squared norm (a group
 //! lasso on the differences) makes most differences exactly zero: piecewise-constant dynamics,
-//! which suits plants that reconfigure. Solved by ADMM ([`admm`]) whose C-step is the COSMIC
-//! block-tridiagonal system; one trajectory (as in the paper) or many, of any lengths.
+//! which suits plants that reconfigure. One trajectory (as in the paper) or many, of any
+//! lengths (N is the longest; a step's data term sums the trajectories that reach it).
+//!
+//! Solver (module `admm`): ADMM on the split `Z = DC`, whose C-step is the COSMIC-like banded
+//! system `S/N + ρ DᵀD` factored once per ρ, with over-relaxation, residual balancing of ρ and
+//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`):
+//! first the sequence whose differences are exactly the final Z (removing the `λ Σ ‖(DC)_r‖`
+//! of the tiny differences ADMM leaves where `Z_r = 0`); then, for first differences, the
+//! exact minimizer on ADMM's support by Newton's method with a small active-set correction,
+//! kept only when the subgradient conditions of the full problem verify it (to 1e-9). When
+//! that succeeds the result is optimal to machine precision whatever the ADMM tolerance;
+//! the tolerance then only has to be tight enough for ADMM to find the support.
+//!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
-//! between detected change points ([`refit`]). [`sweep`] solves a λ grid with warm starts.
+//! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
+//!
+//! Measured: see `benches/tv.rs` (single trajectory, N = 1000, p = 2, q = 1, λ = 1e-3).
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -267,6 +280,15 @@ fn fit_one(
         if f < objective {
             c = polished;
             objective = f;
+        }
+    }
+    if params.order == DifferenceOrder::First {
+        if let Some(exact) = polish::newton_on_support(stats, &c, &state.z, params.lambda) {
+            let f = self::objective(data, &exact, params.lambda, params.order)?;
+            if f <= objective {
+                c = exact;
+                objective = f;
+            }
         }
     }
     let penalized = LtvModel::from_stacked(&c, p, data.dt)?;

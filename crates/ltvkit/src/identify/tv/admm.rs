@@ -99,7 +99,6 @@ pub(crate) struct Admm<'a> {
     /// The plain `T(W)` kept while an extrapolated point is being tried.
     w_plain: Vec<f64>,
     z_in: Vec<f64>,
-    u_in: Vec<f64>,
     z_out: Vec<f64>,
     diff_buf: Vec<f64>,
     block_buf: Vec<f64>,
@@ -149,7 +148,6 @@ impl<'a> Admm<'a> {
             w_out: vec![0.0; nz],
             w_plain: vec![0.0; nz],
             z_in: vec![0.0; nz],
-            u_in: vec![0.0; nz],
             z_out: vec![0.0; nz],
             diff_buf: vec![0.0; nz],
             block_buf: vec![0.0; block],
@@ -174,9 +172,24 @@ impl<'a> Admm<'a> {
             .unwrap_or(1.0);
         let rho = lambda / (1e-2 * scale);
         if rho.is_finite() && rho > 0.0 {
-            rho
+            rho.min(self.max_rho())
         } else {
-            lambda
+            lambda.min(self.max_rho())
+        }
+    }
+
+    /// The largest ρ used: 1e6 times the mean eigenvalue of the Gram blocks `S_k / N`. The
+    /// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
+    /// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
+    fn max_rho(&self) -> f64 {
+        let d = self.stats.dim() as f64;
+        let trace: f64 = self.stats.gram.iter().map(|s| s.trace()).sum();
+        let n = self.n as f64;
+        let mean = trace / (n * n * d);
+        if mean.is_finite() && mean > 0.0 {
+            1e6 * mean
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -234,33 +247,98 @@ impl<'a> Admm<'a> {
         scale * sum.sqrt()
     }
 
-    /// One ADMM iteration from `w`: writes `T(w)` to `w_out`, C to `c`, `DC` to `dc` and the
-    /// iteration's `Z`, `U` to `z_in`, `u_in`.
-    fn iterate(&mut self, rho: f64, kappa: f64, alpha: f64) {
+    /// One ADMM iteration from `w`: `Z = prox(W)` into `z_in`, the C-step into `c`, `DC` into
+    /// `dc` and `T(W) = α DC + (1-α) Z + U = α DC + W - α Z` into `w_out`; returns
+    /// `‖T(W) - W‖`. Each stage is one pass over the iterates.
+    fn iterate(&mut self, rho: f64, kappa: f64, alpha: f64) -> f64 {
         let block = self.block;
-        group_threshold(&self.w, block, kappa, &mut self.z_in, &mut self.u_in);
-        // C-step: (S/N + ρ DᵀD) C = Θ/N + ρ Dᵀ(Z - U).
-        self.c.copy_from_slice(&self.linear);
-        for ((t, z), u) in self.diff_buf.iter_mut().zip(&self.z_in).zip(&self.u_in) {
-            *t = rho * (z - u);
+        let stencil = self.order.stencil();
+        // Z = prox(W) and t = ρ (Z - U) = ρ (2Z - W), blockwise.
+        for ((wb, zb), tb) in self
+            .w
+            .chunks_exact(block)
+            .zip(self.z_in.chunks_exact_mut(block))
+            .zip(self.diff_buf.chunks_exact_mut(block))
+        {
+            let nrm = wb.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let shrink = if nrm > kappa { 1.0 - kappa / nrm } else { 0.0 };
+            for ((&wi, zi), ti) in wb.iter().zip(zb.iter_mut()).zip(tb.iter_mut()) {
+                *zi = shrink * wi;
+                *ti = rho * (2.0 * *zi - wi);
+            }
         }
-        self.order
-            .apply_transpose_add(&self.diff_buf, block, 1.0, &mut self.c);
+        // C-step right-hand side Θ/N + Dᵀ t (each entry written once: writing a block and
+        // re-reading it at once stalls on store forwarding), then the banded solve.
+        for (k, (cb, lb)) in self
+            .c
+            .chunks_exact_mut(block)
+            .zip(self.linear.chunks_exact(block))
+            .enumerate()
+        {
+            let term = |i: usize| {
+                (k >= i && k - i < self.n_diff).then(|| {
+                    (
+                        stencil[i],
+                        &self.diff_buf[(k - i) * block..(k - i + 1) * block],
+                    )
+                })
+            };
+            match (term(0), term(1), stencil.get(2).and_then(|_| term(2))) {
+                (Some((w0, t0)), Some((w1, t1)), None) => {
+                    for (((c, &l), &a), &b) in cb.iter_mut().zip(lb).zip(t0).zip(t1) {
+                        *c = l + w0 * a + w1 * b;
+                    }
+                }
+                (Some((w0, t0)), Some((w1, t1)), Some((w2, t2))) => {
+                    for ((((c, &l), &a), &b), &e) in cb.iter_mut().zip(lb).zip(t0).zip(t1).zip(t2) {
+                        *c = l + w0 * a + w1 * b + w2 * e;
+                    }
+                }
+                (a, b, e) => {
+                    cb.copy_from_slice(lb);
+                    for (w, t) in [a, b, e].into_iter().flatten() {
+                        for (c, &v) in cb.iter_mut().zip(t) {
+                            *c += w * v;
+                        }
+                    }
+                }
+            }
+        }
         let cols = self.stats.n_states;
         let (_, step) = self.factor.as_mut().expect("factored before iterating");
         step.factor
             .solve_flat_in_place(&mut self.c, cols, &mut step.scratch);
-        self.order.apply(&self.c, block, &mut self.dc);
-        // Over-relaxed Z-step input: T(W) = α DC + (1-α) Z + U.
-        for (((o, dc), z), u) in self
-            .w_out
-            .iter_mut()
-            .zip(&self.dc)
-            .zip(&self.z_in)
-            .zip(&self.u_in)
+        // DC, T(W) and the fixed-point residual.
+        let mut res_sq = 0.0;
+        for (r, ((db, ob), (wb, zb))) in self
+            .dc
+            .chunks_exact_mut(block)
+            .zip(self.w_out.chunks_exact_mut(block))
+            .zip(
+                self.w
+                    .chunks_exact(block)
+                    .zip(self.z_in.chunks_exact(block)),
+            )
+            .enumerate()
         {
-            *o = alpha * dc + (1.0 - alpha) * z + u;
+            let c0 = &self.c[r * block..(r + 1) * block];
+            let c1 = &self.c[(r + 1) * block..(r + 2) * block];
+            if let Some(&w2) = stencil.get(2) {
+                let c2 = &self.c[(r + 2) * block..(r + 3) * block];
+                for (((dv, &a), &b), &e) in db.iter_mut().zip(c0).zip(c1).zip(c2) {
+                    *dv = stencil[0] * a + stencil[1] * b + w2 * e;
+                }
+            } else {
+                for ((dv, &a), &b) in db.iter_mut().zip(c0).zip(c1) {
+                    *dv = stencil[0] * a + stencil[1] * b;
+                }
+            }
+            for (((o, &dv), &wv), &zv) in ob.iter_mut().zip(db.iter()).zip(wb).zip(zb) {
+                *o = alpha * (dv - zv) + wv;
+                res_sq += (*o - wv) * (*o - wv);
+            }
         }
+        res_sq.sqrt()
     }
 
     /// Solves for one λ, starting from `warm` (its dual rescaled by the λ ratio) or from zero.
@@ -274,7 +352,7 @@ impl<'a> Admm<'a> {
         let (d, p) = (self.stats.dim(), self.stats.n_states);
         // Warm starts keep the previous ρ scaled like λ (so κ = λ/ρ and U = Y/ρ carry over).
         let rho0 = match warm {
-            Some(w) => w.rho * lambda / w.lambda,
+            Some(w) => (w.rho * lambda / w.lambda).min(self.max_rho().max(w.rho)),
             None => settings.rho.unwrap_or_else(|| self.default_rho(lambda)),
         };
         let mut rho = rho0;
@@ -296,8 +374,7 @@ impl<'a> Admm<'a> {
         let mut last_residual = f64::INFINITY;
         for iter in 1..=settings.max_iter {
             let kappa = lambda / rho;
-            self.iterate(rho, kappa, alpha);
-            let residual = dist_sq(&self.w_out, &self.w).sqrt();
+            let residual = self.iterate(rho, kappa, alpha);
             if trying_extrapolation && (residual > last_residual || residual.is_nan()) {
                 // Safeguard: the extrapolated point made things worse; resume from the plain
                 // iterate it replaced and forget the history.
@@ -375,7 +452,8 @@ impl<'a> Admm<'a> {
                         let rel_d = dual / dual_scale.max(f64::MIN_POSITIVE);
                         let ratio = (rel_p / rel_d.max(f64::MIN_POSITIVE)).sqrt();
                         if ratio.is_finite() && !(0.2..=5.0).contains(&ratio) {
-                            let new_rho = (rho * ratio).clamp(rho0 * 1e-8, rho0 * 1e8);
+                            let new_rho =
+                                (rho * ratio).clamp(rho0 * 1e-8, self.max_rho().max(rho0));
                             if new_rho != rho {
                                 // Keep Z and the unscaled dual ρU: W = Z + U (ρ_old / ρ_new).
                                 let s = rho / new_rho;
