@@ -1,1 +1,104 @@
-fn main() {}
+//! COSMIC timings: statistics, solve, fit (both), and a 25-value λ sweep, for p=2, q=1 and
+//! p=6, q=3 with N in {1e3, 1e4, 1e5} steps and L in {1, 10, 100} trajectories. The counter is
+//! the number of steps N, so divan's throughput column reads as steps per second (time per step
+//! = 1 / throughput).
+//!
+//! Run: `cargo bench -p ltvkit --bench cosmic` (filter e.g. `-- fit`).
+
+use std::fmt;
+
+use divan::counter::ItemsCount;
+use divan::Bencher;
+use ltvkit::identify::cosmic::{CosmicStats, Lambda};
+use ltvkit::{Dataset, Trajectory};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn main() {
+    divan::main();
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Case {
+    p: usize,
+    q: usize,
+    steps: usize,
+    runs: usize,
+}
+
+impl fmt::Display for Case {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "p{}q{} N={:e} L={}",
+            self.p, self.q, self.steps as f64, self.runs
+        )
+    }
+}
+
+/// All combinations except the two largest for p=6, q=3 (N=1e5 with L=100: 0.7 GB of data).
+fn cases() -> Vec<Case> {
+    let mut out = Vec::new();
+    for (p, q) in [(2, 1), (6, 3)] {
+        for steps in [1_000, 10_000, 100_000] {
+            for runs in [1, 10, 100] {
+                if p == 6 && steps * runs > 1_000_000 {
+                    continue;
+                }
+                out.push(Case { p, q, steps, runs });
+            }
+        }
+    }
+    out
+}
+
+/// Random data of the requested size (the cost does not depend on the values).
+fn dataset(case: Case) -> Dataset {
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let trajectories = (0..case.runs)
+        .map(|_| {
+            let x = DMatrix::from_fn(case.p, case.steps + 1, |_, _| rng.random_range(-1.0..1.0));
+            let u = DMatrix::from_fn(case.q, case.steps, |_, _| rng.random_range(-1.0..1.0));
+            Trajectory::new(x, u).unwrap()
+        })
+        .collect();
+    Dataset::new(trajectories, 0.01, 0.0).unwrap()
+}
+
+#[divan::bench(args = cases(), sample_count = 20)]
+fn stats(bencher: Bencher, case: Case) {
+    let data = dataset(case);
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench(|| CosmicStats::from_dataset(&data).unwrap());
+}
+
+#[divan::bench(args = cases(), sample_count = 20)]
+fn solve(bencher: Bencher, case: Case) {
+    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench(|| stats.solve(&Lambda::Scalar(1.0), 0.01).unwrap());
+}
+
+#[divan::bench(args = cases(), sample_count = 20)]
+fn fit(bencher: Bencher, case: Case) {
+    let data = dataset(case);
+    bencher.counter(ItemsCount::new(case.steps)).bench(|| {
+        CosmicStats::from_dataset(&data)
+            .unwrap()
+            .solve(&Lambda::Scalar(1.0), 0.01)
+            .unwrap()
+    });
+}
+
+/// The default tuning grid, logspace(-6, 6, 25), on precomputed statistics.
+#[divan::bench(args = cases(), sample_count = 10)]
+fn sweep25(bencher: Bencher, case: Case) {
+    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    let lambdas: Vec<f64> = (0..25).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench(|| stats.sweep(&lambdas, 0.01));
+}

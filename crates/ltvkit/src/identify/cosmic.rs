@@ -27,8 +27,10 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::Identifier;
+use crate::linalg::small::Dim;
 use crate::linalg::BlockTridiag;
 use crate::model::LtvModel;
+use crate::with_dim;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
@@ -151,38 +153,16 @@ impl CosmicStats {
                 if first >= longest {
                     return;
                 }
-                let mut v = vec![0.0; d];
-                for (i, (((s, th), xx), n)) in gram
-                    .chunks_exact_mut(dd)
-                    .zip(cross.chunks_exact_mut(dp))
-                    .zip(target_sq.iter_mut())
-                    .zip(count.iter_mut())
-                    .enumerate()
-                {
-                    let k = first + i;
-                    if k >= longest {
-                        break;
-                    }
-                    let mut added = 0;
-                    for t in trajectories.iter().filter(|t| t.len() > k) {
-                        let x = t.x.as_slice();
-                        v[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
-                        v[p..].copy_from_slice(&t.u.as_slice()[k * (d - p)..(k + 1) * (d - p)]);
-                        let next = &x[(k + 1) * p..(k + 2) * p];
-                        add_outer_upper(s, &v, d);
-                        for (j, &xj) in next.iter().enumerate() {
-                            for (tij, &vi) in th[j * d..(j + 1) * d].iter_mut().zip(&v) {
-                                *tij += vi * xj;
-                            }
-                        }
-                        *xx += next.iter().map(|x| x * x).sum::<f64>();
-                        added += 1;
-                    }
-                    if added > 0 {
-                        mirror_upper(s, d);
-                        *n += added;
-                    }
-                }
+                let steps = count.len().min(longest - first);
+                let block = StepBlock {
+                    first,
+                    steps,
+                    gram,
+                    cross,
+                    target_sq,
+                    count,
+                };
+                with_dim!(d, |dim| block.accumulate(dim, p, trajectories));
             });
         self.trajectories += trajectories.len();
         Ok(())
@@ -422,7 +402,7 @@ impl CosmicStats {
                 t.x.ncols(),
             ));
         }
-        if t.x.iter().chain(t.u.iter()).any(|v| !v.is_finite()) {
+        if !all_finite(t.x.as_slice()) || !all_finite(t.u.as_slice()) {
             return Err(Error::NonFinite {
                 what: format!("trajectory {index}"),
             });
@@ -527,12 +507,63 @@ impl Identifier for Cosmic {
     }
 }
 
-/// `s += v vᵀ` on the upper triangle (column-major `d x d`).
-#[inline]
-fn add_outer_upper(s: &mut [f64], v: &[f64], d: usize) {
-    for (j, &vj) in v.iter().enumerate() {
-        for (sij, &vi) in s[j * d..j * d + j + 1].iter_mut().zip(v) {
-            *sij += vi * vj;
+/// The statistics of a contiguous range of steps `first .. first + steps`, owned by one
+/// parallel task.
+struct StepBlock<'a> {
+    first: usize,
+    steps: usize,
+    gram: &'a mut [f64],
+    cross: &'a mut [f64],
+    target_sq: &'a mut [f64],
+    count: &'a mut [usize],
+}
+
+impl StepBlock<'_> {
+    /// Adds every trajectory's transitions in this range. Trajectory-outer: each run's samples
+    /// stream through once while the block's statistics (a few hundred kB) stay in cache. `dim`
+    /// is d = p + q, a compile-time constant for small d so the rank-1 updates unroll.
+    fn accumulate<N: Dim>(self, dim: N, p: usize, trajectories: &[Trajectory]) {
+        let d = dim.get();
+        let q = d - p;
+        let (dd, dp) = (d * d, d * p);
+        let mut small = [0.0; 12];
+        let mut large = Vec::new();
+        let v: &mut [f64] = if d <= small.len() {
+            &mut small[..d]
+        } else {
+            large.resize(d, 0.0);
+            &mut large
+        };
+        for t in trajectories {
+            let x = t.x.as_slice();
+            let u = t.u.as_slice();
+            let covered = t.len().saturating_sub(self.first).min(self.steps);
+            for i in 0..covered {
+                let k = self.first + i;
+                let (xk, uk) = (&x[k * p..(k + 1) * p], &u[k * q..(k + 1) * q]);
+                for (j, vj) in v.iter_mut().enumerate() {
+                    *vj = if j < p { xk[j] } else { uk[j - p] };
+                }
+                let next = &x[(k + 1) * p..(k + 2) * p];
+                let s = &mut self.gram[i * dd..(i + 1) * dd];
+                for j in 0..d {
+                    let vj = v[j];
+                    for (sij, &vi) in s[j * d..j * d + j + 1].iter_mut().zip(v.iter()) {
+                        *sij += vi * vj;
+                    }
+                }
+                let th = &mut self.cross[i * dp..(i + 1) * dp];
+                for (j, &xj) in next.iter().enumerate() {
+                    for (tij, &vi) in th[j * d..(j + 1) * d].iter_mut().zip(v.iter()) {
+                        *tij += vi * xj;
+                    }
+                }
+                self.target_sq[i] += next.iter().map(|x| x * x).sum::<f64>();
+                self.count[i] += 1;
+            }
+        }
+        for s in self.gram.chunks_exact_mut(dd).take(self.steps) {
+            mirror_upper(s, d);
         }
     }
 }
@@ -544,6 +575,13 @@ fn mirror_upper(s: &mut [f64], d: usize) {
             s[i + j * d] = s[j + i * d];
         }
     }
+}
+
+/// Finiteness of every value, in branch-free chunks (vectorizes; it runs over all the data).
+fn all_finite(values: &[f64]) -> bool {
+    values
+        .chunks(64)
+        .all(|c| c.iter().fold(true, |ok, v| ok & v.is_finite()))
 }
 
 fn add_into(a: &mut [f64], b: &[f64]) {

@@ -12,9 +12,12 @@
 //! This is the normal-equation matrix of COSMIC (`D_k = S_k/N + (λ_k + λ_{k+1}) I`, `c_k = λ_k`)
 //! and of the LTVModels ADMM C-step (ρ in place of λ). The factorization is a block LDLᵀ:
 //! `M = L T Lᵀ` with `L` unit block lower bidiagonal, `L_{k,k-1} = -c_k T_{k-1}⁻¹`, and the pivot
-//! blocks (Schur complements) `T_0 = D_0`, `T_k = D_k - c_k² T_{k-1}⁻¹`, each stored by its
-//! Cholesky factor. It costs O(N d³) once; every solve then costs O(N d² m) and allocates nothing
-//! given a [`BlockTridiagWorkspace`].
+//! blocks (Schur complements) `T_0 = D_0`, `T_k = D_k - c_k² T_{k-1}⁻¹`. Each pivot is checked
+//! positive definite by a Cholesky factorization and stored as its explicit inverse `L⁻ᵀ L⁻¹`,
+//! so that a solve is a chain of small matrix products (no divisions, no triangular dependency
+//! chains: for the d = 3 .. 9 blocks of COSMIC that is several times faster, with the same
+//! forward accuracy for these well-scaled pivots). Factoring costs O(N d³) once; every solve
+//! then costs O(N d² m) and allocates nothing given a [`BlockTridiagWorkspace`].
 //!
 //! For the "data plus path Laplacian" structure `D_k = G_k + (w_k + w_{k+1}) I`, `c_k = w_k`,
 //! [`BlockTridiag::laplacian`] computes the pivots as `T_k = R_k + w_{k+1} I` with the recursion
@@ -27,8 +30,9 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::linalg::small::{
-    cholesky_in_place, cholesky_solve_in_place, gram_transpose, solve_lower_in_place,
+    cholesky_in_place, gemm_acc, gram_transpose, spd_inverse_from_cholesky, Dim,
 };
+use crate::with_dim;
 
 /// Reusable factorization of an SPD block-tridiagonal matrix with `N` diagonal blocks `D_k`
 /// (`d x d`) and couplings `-c_k I` between blocks `k-1` and `k`.
@@ -36,8 +40,8 @@ use crate::linalg::small::{
 pub struct BlockTridiag {
     d: usize,
     n: usize,
-    /// Cholesky factors of the pivot blocks `T_k`, `n` blocks of `d * d`, column-major.
-    pivots: Vec<f64>,
+    /// Inverses of the pivot blocks `T_k`, `n` blocks of `d * d`, column-major.
+    inverses: Vec<f64>,
     /// `c_1 .. c_{N-1}`.
     coupling: Vec<f64>,
 }
@@ -67,29 +71,11 @@ impl BlockTridiag {
     /// naming the pivot block when the matrix is not positive definite.
     pub fn new(diag: &[DMatrix<f64>], coupling: &[f64]) -> Result<Self> {
         let (d, n) = check_blocks("block-tridiagonal diagonal", diag, coupling)?;
-        let mut pivots = vec![0.0; n * d * d];
-        let mut inverse = vec![0.0; d * d];
-        let mut inverse_gram = vec![0.0; d * d];
-        for k in 0..n {
-            let (done, rest) = pivots.split_at_mut(k * d * d);
-            let t = &mut rest[..d * d];
-            t.copy_from_slice(diag[k].as_slice());
-            if k > 0 {
-                // T_k = D_k - c_k² T_{k-1}⁻¹ = D_k - (c_k L⁻¹)ᵀ (c_k L⁻¹).
-                let prev = &done[(k - 1) * d * d..];
-                identity_into(&mut inverse, d, coupling[k - 1]);
-                solve_lower_in_place(prev, d, &mut inverse, d);
-                gram_transpose(&inverse, d, d, &mut inverse_gram);
-                for (ti, gi) in t.iter_mut().zip(&inverse_gram) {
-                    *ti -= gi;
-                }
-            }
-            cholesky_in_place(t, d).map_err(|j| not_pd(k, j))?;
-        }
+        let inverses = with_dim!(d, |dim| factor_generic(dim, n, diag, coupling))?;
         Ok(BlockTridiag {
             d,
             n,
-            pivots,
+            inverses,
             coupling: coupling.to_vec(),
         })
     }
@@ -133,35 +119,11 @@ impl BlockTridiag {
                 what: format!("block-tridiagonal weight {}", k + 1),
             });
         }
-        let dd = d * d;
-        let mut pivots = vec![0.0; n * dd];
-        let mut r: Vec<f64> = gram(0).iter().map(|g| scale * g).collect();
-        let mut w_block = vec![0.0; dd];
-        let mut correction = vec![0.0; dd];
-        for k in 0..n {
-            let t = &mut pivots[k * dd..(k + 1) * dd];
-            t.copy_from_slice(&r);
-            if k + 1 < n {
-                for i in 0..d {
-                    t[i + i * d] += weights[k];
-                }
-            }
-            cholesky_in_place(t, d).map_err(|j| not_pd(k, j))?;
-            if k + 1 < n {
-                // R_{k+1} = G_{k+1} + R_k - Wᵀ W with W = L_k⁻¹ R_k (so Wᵀ W = R_k T_k⁻¹ R_k).
-                w_block.copy_from_slice(&r);
-                solve_lower_in_place(t, d, &mut w_block, d);
-                gram_transpose(&w_block, d, d, &mut correction);
-                let next = gram(k + 1);
-                for i in 0..dd {
-                    r[i] = scale * next[i] + (r[i] - correction[i]);
-                }
-            }
-        }
+        let inverses = with_dim!(d, |dim| factor_laplacian(dim, n, &gram, scale, weights))?;
         Ok(BlockTridiag {
             d,
             n,
-            pivots,
+            inverses,
             coupling: weights.to_vec(),
         })
     }
@@ -236,35 +198,125 @@ impl BlockTridiag {
         x
     }
 
-    fn pivot(&self, k: usize) -> &[f64] {
-        let dd = self.d * self.d;
-        &self.pivots[k * dd..(k + 1) * dd]
-    }
-
-    /// Forward elimination `y_k = b_k + c_k T_{k-1}⁻¹ y_{k-1}` (storing `z_k = T_k⁻¹ y_k`), then
-    /// back substitution `x_k = z_k + c_{k+1} T_k⁻¹ x_{k+1}`.
     fn sweep(&self, rhs: &mut impl Blocks, m: usize, ws: &mut BlockTridiagWorkspace) {
-        let d = self.d;
-        let tmp = ws.ensure(d * m);
-        for k in 0..self.n {
-            if k > 0 {
-                let c = self.coupling[k - 1];
-                let (prev, cur) = rhs.pair(k - 1);
-                for (ci, pi) in cur.iter_mut().zip(prev.iter()) {
-                    *ci += c * pi;
-                }
+        let tmp = ws.ensure(self.d * m);
+        with_dim!(self.d, |dim| sweep_generic(
+            dim,
+            &self.inverses,
+            &self.coupling,
+            rhs,
+            m,
+            tmp
+        ))
+    }
+}
+
+/// `T_0 = D_0`, `T_k = D_k - c_k² T_{k-1}⁻¹`; returns the pivot inverses.
+fn factor_generic<N: Dim>(
+    dim: N,
+    n: usize,
+    diag: &[DMatrix<f64>],
+    coupling: &[f64],
+) -> Result<Vec<f64>> {
+    let d = dim.get();
+    let dd = d * d;
+    let mut inverses = vec![0.0; n * dd];
+    let mut t = vec![0.0; dd];
+    let mut scratch = vec![0.0; dd];
+    for k in 0..n {
+        t.copy_from_slice(diag[k].as_slice());
+        if k > 0 {
+            let c2 = coupling[k - 1] * coupling[k - 1];
+            for (ti, pi) in t.iter_mut().zip(&inverses[(k - 1) * dd..k * dd]) {
+                *ti -= c2 * pi;
             }
-            cholesky_solve_in_place(self.pivot(k), d, rhs.block(k), m);
         }
-        for k in (0..self.n.saturating_sub(1)).rev() {
-            let c = self.coupling[k];
-            let (cur, next) = rhs.pair(k);
-            tmp.copy_from_slice(next);
-            cholesky_solve_in_place(self.pivot(k), d, tmp, m);
-            for (ci, ti) in cur.iter_mut().zip(tmp.iter()) {
-                *ci += c * ti;
+        cholesky_in_place(&mut t, dim).map_err(|j| not_pd(k, j))?;
+        spd_inverse_from_cholesky(&t, dim, &mut scratch, &mut inverses[k * dd..(k + 1) * dd]);
+    }
+    Ok(inverses)
+}
+
+/// `T_k = R_k + w_{k+1} I`, `R_0 = G_0`, `R_{k+1} = G_{k+1} + R_k - R_k T_k⁻¹ R_k`; returns the
+/// pivot inverses.
+fn factor_laplacian<'a, N: Dim>(
+    dim: N,
+    n: usize,
+    gram: &impl Fn(usize) -> &'a [f64],
+    scale: f64,
+    weights: &[f64],
+) -> Result<Vec<f64>> {
+    let d = dim.get();
+    let dd = d * d;
+    let mut inverses = vec![0.0; n * dd];
+    let mut r: Vec<f64> = gram(0).iter().map(|g| scale * g).collect();
+    let mut t = vec![0.0; dd];
+    let mut l_inv = vec![0.0; dd];
+    let mut w_block = vec![0.0; dd];
+    let mut correction = vec![0.0; dd];
+    for k in 0..n {
+        t.copy_from_slice(&r);
+        if k + 1 < n {
+            for i in 0..d {
+                t[i + i * d] += weights[k];
             }
         }
+        cholesky_in_place(&mut t, dim).map_err(|j| not_pd(k, j))?;
+        let inverse = &mut inverses[k * dd..(k + 1) * dd];
+        spd_inverse_from_cholesky(&t, dim, &mut l_inv, inverse);
+        if k + 1 < n {
+            // W = L_k⁻¹ R_k, so Wᵀ W = R_k T_k⁻¹ R_k.
+            w_block.fill(0.0);
+            gemm_acc(&mut w_block, &l_inv, &r, dim, d, 1.0);
+            gram_transpose(&w_block, dim, dim, &mut correction);
+            let next = &gram(k + 1)[..dd];
+            for ((ri, &gi), &ci) in r.iter_mut().zip(next).zip(&correction) {
+                *ri = scale * gi + (*ri - ci);
+            }
+        }
+    }
+    Ok(inverses)
+}
+
+/// Forward elimination `y_k = b_k + c_k T_{k-1}⁻¹ y_{k-1}` (storing `z_k = T_k⁻¹ y_k`), then
+/// back substitution `x_k = z_k + c_{k+1} T_k⁻¹ x_{k+1}`.
+fn sweep_generic<N: Dim>(
+    dim: N,
+    inverses: &[f64],
+    coupling: &[f64],
+    rhs: &mut impl Blocks,
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let d = dim.get();
+    let dd = d * d;
+    let n = inverses.len() / dd;
+    for k in 0..n {
+        let block = if k > 0 {
+            let c = coupling[k - 1];
+            let (prev, cur) = rhs.pair(k - 1);
+            for ((t, ci), pi) in tmp.iter_mut().zip(cur.iter()).zip(prev.iter()) {
+                *t = ci + c * pi;
+            }
+            cur
+        } else {
+            let cur = rhs.block(0);
+            tmp.copy_from_slice(cur);
+            cur
+        };
+        block.fill(0.0);
+        gemm_acc(block, &inverses[k * dd..(k + 1) * dd], tmp, dim, m, 1.0);
+    }
+    for k in (0..n.saturating_sub(1)).rev() {
+        let (cur, next) = rhs.pair(k);
+        gemm_acc(
+            cur,
+            &inverses[k * dd..(k + 1) * dd],
+            next,
+            dim,
+            m,
+            coupling[k],
+        );
     }
 }
 
@@ -299,13 +351,6 @@ impl Blocks for FlatBlocks<'_> {
     fn pair(&mut self, k: usize) -> (&mut [f64], &mut [f64]) {
         let (a, b) = self.data[k * self.len..(k + 2) * self.len].split_at_mut(self.len);
         (a, b)
-    }
-}
-
-fn identity_into(out: &mut [f64], d: usize, value: f64) {
-    out.fill(0.0);
-    for i in 0..d {
-        out[i + i * d] = value;
     }
 }
 

@@ -2,12 +2,104 @@
 //! (`a[i + j * n]` is row `i`, column `j`). The per-step loops of the structured solvers call
 //! these millions of times on 2x2 .. 10x10 blocks, where nalgebra's heap-allocated `DMatrix`
 //! temporaries would dominate the cost.
+//!
+//! Sizes are passed as a [`Dim`]: a plain `usize`, or [`Const<D>`] which makes the size a
+//! compile-time constant after inlining, so the loops unroll. [`with_dim!`](crate::with_dim)
+//! turns a runtime size into `Const<1>` .. `Const<12>` (dynamic beyond).
+
+/// A matrix dimension, known at run time (`usize`) or at compile time ([`Const`]).
+pub trait Dim: Copy + Send + Sync {
+    fn get(self) -> usize;
+}
+
+impl Dim for usize {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self
+    }
+}
+
+/// A compile-time dimension.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Const<const D: usize>;
+
+impl<const D: usize> Dim for Const<D> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        D
+    }
+}
+
+/// Calls `$body` with `$n` bound to `Const<d>` for `d` in 1..=12 and to `d` (a `usize`)
+/// otherwise, so that size-generic code is monomorphized for the small sizes that matter.
+#[macro_export]
+macro_rules! with_dim {
+    ($d:expr, |$n:ident| $body:expr) => {{
+        use $crate::linalg::small::Const;
+        match $d {
+            1 => {
+                let $n = Const::<1>;
+                $body
+            }
+            2 => {
+                let $n = Const::<2>;
+                $body
+            }
+            3 => {
+                let $n = Const::<3>;
+                $body
+            }
+            4 => {
+                let $n = Const::<4>;
+                $body
+            }
+            5 => {
+                let $n = Const::<5>;
+                $body
+            }
+            6 => {
+                let $n = Const::<6>;
+                $body
+            }
+            7 => {
+                let $n = Const::<7>;
+                $body
+            }
+            8 => {
+                let $n = Const::<8>;
+                $body
+            }
+            9 => {
+                let $n = Const::<9>;
+                $body
+            }
+            10 => {
+                let $n = Const::<10>;
+                $body
+            }
+            11 => {
+                let $n = Const::<11>;
+                $body
+            }
+            12 => {
+                let $n = Const::<12>;
+                $body
+            }
+            other => {
+                let $n: usize = other;
+                $body
+            }
+        }
+    }};
+}
 
 /// In-place Cholesky factorization `A = L Lᵀ` of the symmetric `n x n` matrix `a` (only its lower
 /// triangle is read). On success the lower triangle holds `L` and the strict upper triangle is
 /// zeroed. Returns `Err(j)` when the leading minor of order `j + 1` is not positive definite
 /// (pivot `j` is not positive and finite).
-pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), usize> {
+#[inline(always)]
+pub fn cholesky_in_place(a: &mut [f64], n: impl Dim) -> Result<(), usize> {
+    let n = n.get();
     debug_assert!(a.len() >= n * n);
     for j in 0..n {
         let mut pivot = a[j + j * n];
@@ -36,7 +128,9 @@ pub fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), usize> {
 }
 
 /// Solves `L Y = B` in place (`B` is `n x m`, overwritten by `Y`) for the lower-triangular `L`.
-pub fn solve_lower_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+#[inline(always)]
+pub fn solve_lower_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
+    let n = n.get();
     debug_assert!(l.len() >= n * n && b.len() >= n * m);
     for c in 0..m {
         let col = &mut b[c * n..(c + 1) * n];
@@ -51,7 +145,9 @@ pub fn solve_lower_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
 }
 
 /// Solves `Lᵀ X = B` in place (`B` is `n x m`) for the lower-triangular `L`.
-pub fn solve_lower_transpose_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+#[inline(always)]
+pub fn solve_lower_transpose_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
+    let n = n.get();
     debug_assert!(l.len() >= n * n && b.len() >= n * m);
     for c in 0..m {
         let col = &mut b[c * n..(c + 1) * n];
@@ -66,13 +162,45 @@ pub fn solve_lower_transpose_in_place(l: &[f64], n: usize, b: &mut [f64], m: usi
 }
 
 /// Solves `L Lᵀ X = B` in place given the Cholesky factor `L`.
-pub fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+#[inline(always)]
+pub fn cholesky_solve_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
     solve_lower_in_place(l, n, b, m);
     solve_lower_transpose_in_place(l, n, b, m);
 }
 
+/// `out += alpha * A B` for `A` of shape `n x n` and `B` of shape `n x m` (column axpys, which
+/// vectorize and carry no dependency chain, unlike a triangular solve).
+#[inline(always)]
+pub fn gemm_acc(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize, alpha: f64) {
+    let n = n.get();
+    debug_assert!(a.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
+    for (oc, bc) in out.chunks_exact_mut(n).zip(b.chunks_exact(n)).take(m) {
+        for (aj, &bj) in a.chunks_exact(n).zip(bc) {
+            let s = alpha * bj;
+            for (o, &x) in oc.iter_mut().zip(aj) {
+                *o += x * s;
+            }
+        }
+    }
+}
+
+/// Inverse of a symmetric positive-definite matrix from its Cholesky factor: `out = L⁻ᵀ L⁻¹`
+/// (exactly symmetric). `scratch` receives `L⁻¹` (both `n x n`).
+#[inline(always)]
+pub fn spd_inverse_from_cholesky(l: &[f64], n: impl Dim, scratch: &mut [f64], out: &mut [f64]) {
+    let size = n.get();
+    scratch[..size * size].fill(0.0);
+    for i in 0..size {
+        scratch[i + i * size] = 1.0;
+    }
+    solve_lower_in_place(l, n, scratch, size);
+    gram_transpose(scratch, n, n, out);
+}
+
 /// `out = Wᵀ W` for `W` of shape `n x m` (out is `m x m`, symmetric, fully written).
-pub fn gram_transpose(w: &[f64], n: usize, m: usize, out: &mut [f64]) {
+#[inline(always)]
+pub fn gram_transpose(w: &[f64], n: impl Dim, m: impl Dim, out: &mut [f64]) {
+    let (n, m) = (n.get(), m.get());
     debug_assert!(w.len() >= n * m && out.len() >= m * m);
     for j in 0..m {
         let wj = &w[j * n..(j + 1) * n];
@@ -116,6 +244,22 @@ mod tests {
         assert_eq!(cholesky_in_place(a.as_mut_slice(), 3), Err(2));
         let mut nan = DMatrix::from_element(1, 1, f64::NAN);
         assert_eq!(cholesky_in_place(nan.as_mut_slice(), 1), Err(0));
+    }
+
+    #[test]
+    fn gemm_and_inverse_match_dense() {
+        let a = spd(4);
+        let b = DMatrix::from_fn(4, 2, |i, j| i as f64 - 2.0 * j as f64);
+        let mut out = DMatrix::from_element(4, 2, 1.0);
+        gemm_acc(out.as_mut_slice(), a.as_slice(), b.as_slice(), 4, 2, -0.5);
+        let expected = DMatrix::from_element(4, 2, 1.0) - &a * &b * 0.5;
+        assert!((out - expected).norm() < 1e-12);
+        let mut l = a.clone();
+        cholesky_in_place(l.as_mut_slice(), 4).unwrap();
+        let (mut scratch, mut inv) = (DMatrix::zeros(4, 4), DMatrix::zeros(4, 4));
+        spd_inverse_from_cholesky(l.as_slice(), 4, scratch.as_mut_slice(), inv.as_mut_slice());
+        assert!((&a * &inv - DMatrix::identity(4, 4)).norm() < 1e-12);
+        assert_eq!(inv, inv.transpose());
     }
 
     #[test]
