@@ -9,7 +9,7 @@ use std::fmt;
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
-use ltvkit::identify::cosmic::{CosmicStats, Lambda};
+use ltvkit::identify::cosmic::{CosmicStats, CosmicWorkspace, Lambda};
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -80,6 +80,20 @@ fn solve(bencher: Bencher, case: Case) {
     bencher
         .counter(ItemsCount::new(case.steps))
         .bench(|| stats.solve(&Lambda::Scalar(1.0), 0.01).unwrap());
+}
+
+/// The solve with a warm [`CosmicWorkspace`] (what each step of a λ sweep costs).
+#[divan::bench(args = cases(), sample_count = 20)]
+fn solve_reuse(bencher: Bencher, case: Case) {
+    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    let mut ws = CosmicWorkspace::default();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench_local(|| {
+            stats
+                .solve_with(&Lambda::Scalar(1.0), 0.01, &mut ws)
+                .unwrap()
+        });
 }
 
 #[divan::bench(args = cases(), sample_count = 20)]

@@ -198,3 +198,26 @@ fn bad_shapes_and_values_are_errors() {
     let err = BlockTridiag::laplacian(&[i2, bad], &[0.1]).unwrap_err();
     assert!(err.to_string().contains("block 1"), "{err}");
 }
+
+/// Refactoring in place (as the ADMM does when ρ changes) equals a fresh factorization, also
+/// after a failed factorization and across sizes.
+#[test]
+fn refactor_reuses_storage_and_equals_fresh() {
+    let mut factor = BlockTridiag::empty();
+    for (seed, d, n) in [(1, 3, 20), (2, 5, 7), (3, 2, 40)] {
+        let (gram, w) = random_problem(seed, d, n, 1);
+        let flat: Vec<f64> = gram.iter().flat_map(|g| g.iter().copied()).collect();
+        let zero = vec![0.0; flat.len()];
+        assert!(factor
+            .refactor_laplacian_flat(d, n, |k| &zero[k * d * d..], 1.0, &w)
+            .is_err());
+        factor
+            .refactor_laplacian_flat(d, n, |k| &flat[k * d * d..(k + 1) * d * d], 1.0, &w)
+            .unwrap();
+        let fresh = BlockTridiag::laplacian(&gram, &w).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, 2)).collect();
+        assert_eq!(factor.solve(&rhs), fresh.solve(&rhs));
+        assert_eq!((factor.blocks(), factor.block_size()), (n, d));
+    }
+}

@@ -2,7 +2,9 @@
 //! from the raw data, the gradient of f evaluated from the raw data, exact recovery of a known
 //! system, the time-invariant limit, and the algebra of the sufficient statistics.
 
-use ltvkit::identify::cosmic::{regularizer, Cosmic, CosmicParams, CosmicStats, Lambda};
+use ltvkit::identify::cosmic::{
+    regularizer, Cosmic, CosmicParams, CosmicStats, CosmicWorkspace, Lambda,
+};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
 use nalgebra::{DMatrix, DVector};
@@ -512,4 +514,20 @@ fn single_step_horizon_is_plain_least_squares() {
     let model = Cosmic::new(1.0).unwrap().fit(&data).unwrap();
     let lti = LtiParams::default().check().unwrap().fit(&data).unwrap();
     assert!(model_distance(&model, &lti) < 1e-12);
+}
+
+/// A workspace reused across problems of different sizes and λ gives the same bits as fresh
+/// solves, and a failed solve does not poison it.
+#[test]
+fn reused_workspace_matches_fresh_solves() {
+    let mut ws = CosmicWorkspace::default();
+    for (seed, p, q, n) in [(1, 2, 1, 300), (2, 4, 2, 40), (3, 1, 1, 500), (4, 2, 1, 10)] {
+        let stats = CosmicStats::from_dataset(&random_dataset(seed, p, q, n, 3)).unwrap();
+        for lambda in [1e-4, 1.0, 1e4] {
+            let l = Lambda::Scalar(lambda);
+            let reused = stats.solve_with(&l, DT, &mut ws).unwrap();
+            assert_eq!(reused, stats.solve(&l, DT).unwrap());
+        }
+        assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
+    }
 }

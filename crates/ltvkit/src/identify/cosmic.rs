@@ -28,9 +28,8 @@ use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::Identifier;
 use crate::linalg::small::Dim;
-use crate::linalg::BlockTridiag;
+use crate::linalg::{BlockTridiag, BlockTridiagWorkspace};
 use crate::model::LtvModel;
-use crate::with_dim;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
@@ -162,7 +161,7 @@ impl CosmicStats {
                     target_sq,
                     count,
                 };
-                with_dim!(d, |dim| block.accumulate(dim, p, trajectories));
+                with_states_inputs!(p, d - p, |pn, qn| block.accumulate(pn, qn, trajectories));
             });
         self.trajectories += trajectories.len();
         Ok(())
@@ -278,41 +277,59 @@ impl CosmicStats {
 
     /// The COSMIC model for smoothness weights `lambda` over the statistics' horizon.
     pub fn solve(&self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+        self.solve_with(lambda, dt, &mut CosmicWorkspace::default())
+    }
+
+    /// [`CosmicStats::solve`] reusing the factorization and right-hand-side storage of `ws`
+    /// (only the returned model is allocated once `ws` has grown to this size).
+    pub fn solve_with(
+        &self,
+        lambda: &Lambda,
+        dt: f64,
+        ws: &mut CosmicWorkspace,
+    ) -> Result<LtvModel> {
         let weights = lambda.weights(self.horizon)?;
         self.check_span()?;
-        self.solve_weights(&weights, dt)
+        self.solve_weights(&weights, dt, ws)
     }
 
     /// The solutions for several scalar λ (in parallel, results in the order of `lambdas`),
-    /// reusing the statistics and the span check.
+    /// reusing the statistics, the span check, and one workspace per worker thread. Each result
+    /// is bitwise identical to [`CosmicStats::solve`] with that λ, whatever the thread count.
     pub fn sweep(&self, lambdas: &[f64], dt: f64) -> Vec<Result<LtvModel>> {
         if let Err(e) = self.check_span() {
             return lambdas.iter().map(|_| Err(e.clone())).collect();
         }
         lambdas
             .par_iter()
-            .map(|&l| {
+            .map_init(CosmicWorkspace::default, |ws, &l| {
                 let weights = Lambda::Scalar(l).weights(self.horizon)?;
-                self.solve_weights(&weights, dt)
+                self.solve_weights(&weights, dt, ws)
             })
             .collect()
     }
 
-    fn solve_weights(&self, weights: &[f64], dt: f64) -> Result<LtvModel> {
+    fn solve_weights(
+        &self,
+        weights: &[f64],
+        dt: f64,
+        ws: &mut CosmicWorkspace,
+    ) -> Result<LtvModel> {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let (dd, dp) = (d * d, d * p);
         let inv_n = 1.0 / n as f64;
-        let factor = BlockTridiag::laplacian_flat(
+        ws.factor.refactor_laplacian_flat(
             d,
             n,
             |k| &self.gram[k * dd..(k + 1) * dd],
             inv_n,
             weights,
         )?;
-        let mut c: Vec<f64> = self.cross.iter().map(|t| t * inv_n).collect();
-        let mut ws = factor.workspace(p);
-        factor.solve_flat_in_place(&mut c, p, &mut ws);
-        let (a, b): (Vec<_>, Vec<_>) = c
+        ws.rhs.clear();
+        ws.rhs.extend(self.cross.iter().map(|t| t * inv_n));
+        ws.factor.solve_flat_in_place(&mut ws.rhs, p, &mut ws.block);
+        let (a, b): (Vec<_>, Vec<_>) = ws
+            .rhs
             .par_chunks_exact(dp)
             .map(|ck| split_stacked(ck, p, d))
             .unzip();
@@ -426,6 +443,26 @@ impl CosmicStats {
     }
 }
 
+/// Reusable storage for [`CosmicStats::solve_with`]: the block-tridiagonal factorization and the
+/// right-hand side (`N d²` and `N d p` values), so that repeated solves (λ sweeps, tuning) do not
+/// allocate and fault in fresh memory for every λ.
+#[derive(Debug, Clone)]
+pub struct CosmicWorkspace {
+    factor: BlockTridiag,
+    rhs: Vec<f64>,
+    block: BlockTridiagWorkspace,
+}
+
+impl Default for CosmicWorkspace {
+    fn default() -> Self {
+        CosmicWorkspace {
+            factor: BlockTridiag::empty(),
+            rhs: Vec::new(),
+            block: BlockTridiagWorkspace::default(),
+        }
+    }
+}
+
 /// The terms of the COSMIC objective at one model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CosmicCost {
@@ -520,13 +557,13 @@ struct StepBlock<'a> {
 
 impl StepBlock<'_> {
     /// Adds every trajectory's transitions in this range. Trajectory-outer: each run's samples
-    /// stream through once while the block's statistics (a few hundred kB) stay in cache. `dim`
-    /// is d = p + q, a compile-time constant for small d so the rank-1 updates unroll.
-    fn accumulate<N: Dim>(self, dim: N, p: usize, trajectories: &[Trajectory]) {
-        let d = dim.get();
-        let q = d - p;
+    /// stream through once while the block's statistics (a few hundred kB) stay in cache. The
+    /// dimensions are compile-time constants for the common sizes so the rank-1 updates unroll.
+    fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
+        let (p, q) = (p_dim.get(), q_dim.get());
+        let d = p + q;
         let (dd, dp) = (d * d, d * p);
-        let mut small = [0.0; 12];
+        let mut small = [0.0; 16];
         let mut large = Vec::new();
         let v: &mut [f64] = if d <= small.len() {
             &mut small[..d]
@@ -540,25 +577,28 @@ impl StepBlock<'_> {
             let covered = t.len().saturating_sub(self.first).min(self.steps);
             for i in 0..covered {
                 let k = self.first + i;
-                let (xk, uk) = (&x[k * p..(k + 1) * p], &u[k * q..(k + 1) * q]);
-                for (j, vj) in v.iter_mut().enumerate() {
-                    *vj = if j < p { xk[j] } else { uk[j - p] };
-                }
-                let next = &x[(k + 1) * p..(k + 2) * p];
+                let xk = &x[k * p..(k + 2) * p];
+                let uk = &u[k * q..(k + 1) * q];
+                // Constant lengths after monomorphization: plain moves, no memcpy call.
+                v[..p].copy_from_slice(&xk[..p]);
+                v[p..].copy_from_slice(uk);
                 let s = &mut self.gram[i * dd..(i + 1) * dd];
                 for j in 0..d {
                     let vj = v[j];
-                    for (sij, &vi) in s[j * d..j * d + j + 1].iter_mut().zip(v.iter()) {
-                        *sij += vi * vj;
+                    for m in 0..=j {
+                        s[m + j * d] += v[m] * vj;
                     }
                 }
                 let th = &mut self.cross[i * dp..(i + 1) * dp];
-                for (j, &xj) in next.iter().enumerate() {
-                    for (tij, &vi) in th[j * d..(j + 1) * d].iter_mut().zip(v.iter()) {
-                        *tij += vi * xj;
+                let mut xx = 0.0;
+                for j in 0..p {
+                    let xj = xk[p + j];
+                    xx += xj * xj;
+                    for m in 0..d {
+                        th[m + j * d] += v[m] * xj;
                     }
                 }
-                self.target_sq[i] += next.iter().map(|x| x * x).sum::<f64>();
+                self.target_sq[i] += xx;
                 self.count[i] += 1;
             }
         }
@@ -567,6 +607,93 @@ impl StepBlock<'_> {
         }
     }
 }
+
+/// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
+/// and to the runtime `usize` values otherwise.
+macro_rules! with_states_inputs {
+    ($p:expr, $q:expr, |$pn:ident, $qn:ident| $body:expr) => {{
+        use $crate::linalg::small::Const;
+        match ($p, $q) {
+            (1, 1) => {
+                let ($pn, $qn) = (Const::<1>, Const::<1>);
+                $body
+            }
+            (1, 2) => {
+                let ($pn, $qn) = (Const::<1>, Const::<2>);
+                $body
+            }
+            (1, 3) => {
+                let ($pn, $qn) = (Const::<1>, Const::<3>);
+                $body
+            }
+            (2, 1) => {
+                let ($pn, $qn) = (Const::<2>, Const::<1>);
+                $body
+            }
+            (2, 2) => {
+                let ($pn, $qn) = (Const::<2>, Const::<2>);
+                $body
+            }
+            (2, 3) => {
+                let ($pn, $qn) = (Const::<2>, Const::<3>);
+                $body
+            }
+            (3, 1) => {
+                let ($pn, $qn) = (Const::<3>, Const::<1>);
+                $body
+            }
+            (3, 2) => {
+                let ($pn, $qn) = (Const::<3>, Const::<2>);
+                $body
+            }
+            (3, 3) => {
+                let ($pn, $qn) = (Const::<3>, Const::<3>);
+                $body
+            }
+            (4, 1) => {
+                let ($pn, $qn) = (Const::<4>, Const::<1>);
+                $body
+            }
+            (4, 2) => {
+                let ($pn, $qn) = (Const::<4>, Const::<2>);
+                $body
+            }
+            (4, 3) => {
+                let ($pn, $qn) = (Const::<4>, Const::<3>);
+                $body
+            }
+            (5, 1) => {
+                let ($pn, $qn) = (Const::<5>, Const::<1>);
+                $body
+            }
+            (5, 2) => {
+                let ($pn, $qn) = (Const::<5>, Const::<2>);
+                $body
+            }
+            (5, 3) => {
+                let ($pn, $qn) = (Const::<5>, Const::<3>);
+                $body
+            }
+            (6, 1) => {
+                let ($pn, $qn) = (Const::<6>, Const::<1>);
+                $body
+            }
+            (6, 2) => {
+                let ($pn, $qn) = (Const::<6>, Const::<2>);
+                $body
+            }
+            (6, 3) => {
+                let ($pn, $qn) = (Const::<6>, Const::<3>);
+                $body
+            }
+            (p, q) => {
+                let ($pn, $qn): (usize, usize) = (p, q);
+                $body
+            }
+        }
+    }};
+}
+use with_states_inputs;
 
 /// Copies the upper triangle onto the lower one.
 fn mirror_upper(s: &mut [f64], d: usize) {

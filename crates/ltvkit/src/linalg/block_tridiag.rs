@@ -100,6 +100,35 @@ impl BlockTridiag {
         scale: f64,
         weights: &[f64],
     ) -> Result<Self> {
+        let mut factor = BlockTridiag::empty();
+        factor.refactor_laplacian_flat(d, n, gram, scale, weights)?;
+        Ok(factor)
+    }
+
+    /// An empty factorization (no blocks), to be filled by
+    /// [`BlockTridiag::refactor_laplacian_flat`].
+    pub fn empty() -> Self {
+        BlockTridiag {
+            d: 0,
+            n: 0,
+            inverses: Vec::new(),
+            coupling: Vec::new(),
+        }
+    }
+
+    /// [`BlockTridiag::laplacian_flat`] into this factorization, reusing its storage (no
+    /// allocation when the size does not grow): for solvers that refactor often (λ sweeps,
+    /// ADMM with a changing ρ). On error the factorization is left empty.
+    pub fn refactor_laplacian_flat<'a>(
+        &mut self,
+        d: usize,
+        n: usize,
+        gram: impl Fn(usize) -> &'a [f64],
+        scale: f64,
+        weights: &[f64],
+    ) -> Result<()> {
+        self.d = 0;
+        self.n = 0;
         if d == 0 || n == 0 {
             return Err(Error::shape(
                 "block-tridiagonal blocks",
@@ -119,13 +148,20 @@ impl BlockTridiag {
                 what: format!("block-tridiagonal weight {}", k + 1),
             });
         }
-        let inverses = with_dim!(d, |dim| factor_laplacian(dim, n, &gram, scale, weights))?;
-        Ok(BlockTridiag {
-            d,
+        self.inverses.resize(n * d * d, 0.0);
+        with_dim!(d, |dim| factor_laplacian(
+            dim,
             n,
-            inverses,
-            coupling: weights.to_vec(),
-        })
+            &gram,
+            scale,
+            weights,
+            &mut self.inverses
+        ))?;
+        self.coupling.clear();
+        self.coupling.extend_from_slice(weights);
+        self.d = d;
+        self.n = n;
+        Ok(())
     }
 
     /// Number of diagonal blocks N.
@@ -245,11 +281,11 @@ fn factor_laplacian<'a, N: Dim>(
     gram: &impl Fn(usize) -> &'a [f64],
     scale: f64,
     weights: &[f64],
-) -> Result<Vec<f64>> {
+    inverses: &mut [f64],
+) -> Result<()> {
     let d = dim.get();
     let dd = d * d;
-    let mut inverses = vec![0.0; n * dd];
-    let mut r: Vec<f64> = gram(0).iter().map(|g| scale * g).collect();
+    let mut r: Vec<f64> = gram(0)[..dd].iter().map(|g| scale * g).collect();
     let mut t = vec![0.0; dd];
     let mut l_inv = vec![0.0; dd];
     let mut w_block = vec![0.0; dd];
@@ -275,7 +311,7 @@ fn factor_laplacian<'a, N: Dim>(
             }
         }
     }
-    Ok(inverses)
+    Ok(())
 }
 
 /// Forward elimination `y_k = b_k + c_k T_{k-1}⁻¹ y_{k-1}` (storing `z_k = T_k⁻¹ y_k`), then

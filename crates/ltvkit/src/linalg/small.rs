@@ -184,16 +184,32 @@ pub fn gemm_acc(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize, al
     }
 }
 
+/// Inverse of a lower-triangular `n x n` matrix into `out` (lower triangular; the strict upper
+/// triangle is zeroed). The diagonal of `L⁻¹` is `1 / l_ii`, so each of the `n` divisions is done
+/// once and the rest is multiply-adds.
+#[inline(always)]
+pub fn lower_inverse(l: &[f64], n: impl Dim, out: &mut [f64]) {
+    let n = n.get();
+    out[..n * n].fill(0.0);
+    for i in 0..n {
+        out[i + i * n] = 1.0 / l[i + i * n];
+    }
+    for c in 0..n {
+        for i in c + 1..n {
+            let mut s = 0.0;
+            for k in c..i {
+                s += l[i + k * n] * out[k + c * n];
+            }
+            out[i + c * n] = -s * out[i + i * n];
+        }
+    }
+}
+
 /// Inverse of a symmetric positive-definite matrix from its Cholesky factor: `out = L⁻ᵀ L⁻¹`
 /// (exactly symmetric). `scratch` receives `L⁻¹` (both `n x n`).
 #[inline(always)]
 pub fn spd_inverse_from_cholesky(l: &[f64], n: impl Dim, scratch: &mut [f64], out: &mut [f64]) {
-    let size = n.get();
-    scratch[..size * size].fill(0.0);
-    for i in 0..size {
-        scratch[i + i * size] = 1.0;
-    }
-    solve_lower_in_place(l, n, scratch, size);
+    lower_inverse(l, n, scratch);
     gram_transpose(scratch, n, n, out);
 }
 
@@ -260,6 +276,8 @@ mod tests {
         spd_inverse_from_cholesky(l.as_slice(), 4, scratch.as_mut_slice(), inv.as_mut_slice());
         assert!((&a * &inv - DMatrix::identity(4, 4)).norm() < 1e-12);
         assert_eq!(inv, inv.transpose());
+        let l_inv = DMatrix::from_column_slice(4, 4, scratch.as_slice());
+        assert!((&l * &l_inv - DMatrix::identity(4, 4)).norm() < 1e-12);
     }
 
     #[test]
