@@ -116,3 +116,14 @@ fn sweep25(bencher: Bencher, case: Case) {
         .counter(ItemsCount::new(case.steps))
         .bench(|| stats.sweep(&lambdas, 0.01));
 }
+
+/// The same sweep reduced on the fly ([`CosmicStats::sweep_with`]): each model is summarized
+/// (here trivially, by its horizon) and dropped, so memory is reused across λ as in tuning.
+#[divan::bench(args = cases(), sample_count = 10)]
+fn sweep25_reduced(bencher: Bencher, case: Case) {
+    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    let lambdas: Vec<f64> = (0..25).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench(|| stats.sweep_with(&lambdas, 0.01, |_, m| m.horizon()));
+}

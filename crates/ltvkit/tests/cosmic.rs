@@ -451,6 +451,12 @@ fn sweep_equals_individual_solves_in_order() {
         }
         last = Some((cost.fidelity, cost.regularizer));
     }
+    let summaries = stats.sweep_with(&lambdas, DT, |l, m| (l, m.a(7).clone(), regularizer(&m)));
+    for ((l, r), s) in lambdas.iter().zip(&sweep).zip(&summaries) {
+        let (sl, a7, reg) = s.as_ref().unwrap();
+        let model = r.as_ref().unwrap();
+        assert_eq!((sl, a7, *reg), (l, model.a(7), regularizer(model)));
+    }
     let mixed = stats.sweep(&[1.0, -1.0, f64::NAN], DT);
     assert!(mixed[0].is_ok());
     assert!(matches!(mixed[1], Err(Error::InvalidParameter { .. })));

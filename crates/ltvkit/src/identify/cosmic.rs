@@ -118,6 +118,11 @@ impl CosmicStats {
 
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
+        if data.trajectories.is_empty() {
+            return Err(Error::InsufficientData(
+                "dataset has no trajectories".into(),
+            ));
+        }
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
         stats.accumulate_chunk(&data.trajectories)?;
         Ok(stats)
@@ -305,6 +310,27 @@ impl CosmicStats {
             .map_init(CosmicWorkspace::default, |ws, &l| {
                 let weights = Lambda::Scalar(l).weights(self.horizon)?;
                 self.solve_weights(&weights, dt, ws)
+            })
+            .collect()
+    }
+
+    /// A λ sweep that hands each model to `f` (e.g. "validation loss of this model") as soon as
+    /// it is solved and keeps only `f`'s result: the models do not all live at once, so their
+    /// memory is reused across λ (25 live models of N = 1e5 steps are ~5 million small heap
+    /// matrices). Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
+    pub fn sweep_with<T, F>(&self, lambdas: &[f64], dt: f64, f: F) -> Vec<Result<T>>
+    where
+        T: Send,
+        F: Fn(f64, LtvModel) -> T + Sync,
+    {
+        if let Err(e) = self.check_span() {
+            return lambdas.iter().map(|_| Err(e.clone())).collect();
+        }
+        lambdas
+            .par_iter()
+            .map_init(CosmicWorkspace::default, |ws, &l| {
+                let weights = Lambda::Scalar(l).weights(self.horizon)?;
+                Ok(f(l, self.solve_weights(&weights, dt, ws)?))
             })
             .collect()
     }
