@@ -2,7 +2,9 @@
 //! from the raw data, the gradient of f evaluated from the raw data, exact recovery of a known
 //! system, the time-invariant limit, and the algebra of the sufficient statistics.
 
-use ltvkit::identify::cosmic::{regularizer, Cosmic, CosmicParams, CosmicStats, Lambda};
+use ltvkit::identify::cosmic::{
+    regularizer, Cosmic, CosmicParams, CosmicStats, CosmicWorkspace, Lambda,
+};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
 use nalgebra::{DMatrix, DVector};
@@ -449,6 +451,12 @@ fn sweep_equals_individual_solves_in_order() {
         }
         last = Some((cost.fidelity, cost.regularizer));
     }
+    let summaries = stats.sweep_with(&lambdas, DT, |l, m| (l, m.a(7).clone(), regularizer(&m)));
+    for ((l, r), s) in lambdas.iter().zip(&sweep).zip(&summaries) {
+        let (sl, a7, reg) = s.as_ref().unwrap();
+        let model = r.as_ref().unwrap();
+        assert_eq!((sl, a7, *reg), (l, model.a(7), regularizer(model)));
+    }
     let mixed = stats.sweep(&[1.0, -1.0, f64::NAN], DT);
     assert!(mixed[0].is_ok());
     assert!(matches!(mixed[1], Err(Error::InvalidParameter { .. })));
@@ -512,4 +520,20 @@ fn single_step_horizon_is_plain_least_squares() {
     let model = Cosmic::new(1.0).unwrap().fit(&data).unwrap();
     let lti = LtiParams::default().check().unwrap().fit(&data).unwrap();
     assert!(model_distance(&model, &lti) < 1e-12);
+}
+
+/// A workspace reused across problems of different sizes and λ gives the same bits as fresh
+/// solves, and a failed solve does not poison it.
+#[test]
+fn reused_workspace_matches_fresh_solves() {
+    let mut ws = CosmicWorkspace::default();
+    for (seed, p, q, n) in [(1, 2, 1, 300), (2, 4, 2, 40), (3, 1, 1, 500), (4, 2, 1, 10)] {
+        let stats = CosmicStats::from_dataset(&random_dataset(seed, p, q, n, 3)).unwrap();
+        for lambda in [1e-4, 1.0, 1e4] {
+            let l = Lambda::Scalar(lambda);
+            let reused = stats.solve_with(&l, DT, &mut ws).unwrap();
+            assert_eq!(reused, stats.solve(&l, DT).unwrap());
+        }
+        assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
+    }
 }

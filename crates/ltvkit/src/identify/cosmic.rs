@@ -27,7 +27,8 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::Identifier;
-use crate::linalg::BlockTridiag;
+use crate::linalg::small::Dim;
+use crate::linalg::{BlockTridiag, BlockTridiagWorkspace};
 use crate::model::LtvModel;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
@@ -117,6 +118,11 @@ impl CosmicStats {
 
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
+        if data.trajectories.is_empty() {
+            return Err(Error::InsufficientData(
+                "dataset has no trajectories".into(),
+            ));
+        }
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
         stats.accumulate_chunk(&data.trajectories)?;
         Ok(stats)
@@ -151,38 +157,16 @@ impl CosmicStats {
                 if first >= longest {
                     return;
                 }
-                let mut v = vec![0.0; d];
-                for (i, (((s, th), xx), n)) in gram
-                    .chunks_exact_mut(dd)
-                    .zip(cross.chunks_exact_mut(dp))
-                    .zip(target_sq.iter_mut())
-                    .zip(count.iter_mut())
-                    .enumerate()
-                {
-                    let k = first + i;
-                    if k >= longest {
-                        break;
-                    }
-                    let mut added = 0;
-                    for t in trajectories.iter().filter(|t| t.len() > k) {
-                        let x = t.x.as_slice();
-                        v[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
-                        v[p..].copy_from_slice(&t.u.as_slice()[k * (d - p)..(k + 1) * (d - p)]);
-                        let next = &x[(k + 1) * p..(k + 2) * p];
-                        add_outer_upper(s, &v, d);
-                        for (j, &xj) in next.iter().enumerate() {
-                            for (tij, &vi) in th[j * d..(j + 1) * d].iter_mut().zip(&v) {
-                                *tij += vi * xj;
-                            }
-                        }
-                        *xx += next.iter().map(|x| x * x).sum::<f64>();
-                        added += 1;
-                    }
-                    if added > 0 {
-                        mirror_upper(s, d);
-                        *n += added;
-                    }
-                }
+                let steps = count.len().min(longest - first);
+                let block = StepBlock {
+                    first,
+                    steps,
+                    gram,
+                    cross,
+                    target_sq,
+                    count,
+                };
+                with_states_inputs!(p, d - p, |pn, qn| block.accumulate(pn, qn, trajectories));
             });
         self.trajectories += trajectories.len();
         Ok(())
@@ -298,41 +282,80 @@ impl CosmicStats {
 
     /// The COSMIC model for smoothness weights `lambda` over the statistics' horizon.
     pub fn solve(&self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+        self.solve_with(lambda, dt, &mut CosmicWorkspace::default())
+    }
+
+    /// [`CosmicStats::solve`] reusing the factorization and right-hand-side storage of `ws`
+    /// (only the returned model is allocated once `ws` has grown to this size).
+    pub fn solve_with(
+        &self,
+        lambda: &Lambda,
+        dt: f64,
+        ws: &mut CosmicWorkspace,
+    ) -> Result<LtvModel> {
         let weights = lambda.weights(self.horizon)?;
         self.check_span()?;
-        self.solve_weights(&weights, dt)
+        self.solve_weights(&weights, dt, ws)
     }
 
     /// The solutions for several scalar λ (in parallel, results in the order of `lambdas`),
-    /// reusing the statistics and the span check.
+    /// reusing the statistics, the span check, and one workspace per worker thread. Each result
+    /// is bitwise identical to [`CosmicStats::solve`] with that λ, whatever the thread count.
     pub fn sweep(&self, lambdas: &[f64], dt: f64) -> Vec<Result<LtvModel>> {
         if let Err(e) = self.check_span() {
             return lambdas.iter().map(|_| Err(e.clone())).collect();
         }
         lambdas
             .par_iter()
-            .map(|&l| {
+            .map_init(CosmicWorkspace::default, |ws, &l| {
                 let weights = Lambda::Scalar(l).weights(self.horizon)?;
-                self.solve_weights(&weights, dt)
+                self.solve_weights(&weights, dt, ws)
             })
             .collect()
     }
 
-    fn solve_weights(&self, weights: &[f64], dt: f64) -> Result<LtvModel> {
+    /// A λ sweep that hands each model to `f` (e.g. "validation loss of this model") as soon as
+    /// it is solved and keeps only `f`'s result: the models do not all live at once, so their
+    /// memory is reused across λ (25 live models of N = 1e5 steps are ~5 million small heap
+    /// matrices). Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
+    pub fn sweep_with<T, F>(&self, lambdas: &[f64], dt: f64, f: F) -> Vec<Result<T>>
+    where
+        T: Send,
+        F: Fn(f64, LtvModel) -> T + Sync,
+    {
+        if let Err(e) = self.check_span() {
+            return lambdas.iter().map(|_| Err(e.clone())).collect();
+        }
+        lambdas
+            .par_iter()
+            .map_init(CosmicWorkspace::default, |ws, &l| {
+                let weights = Lambda::Scalar(l).weights(self.horizon)?;
+                Ok(f(l, self.solve_weights(&weights, dt, ws)?))
+            })
+            .collect()
+    }
+
+    fn solve_weights(
+        &self,
+        weights: &[f64],
+        dt: f64,
+        ws: &mut CosmicWorkspace,
+    ) -> Result<LtvModel> {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let (dd, dp) = (d * d, d * p);
         let inv_n = 1.0 / n as f64;
-        let factor = BlockTridiag::laplacian_flat(
+        ws.factor.refactor_laplacian_flat(
             d,
             n,
             |k| &self.gram[k * dd..(k + 1) * dd],
             inv_n,
             weights,
         )?;
-        let mut c: Vec<f64> = self.cross.iter().map(|t| t * inv_n).collect();
-        let mut ws = factor.workspace(p);
-        factor.solve_flat_in_place(&mut c, p, &mut ws);
-        let (a, b): (Vec<_>, Vec<_>) = c
+        ws.rhs.clear();
+        ws.rhs.extend(self.cross.iter().map(|t| t * inv_n));
+        ws.factor.solve_flat_in_place(&mut ws.rhs, p, &mut ws.block);
+        let (a, b): (Vec<_>, Vec<_>) = ws
+            .rhs
             .par_chunks_exact(dp)
             .map(|ck| split_stacked(ck, p, d))
             .unzip();
@@ -422,7 +445,7 @@ impl CosmicStats {
                 t.x.ncols(),
             ));
         }
-        if t.x.iter().chain(t.u.iter()).any(|v| !v.is_finite()) {
+        if !all_finite(t.x.as_slice()) || !all_finite(t.u.as_slice()) {
             return Err(Error::NonFinite {
                 what: format!("trajectory {index}"),
             });
@@ -442,6 +465,26 @@ impl CosmicStats {
             self.target_sq.resize(horizon, 0.0);
             self.count.resize(horizon, 0);
             self.horizon = horizon;
+        }
+    }
+}
+
+/// Reusable storage for [`CosmicStats::solve_with`]: the block-tridiagonal factorization and the
+/// right-hand side (`N d²` and `N d p` values), so that repeated solves (λ sweeps, tuning) do not
+/// allocate and fault in fresh memory for every λ.
+#[derive(Debug, Clone)]
+pub struct CosmicWorkspace {
+    factor: BlockTridiag,
+    rhs: Vec<f64>,
+    block: BlockTridiagWorkspace,
+}
+
+impl Default for CosmicWorkspace {
+    fn default() -> Self {
+        CosmicWorkspace {
+            factor: BlockTridiag::empty(),
+            rhs: Vec::new(),
+            block: BlockTridiagWorkspace::default(),
         }
     }
 }
@@ -527,15 +570,156 @@ impl Identifier for Cosmic {
     }
 }
 
-/// `s += v vᵀ` on the upper triangle (column-major `d x d`).
-#[inline]
-fn add_outer_upper(s: &mut [f64], v: &[f64], d: usize) {
-    for (j, &vj) in v.iter().enumerate() {
-        for (sij, &vi) in s[j * d..j * d + j + 1].iter_mut().zip(v) {
-            *sij += vi * vj;
+/// The statistics of a contiguous range of steps `first .. first + steps`, owned by one
+/// parallel task.
+struct StepBlock<'a> {
+    first: usize,
+    steps: usize,
+    gram: &'a mut [f64],
+    cross: &'a mut [f64],
+    target_sq: &'a mut [f64],
+    count: &'a mut [usize],
+}
+
+impl StepBlock<'_> {
+    /// Adds every trajectory's transitions in this range. Trajectory-outer: each run's samples
+    /// stream through once while the block's statistics (a few hundred kB) stay in cache. The
+    /// dimensions are compile-time constants for the common sizes so the rank-1 updates unroll.
+    fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
+        let (p, q) = (p_dim.get(), q_dim.get());
+        let d = p + q;
+        let (dd, dp) = (d * d, d * p);
+        let mut small = [0.0; 16];
+        let mut large = Vec::new();
+        let v: &mut [f64] = if d <= small.len() {
+            &mut small[..d]
+        } else {
+            large.resize(d, 0.0);
+            &mut large
+        };
+        for t in trajectories {
+            let x = t.x.as_slice();
+            let u = t.u.as_slice();
+            let covered = t.len().saturating_sub(self.first).min(self.steps);
+            for i in 0..covered {
+                let k = self.first + i;
+                let xk = &x[k * p..(k + 2) * p];
+                let uk = &u[k * q..(k + 1) * q];
+                // Constant lengths after monomorphization: plain moves, no memcpy call.
+                v[..p].copy_from_slice(&xk[..p]);
+                v[p..].copy_from_slice(uk);
+                let s = &mut self.gram[i * dd..(i + 1) * dd];
+                for j in 0..d {
+                    let vj = v[j];
+                    for m in 0..=j {
+                        s[m + j * d] += v[m] * vj;
+                    }
+                }
+                let th = &mut self.cross[i * dp..(i + 1) * dp];
+                let mut xx = 0.0;
+                for j in 0..p {
+                    let xj = xk[p + j];
+                    xx += xj * xj;
+                    for m in 0..d {
+                        th[m + j * d] += v[m] * xj;
+                    }
+                }
+                self.target_sq[i] += xx;
+                self.count[i] += 1;
+            }
+        }
+        for s in self.gram.chunks_exact_mut(dd).take(self.steps) {
+            mirror_upper(s, d);
         }
     }
 }
+
+/// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
+/// and to the runtime `usize` values otherwise.
+macro_rules! with_states_inputs {
+    ($p:expr, $q:expr, |$pn:ident, $qn:ident| $body:expr) => {{
+        use $crate::linalg::small::Const;
+        match ($p, $q) {
+            (1, 1) => {
+                let ($pn, $qn) = (Const::<1>, Const::<1>);
+                $body
+            }
+            (1, 2) => {
+                let ($pn, $qn) = (Const::<1>, Const::<2>);
+                $body
+            }
+            (1, 3) => {
+                let ($pn, $qn) = (Const::<1>, Const::<3>);
+                $body
+            }
+            (2, 1) => {
+                let ($pn, $qn) = (Const::<2>, Const::<1>);
+                $body
+            }
+            (2, 2) => {
+                let ($pn, $qn) = (Const::<2>, Const::<2>);
+                $body
+            }
+            (2, 3) => {
+                let ($pn, $qn) = (Const::<2>, Const::<3>);
+                $body
+            }
+            (3, 1) => {
+                let ($pn, $qn) = (Const::<3>, Const::<1>);
+                $body
+            }
+            (3, 2) => {
+                let ($pn, $qn) = (Const::<3>, Const::<2>);
+                $body
+            }
+            (3, 3) => {
+                let ($pn, $qn) = (Const::<3>, Const::<3>);
+                $body
+            }
+            (4, 1) => {
+                let ($pn, $qn) = (Const::<4>, Const::<1>);
+                $body
+            }
+            (4, 2) => {
+                let ($pn, $qn) = (Const::<4>, Const::<2>);
+                $body
+            }
+            (4, 3) => {
+                let ($pn, $qn) = (Const::<4>, Const::<3>);
+                $body
+            }
+            (5, 1) => {
+                let ($pn, $qn) = (Const::<5>, Const::<1>);
+                $body
+            }
+            (5, 2) => {
+                let ($pn, $qn) = (Const::<5>, Const::<2>);
+                $body
+            }
+            (5, 3) => {
+                let ($pn, $qn) = (Const::<5>, Const::<3>);
+                $body
+            }
+            (6, 1) => {
+                let ($pn, $qn) = (Const::<6>, Const::<1>);
+                $body
+            }
+            (6, 2) => {
+                let ($pn, $qn) = (Const::<6>, Const::<2>);
+                $body
+            }
+            (6, 3) => {
+                let ($pn, $qn) = (Const::<6>, Const::<3>);
+                $body
+            }
+            (p, q) => {
+                let ($pn, $qn): (usize, usize) = (p, q);
+                $body
+            }
+        }
+    }};
+}
+use with_states_inputs;
 
 /// Copies the upper triangle onto the lower one.
 fn mirror_upper(s: &mut [f64], d: usize) {
@@ -544,6 +728,13 @@ fn mirror_upper(s: &mut [f64], d: usize) {
             s[i + j * d] = s[j + i * d];
         }
     }
+}
+
+/// Finiteness of every value, in branch-free chunks (vectorizes; it runs over all the data).
+fn all_finite(values: &[f64]) -> bool {
+    values
+        .chunks(64)
+        .all(|c| c.iter().fold(true, |ok, v| ok & v.is_finite()))
 }
 
 fn add_into(a: &mut [f64], b: &[f64]) {
