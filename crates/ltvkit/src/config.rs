@@ -408,6 +408,9 @@ pub struct TuningConfig {
     pub tvera_pq: Vec<usize>,
     /// TVOKID observer orders.
     pub tvokid_order: Vec<usize>,
+    /// TVOKID Hankel sizes p = q, searched jointly with the observer order: the realization
+    /// step needs its own size as much as TVERA does.
+    pub tvokid_pq: Vec<usize>,
 }
 
 impl Default for TuningConfig {
@@ -424,7 +427,8 @@ impl Default for TuningConfig {
                 points: 17,
             },
             tvera_pq: vec![4, 6, 8, 10, 15, 20],
-            tvokid_order: vec![4, 6, 8, 10, 15],
+            tvokid_order: vec![2, 4, 6, 8, 10, 15],
+            tvokid_pq: vec![10, 20],
         }
     }
 }

@@ -265,11 +265,12 @@ fn settings(results: &StudyResults) -> Vec<String> {
         split("test", &c.splits.test),
         split("ensemble", &c.splits.ensemble),
         format!(
-            "tuning grids: COSMIC λ {}, LTVModels λ {}, TVERA p = q ∈ {:?}, TVOKID o ∈ {:?}",
+            "tuning grids: COSMIC λ {}, LTVModels λ {}, TVERA p = q ∈ {:?}, TVOKID o ∈ {:?} x p = q ∈ {:?}",
             grid(&t.cosmic_lambda),
             grid(&t.tv_lambda),
             t.tvera_pq,
-            t.tvokid_order
+            t.tvokid_order,
+            t.tvokid_pq
         ),
         format!(
             "LQR: q_x = {}, q_v/q_x = {}, r/q_x = {}; reference r1(t) = {}; initial conditions {}",

@@ -43,6 +43,7 @@ pub fn quick_config(config: &Config) -> Config {
     t.tv_lambda.points = t.tv_lambda.points.min(5);
     t.tvera_pq.truncate(2);
     t.tvokid_order.truncate(2);
+    t.tvokid_pq.truncate(1);
     c
 }
 
@@ -324,20 +325,24 @@ fn fit_tvera(config: &Config, d: &ScenarioData) -> Fitted {
 
 fn fit_tvokid(config: &Config, d: &ScenarioData) -> Fitted {
     let started = Instant::now();
-    let grid: Vec<TvokidParams> = config
-        .tuning
-        .tvokid_order
+    let t = &config.tuning;
+    let grid: Vec<TvokidParams> = t
+        .tvokid_pq
         .iter()
-        .map(|&o| TvokidParams {
-            observer_order: o,
-            ..TvokidParams::default()
+        .flat_map(|&pq| {
+            t.tvokid_order.iter().map(move |&o| TvokidParams {
+                p: pq,
+                q: pq,
+                observer_order: o,
+                ..TvokidParams::default()
+            })
         })
         .collect();
     choose(
         "TVERA/TVOKID",
         "tvokid",
         &grid,
-        |p| format!("o={}", p.observer_order),
+        |p| format!("o={} p=q={}", p.observer_order, p.p),
         |p| p.check()?.fit(&d.ensemble),
         &d.validation,
         started,
