@@ -40,16 +40,22 @@ fn compare(best: f64, name: &str, other: f64) -> String {
     if best == 0.0 {
         return format!("against {} for {name}", value(other));
     }
-    if best < other {
+    let (factor, direction) = if best < other {
+        (other / best, "lower")
+    } else {
+        (best / other, "higher")
+    };
+    // Near-equal values read better as a percentage than as "1.00×".
+    if factor < 1.05 {
         format!(
-            "{}× lower than {name} ({})",
-            ratio(other / best),
+            "{:.1} % {direction} than {name} ({})",
+            (factor - 1.0) * 100.0,
             value(other)
         )
     } else {
         format!(
-            "{}× higher than {name} ({})",
-            ratio(best / other),
+            "{}× {direction} than {name} ({})",
+            ratio(factor),
             value(other)
         )
     }
@@ -213,6 +219,7 @@ mod tests {
     fn comparisons_read_correctly() {
         assert_eq!(compare(0.01, "B", 0.05), "5.00× lower than B (0.0500)");
         assert_eq!(compare(0.3, "B", 0.1), "3.00× higher than B (0.1000)");
+        assert_eq!(compare(0.1810, "B", 0.1807), "0.2 % higher than B (0.1807)");
         assert_eq!(compare(0.10001, "B", 0.1), "equal to B (0.1000)");
         assert_eq!(compare(0.0, "B", 0.1), "against 0.1000 for B");
     }
