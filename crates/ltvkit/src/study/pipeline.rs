@@ -245,24 +245,27 @@ fn fit_cosmic(
         Err(e) => return failed(name, key, e.to_string()),
     };
     let grid = config.tuning.cosmic_lambda.values();
-    let fit = |&lambda: &f64| stats.solve(&Lambda::Scalar(lambda), train.dt);
+    // One solve per λ, shared by the tuning and the λ-sweep figure.
+    let models = stats.sweep(&grid, train.dt);
+    let indices: Vec<usize> = (0..grid.len()).collect();
     let fitted = choose(
         name,
         key,
-        &grid,
-        |l| format!("lambda={l:.0e}"),
-        fit,
+        &indices,
+        |&i| format!("lambda={:.0e}", grid[i]),
+        |&i| models[i].clone(),
         &d.validation,
         started,
     );
     if let Some(sweep) = sweep {
         *sweep = grid
             .iter()
+            .zip(&models)
             .zip(&fitted.tuning)
-            .filter_map(|(&lambda, point)| {
-                let model = stats.solve(&Lambda::Scalar(lambda), train.dt).ok()?;
-                let cost = stats.cost(&model, &Lambda::Scalar(lambda)).ok()?;
-                let tracking_rmse = track(&d.plant, &model, &config.control, config.seed)
+            .filter_map(|((&lambda, model), point)| {
+                let model = model.as_ref().ok()?;
+                let cost = stats.cost(model, &Lambda::Scalar(lambda)).ok()?;
+                let tracking_rmse = track(&d.plant, model, &config.control, config.seed)
                     .ok()
                     .map(|t| t.stats.rmse);
                 Some(LambdaPoint {
