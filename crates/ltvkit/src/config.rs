@@ -112,9 +112,21 @@ impl Default for PlantConfig {
     }
 }
 
+/// The most RK4 nodes a plant may precompute, `N (2 substeps + 1)` of 32 bytes each: 2^25
+/// nodes are 1 GiB. The defaults need 21 000; a horizon, sample time or substep count that
+/// exceeds this is almost certainly a typo, and would otherwise abort on allocation.
+pub const MAX_PLANT_NODES: usize = 1 << 25;
+
 /// Whole number of sample periods in `length` seconds, or an error naming `field`.
 pub fn steps_in(length: f64, dt: f64, field: &str) -> Result<usize> {
     let ratio = length / dt;
+    // Beyond 2^53 an f64 cannot tell whole multiples apart (and the count would not fit a plant).
+    if ratio.is_finite() && ratio >= (1u64 << 53) as f64 {
+        return Err(Error::Config(format!(
+            "plant.{field} = {length} s is {ratio:e} sample periods of plant.dt = {dt} s, \
+             too many to simulate"
+        )));
+    }
     let steps = ratio.round();
     if !(ratio.is_finite() && steps >= 1.0 && (ratio - steps).abs() <= 1e-9 * steps.max(1.0)) {
         return Err(Error::Config(format!(
@@ -193,8 +205,22 @@ impl PlantConfig {
                 )));
             }
         }
-        self.steps()?;
+        let steps = self.steps()?;
         self.frame_steps()?;
+        let nodes = self
+            .substeps
+            .checked_mul(2)
+            .and_then(|s| s.checked_add(1))
+            .and_then(|per_step| per_step.checked_mul(steps));
+        if nodes.is_none_or(|n| n > MAX_PLANT_NODES) {
+            return Err(Error::Config(format!(
+                "plant.horizon / plant.dt = {steps} steps of plant.substeps = {} RK4 substeps \
+                 need {} integration nodes, more than the limit of {MAX_PLANT_NODES} \
+                 (check plant.horizon, plant.dt and plant.substeps)",
+                self.substeps,
+                nodes.map_or_else(|| "too many".to_string(), |n| n.to_string()),
+            )));
+        }
         Ok(())
     }
 }
@@ -382,7 +408,28 @@ pub struct LogGrid {
     pub points: usize,
 }
 
+/// The most points a λ grid may have: every point is a fit, and far fewer resolve the
+/// validation loss curve (the defaults use 25 and 17).
+pub const MAX_GRID_POINTS: usize = 10_000;
+
 impl LogGrid {
+    /// Checks finite bounds and at most [`MAX_GRID_POINTS`] points; `name` is the config key.
+    pub fn validate(&self, name: &str) -> Result<()> {
+        if !(self.start.is_finite() && self.stop.is_finite()) {
+            return Err(Error::Config(format!(
+                "{name}: the log10 bounds must be finite, got start = {} and stop = {}",
+                self.start, self.stop
+            )));
+        }
+        if self.points > MAX_GRID_POINTS {
+            return Err(Error::Config(format!(
+                "{name}.points = {} exceeds the limit of {MAX_GRID_POINTS}",
+                self.points
+            )));
+        }
+        Ok(())
+    }
+
     pub fn values(&self) -> Vec<f64> {
         match self.points {
             0 => vec![],
@@ -436,7 +483,9 @@ impl Default for TuningConfig {
 impl Config {
     /// Checks every section that has constraints.
     pub fn validate(&self) -> Result<()> {
-        self.plant.validate()
+        self.plant.validate()?;
+        self.tuning.cosmic_lambda.validate("tuning.cosmic_lambda")?;
+        self.tuning.tv_lambda.validate("tuning.tv_lambda")
     }
 }
 
