@@ -537,6 +537,36 @@ fn config_errors_name_file_and_key() {
             &["plant.horizon", "multiple of plant.dt"],
         ),
         ("negative.toml", "[plant]\nmass = -1.0\n", &["plant.mass"]),
+        // Sizes that used to abort on allocation (capacity overflow or out of memory).
+        (
+            "tiny_dt.toml",
+            "[plant]\ndt = 1e-300\n",
+            &["plant.horizon", "sample periods", "too many"],
+        ),
+        (
+            "long.toml",
+            "[plant]\nhorizon = 1e7\n",
+            &["1000000000 steps", "integration nodes", "limit"],
+        ),
+        (
+            "substeps.toml",
+            "[plant]\nhorizon = 0.1\nframe_length = 0.1\nsubsteps = 100000000000\n",
+            &[
+                "plant.substeps = 100000000000",
+                "integration nodes",
+                "limit",
+            ],
+        ),
+        (
+            "grid_points.toml",
+            "[tuning.tv_lambda]\nstart = -1.0\nstop = 1.0\npoints = 1000000000000\n",
+            &["tuning.tv_lambda.points", "limit"],
+        ),
+        (
+            "grid_nan.toml",
+            "[tuning.cosmic_lambda]\nstart = nan\nstop = 1.0\npoints = 3\n",
+            &["tuning.cosmic_lambda", "finite"],
+        ),
     ];
     for (name, text, needles) in cases {
         let path = dir.path().join(name);
@@ -708,4 +738,90 @@ fn ragged_data_cannot_be_written_as_npz() {
         ],
     );
     out.assert_intact();
+}
+
+/// Absurd sizes and non-finite settings are one-line errors: they used to abort on allocation,
+/// overflow (a panic in debug builds), or silently read NaN as "automatic".
+#[test]
+fn absurd_sizes_and_non_finite_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = valid_dataset(dir.path(), "d.npz");
+    let data = data.to_str().unwrap();
+    let max = usize::MAX.to_string();
+    let out = Sentinel::new(dir.path(), "m.npz");
+    let identify = |method: &str, extra: &[&str]| {
+        let mut args = vec!["identify", "--method", method, "--data", data];
+        args.extend(extra);
+        args.extend(["--out", out.arg()]);
+        ltvkit(dir.path(), &args)
+    };
+    let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "tv",
+            vec!["--lambda", "0.1", "--set", "anderson=100000"],
+            vec!["`anderson`", "at most 100", "100000"],
+        ),
+        (
+            "tv",
+            vec!["--lambda", "0.1", "--set", "rho=nan"],
+            vec!["--set rho=nan", "finite number"],
+        ),
+        (
+            "tv",
+            vec!["--lambda", "NaN"],
+            vec!["`lambda`", "finite and > 0", "NaN"],
+        ),
+        (
+            "tv",
+            vec!["--set", "lambda=inf"],
+            vec!["`lambda`", "finite and > 0", "inf"],
+        ),
+        (
+            "cosmic",
+            vec!["--tune", data, "--grid", "1:0:0"],
+            vec!["--grid `1:0:0`", "number of points", "between 1 and 10000"],
+        ),
+        (
+            "cosmic",
+            vec!["--tune", data, "--grid", "0:1:1000000000000"],
+            vec!["--grid `0:1:1000000000000`", "between 1 and 10000"],
+        ),
+        (
+            "tv",
+            vec!["--tune", data, "--grid", "nan:1:3"],
+            vec!["--grid `nan:1:3`", "finite"],
+        ),
+    ];
+    for (method, extra, needles) in &cases {
+        fails_with(&identify(method, extra), needles);
+        out.assert_intact();
+    }
+    let sizes = format!("p={max},q={max}");
+    for method in ["tvera", "tvokid"] {
+        fails_with(
+            &identify(method, &["--set", &sizes]),
+            &["the ensemble has 3 steps", "p + q + 1"],
+        );
+        out.assert_intact();
+    }
+    for (forced, free) in [(max.as_str(), "0"), ("1", max.as_str())] {
+        let run = ltvkit(
+            dir.path(),
+            &[
+                "simulate",
+                "--scenario",
+                "ltv",
+                "--split",
+                "train",
+                "--trajectories",
+                forced,
+                "--free",
+                free,
+                "--out",
+                out.arg(),
+            ],
+        );
+        fails_with(&run, &["`trajectories`", "limit", "values in one dataset"]);
+        out.assert_intact();
+    }
 }

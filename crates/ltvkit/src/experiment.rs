@@ -147,6 +147,10 @@ pub fn rng_for(
     rng
 }
 
+/// The most values (states and inputs) one generated dataset may hold: 2^28 values are 2 GiB.
+/// The default splits hold at most 80 runs of 3002 values.
+pub const MAX_DATASET_VALUES: usize = 1 << 28;
+
 /// The split of `config` for `scenario`, with the master seed `config.seed`.
 pub fn generate(config: &Config, scenario: Scenario, split: Split) -> Result<Dataset> {
     generate_with(config, scenario, split, config.seed, None, None)
@@ -182,10 +186,25 @@ pub fn generate_on(
     check_excitation(&config.excitation)?;
     let forced = forced.unwrap_or(split_config.forced);
     let free = free.unwrap_or(split_config.free);
-    if forced + free == 0 {
+    if forced == 0 && free == 0 {
         return Err(Error::InsufficientData(format!(
             "split {split} has no trajectories (forced = 0, free = 0)"
         )));
+    }
+    // Each trajectory holds (N + 1) states of 2 values and N inputs: 3 N + 2 values.
+    let per_trajectory = 3 * plant.steps() + 2;
+    let values = forced
+        .checked_add(free)
+        .and_then(|runs| runs.checked_mul(per_trajectory));
+    if values.is_none_or(|v| v > MAX_DATASET_VALUES) {
+        return Err(Error::param(
+            "trajectories",
+            format!(
+                "forced = {forced} and free = {free} runs of {} steps exceed the limit of \
+                 {MAX_DATASET_VALUES} values in one dataset",
+                plant.steps()
+            ),
+        ));
     }
     let job = Job {
         plant,

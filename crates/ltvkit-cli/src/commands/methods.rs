@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde_json::{Map, Value};
 
-use ltvkit::config::LogGrid;
+use ltvkit::config::{LogGrid, MAX_GRID_POINTS};
 use ltvkit::identify::cosmic::{CosmicParams, CosmicStats, Lambda};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::identify::tv::{self, TvParams};
@@ -73,6 +73,11 @@ fn tv_params(lambda: Option<f64>, settings: &mut Settings, context: &str) -> Cli
     let mut refit = Map::new();
     let mut refit_on = None;
     for (key, text) in settings.drain() {
+        // JSON has no NaN or infinity: such a value would arrive as `null`, which an optional
+        // field (`rho`) would silently read as "automatic".
+        if text.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+            bail!("{context}: --set {key}={text}: expected a finite number");
+        }
         let value = scalar(&text);
         if key == "refit" {
             match value {
@@ -91,11 +96,13 @@ fn tv_params(lambda: Option<f64>, settings: &mut Settings, context: &str) -> Cli
         }
         object.insert("refit".into(), Value::Object(refit));
     }
+    let mut params = serde_json::from_value::<TvParams>(Value::Object(object))
+        .map_err(|e| CliError::new(format!("{context}: --set: {e}")))?;
+    // Set after parsing (not through JSON) so that a NaN λ reaches `check` and its message.
     if let Some(l) = lambda {
-        object.insert("lambda".into(), json_number(l));
+        params.lambda = l;
     }
-    serde_json::from_value::<TvParams>(Value::Object(object))
-        .map_err(|e| CliError::new(format!("{context}: --set: {e}")))
+    Ok(params)
 }
 
 /// `"true"` / numbers / anything else as JSON, for serde-backed parameter structs.
@@ -253,8 +260,11 @@ fn parse_log_grid(text: &str) -> CliResult<Vec<f64>> {
         stop: b.trim().parse().map_err(|_| bad())?,
         points: n.trim().parse().map_err(|_| bad())?,
     };
-    if grid.points == 0 || !grid.start.is_finite() || !grid.stop.is_finite() {
-        return Err(bad());
+    if !grid.start.is_finite() || !grid.stop.is_finite() {
+        bail!("--grid `{text}`: the log10 bounds a and b must be finite numbers");
+    }
+    if grid.points == 0 || grid.points > MAX_GRID_POINTS {
+        bail!("--grid `{text}`: the number of points n must be between 1 and {MAX_GRID_POINTS}");
     }
     Ok(grid.values())
 }

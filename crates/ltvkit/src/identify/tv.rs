@@ -95,7 +95,8 @@ pub struct TvParams {
     /// Anderson acceleration memory (0 turns it off). Default 5: extrapolating the ADMM
     /// fixed-point iteration from its last 5 steps, with a safeguard that falls back to the
     /// plain step whenever the fixed-point residual grows, cuts the iteration count several
-    /// times on the slowly converging single-trajectory problems.
+    /// times on the slowly converging single-trajectory problems. At most
+    /// [`MAX_ANDERSON_MEMORY`].
     pub anderson: usize,
     /// Debiasing refit between detected change points; `None` (default) returns the TV solution.
     pub refit: Option<RefitParams>,
@@ -118,6 +119,10 @@ impl Default for TvParams {
         }
     }
 }
+
+/// Largest accepted Anderson memory: the solver keeps `2 m` copies of the iterate (and an
+/// `m x m` Gram matrix), and memories beyond a few tens do not accelerate further.
+pub const MAX_ANDERSON_MEMORY: usize = 100;
 
 fn positive(name: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
@@ -158,6 +163,15 @@ impl TvParams {
         }
         if self.adapt_interval == 0 {
             return Err(Error::param("adapt_interval", "must be at least 1"));
+        }
+        if self.anderson > MAX_ANDERSON_MEMORY {
+            return Err(Error::param(
+                "anderson",
+                format!(
+                    "memory must be at most {MAX_ANDERSON_MEMORY}, got {}",
+                    self.anderson
+                ),
+            ));
         }
         if let Some(r) = &self.refit {
             if !(r.threshold.is_finite() && r.threshold >= 0.0) {
@@ -327,7 +341,12 @@ pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<L
 
 /// [`sweep`] with the diagnostics of every fit.
 pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<TvFit>> {
-    let stats = match prepare(data) {
+    // The settings other than λ are checked before the solver allocates its workspace.
+    let settings = TvParams {
+        lambda: 1.0,
+        ..*params
+    };
+    let stats = match settings.check().and_then(|_| prepare(data)) {
         Ok(s) => s,
         Err(e) => return lambdas.iter().map(|_| Err(e.clone())).collect(),
     };

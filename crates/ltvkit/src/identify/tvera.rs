@@ -55,7 +55,7 @@ impl TveraParams {
             order: self.order,
         };
         hankel.check()?;
-        let window = self.window.unwrap_or(self.p + self.q + 1);
+        let window = self.window.unwrap_or(hankel.max_lag().saturating_add(1));
         if window < hankel.max_lag() {
             return Err(Error::param(
                 "window",
@@ -81,7 +81,9 @@ pub struct HankelShape {
 impl HankelShape {
     /// The largest lag `k - i` of a Markov parameter the realization reads.
     pub fn max_lag(&self) -> usize {
-        self.p + self.q
+        // Saturating: sizes come from users, and an absurd one must fail the checks, not
+        // overflow on the way to them.
+        self.p.saturating_add(self.q)
     }
 
     /// `p, q, order >= 1`.
@@ -109,25 +111,25 @@ impl HankelShape {
     fn check_sizes(&self, m: usize, r: usize, horizon: usize, free_runs: usize) -> Result<()> {
         self.check()?;
         let n = self.order;
-        if self.p * m < n {
+        if self.p.saturating_mul(m) < n {
             return Err(Error::param(
                 "p",
                 format!(
                     "p·m = {}·{m} = {} is below the order n = {n}: the shifted observability \
                      matrix cannot have rank n",
                     self.p,
-                    self.p * m
+                    self.p.saturating_mul(m)
                 ),
             ));
         }
-        if self.q * r < n {
+        if self.q.saturating_mul(r) < n {
             return Err(Error::param(
                 "q",
                 format!(
                     "q·r = {}·{r} = {} is below the order n = {n}: the Hankel matrix cannot \
                      have rank n",
                     self.q,
-                    self.q * r
+                    self.q.saturating_mul(r)
                 ),
             ));
         }
@@ -140,13 +142,12 @@ impl HankelShape {
                 ),
             ));
         }
-        if horizon < self.p + self.q + 1 {
+        let needed = self.max_lag().saturating_add(1);
+        if horizon < needed {
             return Err(Error::InsufficientData(format!(
                 "the ensemble has {horizon} steps; TVERA with p = {}, q = {} needs at least \
-                 p + q + 1 = {}",
-                self.p,
-                self.q,
-                self.p + self.q + 1
+                 p + q + 1 = {needed}",
+                self.p, self.q,
             )));
         }
         if free_runs < n {

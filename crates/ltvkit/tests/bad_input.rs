@@ -1,0 +1,144 @@
+//! Absurd sizes from user input are errors naming the setting, never an allocation abort,
+//! a capacity-overflow panic or an integer overflow.
+
+use ltvkit::config::{Config, LogGrid, MAX_GRID_POINTS, MAX_PLANT_NODES};
+use ltvkit::experiment::{generate_with, Split, MAX_DATASET_VALUES};
+use ltvkit::identify::tv::{self, TvParams, MAX_ANDERSON_MEMORY};
+use ltvkit::identify::tvera::TveraParams;
+use ltvkit::identify::tvokid::TvokidParams;
+use ltvkit::plant::{Plant, Scenario};
+use ltvkit::{Dataset, Identifier, Trajectory};
+use nalgebra::DMatrix;
+
+fn message<T: std::fmt::Debug>(r: ltvkit::Result<T>) -> String {
+    r.unwrap_err().to_string()
+}
+
+/// Two forced runs of 5 steps (p = 2, q = 1) and two free ones.
+fn small_ensemble() -> Dataset {
+    let run = |l: usize, free: bool| {
+        let x = DMatrix::from_fn(2, 6, |i, k| ((l * 7 + k * 3 + i) % 5) as f64 - 2.0);
+        let u = if free {
+            DMatrix::zeros(1, 5)
+        } else {
+            DMatrix::from_fn(1, 5, |_, k| ((l + k) % 3) as f64 - 1.0)
+        };
+        Trajectory::new(x, u).unwrap().with_free(free)
+    };
+    Dataset::new(
+        vec![run(0, false), run(1, false), run(2, true), run(3, true)],
+        0.1,
+        0.0,
+    )
+    .unwrap()
+}
+
+#[test]
+fn plant_sizes_beyond_the_node_budget_are_config_errors() {
+    let mut tiny_dt = Config::default().plant;
+    tiny_dt.dt = 1e-300;
+    let err = message(Plant::new(Scenario::Ltv, &tiny_dt));
+    assert!(
+        err.contains("plant.horizon") && err.contains("too many"),
+        "{err}"
+    );
+
+    let mut long = Config::default().plant;
+    long.horizon = 1e7;
+    let err = message(Plant::new(Scenario::Nl, &long));
+    assert!(
+        err.contains("1000000000 steps") && err.contains(&MAX_PLANT_NODES.to_string()),
+        "{err}"
+    );
+
+    let mut substeps = Config::default().plant;
+    substeps.substeps = usize::MAX;
+    let err = message(Plant::new(Scenario::Reconfig, &substeps));
+    assert!(err.contains("plant.substeps"), "{err}");
+
+    // Just inside the budget still builds: 1000 steps of (2 * 16 000 + 1) nodes.
+    let mut inside = Config::default().plant;
+    inside.substeps = MAX_PLANT_NODES / 1000 / 2 - 1;
+    assert!(Plant::new(Scenario::Ltv, &inside).is_ok());
+}
+
+#[test]
+fn trajectory_counts_beyond_the_dataset_budget_are_errors() {
+    let config = Config::default();
+    for (forced, free) in [(usize::MAX, 0), (1, usize::MAX), (MAX_DATASET_VALUES, 0)] {
+        let err = message(generate_with(
+            &config,
+            Scenario::Ltv,
+            Split::Train,
+            1,
+            Some(forced),
+            Some(free),
+        ));
+        assert!(
+            err.contains("`trajectories`") && err.contains(&MAX_DATASET_VALUES.to_string()),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn grid_validation_names_the_key() {
+    let mut config = Config::default();
+    config.tuning.tv_lambda.points = MAX_GRID_POINTS + 1;
+    let err = message(config.validate());
+    assert!(err.contains("tuning.tv_lambda.points"), "{err}");
+    let nan = LogGrid {
+        start: f64::NAN,
+        stop: 1.0,
+        points: 3,
+    };
+    let err = message(nan.validate("tuning.cosmic_lambda"));
+    assert!(
+        err.contains("tuning.cosmic_lambda") && err.contains("finite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn anderson_memory_is_bounded_before_anything_is_allocated() {
+    let huge = TvParams {
+        anderson: 1 << 40,
+        ..TvParams::default()
+    };
+    let err = message(huge.check());
+    assert!(err.contains("`anderson`"), "{err}");
+    // The sweep checks the settings before it builds the solver's workspace.
+    let data = small_ensemble();
+    let fits = tv::sweep(&data, &[0.1, 1.0], &huge);
+    assert_eq!(fits.len(), 2);
+    for fit in fits {
+        assert!(message(fit).contains("`anderson`"));
+    }
+    let at_limit = TvParams {
+        anderson: MAX_ANDERSON_MEMORY,
+        ..TvParams::default()
+    };
+    assert!(at_limit.check().is_ok());
+}
+
+#[test]
+fn huge_hankel_sizes_fail_the_data_checks_without_overflow() {
+    let data = small_ensemble();
+    let tvera = TveraParams {
+        p: usize::MAX,
+        q: usize::MAX,
+        ..TveraParams::default()
+    };
+    let err = message(tvera.check().and_then(|t| t.fit(&data)));
+    assert!(
+        err.contains("has 5 steps") && err.contains("p + q + 1"),
+        "{err}"
+    );
+    let tvokid = TvokidParams {
+        p: usize::MAX,
+        q: 2,
+        ..TvokidParams::default()
+    };
+    let err = message(tvokid.check().and_then(|t| t.fit(&data)));
+    assert!(err.contains("p + q + 1"), "{err}");
+}
