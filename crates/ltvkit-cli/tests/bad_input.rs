@@ -6,7 +6,10 @@ mod common;
 use std::fs;
 use std::path::Path;
 
-use common::{dataset_arrays, fails_with, ltvkit, ok, write_npz, write_small_model, Arr, Sentinel};
+use common::{
+    dataset_arrays, fails_with, ltvkit, ltvkit_line, ok, write_npz, write_small_model, Arr,
+    Sentinel,
+};
 
 /// Converts `input` to a CSV over a sentinel and checks the failure names `needles`.
 fn convert_fails(dir: &Path, input: &Path, needles: &[&str]) {
@@ -660,56 +663,22 @@ fn bad_arguments_and_output_paths() {
     );
     fails_with(&run, &["no trajectories"]);
     out.assert_intact();
-    let run = ltvkit(
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--out",
-            "data.txt",
-        ],
+        "simulate --scenario ltv --split train --out data.txt",
     );
     fails_with(&run, &["data.txt", "unsupported extension `.txt`"]);
-    let run = ltvkit(
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "nominal-lti",
-            "--out",
-            "m.csv",
-        ],
+        "baseline --scenario ltv --kind nominal-lti --out m.csv",
     );
     fails_with(&run, &["m.csv", "models are stored as .npz"]);
-    let run = ltvkit(
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "test",
-            "--out",
-            "no/such/dir/d.npz",
-        ],
+        "simulate --scenario ltv --split test --out no/such/dir/d.npz",
     );
     fails_with(&run, &["no/such/dir/d.npz", "cannot create output file"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--bogus",
-        ],
-    );
+    let run = ltvkit_line(dir.path(), "simulate --scenario ltv --split train --bogus");
     fails_with(&run, &["--bogus"]);
     assert!(!dir.path().join("data.txt").exists() && !dir.path().join("m.csv").exists());
 }

@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 use ltvkit::{Config, LtvModel};
 use ltvkit_cli::{config_file, io};
 
-use common::{ltvkit, ltvkit_env, ok, stdout};
+use common::{ltvkit, ltvkit_env, ltvkit_line, ok, predict_json, simulate, stdout};
 
 #[test]
 fn config_prints_the_full_default_toml() {
@@ -152,50 +152,16 @@ fn simulate_counts_and_formats() {
 fn linearization_predicts_the_ltv_test_split_far_better_than_nominal_lti() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(d, "ltv", "test", "test.npz", &[]);
+    ok(&ltvkit_line(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "test",
-            "--out",
-            "test.npz",
-        ],
+        "baseline --scenario ltv --kind linearization --out lin.npz",
     ));
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "linearization",
-            "--out",
-            "lin.npz",
-        ],
+        "baseline --scenario ltv --kind nominal-lti --out lti.npz",
     ));
-    ok(&ltvkit(
-        d,
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "nominal-lti",
-            "--out",
-            "lti.npz",
-        ],
-    ));
-    let loss = |model: &str| -> serde_json::Value {
-        let out = ok(&ltvkit(
-            d,
-            &["predict", "--model", model, "--data", "test.npz", "--json"],
-        ));
-        assert_eq!(out.trim().lines().count(), 1, "one JSON object: {out}");
-        serde_json::from_str(&out).unwrap()
-    };
+    let loss = |model: &str| predict_json(d, model, "test.npz");
     let lin = loss("lin.npz");
     let lti = loss("lti.npz");
     for v in [&lin, &lti] {
@@ -219,10 +185,7 @@ fn linearization_predicts_the_ltv_test_split_far_better_than_nominal_lti() {
     let mean = per.iter().sum::<f64>() / per.len() as f64;
     assert!((mean - lin_mean).abs() <= 1e-12 * lin_mean);
     // Human output carries the same figure.
-    let human = ok(&ltvkit(
-        d,
-        &["predict", "--model", "lin.npz", "--data", "test.npz"],
-    ));
+    let human = ok(&ltvkit_line(d, "predict --model lin.npz --data test.npz"));
     assert!(human.contains(&format!("mean {lin_mean:.6e}")), "{human}");
 }
 
@@ -230,18 +193,7 @@ fn linearization_predicts_the_ltv_test_split_far_better_than_nominal_lti() {
 fn diverged_trajectories_are_null_in_json() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
+    simulate(d, "ltv", "validation", "val.npz", &[]);
     // An exploding model: A = 1e200 I overflows within two steps from any non-zero state.
     let n = 1000;
     let model = LtvModel::time_invariant(
@@ -252,13 +204,7 @@ fn diverged_trajectories_are_null_in_json() {
     )
     .unwrap();
     io::write_model(&d.join("boom.npz"), &model).unwrap();
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "predict", "--model", "boom.npz", "--data", "val.npz", "--json",
-        ],
-    ));
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v = predict_json(d, "boom.npz", "val.npz");
     assert_eq!(v["diverged"], 12);
     assert!(v["mean"].is_null() && v["std"].is_null());
     assert!(v["per_trajectory"]
@@ -266,10 +212,7 @@ fn diverged_trajectories_are_null_in_json() {
         .unwrap()
         .iter()
         .all(|x| x.is_null()));
-    let human = stdout(&ltvkit(
-        d,
-        &["predict", "--model", "boom.npz", "--data", "val.npz"],
-    ));
+    let human = stdout(&ltvkit_line(d, "predict --model boom.npz --data val.npz"));
     assert!(
         human.contains("diverged (12 of 12 trajectories)"),
         "{human}"

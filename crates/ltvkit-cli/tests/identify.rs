@@ -4,79 +4,32 @@ mod common;
 
 use std::fs;
 
-use common::{fails_with, ltvkit, ok, Sentinel};
+use common::{fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate, Sentinel};
 use ltvkit_cli::io;
 
 fn predict_mean(dir: &std::path::Path, model: &str, data: &str) -> f64 {
-    let out = ok(&ltvkit(
-        dir,
-        &["predict", "--model", model, "--data", data, "--json"],
-    ));
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    v["mean"].as_f64().unwrap()
+    predict_json(dir, model, data)["mean"].as_f64().unwrap()
 }
 
 #[test]
 fn cosmic_beats_time_invariant_least_squares_on_ltv() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(d, "ltv", "train", "train.npz", &[]);
+    simulate(d, "ltv", "test", "test.csv", &[]);
+    let out = ok(&ltvkit_line(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--out",
-            "train.npz",
-        ],
+        "identify --method cosmic --data train.npz --lambda 1e-2 --out cosmic.npz --json",
     ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "test",
-            "--out",
-            "test.csv",
-        ],
-    ));
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--data",
-            "train.npz",
-            "--lambda",
-            "1e-2",
-            "--out",
-            "cosmic.npz",
-            "--json",
-        ],
-    ));
-    assert_eq!(out.trim().lines().count(), 1);
-    let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let summary = json(&out);
     assert_eq!(summary["method"], "cosmic");
     assert_eq!(summary["hyperparameters"]["lambda"], 1e-2);
     assert_eq!(summary["trajectories"], 40);
     assert_eq!(summary["horizon"], 1000);
     assert!(summary["fit_seconds"].as_f64().unwrap() >= 0.0);
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "lti",
-            "--data",
-            "train.npz",
-            "--out",
-            "lti.npz",
-        ],
+        "identify --method lti --data train.npz --out lti.npz",
     ));
     let model = io::read_model(&d.join("lti.npz")).unwrap();
     assert!(
@@ -91,24 +44,8 @@ fn cosmic_beats_time_invariant_least_squares_on_ltv() {
     );
     assert!(lti > 3.0 * cosmic, "lti {lti} vs cosmic {cosmic}");
     // Single-trajectory fit on the first trajectory only.
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--data",
-            "train.npz",
-            "--lambda",
-            "1",
-            "--trajectories",
-            "1",
-            "--out",
-            "one.npz",
-            "--json",
-        ],
-    ));
-    let summary: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let out = ok(&ltvkit_line(d, "identify --method cosmic --data train.npz --lambda 1 --trajectories 1 --out one.npz --json"));
+    let summary = json(&out);
     assert_eq!(summary["trajectories"], 1);
 }
 
@@ -116,18 +53,7 @@ fn cosmic_beats_time_invariant_least_squares_on_ltv() {
 fn identify_errors_are_one_line_and_keep_the_output() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
+    simulate(d, "ltv", "validation", "val.npz", &[]);
     // One free-response trajectory: u ≡ 0, so [x; u] cannot span R^3.
     fs::write(
         d.join("zero_u.csv"),
@@ -223,12 +149,7 @@ fn identify_errors_are_one_line_and_keep_the_output() {
         fails_with(&ltvkit(d, &all), needles);
         out.assert_intact();
     }
-    let run = ltvkit(
-        d,
-        &[
-            "identify", "--method", "lti", "--data", "val.npz", "--out", "m.csv",
-        ],
-    );
+    let run = ltvkit_line(d, "identify --method lti --data val.npz --out m.csv");
     fails_with(&run, &["models are stored as .npz"]);
 }
 
@@ -236,48 +157,10 @@ fn identify_errors_are_one_line_and_keep_the_output() {
 fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--out",
-            "train.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--data",
-            "train.npz",
-            "--tune",
-            "val.npz",
-            "--grid",
-            "-4:2:7",
-            "--out",
-            "tuned.npz",
-            "--json",
-        ],
-    ));
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    simulate(d, "ltv", "train", "train.npz", &[]);
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    let out = ok(&ltvkit_line(d, "identify --method cosmic --data train.npz --tune val.npz --grid -4:2:7 --out tuned.npz --json"));
+    let v = json(&out);
     let grid = v["tuning"]["grid"].as_array().unwrap();
     assert_eq!(grid.len(), 7);
     let lambdas: Vec<f64> = grid.iter().map(|p| p["lambda"].as_f64().unwrap()).collect();
@@ -299,18 +182,7 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
         losses[best]
     );
     // The chosen point's validation loss is what predict reports for the tuned model.
-    let p = ok(&ltvkit(
-        d,
-        &[
-            "predict",
-            "--model",
-            "tuned.npz",
-            "--data",
-            "val.npz",
-            "--json",
-        ],
-    ));
-    let p: serde_json::Value = serde_json::from_str(&p).unwrap();
+    let p = predict_json(d, "tuned.npz", "val.npz");
     assert_eq!(p["mean"].as_f64().unwrap(), losses[best]);
     // Nothing is refitted: a direct fit at the chosen λ writes the identical file.
     let chosen = grid[best]["lambda"].as_f64().unwrap().to_string();
@@ -333,21 +205,9 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
         fs::read(d.join("direct.npz")).unwrap()
     );
     // Human output marks the chosen point.
-    let human = ok(&ltvkit(
+    let human = ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--data",
-            "train.npz",
-            "--tune",
-            "val.npz",
-            "--grid",
-            "-4:2:7",
-            "--out",
-            "tuned.npz",
-        ],
+        "identify --method cosmic --data train.npz --tune val.npz --grid -4:2:7 --out tuned.npz",
     ));
     assert_eq!(
         human.lines().filter(|l| l.starts_with('*')).count(),
@@ -360,50 +220,17 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
 fn tuning_errors() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--trajectories",
-            "3",
-            "--out",
-            "train.npz",
-        ],
-    ));
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    simulate(d, "ltv", "train", "train.npz", &["--trajectories", "3"]);
     let short = d.join("short.toml");
     fs::write(&short, "[plant]\nhorizon = 5.0\n").unwrap();
-    ok(&ltvkit(
+    simulate(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--trajectories",
-            "3",
-            "--config",
-            short.to_str().unwrap(),
-            "--out",
-            "short.npz",
-        ],
-    ));
+        "ltv",
+        "train",
+        "short.npz",
+        &["--trajectories", "3", "--config", short.to_str().unwrap()],
+    );
     let cases: &[(&[&str], &[&str])] = &[
         (
             &["--method", "cosmic", "--tune", "val.npz", "--lambda", "1"],

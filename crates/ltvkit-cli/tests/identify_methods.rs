@@ -3,68 +3,27 @@
 
 mod common;
 
-use common::{fails_with, ltvkit, ok, Sentinel};
-
-fn json(out: &str) -> serde_json::Value {
-    assert_eq!(out.trim().lines().count(), 1, "one JSON object: {out}");
-    serde_json::from_str(out).unwrap()
-}
+use common::{fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate, Sentinel};
 
 fn test_loss(dir: &std::path::Path, model: &str) -> f64 {
-    let out = ok(&ltvkit(
-        dir,
-        &["predict", "--model", model, "--data", "test.npz", "--json"],
-    ));
-    json(&out)["mean"].as_f64().unwrap_or(f64::INFINITY)
+    predict_json(dir, model, "test.npz")["mean"]
+        .as_f64()
+        .unwrap_or(f64::INFINITY)
 }
 
 #[test]
 fn tv_settings_go_through_the_parameter_struct() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "inst-reconfig",
-            "--split",
-            "train",
-            "--trajectories",
-            "4",
-            "--out",
-            "train.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "inst-reconfig",
-            "--split",
-            "test",
-            "--out",
-            "test.npz",
-        ],
-    ));
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "tv",
-            "--data",
-            "train.npz",
-            "--lambda",
-            "1e-3",
-            "--set",
-            "order=second,refit.threshold=1e-2,max_iter=50000",
-            "--out",
-            "tv.npz",
-            "--json",
-        ],
-    ));
+        "inst-reconfig",
+        "train",
+        "train.npz",
+        &["--trajectories", "4"],
+    );
+    simulate(d, "inst-reconfig", "test", "test.npz", &[]);
+    let out = ok(&ltvkit_line(d, "identify --method tv --data train.npz --lambda 1e-3 --set order=second,refit.threshold=1e-2,max_iter=50000 --out tv.npz --json"));
     let v = json(&out);
     let h = &v["hyperparameters"];
     assert_eq!(h["lambda"], 1e-3);
@@ -115,48 +74,17 @@ fn tv_settings_go_through_the_parameter_struct() {
 fn tv_tuning_scores_every_lambda_of_the_grid() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "inst-reconfig",
-            "--split",
-            "train",
-            "--trajectories",
-            "4",
-            "--out",
-            "train.npz",
-        ],
-    ));
-    ok(&ltvkit(
+        "inst-reconfig",
+        "train",
+        "train.npz",
+        &["--trajectories", "4"],
+    );
+    simulate(d, "inst-reconfig", "validation", "val.npz", &[]);
+    let out = ok(&ltvkit_line(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "inst-reconfig",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "tv",
-            "--data",
-            "train.npz",
-            "--tune",
-            "val.npz",
-            "--grid",
-            "-4:-1:4",
-            "--out",
-            "tv.npz",
-            "--json",
-        ],
+        "identify --method tv --data train.npz --tune val.npz --grid -4:-1:4 --out tv.npz --json",
     ));
     let v = json(&out);
     let grid = v["tuning"]["grid"].as_array().unwrap();
@@ -170,11 +98,9 @@ fn tv_tuning_scores_every_lambda_of_the_grid() {
         .unwrap();
     assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
     assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
-    let p = ok(&ltvkit(
+    let p = ok(&ltvkit_line(
         d,
-        &[
-            "predict", "--model", "tv.npz", "--data", "val.npz", "--json",
-        ],
+        "predict --model tv.npz --data val.npz --json",
     ));
     assert_eq!(json(&p)["mean"].as_f64().unwrap(), losses[best]);
 }
@@ -183,56 +109,12 @@ fn tv_tuning_scores_every_lambda_of_the_grid() {
 fn realization_methods_fit_and_tune_on_the_ensemble() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(d, "ltv", "ensemble", "ens.npz", &[]);
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    simulate(d, "ltv", "test", "test.npz", &[]);
+    let out = ok(&ltvkit_line(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "ensemble",
-            "--out",
-            "ens.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "test",
-            "--out",
-            "test.npz",
-        ],
-    ));
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "identify",
-            "--method",
-            "tvokid",
-            "--data",
-            "ens.npz",
-            "--set",
-            "o=6,p=8,q=8",
-            "--out",
-            "tvokid.npz",
-            "--json",
-        ],
+        "identify --method tvokid --data ens.npz --set o=6,p=8,q=8 --out tvokid.npz --json",
     ));
     let h = json(&out)["hyperparameters"].clone();
     assert_eq!(
@@ -245,20 +127,9 @@ fn realization_methods_fit_and_tune_on_the_ensemble() {
         (Some(6), Some(8), Some(8), Some(2))
     );
     assert!(test_loss(d, "tvokid.npz").is_finite());
-    let out = ok(&ltvkit(
+    let out = ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "tvera",
-            "--data",
-            "ens.npz",
-            "--set",
-            "n=2,w=25",
-            "--out",
-            "tvera.npz",
-            "--json",
-        ],
+        "identify --method tvera --data ens.npz --set n=2,w=25 --out tvera.npz --json",
     ));
     let h = json(&out)["hyperparameters"].clone();
     assert_eq!(
@@ -306,32 +177,8 @@ fn realization_methods_fit_and_tune_on_the_ensemble() {
 fn realization_method_errors() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--trajectories",
-            "12",
-            "--out",
-            "train.npz",
-        ],
-    ));
-    ok(&ltvkit(
-        d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "validation",
-            "--out",
-            "val.npz",
-        ],
-    ));
+    simulate(d, "ltv", "train", "train.npz", &["--trajectories", "12"]);
+    simulate(d, "ltv", "validation", "val.npz", &[]);
     let cases: &[(&[&str], &[&str])] = &[
         (&["--method", "tvera"], &["train.npz", "free"]),
         (&["--method", "tvokid"], &["train.npz", "free"]),

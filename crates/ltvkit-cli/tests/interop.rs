@@ -13,7 +13,7 @@ use nalgebra::DMatrix;
 use ltvkit::{Dataset, LtvModel, Trajectory};
 use ltvkit_cli::io;
 
-use common::{ltvkit, ok, u_value, x_value};
+use common::{ltvkit, ltvkit_line, ok, predict_json, simulate, u_value, x_value};
 
 const L: usize = 3;
 const N: usize = 5;
@@ -88,34 +88,17 @@ fn numpy_reads_ltvkit_files() {
     io::write_dataset(&d.join("data.npz"), &reference_dataset()).unwrap();
     io::write_dataset(&d.join("data.csv"), &reference_dataset()).unwrap();
     io::write_model(&d.join("model.npz"), &reference_model()).unwrap();
-    ok(&ltvkit(
+    simulate(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "ensemble",
-            "--trajectories",
-            "3",
-            "--free",
-            "2",
-            "--out",
-            "sim.npz",
-        ],
-    ));
+        "ltv",
+        "ensemble",
+        "sim.npz",
+        &["--trajectories", "3", "--free", "2"],
+    );
     ok(&ltvkit(d, &["convert", "sim.npz", "sim.csv"]));
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "linearization",
-            "--out",
-            "lin.npz",
-        ],
+        "baseline --scenario ltv --kind linearization --out lin.npz",
     ));
     python("check-ltvkit", d);
 }
@@ -137,17 +120,6 @@ fn ltvkit_reads_numpy_files() {
     let model = io::read_model(&d.join("np_model.npz")).unwrap();
     assert_eq!(model, reference_model());
     // And through the binary: predict reads both numpy files.
-    let out = ok(&ltvkit(
-        d,
-        &[
-            "predict",
-            "--model",
-            "np_model.npz",
-            "--data",
-            "np_variant.npz",
-            "--json",
-        ],
-    ));
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v = predict_json(d, "np_model.npz", "np_variant.npz");
     assert_eq!(v["trajectories"], 3);
 }

@@ -13,7 +13,7 @@ use ltvkit::{Dataset, LtvModel, Trajectory};
 use ltvkit_cli::error::CliError;
 use ltvkit_cli::io::{self, atomic::write_atomically};
 
-use common::{ltvkit, ok};
+use common::{ltvkit, ok, simulate};
 
 /// Finite doubles of every kind: normal of any exponent, subnormal, ±0.
 fn any_finite() -> impl Strategy<Value = f64> {
@@ -172,22 +172,13 @@ fn csv_layout_matches_the_documented_header() {
 fn convert_npz_csv_npz_through_the_binary_is_bit_exact() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    simulate(
         d,
-        &[
-            "simulate",
-            "--scenario",
-            "nld",
-            "--split",
-            "ensemble",
-            "--trajectories",
-            "3",
-            "--free",
-            "2",
-            "--out",
-            "a.npz",
-        ],
-    ));
+        "nld",
+        "ensemble",
+        "a.npz",
+        &["--trajectories", "3", "--free", "2"],
+    );
     ok(&ltvkit(d, &["convert", "a.npz", "b.csv"]));
     ok(&ltvkit(d, &["convert", "b.csv", "c.npz"]));
     let a = io::read_dataset(&d.join("a.npz")).unwrap();

@@ -9,39 +9,21 @@ use nalgebra::DMatrix;
 use ltvkit::LtvModel;
 use ltvkit_cli::io;
 
-use common::{fails_with, ltvkit, ok, Sentinel};
+use common::{fails_with, json, ltvkit, ltvkit_line, ok, Sentinel};
 
 #[test]
 fn linearization_tracks_ltv_and_the_runs_file_is_consistent() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "linearization",
-            "--out",
-            "lin.npz",
-        ],
+        "baseline --scenario ltv --kind linearization --out lin.npz",
     ));
-    let out = ok(&ltvkit(
+    let out = ok(&ltvkit_line(
         d,
-        &[
-            "track",
-            "--model",
-            "lin.npz",
-            "--scenario",
-            "ltv",
-            "--json",
-            "--out",
-            "runs.npz",
-        ],
+        "track --model lin.npz --scenario ltv --json --out runs.npz",
     ));
-    assert_eq!(out.trim().lines().count(), 1);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v = json(&out);
     let (mean, std, rmse) = (
         v["mean"].as_f64().unwrap(),
         v["std"].as_f64().unwrap(),
@@ -89,18 +71,9 @@ fn linearization_tracks_ltv_and_the_runs_file_is_consistent() {
     assert!((reference[2 * 300] - r1).abs() < 1e-12);
 
     // Deterministic: the same seed gives the same statistics; CSV output too.
-    let again = ok(&ltvkit(
+    let again = ok(&ltvkit_line(
         d,
-        &[
-            "track",
-            "--model",
-            "lin.npz",
-            "--scenario",
-            "ltv",
-            "--json",
-            "--out",
-            "runs.csv",
-        ],
+        "track --model lin.npz --scenario ltv --json --out runs.csv",
     ));
     assert_eq!(again, out);
     assert_eq!(io::read_dataset(&d.join("runs.csv")).unwrap(), runs);
@@ -135,7 +108,7 @@ fn the_true_plant_penalizes_the_nominal_model() {
                 "--json",
             ],
         ));
-        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let v = json(&out);
         v["rmse"].as_f64().unwrap()
     };
     let (lin, lti) = (rmse("linearization"), rmse("nominal-lti"));
@@ -158,17 +131,9 @@ fn track_errors_are_one_line_and_keep_the_output() {
     io::write_model(&d.join("coarse.npz"), &coarse).unwrap();
     let bad_control = d.join("control.toml");
     fs::write(&bad_control, "[control]\nr_ratio = 0.0\n").unwrap();
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "linearization",
-            "--out",
-            "lin.npz",
-        ],
+        "baseline --scenario ltv --kind linearization --out lin.npz",
     ));
     let cases: &[(&[&str], &[&str])] = &[
         (

@@ -192,3 +192,35 @@ pub fn write_small_model(path: &Path, n: usize) {
         ],
     );
 }
+
+/// Runs `ltvkit simulate --scenario S --split P [extra...] --out OUT` in `dir` and asserts it
+/// succeeds.
+pub fn simulate(dir: &Path, scenario: &str, split: &str, out: &str, extra: &[&str]) {
+    let mut args = vec!["simulate", "--scenario", scenario, "--split", split];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out]);
+    ok(&ltvkit(dir, &args));
+}
+
+/// Runs `ltvkit` with a literal command line split on whitespace, e.g.
+/// `ltvkit_line(dir, "baseline --scenario ltv --kind linearization --out lin.npz")`. Only for
+/// arguments without spaces; build the slice for [`ltvkit`] otherwise.
+pub fn ltvkit_line(dir: &Path, line: &str) -> Output {
+    let args: Vec<&str> = line.split_whitespace().collect();
+    ltvkit(dir, &args)
+}
+
+/// Parses a `--json` stdout, which must be exactly one JSON object on one line.
+pub fn json(out: &str) -> serde_json::Value {
+    assert_eq!(out.trim().lines().count(), 1, "one JSON object: {out}");
+    serde_json::from_str(out).unwrap()
+}
+
+/// `ltvkit predict --model MODEL --data DATA --json` in `dir`: its JSON summary.
+pub fn predict_json(dir: &Path, model: &str, data: &str) -> serde_json::Value {
+    let out = ok(&ltvkit(
+        dir,
+        &["predict", "--model", model, "--data", data, "--json"],
+    ));
+    json(&out)
+}
