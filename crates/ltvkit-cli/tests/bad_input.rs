@@ -7,8 +7,8 @@ use std::fs;
 use std::path::Path;
 
 use common::{
-    dataset_arrays, fails_with, ltvkit, ltvkit_line, ok, write_npz, write_small_model, Arr,
-    Sentinel,
+    dataset_arrays, fails_keeping_output, fails_with, ltvkit, ltvkit_line, ok, write_npz,
+    write_small_model, Arr, Sentinel,
 };
 
 /// Converts `input` to a CSV over a sentinel and checks the failure names `needles`.
@@ -586,12 +586,9 @@ fn config_errors_name_file_and_key() {
                 "linearization",
             ],
         ] {
-            let out = Sentinel::new(dir.path(), "out.npz");
             let mut args = command.clone();
-            args.extend(["--config", path.to_str().unwrap(), "--out", out.arg()]);
-            let run = ltvkit(dir.path(), &args);
-            fails_with(&run, &all);
-            out.assert_intact();
+            args.extend(["--config", path.to_str().unwrap()]);
+            fails_keeping_output(dir.path(), &args, "out.npz", &all);
         }
         fails_with(
             &ltvkit(dir.path(), &["config", "--config", path.to_str().unwrap()]),
@@ -605,64 +602,28 @@ fn config_errors_name_file_and_key() {
 #[test]
 fn bad_arguments_and_output_paths() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Sentinel::new(dir.path(), "out.npz");
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltx",
-            "--split",
-            "train",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown scenario `ltx`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "tra",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown split `tra`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "exact",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown baseline `exact`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--trajectories",
-            "0",
-            "--free",
-            "0",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["no trajectories"]);
-    out.assert_intact();
+    let cases: &[(&str, &[&str])] = &[
+        (
+            "simulate --scenario ltx --split train",
+            &["unknown scenario `ltx`"],
+        ),
+        (
+            "simulate --scenario ltv --split tra",
+            &["unknown split `tra`"],
+        ),
+        (
+            "baseline --scenario ltv --kind exact",
+            &["unknown baseline `exact`"],
+        ),
+        (
+            "simulate --scenario ltv --split train --trajectories 0 --free 0",
+            &["no trajectories"],
+        ),
+    ];
+    for (line, needles) in cases {
+        let args: Vec<&str> = line.split_whitespace().collect();
+        fails_keeping_output(dir.path(), &args, "out.npz", needles);
+    }
     let run = ltvkit_line(
         dir.path(),
         "simulate --scenario ltv --split train --out data.txt",
@@ -717,12 +678,10 @@ fn absurd_sizes_and_non_finite_settings() {
     let data = valid_dataset(dir.path(), "d.npz");
     let data = data.to_str().unwrap();
     let max = usize::MAX.to_string();
-    let out = Sentinel::new(dir.path(), "m.npz");
-    let identify = |method: &str, extra: &[&str]| {
+    let identify_fails = |method: &str, extra: &[&str], needles: &[&str]| {
         let mut args = vec!["identify", "--method", method, "--data", data];
         args.extend(extra);
-        args.extend(["--out", out.arg()]);
-        ltvkit(dir.path(), &args)
+        fails_keeping_output(dir.path(), &args, "m.npz", needles);
     };
     let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
@@ -762,19 +721,18 @@ fn absurd_sizes_and_non_finite_settings() {
         ),
     ];
     for (method, extra, needles) in &cases {
-        fails_with(&identify(method, extra), needles);
-        out.assert_intact();
+        identify_fails(method, extra, needles);
     }
     let sizes = format!("p={max},q={max}");
     for method in ["tvera", "tvokid"] {
-        fails_with(
-            &identify(method, &["--set", &sizes]),
+        identify_fails(
+            method,
+            &["--set", &sizes],
             &["the ensemble has 3 steps", "p + q + 1"],
         );
-        out.assert_intact();
     }
     for (forced, free) in [(max.as_str(), "0"), ("1", max.as_str())] {
-        let run = ltvkit(
+        fails_keeping_output(
             dir.path(),
             &[
                 "simulate",
@@ -786,11 +744,9 @@ fn absurd_sizes_and_non_finite_settings() {
                 forced,
                 "--free",
                 free,
-                "--out",
-                out.arg(),
             ],
+            "m.npz",
+            &["`trajectories`", "limit", "values in one dataset"],
         );
-        fails_with(&run, &["`trajectories`", "limit", "values in one dataset"]);
-        out.assert_intact();
     }
 }

@@ -4,7 +4,9 @@ mod common;
 
 use std::fs;
 
-use common::{fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate, Sentinel};
+use common::{
+    fails_keeping_output, fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate,
+};
 use ltvkit_cli::io;
 
 fn predict_mean(dir: &std::path::Path, model: &str, data: &str) -> f64 {
@@ -142,12 +144,9 @@ fn identify_errors_are_one_line_and_keep_the_output() {
         ),
     ];
     for (args, needles) in cases {
-        let out = Sentinel::new(d, "model.npz");
         let mut all = vec!["identify"];
         all.extend_from_slice(args);
-        all.extend(["--out", out.arg()]);
-        fails_with(&ltvkit(d, &all), needles);
-        out.assert_intact();
+        fails_keeping_output(d, &all, "model.npz", needles);
     }
     let run = ltvkit_line(d, "identify --method lti --data val.npz --out m.csv");
     fails_with(&run, &["models are stored as .npz"]);
@@ -262,15 +261,11 @@ fn tuning_errors() {
         ),
     ];
     for (args, needles) in cases {
-        let out = Sentinel::new(d, "model.npz");
         let mut all = vec!["identify", "--data", "train.npz"];
         all.extend_from_slice(args);
-        all.extend(["--out", out.arg()]);
-        fails_with(&ltvkit(d, &all), needles);
-        out.assert_intact();
+        fails_keeping_output(d, &all, "model.npz", needles);
     }
-    let out = Sentinel::new(d, "model.npz");
-    let run = ltvkit(
+    fails_keeping_output(
         d,
         &[
             "identify",
@@ -280,10 +275,8 @@ fn tuning_errors() {
             "short.npz",
             "--tune",
             "val.npz",
-            "--out",
-            out.arg(),
         ],
+        "model.npz",
+        &["val.npz", "1000 steps", "500 steps of short.npz"],
     );
-    fails_with(&run, &["val.npz", "1000 steps", "500 steps of short.npz"]);
-    out.assert_intact();
 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate, Sentinel};
+use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok, predict_json, simulate};
 
 fn test_loss(dir: &std::path::Path, model: &str) -> f64 {
     predict_json(dir, model, "test.npz")["mean"]
@@ -61,12 +61,9 @@ fn tv_settings_go_through_the_parameter_struct() {
         (&["--lambda", "0"], &["lambda", "> 0"]),
     ];
     for (args, needles) in cases {
-        let out = Sentinel::new(d, "model.npz");
         let mut all = vec!["identify", "--method", "tv", "--data", "train.npz"];
         all.extend_from_slice(args);
-        all.extend(["--out", out.arg()]);
-        fails_with(&ltvkit(d, &all), needles);
-        out.assert_intact();
+        fails_keeping_output(d, &all, "model.npz", needles);
     }
 }
 
@@ -214,11 +211,8 @@ fn realization_method_errors() {
         ),
     ];
     for (args, needles) in cases {
-        let out = Sentinel::new(d, "model.npz");
         let mut all = vec!["identify", "--data", "train.npz"];
         all.extend_from_slice(args);
-        all.extend(["--out", out.arg()]);
-        fails_with(&ltvkit(d, &all), needles);
-        out.assert_intact();
+        fails_keeping_output(d, &all, "model.npz", needles);
     }
 }

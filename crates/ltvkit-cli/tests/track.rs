@@ -9,7 +9,7 @@ use nalgebra::DMatrix;
 use ltvkit::LtvModel;
 use ltvkit_cli::io;
 
-use common::{fails_with, json, ltvkit, ltvkit_line, ok, Sentinel};
+use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok};
 
 #[test]
 fn linearization_tracks_ltv_and_the_runs_file_is_consistent() {
@@ -169,11 +169,8 @@ fn track_errors_are_one_line_and_keep_the_output() {
         ),
     ];
     for (args, needles) in cases {
-        let out = Sentinel::new(d, "runs.npz");
         let mut all = vec!["track"];
         all.extend_from_slice(args);
-        all.extend(["--out", out.arg()]);
-        fails_with(&ltvkit(d, &all), needles);
-        out.assert_intact();
+        fails_keeping_output(d, &all, "runs.npz", needles);
     }
 }

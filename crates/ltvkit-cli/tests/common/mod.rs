@@ -224,3 +224,13 @@ pub fn predict_json(dir: &Path, model: &str, data: &str) -> serde_json::Value {
     ));
     json(&out)
 }
+
+/// Runs `ltvkit ARGS --out NAME` in `dir` over a pre-existing `NAME` ([`Sentinel`]) and checks
+/// a clean failure naming every needle that leaves `NAME` untouched.
+pub fn fails_keeping_output(dir: &Path, args: &[&str], name: &str, needles: &[&str]) {
+    let out = Sentinel::new(dir, name);
+    let mut all = args.to_vec();
+    all.extend(["--out", out.arg()]);
+    fails_with(&ltvkit(dir, &all), needles);
+    out.assert_intact();
+}
