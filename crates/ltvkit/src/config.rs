@@ -47,9 +47,9 @@ pub struct Frame {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlantConfig {
-    /// Sample time [s].
+    /// Sample time \[s\].
     pub dt: f64,
-    /// Horizon T [s]; N = T / dt steps.
+    /// Horizon T \[s\]; N = T / dt steps.
     pub horizon: f64,
     /// Nominal mass m.
     pub mass: f64,
@@ -59,7 +59,7 @@ pub struct PlantConfig {
     pub damping: f64,
     /// Cubic damping C_d3 (NL, NLD).
     pub cubic_damping: f64,
-    /// Parameter variation frequency ω_p [rad/s].
+    /// Parameter variation frequency ω_p \[rad/s\].
     pub omega_p: f64,
     /// Input saturation U (NL, NLD).
     pub saturation: f64,
@@ -71,7 +71,7 @@ pub struct PlantConfig {
     pub disturbance_width: f64,
     /// Velocity jump standard deviation σ_v at frame boundaries.
     pub velocity_jump_std: f64,
-    /// Reconfiguration frame length [s]; must be a multiple of dt.
+    /// Reconfiguration frame length \[s\]; must be a multiple of dt.
     pub frame_length: f64,
     /// Frame table (cycled if the horizon has more frames).
     pub frames: Vec<Frame>,
@@ -252,9 +252,9 @@ pub struct SplitConfig {
     pub forced: usize,
     /// Number of free-response runs (u = 0).
     pub free: usize,
-    /// Chirp start frequency ω0 [rad/s].
+    /// Chirp start frequency ω0 \[rad/s\].
     pub omega0: f64,
-    /// Chirp end frequency ω1 [rad/s].
+    /// Chirp end frequency ω1 \[rad/s\].
     pub omega1: f64,
     /// Forced runs start from x0 ~ N(0, std²) per state (0 gives x0 = 0).
     pub forced_x0_std: f64,
@@ -273,7 +273,7 @@ impl Default for SplitConfig {
 /// The four splits of DESIGN.md section 3.
 ///
 /// Each split has its own defaults, so a file naming one key of `[splits.test]` keeps the other
-/// test defaults (not the train ones): deserialization goes through [`PartialSplits`].
+/// test defaults (not the train ones): deserialization goes through `PartialSplits`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(from = "PartialSplits")]
 pub struct SplitsConfig {
@@ -374,7 +374,7 @@ pub struct ControlConfig {
 #[serde(deny_unknown_fields)]
 pub struct Sine {
     pub amplitude: f64,
-    /// [rad/s]
+    /// \[rad/s\]
     pub frequency: f64,
 }
 
