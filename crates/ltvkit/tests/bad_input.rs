@@ -142,3 +142,40 @@ fn huge_hankel_sizes_fail_the_data_checks_without_overflow() {
     let err = message(tvokid.check().and_then(|t| t.fit(&data)));
     assert!(err.contains("p + q + 1"), "{err}");
 }
+
+#[test]
+fn a_huge_refit_window_is_clamped_to_the_neighbouring_change_points() {
+    use ltvkit::identify::tv::RefitParams;
+    // Two regimes, so that the refit has a change point to move.
+    let runs: Vec<Trajectory> = (0..3)
+        .map(|l| {
+            let u = DMatrix::from_fn(1, 20, |_, k| (((l + 1) * (k + 3)) % 7) as f64 - 3.0);
+            let mut x = DMatrix::zeros(2, 21);
+            x[(0, 0)] = l as f64 - 1.0;
+            x[(1, 0)] = 0.5;
+            for k in 0..20 {
+                let a = if k < 10 { 0.9 } else { 0.5 };
+                x[(0, k + 1)] = a * x[(0, k)] + 0.1 * x[(1, k)] + u[(0, k)];
+                x[(1, k + 1)] = 0.8 * x[(1, k)] - 0.2 * u[(0, k)];
+            }
+            Trajectory::new(x, u).unwrap()
+        })
+        .collect();
+    let data = Dataset::new(runs, 0.1, 0.0).unwrap();
+    let fit = |window: usize| {
+        TvParams {
+            lambda: 1e-2,
+            refit: Some(RefitParams {
+                threshold: 1e-3,
+                window,
+            }),
+            ..TvParams::default()
+        }
+        .check()
+        .unwrap()
+        .fit(&data)
+        .unwrap()
+    };
+    // A window wider than the data searches the same splits as one exactly as wide.
+    assert_eq!(fit(usize::MAX), fit(20));
+}

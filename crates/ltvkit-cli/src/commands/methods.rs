@@ -10,7 +10,7 @@ use ltvkit::config::{LogGrid, MAX_GRID_POINTS};
 use ltvkit::identify::cosmic::{CosmicParams, CosmicStats, Lambda};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::identify::tv::{self, TvParams};
-use ltvkit::identify::tvera::TveraParams;
+use ltvkit::identify::tvera::{Tvera, TveraParams};
 use ltvkit::identify::tvokid::TvokidParams;
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::{Config, Dataset, Identifier, LtvModel, Method};
@@ -167,12 +167,14 @@ fn to_map(value: Value) -> Map<String, Value> {
     }
 }
 
-fn tvera_json(p: &TveraParams) -> Map<String, Value> {
+/// The checked TVERA's settings (its window resolves the default).
+fn tvera_json(t: &Tvera) -> Map<String, Value> {
+    let shape = t.hankel();
     let mut m = Map::new();
-    m.insert("p".into(), p.p.into());
-    m.insert("q".into(), p.q.into());
-    m.insert("order".into(), p.order.into());
-    m.insert("window".into(), p.window.unwrap_or(p.p + p.q + 1).into());
+    m.insert("p".into(), shape.p.into());
+    m.insert("q".into(), shape.q.into());
+    m.insert("order".into(), shape.order.into());
+    m.insert("window".into(), t.window().into());
     m
 }
 
@@ -223,11 +225,8 @@ pub fn fixed(
             (Box::new(params.check().context(context)?), json)
         }
         Method::Tvera => {
-            let params = tvera_params(settings, context)?;
-            (
-                Box::new(params.check().context(context)?),
-                tvera_json(&params),
-            )
+            let tvera = tvera_params(settings, context)?.check().context(context)?;
+            (Box::new(tvera), tvera_json(&tvera))
         }
         Method::Tvokid => {
             let params = tvokid_params(settings, context)?;
@@ -384,12 +383,12 @@ pub fn tuned(
             };
             let result =
                 tune(&sizes, |&pq| with(pq).check()?.fit(data), validation).context(context)?;
-            let params = with(result.params);
+            let chosen = with(result.params).check().context(context)?;
             Ok(Tuned {
-                description: params.check().context(context)?.hyperparameters(),
+                description: chosen.hyperparameters(),
                 tuning: record(valfile, "p", &result, |&v| v.into(), |v| format!("p=q={v}")),
                 model: result.model,
-                hyperparameters: tvera_json(&params),
+                hyperparameters: tvera_json(&chosen),
                 seconds: start.elapsed().as_secs_f64(),
             })
         }

@@ -128,7 +128,7 @@ pub(crate) fn refit(
         let lo = if i == 0 { 0 } else { points[i - 1] };
         let hi = points.get(i + 1).copied().unwrap_or(n);
         let from = points[i].saturating_sub(window).max(lo + 1);
-        let to = (points[i] + window).min(hi - 1);
+        let to = points[i].saturating_add(window).min(hi - 1);
         let mut best: Option<(f64, usize)> = None;
         for k in from..=to {
             if let (Some(a), Some(b)) = (
