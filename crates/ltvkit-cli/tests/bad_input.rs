@@ -6,7 +6,10 @@ mod common;
 use std::fs;
 use std::path::Path;
 
-use common::{dataset_arrays, fails_with, ltvkit, ok, write_npz, write_small_model, Arr, Sentinel};
+use common::{
+    dataset_arrays, fails_keeping_output, fails_with, ltvkit, ltvkit_line, ok, write_npz,
+    write_small_model, Arr, Sentinel,
+};
 
 /// Converts `input` to a CSV over a sentinel and checks the failure names `needles`.
 fn convert_fails(dir: &Path, input: &Path, needles: &[&str]) {
@@ -537,6 +540,36 @@ fn config_errors_name_file_and_key() {
             &["plant.horizon", "multiple of plant.dt"],
         ),
         ("negative.toml", "[plant]\nmass = -1.0\n", &["plant.mass"]),
+        // Sizes that used to abort on allocation (capacity overflow or out of memory).
+        (
+            "tiny_dt.toml",
+            "[plant]\ndt = 1e-300\n",
+            &["plant.horizon", "sample periods", "too many"],
+        ),
+        (
+            "long.toml",
+            "[plant]\nhorizon = 1e7\n",
+            &["1000000000 steps", "integration nodes", "limit"],
+        ),
+        (
+            "substeps.toml",
+            "[plant]\nhorizon = 0.1\nframe_length = 0.1\nsubsteps = 100000000000\n",
+            &[
+                "plant.substeps = 100000000000",
+                "integration nodes",
+                "limit",
+            ],
+        ),
+        (
+            "grid_points.toml",
+            "[tuning.tv_lambda]\nstart = -1.0\nstop = 1.0\npoints = 1000000000000\n",
+            &["tuning.tv_lambda.points", "limit"],
+        ),
+        (
+            "grid_nan.toml",
+            "[tuning.cosmic_lambda]\nstart = nan\nstop = 1.0\npoints = 3\n",
+            &["tuning.cosmic_lambda", "finite"],
+        ),
     ];
     for (name, text, needles) in cases {
         let path = dir.path().join(name);
@@ -553,12 +586,9 @@ fn config_errors_name_file_and_key() {
                 "linearization",
             ],
         ] {
-            let out = Sentinel::new(dir.path(), "out.npz");
             let mut args = command.clone();
-            args.extend(["--config", path.to_str().unwrap(), "--out", out.arg()]);
-            let run = ltvkit(dir.path(), &args);
-            fails_with(&run, &all);
-            out.assert_intact();
+            args.extend(["--config", path.to_str().unwrap()]);
+            fails_keeping_output(dir.path(), &args, "out.npz", &all);
         }
         fails_with(
             &ltvkit(dir.path(), &["config", "--config", path.to_str().unwrap()]),
@@ -572,114 +602,44 @@ fn config_errors_name_file_and_key() {
 #[test]
 fn bad_arguments_and_output_paths() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Sentinel::new(dir.path(), "out.npz");
-    let run = ltvkit(
+    let cases: &[(&str, &[&str])] = &[
+        (
+            "simulate --scenario ltx --split train",
+            &["unknown scenario `ltx`"],
+        ),
+        (
+            "simulate --scenario ltv --split tra",
+            &["unknown split `tra`"],
+        ),
+        (
+            "baseline --scenario ltv --kind exact",
+            &["unknown baseline `exact`"],
+        ),
+        (
+            "simulate --scenario ltv --split train --trajectories 0 --free 0",
+            &["no trajectories"],
+        ),
+    ];
+    for (line, needles) in cases {
+        let args: Vec<&str> = line.split_whitespace().collect();
+        fails_keeping_output(dir.path(), &args, "out.npz", needles);
+    }
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltx",
-            "--split",
-            "train",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown scenario `ltx`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "tra",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown split `tra`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "exact",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["unknown baseline `exact`"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--trajectories",
-            "0",
-            "--free",
-            "0",
-            "--out",
-            out.arg(),
-        ],
-    );
-    fails_with(&run, &["no trajectories"]);
-    out.assert_intact();
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--out",
-            "data.txt",
-        ],
+        "simulate --scenario ltv --split train --out data.txt",
     );
     fails_with(&run, &["data.txt", "unsupported extension `.txt`"]);
-    let run = ltvkit(
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "baseline",
-            "--scenario",
-            "ltv",
-            "--kind",
-            "nominal-lti",
-            "--out",
-            "m.csv",
-        ],
+        "baseline --scenario ltv --kind nominal-lti --out m.csv",
     );
     fails_with(&run, &["m.csv", "models are stored as .npz"]);
-    let run = ltvkit(
+    let run = ltvkit_line(
         dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "test",
-            "--out",
-            "no/such/dir/d.npz",
-        ],
+        "simulate --scenario ltv --split test --out no/such/dir/d.npz",
     );
     fails_with(&run, &["no/such/dir/d.npz", "cannot create output file"]);
-    let run = ltvkit(
-        dir.path(),
-        &[
-            "simulate",
-            "--scenario",
-            "ltv",
-            "--split",
-            "train",
-            "--bogus",
-        ],
-    );
+    let run = ltvkit_line(dir.path(), "simulate --scenario ltv --split train --bogus");
     fails_with(&run, &["--bogus"]);
     assert!(!dir.path().join("data.txt").exists() && !dir.path().join("m.csv").exists());
 }
@@ -708,4 +668,85 @@ fn ragged_data_cannot_be_written_as_npz() {
         ],
     );
     out.assert_intact();
+}
+
+/// Absurd sizes and non-finite settings are one-line errors: they used to abort on allocation,
+/// overflow (a panic in debug builds), or silently read NaN as "automatic".
+#[test]
+fn absurd_sizes_and_non_finite_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = valid_dataset(dir.path(), "d.npz");
+    let data = data.to_str().unwrap();
+    let max = usize::MAX.to_string();
+    let identify_fails = |method: &str, extra: &[&str], needles: &[&str]| {
+        let mut args = vec!["identify", "--method", method, "--data", data];
+        args.extend(extra);
+        fails_keeping_output(dir.path(), &args, "m.npz", needles);
+    };
+    let cases: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "tv",
+            vec!["--lambda", "0.1", "--set", "anderson=100000"],
+            vec!["`anderson`", "at most 100", "100000"],
+        ),
+        (
+            "tv",
+            vec!["--lambda", "0.1", "--set", "rho=nan"],
+            vec!["--set rho=nan", "finite number"],
+        ),
+        (
+            "tv",
+            vec!["--lambda", "NaN"],
+            vec!["`lambda`", "finite and > 0", "NaN"],
+        ),
+        (
+            "tv",
+            vec!["--set", "lambda=inf"],
+            vec!["`lambda`", "finite and > 0", "inf"],
+        ),
+        (
+            "cosmic",
+            vec!["--tune", data, "--grid", "1:0:0"],
+            vec!["--grid `1:0:0`", "number of points", "between 1 and 10000"],
+        ),
+        (
+            "cosmic",
+            vec!["--tune", data, "--grid", "0:1:1000000000000"],
+            vec!["--grid `0:1:1000000000000`", "between 1 and 10000"],
+        ),
+        (
+            "tv",
+            vec!["--tune", data, "--grid", "nan:1:3"],
+            vec!["--grid `nan:1:3`", "finite"],
+        ),
+    ];
+    for (method, extra, needles) in &cases {
+        identify_fails(method, extra, needles);
+    }
+    let sizes = format!("p={max},q={max}");
+    for method in ["tvera", "tvokid"] {
+        identify_fails(
+            method,
+            &["--set", &sizes],
+            &["the ensemble has 3 steps", "p + q + 1"],
+        );
+    }
+    for (forced, free) in [(max.as_str(), "0"), ("1", max.as_str())] {
+        fails_keeping_output(
+            dir.path(),
+            &[
+                "simulate",
+                "--scenario",
+                "ltv",
+                "--split",
+                "train",
+                "--trajectories",
+                forced,
+                "--free",
+                free,
+            ],
+            "m.npz",
+            &["`trajectories`", "limit", "values in one dataset"],
+        );
+    }
 }

@@ -6,11 +6,11 @@ use std::time::Instant;
 
 use serde_json::{Map, Value};
 
-use ltvkit::config::LogGrid;
+use ltvkit::config::{LogGrid, MAX_GRID_POINTS};
 use ltvkit::identify::cosmic::{CosmicParams, CosmicStats, Lambda};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::identify::tv::{self, TvParams};
-use ltvkit::identify::tvera::TveraParams;
+use ltvkit::identify::tvera::{Tvera, TveraParams};
 use ltvkit::identify::tvokid::TvokidParams;
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::{Config, Dataset, Identifier, LtvModel, Method};
@@ -73,6 +73,11 @@ fn tv_params(lambda: Option<f64>, settings: &mut Settings, context: &str) -> Cli
     let mut refit = Map::new();
     let mut refit_on = None;
     for (key, text) in settings.drain() {
+        // JSON has no NaN or infinity: such a value would arrive as `null`, which an optional
+        // field (`rho`) would silently read as "automatic".
+        if text.parse::<f64>().is_ok_and(|v| !v.is_finite()) {
+            bail!("{context}: --set {key}={text}: expected a finite number");
+        }
         let value = scalar(&text);
         if key == "refit" {
             match value {
@@ -91,11 +96,13 @@ fn tv_params(lambda: Option<f64>, settings: &mut Settings, context: &str) -> Cli
         }
         object.insert("refit".into(), Value::Object(refit));
     }
+    let mut params = serde_json::from_value::<TvParams>(Value::Object(object))
+        .map_err(|e| CliError::new(format!("{context}: --set: {e}")))?;
+    // Set after parsing (not through JSON) so that a NaN λ reaches `check` and its message.
     if let Some(l) = lambda {
-        object.insert("lambda".into(), json_number(l));
+        params.lambda = l;
     }
-    serde_json::from_value::<TvParams>(Value::Object(object))
-        .map_err(|e| CliError::new(format!("{context}: --set: {e}")))
+    Ok(params)
 }
 
 /// `"true"` / numbers / anything else as JSON, for serde-backed parameter structs.
@@ -160,12 +167,14 @@ fn to_map(value: Value) -> Map<String, Value> {
     }
 }
 
-fn tvera_json(p: &TveraParams) -> Map<String, Value> {
+/// The checked TVERA's settings (its window resolves the default).
+fn tvera_json(t: &Tvera) -> Map<String, Value> {
+    let shape = t.hankel();
     let mut m = Map::new();
-    m.insert("p".into(), p.p.into());
-    m.insert("q".into(), p.q.into());
-    m.insert("order".into(), p.order.into());
-    m.insert("window".into(), p.window.unwrap_or(p.p + p.q + 1).into());
+    m.insert("p".into(), shape.p.into());
+    m.insert("q".into(), shape.q.into());
+    m.insert("order".into(), shape.order.into());
+    m.insert("window".into(), t.window().into());
     m
 }
 
@@ -216,11 +225,8 @@ pub fn fixed(
             (Box::new(params.check().context(context)?), json)
         }
         Method::Tvera => {
-            let params = tvera_params(settings, context)?;
-            (
-                Box::new(params.check().context(context)?),
-                tvera_json(&params),
-            )
+            let tvera = tvera_params(settings, context)?.check().context(context)?;
+            (Box::new(tvera), tvera_json(&tvera))
         }
         Method::Tvokid => {
             let params = tvokid_params(settings, context)?;
@@ -253,8 +259,11 @@ fn parse_log_grid(text: &str) -> CliResult<Vec<f64>> {
         stop: b.trim().parse().map_err(|_| bad())?,
         points: n.trim().parse().map_err(|_| bad())?,
     };
-    if grid.points == 0 || !grid.start.is_finite() || !grid.stop.is_finite() {
-        return Err(bad());
+    if !grid.start.is_finite() || !grid.stop.is_finite() {
+        bail!("--grid `{text}`: the log10 bounds a and b must be finite numbers");
+    }
+    if grid.points == 0 || grid.points > MAX_GRID_POINTS {
+        bail!("--grid `{text}`: the number of points n must be between 1 and {MAX_GRID_POINTS}");
     }
     Ok(grid.values())
 }
@@ -374,12 +383,12 @@ pub fn tuned(
             };
             let result =
                 tune(&sizes, |&pq| with(pq).check()?.fit(data), validation).context(context)?;
-            let params = with(result.params);
+            let chosen = with(result.params).check().context(context)?;
             Ok(Tuned {
-                description: params.check().context(context)?.hyperparameters(),
+                description: chosen.hyperparameters(),
                 tuning: record(valfile, "p", &result, |&v| v.into(), |v| format!("p=q={v}")),
                 model: result.model,
-                hyperparameters: tvera_json(&params),
+                hyperparameters: tvera_json(&chosen),
                 seconds: start.elapsed().as_secs_f64(),
             })
         }
