@@ -750,3 +750,46 @@ fn absurd_sizes_and_non_finite_settings() {
         );
     }
 }
+
+#[test]
+fn an_output_that_is_also_an_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let data = valid_dataset(d, "train.npz");
+    let before = fs::read(&data).unwrap();
+    let path = data.to_str().unwrap();
+    for args in [
+        vec![
+            "identify", "--method", "cosmic", "--lambda", "0.1", "--data", path, "--out", path,
+        ],
+        vec!["convert", path, path],
+    ] {
+        fails_with(&ltvkit(d, &args), &["train.npz", "also an input"]);
+        assert_eq!(
+            fs::read(&data).unwrap(),
+            before,
+            "{args:?} changed its input"
+        );
+    }
+}
+
+#[test]
+fn control_settings_without_a_well_posed_lqr_are_config_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    fs::write(d.join("q0.toml"), "[control]\nq_x = 0.0\n").unwrap();
+    fs::write(d.join("noic.toml"), "[control]\ninitial_conditions = []\n").unwrap();
+    for (file, field) in [
+        ("q0.toml", "control.q_x"),
+        ("noic.toml", "control.initial_conditions"),
+    ] {
+        let run = ltvkit(
+            d,
+            &[
+                "paper", "--quick", "--quiet", "--config", file, "--out", "r",
+            ],
+        );
+        fails_with(&run, &[file, field]);
+        assert!(!d.join("r").exists(), "{file}: a report was written");
+    }
+}

@@ -480,10 +480,52 @@ impl Default for TuningConfig {
     }
 }
 
+impl ControlConfig {
+    /// Weights must make a well-posed LQR (R > 0), and there must be something to track from.
+    pub fn validate(&self) -> Result<()> {
+        let checks = [
+            ("q_x", self.q_x, self.q_x > 0.0),
+            ("q_v_ratio", self.q_v_ratio, self.q_v_ratio >= 0.0),
+            ("r_ratio", self.r_ratio, self.r_ratio > 0.0),
+        ];
+        for (name, v, ok) in checks {
+            if !(v.is_finite() && ok) {
+                let bound = if name == "q_v_ratio" { ">= 0" } else { "> 0" };
+                return Err(Error::Config(format!(
+                    "control.{name} must be finite and {bound}, got {v}"
+                )));
+            }
+        }
+        for (i, s) in self.reference.iter().enumerate() {
+            if !(s.amplitude.is_finite() && s.frequency.is_finite()) {
+                return Err(Error::Config(format!(
+                    "control.reference[{i}] needs a finite amplitude and frequency"
+                )));
+            }
+        }
+        if self.initial_conditions.is_empty() {
+            return Err(Error::Config(
+                "control.initial_conditions must hold at least one initial state".into(),
+            ));
+        }
+        if let Some(i) = self
+            .initial_conditions
+            .iter()
+            .position(|x0| x0.iter().any(|v| !v.is_finite()))
+        {
+            return Err(Error::Config(format!(
+                "control.initial_conditions[{i}] must be finite"
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl Config {
     /// Checks every section that has constraints.
     pub fn validate(&self) -> Result<()> {
         self.plant.validate()?;
+        self.control.validate()?;
         self.tuning.cosmic_lambda.validate("tuning.cosmic_lambda")?;
         self.tuning.tv_lambda.validate("tuning.tv_lambda")
     }
@@ -499,6 +541,28 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.plant.steps().unwrap(), 1000);
         assert_eq!(c.plant.frame_steps().unwrap(), 200);
+    }
+
+    #[test]
+    fn control_settings_that_make_no_lqr_are_rejected() {
+        let cases: [(fn(&mut ControlConfig), &str); 4] = [
+            (|c| c.q_x = 0.0, "control.q_x"),
+            (|c| c.r_ratio = f64::NAN, "control.r_ratio"),
+            (
+                |c| c.initial_conditions.clear(),
+                "control.initial_conditions",
+            ),
+            (
+                |c| c.reference[1].frequency = f64::INFINITY,
+                "control.reference[1]",
+            ),
+        ];
+        for (spoil, field) in cases {
+            let mut c = Config::default();
+            spoil(&mut c.control);
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
     }
 
     #[test]

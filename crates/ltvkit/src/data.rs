@@ -156,12 +156,14 @@ impl Dataset {
         self.trajectories.is_empty()
     }
 
+    /// State dimension p (0 for a dataset built by hand without trajectories).
     pub fn n_states(&self) -> usize {
-        self.trajectories[0].n_states()
+        self.trajectories.first().map_or(0, Trajectory::n_states)
     }
 
+    /// Input dimension q (0 for a dataset built by hand without trajectories).
     pub fn n_inputs(&self) -> usize {
-        self.trajectories[0].n_inputs()
+        self.trajectories.first().map_or(0, Trajectory::n_inputs)
     }
 
     /// The longest trajectory's number of steps: the horizon a model fitted on this data covers.

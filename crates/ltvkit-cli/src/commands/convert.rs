@@ -16,6 +16,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult<()> {
     io::Format::of(&args.output)?;
+    io::check_not_an_input(&args.output, &[&args.input])?;
     let data = io::read_dataset(&args.input)?;
     io::write_dataset(&args.output, &data)?;
     say!(

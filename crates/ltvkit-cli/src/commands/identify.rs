@@ -111,6 +111,9 @@ fn check_validation(
 
 pub fn run(args: Args) -> CliResult<()> {
     io::check_model_path(&args.out)?;
+    let mut inputs = vec![args.data.as_path()];
+    inputs.extend(args.tune.as_deref());
+    io::check_not_an_input(&args.out, &inputs)?;
     let context = format!("identify --method {}", args.method);
     let mut settings = Settings::parse(&context, &args.set)?;
     if args.grid.is_some() && args.tune.is_none() {

@@ -40,6 +40,7 @@ pub struct Args {
 pub fn run(args: Args) -> CliResult<()> {
     if let Some(out) = &args.out {
         io::Format::of(out)?;
+        io::check_not_an_input(out, &[&args.model])?;
     }
     let config = config_file::load_or_default(args.config.as_deref())?;
     let seed = args.seed.unwrap_or(config.seed);

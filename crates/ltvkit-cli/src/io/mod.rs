@@ -50,6 +50,23 @@ pub fn check_model_path(path: &Path) -> CliResult<()> {
     }
 }
 
+/// Refuses an output path that is one of the inputs: the write would replace the data the
+/// command reads (e.g. `identify --data train.npz --out train.npz`).
+pub fn check_not_an_input(out: &Path, inputs: &[&Path]) -> CliResult<()> {
+    let Ok(out_real) = std::fs::canonicalize(out) else {
+        return Ok(()); // the output does not exist yet
+    };
+    for input in inputs {
+        if std::fs::canonicalize(input).is_ok_and(|real| real == out_real) {
+            return Err(CliError::new(format!(
+                "{}: the output file is also an input; choose another --out",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Reads a dataset (`.npz` or `.csv`).
 pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     match Format::of(path)? {
