@@ -545,7 +545,8 @@ mod tests {
 
     #[test]
     fn control_settings_that_make_no_lqr_are_rejected() {
-        let cases: [(fn(&mut ControlConfig), &str); 4] = [
+        type Spoil = fn(&mut ControlConfig);
+        let cases: [(Spoil, &str); 4] = [
             (|c| c.q_x = 0.0, "control.q_x"),
             (|c| c.r_ratio = f64::NAN, "control.r_ratio"),
             (
