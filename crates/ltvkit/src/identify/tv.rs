@@ -43,7 +43,10 @@ mod stats;
 
 pub use difference::DifferenceOrder;
 
-use admm::{Admm, AdmmSettings, AdmmState};
+use admm::{Admm, AdmmReport, AdmmSettings, AdmmState};
+
+/// The loose ADMM tolerance at which the verified support polish is first tried.
+const EARLY_POLISH_TOL: f64 = 1e-2;
 use stats::StepStats;
 
 /// Settings of the debiasing refit.
@@ -271,26 +274,77 @@ fn fit_one(
     params: &TvParams,
     warm: Option<&AdmmState>,
 ) -> Result<(TvFit, AdmmState)> {
-    let (state, report) = admm.solve(params.lambda, &params.settings(), warm)?;
+    // Polish and check: for first differences, ADMM runs to a loose tolerance first and the
+    // support polish is tried; only when its optimality certificate fails does ADMM resume
+    // (same ρ, factorization and iterates) with a tolerance ten times tighter, down to the
+    // requested one. A certified point is optimal to rounding whatever the tolerance.
+    let settings = params.settings();
+    let target = settings.eps_abs.max(settings.eps_rel);
+    let first = params.order == DifferenceOrder::First;
+    let mut tier = EARLY_POLISH_TOL;
+    let mut resume: Option<AdmmState> = None;
+    let (mut iterations, mut factorizations) = (0, 0);
+    let mut certified = None;
+    let (state, report) = loop {
+        let last = !first || tier <= target;
+        let mut stage = settings;
+        if !last {
+            stage.eps_abs = stage.eps_abs.max(tier);
+            stage.eps_rel = stage.eps_rel.max(tier);
+        }
+        stage.max_iter = settings.max_iter - iterations;
+        let (state, report) = admm
+            .solve(params.lambda, &stage, resume.as_ref().or(warm))
+            .map_err(|e| match e {
+                Error::NotConverged { primal, dual, .. } => Error::NotConverged {
+                    iterations: settings.max_iter,
+                    primal,
+                    dual,
+                },
+                other => other,
+            })?;
+        iterations += report.iterations;
+        factorizations += report.factorizations;
+        if first {
+            certified = polish::newton_on_support(stats, &state.c, &state.z, params.lambda);
+        }
+        if certified.is_some() || last {
+            break (state, report);
+        }
+        if iterations >= settings.max_iter {
+            return Err(Error::NotConverged {
+                iterations,
+                primal: report.primal,
+                dual: report.dual,
+            });
+        }
+        resume = Some(state);
+        tier *= 0.1;
+    };
+    let report = AdmmReport {
+        iterations,
+        factorizations,
+        ..report
+    };
     let p = data.n_states();
-    let mut c = state.c.clone();
-    let mut objective = objective(data, &c, params.lambda, params.order)?;
-    if let Some(polished) = polish::consistent_with(stats, &state.z, params.order) {
-        let f = self::objective(data, &polished, params.lambda, params.order)?;
-        if f < objective {
-            c = polished;
-            objective = f;
+    let (c, objective) = match certified {
+        Some(exact) => {
+            let f = objective(data, &exact, params.lambda, params.order)?;
+            (exact, f)
         }
-    }
-    if params.order == DifferenceOrder::First {
-        if let Some(exact) = polish::newton_on_support(stats, &c, &state.z, params.lambda) {
-            let f = self::objective(data, &exact, params.lambda, params.order)?;
-            if f <= objective {
-                c = exact;
-                objective = f;
+        None => {
+            let mut c = state.c.clone();
+            let mut objective = objective(data, &c, params.lambda, params.order)?;
+            if let Some(polished) = polish::consistent_with(stats, &state.z, params.order) {
+                let f = self::objective(data, &polished, params.lambda, params.order)?;
+                if f < objective {
+                    c = polished;
+                    objective = f;
+                }
             }
+            (c, objective)
         }
-    }
+    };
     let penalized = LtvModel::from_stacked(&c, p, data.dt)?;
     let (model, change_points) = match &params.refit {
         Some(r) => {

@@ -85,12 +85,15 @@ pub(crate) fn consistent_with(
 /// Exact solution on the support found by ADMM (first differences), refined by a small
 /// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
-/// (S̄, Θ̄ the segment sums over N), smooth while no difference vanishes: damped Newton solves
-/// it to machine precision. A difference that Newton drives to zero is removed from the
-/// support; after convergence the subgradients `Γ_r = Σ_{k<=r} ∇g_k / λ` recovered from the
-/// gradient are checked on the zero differences, and the worst one with `‖Γ_r‖ > 1` (a
-/// missing change) is added. The result is returned only once it passes that check, i.e. is
-/// verifiably optimal for the full problem; None after `MAX_SUPPORT_CHANGES` changes or when
+/// (S̄, Θ̄ the segment sums over N, O(1) each from prefix sums), smooth while no difference
+/// vanishes: damped Newton solves it to machine precision. A difference that Newton drives to
+/// zero is removed from the support. After convergence the subgradients
+/// `Γ_r = Σ_{k<=r} ∇g_k / λ` of the full problem are recovered from the per-step gradients
+/// and all optimality conditions are checked to `KKT_TOL`: `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖`
+/// on the nonzero differences, `‖Γ_r‖ <= 1` on the zero ones. The worst violation of the last
+/// (a missing change) is added to the support, opened by the minimizing step along `Γ_r`.
+/// The result is returned only once it passes every check, i.e. is verifiably optimal for the
+/// full problem; None after `MAX_SUPPORT_CHANGES` changes, when the support cycles, or when
 /// the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
 pub(crate) fn newton_on_support(
     stats: &StepStats,
@@ -100,6 +103,8 @@ pub(crate) fn newton_on_support(
 ) -> Option<Vec<DMatrix<f64>>> {
     const MAX_SEGMENT_UNKNOWNS: usize = 600;
     const MAX_SUPPORT_CHANGES: usize = 20;
+    /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
+    const KKT_TOL: f64 = 1e-9;
     let n = stats.horizon();
     let (d, p) = (stats.dim(), stats.n_states);
     let block = d * p;
@@ -110,8 +115,25 @@ pub(crate) fn newton_on_support(
             starts.push(r + 1);
         }
     }
-    // Newton's starting point: the ADMM solution, then the last converged one.
-    let mut start = c.to_vec();
+    if starts.len() * block > MAX_SEGMENT_UNKNOWNS {
+        return None;
+    }
+    let sums = SegmentSums::new(stats);
+    // Newton's starting point: the segment means of the ADMM solution, then the last
+    // converged point (split or merged as the support changes).
+    let mut start: Vec<f64> = Vec::with_capacity(starts.len() * block);
+    for (j, &a) in starts.iter().enumerate() {
+        let b = starts.get(j + 1).copied().unwrap_or(n);
+        let from = start.len();
+        start.resize(from + block, 0.0);
+        for c_k in &c[a..b] {
+            for (x, v) in start[from..].iter_mut().zip(c_k.iter()) {
+                *x += v;
+            }
+        }
+        let inv = 1.0 / (b - a) as f64;
+        start[from..].iter_mut().for_each(|x| *x *= inv);
+    }
     let mut seen: Vec<Vec<usize>> = Vec::new();
     for _ in 0..MAX_SUPPORT_CHANGES {
         // A support seen twice before means the loop cycles (the starting points differ
@@ -121,29 +143,30 @@ pub(crate) fn newton_on_support(
             return None;
         }
         seen.push(starts.clone());
-        let out = match newton(stats, &start, &starts, lambda)? {
+        let out = match newton(&sums, &start, &starts, lambda)? {
             Newton::Collapsed(j) => {
+                // Merge segments j and j+1 of the starting point (length-weighted mean).
+                let len = |i: usize| (starts.get(i + 1).copied().unwrap_or(n) - starts[i]) as f64;
+                let (l0, l1) = (len(j), len(j + 1));
+                let (head, tail) = start.split_at_mut((j + 1) * block);
+                for (a, b) in head[j * block..].iter_mut().zip(&tail[..block]) {
+                    *a = (*a * l0 + b * l1) / (l0 + l1);
+                }
+                start.drain((j + 1) * block..(j + 2) * block);
                 starts.remove(j + 1);
                 continue;
             }
             Newton::Converged(out) => out,
         };
-        // Subgradients on the zero differences; add the worst violation, if any.
-        let mut gamma = DMatrix::<f64>::zeros(d, p);
-        let mut next = 1;
-        let mut worst: Option<(f64, usize, DMatrix<f64>)> = None;
-        for (k, ((s_k, t_k), c_k)) in stats
-            .gram
-            .iter()
-            .zip(&stats.cross)
-            .zip(&out)
-            .enumerate()
-            .take(n - 1)
-        {
+        let mut gamma = vec![0.0; block];
+        let mut seg = 0;
+        let mut worst: Option<(f64, usize, Vec<f64>)> = None;
+        let mut misfit: f64 = 0.0;
+        let w = inv_n / lambda;
+        for (k, (s_k, t_k)) in stats.gram.iter().zip(&stats.cross).enumerate() {
             // Γ += (S_k C_k - Θ_k) / (N λ), on the raw column-major slices.
-            let w = inv_n / lambda;
-            let (sk, ck, tk) = (s_k.as_slice(), c_k.as_slice(), t_k.as_slice());
-            let g = gamma.as_mut_slice();
+            let ck = &out[seg * block..(seg + 1) * block];
+            let (sk, tk) = (s_k.as_slice(), t_k.as_slice());
             for col in 0..p {
                 let cc = &ck[col * d..(col + 1) * d];
                 for a in 0..d {
@@ -151,34 +174,160 @@ pub(crate) fn newton_on_support(
                     for (b, &cb) in cc.iter().enumerate() {
                         v += sk[a + b * d] * cb;
                     }
-                    g[a + col * d] += w * v;
+                    gamma[a + col * d] += w * v;
                 }
             }
-            if next < starts.len() && starts[next] == k + 1 {
-                next += 1;
-            } else {
-                let g = gamma.norm();
-                if g > 1.0 + 1e-9 && worst.as_ref().is_none_or(|(w, _, _)| g > *w) {
-                    worst = Some((g, k + 1, gamma.clone() / g));
-                }
+            let norm = gamma.iter().map(|g| g * g).sum::<f64>().sqrt();
+            if k + 1 == n {
+                misfit = misfit.max(norm);
+            } else if seg + 1 < starts.len() && starts[seg + 1] == k + 1 {
+                let next = &out[(seg + 1) * block..(seg + 2) * block];
+                let size = next
+                    .iter()
+                    .zip(ck)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt();
+                let dev = gamma
+                    .iter()
+                    .zip(next.iter().zip(ck))
+                    .map(|(g, (a, b))| (g - (a - b) / size).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                misfit = misfit.max(dev);
+                seg += 1;
+            } else if norm > 1.0 + KKT_TOL && worst.as_ref().is_none_or(|(w, _, _)| norm > *w) {
+                worst = Some((norm, k + 1, gamma.iter().map(|g| g / norm).collect()));
             }
         }
+        if misfit.is_nan() {
+            return None;
+        }
+        if misfit > KKT_TOL {
+            // Newton stopped short on this support: resume from where it stopped (a third
+            // visit of the support gives up).
+            start = out;
+            continue;
+        }
         match worst {
-            None => return Some(out),
-            Some((_, k, direction)) => {
+            None => return Some(sums.expand(&out, &starts)),
+            Some((norm, k, direction)) => {
                 // Open the new difference along Γ (the descent direction when ‖Γ‖ > 1) by
                 // shifting everything after it, which leaves the other differences unchanged.
-                let size = out.iter().map(|m| m.norm()).fold(1.0, f64::max);
-                start = out;
-                for ck in &mut start[k..] {
-                    *ck += &direction * (1e-6 * size);
-                }
+                // The directional derivative of f is λ (1 - ‖Γ‖) and its curvature
+                // h = Σ_{i>=k} tr(vᵀ S_i v) / N: the step λ (‖Γ‖ - 1) / h minimizes the model.
+                let h = sums.curvature_after(k, &direction);
+                let size = out
+                    .chunks_exact(block)
+                    .map(|b| b.iter().map(|v| v * v).sum::<f64>().sqrt())
+                    .fold(1.0, f64::max);
+                let step = if h > 0.0 && h.is_finite() {
+                    (lambda * (norm - 1.0) / h).max(1e-6 * size)
+                } else {
+                    1e-6 * size
+                };
                 let at = starts.partition_point(|&s| s < k);
+                start = out;
+                let copy: Vec<f64> = start[(at - 1) * block..at * block].to_vec();
+                start.splice(at * block..at * block, copy);
+                for blk in start[at * block..].chunks_exact_mut(block) {
+                    for (x, v) in blk.iter_mut().zip(&direction) {
+                        *x += step * v;
+                    }
+                }
                 starts.insert(at, k);
             }
         }
     }
     None
+}
+
+/// Prefix sums of `S_k / N` and `Θ_k / N` (entry k holds the sum over steps `< k`), so that
+/// each segment's statistics cost O(d²) whatever its length.
+struct SegmentSums {
+    n: usize,
+    d: usize,
+    p: usize,
+    gram: Vec<f64>,
+    cross: Vec<f64>,
+}
+
+impl SegmentSums {
+    fn new(stats: &StepStats) -> Self {
+        let n = stats.horizon();
+        let (d, p) = (stats.dim(), stats.n_states);
+        let inv_n = 1.0 / n as f64;
+        let (dd, dp) = (d * d, d * p);
+        let mut gram = vec![0.0; (n + 1) * dd];
+        let mut cross = vec![0.0; (n + 1) * dp];
+        for k in 0..n {
+            let (lo, hi) = gram.split_at_mut((k + 1) * dd);
+            for ((o, &prev), &v) in hi[..dd]
+                .iter_mut()
+                .zip(&lo[k * dd..])
+                .zip(stats.gram[k].as_slice())
+            {
+                *o = prev + inv_n * v;
+            }
+            let (lo, hi) = cross.split_at_mut((k + 1) * dp);
+            for ((o, &prev), &v) in hi[..dp]
+                .iter_mut()
+                .zip(&lo[k * dp..])
+                .zip(stats.cross[k].as_slice())
+            {
+                *o = prev + inv_n * v;
+            }
+        }
+        SegmentSums {
+            n,
+            d,
+            p,
+            gram,
+            cross,
+        }
+    }
+
+    /// `(Σ_{a<=k<b} S_k / N, Σ_{a<=k<b} Θ_k / N)`.
+    fn segment(&self, a: usize, b: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+        let (d, p) = (self.d, self.p);
+        let (dd, dp) = (d * d, d * p);
+        let g = DMatrix::from_fn(d, d, |i, j| {
+            self.gram[b * dd + i + j * d] - self.gram[a * dd + i + j * d]
+        });
+        let t = DMatrix::from_fn(d, p, |i, j| {
+            self.cross[b * dp + i + j * d] - self.cross[a * dp + i + j * d]
+        });
+        (g, t)
+    }
+
+    /// `Σ_{i>=k} tr(vᵀ S_i v) / N` for a d x p direction `v` (column-major).
+    fn curvature_after(&self, k: usize, v: &[f64]) -> f64 {
+        let (d, n) = (self.d, self.n);
+        let dd = d * d;
+        let mut h = 0.0;
+        for col in v.chunks_exact(d) {
+            for a in 0..d {
+                for b in 0..d {
+                    let s = self.gram[n * dd + a + b * d] - self.gram[k * dd + a + b * d];
+                    h += col[a] * s * col[b];
+                }
+            }
+        }
+        h
+    }
+
+    /// The per-step sequence of segment values `x` (segment j starts at `starts[j]`).
+    fn expand(&self, x: &[f64], starts: &[usize]) -> Vec<DMatrix<f64>> {
+        let (d, p) = (self.d, self.p);
+        let block = d * p;
+        let mut out = Vec::with_capacity(self.n);
+        for (j, &a) in starts.iter().enumerate() {
+            let b = starts.get(j + 1).copied().unwrap_or(self.n);
+            let cj = DMatrix::from_column_slice(d, p, &x[j * block..(j + 1) * block]);
+            out.extend(std::iter::repeat_n(cj, b - a));
+        }
+        out
+    }
 }
 
 /// Solves the SPD block-tridiagonal system (diagonal blocks `diag`, blocks `(j+1, j)` in
@@ -222,41 +371,24 @@ fn block_tridiagonal_solve(
 }
 
 enum Newton {
-    Converged(Vec<DMatrix<f64>>),
+    /// The segment values (s blocks of d x p).
+    Converged(Vec<f64>),
     /// Difference j (between segments j and j+1) went to zero.
     Collapsed(usize),
 }
 
-fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) -> Option<Newton> {
-    let n = stats.horizon();
-    let (d, p) = (stats.dim(), stats.n_states);
+/// Damped Newton on the reduced problem of the segments starting at `starts`, from the
+/// segment values `start`.
+fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> Option<Newton> {
+    let n = sums.n;
+    let (d, p) = (sums.d, sums.p);
     let block = d * p;
-    let inv_n = 1.0 / n as f64;
     let s = starts.len();
     let dim = s * block;
-    let bounds: Vec<(usize, usize)> = (0..s)
-        .map(|j| (starts[j], starts.get(j + 1).copied().unwrap_or(n)))
-        .collect();
-    let mut gram = vec![DMatrix::<f64>::zeros(d, d); s];
-    let mut cross = vec![DMatrix::<f64>::zeros(d, p); s];
-    let mut x = DVector::<f64>::zeros(dim);
-    for (j, &(a, b)) in bounds.iter().enumerate() {
-        for ((s_k, t_k), c_k) in stats.gram[a..b]
-            .iter()
-            .zip(&stats.cross[a..b])
-            .zip(&c[a..b])
-        {
-            for (g, v) in gram[j].iter_mut().zip(s_k.iter()) {
-                *g += inv_n * v;
-            }
-            for (g, v) in cross[j].iter_mut().zip(t_k.iter()) {
-                *g += inv_n * v;
-            }
-            for (i, v) in c_k.iter().enumerate() {
-                x[j * block + i] += v / (b - a) as f64;
-            }
-        }
-    }
+    let (gram, cross): (Vec<DMatrix<f64>>, Vec<DMatrix<f64>>) = (0..s)
+        .map(|j| sums.segment(starts[j], starts.get(j + 1).copied().unwrap_or(n)))
+        .unzip();
+    let mut x = DVector::from_column_slice(&start[..dim]);
     let gaps = |x: &DVector<f64>| -> Vec<f64> {
         (0..s - 1)
             .map(|j| (x.rows((j + 1) * block, block) - x.rows(j * block, block)).norm())
@@ -333,18 +465,20 @@ fn newton(stats: &StepStats, c: &[DMatrix<f64>], starts: &[usize], lambda: f64) 
         }
         let scale = size * (gram.iter().map(|g| g.norm()).sum::<f64>() + lambda);
         if grad.norm() <= 1e-13 * scale {
-            let mut out = Vec::with_capacity(n);
-            for (j, &(a, b)) in bounds.iter().enumerate() {
-                let cj =
-                    DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
-                out.extend(std::iter::repeat_n(cj, b - a));
-            }
-            return Some(Newton::Converged(out));
+            return Some(Newton::Converged(x.as_slice().to_vec()));
         }
         let step = block_tridiagonal_solve(diag, &lower, &(-&grad))?;
         let slope = grad.dot(&step);
-        if slope.is_nan() || slope >= 0.0 {
+        if slope.is_nan() {
             return None;
+        }
+        if -slope <= 1e-13 * f.abs() {
+            // The Newton decrement is at rounding level of f: converged (the gradient test
+            // above can stay out of reach on ill-conditioned segments, and the line search
+            // cannot resolve the last step). This step is the linearized correction; the
+            // caller's optimality check has the final word.
+            x += &step;
+            return Some(Newton::Converged(x.as_slice().to_vec()));
         }
         // Backtracking (Armijo); a stalled search means a difference is collapsing.
         let mut t = 1.0;
