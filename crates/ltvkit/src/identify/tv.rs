@@ -285,6 +285,7 @@ fn fit_one(
     let mut resume: Option<AdmmState> = None;
     let (mut iterations, mut factorizations) = (0, 0);
     let mut certified = None;
+    let mut failed_support: Option<Vec<usize>> = None;
     let (state, report) = loop {
         let last = !first || tier <= target;
         let mut stage = settings;
@@ -306,7 +307,12 @@ fn fit_one(
         iterations += report.iterations;
         factorizations += report.factorizations;
         if first {
-            certified = polish::newton_on_support(stats, &state.c, &state.z, params.lambda);
+            // A support the polish already failed on is not retried until the last stage.
+            let support = polish::support(&state.z, stats.dim() * stats.n_states);
+            if last || failed_support.as_ref() != Some(&support) {
+                certified = polish::newton_on_support(stats, &state.c, &state.z, params.lambda);
+                failed_support = Some(support);
+            }
         }
         if certified.is_some() || last {
             break (state, report);
@@ -327,10 +333,21 @@ fn fit_one(
         ..report
     };
     let p = data.n_states();
-    let (c, objective) = match certified {
-        Some(exact) => {
+    let (c, objective, state) = match certified {
+        Some((exact, gamma)) => {
             let f = objective(data, &exact, params.lambda, params.order)?;
-            (exact, f)
+            // The exact primal-dual pair is the best warm start for a neighbouring λ.
+            let flat: Vec<f64> = exact.iter().flat_map(|m| m.iter().copied()).collect();
+            let block = flat.len() / exact.len().max(1);
+            let mut z = vec![0.0; gamma.len()];
+            params.order.apply(&flat, block, &mut z);
+            let exact_state = AdmmState {
+                c: exact.clone(),
+                z,
+                y: gamma.iter().map(|g| g * params.lambda).collect(),
+                ..state
+            };
+            (exact, f, exact_state)
         }
         None => {
             let mut c = state.c.clone();
@@ -342,7 +359,7 @@ fn fit_one(
                     objective = f;
                 }
             }
-            (c, objective)
+            (c, objective, state)
         }
     };
     let penalized = LtvModel::from_stacked(&c, p, data.dt)?;

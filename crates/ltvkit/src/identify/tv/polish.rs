@@ -82,6 +82,18 @@ pub(crate) fn consistent_with(
     )
 }
 
+/// The first step of each segment of constant C implied by the differences `z` (flat blocks
+/// of `block` entries): 0 and every `r + 1` with `z_r ≠ 0`.
+pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
+    let mut starts = vec![0];
+    for (r, zr) in z.chunks_exact(block).enumerate() {
+        if zr.iter().any(|&v| v != 0.0) {
+            starts.push(r + 1);
+        }
+    }
+    starts
+}
+
 /// Exact solution on the support found by ADMM (first differences), refined by a small
 /// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
@@ -93,14 +105,14 @@ pub(crate) fn consistent_with(
 /// on the nonzero differences, `‖Γ_r‖ <= 1` on the zero ones. The worst violation of the last
 /// (a missing change) is added to the support, opened by the minimizing step along `Γ_r`.
 /// The result is returned only once it passes every check, i.e. is verifiably optimal for the
-/// full problem; None after `MAX_SUPPORT_CHANGES` changes, when the support cycles, or when
+/// full problem, with its subgradients `Γ_r` (flat blocks; `λ Γ` is the exact dual); None after `MAX_SUPPORT_CHANGES` changes, when the support cycles, or when
 /// the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
 pub(crate) fn newton_on_support(
     stats: &StepStats,
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
-) -> Option<Vec<DMatrix<f64>>> {
+) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
     const MAX_SEGMENT_UNKNOWNS: usize = 600;
     const MAX_SUPPORT_CHANGES: usize = 20;
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
@@ -109,12 +121,7 @@ pub(crate) fn newton_on_support(
     let (d, p) = (stats.dim(), stats.n_states);
     let block = d * p;
     let inv_n = 1.0 / n as f64;
-    let mut starts = vec![0];
-    for (r, zr) in z.chunks_exact(block).enumerate() {
-        if zr.iter().any(|&v| v != 0.0) {
-            starts.push(r + 1);
-        }
-    }
+    let mut starts = support(z, block);
     if starts.len() * block > MAX_SEGMENT_UNKNOWNS {
         return None;
     }
@@ -159,6 +166,7 @@ pub(crate) fn newton_on_support(
             Newton::Converged(out) => out,
         };
         let mut gamma = vec![0.0; block];
+        let mut subgradients = Vec::with_capacity((n - 1) * block);
         let mut seg = 0;
         let mut worst: Option<(f64, usize, Vec<f64>)> = None;
         let mut misfit: f64 = 0.0;
@@ -178,6 +186,9 @@ pub(crate) fn newton_on_support(
                 }
             }
             let norm = gamma.iter().map(|g| g * g).sum::<f64>().sqrt();
+            if k + 1 < n {
+                subgradients.extend_from_slice(&gamma);
+            }
             if k + 1 == n {
                 misfit = misfit.max(norm);
             } else if seg + 1 < starts.len() && starts[seg + 1] == k + 1 {
@@ -210,7 +221,7 @@ pub(crate) fn newton_on_support(
             continue;
         }
         match worst {
-            None => return Some(sums.expand(&out, &starts)),
+            None => return Some((sums.expand(&out, &starts), subgradients)),
             Some((norm, k, direction)) => {
                 // Open the new difference along Γ (the descent direction when ‖Γ‖ > 1) by
                 // shifting everything after it, which leaves the other differences unchanged.
