@@ -2,8 +2,9 @@
 //! the 17-point λ sweep of the tuning grid with warm starts (and cold, for comparison), and
 //! clarabel on the same problem as a second-order-cone program.
 //!
-//! Before the timings, `main` prints the objective accuracy of each solver against a tightly
-//! converged reference, so that the speed ratio is read at equal accuracy.
+//! Before the timings, `main` prints the objective accuracy of each solver against the lowest
+//! objective found (clarabel at 1e-10, or ADMM's certified optimum if lower), so that the speed
+//! ratio is read at equal accuracy, and the sweep's CPU time and iterations warm and cold.
 
 use std::sync::OnceLock;
 
@@ -188,27 +189,34 @@ fn cpu_time_per_call(mut f: impl FnMut()) -> Option<f64> {
 
 fn report() {
     let data = dataset();
-    let reference = Tv::new(params(LAMBDA, 1e-11)).unwrap().solve(data).unwrap();
-    let f_ref = reference.objective;
-    let fit = Tv::new(params(LAMBDA, 1e-6)).unwrap().solve(data).unwrap();
-    let (c_cl, _) = clarabel_solve(&socp(data, LAMBDA), None);
-    let f_cl = tv::objective(data, &c_cl, LAMBDA, DifferenceOrder::First).unwrap();
-    eprintln!("tv bench: N = {N}, p = 2, q = 1, λ = {LAMBDA:e}; f_ref = {f_ref:.12e} (ADMM at 1e-11, {} iterations)", reference.iterations);
+    // The reference is the lowest objective found: clarabel at tight tolerances (independent
+    // of the ADMM code) or the ADMM point whose optimality the support polish certified by the
+    // subgradient conditions, whichever is lower.
+    let (c_tight, _) = clarabel_solve(&socp(data, LAMBDA), Some(1e-10));
+    let f_tight = tv::objective(data, &c_tight, LAMBDA, DifferenceOrder::First).unwrap();
+    let f_admm = Tv::new(params(LAMBDA, 1e-6))
+        .unwrap()
+        .solve(data)
+        .unwrap()
+        .objective;
+    let f_ref = f_tight.min(f_admm);
+    let rel = |f: f64| (f - f_ref).abs() / f_ref;
     eprintln!(
-        "  ADMM tol 1e-6: {} iterations, {} factorizations, ρ = {:.3e}, |f - f_ref|/f_ref = {:.2e}",
-        fit.iterations,
-        fit.factorizations,
-        fit.rho,
-        (fit.objective - f_ref).abs() / f_ref
+        "tv bench: N = {N}, p = 2, q = 1, λ = {LAMBDA:e}; f_ref = {f_ref:.12e} (lowest found; clarabel at 1e-10 is {:.1e} above it)",
+        rel(f_tight)
     );
-    let clarabel_err = (f_cl - f_ref).abs() / f_ref;
+    let (c_cl, _) = clarabel_solve(&socp(data, LAMBDA), None);
+    let clarabel_err = rel(tv::objective(data, &c_cl, LAMBDA, DifferenceOrder::First).unwrap());
     eprintln!("  clarabel (default tolerances): |f - f_ref|/f_ref = {clarabel_err:.2e}");
-    for tol in [1e-3, 1e-4, 1e-5] {
+    let mut admm_err: f64 = 0.0;
+    for tol in [1e-2, 1e-3, 1e-6] {
         let f = Tv::new(params(LAMBDA, tol)).unwrap().solve(data).unwrap();
+        admm_err = admm_err.max(rel(f.objective));
         eprintln!(
-            "  ADMM tol {tol:e}: {} iterations, |f - f_ref|/f_ref = {:.2e}",
+            "  ADMM tol {tol:e}: {} iterations, {} factorizations, |f - f_ref|/f_ref = {:.2e}",
             f.iterations,
-            (f.objective - f_ref).abs() / f_ref
+            f.factorizations,
+            rel(f.objective)
         );
     }
     let ms = |t: Option<f64>| t.map_or("n/a".to_string(), |t| format!("{:.2} ms", t * 1e3));
@@ -217,7 +225,14 @@ fn report() {
         clarabel_solve(&problem, None);
     });
     eprintln!("  CPU time per solve: clarabel {}", ms(cl));
-    for tol in [1e-3, 1e-5, 1e-6] {
+    // The ADMM objective error is at most clarabel's at every tolerance timed here (checked
+    // above), so each ratio compares solves of equal or better accuracy.
+    let accuracy = if admm_err <= clarabel_err {
+        "ADMM objective error <= clarabel's"
+    } else {
+        "WARNING: ADMM objective error above clarabel's"
+    };
+    for tol in [1e-2, 1e-6] {
         let tv = Tv::new(params(LAMBDA, tol)).unwrap();
         let t = cpu_time_per_call(|| {
             tv.solve(data).unwrap();
@@ -227,23 +242,41 @@ fn report() {
             _ => "n/a".into(),
         };
         eprintln!(
-            "  CPU time per solve: ADMM tol {tol:e} {} (clarabel / ADMM = {ratio})",
+            "  CPU time per solve: ADMM tol {tol:e} {} (clarabel / ADMM = {ratio}; {accuracy})",
             ms(t)
         );
     }
-    let sweep = tv::sweep_fits(data, &grid(), &params(0.0, 1e-6));
+    let grid = grid();
+    let sweep_params = params(1.0, 1e-6);
+    let sweep = tv::sweep_fits(data, &grid, &sweep_params);
     let warm: usize = sweep.iter().map(|r| r.as_ref().unwrap().iterations).sum();
-    let cold: usize = grid()
+    let cold_fits: Vec<_> = grid
         .iter()
-        .map(|&l| {
-            Tv::new(params(l, 1e-6))
-                .unwrap()
-                .solve(data)
-                .unwrap()
-                .iterations
-        })
-        .sum();
-    eprintln!("  17-point sweep: {warm} iterations warm-started, {cold} cold");
+        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap())
+        .collect();
+    let cold: usize = cold_fits.iter().map(|f| f.iterations).sum();
+    let worst = sweep
+        .iter()
+        .zip(&cold_fits)
+        .map(|(w, c)| (w.as_ref().unwrap().objective - c.objective).abs() / c.objective.abs())
+        .fold(0.0, f64::max);
+    let t_warm = cpu_time_per_call(|| {
+        tv::sweep(data, &grid, &sweep_params);
+    });
+    let t_cold = cpu_time_per_call(|| {
+        for &l in &grid {
+            Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap();
+        }
+    });
+    let speedup = match (t_warm, t_cold) {
+        (Some(w), Some(c)) => format!("{:.2}x", c / w),
+        _ => "n/a".into(),
+    };
+    eprintln!(
+        "  17-point sweep (tol 1e-6): warm-started {warm} iterations, {} CPU; independent solves {cold} iterations, {} CPU (cold / warm = {speedup}); max objective difference {worst:.1e}",
+        ms(t_warm),
+        ms(t_cold)
+    );
 }
 
 #[divan::bench(sample_count = 20)]
@@ -254,7 +287,7 @@ fn admm_single_trajectory(bencher: Bencher) {
 }
 
 /// Looser tolerances (the objective error of each is printed by the report).
-#[divan::bench(sample_count = 20, args = [1e-3, 1e-4, 1e-5])]
+#[divan::bench(sample_count = 20, args = [1e-2, 1e-3, 1e-4])]
 fn admm_single_trajectory_tol(bencher: Bencher, tol: f64) {
     let data = dataset();
     let tv = Tv::new(params(LAMBDA, tol)).unwrap();
