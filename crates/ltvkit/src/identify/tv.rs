@@ -11,13 +11,16 @@
 //!
 //! Solver (module `admm`): ADMM on the split `Z = DC`, whose C-step is the COSMIC-like banded
 //! system `S/N + ρ DᵀD` factored once per ρ, with over-relaxation, residual balancing of ρ and
-//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`):
-//! first the sequence whose differences are exactly the final Z (removing the `λ Σ ‖(DC)_r‖`
-//! of the tiny differences ADMM leaves where `Z_r = 0`); then, for first differences, the
-//! exact minimizer on ADMM's support by Newton's method with a small active-set correction,
-//! kept only when the subgradient conditions of the full problem verify it (to 1e-9). When
-//! that succeeds the result is optimal to machine precision whatever the ADMM tolerance;
-//! the tolerance then only has to be tight enough for ADMM to find the support.
+//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`).
+//! For first differences the polish is the exact minimizer on ADMM's support by Newton's
+//! method with a small active-set correction, kept only when the subgradient conditions of the
+//! full problem certify it (to 1e-9). It is tried first when ADMM reaches a loose tolerance
+//! (1e-2) and, if the certificate fails, again after each tenfold tightening down to the
+//! requested tolerance ("polish and check"): a certified result is optimal to machine
+//! precision whatever the tolerance, which then only bounds the uncertified fallback. Without
+//! a certificate (or for second differences) the fallback is the sequence whose differences
+//! are exactly the final Z (removing the `λ Σ ‖(DC)_r‖` of the tiny differences ADMM leaves
+//! where `Z_r = 0`), when it lowers the objective.
 //!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
 //! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
@@ -386,9 +389,11 @@ fn fit_one(
 
 /// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
 /// The grid is walked from the smallest λ up, each solve warm-started from the previous
-/// solution (its dual and ρ scaled by the λ ratio). On the test problems this saves 10–50%
-/// of the iterations of independent solves (which are already cheap thanks to the λ-scaled
-/// starting ρ); the ascending order was the better one on the tuning grid.
+/// solution (its dual and ρ scaled by the λ ratio); a certified solution passes on its exact
+/// primal-dual pair. Measured on the 17-point grid of `benches/tv.rs`: about half the CPU
+/// time of independent solves, at nearly the same iteration count (the gain is in the
+/// statistics, factorizations and polish attempts not repeated); the ascending order was the
+/// better one (descending took 1.5x the iterations).
 pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<LtvModel>> {
     sweep_fits(data, lambdas, params)
         .into_iter()

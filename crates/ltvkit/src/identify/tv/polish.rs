@@ -7,10 +7,11 @@
 //!    with the null-space coefficients `B_j` fitted by least squares, costs O(N d² p) and
 //!    usually has a lower objective. Any difference order.
 //! 2. [`newton_on_support`] (first differences): the exact minimizer for the support (set of
-//!    nonzero differences) that ADMM found, corrected by an active-set loop and accepted only
-//!    when the subgradient conditions of the full problem verify it.
+//!    nonzero differences) that ADMM found, corrected by an active-set loop and returned only
+//!    with a certificate: the subgradient conditions of the full problem hold (to 1e-9).
 //!
-//! The caller keeps whichever candidate has the lowest objective.
+//! The caller uses a certified point as is; otherwise it keeps the candidate with the lowest
+//! objective.
 
 use std::ops::AddAssign;
 
