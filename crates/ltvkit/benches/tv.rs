@@ -213,9 +213,10 @@ fn report() {
         let f = Tv::new(params(LAMBDA, tol)).unwrap().solve(data).unwrap();
         admm_err = admm_err.max(rel(f.objective));
         eprintln!(
-            "  ADMM tol {tol:e}: {} iterations, {} factorizations, |f - f_ref|/f_ref = {:.2e}",
+            "  ADMM tol {tol:e}: {} iterations, {} factorizations, certified {}, |f - f_ref|/f_ref = {:.2e}",
             f.iterations,
             f.factorizations,
+            f.certified,
             rel(f.objective)
         );
     }

@@ -495,3 +495,46 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
         );
     }
 }
+
+/// Polish and check: at the default tolerance ADMM stops as soon as the support polish is
+/// certified, often long before the tolerance is reached; the result is the exact optimum,
+/// verified here independently of the solver's own certificate (dense subgradient check and
+/// clarabel), on single- and multi-trajectory data.
+#[test]
+fn polish_and_check_gives_the_verified_optimum() {
+    for (seed, lengths, lambda) in [
+        (121, vec![80], 3e-3),
+        (122, vec![50, 50], 1e-2),
+        (123, vec![70, 40], 1e-3),
+        (124, vec![120], 1e-2),
+    ] {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let params = TvParams {
+            lambda,
+            ..TvParams::default()
+        };
+        let fit = Tv::new(params).unwrap().solve(&data).unwrap();
+        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
+        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+        let rel = (fit.objective - f_ref) / f_ref;
+        println!(
+            "seed {seed}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
+            fit.certified, fit.iterations
+        );
+        assert!(fit.certified, "seed {seed}: no certificate");
+        assert!(
+            rel <= 1e-9,
+            "seed {seed}: objective {rel:e} above clarabel's"
+        );
+        let (stat, excess, misalign) = subgradient_check(
+            &data,
+            &stacked(&fit.penalized),
+            lambda,
+            DifferenceOrder::First,
+        );
+        assert!(
+            stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
+            "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
+        );
+    }
+}

@@ -216,6 +216,10 @@ pub struct TvFit {
     pub rho: f64,
     /// Number of C-step factorizations (1 + ρ changes).
     pub factorizations: usize,
+    /// Whether the penalized solution carries the optimality certificate of the support
+    /// polish (subgradient conditions of the full problem verified to 1e-9), i.e. is exact to
+    /// rounding whatever the tolerance; otherwise it is ADMM's point at the tolerance asked.
+    pub certified: bool,
 }
 
 impl Tv {
@@ -336,6 +340,7 @@ fn fit_one(
         ..report
     };
     let p = data.n_states();
+    let is_certified = certified.is_some();
     let (c, objective, state) = match certified {
         Some((exact, gamma)) => {
             let f = objective(data, &exact, params.lambda, params.order)?;
@@ -383,6 +388,7 @@ fn fit_one(
         dual: report.dual,
         rho: report.rho,
         factorizations: report.factorizations,
+        certified: is_certified,
     };
     Ok((fit, state))
 }
