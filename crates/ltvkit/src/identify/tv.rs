@@ -11,13 +11,16 @@
 //!
 //! Solver (module `admm`): ADMM on the split `Z = DC`, whose C-step is the COSMIC-like banded
 //! system `S/N + ρ DᵀD` factored once per ρ, with over-relaxation, residual balancing of ρ and
-//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`):
-//! first the sequence whose differences are exactly the final Z (removing the `λ Σ ‖(DC)_r‖`
-//! of the tiny differences ADMM leaves where `Z_r = 0`); then, for first differences, the
-//! exact minimizer on ADMM's support by Newton's method with a small active-set correction,
-//! kept only when the subgradient conditions of the full problem verify it (to 1e-9). When
-//! that succeeds the result is optimal to machine precision whatever the ADMM tolerance;
-//! the tolerance then only has to be tight enough for ADMM to find the support.
+//! Anderson acceleration (safeguarded). The returned point is polished (module `polish`).
+//! For first differences the polish is the exact minimizer on ADMM's support by Newton's
+//! method with a small active-set correction, kept only when the subgradient conditions of the
+//! full problem certify it (to 1e-9). It is tried first when ADMM reaches a loose tolerance
+//! (1e-2) and, if the certificate fails, again after each tenfold tightening down to the
+//! requested tolerance ("polish and check"): a certified result is optimal to machine
+//! precision whatever the tolerance, which then only bounds the uncertified fallback. Without
+//! a certificate (or for second differences) the fallback is the sequence whose differences
+//! are exactly the final Z (removing the `λ Σ ‖(DC)_r‖` of the tiny differences ADMM leaves
+//! where `Z_r = 0`), when it lowers the objective.
 //!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
 //! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
@@ -43,7 +46,10 @@ mod stats;
 
 pub use difference::DifferenceOrder;
 
-use admm::{Admm, AdmmSettings, AdmmState};
+use admm::{Admm, AdmmReport, AdmmSettings, AdmmState};
+
+/// The loose ADMM tolerance at which the verified support polish is first tried.
+const EARLY_POLISH_TOL: f64 = 1e-2;
 use stats::StepStats;
 
 /// Settings of the debiasing refit.
@@ -224,6 +230,10 @@ pub struct TvFit {
     pub rho: f64,
     /// Number of C-step factorizations (1 + ρ changes).
     pub factorizations: usize,
+    /// Whether the penalized solution carries the optimality certificate of the support
+    /// polish (subgradient conditions of the full problem verified to 1e-9), i.e. is exact to
+    /// rounding whatever the tolerance; otherwise it is ADMM's point at the tolerance asked.
+    pub certified: bool,
 }
 
 impl Tv {
@@ -285,26 +295,95 @@ fn fit_one(
     params: &TvParams,
     warm: Option<&AdmmState>,
 ) -> Result<(TvFit, AdmmState)> {
-    let (state, report) = admm.solve(params.lambda, &params.settings(), warm)?;
-    let p = data.n_states();
-    let mut c = state.c.clone();
-    let mut objective = objective(data, &c, params.lambda, params.order)?;
-    if let Some(polished) = polish::consistent_with(stats, &state.z, params.order) {
-        let f = self::objective(data, &polished, params.lambda, params.order)?;
-        if f < objective {
-            c = polished;
-            objective = f;
+    // Polish and check: for first differences, ADMM runs to a loose tolerance first and the
+    // support polish is tried; only when its optimality certificate fails does ADMM resume
+    // (same ρ, factorization and iterates) with a tolerance ten times tighter, down to the
+    // requested one. A certified point is optimal to rounding whatever the tolerance.
+    let settings = params.settings();
+    let target = settings.eps_abs.max(settings.eps_rel);
+    let first = params.order == DifferenceOrder::First;
+    let mut tier = EARLY_POLISH_TOL;
+    let mut resume: Option<AdmmState> = None;
+    let (mut iterations, mut factorizations) = (0, 0);
+    let mut certified = None;
+    let mut failed_support: Option<Vec<usize>> = None;
+    let (state, report) = loop {
+        let last = !first || tier <= target;
+        let mut stage = settings;
+        if !last {
+            stage.eps_abs = stage.eps_abs.max(tier);
+            stage.eps_rel = stage.eps_rel.max(tier);
         }
-    }
-    if params.order == DifferenceOrder::First {
-        if let Some(exact) = polish::newton_on_support(stats, &c, &state.z, params.lambda) {
-            let f = self::objective(data, &exact, params.lambda, params.order)?;
-            if f <= objective {
-                c = exact;
-                objective = f;
+        stage.max_iter = settings.max_iter - iterations;
+        let (state, report) = admm
+            .solve(params.lambda, &stage, resume.as_ref().or(warm))
+            .map_err(|e| match e {
+                Error::NotConverged { primal, dual, .. } => Error::NotConverged {
+                    iterations: settings.max_iter,
+                    primal,
+                    dual,
+                },
+                other => other,
+            })?;
+        iterations += report.iterations;
+        factorizations += report.factorizations;
+        if first {
+            // A support the polish already failed on is not retried until the last stage.
+            let support = polish::support(&state.z, stats.dim() * stats.n_states);
+            if last || failed_support.as_ref() != Some(&support) {
+                certified = polish::newton_on_support(stats, &state.c, &state.z, params.lambda);
+                failed_support = Some(support);
             }
         }
-    }
+        if certified.is_some() || last {
+            break (state, report);
+        }
+        if iterations >= settings.max_iter {
+            return Err(Error::NotConverged {
+                iterations,
+                primal: report.primal,
+                dual: report.dual,
+            });
+        }
+        resume = Some(state);
+        tier *= 0.1;
+    };
+    let report = AdmmReport {
+        iterations,
+        factorizations,
+        ..report
+    };
+    let p = data.n_states();
+    let is_certified = certified.is_some();
+    let (c, objective, state) = match certified {
+        Some((exact, gamma)) => {
+            let f = objective(data, &exact, params.lambda, params.order)?;
+            // The exact primal-dual pair is the best warm start for a neighbouring λ.
+            let flat: Vec<f64> = exact.iter().flat_map(|m| m.iter().copied()).collect();
+            let block = flat.len() / exact.len().max(1);
+            let mut z = vec![0.0; gamma.len()];
+            params.order.apply(&flat, block, &mut z);
+            let exact_state = AdmmState {
+                c: exact.clone(),
+                z,
+                y: gamma.iter().map(|g| g * params.lambda).collect(),
+                ..state
+            };
+            (exact, f, exact_state)
+        }
+        None => {
+            let mut c = state.c.clone();
+            let mut objective = objective(data, &c, params.lambda, params.order)?;
+            if let Some(polished) = polish::consistent_with(stats, &state.z, params.order) {
+                let f = self::objective(data, &polished, params.lambda, params.order)?;
+                if f < objective {
+                    c = polished;
+                    objective = f;
+                }
+            }
+            (c, objective, state)
+        }
+    };
     let penalized = LtvModel::from_stacked(&c, p, data.dt)?;
     let (model, change_points) = match &params.refit {
         Some(r) => {
@@ -323,15 +402,18 @@ fn fit_one(
         dual: report.dual,
         rho: report.rho,
         factorizations: report.factorizations,
+        certified: is_certified,
     };
     Ok((fit, state))
 }
 
 /// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
 /// The grid is walked from the smallest λ up, each solve warm-started from the previous
-/// solution (its dual and ρ scaled by the λ ratio). On the test problems this saves 10–50%
-/// of the iterations of independent solves (which are already cheap thanks to the λ-scaled
-/// starting ρ); the ascending order was the better one on the tuning grid.
+/// solution (its dual and ρ scaled by the λ ratio); a certified solution passes on its exact
+/// primal-dual pair. Measured on the 17-point grid of `benches/tv.rs`: about half the CPU
+/// time of independent solves, at nearly the same iteration count (the gain is in the
+/// statistics, factorizations and polish attempts not repeated); the ascending order was the
+/// better one (descending took 1.5x the iterations).
 pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<LtvModel>> {
     sweep_fits(data, lambdas, params)
         .into_iter()
