@@ -302,16 +302,7 @@ impl CosmicStats {
     /// reusing the statistics, the span check, and one workspace per worker thread. Each result
     /// is bitwise identical to [`CosmicStats::solve`] with that λ, whatever the thread count.
     pub fn sweep(&self, lambdas: &[f64], dt: f64) -> Vec<Result<LtvModel>> {
-        if let Err(e) = self.check_span() {
-            return lambdas.iter().map(|_| Err(e.clone())).collect();
-        }
-        lambdas
-            .par_iter()
-            .map_init(CosmicWorkspace::default, |ws, &l| {
-                let weights = Lambda::Scalar(l).weights(self.horizon)?;
-                self.solve_weights(&weights, dt, ws)
-            })
-            .collect()
+        self.sweep_with(lambdas, dt, |_, model| model)
     }
 
     /// A λ sweep that hands each model to `f` (e.g. "validation loss of this model") as soon as
