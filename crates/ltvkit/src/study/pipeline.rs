@@ -143,19 +143,12 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
         timed(stage, started);
     }
     for (i, d) in data.iter().enumerate() {
-        for (kind, name, key) in [
-            (
-                BaselineKind::Linearization,
-                "Linearization",
-                "linearization",
-            ),
-            (BaselineKind::NominalLti, "Time-invariant", "nominal-lti"),
-        ] {
+        for kind in BaselineKind::ALL {
             let started = Instant::now();
             let model = baseline(&d.plant, kind).map_err(|e| e.to_string());
             fitted[i].push(Fitted {
-                name,
-                key,
+                name: kind.label(),
+                key: kind.name(),
                 kind: ModelKind::Baseline,
                 model,
                 hyperparameters: String::new(),
