@@ -6,7 +6,7 @@ mod common;
 
 use std::fs;
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView};
 use proptest::prelude::*;
 
 use ltvkit::{Dataset, LtvModel, Trajectory};
@@ -128,7 +128,7 @@ proptest! {
         let back = io::read_model(&path).unwrap();
         prop_assert_eq!(back.dt().to_bits(), model.dt().to_bits());
         for k in 0..n {
-            let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            let bits = |m: DMatrixView<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(back.a(k).shape(), model.a(k).shape());
             prop_assert_eq!(bits(back.a(k)), bits(model.a(k)));
             prop_assert_eq!(back.b(k).shape(), model.b(k).shape());

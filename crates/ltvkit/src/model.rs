@@ -1,28 +1,28 @@
 //! The discrete linear time-varying model `x(k+1) = A(k) x(k) + B(k) u(k)` that every method
 //! produces and every controller is designed on.
 
-use nalgebra::{DMatrix, DVector, DVectorView};
+use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 
 use crate::data::Trajectory;
 use crate::error::{Error, Result};
 
 /// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
+///
+/// The blocks live in two flat column-major buffers (`A(k)` at `a[k p² .. (k+1) p²]`, `B(k)` at
+/// `b[k p q .. (k+1) p q]`) so that long horizons cost two allocations, not one per block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LtvModel {
-    a: Vec<DMatrix<f64>>,
-    b: Vec<DMatrix<f64>>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    p: usize,
+    q: usize,
     dt: f64,
 }
 
 impl LtvModel {
     /// Validates: at least one step, `A(k)` p x p, `B(k)` p x q for every k, finite, `dt > 0`.
     pub fn new(a: Vec<DMatrix<f64>>, b: Vec<DMatrix<f64>>, dt: f64) -> Result<Self> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::param(
-                "dt",
-                format!("must be finite and > 0, got {dt}"),
-            ));
-        }
+        check_dt(dt)?;
         if a.is_empty() {
             return Err(Error::InsufficientData("model has no steps".into()));
         }
@@ -60,7 +60,54 @@ impl LtvModel {
                 });
             }
         }
-        Ok(LtvModel { a, b, dt })
+        let flat_a = a.iter().flat_map(|m| m.iter().copied()).collect();
+        let flat_b = b.iter().flat_map(|m| m.iter().copied()).collect();
+        Ok(LtvModel {
+            a: flat_a,
+            b: flat_b,
+            p,
+            q,
+            dt,
+        })
+    }
+
+    /// From the flat column-major buffers (see [`LtvModel`]): `a` holds N blocks of p x p,
+    /// `b` N blocks of p x q. Validates lengths, finiteness and `dt > 0` like [`LtvModel::new`].
+    pub fn from_flat(a: Vec<f64>, b: Vec<f64>, p: usize, q: usize, dt: f64) -> Result<Self> {
+        check_dt(dt)?;
+        if p == 0 {
+            return Err(Error::shape("model A(0)", "at least 1 x 1", "0 x 0"));
+        }
+        let (pp, pq) = (p * p, p * q);
+        if a.is_empty() {
+            return Err(Error::InsufficientData("model has no steps".into()));
+        }
+        if !a.len().is_multiple_of(pp) {
+            return Err(Error::shape(
+                "model flat A length",
+                format!("a multiple of {p} x {p} = {pp}"),
+                a.len(),
+            ));
+        }
+        let n = a.len() / pp;
+        if b.len() != n * pq {
+            return Err(Error::shape(
+                "model flat B length",
+                format!("{n} steps x {p} x {q} = {}", n * pq),
+                b.len(),
+            ));
+        }
+        if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: format!("model A({})", i / pp),
+            });
+        }
+        if let Some(i) = b.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: format!("model B({})", i / pq.max(1)),
+            });
+        }
+        Ok(LtvModel { a, b, p, q, dt })
     }
 
     /// The same `(A, B)` at each of `horizon` steps.
@@ -73,25 +120,64 @@ impl LtvModel {
         LtvModel::new(vec![a; horizon], vec![b; horizon], dt)
     }
 
-    pub fn a(&self, k: usize) -> &DMatrix<f64> {
-        &self.a[k]
+    pub fn a(&self, k: usize) -> DMatrixView<'_, f64> {
+        DMatrixView::from_slice(self.a_slice(k), self.p, self.p)
     }
 
-    pub fn b(&self, k: usize) -> &DMatrix<f64> {
-        &self.b[k]
+    pub fn b(&self, k: usize) -> DMatrixView<'_, f64> {
+        DMatrixView::from_slice(self.b_slice(k), self.p, self.q)
     }
 
-    pub fn a_all(&self) -> &[DMatrix<f64>] {
+    /// `A(k)` as its column-major entries.
+    pub fn a_slice(&self, k: usize) -> &[f64] {
+        let pp = self.p * self.p;
+        &self.a[k * pp..(k + 1) * pp]
+    }
+
+    /// `B(k)` as its column-major entries.
+    pub fn b_slice(&self, k: usize) -> &[f64] {
+        let pq = self.p * self.q;
+        &self.b[k * pq..(k + 1) * pq]
+    }
+
+    /// All `A(k)` blocks, flat and column-major, step after step.
+    pub fn a_flat(&self) -> &[f64] {
         &self.a
     }
 
-    pub fn b_all(&self) -> &[DMatrix<f64>] {
+    /// All `B(k)` blocks, flat and column-major, step after step.
+    pub fn b_flat(&self) -> &[f64] {
         &self.b
+    }
+
+    /// The steps `range` of this model as a model of their own.
+    pub fn steps(&self, range: std::ops::Range<usize>) -> Result<Self> {
+        if range.start >= range.end || range.end > self.horizon() {
+            return Err(Error::shape(
+                "model step range",
+                format!("a non-empty range within 0..{}", self.horizon()),
+                format!("{}..{}", range.start, range.end),
+            ));
+        }
+        let (pp, pq) = (self.p * self.p, self.p * self.q);
+        Ok(LtvModel {
+            a: self.a[range.start * pp..range.end * pp].to_vec(),
+            b: self.b[range.start * pq..range.end * pq].to_vec(),
+            p: self.p,
+            q: self.q,
+            dt: self.dt,
+        })
+    }
+
+    /// The same blocks with another sample time.
+    pub fn with_dt(&self, dt: f64) -> Result<Self> {
+        check_dt(dt)?;
+        Ok(LtvModel { dt, ..self.clone() })
     }
 
     /// Number of steps N.
     pub fn horizon(&self) -> usize {
-        self.a.len()
+        self.a.len() / (self.p * self.p)
     }
 
     pub fn dt(&self) -> f64 {
@@ -99,19 +185,19 @@ impl LtvModel {
     }
 
     pub fn n_states(&self) -> usize {
-        self.a[0].nrows()
+        self.p
     }
 
     pub fn n_inputs(&self) -> usize {
-        self.b[0].ncols()
+        self.q
     }
 
     /// `C(k) = [A(k)ᵀ; B(k)ᵀ]`, the d x p unknown of the least-squares methods.
     pub fn stacked(&self, k: usize) -> DMatrix<f64> {
         let (p, q) = (self.n_states(), self.n_inputs());
         let mut c = DMatrix::zeros(p + q, p);
-        c.rows_mut(0, p).copy_from(&self.a[k].transpose());
-        c.rows_mut(p, q).copy_from(&self.b[k].transpose());
+        c.rows_mut(0, p).copy_from(&self.a(k).transpose());
+        c.rows_mut(p, q).copy_from(&self.b(k).transpose());
         c
     }
 
@@ -138,8 +224,8 @@ impl LtvModel {
     pub fn variation(&self) -> Vec<f64> {
         (1..self.horizon())
             .map(|k| {
-                ((&self.a[k] - &self.a[k - 1]).norm_squared()
-                    + (&self.b[k] - &self.b[k - 1]).norm_squared())
+                ((self.a(k) - self.a(k - 1)).norm_squared()
+                    + (self.b(k) - self.b(k - 1)).norm_squared())
                 .sqrt()
             })
             .collect()
@@ -171,8 +257,8 @@ impl LtvModel {
         x.column_mut(0).copy_from(&x0);
         let mut next = DVector::zeros(p);
         for k in 0..n {
-            next.gemv(1.0, &self.a[k], &x.column(k), 0.0);
-            next.gemv(1.0, &self.b[k], &u.column(k), 1.0);
+            next.gemv(1.0, &self.a(k), &x.column(k), 0.0);
+            next.gemv(1.0, &self.b(k), &u.column(k), 1.0);
             x.column_mut(k + 1).copy_from(&next);
         }
         Ok(x)
@@ -188,6 +274,18 @@ impl LtvModel {
             ));
         }
         self.rollout(trajectory.state(0), &trajectory.u)
+    }
+}
+
+/// `dt` must be finite and positive.
+fn check_dt(dt: f64) -> Result<()> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::param(
+            "dt",
+            format!("must be finite and > 0, got {dt}"),
+        ))
     }
 }
 
@@ -222,6 +320,35 @@ mod tests {
         assert_eq!(LtvModel::from_stacked(&c, 2, 0.1).unwrap(), m);
         let err = LtvModel::new(vec![DMatrix::zeros(2, 2)], vec![DMatrix::zeros(3, 1)], 0.1);
         assert!(err.unwrap_err().to_string().contains("model B(0)"));
+    }
+
+    #[test]
+    fn flat_storage_matches_the_blocks_and_is_validated() {
+        let a: Vec<_> = (0..3)
+            .map(|k| DMatrix::from_fn(2, 2, |r, c| (k * 10 + r * 2 + c) as f64))
+            .collect();
+        let b: Vec<_> = (0..3)
+            .map(|k| DMatrix::from_fn(2, 1, |r, _| -((k * 10 + r) as f64)))
+            .collect();
+        let m = LtvModel::new(a.clone(), b.clone(), 0.1).unwrap();
+        let flat = LtvModel::from_flat(m.a_flat().to_vec(), m.b_flat().to_vec(), 2, 1, 0.1);
+        assert_eq!(flat.unwrap(), m);
+        for k in 0..3 {
+            assert_eq!(m.a(k), a[k]);
+            assert_eq!(m.b(k), b[k]);
+        }
+        let tail = m.steps(1..3).unwrap();
+        assert_eq!((tail.horizon(), tail.a(0), tail.b(1)), (2, m.a(1), m.b(2)));
+        assert!(m.steps(2..4).is_err());
+        let short = LtvModel::from_flat(vec![0.0; 8], vec![0.0; 3], 2, 1, 0.1);
+        assert!(short.unwrap_err().to_string().contains("flat B length"));
+        let ragged = LtvModel::from_flat(vec![0.0; 7], vec![0.0; 2], 2, 1, 0.1);
+        assert!(ragged.unwrap_err().to_string().contains("flat A length"));
+        let mut bad = vec![0.0; 8];
+        bad[5] = f64::NAN;
+        let nan = LtvModel::from_flat(bad, vec![0.0; 4], 2, 1, 0.1);
+        assert!(nan.unwrap_err().to_string().contains("model A(1)"));
+        assert!(LtvModel::from_flat(vec![0.0; 4], vec![0.0; 2], 2, 1, 0.0).is_err());
     }
 
     #[test]

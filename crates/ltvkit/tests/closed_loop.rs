@@ -171,7 +171,7 @@ fn mismatched_model_or_config_is_a_named_error() {
     let plant = Plant::new(Scenario::Ltv, &PlantConfig::default()).unwrap();
     let model = plant.linearization().unwrap();
     let config = ControlConfig::default();
-    let coarse = LtvModel::new(model.a_all().to_vec(), model.b_all().to_vec(), 0.02).unwrap();
+    let coarse = model.with_dt(0.02).unwrap();
     let err = track(&plant, &coarse, &config, 0).unwrap_err().to_string();
     assert!(err.contains("dt"), "{err}");
     let three =

@@ -377,15 +377,11 @@ fn cost_terms_match_the_raw_data() {
     let model = stats.solve(&lambda, DT).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     let perturbed = LtvModel::new(
-        model
-            .a_all()
-            .iter()
-            .map(|a| a + uniform(&mut rng, 3, 3) * 1e-3)
+        (0..model.horizon())
+            .map(|k| model.a(k) + uniform(&mut rng, 3, 3) * 1e-3)
             .collect(),
-        model
-            .b_all()
-            .iter()
-            .map(|b| b + uniform(&mut rng, 3, 2) * 1e-3)
+        (0..model.horizon())
+            .map(|k| model.b(k) + uniform(&mut rng, 3, 2) * 1e-3)
             .collect(),
         DT,
     )
@@ -451,11 +447,16 @@ fn sweep_equals_individual_solves_in_order() {
         }
         last = Some((cost.fidelity, cost.regularizer));
     }
-    let summaries = stats.sweep_with(&lambdas, DT, |l, m| (l, m.a(7).clone(), regularizer(&m)));
+    let summaries = stats.sweep_with(&lambdas, DT, |l, m| {
+        (l, m.a(7).clone_owned(), regularizer(&m))
+    });
     for ((l, r), s) in lambdas.iter().zip(&sweep).zip(&summaries) {
         let (sl, a7, reg) = s.as_ref().unwrap();
         let model = r.as_ref().unwrap();
-        assert_eq!((sl, a7, *reg), (l, model.a(7), regularizer(model)));
+        assert_eq!(
+            (sl, a7, *reg),
+            (l, &model.a(7).clone_owned(), regularizer(model))
+        );
     }
     let mixed = stats.sweep(&[1.0, -1.0, f64::NAN], DT);
     assert!(mixed[0].is_ok());

@@ -8,7 +8,7 @@ use ltvkit::experiment::{self, Split};
 use ltvkit::identify::baseline::{baseline, BaselineKind};
 use ltvkit::metrics::prediction_loss;
 use ltvkit::plant::{zoh, Plant, Scenario};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Dyn, Matrix, Storage};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -42,7 +42,7 @@ fn zoh_series(a_c: &DMatrix<f64>, b_c: &DMatrix<f64>, dt: f64) -> (DMatrix<f64>,
     )
 }
 
-fn max_abs_diff(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
+fn max_abs_diff<S: Storage<f64, Dyn, Dyn>>(a: &Matrix<f64, Dyn, Dyn, S>, b: &DMatrix<f64>) -> f64 {
     (a - b).abs().max()
 }
 
@@ -178,8 +178,8 @@ fn zoh_where_the_spring_vanishes_is_finite_and_matches_closed_form_and_series() 
     let (a, b) = (model.a(100), model.b(100));
     assert!(a.iter().chain(b.iter()).all(|v| v.is_finite()));
     let (a_ref, b_ref) = zoh_without_spring(p.damping / p.mass, 1.0 / p.mass, config.dt);
-    assert!(max_abs_diff(a, &a_ref) < 1e-12, "{a} vs {a_ref}");
-    assert!(max_abs_diff(b, &b_ref) < 1e-12, "{b} vs {b_ref}");
+    assert!(max_abs_diff(&a, &a_ref) < 1e-12, "{a} vs {a_ref}");
+    assert!(max_abs_diff(&b, &b_ref) < 1e-12, "{b} vs {b_ref}");
 
     // And with an exactly singular A_c.
     let a_c = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, -1.25]);
@@ -233,8 +233,8 @@ fn linearization_is_the_zoh_of_the_frozen_parameters_and_one_step_accurate() {
     for k in [0, 1, 333, 999] {
         let (a_c, b_c) = Plant::continuous(plant.parameters_at_step(k));
         let (a_ref, b_ref) = zoh_series(&a_c, &b_c, plant.dt());
-        assert!(max_abs_diff(model.a(k), &a_ref) < 1e-12);
-        assert!(max_abs_diff(model.b(k), &b_ref) < 1e-12);
+        assert!(max_abs_diff(&model.a(k), &a_ref) < 1e-12);
+        assert!(max_abs_diff(&model.b(k), &b_ref) < 1e-12);
         // Parameters vary inside the period, so one step differs by O(ω_p dt²) only.
         let x = [1.0, -1.0];
         let next = plant.step(k, x, 2.0, &mut r);
@@ -267,8 +267,8 @@ fn nominal_lti_uses_nominal_or_frame_zero_parameters_at_every_step() {
         });
         let (a_ref, b_ref) = zoh_series(&a_c, &b_c, config.dt);
         for k in [0, 500, 999] {
-            assert!(max_abs_diff(model.a(k), &a_ref) < 1e-12);
-            assert!(max_abs_diff(model.b(k), &b_ref) < 1e-12);
+            assert!(max_abs_diff(&model.a(k), &a_ref) < 1e-12);
+            assert!(max_abs_diff(&model.b(k), &b_ref) < 1e-12);
         }
     }
 }

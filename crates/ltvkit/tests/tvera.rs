@@ -89,7 +89,7 @@ fn raw_realization_has_the_true_frame_independent_eigenvalues() {
         let real = tvera.realize(&data, Junction::Transform).unwrap();
         let q = tvera.hankel().q;
         for k in 0..real.a.len() {
-            let d = eigenvalue_distance(&raw_step_invariant(&real, k), truth.a(k));
+            let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
             assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
         }
         // Across the junction: from the free part into the forced part.

@@ -71,7 +71,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
         );
         let real = tvokid.realize(&data, Junction::Transform).unwrap();
         for k in 0..real.a.len() {
-            let d = eigenvalue_distance(&raw_step_invariant(&real, k), truth.a(k));
+            let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
             assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
         }
         let q = tvokid.hankel().q;

@@ -12,7 +12,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView};
 use npyz::npz::{NpzArchive, NpzWriter};
 use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
@@ -550,15 +550,15 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
 pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put(npz, "a", &[n, p, p], row_major(model.a_all()))?;
-        put(npz, "b", &[n, p, q], row_major(model.b_all()))?;
+        put(npz, "a", &[n, p, p], row_major((0..n).map(|k| model.a(k))))?;
+        put(npz, "b", &[n, p, q], row_major((0..n).map(|k| model.b(k))))?;
         put(npz, "dt", &[], [model.dt()])
     })
 }
 
 /// The matrices' entries in C order of the stacked (N, rows, cols) array.
-fn row_major(matrices: &[DMatrix<f64>]) -> Vec<f64> {
-    let mut out = Vec::with_capacity(matrices.iter().map(|m| m.len()).sum());
+fn row_major<'a>(matrices: impl Iterator<Item = DMatrixView<'a, f64>>) -> Vec<f64> {
+    let mut out = Vec::new();
     for m in matrices {
         for i in 0..m.nrows() {
             out.extend(m.row(i).iter().copied());

@@ -307,7 +307,7 @@ fn backward_pass(
     let (wq, wr) = (&weights.q, &weights.r);
 
     for k in (0..n).rev() {
-        let (a, b) = (model.a(k), model.b(k));
+        let (a, b) = (model.a_slice(k), model.b_slice(k));
         let (p_now, p_later) = out.p.split_at_mut(k + 1);
         let (p_k, p_next) = (&mut p_now[k], &p_later[0]);
         let (s_now, s_later) = out.s.split_at_mut(k + 1);
@@ -315,12 +315,7 @@ fn backward_pass(
         let (k_k, f_k) = (&mut out.k[k], &mut out.f[k]);
 
         // G = R + Bᵀ P B; K = G⁻¹ (P B)ᵀ A (P is kept exactly symmetric); f = G⁻¹ Bᵀ s.
-        let (a, b, p_next, s_next) = (
-            a.as_slice(),
-            b.as_slice(),
-            p_next.as_slice(),
-            s_next.as_slice(),
-        );
+        let (p_next, s_next) = (p_next.as_slice(), s_next.as_slice());
         mul_nn(pb.as_mut_slice(), 1.0, p_next, b, (p, p, q), 0.0);
         g.copy_from(wr);
         mul_tn(g.as_mut_slice(), 1.0, b, pb.as_slice(), (q, p, q), 1.0);

@@ -138,10 +138,6 @@ impl Identifier for Baseline {
             )));
         }
         let full = baseline(&self.plant, self.kind)?;
-        LtvModel::new(
-            full.a_all()[k0..end].to_vec(),
-            full.b_all()[k0..end].to_vec(),
-            dt,
-        )
+        full.steps(k0..end)?.with_dt(dt)
     }
 }

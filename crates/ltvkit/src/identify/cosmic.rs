@@ -345,12 +345,13 @@ impl CosmicStats {
         ws.rhs.clear();
         ws.rhs.extend(self.cross.iter().map(|t| t * inv_n));
         ws.factor.solve_flat_in_place(&mut ws.rhs, p, &mut ws.block);
-        let (a, b): (Vec<_>, Vec<_>) = ws
-            .rhs
-            .par_chunks_exact(dp)
-            .map(|ck| split_stacked(ck, p, d))
-            .unzip();
-        LtvModel::new(a, b, dt)
+        let q = d - p;
+        let mut a = Vec::with_capacity(n * p * p);
+        let mut b = Vec::with_capacity(n * p * q);
+        for ck in ws.rhs.chunks_exact(dp) {
+            unstack_into(ck, p, d, &mut a, &mut b);
+        }
+        LtvModel::from_flat(a, b, p, q, dt)
     }
 
     /// The cost terms of `model` on these statistics (see [`CosmicCost`]); `model` must cover the
@@ -745,11 +746,14 @@ fn pooled(store: &[f64], r: usize, c: usize) -> DMatrix<f64> {
     sum
 }
 
-/// `(A, B)` from a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).
-fn split_stacked(c: &[f64], p: usize, d: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-    let a = DMatrix::from_fn(p, p, |r, col| c[col + r * d]);
-    let b = DMatrix::from_fn(p, d - p, |r, col| c[p + col + r * d]);
-    (a, b)
+/// Appends `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).
+fn unstack_into(c: &[f64], p: usize, d: usize, a: &mut Vec<f64>, b: &mut Vec<f64>) {
+    for col in 0..p {
+        a.extend((0..p).map(|r| c[col + r * d]));
+    }
+    for col in 0..d - p {
+        b.extend((0..p).map(|r| c[p + col + r * d]));
+    }
 }
 
 /// Writes `C(k) = [A(k)ᵀ; B(k)ᵀ]` of the model into the flat `d x p` buffer.

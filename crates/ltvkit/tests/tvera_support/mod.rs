@@ -148,8 +148,8 @@ pub fn physical_errors(model: &LtvModel, truth: &LtvModel, steps: usize) -> (Vec
     (0..steps)
         .map(|k| {
             (
-                max_relative(&[model.a(k).clone()], &[truth.a(k).clone()]),
-                max_relative(&[model.b(k).clone()], &[truth.b(k).clone()]),
+                max_relative(&[model.a(k).clone_owned()], &[truth.a(k).clone_owned()]),
+                max_relative(&[model.b(k).clone_owned()], &[truth.b(k).clone_owned()]),
             )
         })
         .unzip()
