@@ -111,14 +111,20 @@ proptest! {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xbeef);
         let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
         let diag = laplacian_diag(&gram, &coupling);
-        let dense = assemble(&diag, &coupling).lu().solve(&stack(&rhs)).unwrap();
+        let matrix = assemble(&diag, &coupling);
+        let dense = matrix.clone().lu().solve(&stack(&rhs)).unwrap();
+        // Both solvers are backward stable, so they agree to about cond(M) * eps: rank-one
+        // blocks with weak couplings can make M ill-conditioned enough to exceed a flat 1e-9.
+        let sv = matrix.singular_values();
+        let cond = sv.max() / sv.min();
+        let tol = 1e-9_f64.max(1e2 * f64::EPSILON * cond);
         let x = BlockTridiag::laplacian(&gram, &coupling).unwrap().solve(&rhs);
         let generic = BlockTridiag::new(&diag, &coupling).unwrap().solve(&rhs);
         let scale = dense.norm();
         let err = relative_error(&x, &dense);
         let generic_err = (stack(&generic) - &dense).norm() / scale;
-        prop_assert!(err < 1e-9, "laplacian {err}");
-        prop_assert!(generic_err < 1e-9, "generic {generic_err}");
+        prop_assert!(err < tol, "laplacian {err}, cond {cond:e}");
+        prop_assert!(generic_err < tol, "generic {generic_err}, cond {cond:e}");
     }
 }
 
