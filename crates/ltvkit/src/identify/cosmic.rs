@@ -307,8 +307,8 @@ impl CosmicStats {
 
     /// A λ sweep that hands each model to `f` (e.g. "validation loss of this model") as soon as
     /// it is solved and keeps only `f`'s result: the models do not all live at once, so their
-    /// memory is reused across λ (25 live models of N = 1e5 steps are ~5 million small heap
-    /// matrices). Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
+    /// memory is reused across λ (25 live models of N = 1e5 steps with p = 2, q = 1 are
+    /// ~120 MB). Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
     pub fn sweep_with<T, F>(&self, lambdas: &[f64], dt: f64, f: F) -> Vec<Result<T>>
     where
         T: Send,
