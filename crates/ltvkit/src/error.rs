@@ -72,3 +72,46 @@ impl Error {
         }
     }
 }
+
+/// Index of the first non-finite value. Scans in branch-free chunks (which vectorize: this runs
+/// over whole datasets and models) and looks for the index only in the failing chunk.
+pub(crate) fn first_non_finite(values: &[f64]) -> Option<usize> {
+    const CHUNK: usize = 64;
+    values
+        .chunks(CHUNK)
+        .position(|c| !c.iter().fold(true, |ok, v| ok & v.is_finite()))
+        .map(|chunk| {
+            let start = chunk * CHUNK;
+            start
+                + values[start..]
+                    .iter()
+                    .position(|v| !v.is_finite())
+                    .unwrap_or(0)
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_non_finite;
+
+    #[test]
+    fn first_non_finite_finds_the_first_bad_value_in_any_chunk() {
+        assert_eq!(first_non_finite(&[]), None);
+        for len in [1, 63, 64, 65, 200] {
+            let mut v = vec![1.0; len];
+            assert_eq!(first_non_finite(&v), None);
+            for bad in [0, len / 2, len - 1] {
+                for value in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    v[bad] = value;
+                    assert_eq!(first_non_finite(&v), Some(bad), "len {len}, at {bad}");
+                    if bad + 1 < len {
+                        v[len - 1] = f64::NAN;
+                        assert_eq!(first_non_finite(&v), Some(bad));
+                        v[len - 1] = 1.0;
+                    }
+                    v[bad] = 1.0;
+                }
+            }
+        }
+    }
+}

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 
 use crate::data::Trajectory;
-use crate::error::{Error, Result};
+use crate::error::{first_non_finite, Error, Result};
 
 /// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
 ///
@@ -97,12 +97,12 @@ impl LtvModel {
                 b.len(),
             ));
         }
-        if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = first_non_finite(&a) {
             return Err(Error::NonFinite {
                 what: format!("model A({})", i / pp),
             });
         }
-        if let Some(i) = b.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = first_non_finite(&b) {
             return Err(Error::NonFinite {
                 what: format!("model B({})", i / pq.max(1)),
             });

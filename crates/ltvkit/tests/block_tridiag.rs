@@ -174,10 +174,11 @@ fn not_positive_definite_names_the_block() {
         Error::Numerical(msg) => assert!(msg.contains("pivot block 1"), "{msg}"),
         other => panic!("unexpected {other:?}"),
     }
-    // Zero Gram blocks: the Laplacian alone is singular (constant vectors), last block fails.
+    // Zero Gram blocks: the Laplacian alone is singular (constant vectors); the middle block,
+    // where the downward and upward eliminations meet, is the one that fails.
     let zero = vec![DMatrix::zeros(d, d); 3];
     let err = BlockTridiag::laplacian(&zero, &[1.0, 1.0]).unwrap_err();
-    assert!(err.to_string().contains("pivot block 2"), "{err}");
+    assert!(err.to_string().contains("pivot block 1"), "{err}");
 }
 
 #[test]
@@ -203,6 +204,47 @@ fn bad_shapes_and_values_are_errors() {
     bad[(1, 0)] = f64::INFINITY;
     let err = BlockTridiag::laplacian(&[i2, bad], &[0.1]).unwrap_err();
     assert!(err.to_string().contains("block 1"), "{err}");
+}
+
+/// The fused factor-and-solve gives bitwise the result of factoring, then solving, for every
+/// N from 1 (the middle block alone) up, odd and even.
+#[test]
+fn fused_factor_solve_equals_factor_then_solve() {
+    for (seed, d, n, m) in [
+        (4, 3, 1, 2),
+        (5, 2, 2, 1),
+        (6, 3, 3, 2),
+        (7, 4, 10, 3),
+        (8, 9, 11, 6),
+    ] {
+        let (gram, w) = random_problem(seed, d, n, d);
+        let flat: Vec<f64> = gram.iter().flat_map(|g| g.iter().copied()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
+        let mut fused: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        let mut factor = BlockTridiag::empty();
+        let block = |k: usize| &flat[k * d * d..(k + 1) * d * d];
+        factor
+            .refactor_laplacian_flat_solve(
+                d,
+                n,
+                block,
+                0.5,
+                &w,
+                &mut fused,
+                m,
+                &mut Default::default(),
+            )
+            .unwrap();
+        let half: Vec<_> = gram.iter().map(|g| g * 0.5).collect();
+        let separate = BlockTridiag::laplacian(&half, &w).unwrap().solve(&rhs);
+        let separate: Vec<f64> = separate.iter().flat_map(|b| b.iter().copied()).collect();
+        assert_eq!(fused, separate, "d={d} n={n}");
+        // The kept factorization solves further right-hand sides.
+        let mut again: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        factor.solve_flat_in_place(&mut again, m, &mut factor.workspace(m));
+        assert_eq!(again, separate);
+    }
 }
 
 /// Refactoring in place (as the ADMM does when ρ changes) equals a fresh factorization, also

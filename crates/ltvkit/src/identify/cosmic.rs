@@ -25,7 +25,7 @@ use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
 
 use crate::data::{Dataset, Trajectory};
-use crate::error::{Error, Result};
+use crate::error::{first_non_finite, Error, Result};
 use crate::identify::Identifier;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace};
@@ -87,7 +87,8 @@ fn check_lambda(name: &str, lambda: f64) -> Result<()> {
 
 /// Per-step sufficient statistics of the COSMIC least-squares problem.
 ///
-/// Storage is flat and column-major per step: `S_k` is `d x d` (symmetric), `Θ_k` is `d x p`.
+/// Storage is flat: step `k` owns one column-major `d x (d + p)` block `[S_k | Θ_k]`, which is
+/// `Σ_l v wᵀ` with `w = [v; x']`: one rank-1 update per sample, over contiguous memory.
 /// A trajectory of `n` steps contributes to steps `0..n`; the horizon is the longest one seen.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CosmicStats {
@@ -95,8 +96,7 @@ pub struct CosmicStats {
     q: usize,
     horizon: usize,
     trajectories: usize,
-    gram: Vec<f64>,
-    cross: Vec<f64>,
+    blocks: Vec<f64>,
     target_sq: Vec<f64>,
     count: Vec<usize>,
 }
@@ -109,8 +109,7 @@ impl CosmicStats {
             q: n_inputs,
             horizon: 0,
             trajectories: 0,
-            gram: Vec::new(),
-            cross: Vec::new(),
+            blocks: Vec::new(),
             target_sq: Vec::new(),
             count: Vec::new(),
         }
@@ -145,14 +144,13 @@ impl CosmicStats {
         let longest = trajectories.iter().map(Trajectory::len).max().unwrap_or(0);
         self.grow(longest);
         let (p, d) = (self.p, self.d());
-        let (dd, dp) = (d * d, d * p);
-        self.gram
-            .par_chunks_mut(STEP_CHUNK * dd)
-            .zip(self.cross.par_chunks_mut(STEP_CHUNK * dp))
+        let block_len = self.block_len();
+        self.blocks
+            .par_chunks_mut(STEP_CHUNK * block_len)
             .zip(self.target_sq.par_chunks_mut(STEP_CHUNK))
             .zip(self.count.par_chunks_mut(STEP_CHUNK))
             .enumerate()
-            .for_each(|(chunk, (((gram, cross), target_sq), count))| {
+            .for_each(|(chunk, ((blocks, target_sq), count))| {
                 let first = chunk * STEP_CHUNK;
                 if first >= longest {
                     return;
@@ -161,8 +159,7 @@ impl CosmicStats {
                 let block = StepBlock {
                     first,
                     steps,
-                    gram,
-                    cross,
+                    blocks,
                     target_sq,
                     count,
                 };
@@ -182,8 +179,7 @@ impl CosmicStats {
             ));
         }
         self.grow(other.horizon);
-        add_into(&mut self.gram, &other.gram);
-        add_into(&mut self.cross, &other.cross);
+        add_into(&mut self.blocks, &other.blocks);
         add_into(&mut self.target_sq, &other.target_sq);
         for (a, b) in self.count.iter_mut().zip(&other.count) {
             *a += b;
@@ -217,14 +213,12 @@ impl CosmicStats {
 
     /// `S_k = Σ_l v_l(k) v_l(k)ᵀ` (`d x d`).
     pub fn gram(&self, k: usize) -> DMatrix<f64> {
-        let dd = self.d() * self.d();
-        DMatrix::from_column_slice(self.d(), self.d(), &self.gram[k * dd..(k + 1) * dd])
+        DMatrix::from_column_slice(self.d(), self.d(), self.gram_slice(k))
     }
 
     /// `Θ_k = Σ_l v_l(k) x_l(k+1)ᵀ` (`d x p`).
     pub fn cross(&self, k: usize) -> DMatrix<f64> {
-        let dp = self.d() * self.p;
-        DMatrix::from_column_slice(self.d(), self.p, &self.cross[k * dp..(k + 1) * dp])
+        DMatrix::from_column_slice(self.d(), self.p, self.cross_slice(k))
     }
 
     /// `Σ_l ‖x_l(k+1)‖²`.
@@ -235,12 +229,12 @@ impl CosmicStats {
     /// `Σ_k S_k`: the normal matrix of the time-invariant least squares.
     pub fn pooled_gram(&self) -> DMatrix<f64> {
         let d = self.d();
-        pooled(&self.gram, d, d)
+        pooled(self.horizon, d, d, |k| self.gram_slice(k))
     }
 
     /// `Σ_k Θ_k`.
     pub fn pooled_cross(&self) -> DMatrix<f64> {
-        pooled(&self.cross, self.d(), self.p)
+        pooled(self.horizon, self.d(), self.p, |k| self.cross_slice(k))
     }
 
     /// Rank of the span of all `v_l(k)`: the eigenvalues of the pooled Gram matrix, equilibrated
@@ -333,18 +327,22 @@ impl CosmicStats {
         ws: &mut CosmicWorkspace,
     ) -> Result<LtvModel> {
         let (n, p, d) = (self.horizon, self.p, self.d());
-        let (dd, dp) = (d * d, d * p);
+        let dp = d * p;
         let inv_n = 1.0 / n as f64;
-        ws.factor.refactor_laplacian_flat(
+        ws.rhs.clear();
+        for k in 0..n {
+            ws.rhs.extend(self.cross_slice(k).iter().map(|t| t * inv_n));
+        }
+        ws.factor.refactor_laplacian_flat_solve(
             d,
             n,
-            |k| &self.gram[k * dd..(k + 1) * dd],
+            |k| self.gram_slice(k),
             inv_n,
             weights,
+            &mut ws.rhs,
+            p,
+            &mut ws.block,
         )?;
-        ws.rhs.clear();
-        ws.rhs.extend(self.cross.iter().map(|t| t * inv_n));
-        ws.factor.solve_flat_in_place(&mut ws.rhs, p, &mut ws.block);
         let q = d - p;
         let mut a = Vec::with_capacity(n * p * p);
         let mut b = Vec::with_capacity(n * p * q);
@@ -376,14 +374,13 @@ impl CosmicStats {
     pub fn data_fidelity(&self, model: &LtvModel) -> Result<f64> {
         self.check_model(model)?;
         let (p, d) = (self.p, self.d());
-        let (dd, dp) = (d * d, d * p);
-        let mut c = vec![0.0; dp];
+        let mut c = vec![0.0; d * p];
         let mut sc = vec![0.0; d];
         let mut total = 0.0;
         for k in 0..self.horizon {
             stack_into(model, k, &mut c, d);
-            let s = &self.gram[k * dd..(k + 1) * dd];
-            let th = &self.cross[k * dp..(k + 1) * dp];
+            let s = self.gram_slice(k);
+            let th = self.cross_slice(k);
             let mut step = self.target_sq[k];
             for j in 0..p {
                 let cj = &c[j * d..(j + 1) * d];
@@ -437,7 +434,10 @@ impl CosmicStats {
                 t.x.ncols(),
             ));
         }
-        if !all_finite(t.x.as_slice()) || !all_finite(t.u.as_slice()) {
+        if first_non_finite(t.x.as_slice())
+            .or(first_non_finite(t.u.as_slice()))
+            .is_some()
+        {
             return Err(Error::NonFinite {
                 what: format!("trajectory {index}"),
             });
@@ -449,13 +449,34 @@ impl CosmicStats {
         self.p + self.q
     }
 
+    /// Values per step: the `d x (d + p)` block `[S_k | Θ_k]`.
+    fn block_len(&self) -> usize {
+        self.d() * (self.d() + self.p)
+    }
+
+    fn gram_slice(&self, k: usize) -> &[f64] {
+        let start = k * self.block_len();
+        &self.blocks[start..start + self.d() * self.d()]
+    }
+
+    fn cross_slice(&self, k: usize) -> &[f64] {
+        let start = k * self.block_len();
+        &self.blocks[start + self.d() * self.d()..start + self.block_len()]
+    }
+
     fn grow(&mut self, horizon: usize) {
         if horizon > self.horizon {
-            let (d, p) = (self.d(), self.p);
-            self.gram.resize(horizon * d * d, 0.0);
-            self.cross.resize(horizon * d * p, 0.0);
-            self.target_sq.resize(horizon, 0.0);
-            self.count.resize(horizon, 0);
+            let block_len = self.block_len();
+            if self.horizon == 0 {
+                // Zeroed allocations: fresh pages come zeroed, no separate pass over them.
+                self.blocks = vec![0.0; horizon * block_len];
+                self.target_sq = vec![0.0; horizon];
+                self.count = vec![0; horizon];
+            } else {
+                self.blocks.resize(horizon * block_len, 0.0);
+                self.target_sq.resize(horizon, 0.0);
+                self.count.resize(horizon, 0);
+            }
             self.horizon = horizon;
         }
     }
@@ -567,61 +588,55 @@ impl Identifier for Cosmic {
 struct StepBlock<'a> {
     first: usize,
     steps: usize,
-    gram: &'a mut [f64],
-    cross: &'a mut [f64],
+    blocks: &'a mut [f64],
     target_sq: &'a mut [f64],
     count: &'a mut [usize],
 }
 
+/// Statistics values per cache tile of steps (16 kB: the tile's blocks stay in L1 while every
+/// trajectory streams through it).
+const TILE_VALUES: usize = 2048;
+
 impl StepBlock<'_> {
-    /// Adds every trajectory's transitions in this range. Trajectory-outer: each run's samples
-    /// stream through once while the block's statistics (a few hundred kB) stay in cache. The
-    /// dimensions are compile-time constants for the common sizes so the rank-1 updates unroll.
+    /// Adds every trajectory's transitions in this range, tile by tile: per tile of steps, each
+    /// run's samples stream through once while the tile's statistics stay in L1. Each step still
+    /// sums its trajectories in their given order. The dimensions are compile-time constants for
+    /// the common sizes, so the rank-1 updates unroll.
     fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
         let (p, q) = (p_dim.get(), q_dim.get());
         let d = p + q;
-        let (dd, dp) = (d * d, d * p);
-        let mut small = [0.0; 16];
+        let block_len = d * (d + p);
+        let tile = (TILE_VALUES / block_len).max(4);
+        let mut small = [0.0; 32];
         let mut large = Vec::new();
-        let v: &mut [f64] = if d <= small.len() {
-            &mut small[..d]
+        let w: &mut [f64] = if d + p <= small.len() {
+            &mut small[..d + p]
         } else {
-            large.resize(d, 0.0);
+            large.resize(d + p, 0.0);
             &mut large
         };
-        for t in trajectories {
-            let x = t.x.as_slice();
-            let u = t.u.as_slice();
-            let covered = t.len().saturating_sub(self.first).min(self.steps);
-            for i in 0..covered {
-                let k = self.first + i;
-                let xk = &x[k * p..(k + 2) * p];
-                let uk = &u[k * q..(k + 1) * q];
-                // Constant lengths after monomorphization: plain moves, no memcpy call.
-                v[..p].copy_from_slice(&xk[..p]);
-                v[p..].copy_from_slice(uk);
-                let s = &mut self.gram[i * dd..(i + 1) * dd];
-                for j in 0..d {
-                    let vj = v[j];
-                    for m in 0..=j {
-                        s[m + j * d] += v[m] * vj;
+        for tile_start in (0..self.steps).step_by(tile) {
+            let tile_end = (tile_start + tile).min(self.steps);
+            for t in trajectories {
+                let x = t.x.as_slice();
+                let u = t.u.as_slice();
+                let covered = t.len().saturating_sub(self.first).min(tile_end);
+                for i in tile_start..covered {
+                    let k = self.first + i;
+                    // w = [x(k); u(k); x(k+1)]; constant lengths after monomorphization.
+                    w[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
+                    w[p..d].copy_from_slice(&u[k * q..(k + 1) * q]);
+                    w[d..].copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
+                    let block = &mut self.blocks[i * block_len..(i + 1) * block_len];
+                    for (col, &wj) in block.chunks_exact_mut(d).zip(w.iter()) {
+                        for (b, &vm) in col.iter_mut().zip(&w[..d]) {
+                            *b += vm * wj;
+                        }
                     }
+                    self.target_sq[i] += w[d..].iter().map(|x| x * x).sum::<f64>();
+                    self.count[i] += 1;
                 }
-                let th = &mut self.cross[i * dp..(i + 1) * dp];
-                let mut xx = 0.0;
-                for j in 0..p {
-                    let xj = xk[p + j];
-                    xx += xj * xj;
-                    for m in 0..d {
-                        th[m + j * d] += v[m] * xj;
-                    }
-                }
-                self.target_sq[i] += xx;
-                self.count[i] += 1;
             }
-        }
-        for s in self.gram.chunks_exact_mut(dd).take(self.steps) {
-            mirror_upper(s, d);
         }
     }
 }
@@ -713,33 +728,22 @@ macro_rules! with_states_inputs {
 }
 use with_states_inputs;
 
-/// Copies the upper triangle onto the lower one.
-fn mirror_upper(s: &mut [f64], d: usize) {
-    for j in 0..d {
-        for i in j + 1..d {
-            s[i + j * d] = s[j + i * d];
-        }
-    }
-}
-
-/// Finiteness of every value, in branch-free chunks (vectorizes; it runs over all the data).
-fn all_finite(values: &[f64]) -> bool {
-    values
-        .chunks(64)
-        .all(|c| c.iter().fold(true, |ok, v| ok & v.is_finite()))
-}
-
 fn add_into(a: &mut [f64], b: &[f64]) {
     for (x, y) in a.iter_mut().zip(b) {
         *x += y;
     }
 }
 
-/// Sum of the per-step `r x c` blocks of a flat store.
-fn pooled(store: &[f64], r: usize, c: usize) -> DMatrix<f64> {
+/// Sum of the `horizon` per-step `r x c` blocks `block(k)`.
+fn pooled<'a>(
+    horizon: usize,
+    r: usize,
+    c: usize,
+    block: impl Fn(usize) -> &'a [f64],
+) -> DMatrix<f64> {
     let mut sum = DMatrix::zeros(r, c);
-    for block in store.chunks_exact(r * c) {
-        for (s, b) in sum.as_mut_slice().iter_mut().zip(block) {
+    for k in 0..horizon {
+        for (s, b) in sum.as_mut_slice().iter_mut().zip(block(k)) {
             *s += b;
         }
     }

@@ -10,21 +10,38 @@
 //! ```
 //!
 //! This is the normal-equation matrix of COSMIC (`D_k = S_k/N + (λ_k + λ_{k+1}) I`, `c_k = λ_k`)
-//! and of the LTVModels ADMM C-step (ρ in place of λ). The factorization is a block LDLᵀ:
-//! `M = L T Lᵀ` with `L` unit block lower bidiagonal, `L_{k,k-1} = -c_k T_{k-1}⁻¹`, and the pivot
-//! blocks (Schur complements) `T_0 = D_0`, `T_k = D_k - c_k² T_{k-1}⁻¹`. Each pivot is checked
-//! positive definite by a Cholesky factorization and stored as its explicit inverse `L⁻ᵀ L⁻¹`,
-//! so that a solve is a chain of small matrix products (no divisions, no triangular dependency
-//! chains: for the d = 3 .. 9 blocks of COSMIC that is several times faster, with the same
-//! forward accuracy for these well-scaled pivots). Factoring costs O(N d³) once; every solve
-//! then costs O(N d² m) and allocates nothing given a [`BlockTridiagWorkspace`].
+//! and of the LTVModels ADMM C-step (ρ in place of λ).
+//!
+//! The factorization is a *twisted* block LDLᵀ: blocks above the middle block `m = (N-1)/2` are
+//! eliminated downward, blocks below it upward, and the two eliminations meet at `m`. The pivot
+//! blocks (Schur complements) are
+//!
+//! ```text
+//! T_0 = D_0,      T_k = D_k - c_k² T_{k-1}⁻¹            (k < m, downward)
+//! T_{N-1} = D_{N-1},  T_k = D_k - c_{k+1}² T_{k+1}⁻¹    (k > m, upward)
+//! T_m = D_m - c_m² T_{m-1}⁻¹ - c_{m+1}² T_{m+1}⁻¹
+//! ```
+//!
+//! The two chains are independent, so the core overlaps their latencies (the recursion is a
+//! chain of small dependent factorizations, latency-bound, not flop-bound): the same arithmetic
+//! takes about half the time of a one-sided elimination, on one thread, whatever the thread count.
+//! Each pivot is checked positive definite by a Cholesky factorization and stored as its explicit
+//! inverse `L⁻ᵀ L⁻¹`, so that a solve is a chain of small matrix products (no divisions, no
+//! triangular dependency chains: for the d = 3 .. 9 blocks of COSMIC that is several times
+//! faster, with the same forward accuracy for these well-scaled pivots). Factoring costs
+//! O(N d³) once; every solve then costs O(N d² m) and allocates nothing given a
+//! [`BlockTridiagWorkspace`]: forward elimination toward the middle
+//! (`z_k = T_k⁻¹ (b_k + c z_neighbour)`), then back substitution outward
+//! (`x_k = z_k + c T_k⁻¹ x_neighbour`).
 //!
 //! For the "data plus path Laplacian" structure `D_k = G_k + (w_k + w_{k+1}) I`, `c_k = w_k`,
-//! [`BlockTridiag::laplacian`] computes the pivots as `T_k = R_k + w_{k+1} I` with the recursion
-//! `R_0 = G_0`, `R_{k+1} = G_{k+1} + R_k - R_k T_k⁻¹ R_k`. It never forms `2w - w²/w`, so it
-//! keeps full precision when the weights dwarf the data (COSMIC with λ → ∞, where the last pivot
-//! tends to `Σ_k G_k`, the time-invariant normal matrix); the generic recursion of
-//! [`BlockTridiag::new`] would lose `log10(w / ‖G‖)` digits there.
+//! [`BlockTridiag::laplacian`] computes each chain's pivots as `T_k = R_k + w I` (w the weight
+//! toward the next block of the chain) with `R = G` at an end block and
+//! `R_next = G_next + (R_k - R_k T_k⁻¹ R_k)`; the middle pivot is `G_m` plus what both chains
+//! pass on. It never forms `2w - w²/w`, so it keeps full precision when the weights dwarf the
+//! data (COSMIC with λ → ∞, where the middle pivot tends to `Σ_k G_k`, the time-invariant normal
+//! matrix); the generic recursion of [`BlockTridiag::new`] would lose `log10(w / ‖G‖)` digits
+//! there.
 
 use nalgebra::DMatrix;
 
@@ -46,19 +63,21 @@ pub struct BlockTridiag {
     coupling: Vec<f64>,
 }
 
-/// Scratch space for [`BlockTridiag::solve_in_place`]: one `d x m` block.
+/// Scratch space for the solves: two `d x m` blocks (one per half), and a flat copy of the
+/// right-hand side for [`BlockTridiag::solve_in_place`].
 #[derive(Debug, Clone, Default)]
 pub struct BlockTridiagWorkspace {
-    block: Vec<f64>,
+    blocks: Vec<f64>,
+    flat: Vec<f64>,
 }
 
 impl BlockTridiagWorkspace {
-    /// Ensures room for a `d x m` block (allocates only when it grows).
-    fn ensure(&mut self, len: usize) -> &mut [f64] {
-        if self.block.len() < len {
-            self.block.resize(len, 0.0);
+    /// Ensures room for two `d x m` blocks of `len` values (allocates only when it grows).
+    fn blocks(&mut self, len: usize) -> &mut [f64] {
+        if self.blocks.len() < 2 * len {
+            self.blocks.resize(2 * len, 0.0);
         }
-        &mut self.block[..len]
+        &mut self.blocks[..2 * len]
     }
 }
 
@@ -96,7 +115,7 @@ impl BlockTridiag {
     pub fn laplacian_flat<'a>(
         d: usize,
         n: usize,
-        gram: impl Fn(usize) -> &'a [f64],
+        gram: impl Fn(usize) -> &'a [f64] + Sync,
         scale: f64,
         weights: &[f64],
     ) -> Result<Self> {
@@ -123,9 +142,32 @@ impl BlockTridiag {
         &mut self,
         d: usize,
         n: usize,
-        gram: impl Fn(usize) -> &'a [f64],
+        gram: impl Fn(usize) -> &'a [f64] + Sync,
         scale: f64,
         weights: &[f64],
+    ) -> Result<()> {
+        let mut ws = BlockTridiagWorkspace::default();
+        self.refactor_laplacian_flat_solve(d, n, gram, scale, weights, &mut [], 0, &mut ws)
+    }
+
+    /// [`BlockTridiag::refactor_laplacian_flat`] fused with [`BlockTridiag::solve_flat_in_place`]
+    /// of the flat `rhs` (`N` blocks of `d x m`, overwritten by the solution): the forward
+    /// elimination runs inside the factorization, so a one-shot solve (COSMIC) reads the pivots
+    /// once less. On error the factorization is left empty and `rhs` is unspecified.
+    ///
+    /// # Panics
+    /// When `rhs.len()` is not `n * d * m`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn refactor_laplacian_flat_solve<'a>(
+        &mut self,
+        d: usize,
+        n: usize,
+        gram: impl Fn(usize) -> &'a [f64] + Sync,
+        scale: f64,
+        weights: &[f64],
+        rhs: &mut [f64],
+        m: usize,
+        ws: &mut BlockTridiagWorkspace,
     ) -> Result<()> {
         self.d = 0;
         self.n = 0;
@@ -148,19 +190,35 @@ impl BlockTridiag {
                 what: format!("block-tridiagonal weight {}", k + 1),
             });
         }
+        assert_eq!(rhs.len(), n * d * m, "block-tridiagonal flat rhs length");
         self.inverses.resize(n * d * d, 0.0);
+        let tmp = ws.blocks(d * m);
         with_dim!(d, |dim| factor_laplacian(
             dim,
             n,
             &gram,
             scale,
             weights,
-            &mut self.inverses
+            &mut self.inverses,
+            rhs,
+            m,
+            tmp
         ))?;
         self.coupling.clear();
         self.coupling.extend_from_slice(weights);
         self.d = d;
         self.n = n;
+        if m > 0 {
+            with_dim!(d, |dim| backward(
+                dim,
+                n,
+                &self.inverses,
+                &self.coupling,
+                rhs,
+                m,
+                tmp
+            ));
+        }
         Ok(())
     }
 
@@ -177,7 +235,8 @@ impl BlockTridiag {
     /// A workspace for solves with `m` right-hand-side columns.
     pub fn workspace(&self, m: usize) -> BlockTridiagWorkspace {
         BlockTridiagWorkspace {
-            block: vec![0.0; self.d * m],
+            blocks: vec![0.0; 2 * self.d * m],
+            flat: vec![0.0; self.n * self.d * m],
         }
     }
 
@@ -198,7 +257,16 @@ impl BlockTridiag {
                 "block-tridiagonal rhs: shape of block {k}"
             );
         }
-        self.sweep(&mut MatrixBlocks(rhs), m, ws);
+        let mut flat = std::mem::take(&mut ws.flat);
+        flat.clear();
+        for b in rhs.iter() {
+            flat.extend_from_slice(b.as_slice());
+        }
+        self.solve_flat_in_place(&mut flat, m, ws);
+        for (b, x) in rhs.iter_mut().zip(flat.chunks_exact(self.d * m)) {
+            b.as_mut_slice().copy_from_slice(x);
+        }
+        ws.flat = flat;
     }
 
     /// [`BlockTridiag::solve_in_place`] on a flat right-hand side: `N` consecutive column-major
@@ -212,14 +280,19 @@ impl BlockTridiag {
             self.n * self.d * m,
             "block-tridiagonal flat rhs length"
         );
-        self.sweep(
-            &mut FlatBlocks {
-                data: rhs,
-                len: self.d * m,
-            },
+        if self.n == 0 || m == 0 {
+            return;
+        }
+        let tmp = ws.blocks(self.d * m);
+        with_dim!(self.d, |dim| solve_flat(
+            dim,
+            self.n,
+            &self.inverses,
+            &self.coupling,
+            rhs,
             m,
-            ws,
-        );
+            tmp
+        ))
     }
 
     /// Allocating convenience: returns the solution of `M X = B`.
@@ -233,161 +306,487 @@ impl BlockTridiag {
         self.solve_in_place(&mut x, &mut ws);
         x
     }
+}
 
-    fn sweep(&self, rhs: &mut impl Blocks, m: usize, ws: &mut BlockTridiagWorkspace) {
-        let tmp = ws.ensure(self.d * m);
-        with_dim!(self.d, |dim| sweep_generic(
-            dim,
-            &self.inverses,
-            &self.coupling,
-            rhs,
-            m,
-            tmp
-        ))
+/// From this many blocks on, the two halves are factored and solved on two threads
+/// (`rayon::join`). The arithmetic is the same either way, so results do not depend on it.
+const PARALLEL_MIN_BLOCKS: usize = 4096;
+
+/// The block where the downward and the upward elimination meet.
+fn middle(n: usize) -> usize {
+    n.saturating_sub(1) / 2
+}
+
+/// Runs `a` and `b`, on two threads when `parallel`.
+fn both<RA: Send, RB: Send>(
+    parallel: bool,
+    a: impl FnOnce() -> RA + Send,
+    b: impl FnOnce() -> RB + Send,
+) -> (RA, RB) {
+    if parallel {
+        rayon::join(a, b)
+    } else {
+        (a(), b())
     }
 }
 
-/// `T_0 = D_0`, `T_k = D_k - c_k² T_{k-1}⁻¹`; returns the pivot inverses.
+/// One half (the blocks on one side of the middle block), walked from its end block toward the
+/// middle. Blocks are numbered locally; step `i` of the walk is local block `i` above the middle,
+/// `len - 1 - i` below it. The half's couplings are indexed by local block: `coupling[k]` joins
+/// block `k` to its neighbour toward the middle.
+#[derive(Debug, Clone, Copy)]
+struct Half<'a> {
+    len: usize,
+    below: bool,
+    /// Global index of local block 0 (for error messages and Gram lookups).
+    offset: usize,
+    coupling: &'a [f64],
+}
+
+impl<'a> Half<'a> {
+    /// The two halves of an `n`-block matrix with couplings `coupling` (`c_1 .. c_{n-1}`).
+    fn split(n: usize, coupling: &'a [f64]) -> (Half<'a>, Half<'a>) {
+        let mid = middle(n);
+        let (above, below) = coupling.split_at(mid);
+        (
+            Half {
+                len: mid,
+                below: false,
+                offset: 0,
+                coupling: above,
+            },
+            Half {
+                len: n - 1 - mid,
+                below: true,
+                offset: mid + 1,
+                coupling: below,
+            },
+        )
+    }
+
+    /// Local block at step `i` of the walk.
+    #[inline(always)]
+    fn block(self, i: usize) -> usize {
+        if self.below {
+            self.len - 1 - i
+        } else {
+            i
+        }
+    }
+
+    /// The half's block next to the middle, with its coupling to it.
+    fn last(self) -> Option<(usize, f64)> {
+        (self.len > 0).then(|| {
+            let k = self.block(self.len - 1);
+            (k, self.coupling[k])
+        })
+    }
+}
+
+/// Splits `n` blocks of `len` values into (above the middle, the middle block, below it).
+fn split_blocks(data: &mut [f64], n: usize, len: usize) -> (&mut [f64], &mut [f64], &mut [f64]) {
+    let (above, rest) = data.split_at_mut(middle(n) * len);
+    let (mid, below) = rest.split_at_mut(len);
+    (above, mid, below)
+}
+
+/// The generic pivots of one half: `T = D - c² T_prev⁻¹` along the walk.
+fn factor_half_generic<N: Dim>(
+    dim: N,
+    half: Half,
+    diag: &[DMatrix<f64>],
+    inverses: &mut [f64],
+) -> Result<()> {
+    let dd = dim.get() * dim.get();
+    let mut t = vec![0.0; dd];
+    let mut scratch = vec![0.0; dd];
+    for i in 0..half.len {
+        let k = half.block(i);
+        t.copy_from_slice(diag[half.offset + k].as_slice());
+        if i > 0 {
+            let j = half.block(i - 1);
+            let c2 = half.coupling[j] * half.coupling[j];
+            for (ti, pi) in t.iter_mut().zip(&inverses[j * dd..(j + 1) * dd]) {
+                *ti -= c2 * pi;
+            }
+        }
+        cholesky_in_place(&mut t, dim).map_err(|p| not_pd(half.offset + k, p))?;
+        spd_inverse_from_cholesky(&t, dim, &mut scratch, &mut inverses[k * dd..(k + 1) * dd]);
+    }
+    Ok(())
+}
+
+/// The twisted factorization of the generic form (module docs); returns the pivot inverses.
 fn factor_generic<N: Dim>(
     dim: N,
     n: usize,
     diag: &[DMatrix<f64>],
     coupling: &[f64],
 ) -> Result<Vec<f64>> {
-    let d = dim.get();
-    let dd = d * d;
+    let dd = dim.get() * dim.get();
+    let mid = middle(n);
     let mut inverses = vec![0.0; n * dd];
-    let mut t = vec![0.0; dd];
-    let mut scratch = vec![0.0; dd];
-    for k in 0..n {
-        t.copy_from_slice(diag[k].as_slice());
-        if k > 0 {
-            let c2 = coupling[k - 1] * coupling[k - 1];
-            for (ti, pi) in t.iter_mut().zip(&inverses[(k - 1) * dd..k * dd]) {
-                *ti -= c2 * pi;
+    let (above, below) = Half::split(n, coupling);
+    let (inv_above, inv_mid, inv_below) = split_blocks(&mut inverses, n, dd);
+    let (a, b) = both(
+        n >= PARALLEL_MIN_BLOCKS,
+        || factor_half_generic(dim, above, diag, inv_above),
+        || factor_half_generic(dim, below, diag, inv_below),
+    );
+    a.and(b)?;
+    let mut t = diag[mid].as_slice().to_vec();
+    for (half, inv) in [(above, &*inv_above), (below, &*inv_below)] {
+        if let Some((j, c)) = half.last() {
+            for (ti, pi) in t.iter_mut().zip(&inv[j * dd..(j + 1) * dd]) {
+                *ti -= c * c * pi;
             }
         }
-        cholesky_in_place(&mut t, dim).map_err(|j| not_pd(k, j))?;
-        spd_inverse_from_cholesky(&t, dim, &mut scratch, &mut inverses[k * dd..(k + 1) * dd]);
     }
+    cholesky_in_place(&mut t, dim).map_err(|p| not_pd(mid, p))?;
+    spd_inverse_from_cholesky(&t, dim, &mut vec![0.0; dd], inv_mid);
     Ok(inverses)
 }
 
-/// `T_k = R_k + w_{k+1} I`, `R_0 = G_0`, `R_{k+1} = G_{k+1} + R_k - R_k T_k⁻¹ R_k`; returns the
-/// pivot inverses.
-fn factor_laplacian<'a, N: Dim>(
+/// One elimination chain of the Laplacian recursion, walking toward the middle block. `r` is the
+/// current block's `R` (its Gram block plus what the eliminated blocks pass on), `passed` what
+/// the last eliminated block passes to the next one, `R - R T⁻¹ R`.
+struct Chain {
+    r: Vec<f64>,
+    t: Vec<f64>,
+    l_inv: Vec<f64>,
+    w_block: Vec<f64>,
+    passed: Vec<f64>,
+}
+
+impl Chain {
+    fn new(dd: usize) -> Self {
+        Chain {
+            r: vec![0.0; dd],
+            t: vec![0.0; dd],
+            l_inv: vec![0.0; dd],
+            w_block: vec![0.0; dd],
+            passed: vec![0.0; dd],
+        }
+    }
+
+    /// Enters a block: `R = scale G + passed`, or `R = scale G` at an end block.
+    #[inline(always)]
+    fn enter(&mut self, gram: &[f64], scale: f64, first: bool) {
+        if first {
+            for (r, g) in self.r.iter_mut().zip(gram) {
+                *r = scale * g;
+            }
+        } else {
+            for ((r, g), p) in self.r.iter_mut().zip(gram).zip(&self.passed) {
+                *r = scale * g + p;
+            }
+        }
+    }
+
+    /// Eliminates the current block, whose weight toward the next block is `w`: writes the
+    /// pivot inverse `T⁻¹ = (R + w I)⁻¹` to `inverse` and `R - R T⁻¹ R` to `passed`.
+    #[inline(always)]
+    fn eliminate<N: Dim>(
+        &mut self,
+        dim: N,
+        w: f64,
+        inverse: &mut [f64],
+    ) -> std::result::Result<(), usize> {
+        let d = dim.get();
+        let dd = d * d;
+        // Local slices of the block length: no aliasing between them, constant lengths.
+        let r = &self.r[..dd];
+        let t = &mut self.t[..dd];
+        let l_inv = &mut self.l_inv[..dd];
+        let w_block = &mut self.w_block[..dd];
+        let passed = &mut self.passed[..dd];
+        t.copy_from_slice(r);
+        for i in 0..d {
+            t[i + i * d] += w;
+        }
+        cholesky_in_place(t, dim)?;
+        spd_inverse_from_cholesky(t, dim, l_inv, &mut inverse[..dd]);
+        // W = L⁻¹ R, so Wᵀ W = R T⁻¹ R.
+        w_block.fill(0.0);
+        gemm_acc(w_block, l_inv, r, dim, d, 1.0);
+        gram_transpose(w_block, dim, dim, passed);
+        for (p, &ri) in passed.iter_mut().zip(r) {
+            *p = ri - *p;
+        }
+        Ok(())
+    }
+}
+
+/// The Laplacian pivots of one half, fused with its forward elimination of `rhs` (the half's
+/// blocks of `m` columns; `m = 0` to only factor). Leaves in `chain.passed` what the half passes
+/// on to the middle block.
+#[allow(clippy::too_many_arguments)]
+fn factor_half_laplacian<'a, N: Dim>(
     dim: N,
-    n: usize,
-    gram: &impl Fn(usize) -> &'a [f64],
+    half: Half,
+    gram: &(impl Fn(usize) -> &'a [f64] + Sync),
     scale: f64,
-    weights: &[f64],
     inverses: &mut [f64],
+    rhs: &mut [f64],
+    m: usize,
+    tmp: &mut [f64],
+    chain: &mut Chain,
 ) -> Result<()> {
-    let d = dim.get();
-    let dd = d * d;
-    let mut r: Vec<f64> = gram(0)[..dd].iter().map(|g| scale * g).collect();
-    let mut t = vec![0.0; dd];
-    let mut l_inv = vec![0.0; dd];
-    let mut w_block = vec![0.0; dd];
-    let mut correction = vec![0.0; dd];
-    for k in 0..n {
-        t.copy_from_slice(&r);
-        if k + 1 < n {
-            for i in 0..d {
-                t[i + i * d] += weights[k];
-            }
-        }
-        cholesky_in_place(&mut t, dim).map_err(|j| not_pd(k, j))?;
+    let dd = dim.get() * dim.get();
+    let len = dim.get() * m;
+    for i in 0..half.len {
+        let k = half.block(i);
+        chain.enter(&gram(half.offset + k)[..dd], scale, i == 0);
         let inverse = &mut inverses[k * dd..(k + 1) * dd];
-        spd_inverse_from_cholesky(&t, dim, &mut l_inv, inverse);
-        if k + 1 < n {
-            // W = L_k⁻¹ R_k, so Wᵀ W = R_k T_k⁻¹ R_k.
-            w_block.fill(0.0);
-            gemm_acc(&mut w_block, &l_inv, &r, dim, d, 1.0);
-            gram_transpose(&w_block, dim, dim, &mut correction);
-            let next = &gram(k + 1)[..dd];
-            for ((ri, &gi), &ci) in r.iter_mut().zip(next).zip(&correction) {
-                *ri = scale * gi + (*ri - ci);
-            }
-        }
+        chain
+            .eliminate(dim, half.coupling[k], inverse)
+            .map_err(|p| not_pd(half.offset + k, p))?;
+        let prev = (i > 0).then(|| half.block(i - 1));
+        forward_step(
+            dim,
+            inverse,
+            rhs,
+            len,
+            k,
+            prev.map(|j| (j, half.coupling[j])),
+            m,
+            tmp,
+        );
     }
     Ok(())
 }
 
-/// Forward elimination `y_k = b_k + c_k T_{k-1}⁻¹ y_{k-1}` (storing `z_k = T_k⁻¹ y_k`), then
-/// back substitution `x_k = z_k + c_{k+1} T_k⁻¹ x_{k+1}`.
-fn sweep_generic<N: Dim>(
+/// The twisted Laplacian factorization into `inverses`, fused with the forward elimination of
+/// the flat right-hand side `rhs` (`m` columns; `m = 0` and an empty `rhs` to only factor).
+#[allow(clippy::too_many_arguments)]
+fn factor_laplacian<'a, N: Dim>(
     dim: N,
-    inverses: &[f64],
-    coupling: &[f64],
-    rhs: &mut impl Blocks,
+    n: usize,
+    gram: &(impl Fn(usize) -> &'a [f64] + Sync),
+    scale: f64,
+    weights: &[f64],
+    inverses: &mut [f64],
+    rhs: &mut [f64],
+    m: usize,
+    tmp: &mut [f64],
+) -> Result<()> {
+    let dd = dim.get() * dim.get();
+    let len = dim.get() * m;
+    let mid = middle(n);
+    let (above, below) = Half::split(n, weights);
+    let (inv_above, inv_mid, inv_below) = split_blocks(inverses, n, dd);
+    let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
+    let (tmp_above, tmp_below) = tmp.split_at_mut(len);
+    let (mut chain_above, mut chain_below) = (Chain::new(dd), Chain::new(dd));
+    let (a, b) = both(
+        n >= PARALLEL_MIN_BLOCKS,
+        || {
+            let ch = &mut chain_above;
+            factor_half_laplacian(
+                dim, above, gram, scale, inv_above, rhs_above, m, tmp_above, ch,
+            )
+        },
+        || {
+            let ch = &mut chain_below;
+            factor_half_laplacian(
+                dim, below, gram, scale, inv_below, rhs_below, m, tmp_below, ch,
+            )
+        },
+    );
+    a.and(b)?;
+    // The middle pivot: its Gram block plus what both halves pass on.
+    let mut z: Vec<f64> = gram(mid)[..dd].iter().map(|g| scale * g).collect();
+    for (half, chain) in [(above, &chain_above), (below, &chain_below)] {
+        if half.len > 0 {
+            for (zi, p) in z.iter_mut().zip(&chain.passed) {
+                *zi += p;
+            }
+        }
+    }
+    cholesky_in_place(&mut z, dim).map_err(|p| not_pd(mid, p))?;
+    spd_inverse_from_cholesky(&z, dim, &mut chain_above.l_inv, inv_mid);
+    middle_step(
+        dim,
+        inv_mid,
+        rhs_mid,
+        [(above, &*rhs_above), (below, &*rhs_below)],
+        m,
+        tmp_above,
+    );
+    Ok(())
+}
+
+/// Forward elimination of block `k` (blocks of `len` values in `rhs`):
+/// `y_k = b_k + c_j z_j` from the previous block `j` of the walk, then `z_k = T_k⁻¹ y_k` in
+/// place of `b_k`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn forward_step<N: Dim>(
+    dim: N,
+    inverse: &[f64],
+    rhs: &mut [f64],
+    len: usize,
+    k: usize,
+    prev: Option<(usize, f64)>,
     m: usize,
     tmp: &mut [f64],
 ) {
-    let d = dim.get();
-    let dd = d * d;
-    let n = inverses.len() / dd;
-    for k in 0..n {
-        let block = if k > 0 {
-            let c = coupling[k - 1];
-            let (prev, cur) = rhs.pair(k - 1);
-            for ((t, ci), pi) in tmp.iter_mut().zip(cur.iter()).zip(prev.iter()) {
-                *t = ci + c * pi;
-            }
-            cur
-        } else {
-            let cur = rhs.block(0);
-            tmp.copy_from_slice(cur);
-            cur
-        };
-        block.fill(0.0);
-        gemm_acc(block, &inverses[k * dd..(k + 1) * dd], tmp, dim, m, 1.0);
+    tmp.copy_from_slice(&rhs[k * len..(k + 1) * len]);
+    if let Some((j, c)) = prev {
+        for (t, &z) in tmp.iter_mut().zip(&rhs[j * len..(j + 1) * len]) {
+            *t += c * z;
+        }
     }
-    for k in (0..n.saturating_sub(1)).rev() {
-        let (cur, next) = rhs.pair(k);
-        gemm_acc(
-            cur,
-            &inverses[k * dd..(k + 1) * dd],
-            next,
+    let block = &mut rhs[k * len..(k + 1) * len];
+    block.fill(0.0);
+    gemm_acc(block, inverse, tmp, dim, m, 1.0);
+}
+
+/// Forward elimination of the middle block from the last blocks of both halves.
+fn middle_step<N: Dim>(
+    dim: N,
+    inverse: &[f64],
+    block: &mut [f64],
+    halves: [(Half, &[f64]); 2],
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let len = block.len();
+    tmp.copy_from_slice(block);
+    for (half, rhs) in halves {
+        if let Some((j, c)) = half.last() {
+            for (t, &z) in tmp.iter_mut().zip(&rhs[j * len..(j + 1) * len]) {
+                *t += c * z;
+            }
+        }
+    }
+    block.fill(0.0);
+    gemm_acc(block, inverse, tmp, dim, m, 1.0);
+}
+
+/// Forward elimination of one half.
+fn forward_half<N: Dim>(
+    dim: N,
+    half: Half,
+    inverses: &[f64],
+    rhs: &mut [f64],
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let dd = dim.get() * dim.get();
+    let len = dim.get() * m;
+    for i in 0..half.len {
+        let k = half.block(i);
+        let prev = (i > 0).then(|| half.block(i - 1));
+        let inverse = &inverses[k * dd..(k + 1) * dd];
+        forward_step(
             dim,
+            inverse,
+            rhs,
+            len,
+            k,
+            prev.map(|j| (j, half.coupling[j])),
             m,
-            coupling[k],
+            tmp,
         );
     }
 }
 
-/// Access to consecutive right-hand-side blocks, two at a time, without allocating.
-trait Blocks {
-    fn block(&mut self, k: usize) -> &mut [f64];
-    /// Blocks `k` and `k + 1`.
-    fn pair(&mut self, k: usize) -> (&mut [f64], &mut [f64]);
+/// Back substitution of one half, outward from the solved middle block `x_mid`:
+/// `x_k = z_k + c_k T_k⁻¹ x_next`.
+fn backward_half<N: Dim>(
+    dim: N,
+    half: Half,
+    inverses: &[f64],
+    rhs: &mut [f64],
+    x_mid: &[f64],
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let dd = dim.get() * dim.get();
+    let len = x_mid.len();
+    for i in (0..half.len).rev() {
+        let k = half.block(i);
+        if i + 1 < half.len {
+            let j = half.block(i + 1);
+            tmp.copy_from_slice(&rhs[j * len..(j + 1) * len]);
+        } else {
+            tmp.copy_from_slice(x_mid);
+        }
+        let inverse = &inverses[k * dd..(k + 1) * dd];
+        gemm_acc(
+            &mut rhs[k * len..(k + 1) * len],
+            inverse,
+            tmp,
+            dim,
+            m,
+            half.coupling[k],
+        );
+    }
 }
 
-struct MatrixBlocks<'a>(&'a mut [DMatrix<f64>]);
-
-impl Blocks for MatrixBlocks<'_> {
-    fn block(&mut self, k: usize) -> &mut [f64] {
-        self.0[k].as_mut_slice()
-    }
-    fn pair(&mut self, k: usize) -> (&mut [f64], &mut [f64]) {
-        let (a, b) = self.0.split_at_mut(k + 1);
-        (a[k].as_mut_slice(), b[0].as_mut_slice())
-    }
+/// The back substitution of both halves (after the middle block is solved).
+#[allow(clippy::too_many_arguments)]
+fn backward<N: Dim>(
+    dim: N,
+    n: usize,
+    inverses: &[f64],
+    coupling: &[f64],
+    rhs: &mut [f64],
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let dd = dim.get() * dim.get();
+    let len = dim.get() * m;
+    let (above, below) = Half::split(n, coupling);
+    let mid = middle(n);
+    let (inv_above, rest) = inverses.split_at(mid * dd);
+    let inv_below = &rest[dd..];
+    let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
+    let x_mid = &*rhs_mid;
+    let (tmp_above, tmp_below) = tmp.split_at_mut(len);
+    both(
+        n >= PARALLEL_MIN_BLOCKS,
+        || backward_half(dim, above, inv_above, rhs_above, x_mid, m, tmp_above),
+        || backward_half(dim, below, inv_below, rhs_below, x_mid, m, tmp_below),
+    );
 }
 
-struct FlatBlocks<'a> {
-    data: &'a mut [f64],
-    len: usize,
-}
-
-impl Blocks for FlatBlocks<'_> {
-    fn block(&mut self, k: usize) -> &mut [f64] {
-        &mut self.data[k * self.len..(k + 1) * self.len]
+/// A full solve on a flat right-hand side with the stored factorization.
+#[allow(clippy::too_many_arguments)]
+fn solve_flat<N: Dim>(
+    dim: N,
+    n: usize,
+    inverses: &[f64],
+    coupling: &[f64],
+    rhs: &mut [f64],
+    m: usize,
+    tmp: &mut [f64],
+) {
+    let dd = dim.get() * dim.get();
+    let len = dim.get() * m;
+    let (above, below) = Half::split(n, coupling);
+    let mid = middle(n);
+    let (inv_above, rest) = inverses.split_at(mid * dd);
+    let (inv_mid, inv_below) = rest.split_at(dd);
+    {
+        let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
+        let (tmp_above, tmp_below) = tmp.split_at_mut(len);
+        both(
+            n >= PARALLEL_MIN_BLOCKS,
+            || forward_half(dim, above, inv_above, rhs_above, m, tmp_above),
+            || forward_half(dim, below, inv_below, rhs_below, m, tmp_below),
+        );
+        middle_step(
+            dim,
+            inv_mid,
+            rhs_mid,
+            [(above, &*rhs_above), (below, &*rhs_below)],
+            m,
+            tmp_above,
+        );
     }
-    fn pair(&mut self, k: usize) -> (&mut [f64], &mut [f64]) {
-        let (a, b) = self.data[k * self.len..(k + 2) * self.len].split_at_mut(self.len);
-        (a, b)
-    }
+    backward(dim, n, inverses, coupling, rhs, m, tmp);
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {
