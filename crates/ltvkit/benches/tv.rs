@@ -95,7 +95,7 @@ fn socp(data: &Dataset, lambda: f64) -> Socp {
     let dp = d * p;
     let n = data.horizon();
     let inv_n = 1.0 / n as f64;
-    let tr = &data.trajectories[0];
+    let tr = &data.trajectories()[0];
     let rows = n - 1;
     let nc = n * dp;
     let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
@@ -104,9 +104,13 @@ fn socp(data: &Dataset, lambda: f64) -> Socp {
     for k in 0..n {
         let v = DVector::from_iterator(
             d,
-            tr.x.column(k).iter().chain(tr.u.column(k).iter()).copied(),
+            tr.x()
+                .column(k)
+                .iter()
+                .chain(tr.u().column(k).iter())
+                .copied(),
         );
-        let next = tr.x.column(k + 1);
+        let next = tr.x().column(k + 1);
         constant += 0.5 * inv_n * next.norm_squared();
         for j in 0..p {
             let base = k * dp + j * d;

@@ -15,7 +15,7 @@ use rand_distr::{Distribution, StandardNormal, StandardUniform};
 use rayon::prelude::*;
 
 use crate::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
-use crate::data::{Dataset, Trajectory};
+use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::excite;
 use crate::plant::{Plant, Scenario};
@@ -213,11 +213,12 @@ pub fn generate_on(
         split,
         seed,
     };
-    let trajectories = (0..forced + free)
+    let runs = (0..forced + free)
         .into_par_iter()
         .map(|l| job.trajectory(l, l >= forced))
         .collect::<Vec<_>>();
-    Dataset::new(trajectories, plant.dt(), 0.0)
+    // Validated here, so that a diverging simulation is reported with its trajectory index.
+    Dataset::from_parts(runs, plant.dt(), 0.0)
 }
 
 /// What every trajectory of one split shares.
@@ -240,7 +241,8 @@ impl Job<'_> {
         )
     }
 
-    fn trajectory(&self, l: usize, free: bool) -> Trajectory {
+    /// The `(x, u, free)` parts of trajectory `l`.
+    fn trajectory(&self, l: usize, free: bool) -> (DMatrix<f64>, DMatrix<f64>, bool) {
         let n = self.plant.steps();
         let sc = self.split_config;
         let mut rng = self.rng(l, stream::INITIAL_STATE);
@@ -279,11 +281,7 @@ impl Job<'_> {
                 x[(i, k)] = s[i] + sc.measurement_noise_std * e;
             }
         }
-        Trajectory {
-            x,
-            u: DMatrix::from_row_slice(1, n, &u),
-            free,
-        }
+        (x, DMatrix::from_row_slice(1, n, &u), free)
     }
 }
 

@@ -22,7 +22,7 @@ pub struct PredictionLoss {
 /// Rolls the model out open loop from each trajectory's true `x(0)` with its recorded inputs.
 pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLoss> {
     let per_trajectory = data
-        .trajectories
+        .trajectories()
         .iter()
         .map(|t| {
             let predicted = model.predict(t)?;
@@ -30,7 +30,7 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
             let mut sum = 0.0;
             for k in 1..=n {
                 for i in 0..t.n_states() {
-                    let e = predicted[(i, k)] - t.x[(i, k)];
+                    let e = predicted[(i, k)] - t.x()[(i, k)];
                     sum += e * e;
                 }
             }
@@ -72,15 +72,15 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 /// rollout contributes +inf samples.
 pub fn position_residuals(model: &LtvModel, data: &Dataset) -> Result<Vec<f64>> {
     let mut samples = Vec::new();
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         let predicted = model.predict(t)?;
         let n = t.len();
-        let scale = (1..=n).map(|k| t.x[(0, k)].abs()).sum::<f64>() / n as f64;
+        let scale = (1..=n).map(|k| t.x()[(0, k)].abs()).sum::<f64>() / n as f64;
         if scale <= 0.0 {
             continue;
         }
         samples.extend((1..=n).map(|k| {
-            let r = (predicted[(0, k)] - t.x[(0, k)]).abs() / scale;
+            let r = (predicted[(0, k)] - t.x()[(0, k)]).abs() / scale;
             if r.is_finite() {
                 r
             } else {

@@ -273,7 +273,7 @@ impl LtvModel {
                 format!("({}, {})", trajectory.n_states(), trajectory.n_inputs()),
             ));
         }
-        self.rollout(trajectory.state(0), &trajectory.u)
+        self.rollout(trajectory.state(0), trajectory.u())
     }
 }
 

@@ -54,7 +54,7 @@ fn dense_normal_equations(data: &Dataset, weights: &[f64]) -> (DMatrix<f64>, DVe
     let mut h = DMatrix::zeros(size, size);
     let mut g = DVector::zeros(size);
     let inv_n = 1.0 / n as f64;
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         for k in 0..t.len() {
             let v = regressor(t, k);
             let next = t.state(k + 1);
@@ -102,7 +102,7 @@ fn gradient(data: &Dataset, model: &LtvModel, weights: &[f64]) -> Vec<DMatrix<f6
     let n = model.horizon();
     let c: Vec<_> = (0..n).map(|k| model.stacked(k)).collect();
     let mut grad: Vec<DMatrix<f64>> = c.iter().map(|ck| ck * 0.0).collect();
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         for k in 0..t.len() {
             let v = regressor(t, k);
             let residual = c[k].transpose() * &v - t.state(k + 1);
@@ -161,7 +161,7 @@ proptest! {
         let weights = if per_step { random_weights(&mut rng, n) } else { vec![10f64.powf(rng.random_range(-2.0..1.0)); n - 1] };
         let lambda = if per_step { Lambda::PerStep(weights.clone()) } else { Lambda::Scalar(weights[0]) };
         let stats = CosmicStats::from_dataset(&data).unwrap();
-        let samples: usize = data.trajectories.iter().map(Trajectory::len).sum();
+        let samples: usize = data.trajectories().iter().map(Trajectory::len).sum();
         let result = stats.solve(&lambda, DT);
         if samples < d {
             prop_assert_eq!(result.unwrap_err(), Error::RankDeficient { rank: samples, needed: d, step: None });
@@ -289,21 +289,21 @@ fn merged_shards_equal_the_whole() {
     let data = random_dataset(5, 3, 2, 5000, 23);
     let whole = CosmicStats::from_dataset(&data).unwrap();
     let mut merged = CosmicStats::new(3, 2);
-    for shard in data.trajectories.chunks(7) {
+    for shard in data.trajectories().chunks(7) {
         let mut s = CosmicStats::new(3, 2);
         s.accumulate_chunk(shard).unwrap();
         merged.merge(&s).unwrap();
     }
     assert!(stats_distance(&merged, &whole) < 1e-12);
     let mut one_by_one = CosmicStats::new(3, 2);
-    for t in data.trajectories.iter().rev() {
+    for t in data.trajectories().iter().rev() {
         one_by_one.accumulate(t).unwrap();
     }
     assert!(stats_distance(&one_by_one, &whole) < 1e-12);
     // Independent check of one step: S_k and Θ_k from the regressors.
     let k = 17;
     let (mut s, mut th) = (DMatrix::zeros(5, 5), DMatrix::zeros(5, 3));
-    for t in data.trajectories.iter().filter(|t| t.len() > k) {
+    for t in data.trajectories().iter().filter(|t| t.len() > k) {
         let v = regressor(t, k);
         s += &v * v.transpose();
         th += &v * t.state(k + 1).transpose();
@@ -316,7 +316,7 @@ fn merged_shards_equal_the_whole() {
 fn permuting_trajectories_changes_nothing() {
     let data = random_dataset(9, 2, 1, 300, 12);
     let model = Cosmic::new(0.3).unwrap().fit(&data).unwrap();
-    let mut shuffled = data.trajectories.clone();
+    let mut shuffled = data.trajectories().to_vec();
     shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(3));
     let permuted = Dataset::new(shuffled, DT, 0.0).unwrap();
     let other = Cosmic::new(0.3).unwrap().fit(&permuted).unwrap();
@@ -388,7 +388,7 @@ fn cost_terms_match_the_raw_data() {
     .unwrap();
     for m in [&model, &perturbed] {
         let (mut fid, mut reg, mut pen) = (0.0, 0.0, 0.0);
-        for t in &data.trajectories {
+        for t in data.trajectories() {
             let v_next: Vec<_> = (0..t.len())
                 .map(|k| (regressor(t, k), t.state(k + 1)))
                 .collect();
@@ -496,14 +496,14 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     assert!(err.to_string().contains("dt"), "{err}");
 
     let mut other = CosmicStats::new(3, 1);
-    let err = other.accumulate(&data.trajectories[0]).unwrap_err();
+    let err = other.accumulate(&data.trajectories()[0]).unwrap_err();
     assert!(err.to_string().contains("trajectory 0"), "{err}");
     assert!(matches!(other.merge(&stats), Err(Error::Shape { .. })));
     assert!(matches!(
         other.solve(&Lambda::Scalar(1.0), DT),
         Err(Error::InsufficientData(_))
     ));
-    let mut nan = data.trajectories[1].clone();
+    let mut nan = data.trajectories()[1].clone();
     nan.u[(0, 0)] = f64::NAN;
     let mut s = CosmicStats::new(2, 1);
     assert!(matches!(s.accumulate(&nan), Err(Error::NonFinite { .. })));

@@ -7,9 +7,9 @@ use ltvkit::Dataset;
 use rand::RngCore;
 
 fn bits(d: &Dataset) -> Vec<u64> {
-    d.trajectories
+    d.trajectories()
         .iter()
-        .flat_map(|t| t.x.iter().chain(t.u.iter()).map(|v| v.to_bits()))
+        .flat_map(|t| t.x().iter().chain(t.u().iter()).map(|v| v.to_bits()))
         .collect()
 }
 
@@ -32,10 +32,13 @@ fn same_seed_gives_bitwise_identical_datasets_for_any_thread_count() {
             assert_eq!(reference, bits(&b), "{scenario} {split}: two runs");
             assert_eq!(reference, bits(&one), "{scenario} {split}: 1 thread");
             assert_eq!(reference, bits(&two), "{scenario} {split}: 2 threads");
-            let free: Vec<bool> = a.trajectories.iter().map(|t| t.free).collect();
+            let free: Vec<bool> = a.trajectories().iter().map(|t| t.is_free()).collect();
             assert_eq!(
                 free,
-                two.trajectories.iter().map(|t| t.free).collect::<Vec<_>>()
+                two.trajectories()
+                    .iter()
+                    .map(|t| t.is_free())
+                    .collect::<Vec<_>>()
             );
         }
     }
@@ -84,17 +87,17 @@ fn trajectories_draw_different_noise_excitation_and_initial_states() {
         ..config.clone()
     };
     let clean = generate(&quiet, Scenario::Nld, Split::Train).unwrap();
-    let noise = |l: usize| &train.trajectories[l].x - &clean.trajectories[l].x;
+    let noise = |l: usize| train.trajectories()[l].x() - clean.trajectories()[l].x();
     let (n0, n1) = (noise(0), noise(1));
     assert_ne!(n0, n1);
-    assert_ne!(train.trajectories[0].u, train.trajectories[1].u);
+    assert_ne!(train.trajectories()[0].u(), train.trajectories()[1].u());
     assert_ne!(
-        clean.trajectories[0].x.column(0),
-        clean.trajectories[1].x.column(0)
+        clean.trajectories()[0].x().column(0),
+        clean.trajectories()[1].x().column(0)
     );
     // The noise stream is independent of the others: same inputs with or without noise.
-    for (a, b) in train.trajectories.iter().zip(&clean.trajectories) {
-        assert_eq!(a.u, b.u);
+    for (a, b) in train.trajectories().iter().zip(clean.trajectories()) {
+        assert_eq!(a.u(), b.u());
     }
 }
 
@@ -108,10 +111,10 @@ fn measurement_noise_is_added_to_the_recorded_states_only() {
         let noisy = generate(&config, scenario, Split::Train).unwrap();
         let clean = generate(&quiet, scenario, Split::Train).unwrap();
         let diffs: Vec<f64> = noisy
-            .trajectories
+            .trajectories()
             .iter()
-            .zip(&clean.trajectories)
-            .flat_map(|(a, b)| (&a.x - &b.x).iter().copied().collect::<Vec<_>>())
+            .zip(clean.trajectories())
+            .flat_map(|(a, b)| (a.x() - b.x()).iter().copied().collect::<Vec<_>>())
             .collect();
         let n = diffs.len() as f64;
         let mean = diffs.iter().sum::<f64>() / n;
@@ -132,14 +135,14 @@ fn clean_splits_are_the_true_plant_simulation_of_the_recorded_inputs() {
     for scenario in Scenario::ALL {
         let data = generate(&config, scenario, Split::Validation).unwrap();
         let plant = Plant::new(scenario, &config.plant).unwrap();
-        for (l, t) in data.trajectories.iter().enumerate() {
-            let x0 = [t.x[(0, 0)], t.x[(1, 0)]];
-            let u: Vec<f64> = t.u.iter().copied().collect();
+        for (l, t) in data.trajectories().iter().enumerate() {
+            let x0 = [t.x()[(0, 0)], t.x()[(1, 0)]];
+            let u: Vec<f64> = t.u().iter().copied().collect();
             let mut rng = rng_for(config.seed, scenario, Split::Validation, l, stream::PLANT);
             let states = plant.simulate(x0, &u, &mut rng);
             for (k, s) in states.iter().enumerate() {
                 assert_eq!(
-                    [t.x[(0, k)], t.x[(1, k)]],
+                    [t.x()[(0, k)], t.x()[(1, k)]],
                     *s,
                     "{scenario} traj {l} step {k}"
                 );
@@ -157,7 +160,7 @@ fn recorded_inputs_are_the_unsaturated_commands() {
     let above = data
         .forced()
         .iter()
-        .flat_map(|t| t.u.iter())
+        .flat_map(|t| t.u().iter())
         .filter(|u| u.abs() > limit)
         .count();
     assert!(above > 100, "{above}");
@@ -170,21 +173,21 @@ fn splits_have_forced_runs_first_then_free_responses() {
         let sc = split.config(&config.splits);
         let data = generate(&config, Scenario::Ltv, split).unwrap();
         assert_eq!(data.len(), sc.forced + sc.free, "{split}");
-        assert_eq!(data.dt, config.plant.dt);
-        assert_eq!(data.t0, 0.0);
-        for (l, t) in data.trajectories.iter().enumerate() {
+        assert_eq!(data.dt(), config.plant.dt);
+        assert_eq!(data.t0(), 0.0);
+        for (l, t) in data.trajectories().iter().enumerate() {
             assert_eq!(t.len(), 1000);
             assert_eq!(t.n_states(), 2);
             assert_eq!(t.n_inputs(), 1);
             let free = l >= sc.forced;
-            assert_eq!(t.free, free, "{split} trajectory {l}");
+            assert_eq!(t.is_free(), free, "{split} trajectory {l}");
             if free {
-                assert!(t.u.iter().all(|&u| u == 0.0));
+                assert!(t.u().iter().all(|&u| u == 0.0));
                 // x0 ~ U(-2, 2) per state, up to measurement noise.
                 let bound = sc.free_x0_range + 6.0 * sc.measurement_noise_std;
-                assert!(t.x.column(0).iter().all(|v| v.abs() <= bound));
+                assert!(t.x().column(0).iter().all(|v| v.abs() <= bound));
             } else {
-                assert!(t.u.iter().any(|&u| u != 0.0));
+                assert!(t.u().iter().any(|&u| u != 0.0));
             }
         }
     }
@@ -199,11 +202,11 @@ fn ensemble_forced_runs_start_at_rest_and_free_runs_spread_over_the_range() {
     assert_eq!(forced.len(), 40);
     assert!(forced
         .iter()
-        .all(|t| t.x[(0, 0)] == 0.0 && t.x[(1, 0)] == 0.0));
+        .all(|t| t.x()[(0, 0)] == 0.0 && t.x()[(1, 0)] == 0.0));
     let x0: Vec<f64> = data
         .free()
         .iter()
-        .flat_map(|t| t.x.column(0).iter().copied().collect::<Vec<_>>())
+        .flat_map(|t| t.x().column(0).iter().copied().collect::<Vec<_>>())
         .collect();
     assert_eq!(x0.len(), 80);
     assert!(x0.iter().all(|v| v.abs() <= 2.0));
@@ -215,9 +218,9 @@ fn forced_initial_states_have_the_configured_spread() {
     let config = Config::default();
     let data = generate_with(&config, Scenario::Ltv, Split::Test, 9, Some(400), Some(0)).unwrap();
     let x0: Vec<f64> = data
-        .trajectories
+        .trajectories()
         .iter()
-        .flat_map(|t| [t.x[(0, 0)], t.x[(1, 0)]])
+        .flat_map(|t| [t.x()[(0, 0)], t.x()[(1, 0)]])
         .collect();
     let std = (x0.iter().map(|v| v * v).sum::<f64>() / x0.len() as f64).sqrt();
     assert!((std - 0.5).abs() < 0.05, "{std}");
@@ -236,7 +239,7 @@ fn count_overrides_and_trajectory_independence_of_counts() {
     )
     .unwrap();
     assert_eq!(small.len(), 4);
-    assert!(small.trajectories[3].free && !small.trajectories[2].free);
+    assert!(small.trajectories()[3].is_free() && !small.trajectories()[2].is_free());
     // A forced run's data depends only on its own index, not on how many runs there are.
     let big = generate_with(
         &config,
@@ -248,7 +251,7 @@ fn count_overrides_and_trajectory_independence_of_counts() {
     )
     .unwrap();
     for l in 0..3 {
-        assert_eq!(small.trajectories[l], big.trajectories[l]);
+        assert_eq!(small.trajectories()[l], big.trajectories()[l]);
     }
     let err = generate_with(&config, Scenario::Ltv, Split::Test, 5, Some(0), Some(0)).unwrap_err();
     assert!(

@@ -29,11 +29,11 @@ fn random_dataset(seed: u64, p: usize, q: usize, n: usize, l: usize) -> Dataset 
 /// Rows `[x(k)ᵀ u(k)ᵀ]` and targets `x(k+1)ᵀ` of every transition.
 fn stacked_regression(data: &Dataset) -> (DMatrix<f64>, DMatrix<f64>) {
     let (p, q) = (data.n_states(), data.n_inputs());
-    let rows: usize = data.trajectories.iter().map(Trajectory::len).sum();
+    let rows: usize = data.trajectories().iter().map(Trajectory::len).sum();
     let mut v = DMatrix::zeros(rows, p + q);
     let mut y = DMatrix::zeros(rows, p);
     let mut r = 0;
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         for k in 0..t.len() {
             v.view_mut((r, 0), (1, p))
                 .copy_from(&t.state(k).transpose());

@@ -56,7 +56,7 @@ fn every_scenario_has_every_model_and_the_cosmic_row_is_reproducible() {
         .values()
         .into_iter()
         .map(|l| {
-            let m = stats.solve(&Lambda::Scalar(l), train.dt).unwrap();
+            let m = stats.solve(&Lambda::Scalar(l), train.dt()).unwrap();
             (prediction_loss(&m, &validation).unwrap().mean, m)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))

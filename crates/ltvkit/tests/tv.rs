@@ -204,18 +204,18 @@ fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
 /// Time-invariant least squares from the stacked regressors, by SVD.
 fn lti_least_squares(data: &Dataset) -> DMatrix<f64> {
     let (p, q) = (data.n_states(), data.n_inputs());
-    let rows: usize = data.trajectories.iter().map(|t| t.len()).sum();
+    let rows: usize = data.trajectories().iter().map(|t| t.len()).sum();
     let mut v = DMatrix::zeros(rows, p + q);
     let mut y = DMatrix::zeros(rows, p);
     let mut i = 0;
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         for k in 0..t.len() {
             for a in 0..p {
-                v[(i, a)] = t.x[(a, k)];
-                y[(i, a)] = t.x[(a, k + 1)];
+                v[(i, a)] = t.x()[(a, k)];
+                y[(i, a)] = t.x()[(a, k + 1)];
             }
             for a in 0..q {
-                v[(i, p + a)] = t.u[(a, k)];
+                v[(i, p + a)] = t.u()[(a, k)];
             }
             i += 1;
         }

@@ -286,18 +286,20 @@ fn bad_parameters_and_data_are_clear_errors() {
     let only_free = ensemble(&truth, 0, 6, 1.0, 0.0, 2);
     expect_err(params.check().unwrap().fit(&only_free), "no forced runs");
 
-    let mut runs = data.trajectories.clone();
-    let last = runs.len() - 1;
-    runs[last].u[(0, 4)] = 1.0;
-    let bad_free = Dataset::new(runs, data.dt, 0.0).unwrap();
+    let mut runs = data.trajectories().to_vec();
+    let (x, mut u, free) = runs.pop().unwrap().into_parts();
+    assert!(free);
+    u[(0, 4)] = 1.0;
+    runs.push(Trajectory::new(x, u).unwrap().with_free(true));
+    let bad_free = Dataset::new(runs, data.dt(), 0.0).unwrap();
     expect_err(
         params.check().unwrap().fit(&bad_free),
         "trajectory 35 is marked as a free",
     );
 
-    let mut runs = data.trajectories.clone();
+    let mut runs = data.trajectories().to_vec();
     runs[3] = Trajectory::new(DMatrix::zeros(2, 11), DMatrix::zeros(1, 10)).unwrap();
-    let ragged = Dataset::new(runs, data.dt, 0.0).unwrap();
+    let ragged = Dataset::new(runs, data.dt(), 0.0).unwrap();
     expect_err(params.check().unwrap().fit(&ragged), "trajectory 3 length");
 }
 

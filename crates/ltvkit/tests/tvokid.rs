@@ -110,18 +110,18 @@ fn observer_markov_parameters_reproduce_the_outputs() {
     .check()
     .unwrap();
     let observer = tvokid.observer_markov(&data).unwrap();
-    let run = &fresh.trajectories[0];
+    let run = &fresh.trajectories()[0];
     for k in 1..=60 {
         let mut y = if k < 60 {
-            observer.feedthrough(k) * run.u.column(k)
+            observer.feedthrough(k) * run.u().column(k)
         } else {
             nalgebra::DVector::zeros(2)
         };
         for j in 1..=4.min(k) {
-            y += observer.input_terms(k).columns(j - 1, 1) * run.u.column(k - j);
-            y -= observer.output_terms(k).columns(2 * (j - 1), 2) * run.x.column(k - j);
+            y += observer.input_terms(k).columns(j - 1, 1) * run.u().column(k - j);
+            y -= observer.output_terms(k).columns(2 * (j - 1), 2) * run.x().column(k - j);
         }
-        let err = (&y - run.x.column(k)).norm() / run.x.column(k).norm().max(1e-12);
+        let err = (&y - run.x().column(k)).norm() / run.x().column(k).norm().max(1e-12);
         assert!(err < 1e-8, "step {k}: observer prediction error {err:e}");
     }
 }

@@ -109,23 +109,23 @@ impl Identifier for Baseline {
             ));
         }
         let dt = self.plant.dt();
-        if (data.dt - dt).abs() > 1e-12 * dt {
+        if (data.dt() - dt).abs() > 1e-12 * dt {
             return Err(Error::param(
                 "dt",
                 format!(
                     "data sample time {} s differs from the plant's {dt} s",
-                    data.dt
+                    data.dt()
                 ),
             ));
         }
-        let offset = data.t0 / dt;
+        let offset = data.t0() / dt;
         let k0 = offset.round();
         if !(k0 >= 0.0 && (offset - k0).abs() <= 1e-9 * k0.max(1.0)) {
             return Err(Error::param(
                 "t0",
                 format!(
                     "data start {} s is not a sample instant of the plant",
-                    data.t0
+                    data.t0()
                 ),
             ));
         }

@@ -118,13 +118,13 @@ impl CosmicStats {
 
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
-        if data.trajectories.is_empty() {
+        if data.trajectories().is_empty() {
             return Err(Error::InsufficientData(
                 "dataset has no trajectories".into(),
             ));
         }
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
-        stats.accumulate_chunk(&data.trajectories)?;
+        stats.accumulate_chunk(data.trajectories())?;
         Ok(stats)
     }
 
@@ -430,14 +430,14 @@ impl CosmicStats {
                 format!("({}, {})", t.n_states(), t.n_inputs()),
             ));
         }
-        if t.x.ncols() != t.len() + 1 {
+        if t.x().ncols() != t.len() + 1 {
             return Err(Error::shape(
                 format!("trajectory {index} states"),
                 format!("{} samples (inputs + 1)", t.len() + 1),
-                t.x.ncols(),
+                t.x().ncols(),
             ));
         }
-        if !all_finite(t.x.as_slice()) || !all_finite(t.u.as_slice()) {
+        if !all_finite(t.x().as_slice()) || !all_finite(t.u().as_slice()) {
             return Err(Error::NonFinite {
                 what: format!("trajectory {index}"),
             });
@@ -558,7 +558,7 @@ impl Identifier for Cosmic {
     }
 
     fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt)
+        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt())
     }
 }
 
@@ -590,8 +590,8 @@ impl StepBlock<'_> {
             &mut large
         };
         for t in trajectories {
-            let x = t.x.as_slice();
-            let u = t.u.as_slice();
+            let x = t.x().as_slice();
+            let u = t.u().as_slice();
             let covered = t.len().saturating_sub(self.first).min(self.steps);
             for i in 0..covered {
                 let k = self.first + i;

@@ -86,6 +86,6 @@ impl Identifier for Lti {
     }
 
     fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        self.solve_model(&CosmicStats::from_dataset(data)?, data.dt)
+        self.solve_model(&CosmicStats::from_dataset(data)?, data.dt())
     }
 }

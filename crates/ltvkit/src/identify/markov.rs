@@ -141,11 +141,11 @@ impl MarkovParameters {
                     for (l, run) in forced.iter().enumerate() {
                         for (slot, j) in lags.clone().enumerate() {
                             for c in 0..r {
-                                ws.phi[(l, slot * r + c)] = run.u[(c, k - j)];
+                                ws.phi[(l, slot * r + c)] = run.u()[(c, k - j)];
                             }
                         }
                         for o in 0..m {
-                            ws.y[(l, o)] = run.x[(o, k)];
+                            ws.y[(l, o)] = run.x()[(o, k)];
                         }
                     }
                     let theta = ws.solve(k)?;
@@ -215,7 +215,7 @@ impl<'a> Ensemble<'a> {
     /// Splits the dataset; errors when there is no forced run, when the runs differ in length,
     /// or when a run marked free has a nonzero input.
     pub fn new(data: &'a Dataset) -> Result<Self> {
-        let horizon = match data.trajectories.first() {
+        let horizon = match data.trajectories().first() {
             Some(t) => t.len(),
             None => {
                 return Err(Error::InsufficientData(
@@ -223,7 +223,7 @@ impl<'a> Ensemble<'a> {
                 ))
             }
         };
-        for (l, t) in data.trajectories.iter().enumerate() {
+        for (l, t) in data.trajectories().iter().enumerate() {
             if t.len() != horizon {
                 return Err(Error::shape(
                     format!("ensemble trajectory {l} length"),
@@ -231,11 +231,12 @@ impl<'a> Ensemble<'a> {
                     format!("{} steps", t.len()),
                 ));
             }
-            if t.free {
-                if let Some((k, _)) =
-                    t.u.column_iter()
-                        .enumerate()
-                        .find(|(_, col)| col.iter().any(|&v| v != 0.0))
+            if t.is_free() {
+                if let Some((k, _)) = t
+                    .u()
+                    .column_iter()
+                    .enumerate()
+                    .find(|(_, col)| col.iter().any(|&v| v != 0.0))
                 {
                     return Err(Error::InsufficientData(format!(
                         "trajectory {l} is marked as a free response but has a nonzero input at \

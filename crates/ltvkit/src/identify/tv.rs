@@ -384,11 +384,11 @@ fn fit_one(
             (c, objective, state)
         }
     };
-    let penalized = LtvModel::from_stacked(&c, p, data.dt)?;
+    let penalized = LtvModel::from_stacked(&c, p, data.dt())?;
     let (model, change_points) = match &params.refit {
         Some(r) => {
             let (c, points) = refit::refit(stats, &c, params.order, r.threshold, r.window)?;
-            (LtvModel::from_stacked(&c, p, data.dt)?, points)
+            (LtvModel::from_stacked(&c, p, data.dt())?, points)
         }
         None => (penalized.clone(), Vec::new()),
     };
@@ -484,17 +484,17 @@ pub fn objective(
         }
     }
     let mut data_term = 0.0;
-    for t in &data.trajectories {
+    for t in data.trajectories() {
         for (k, ck) in c.iter().enumerate().take(t.len()) {
             for j in 0..p {
                 let mut pred = 0.0;
                 for i in 0..p {
-                    pred += ck[(i, j)] * t.x[(i, k)];
+                    pred += ck[(i, j)] * t.x()[(i, k)];
                 }
                 for i in 0..q {
-                    pred += ck[(p + i, j)] * t.u[(i, k)];
+                    pred += ck[(p + i, j)] * t.u()[(i, k)];
                 }
-                let e = pred - t.x[(j, k + 1)];
+                let e = pred - t.x()[(j, k + 1)];
                 data_term += e * e;
             }
         }

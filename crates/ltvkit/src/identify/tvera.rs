@@ -375,7 +375,7 @@ fn free_factors(
             for a in 0..p {
                 stacked
                     .view_mut((a * m, l), (m, 1))
-                    .copy_from(&run.x.column(k + a));
+                    .copy_from(&run.x().column(k + a));
             }
         }
         let svd = Svd::new(&stacked, k)?;
@@ -482,7 +482,7 @@ impl Tvera {
     /// The model in physical coordinates over the data horizon, and what the realization did.
     pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
         let realization = self.realize(data, Junction::Transform)?;
-        let model = realization.physical(data.horizon(), data.dt)?;
+        let model = realization.physical(data.horizon(), data.dt())?;
         Ok((model, realization.summary))
     }
 }

@@ -99,19 +99,19 @@ impl ObserverMarkov {
                     ws.reset(current + lags * (r + m));
                     for (l, run) in forced.iter().enumerate() {
                         for c in 0..current {
-                            ws.phi[(l, c)] = run.u[(c, k)];
+                            ws.phi[(l, c)] = run.u()[(c, k)];
                         }
                         for j in 1..=lags {
                             let base = current + (j - 1) * (r + m);
                             for c in 0..r {
-                                ws.phi[(l, base + c)] = run.u[(c, k - j)];
+                                ws.phi[(l, base + c)] = run.u()[(c, k - j)];
                             }
                             for s in 0..m {
-                                ws.phi[(l, base + r + s)] = run.x[(s, k - j)];
+                                ws.phi[(l, base + r + s)] = run.x()[(s, k - j)];
                             }
                         }
                         for s in 0..m {
-                            ws.y[(l, s)] = run.x[(s, k)];
+                            ws.y[(l, s)] = run.x()[(s, k)];
                         }
                     }
                     let theta = ws.solve(k)?;
@@ -293,7 +293,7 @@ impl Tvokid {
     /// The model in physical coordinates over the data horizon, and what the realization did.
     pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
         let realization = self.realize(data, Junction::Transform)?;
-        let model = realization.physical(data.horizon(), data.dt)?;
+        let model = realization.physical(data.horizon(), data.dt())?;
         Ok((model, realization.summary))
     }
 }

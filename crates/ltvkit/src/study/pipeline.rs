@@ -239,7 +239,7 @@ fn fit_cosmic(
     };
     let grid = config.tuning.cosmic_lambda.values();
     // One solve per λ, shared by the tuning and the λ-sweep figure.
-    let models = stats.sweep(&grid, train.dt);
+    let models = stats.sweep(&grid, train.dt());
     let indices: Vec<usize> = (0..grid.len()).collect();
     let fitted = choose(
         name,

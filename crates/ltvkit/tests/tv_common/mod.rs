@@ -74,13 +74,17 @@ pub fn step_stats(data: &Dataset) -> (Vec<DMatrix<f64>>, Vec<DMatrix<f64>>, f64)
     let mut s = vec![DMatrix::zeros(d, d); n];
     let mut t = vec![DMatrix::zeros(d, p); n];
     let mut c = 0.0;
-    for tr in &data.trajectories {
+    for tr in data.trajectories() {
         for k in 0..tr.len() {
             let v = DVector::from_iterator(
                 d,
-                tr.x.column(k).iter().chain(tr.u.column(k).iter()).copied(),
+                tr.x()
+                    .column(k)
+                    .iter()
+                    .chain(tr.u().column(k).iter())
+                    .copied(),
             );
-            let next = tr.x.column(k + 1).into_owned();
+            let next = tr.x().column(k + 1).into_owned();
             s[k] += &v * v.transpose();
             t[k] += &v * next.transpose();
             c += next.norm_squared();

@@ -30,11 +30,11 @@ impl StepStats {
         let mut cross = vec![DMatrix::zeros(d, p); n];
         let mut target_sq = vec![0.0; n];
         let mut v = vec![0.0; d];
-        for t in &data.trajectories {
+        for t in data.trajectories() {
             for k in 0..t.len() {
-                v[..p].copy_from_slice(t.x.column(k).as_slice());
-                v[p..].copy_from_slice(t.u.column(k).as_slice());
-                let next = t.x.column(k + 1);
+                v[..p].copy_from_slice(t.x().column(k).as_slice());
+                v[p..].copy_from_slice(t.u().column(k).as_slice());
+                let next = t.x().column(k + 1);
                 let s = gram[k].as_mut_slice();
                 for j in 0..d {
                     for i in 0..d {
