@@ -72,7 +72,7 @@ fn partial_config_overrides_only_what_it_names() {
     );
     ok(&run);
     let data = io::read_dataset(&dir.path().join("t.npz")).unwrap();
-    assert_eq!((data.len(), data.horizon(), data.dt), (9, 500, 0.02));
+    assert_eq!((data.len(), data.horizon(), data.dt()), (9, 500, 0.02));
 }
 
 #[test]
@@ -110,7 +110,10 @@ fn simulate_is_deterministic_across_runs_and_thread_counts() {
     assert_ne!(bytes("one.npz"), bytes("other.npz"));
     let data = io::read_dataset(&d.join("one.npz")).unwrap();
     assert_eq!(data.len(), 12);
-    assert_eq!(data.trajectories.iter().filter(|t| t.free).count(), 4);
+    assert_eq!(
+        data.trajectories().iter().filter(|t| t.is_free()).count(),
+        4
+    );
 }
 
 #[test]
@@ -141,11 +144,11 @@ fn simulate_counts_and_formats() {
     let a = io::read_dataset(&d.join("e.npz")).unwrap();
     let b = io::read_dataset(&d.join("e.csv")).unwrap();
     assert_eq!(a, b);
-    let flags: Vec<bool> = a.trajectories.iter().map(|t| t.free).collect();
+    let flags: Vec<bool> = a.trajectories().iter().map(|t| t.is_free()).collect();
     assert_eq!(flags, [false, false, false, true, true]);
     // Free runs have u = 0; forced ones are excited.
-    assert!(a.trajectories[3].u.iter().all(|&v| v == 0.0));
-    assert!(a.trajectories[0].u.iter().any(|&v| v != 0.0));
+    assert!(a.trajectories()[3].u().iter().all(|&v| v == 0.0));
+    assert!(a.trajectories()[0].u().iter().any(|&v| v != 0.0));
 }
 
 #[test]

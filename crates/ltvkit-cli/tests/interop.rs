@@ -10,7 +10,7 @@ use std::process::Command;
 
 use nalgebra::DMatrix;
 
-use ltvkit::{Dataset, LtvModel, Trajectory};
+use ltvkit::{Dataset, LtvModel};
 use ltvkit_cli::io;
 
 use common::{ltvkit, ltvkit_line, ok, predict_json, simulate, u_value, x_value};
@@ -23,14 +23,14 @@ const DT: f64 = 0.05;
 const FREE: [bool; L] = [false, false, true];
 
 fn reference_dataset() -> Dataset {
-    let trajectories = (0..L)
-        .map(|l| Trajectory {
-            x: DMatrix::from_fn(P, N + 1, |i, k| x_value(l, k, i)),
-            u: DMatrix::from_fn(Q, N, |j, k| u_value(l, k, j)),
-            free: FREE[l],
-        })
-        .collect();
-    Dataset::new(trajectories, DT, 0.0).unwrap()
+    let trajectories = (0..L).map(|l| {
+        (
+            DMatrix::from_fn(P, N + 1, |i, k| x_value(l, k, i)),
+            DMatrix::from_fn(Q, N, |j, k| u_value(l, k, j)),
+            FREE[l],
+        )
+    });
+    Dataset::from_parts(trajectories, DT, 0.0).unwrap()
 }
 
 fn reference_model() -> LtvModel {
@@ -115,7 +115,7 @@ fn ltvkit_reads_numpy_files() {
     for name in ["np_data.npz", "np_variant.npz"] {
         let data = io::read_dataset(&d.join(name)).unwrap();
         assert_eq!(data, expected, "{name}");
-        assert_eq!(data.dt.to_bits(), DT.to_bits(), "{name} dt");
+        assert_eq!(data.dt().to_bits(), DT.to_bits(), "{name} dt");
     }
     let model = io::read_model(&d.join("np_model.npz")).unwrap();
     assert_eq!(model, reference_model());

@@ -45,29 +45,31 @@ fn dataset_strategy(uniform: bool) -> impl Strategy<Value = Dataset> {
                         prop::collection::vec(any_finite(), q * n),
                         any::<bool>(),
                     )
-                        .prop_map(move |(x, u, free)| Trajectory {
-                            x: DMatrix::from_vec(p, n + 1, x),
-                            u: DMatrix::from_vec(q, n, u),
-                            free,
+                        .prop_map(move |(x, u, free)| {
+                            (
+                                DMatrix::from_vec(p, n + 1, x),
+                                DMatrix::from_vec(q, n, u),
+                                free,
+                            )
                         })
                 })
                 .collect();
             (trajectories, 1e-4..10.0f64)
         })
-        .prop_map(|(trajectories, dt)| Dataset::new(trajectories, dt, 0.0).unwrap())
+        .prop_map(|(trajectories, dt)| Dataset::from_parts(trajectories, dt, 0.0).unwrap())
 }
 
 fn assert_bitwise_equal(a: &Dataset, b: &Dataset) {
-    assert_eq!(a.dt.to_bits(), b.dt.to_bits(), "dt");
-    assert_eq!(a.t0.to_bits(), b.t0.to_bits(), "t0");
+    assert_eq!(a.dt().to_bits(), b.dt().to_bits(), "dt");
+    assert_eq!(a.t0().to_bits(), b.t0().to_bits(), "t0");
     assert_eq!(a.len(), b.len());
-    for (l, (ta, tb)) in a.trajectories.iter().zip(&b.trajectories).enumerate() {
-        assert_eq!(ta.free, tb.free, "free flag of trajectory {l}");
-        assert_eq!(ta.x.shape(), tb.x.shape(), "x shape of trajectory {l}");
-        assert_eq!(ta.u.shape(), tb.u.shape(), "u shape of trajectory {l}");
+    for (l, (ta, tb)) in a.trajectories().iter().zip(b.trajectories()).enumerate() {
+        assert_eq!(ta.is_free(), tb.is_free(), "free flag of trajectory {l}");
+        assert_eq!(ta.x().shape(), tb.x().shape(), "x shape of trajectory {l}");
+        assert_eq!(ta.u().shape(), tb.u().shape(), "u shape of trajectory {l}");
         let bits = |m: &DMatrix<f64>| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&ta.x), bits(&tb.x), "x of trajectory {l}");
-        assert_eq!(bits(&ta.u), bits(&tb.u), "u of trajectory {l}");
+        assert_eq!(bits(ta.x()), bits(tb.x()), "x of trajectory {l}");
+        assert_eq!(bits(ta.u()), bits(tb.u()), "u of trajectory {l}");
     }
 }
 
@@ -76,7 +78,7 @@ proptest! {
 
     #[test]
     fn npz_dataset_round_trip_is_bit_exact(data in dataset_strategy(true), t0 in prop_oneof![Just(0.0), -5.0..5.0f64]) {
-        let data = Dataset::new(data.trajectories, data.dt, t0).unwrap();
+        let data = data.with_t0(t0).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.npz");
         io::write_dataset(&path, &data).unwrap();
@@ -93,14 +95,14 @@ proptest! {
 
     #[test]
     fn csv_with_nonzero_start_time_keeps_values_and_t0(data in dataset_strategy(false), t0 in -100.0..100.0f64) {
-        let data = Dataset::new(data.trajectories, data.dt, t0).unwrap();
+        let data = data.with_t0(t0).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.csv");
         io::write_dataset(&path, &data).unwrap();
         let back = io::read_dataset(&path).unwrap();
         // dt is recovered from the t column: exact when t0 = 0, within rounding otherwise.
-        prop_assert!((back.dt - data.dt).abs() <= 1e-12 * (data.dt + t0.abs()), "dt {} vs {}", back.dt, data.dt);
-        let exact = Dataset::new(back.trajectories, data.dt, back.t0).unwrap();
+        prop_assert!((back.dt() - data.dt()).abs() <= 1e-12 * (data.dt() + t0.abs()), "dt {} vs {}", back.dt(), data.dt());
+        let exact = back.with_dt(data.dt()).unwrap();
         assert_bitwise_equal(&data, &exact);
     }
 
@@ -183,7 +185,7 @@ fn convert_npz_csv_npz_through_the_binary_is_bit_exact() {
     ok(&ltvkit(d, &["convert", "b.csv", "c.npz"]));
     let a = io::read_dataset(&d.join("a.npz")).unwrap();
     assert_eq!(a.len(), 5);
-    assert_eq!(a.trajectories.iter().filter(|t| t.free).count(), 2);
+    assert_eq!(a.trajectories().iter().filter(|t| t.is_free()).count(), 2);
     assert_bitwise_equal(&a, &io::read_dataset(&d.join("b.csv")).unwrap());
     // Same data, fixed zip timestamps: the archives are byte-identical.
     assert_eq!(
@@ -231,13 +233,13 @@ fn hand_written_csv_variants_read_as_expected() {
     let path = dir.path().join("hand.csv");
     fs::write(&path, text).unwrap();
     let data = io::read_dataset(&path).unwrap();
-    assert_eq!((data.dt, data.t0, data.len()), (0.5, 0.0, 2));
-    let t0 = &data.trajectories[0];
+    assert_eq!((data.dt(), data.t0(), data.len()), (0.5, 0.0, 2));
+    let t0 = &data.trajectories()[0];
     assert_eq!(
-        t0.x,
+        *t0.x(),
         DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 3.0, 10.0, 11.0, 12.0])
     );
-    assert_eq!(t0.u, DMatrix::from_row_slice(1, 2, &[0.5, 0.25]));
-    assert!(!t0.free && data.trajectories[1].free);
-    assert_eq!(data.trajectories[1].len(), 1);
+    assert_eq!(*t0.u(), DMatrix::from_row_slice(1, 2, &[0.5, 0.25]));
+    assert!(!t0.is_free() && data.trajectories()[1].is_free());
+    assert_eq!(data.trajectories()[1].len(), 1);
 }

@@ -46,14 +46,14 @@ fn linearization_tracks_ltv_and_the_runs_file_is_consistent() {
         .unwrap();
     let stored: Vec<f64> = npz.by_name("error").unwrap().unwrap().into_vec().unwrap();
     let mut errors = Vec::new();
-    for (l, t) in runs.trajectories.iter().enumerate() {
+    for (l, t) in runs.trajectories().iter().enumerate() {
         assert_eq!(
-            t.x[(0, 0)],
+            t.x()[(0, 0)],
             [-1.0, 0.0, 1.0, 2.0][l],
             "initial condition of run {l}"
         );
         for k in 0..=1000 {
-            let e = (t.x[(0, k)] - reference[2 * k]).abs();
+            let e = (t.x()[(0, k)] - reference[2 * k]).abs();
             assert_eq!(e, stored[l * 1001 + k]);
             if k >= 1 {
                 errors.push(e);

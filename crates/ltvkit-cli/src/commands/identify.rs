@@ -92,11 +92,11 @@ fn check_validation(
             validation.n_inputs()
         );
     }
-    if (data.dt - validation.dt).abs() > 1e-9 * data.dt {
+    if (data.dt() - validation.dt()).abs() > 1e-9 * data.dt() {
         bail!(
             "{file} has dt = {} but {valfile} has dt = {}",
-            data.dt,
-            validation.dt
+            data.dt(),
+            validation.dt()
         );
     }
     if validation.horizon() > data.horizon() {

@@ -326,7 +326,7 @@ pub fn tuned(
             let stats = CosmicStats::from_dataset(data).context(context)?;
             let result = tune(
                 &grid,
-                |&lambda| stats.solve(&Lambda::Scalar(lambda), data.dt),
+                |&lambda| stats.solve(&Lambda::Scalar(lambda), data.dt()),
                 validation,
             )
             .context(context)?;

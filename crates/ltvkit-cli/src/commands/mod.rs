@@ -25,11 +25,16 @@ pub fn print_json(value: &serde_json::Value) {
 
 /// One-line description of a dataset for human output.
 pub fn describe_dataset(data: &Dataset) -> String {
-    let free = data.trajectories.iter().filter(|t| t.free).count();
+    let free = data.trajectories().iter().filter(|t| t.is_free()).count();
     let lengths = if data.is_uniform() {
         format!("N = {} steps", data.horizon())
     } else {
-        let min = data.trajectories.iter().map(|t| t.len()).min().unwrap_or(0);
+        let min = data
+            .trajectories()
+            .iter()
+            .map(|t| t.len())
+            .min()
+            .unwrap_or(0);
         format!("N = {min}..{} steps", data.horizon())
     };
     let plural = if data.len() == 1 { "y" } else { "ies" };
@@ -39,7 +44,7 @@ pub fn describe_dataset(data: &Dataset) -> String {
         data.len() - free,
         data.n_states(),
         data.n_inputs(),
-        data.dt
+        data.dt()
     )
 }
 

@@ -38,7 +38,7 @@ pub fn run(args: Args) -> CliResult<()> {
         );
     }
     if let Some((l, t)) = data
-        .trajectories
+        .trajectories()
         .iter()
         .enumerate()
         .find(|(_, t)| t.len() > model.horizon())
@@ -49,11 +49,11 @@ pub fn run(args: Args) -> CliResult<()> {
             t.len()
         );
     }
-    if (model.dt() - data.dt).abs() > 1e-9 * data.dt {
+    if (model.dt() - data.dt()).abs() > 1e-9 * data.dt() {
         bail!(
             "{mfile} has dt = {} but {dfile} has dt = {}",
             model.dt(),
-            data.dt
+            data.dt()
         );
     }
     let loss = prediction_loss(&model, &data).context(format!("predict {dfile}"))?;
@@ -71,7 +71,7 @@ pub fn run(args: Args) -> CliResult<()> {
     say!("data:  {dfile} ({})", describe_dataset(&data));
     say!("trajectory  rmse");
     for (l, v) in loss.per_trajectory.iter().enumerate() {
-        let kind = if data.trajectories[l].free {
+        let kind = if data.trajectories()[l].is_free() {
             " (free)"
         } else {
             ""

@@ -6,7 +6,7 @@ use serde_json::json;
 
 use ltvkit::control::track;
 use ltvkit::plant::{Plant, Scenario};
-use ltvkit::{Dataset, Trajectory};
+use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{bail, config_file, io};
@@ -69,13 +69,8 @@ pub fn run(args: Args) -> CliResult<()> {
         let trajectories = result
             .runs
             .iter()
-            .map(|r| Trajectory {
-                x: r.x.clone(),
-                u: r.u.clone(),
-                free: false,
-            })
-            .collect();
-        let runs = Dataset::new(trajectories, model.dt(), 0.0).context(&context)?;
+            .map(|r| (r.x.clone(), r.u.clone(), false));
+        let runs = Dataset::from_parts(trajectories, model.dt(), 0.0).context(&context)?;
         let n1 = model.horizon() + 1;
         let reference: Vec<f64> = (0..n1)
             .flat_map(|k| [result.reference[(0, k)], result.reference[(1, k)]])

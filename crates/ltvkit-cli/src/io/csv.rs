@@ -12,7 +12,7 @@ use std::path::Path;
 
 use nalgebra::DMatrix;
 
-use ltvkit::{Dataset, Trajectory};
+use ltvkit::Dataset;
 
 use crate::bail;
 use crate::error::{CliError, CliResult, Context};
@@ -254,13 +254,9 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
                 ),
             }
         }
-        trajectories.push(Trajectory {
-            x: DMatrix::from_column_slice(p, n1, &b.x),
-            u,
-            free: b.free,
-        });
+        trajectories.push((DMatrix::from_column_slice(p, n1, &b.x), u, b.free));
     }
-    Dataset::new(trajectories, dt, t0).context(file)
+    Dataset::from_parts(trajectories, dt, t0).context(file)
 }
 
 /// Recovers `t0` and `dt` from the `t` column and checks that it is uniform, `t = t0 + k dt`.
@@ -335,7 +331,7 @@ pub fn format_f64(v: f64) -> String {
 pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
     let shown = path.display().to_string();
     let (p, q) = (data.n_states(), data.n_inputs());
-    let any_free = data.trajectories.iter().any(|t| t.free);
+    let any_free = data.trajectories().iter().any(|t| t.is_free());
     write_atomically(path, |out| {
         let mut w = csv::WriterBuilder::new().from_writer(out);
         let fail = |e: csv::Error| CliError::new(format!("{shown}: write failed: {e}"));
@@ -347,21 +343,21 @@ pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
         }
         w.write_record(&header).map_err(fail)?;
         let mut row: Vec<String> = Vec::with_capacity(header.len());
-        for (l, t) in data.trajectories.iter().enumerate() {
+        for (l, t) in data.trajectories().iter().enumerate() {
             let n = t.len();
             for k in 0..=n {
                 row.clear();
                 row.push(l.to_string());
                 row.push(k.to_string());
-                row.push(format_f64(data.t0 + k as f64 * data.dt));
-                row.extend(t.x.column(k).iter().map(|&v| format_f64(v)));
+                row.push(format_f64(data.t0() + k as f64 * data.dt()));
+                row.extend(t.x().column(k).iter().map(|&v| format_f64(v)));
                 if k < n {
-                    row.extend(t.u.column(k).iter().map(|&v| format_f64(v)));
+                    row.extend(t.u().column(k).iter().map(|&v| format_f64(v)));
                 } else {
                     row.extend((0..q).map(|_| String::new()));
                 }
                 if any_free {
-                    row.push(if t.free { "1" } else { "0" }.into());
+                    row.push(if t.is_free() { "1" } else { "0" }.into());
                 }
                 w.write_record(&row).map_err(fail)?;
             }

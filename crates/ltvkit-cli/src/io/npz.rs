@@ -19,7 +19,7 @@ use npyz::zip::write::FileOptions;
 use npyz::zip::CompressionMethod;
 use npyz::{DType, Deserialize, NpyFile, Order, TypeChar, TypeStr, WriterBuilder};
 
-use ltvkit::{Dataset, LtvModel, Trajectory};
+use ltvkit::{Dataset, LtvModel};
 
 use crate::error::{CliError, CliResult, Context};
 use crate::io::atomic::write_atomically;
@@ -378,14 +378,14 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
             )))
         }
     };
-    let trajectories = (0..l)
-        .map(|i| Trajectory {
-            x: DMatrix::from_column_slice(p, n1, &x.data[i * n1 * p..(i + 1) * n1 * p]),
-            u: DMatrix::from_column_slice(q, n, &u.data[i * n * q..(i + 1) * n * q]),
-            free: free[i],
-        })
-        .collect();
-    Dataset::new(trajectories, dt, t0).context(file)
+    let trajectories = (0..l).map(|i| {
+        (
+            DMatrix::from_column_slice(p, n1, &x.data[i * n1 * p..(i + 1) * n1 * p]),
+            DMatrix::from_column_slice(q, n, &u.data[i * n * q..(i + 1) * n * q]),
+            free[i],
+        )
+    });
+    Dataset::from_parts(trajectories, dt, t0).context(file)
 }
 
 /// Reads a model archive.
@@ -502,7 +502,7 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
     let shown = path.display();
     let n = data.horizon();
     if let Some((l, t)) = data
-        .trajectories
+        .trajectories()
         .iter()
         .enumerate()
         .find(|(_, t)| t.len() != n)
@@ -513,30 +513,34 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
         )));
     }
     let (l, p, q) = (data.len(), data.n_states(), data.n_inputs());
-    let any_free = data.trajectories.iter().any(|t| t.free);
+    let any_free = data.trajectories().iter().any(|t| t.is_free());
     write_archive(path, |npz| {
         put(
             npz,
             "x",
             &[l, n + 1, p],
-            data.trajectories.iter().flat_map(|t| t.x.iter().copied()),
+            data.trajectories()
+                .iter()
+                .flat_map(|t| t.x().iter().copied()),
         )?;
         put(
             npz,
             "u",
             &[l, n, q],
-            data.trajectories.iter().flat_map(|t| t.u.iter().copied()),
+            data.trajectories()
+                .iter()
+                .flat_map(|t| t.u().iter().copied()),
         )?;
-        put(npz, "dt", &[], [data.dt])?;
-        if data.t0 != 0.0 {
-            put(npz, "t0", &[], [data.t0])?;
+        put(npz, "dt", &[], [data.dt()])?;
+        if data.t0() != 0.0 {
+            put(npz, "t0", &[], [data.t0()])?;
         }
         if any_free {
             put(
                 npz,
                 "free",
                 &[l],
-                data.trajectories.iter().map(|t| u8::from(t.free)),
+                data.trajectories().iter().map(|t| u8::from(t.is_free())),
             )?;
         }
         for (name, shape, values) in extras {
