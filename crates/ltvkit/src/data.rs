@@ -2,20 +2,27 @@
 //!
 //! States are stored column-wise (`p x (N+1)`, column `k` is `x(k)`) and inputs likewise
 //! (`q x N`), so that a time step is one contiguous column.
+//!
+//! The fields are private and every constructor validates, so a [`Trajectory`] or [`Dataset`]
+//! that exists is well formed and the code reading it (identifiers' hot loops) may rely on it.
 
 use nalgebra::{DMatrix, DVectorView};
 
 use crate::error::{Error, Result};
 
 /// One recorded run: `N + 1` state samples and the `N` inputs held between them.
+///
+/// Invariants (checked by every constructor): `x` is `p x (N+1)` and `u` is `q x N` with
+/// `N >= 1`, `p >= 1` (`q` may be 0); every entry is finite. There is no in-place access to
+/// `x` or `u`: take them out with [`Trajectory::into_parts`] and build a new trajectory.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
     /// States, `p x (N+1)`.
-    pub x: DMatrix<f64>,
+    x: DMatrix<f64>,
     /// Inputs, `q x N`.
-    pub u: DMatrix<f64>,
+    u: DMatrix<f64>,
     /// A free-response run (u = 0 from a random initial state), as used by TVERA ensembles.
-    pub free: bool,
+    free: bool,
 }
 
 impl Trajectory {
@@ -59,7 +66,7 @@ impl Trajectory {
         self.u.ncols()
     }
 
-    /// True when the trajectory has no steps.
+    /// Always false (N >= 1 is an invariant); present because `len` is.
     pub fn is_empty(&self) -> bool {
         self.u.ncols() == 0
     }
@@ -122,18 +129,22 @@ fn check_finite(m: &DMatrix<f64>, index: usize, name: &str) -> Result<()> {
 
 /// L trajectories with a shared sample time and start time. Lengths may differ; all start at
 /// `t0`, so step `k` means time `t0 + k dt` in every trajectory.
+///
+/// Invariants (checked by every constructor): at least one trajectory, each valid (see
+/// [`Trajectory`]), all with the same state dimension p and input dimension q; `dt` finite and
+/// `> 0`; `t0` finite.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
-    pub trajectories: Vec<Trajectory>,
-    pub dt: f64,
-    pub t0: f64,
+    trajectories: Vec<Trajectory>,
+    dt: f64,
+    t0: f64,
 }
 
 impl Dataset {
-    /// Validates: at least one trajectory, `dt > 0`, equal state and input dimensions, shapes,
-    /// finiteness.
+    /// Checks: at least one trajectory, `dt > 0`, finite `t0`, equal state and input
+    /// dimensions (each trajectory is already valid).
     pub fn new(trajectories: Vec<Trajectory>, dt: f64, t0: f64) -> Result<Self> {
-        Dataset::assemble(trajectories, dt, t0, |l, t| t.validate(l))
+        Dataset::assemble(trajectories, dt, t0, |_, _| Ok(()))
     }
 
     /// Builds the trajectories from `(x, u, free)` parts (as [`Trajectory::into_parts`] gives
@@ -144,6 +155,7 @@ impl Dataset {
         dt: f64,
         t0: f64,
     ) -> Result<Self> {
+        // Unchecked until `assemble` validates them; none escapes on error.
         let trajectories = parts
             .into_iter()
             .map(|(x, u, free)| Trajectory { x, u, free })
@@ -203,7 +215,7 @@ impl Dataset {
         Ok(self)
     }
 
-    /// The trajectories.
+    /// The trajectories, at least one.
     pub fn trajectories(&self) -> &[Trajectory] {
         &self.trajectories
     }
@@ -213,12 +225,12 @@ impl Dataset {
         self.trajectories
     }
 
-    /// Sample time.
+    /// Sample time, finite and > 0.
     pub fn dt(&self) -> f64 {
         self.dt
     }
 
-    /// Start time of every trajectory.
+    /// Start time of every trajectory, finite.
     pub fn t0(&self) -> f64 {
         self.t0
     }
@@ -227,18 +239,19 @@ impl Dataset {
         self.trajectories.len()
     }
 
+    /// Always false (a dataset has at least one trajectory); present because `len` is.
     pub fn is_empty(&self) -> bool {
         self.trajectories.is_empty()
     }
 
-    /// State dimension p (0 for a dataset built by hand without trajectories).
+    /// State dimension p, shared by all trajectories.
     pub fn n_states(&self) -> usize {
-        self.trajectories.first().map_or(0, Trajectory::n_states)
+        self.trajectories[0].n_states()
     }
 
-    /// Input dimension q (0 for a dataset built by hand without trajectories).
+    /// Input dimension q, shared by all trajectories.
     pub fn n_inputs(&self) -> usize {
-        self.trajectories.first().map_or(0, Trajectory::n_inputs)
+        self.trajectories[0].n_inputs()
     }
 
     /// The longest trajectory's number of steps: the horizon a model fitted on this data covers.

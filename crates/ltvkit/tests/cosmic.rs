@@ -498,20 +498,23 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     let mut other = CosmicStats::new(3, 1);
     let err = other.accumulate(&data.trajectories()[0]).unwrap_err();
     assert!(err.to_string().contains("trajectory 0"), "{err}");
+    assert_eq!(
+        other.horizon(),
+        0,
+        "a rejected trajectory leaves the statistics untouched"
+    );
     assert!(matches!(other.merge(&stats), Err(Error::Shape { .. })));
     assert!(matches!(
         other.solve(&Lambda::Scalar(1.0), DT),
         Err(Error::InsufficientData(_))
     ));
-    let mut nan = data.trajectories()[1].clone();
-    nan.u[(0, 0)] = f64::NAN;
-    let mut s = CosmicStats::new(2, 1);
-    assert!(matches!(s.accumulate(&nan), Err(Error::NonFinite { .. })));
-    assert_eq!(
-        s.horizon(),
-        0,
-        "a rejected trajectory leaves the statistics untouched"
-    );
+    // A NaN can no longer reach the statistics: the trajectory constructor refuses it.
+    let (x, mut u, _) = data.trajectories()[1].clone().into_parts();
+    u[(0, 0)] = f64::NAN;
+    assert!(matches!(
+        Trajectory::new(x, u),
+        Err(Error::NonFinite { .. })
+    ));
 }
 
 /// One-step horizon: no smoothness term, plain per-step least squares.

@@ -310,12 +310,8 @@ fn an_empty_realization_is_an_error_not_a_panic() {
     real.a.clear();
     let err = real.physical(14, 0.01).unwrap_err();
     assert!(err.to_string().contains("cannot cover 14 steps"), "{err}");
-    let empty = Dataset {
-        trajectories: vec![],
-        dt: 0.01,
-        t0: 0.0,
-    };
-    let err = tvera.fit(&empty).unwrap_err();
+    // An empty dataset cannot reach `fit`: the constructor refuses it.
+    let err = Dataset::new(vec![], 0.01, 0.0).unwrap_err();
     assert!(err.to_string().contains("no trajectories"), "{err}");
 }
 
