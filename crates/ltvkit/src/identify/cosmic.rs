@@ -25,7 +25,7 @@ use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
 
 use crate::data::{Dataset, Trajectory};
-use crate::error::{first_non_finite, Error, Result};
+use crate::error::{Error, Result};
 use crate::identify::Identifier;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace};
@@ -117,13 +117,13 @@ impl CosmicStats {
 
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
-        if data.trajectories.is_empty() {
+        if data.trajectories().is_empty() {
             return Err(Error::InsufficientData(
                 "dataset has no trajectories".into(),
             ));
         }
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
-        stats.accumulate_chunk(&data.trajectories)?;
+        stats.accumulate_chunk(data.trajectories())?;
         Ok(stats)
     }
 
@@ -427,21 +427,7 @@ impl CosmicStats {
                 format!("({}, {})", t.n_states(), t.n_inputs()),
             ));
         }
-        if t.x.ncols() != t.len() + 1 {
-            return Err(Error::shape(
-                format!("trajectory {index} states"),
-                format!("{} samples (inputs + 1)", t.len() + 1),
-                t.x.ncols(),
-            ));
-        }
-        if first_non_finite(t.x.as_slice())
-            .or(first_non_finite(t.u.as_slice()))
-            .is_some()
-        {
-            return Err(Error::NonFinite {
-                what: format!("trajectory {index}"),
-            });
-        }
+        // Shapes and finiteness are invariants of `Trajectory`.
         Ok(())
     }
 
@@ -579,7 +565,7 @@ impl Identifier for Cosmic {
     }
 
     fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt)
+        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt())
     }
 }
 
@@ -618,8 +604,8 @@ impl StepBlock<'_> {
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
             for t in trajectories {
-                let x = t.x.as_slice();
-                let u = t.u.as_slice();
+                let x = t.x().as_slice();
+                let u = t.u().as_slice();
                 let covered = t.len().saturating_sub(self.first).min(tile_end);
                 for i in tile_start..covered {
                     let k = self.first + i;
