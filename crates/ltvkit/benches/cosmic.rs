@@ -107,6 +107,25 @@ fn fit(bencher: Bencher, case: Case) {
     });
 }
 
+/// The fit with storage kept across calls ([`CosmicStats::clear`] and a [`CosmicWorkspace`]):
+/// what repeated fits in one process cost once the memory is not returned to the OS and
+/// faulted in again on every call (only the returned model is fresh memory).
+#[divan::bench(args = cases(), sample_count = 20)]
+fn fit_reuse(bencher: Bencher, case: Case) {
+    let data = dataset(case);
+    let mut stats = CosmicStats::new(case.p, case.q);
+    let mut ws = CosmicWorkspace::default();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench_local(|| {
+            stats.clear();
+            stats.accumulate_chunk(data.trajectories()).unwrap();
+            stats
+                .solve_with(&Lambda::Scalar(1.0), 0.01, &mut ws)
+                .unwrap()
+        });
+}
+
 /// The default tuning grid, logspace(-6, 6, 25), on precomputed statistics.
 #[divan::bench(args = cases(), sample_count = 10)]
 fn sweep25(bencher: Bencher, case: Case) {

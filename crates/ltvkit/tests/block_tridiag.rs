@@ -1,6 +1,6 @@
 //! The block-tridiagonal factor/solve against a dense Cholesky solve of the assembled matrix.
 
-use ltvkit::linalg::BlockTridiag;
+use ltvkit::linalg::{BlockTridiag, LaplacianSystem};
 use ltvkit::Error;
 use nalgebra::DMatrix;
 use proptest::prelude::*;
@@ -206,7 +206,8 @@ fn bad_shapes_and_values_are_errors() {
     assert!(err.to_string().contains("block 1"), "{err}");
 }
 
-/// The fused factor-and-solve gives bitwise the result of factoring, then solving, for every
+/// The fused factor-and-solve (right-hand side read in place and scaled) gives bitwise the
+/// result of factoring, then solving the scaled right-hand side, for every
 /// N from 1 (the middle block alone) up, odd and even.
 #[test]
 fn fused_factor_solve_equals_factor_then_solve() {
@@ -221,27 +222,28 @@ fn fused_factor_solve_equals_factor_then_solve() {
         let flat: Vec<f64> = gram.iter().flat_map(|g| g.iter().copied()).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
-        let mut fused: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        let rhs_flat: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        let system = LaplacianSystem {
+            d,
+            n,
+            m,
+            gram: |k| &flat[k * d * d..(k + 1) * d * d],
+            rhs: |k| &rhs_flat[k * d * m..(k + 1) * d * m],
+            scale: 0.5,
+            weights: &w,
+        };
+        let mut fused = vec![f64::NAN; n * d * m];
         let mut factor = BlockTridiag::empty();
-        let block = |k: usize| &flat[k * d * d..(k + 1) * d * d];
         factor
-            .refactor_laplacian_flat_solve(
-                d,
-                n,
-                block,
-                0.5,
-                &w,
-                &mut fused,
-                m,
-                &mut Default::default(),
-            )
+            .refactor_solve_laplacian(&system, &mut fused, &mut Default::default())
             .unwrap();
         let half: Vec<_> = gram.iter().map(|g| g * 0.5).collect();
-        let separate = BlockTridiag::laplacian(&half, &w).unwrap().solve(&rhs);
+        let half_rhs: Vec<_> = rhs.iter().map(|b| b * 0.5).collect();
+        let separate = BlockTridiag::laplacian(&half, &w).unwrap().solve(&half_rhs);
         let separate: Vec<f64> = separate.iter().flat_map(|b| b.iter().copied()).collect();
         assert_eq!(fused, separate, "d={d} n={n}");
         // The kept factorization solves further right-hand sides.
-        let mut again: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
+        let mut again: Vec<f64> = half_rhs.iter().flat_map(|b| b.iter().copied()).collect();
         factor.solve_flat_in_place(&mut again, m, &mut factor.workspace(m));
         assert_eq!(again, separate);
     }

@@ -21,6 +21,8 @@
 //! positive definite (the minimizer unique) iff `Σ_k S_k` is, i.e. iff all the `v_l(k)` together
 //! span R^d. [`CosmicStats::span_rank`] checks exactly that.
 
+use std::sync::OnceLock;
+
 use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
 
@@ -28,7 +30,7 @@ use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::Identifier;
 use crate::linalg::small::Dim;
-use crate::linalg::{BlockTridiag, BlockTridiagWorkspace};
+use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
 use crate::model::LtvModel;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
@@ -99,6 +101,19 @@ pub struct CosmicStats {
     blocks: Vec<f64>,
     target_sq: Vec<f64>,
     count: Vec<usize>,
+    /// `Σ_k [S_k | Θ_k]`, computed on first use (span check, time-invariant fit) and
+    /// forgotten when data are added.
+    pooled: Derived<Vec<f64>>,
+}
+
+/// A value computed from the rest of a struct on first use: not part of its equality.
+#[derive(Debug, Clone, Default)]
+struct Derived<T>(OnceLock<T>);
+
+impl<T> PartialEq for Derived<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl CosmicStats {
@@ -110,6 +125,7 @@ impl CosmicStats {
             horizon: 0,
             trajectories: 0,
             blocks: Vec::new(),
+            pooled: Derived::default(),
             target_sq: Vec::new(),
             count: Vec::new(),
         }
@@ -125,6 +141,18 @@ impl CosmicStats {
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
         stats.accumulate_chunk(data.trajectories())?;
         Ok(stats)
+    }
+
+    /// Forgets all data but keeps the storage, so that statistics of data of the same size are
+    /// accumulated again without allocating or faulting in fresh memory (repeated fits in one
+    /// process: benchmarks, cross-validation, re-identification on a moving window).
+    pub fn clear(&mut self) {
+        self.horizon = 0;
+        self.trajectories = 0;
+        self.blocks.clear();
+        self.target_sq.clear();
+        self.count.clear();
+        self.pooled = Derived::default();
     }
 
     /// Adds one trajectory.
@@ -166,6 +194,7 @@ impl CosmicStats {
                 with_states_inputs!(p, d - p, |pn, qn| block.accumulate(pn, qn, trajectories));
             });
         self.trajectories += trajectories.len();
+        self.pooled = Derived::default();
         Ok(())
     }
 
@@ -185,6 +214,7 @@ impl CosmicStats {
             *a += b;
         }
         self.trajectories += other.trajectories;
+        self.pooled = Derived::default();
         Ok(())
     }
 
@@ -229,12 +259,13 @@ impl CosmicStats {
     /// `Σ_k S_k`: the normal matrix of the time-invariant least squares.
     pub fn pooled_gram(&self) -> DMatrix<f64> {
         let d = self.d();
-        pooled(self.horizon, d, d, |k| self.gram_slice(k))
+        DMatrix::from_column_slice(d, d, &self.pooled_blocks()[..d * d])
     }
 
     /// `Σ_k Θ_k`.
     pub fn pooled_cross(&self) -> DMatrix<f64> {
-        pooled(self.horizon, self.d(), self.p, |k| self.cross_slice(k))
+        let d = self.d();
+        DMatrix::from_column_slice(d, self.p, &self.pooled_blocks()[d * d..])
     }
 
     /// Rank of the span of all `v_l(k)`: the eigenvalues of the pooled Gram matrix, equilibrated
@@ -328,27 +359,32 @@ impl CosmicStats {
     ) -> Result<LtvModel> {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let dp = d * p;
-        let inv_n = 1.0 / n as f64;
-        ws.rhs.clear();
-        for k in 0..n {
-            ws.rhs.extend(self.cross_slice(k).iter().map(|t| t * inv_n));
+        if ws.rhs.len() < n * dp {
+            ws.rhs = vec![0.0; n * dp];
         }
-        ws.factor.refactor_laplacian_flat_solve(
+        let solution = &mut ws.rhs[..n * dp];
+        let system = LaplacianSystem {
             d,
             n,
-            |k| self.gram_slice(k),
-            inv_n,
+            m: p,
+            gram: |k| self.gram_slice(k),
+            rhs: |k| self.cross_slice(k),
+            scale: 1.0 / n as f64,
             weights,
-            &mut ws.rhs,
-            p,
-            &mut ws.block,
-        )?;
+        };
+        ws.factor
+            .refactor_solve_laplacian(&system, solution, &mut ws.block)?;
         let q = d - p;
-        let mut a = Vec::with_capacity(n * p * p);
-        let mut b = Vec::with_capacity(n * p * q);
-        for ck in ws.rhs.chunks_exact(dp) {
-            unstack_into(ck, p, d, &mut a, &mut b);
-        }
+        let (mut a, mut b) = (vec![0.0; n * p * p], vec![0.0; n * p * q]);
+        a.par_chunks_mut(STEP_CHUNK * p * p)
+            .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
+            .zip(solution.par_chunks(STEP_CHUNK * dp))
+            .for_each(|((a, b), c)| {
+                let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
+                for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
+                    unstack(ck, p, d, ak, bk);
+                }
+            });
         LtvModel::from_flat(a, b, p, q, dt)
     }
 
@@ -440,6 +476,30 @@ impl CosmicStats {
         self.d() * (self.d() + self.p)
     }
 
+    /// `Σ_k [S_k | Θ_k]`: summed in step order within fixed chunks of steps (in parallel), then
+    /// over the chunks in order, so the result does not depend on the thread count.
+    fn pooled_blocks(&self) -> &[f64] {
+        self.pooled.0.get_or_init(|| {
+            let block_len = self.block_len();
+            let chunk_sums: Vec<Vec<f64>> = self
+                .blocks
+                .par_chunks(STEP_CHUNK * block_len)
+                .map(|chunk| {
+                    let mut sum = vec![0.0; block_len];
+                    for block in chunk.chunks_exact(block_len) {
+                        add_into(&mut sum, block);
+                    }
+                    sum
+                })
+                .collect();
+            let mut sum = vec![0.0; block_len];
+            for chunk_sum in &chunk_sums {
+                add_into(&mut sum, chunk_sum);
+            }
+            sum
+        })
+    }
+
     fn gram_slice(&self, k: usize) -> &[f64] {
         let start = k * self.block_len();
         &self.blocks[start..start + self.d() * self.d()]
@@ -453,7 +513,7 @@ impl CosmicStats {
     fn grow(&mut self, horizon: usize) {
         if horizon > self.horizon {
             let block_len = self.block_len();
-            if self.horizon == 0 {
+            if self.horizon == 0 && self.blocks.capacity() < horizon * block_len {
                 // Zeroed allocations: fresh pages come zeroed, no separate pass over them.
                 self.blocks = vec![0.0; horizon * block_len];
                 self.target_sq = vec![0.0; horizon];
@@ -720,29 +780,17 @@ fn add_into(a: &mut [f64], b: &[f64]) {
     }
 }
 
-/// Sum of the `horizon` per-step `r x c` blocks `block(k)`.
-fn pooled<'a>(
-    horizon: usize,
-    r: usize,
-    c: usize,
-    block: impl Fn(usize) -> &'a [f64],
-) -> DMatrix<f64> {
-    let mut sum = DMatrix::zeros(r, c);
-    for k in 0..horizon {
-        for (s, b) in sum.as_mut_slice().iter_mut().zip(block(k)) {
-            *s += b;
+/// `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).
+fn unstack(c: &[f64], p: usize, d: usize, a: &mut [f64], b: &mut [f64]) {
+    for col in 0..p {
+        for r in 0..p {
+            a[r + col * p] = c[col + r * d];
         }
     }
-    sum
-}
-
-/// Appends `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).
-fn unstack_into(c: &[f64], p: usize, d: usize, a: &mut Vec<f64>, b: &mut Vec<f64>) {
-    for col in 0..p {
-        a.extend((0..p).map(|r| c[col + r * d]));
-    }
     for col in 0..d - p {
-        b.extend((0..p).map(|r| c[p + col + r * d]));
+        for r in 0..p {
+            b[r + col * p] = c[p + col + r * d];
+        }
     }
 }
 

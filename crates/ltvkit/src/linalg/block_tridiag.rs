@@ -47,7 +47,7 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::linalg::small::{
-    cholesky_in_place, gemm_acc, gram_transpose, spd_inverse_from_cholesky, Dim,
+    cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky, Dim,
 };
 use crate::with_dim;
 
@@ -79,6 +79,27 @@ impl BlockTridiagWorkspace {
         }
         &mut self.blocks[..2 * len]
     }
+}
+
+/// The system `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` of COSMIC
+/// (`s = 1/N`, `G_k = S_k`, `B_k = Θ_k`, `w = λ`), given by flat column-major blocks where they
+/// lie, so that nothing is copied or scaled beforehand.
+#[derive(Debug, Clone, Copy)]
+pub struct LaplacianSystem<'w, G, B> {
+    /// Block size d.
+    pub d: usize,
+    /// Number of blocks N.
+    pub n: usize,
+    /// Right-hand-side columns m (0: factor only).
+    pub m: usize,
+    /// `G_k` (`d * d` values, symmetric, positive semidefinite).
+    pub gram: G,
+    /// `B_k` (`d * m` values).
+    pub rhs: B,
+    /// The scale `s` of both the Gram blocks and the right-hand side.
+    pub scale: f64,
+    /// The `N - 1` weights (finite, > 0).
+    pub weights: &'w [f64],
 }
 
 impl BlockTridiag {
@@ -146,29 +167,40 @@ impl BlockTridiag {
         scale: f64,
         weights: &[f64],
     ) -> Result<()> {
-        let mut ws = BlockTridiagWorkspace::default();
-        self.refactor_laplacian_flat_solve(d, n, gram, scale, weights, &mut [], 0, &mut ws)
+        let system = LaplacianSystem {
+            d,
+            n,
+            m: 0,
+            gram,
+            rhs: |_| -> &[f64] { &[] },
+            scale,
+            weights,
+        };
+        self.refactor_solve_laplacian(&system, &mut [], &mut BlockTridiagWorkspace::default())
     }
 
-    /// [`BlockTridiag::refactor_laplacian_flat`] fused with [`BlockTridiag::solve_flat_in_place`]
-    /// of the flat `rhs` (`N` blocks of `d x m`, overwritten by the solution): the forward
-    /// elimination runs inside the factorization, so a one-shot solve (COSMIC) reads the pivots
-    /// once less. On error the factorization is left empty and `rhs` is unspecified.
+    /// Factors `system`'s matrix into this factorization (as
+    /// [`BlockTridiag::refactor_laplacian_flat`]) and solves its right-hand side into `out`
+    /// (`N` blocks of `d x m`). The forward elimination runs inside the factorization, reading
+    /// the right-hand side where it lies, so a one-shot solve (COSMIC) makes one pass over the
+    /// pivots less and no copy of the right-hand side. On error the factorization is left empty
+    /// and `out` is unspecified.
     ///
     /// # Panics
-    /// When `rhs.len()` is not `n * d * m`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn refactor_laplacian_flat_solve<'a>(
+    /// When `out.len()` is not `n * d * m`.
+    pub fn refactor_solve_laplacian<'a, 'b, G, B>(
         &mut self,
-        d: usize,
-        n: usize,
-        gram: impl Fn(usize) -> &'a [f64] + Sync,
-        scale: f64,
-        weights: &[f64],
-        rhs: &mut [f64],
-        m: usize,
+        system: &LaplacianSystem<'_, G, B>,
+        out: &mut [f64],
         ws: &mut BlockTridiagWorkspace,
-    ) -> Result<()> {
+    ) -> Result<()>
+    where
+        G: Fn(usize) -> &'a [f64] + Sync,
+        B: Fn(usize) -> &'b [f64] + Sync,
+    {
+        let LaplacianSystem {
+            d, n, m, weights, ..
+        } = *system;
         self.d = 0;
         self.n = 0;
         if d == 0 || n == 0 {
@@ -190,20 +222,18 @@ impl BlockTridiag {
                 what: format!("block-tridiagonal weight {}", k + 1),
             });
         }
-        assert_eq!(rhs.len(), n * d * m, "block-tridiagonal flat rhs length");
-        self.inverses.resize(n * d * d, 0.0);
+        assert_eq!(
+            out.len(),
+            n * d * m,
+            "block-tridiagonal flat solution length"
+        );
+        if self.inverses.len() < n * d * d {
+            // Zeroed allocation (fresh pages come zeroed); the old pivots need no copy.
+            self.inverses = vec![0.0; n * d * d];
+        }
         let tmp = ws.blocks(d * m);
-        with_dim!(d, |dim| factor_laplacian(
-            dim,
-            n,
-            &gram,
-            scale,
-            weights,
-            &mut self.inverses,
-            rhs,
-            m,
-            tmp
-        ))?;
+        let inverses = &mut self.inverses[..n * d * d];
+        with_dim!(d, |dim| factor_laplacian(dim, system, inverses, out, tmp))?;
         self.coupling.clear();
         self.coupling.extend_from_slice(weights);
         self.d = d;
@@ -212,11 +242,10 @@ impl BlockTridiag {
             with_dim!(d, |dim| backward(
                 dim,
                 n,
-                &self.inverses,
+                &self.inverses[..n * d * d],
                 &self.coupling,
-                rhs,
-                m,
-                tmp
+                out,
+                m
             ));
         }
         Ok(())
@@ -287,7 +316,7 @@ impl BlockTridiag {
         with_dim!(self.d, |dim| solve_flat(
             dim,
             self.n,
-            &self.inverses,
+            &self.inverses[..self.n * self.d * self.d],
             &self.coupling,
             rhs,
             m,
@@ -517,85 +546,72 @@ impl Chain {
     }
 }
 
-/// The Laplacian pivots of one half, fused with its forward elimination of `rhs` (the half's
-/// blocks of `m` columns; `m = 0` to only factor). Leaves in `chain.passed` what the half passes
-/// on to the middle block.
-#[allow(clippy::too_many_arguments)]
-fn factor_half_laplacian<'a, N: Dim>(
+/// The Laplacian pivots of one half, fused with its forward elimination into `out` (the
+/// half's blocks). Leaves in `chain.passed` what the half passes on to the middle block.
+fn factor_half_laplacian<'a, 'b, N: Dim>(
     dim: N,
     half: Half,
-    gram: &(impl Fn(usize) -> &'a [f64] + Sync),
-    scale: f64,
+    system: &LaplacianSystem<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
     inverses: &mut [f64],
-    rhs: &mut [f64],
-    m: usize,
+    out: &mut [f64],
     tmp: &mut [f64],
     chain: &mut Chain,
 ) -> Result<()> {
     let dd = dim.get() * dim.get();
+    let (m, scale) = (system.m, system.scale);
     let len = dim.get() * m;
     for i in 0..half.len {
         let k = half.block(i);
-        chain.enter(&gram(half.offset + k)[..dd], scale, i == 0);
+        let global = half.offset + k;
+        chain.enter(&(system.gram)(global)[..dd], scale, i == 0);
         let inverse = &mut inverses[k * dd..(k + 1) * dd];
         chain
             .eliminate(dim, half.coupling[k], inverse)
-            .map_err(|p| not_pd(half.offset + k, p))?;
+            .map_err(|p| not_pd(global, p))?;
+        let source = Some(((system.rhs)(global), scale));
         let prev = (i > 0).then(|| half.block(i - 1));
-        forward_step(
-            dim,
-            inverse,
-            rhs,
-            len,
-            k,
-            prev.map(|j| (j, half.coupling[j])),
-            m,
-            tmp,
-        );
+        let prev = prev.map(|j| (j, half.coupling[j]));
+        forward_step(dim, inverse, out, len, k, source, prev, m, tmp);
     }
     Ok(())
 }
 
-/// The twisted Laplacian factorization into `inverses`, fused with the forward elimination of
-/// the flat right-hand side `rhs` (`m` columns; `m = 0` and an empty `rhs` to only factor).
-#[allow(clippy::too_many_arguments)]
-fn factor_laplacian<'a, N: Dim>(
+/// The twisted Laplacian factorization of `system` into `inverses`, fused with the forward
+/// elimination of its right-hand side into `out`.
+fn factor_laplacian<'a, 'b, N: Dim>(
     dim: N,
-    n: usize,
-    gram: &(impl Fn(usize) -> &'a [f64] + Sync),
-    scale: f64,
-    weights: &[f64],
+    system: &LaplacianSystem<
+        '_,
+        impl Fn(usize) -> &'a [f64] + Sync,
+        impl Fn(usize) -> &'b [f64] + Sync,
+    >,
     inverses: &mut [f64],
-    rhs: &mut [f64],
-    m: usize,
+    out: &mut [f64],
     tmp: &mut [f64],
 ) -> Result<()> {
     let dd = dim.get() * dim.get();
+    let (n, m, scale) = (system.n, system.m, system.scale);
     let len = dim.get() * m;
     let mid = middle(n);
-    let (above, below) = Half::split(n, weights);
+    let (above, below) = Half::split(n, system.weights);
     let (inv_above, inv_mid, inv_below) = split_blocks(inverses, n, dd);
-    let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
+    let (out_above, out_mid, out_below) = split_blocks(out, n, len);
     let (tmp_above, tmp_below) = tmp.split_at_mut(len);
     let (mut chain_above, mut chain_below) = (Chain::new(dd), Chain::new(dd));
     let (a, b) = both(
         n >= PARALLEL_MIN_BLOCKS,
         || {
             let ch = &mut chain_above;
-            factor_half_laplacian(
-                dim, above, gram, scale, inv_above, rhs_above, m, tmp_above, ch,
-            )
+            factor_half_laplacian(dim, above, system, inv_above, out_above, tmp_above, ch)
         },
         || {
             let ch = &mut chain_below;
-            factor_half_laplacian(
-                dim, below, gram, scale, inv_below, rhs_below, m, tmp_below, ch,
-            )
+            factor_half_laplacian(dim, below, system, inv_below, out_below, tmp_below, ch)
         },
     );
     a.and(b)?;
     // The middle pivot: its Gram block plus what both halves pass on.
-    let mut z: Vec<f64> = gram(mid)[..dd].iter().map(|g| scale * g).collect();
+    let mut z: Vec<f64> = (system.gram)(mid)[..dd].iter().map(|g| scale * g).collect();
     for (half, chain) in [(above, &chain_above), (below, &chain_below)] {
         if half.len > 0 {
             for (zi, p) in z.iter_mut().zip(&chain.passed) {
@@ -605,20 +621,19 @@ fn factor_laplacian<'a, N: Dim>(
     }
     cholesky_in_place(&mut z, dim).map_err(|p| not_pd(mid, p))?;
     spd_inverse_from_cholesky(&z, dim, &mut chain_above.l_inv, inv_mid);
-    middle_step(
-        dim,
-        inv_mid,
-        rhs_mid,
-        [(above, &*rhs_above), (below, &*rhs_below)],
-        m,
-        tmp_above,
-    );
+    for (t, &b) in tmp_above.iter_mut().zip(&(system.rhs)(mid)[..len]) {
+        *t = scale * b;
+    }
+    let halves = [(above, &*out_above), (below, &*out_below)];
+    middle_step(dim, inv_mid, out_mid, halves, m, tmp_above);
     Ok(())
 }
 
 /// Forward elimination of block `k` (blocks of `len` values in `rhs`):
-/// `y_k = b_k + c_j z_j` from the previous block `j` of the walk, then `z_k = T_k⁻¹ y_k` in
-/// place of `b_k`.
+/// `z_k = T_k⁻¹ (s b_k + c_j z_j)` into block `k`, with `c_j z_j` from the previous block `j` of
+/// the walk and `s b_k` from `source` (`None`: `b_k` is block `k` itself, `s = 1`). `tmp` holds
+/// `y_k`; it is built by arithmetic loops, not copies, so that no per-step `memcpy` call or
+/// store-forwarding stall is left in the chain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn forward_step<N: Dim>(
@@ -627,22 +642,48 @@ fn forward_step<N: Dim>(
     rhs: &mut [f64],
     len: usize,
     k: usize,
+    source: Option<(&[f64], f64)>,
     prev: Option<(usize, f64)>,
     m: usize,
     tmp: &mut [f64],
 ) {
-    tmp.copy_from_slice(&rhs[k * len..(k + 1) * len]);
-    if let Some((j, c)) = prev {
-        for (t, &z) in tmp.iter_mut().zip(&rhs[j * len..(j + 1) * len]) {
-            *t += c * z;
+    match (source, prev) {
+        (Some((b, s)), Some((j, c))) => {
+            let z = &rhs[j * len..(j + 1) * len];
+            for ((t, &bi), &zi) in tmp.iter_mut().zip(&b[..len]).zip(z) {
+                *t = s * bi + c * zi;
+            }
         }
+        (Some((b, s)), None) => {
+            for (t, &bi) in tmp.iter_mut().zip(&b[..len]) {
+                *t = s * bi;
+            }
+        }
+        (None, Some((j, c))) => {
+            let (b, z) = two_blocks(rhs, len, k, j);
+            for ((t, &bi), &zi) in tmp.iter_mut().zip(&*b).zip(z) {
+                *t = bi + c * zi;
+            }
+        }
+        (None, None) => tmp.copy_from_slice(&rhs[k * len..(k + 1) * len]),
     }
-    let block = &mut rhs[k * len..(k + 1) * len];
-    block.fill(0.0);
-    gemm_acc(block, inverse, tmp, dim, m, 1.0);
+    gemm_into(&mut rhs[k * len..(k + 1) * len], inverse, tmp, dim, m);
 }
 
-/// Forward elimination of the middle block from the last blocks of both halves.
+/// Blocks `k` (mutable) and `j != k` of `len` values.
+#[inline(always)]
+fn two_blocks(rhs: &mut [f64], len: usize, k: usize, j: usize) -> (&mut [f64], &[f64]) {
+    if k < j {
+        let (lo, hi) = rhs.split_at_mut(j * len);
+        (&mut lo[k * len..(k + 1) * len], &hi[..len])
+    } else {
+        let (lo, hi) = rhs.split_at_mut(k * len);
+        (&mut hi[..len], &lo[j * len..(j + 1) * len])
+    }
+}
+
+/// Forward elimination of the middle block, whose right-hand side is in `tmp`, from the last
+/// blocks of both halves.
 fn middle_step<N: Dim>(
     dim: N,
     inverse: &[f64],
@@ -652,7 +693,6 @@ fn middle_step<N: Dim>(
     tmp: &mut [f64],
 ) {
     let len = block.len();
-    tmp.copy_from_slice(block);
     for (half, rhs) in halves {
         if let Some((j, c)) = half.last() {
             for (t, &z) in tmp.iter_mut().zip(&rhs[j * len..(j + 1) * len]) {
@@ -660,8 +700,7 @@ fn middle_step<N: Dim>(
             }
         }
     }
-    block.fill(0.0);
-    gemm_acc(block, inverse, tmp, dim, m, 1.0);
+    gemm_into(block, inverse, tmp, dim, m);
 }
 
 /// Forward elimination of one half.
@@ -679,16 +718,8 @@ fn forward_half<N: Dim>(
         let k = half.block(i);
         let prev = (i > 0).then(|| half.block(i - 1));
         let inverse = &inverses[k * dd..(k + 1) * dd];
-        forward_step(
-            dim,
-            inverse,
-            rhs,
-            len,
-            k,
-            prev.map(|j| (j, half.coupling[j])),
-            m,
-            tmp,
-        );
+        let prev = prev.map(|j| (j, half.coupling[j]));
+        forward_step(dim, inverse, rhs, len, k, None, prev, m, tmp);
     }
 }
 
@@ -701,27 +732,19 @@ fn backward_half<N: Dim>(
     rhs: &mut [f64],
     x_mid: &[f64],
     m: usize,
-    tmp: &mut [f64],
 ) {
     let dd = dim.get() * dim.get();
     let len = x_mid.len();
     for i in (0..half.len).rev() {
         let k = half.block(i);
-        if i + 1 < half.len {
-            let j = half.block(i + 1);
-            tmp.copy_from_slice(&rhs[j * len..(j + 1) * len]);
-        } else {
-            tmp.copy_from_slice(x_mid);
-        }
         let inverse = &inverses[k * dd..(k + 1) * dd];
-        gemm_acc(
-            &mut rhs[k * len..(k + 1) * len],
-            inverse,
-            tmp,
-            dim,
-            m,
-            half.coupling[k],
-        );
+        let c = half.coupling[k];
+        if i + 1 < half.len {
+            let (x, next) = two_blocks(rhs, len, k, half.block(i + 1));
+            gemm_acc(x, inverse, next, dim, m, c);
+        } else {
+            gemm_acc(&mut rhs[k * len..(k + 1) * len], inverse, x_mid, dim, m, c);
+        }
     }
 }
 
@@ -734,7 +757,6 @@ fn backward<N: Dim>(
     coupling: &[f64],
     rhs: &mut [f64],
     m: usize,
-    tmp: &mut [f64],
 ) {
     let dd = dim.get() * dim.get();
     let len = dim.get() * m;
@@ -744,11 +766,10 @@ fn backward<N: Dim>(
     let inv_below = &rest[dd..];
     let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
     let x_mid = &*rhs_mid;
-    let (tmp_above, tmp_below) = tmp.split_at_mut(len);
     both(
         n >= PARALLEL_MIN_BLOCKS,
-        || backward_half(dim, above, inv_above, rhs_above, x_mid, m, tmp_above),
-        || backward_half(dim, below, inv_below, rhs_below, x_mid, m, tmp_below),
+        || backward_half(dim, above, inv_above, rhs_above, x_mid, m),
+        || backward_half(dim, below, inv_below, rhs_below, x_mid, m),
     );
 }
 
@@ -777,16 +798,11 @@ fn solve_flat<N: Dim>(
             || forward_half(dim, above, inv_above, rhs_above, m, tmp_above),
             || forward_half(dim, below, inv_below, rhs_below, m, tmp_below),
         );
-        middle_step(
-            dim,
-            inv_mid,
-            rhs_mid,
-            [(above, &*rhs_above), (below, &*rhs_below)],
-            m,
-            tmp_above,
-        );
+        tmp_above.copy_from_slice(rhs_mid);
+        let halves = [(above, &*rhs_above), (below, &*rhs_below)];
+        middle_step(dim, inv_mid, rhs_mid, halves, m, tmp_above);
     }
-    backward(dim, n, inverses, coupling, rhs, m, tmp);
+    backward(dim, n, inverses, coupling, rhs, m);
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {

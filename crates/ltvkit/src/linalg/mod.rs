@@ -5,4 +5,4 @@
 pub mod block_tridiag;
 pub mod small;
 
-pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace};
+pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};

@@ -184,6 +184,27 @@ pub fn gemm_acc(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize, al
     }
 }
 
+/// `out = A B` for `A` of shape `n x n` and `B` of shape `n x m`: [`gemm_acc`] onto zero
+/// (bitwise the same), without a separate zeroing pass.
+#[inline(always)]
+pub fn gemm_into(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize) {
+    let n = n.get();
+    debug_assert!(a.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
+    for (oc, bc) in out.chunks_exact_mut(n).zip(b.chunks_exact(n)).take(m) {
+        let mut columns = a.chunks_exact(n).zip(bc);
+        if let Some((a0, &b0)) = columns.next() {
+            for (o, &x) in oc.iter_mut().zip(a0) {
+                *o = x * b0;
+            }
+        }
+        for (aj, &bj) in columns {
+            for (o, &x) in oc.iter_mut().zip(aj) {
+                *o += x * bj;
+            }
+        }
+    }
+}
+
 /// Inverse of a lower-triangular `n x n` matrix into `out` (lower triangular; the strict upper
 /// triangle is zeroed). The diagonal of `L⁻¹` is `1 / l_ii`, so each of the `n` divisions is done
 /// once and the rest is multiply-adds.
@@ -278,6 +299,17 @@ mod tests {
         assert_eq!(inv, inv.transpose());
         let l_inv = DMatrix::from_column_slice(4, 4, scratch.as_slice());
         assert!((&l * &l_inv - DMatrix::identity(4, 4)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn gemm_into_matches_dense() {
+        for n in 1..8 {
+            let a = spd(n);
+            let b = DMatrix::from_fn(n, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.2));
+            let mut product = DMatrix::from_element(n, 3, f64::NAN);
+            gemm_into(product.as_mut_slice(), a.as_slice(), b.as_slice(), n, 3);
+            assert!((&product - &a * &b).norm() <= 1e-13 * product.norm());
+        }
     }
 
     #[test]
