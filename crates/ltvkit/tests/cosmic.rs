@@ -541,3 +541,62 @@ fn reused_workspace_matches_fresh_solves() {
         assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
     }
 }
+
+/// Horizons from 4096 steps on factor and solve the two halves of the block-tridiagonal system on
+/// two threads: the solution still zeroes the gradient of f (from the raw data), and it is
+/// bitwise the same with one and with two threads, also through a reused workspace.
+#[test]
+fn long_horizons_are_exact_and_thread_count_independent() {
+    let data = random_dataset(21, 2, 1, 5001, 3);
+    let weights = vec![0.3; data.horizon() - 1];
+    let fit = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| {
+                let mut stats = CosmicStats::from_dataset(&data).unwrap();
+                let fresh = stats.solve(&Lambda::Scalar(0.3), DT).unwrap();
+                // Refit through cleared statistics and a warm workspace.
+                let mut ws = CosmicWorkspace::default();
+                stats.solve_with(&Lambda::Scalar(2.0), DT, &mut ws).unwrap();
+                stats.clear();
+                stats.accumulate_chunk(data.trajectories()).unwrap();
+                let reused = stats.solve_with(&Lambda::Scalar(0.3), DT, &mut ws).unwrap();
+                assert_eq!(fresh, reused, "{threads} threads: reuse changed the model");
+                fresh
+            })
+    };
+    let one = fit(1);
+    assert_eq!(one, fit(2), "thread count changed the model");
+    let at_zero = block_norm(&gradient(
+        &data,
+        &zero_model(2, 1, data.horizon()),
+        &weights,
+    ));
+    let at_solution = block_norm(&gradient(&data, &one, &weights));
+    assert!(
+        at_solution <= 1e-9 * at_zero,
+        "gradient {at_solution:e} vs {at_zero:e} at zero"
+    );
+}
+
+/// Cleared statistics forget everything: refilled with smaller data they equal fresh ones.
+#[test]
+fn cleared_statistics_equal_fresh_ones() {
+    let big = random_dataset(22, 2, 2, 300, 4);
+    let small = random_dataset(23, 2, 2, 40, 3);
+    let mut stats = CosmicStats::from_dataset(&big).unwrap();
+    stats.check_span().unwrap();
+    stats.clear();
+    assert_eq!((stats.horizon(), stats.trajectories()), (0, 0));
+    stats.accumulate_chunk(small.trajectories()).unwrap();
+    let fresh = CosmicStats::from_dataset(&small).unwrap();
+    assert_eq!(stats, fresh);
+    assert_eq!(stats.pooled_gram(), fresh.pooled_gram());
+    let lambda = Lambda::Scalar(0.5);
+    assert_eq!(
+        stats.solve(&lambda, DT).unwrap(),
+        fresh.solve(&lambda, DT).unwrap()
+    );
+}

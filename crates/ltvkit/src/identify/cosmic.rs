@@ -13,8 +13,9 @@
 //!
 //! The stationarity condition is the block-tridiagonal system
 //! `(S_k/N + (λ_k + λ_{k+1}) I) C(k) - λ_k C(k-1) - λ_{k+1} C(k+1) = Θ_k/N`, i.e.
-//! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) by
-//! [`BlockTridiag::laplacian_flat`].
+//! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) straight from
+//! the statistics by [`BlockTridiag::refactor_solve_laplacian`] (its two halves on two threads
+//! for long horizons, with results independent of the thread count).
 //!
 //! Existence: with every `λ_k > 0`, `Σ_k cₖᵀ (S_k/N) cₖ + Σ_k λ_k ‖c_k - c_{k-1}‖² = 0` forces all
 //! `c_k` equal to one `c` (the path is connected) with `cᵀ (Σ_k S_k) c = 0`; so the system is
@@ -529,8 +530,9 @@ impl CosmicStats {
 }
 
 /// Reusable storage for [`CosmicStats::solve_with`]: the block-tridiagonal factorization and the
-/// right-hand side (`N d²` and `N d p` values), so that repeated solves (λ sweeps, tuning) do not
-/// allocate and fault in fresh memory for every λ.
+/// solution (`N d²` and `N d p` values), so that repeated solves (λ sweeps, tuning, refits with
+/// [`CosmicStats::clear`]) do not allocate and fault in fresh memory every time; only the
+/// returned model is new.
 #[derive(Debug, Clone)]
 pub struct CosmicWorkspace {
     factor: BlockTridiag,

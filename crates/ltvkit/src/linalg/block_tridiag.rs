@@ -261,7 +261,8 @@ impl BlockTridiag {
         self.d
     }
 
-    /// A workspace for solves with `m` right-hand-side columns.
+    /// A workspace for solves with `m` right-hand-side columns (also through
+    /// [`BlockTridiag::solve_in_place`], which solves a flat copy).
     pub fn workspace(&self, m: usize) -> BlockTridiagWorkspace {
         BlockTridiagWorkspace {
             blocks: vec![0.0; 2 * self.d * m],
