@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, DVectorView};
 
-use crate::error::{Error, Result};
+use crate::error::{check_positive, Error, Result};
 
 /// One recorded run: `N + 1` state samples and the `N` inputs held between them.
 ///
@@ -171,7 +171,7 @@ impl Dataset {
         t0: f64,
         check: impl Fn(usize, &Trajectory) -> Result<()>,
     ) -> Result<Self> {
-        check_dt(dt)?;
+        check_positive("dt", dt)?;
         check_t0(t0)?;
         let first = trajectories
             .first()
@@ -203,7 +203,7 @@ impl Dataset {
 
     /// The same trajectories with another sample time (checked like in [`Dataset::new`]).
     pub fn with_dt(mut self, dt: f64) -> Result<Self> {
-        check_dt(dt)?;
+        check_positive("dt", dt)?;
         self.dt = dt;
         Ok(self)
     }
@@ -285,17 +285,6 @@ impl Dataset {
             self.dt,
             self.t0,
         )
-    }
-}
-
-fn check_dt(dt: f64) -> Result<()> {
-    if dt.is_finite() && dt > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::param(
-            "dt",
-            format!("must be finite and > 0, got {dt}"),
-        ))
     }
 }
 

@@ -73,6 +73,19 @@ impl Error {
     }
 }
 
+/// `InvalidParameter` naming `name` unless `value` is finite and > 0 (sample times, weights,
+/// penalties, step sizes).
+pub(crate) fn check_positive(name: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::param(
+            name,
+            format!("must be finite and > 0, got {value}"),
+        ))
+    }
+}
+
 /// Index of the first non-finite value. Scans in branch-free chunks (which vectorize: this runs
 /// over whole datasets and models) and looks for the index only in the failing chunk.
 pub(crate) fn first_non_finite(values: &[f64]) -> Option<usize> {

@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
 
 use crate::data::Trajectory;
-use crate::error::{first_non_finite, Error, Result};
+use crate::error::{check_positive, first_non_finite, Error, Result};
 
 /// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
 ///
@@ -22,7 +22,7 @@ pub struct LtvModel {
 impl LtvModel {
     /// Validates: at least one step, `A(k)` p x p, `B(k)` p x q for every k, finite, `dt > 0`.
     pub fn new(a: Vec<DMatrix<f64>>, b: Vec<DMatrix<f64>>, dt: f64) -> Result<Self> {
-        check_dt(dt)?;
+        check_positive("dt", dt)?;
         if a.is_empty() {
             return Err(Error::InsufficientData("model has no steps".into()));
         }
@@ -74,7 +74,7 @@ impl LtvModel {
     /// From the flat column-major buffers (see [`LtvModel`]): `a` holds N blocks of p x p,
     /// `b` N blocks of p x q. Validates lengths, finiteness and `dt > 0` like [`LtvModel::new`].
     pub fn from_flat(a: Vec<f64>, b: Vec<f64>, p: usize, q: usize, dt: f64) -> Result<Self> {
-        check_dt(dt)?;
+        check_positive("dt", dt)?;
         if p == 0 {
             return Err(Error::shape("model A(0)", "at least 1 x 1", "0 x 0"));
         }
@@ -171,7 +171,7 @@ impl LtvModel {
 
     /// The same blocks with another sample time.
     pub fn with_dt(&self, dt: f64) -> Result<Self> {
-        check_dt(dt)?;
+        check_positive("dt", dt)?;
         Ok(LtvModel { dt, ..self.clone() })
     }
 
@@ -274,18 +274,6 @@ impl LtvModel {
             ));
         }
         self.rollout(trajectory.state(0), trajectory.u())
-    }
-}
-
-/// `dt` must be finite and positive.
-fn check_dt(dt: f64) -> Result<()> {
-    if dt.is_finite() && dt > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::param(
-            "dt",
-            format!("must be finite and > 0, got {dt}"),
-        ))
     }
 }
 

@@ -21,7 +21,7 @@
 use nalgebra::{DMatrix, DVector, DVectorView};
 
 use crate::config::ControlConfig;
-use crate::error::{Error, Result};
+use crate::error::{check_positive, Error, Result};
 use crate::model::LtvModel;
 
 /// The quadratic weights: state `Q` (p x p), input `R` (q x q), terminal `H` (p x p).
@@ -73,12 +73,7 @@ impl LqrWeights {
             ("control.r_ratio", config.r_ratio),
         ];
         for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::param(
-                    name,
-                    format!("must be finite and > 0, got {v}"),
-                ));
-            }
+            check_positive(name, v)?;
         }
         if !(config.q_v_ratio.is_finite() && config.q_v_ratio >= 0.0) {
             return Err(Error::param(

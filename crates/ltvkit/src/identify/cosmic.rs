@@ -28,7 +28,7 @@ use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
 
 use crate::data::{Dataset, Trajectory};
-use crate::error::{Error, Result};
+use crate::error::{check_positive, Error, Result};
 use crate::identify::Identifier;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
@@ -56,7 +56,7 @@ impl Lambda {
         let n = horizon.saturating_sub(1);
         let weights = match self {
             Lambda::Scalar(l) => {
-                check_lambda("lambda", *l)?;
+                check_positive("lambda", *l)?;
                 vec![*l; n]
             }
             Lambda::PerStep(w) => {
@@ -68,23 +68,12 @@ impl Lambda {
                     ));
                 }
                 for (k, &l) in w.iter().enumerate() {
-                    check_lambda(&format!("lambda[{k}] (between steps {k} and {})", k + 1), l)?;
+                    check_positive(&format!("lambda[{k}] (between steps {k} and {})", k + 1), l)?;
                 }
                 w.clone()
             }
         };
         Ok(weights)
-    }
-}
-
-fn check_lambda(name: &str, lambda: f64) -> Result<()> {
-    if lambda.is_finite() && lambda > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::param(
-            name,
-            format!("must be finite and > 0, got {lambda}"),
-        ))
     }
 }
 
@@ -595,7 +584,7 @@ impl Default for CosmicParams {
 impl CosmicParams {
     /// Validates λ (finite, > 0).
     pub fn check(self) -> Result<Cosmic> {
-        check_lambda("lambda", self.lambda)?;
+        check_positive("lambda", self.lambda)?;
         Ok(Cosmic { params: self })
     }
 }

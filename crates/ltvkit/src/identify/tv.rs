@@ -31,7 +31,7 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
-use crate::error::{Error, Result};
+use crate::error::{check_positive, Error, Result};
 use crate::identify::Identifier;
 use crate::model::LtvModel;
 
@@ -130,21 +130,10 @@ impl Default for TvParams {
 /// `m x m` Gram matrix), and memories beyond a few tens do not accelerate further.
 pub const MAX_ANDERSON_MEMORY: usize = 100;
 
-fn positive(name: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::param(
-            name,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
 impl TvParams {
     /// Validates every field.
     pub fn check(&self) -> Result<Tv> {
-        positive("lambda", self.lambda)?;
+        check_positive("lambda", self.lambda)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 2.0) {
             return Err(Error::param(
                 "alpha",
@@ -165,7 +154,7 @@ impl TvParams {
             return Err(Error::param("max_iter", "must be at least 1"));
         }
         if let Some(rho) = self.rho {
-            positive("rho", rho)?;
+            check_positive("rho", rho)?;
         }
         if self.adapt_interval == 0 {
             return Err(Error::param("adapt_interval", "must be at least 1"));
