@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, DVectorView};
 
-use crate::error::{check_positive, Error, Result};
+use crate::error::{check_positive, first_non_finite, Error, Result};
 
 /// One recorded run: `N + 1` state samples and the `N` inputs held between them.
 ///
@@ -117,14 +117,16 @@ impl Trajectory {
 }
 
 fn check_finite(m: &DMatrix<f64>, index: usize, name: &str) -> Result<()> {
-    for (k, col) in m.column_iter().enumerate() {
-        if let Some(i) = col.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: format!("trajectory {index}, step {k}, {name}{}", i + 1),
-            });
-        }
+    match first_non_finite(m.as_slice()) {
+        Some(at) => Err(Error::NonFinite {
+            what: format!(
+                "trajectory {index}, step {}, {name}{}",
+                at / m.nrows(),
+                at % m.nrows() + 1
+            ),
+        }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// L trajectories with a shared sample time and start time. Lengths may differ; all start at
