@@ -239,14 +239,9 @@ impl BlockTridiag {
         self.d = d;
         self.n = n;
         if m > 0 {
-            with_dim!(d, |dim| backward(
-                dim,
-                n,
-                &self.inverses[..n * d * d],
-                &self.coupling,
-                out,
-                m
-            ));
+            let inverses = &self.inverses[..n * d * d];
+            let mut split = Split::new(d, n, inverses, &self.coupling, out, m);
+            with_dim!(d, |dim| split.backward(dim, m));
         }
         Ok(())
     }
@@ -314,15 +309,12 @@ impl BlockTridiag {
             return;
         }
         let tmp = ws.blocks(self.d * m);
-        with_dim!(self.d, |dim| solve_flat(
-            dim,
-            self.n,
-            &self.inverses[..self.n * self.d * self.d],
-            &self.coupling,
-            rhs,
-            m,
-            tmp
-        ))
+        let inverses = &self.inverses[..self.n * self.d * self.d];
+        let mut split = Split::new(self.d, self.n, inverses, &self.coupling, rhs, m);
+        with_dim!(self.d, |dim| {
+            split.forward(dim, m, tmp);
+            split.backward(dim, m);
+        })
     }
 
     /// Allocating convenience: returns the solution of `M X = B`.
@@ -749,61 +741,89 @@ fn backward_half<N: Dim>(
     }
 }
 
-/// The back substitution of both halves (after the middle block is solved).
-#[allow(clippy::too_many_arguments)]
-fn backward<N: Dim>(
-    dim: N,
+/// A stored factorization and a flat right-hand side, split at the middle block.
+struct Split<'a> {
     n: usize,
-    inverses: &[f64],
-    coupling: &[f64],
-    rhs: &mut [f64],
-    m: usize,
-) {
-    let dd = dim.get() * dim.get();
-    let len = dim.get() * m;
-    let (above, below) = Half::split(n, coupling);
-    let mid = middle(n);
-    let (inv_above, rest) = inverses.split_at(mid * dd);
-    let inv_below = &rest[dd..];
-    let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
-    let x_mid = &*rhs_mid;
-    both(
-        n >= PARALLEL_MIN_BLOCKS,
-        || backward_half(dim, above, inv_above, rhs_above, x_mid, m),
-        || backward_half(dim, below, inv_below, rhs_below, x_mid, m),
-    );
+    above: Half<'a>,
+    below: Half<'a>,
+    inv_above: &'a [f64],
+    inv_mid: &'a [f64],
+    inv_below: &'a [f64],
+    rhs_above: &'a mut [f64],
+    rhs_mid: &'a mut [f64],
+    rhs_below: &'a mut [f64],
 }
 
-/// A full solve on a flat right-hand side with the stored factorization.
-#[allow(clippy::too_many_arguments)]
-fn solve_flat<N: Dim>(
-    dim: N,
-    n: usize,
-    inverses: &[f64],
-    coupling: &[f64],
-    rhs: &mut [f64],
-    m: usize,
-    tmp: &mut [f64],
-) {
-    let dd = dim.get() * dim.get();
-    let len = dim.get() * m;
-    let (above, below) = Half::split(n, coupling);
-    let mid = middle(n);
-    let (inv_above, rest) = inverses.split_at(mid * dd);
-    let (inv_mid, inv_below) = rest.split_at(dd);
-    {
-        let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, len);
-        let (tmp_above, tmp_below) = tmp.split_at_mut(len);
-        both(
-            n >= PARALLEL_MIN_BLOCKS,
-            || forward_half(dim, above, inv_above, rhs_above, m, tmp_above),
-            || forward_half(dim, below, inv_below, rhs_below, m, tmp_below),
-        );
-        tmp_above.copy_from_slice(rhs_mid);
-        let halves = [(above, &*rhs_above), (below, &*rhs_below)];
-        middle_step(dim, inv_mid, rhs_mid, halves, m, tmp_above);
+impl<'a> Split<'a> {
+    fn new(
+        d: usize,
+        n: usize,
+        inverses: &'a [f64],
+        coupling: &'a [f64],
+        rhs: &'a mut [f64],
+        m: usize,
+    ) -> Self {
+        let dd = d * d;
+        let (above, below) = Half::split(n, coupling);
+        let (inv_above, rest) = inverses.split_at(middle(n) * dd);
+        let (inv_mid, inv_below) = rest.split_at(dd);
+        let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, d * m);
+        Split {
+            n,
+            above,
+            below,
+            inv_above,
+            inv_mid,
+            inv_below,
+            rhs_above,
+            rhs_mid,
+            rhs_below,
+        }
     }
-    backward(dim, n, inverses, coupling, rhs, m);
+
+    /// Forward elimination of both halves, then of the middle block.
+    fn forward<N: Dim>(&mut self, dim: N, m: usize, tmp: &mut [f64]) {
+        let (tmp_above, tmp_below) = tmp.split_at_mut(dim.get() * m);
+        both(
+            self.n >= PARALLEL_MIN_BLOCKS,
+            || {
+                forward_half(
+                    dim,
+                    self.above,
+                    self.inv_above,
+                    self.rhs_above,
+                    m,
+                    tmp_above,
+                )
+            },
+            || {
+                forward_half(
+                    dim,
+                    self.below,
+                    self.inv_below,
+                    self.rhs_below,
+                    m,
+                    tmp_below,
+                )
+            },
+        );
+        tmp_above.copy_from_slice(self.rhs_mid);
+        let halves = [
+            (self.above, &*self.rhs_above),
+            (self.below, &*self.rhs_below),
+        ];
+        middle_step(dim, self.inv_mid, self.rhs_mid, halves, m, tmp_above);
+    }
+
+    /// Back substitution of both halves, once the middle block is solved.
+    fn backward<N: Dim>(&mut self, dim: N, m: usize) {
+        let x_mid = &*self.rhs_mid;
+        both(
+            self.n >= PARALLEL_MIN_BLOCKS,
+            || backward_half(dim, self.above, self.inv_above, self.rhs_above, x_mid, m),
+            || backward_half(dim, self.below, self.inv_below, self.rhs_below, x_mid, m),
+        );
+    }
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {
