@@ -30,6 +30,7 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
 use crate::identify::Identifier;
+use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
 use crate::model::LtvModel;
@@ -160,6 +161,7 @@ impl CosmicStats {
             self.check_trajectory(l, t)?;
         }
         let longest = trajectories.iter().map(Trajectory::len).max().unwrap_or(0);
+        let filled = self.horizon;
         self.grow(longest);
         let (p, d) = (self.p, self.d());
         let block_len = self.block_len();
@@ -177,6 +179,7 @@ impl CosmicStats {
                 let block = StepBlock {
                     first,
                     steps,
+                    filled: filled.saturating_sub(first).min(steps),
                     blocks,
                     target_sq,
                     count,
@@ -350,7 +353,7 @@ impl CosmicStats {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let dp = d * p;
         if ws.rhs.len() < n * dp {
-            ws.rhs = vec![0.0; n * dp];
+            ws.rhs = zeroed(n * dp);
         }
         let solution = &mut ws.rhs[..n * dp];
         let system = LaplacianSystem {
@@ -365,7 +368,7 @@ impl CosmicStats {
         ws.factor
             .refactor_solve_laplacian(&system, solution, &mut ws.block)?;
         let q = d - p;
-        let (mut a, mut b) = (vec![0.0; n * p * p], vec![0.0; n * p * q]);
+        let (mut a, mut b) = (zeroed(n * p * p), zeroed(n * p * q));
         a.par_chunks_mut(STEP_CHUNK * p * p)
             .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
             .zip(solution.par_chunks(STEP_CHUNK * dp))
@@ -504,10 +507,9 @@ impl CosmicStats {
         if horizon > self.horizon {
             let block_len = self.block_len();
             if self.horizon == 0 && self.blocks.capacity() < horizon * block_len {
-                // Zeroed allocations: fresh pages come zeroed, no separate pass over them.
-                self.blocks = vec![0.0; horizon * block_len];
-                self.target_sq = vec![0.0; horizon];
-                self.count = vec![0; horizon];
+                self.blocks = zeroed(horizon * block_len);
+                self.target_sq = zeroed(horizon);
+                self.count = zeroed(horizon);
             } else {
                 self.blocks.resize(horizon * block_len, 0.0);
                 self.target_sq.resize(horizon, 0.0);
@@ -625,6 +627,9 @@ impl Identifier for Cosmic {
 struct StepBlock<'a> {
     first: usize,
     steps: usize,
+    /// Steps `0..filled` of the range already hold statistics; the rest may be fresh zeroed
+    /// memory that nothing has touched yet.
+    filled: usize,
     blocks: &'a mut [f64],
     target_sq: &'a mut [f64],
     count: &'a mut [usize],
@@ -654,6 +659,13 @@ impl StepBlock<'_> {
         };
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
+            // Fresh zero pages are first written, not read: a read maps the shared zero page,
+            // and the write after it is a second fault with a TLB flush on every core (an IPI,
+            // costly on a VM). Storing zeros over the fresh steps of the L1 tile costs nothing.
+            let fresh = self.filled.max(tile_start)..tile_end.max(self.filled);
+            self.blocks[fresh.start * block_len..fresh.end * block_len].fill(0.0);
+            self.target_sq[fresh.clone()].fill(0.0);
+            self.count[fresh].fill(0);
             for t in trajectories {
                 let x = t.x().as_slice();
                 let u = t.u().as_slice();

@@ -46,6 +46,7 @@
 use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
+use crate::linalg::buffer::zeroed;
 use crate::linalg::small::{
     cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky, Dim,
 };
@@ -228,8 +229,8 @@ impl BlockTridiag {
             "block-tridiagonal flat solution length"
         );
         if self.inverses.len() < n * d * d {
-            // Zeroed allocation (fresh pages come zeroed); the old pivots need no copy.
-            self.inverses = vec![0.0; n * d * d];
+            // The old pivots need no copy.
+            self.inverses = zeroed(n * d * d);
         }
         let tmp = ws.blocks(d * m);
         let inverses = &mut self.inverses[..n * d * d];

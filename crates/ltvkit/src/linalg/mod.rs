@@ -3,6 +3,7 @@
 //! kernels (on flat column-major slices, allocation free) it is built from.
 
 pub mod block_tridiag;
+pub(crate) mod buffer;
 pub mod small;
 
 pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
