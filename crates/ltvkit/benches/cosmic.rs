@@ -3,7 +3,8 @@
 //! the number of steps N, so divan's throughput column reads as steps per second (time per step
 //! = 1 / throughput).
 //!
-//! Run: `cargo bench -p ltvkit --bench cosmic` (filter e.g. `-- fit`).
+//! Run: `cargo bench -p ltvkit --bench cosmic` (filter e.g. `-- fit`; one case only with e.g.
+//! `LTVKIT_BENCH_CASE='p2q1 N=1e5 L=10'`, since divan filters by function, not argument).
 
 use std::fmt;
 
@@ -37,7 +38,8 @@ impl fmt::Display for Case {
     }
 }
 
-/// All combinations except the two largest for p=6, q=3 (N=1e5 with L=100: 0.7 GB of data).
+/// All combinations except the two largest for p=6, q=3 (N=1e5 with L=100: 0.7 GB of data),
+/// or the one named by `LTVKIT_BENCH_CASE`.
 fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     for (p, q) in [(2, 1), (6, 3)] {
@@ -46,7 +48,10 @@ fn cases() -> Vec<Case> {
                 if p == 6 && steps * runs > 1_000_000 {
                     continue;
                 }
-                out.push(Case { p, q, steps, runs });
+                let case = Case { p, q, steps, runs };
+                if std::env::var("LTVKIT_BENCH_CASE").map_or(true, |c| c == case.to_string()) {
+                    out.push(case);
+                }
             }
         }
     }
@@ -96,13 +101,15 @@ fn solve_reuse(bencher: Bencher, case: Case) {
         });
 }
 
+/// What `Cosmic::fit` does: statistics into fresh memory, solved in place
+/// ([`CosmicStats::into_model`]).
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit(bencher: Bencher, case: Case) {
     let data = dataset(case);
     bencher.counter(ItemsCount::new(case.steps)).bench(|| {
         CosmicStats::from_dataset(&data)
             .unwrap()
-            .solve(&Lambda::Scalar(1.0), 0.01)
+            .into_model(&Lambda::Scalar(1.0), 0.01)
             .unwrap()
     });
 }

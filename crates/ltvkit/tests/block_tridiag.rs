@@ -179,6 +179,18 @@ fn not_positive_definite_names_the_block() {
     let zero = vec![DMatrix::zeros(d, d); 3];
     let err = BlockTridiag::laplacian(&zero, &[1.0, 1.0]).unwrap_err();
     assert!(err.to_string().contains("pivot block 1"), "{err}");
+    // The same through the in-place solve, and its shape checks.
+    let (mut gram, mut rhs) = (vec![0.0; 3 * d * d], vec![1.0; 3 * d]);
+    let mut ws = Default::default();
+    let solve = |gram: &mut [f64], rhs: &mut [f64], n, w: &[f64], ws: &mut _| {
+        BlockTridiag::solve_laplacian_in_place(d, n, 1, gram, rhs, 1.0, w, ws)
+    };
+    let err = solve(&mut gram, &mut rhs, 3, &[1.0, 1.0], &mut ws).unwrap_err();
+    assert!(err.to_string().contains("pivot block 1"), "{err}");
+    let err = solve(&mut gram, &mut rhs, 3, &[1.0], &mut ws).unwrap_err();
+    assert!(matches!(err, Error::Shape { .. }), "{err}");
+    let err = solve(&mut gram, &mut rhs, 3, &[1.0, f64::NAN], &mut ws).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { .. }), "{err}");
 }
 
 #[test]
@@ -242,6 +254,20 @@ fn fused_factor_solve_equals_factor_then_solve() {
         let separate = BlockTridiag::laplacian(&half, &w).unwrap().solve(&half_rhs);
         let separate: Vec<f64> = separate.iter().flat_map(|b| b.iter().copied()).collect();
         assert_eq!(fused, separate, "d={d} n={n}");
+        // Solved in place: pivots over the Gram blocks, solution over the right-hand side.
+        let (mut gram_in_place, mut in_place) = (flat.clone(), rhs_flat.clone());
+        BlockTridiag::solve_laplacian_in_place(
+            d,
+            n,
+            m,
+            &mut gram_in_place,
+            &mut in_place,
+            0.5,
+            &w,
+            &mut Default::default(),
+        )
+        .unwrap();
+        assert_eq!(in_place, separate, "in place, d={d} n={n}");
         // The kept factorization solves further right-hand sides.
         let mut again: Vec<f64> = half_rhs.iter().flat_map(|b| b.iter().copied()).collect();
         factor.solve_flat_in_place(&mut again, m, &mut factor.workspace(m));

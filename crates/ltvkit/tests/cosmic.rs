@@ -169,6 +169,7 @@ proptest! {
         }
         let model = result.unwrap();
         prop_assert_eq!(model.horizon(), n);
+        prop_assert_eq!(&stats.into_model(&lambda, DT).unwrap(), &model, "in-place solve differs");
         let (h, g) = dense_normal_equations(&data, &weights);
         let dense = h.lu().solve(&g).unwrap();
         let err = (unknown_vector(&model) - &dense).norm() / dense.norm();
@@ -339,6 +340,8 @@ fn zero_input_single_trajectory_is_rank_deficient() {
     assert_eq!(Cosmic::new(1.0).unwrap().fit(&data).unwrap_err(), expected);
     let stats = CosmicStats::from_dataset(&data).unwrap();
     assert_eq!(stats.span_rank(), 2);
+    let in_place = stats.clone().into_model(&Lambda::Scalar(1.0), DT);
+    assert_eq!(in_place.unwrap_err(), expected);
     for r in stats.sweep(&[1e-3, 1.0], DT) {
         assert_eq!(r.unwrap_err(), expected);
     }
@@ -494,6 +497,13 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     assert!(err.to_string().contains("lambda[4]"), "{err}");
     let err = stats.solve(&Lambda::Scalar(1.0), -1.0).unwrap_err();
     assert!(err.to_string().contains("dt"), "{err}");
+    // The consuming solve checks the same things before it overwrites anything.
+    let err = stats.clone().into_model(&Lambda::PerStep(vec![1.0; 8]), DT);
+    assert!(matches!(err.unwrap_err(), Error::Shape { .. }));
+    let err = stats.clone().into_model(&Lambda::Scalar(f64::NAN), DT);
+    assert!(err.unwrap_err().to_string().contains("lambda"));
+    let err = stats.clone().into_model(&Lambda::Scalar(1.0), 0.0);
+    assert!(err.unwrap_err().to_string().contains("dt"));
 
     let mut other = CosmicStats::new(3, 1);
     let err = other.accumulate(&data.trajectories()[0]).unwrap_err();
@@ -527,16 +537,24 @@ fn single_step_horizon_is_plain_least_squares() {
 }
 
 /// A workspace reused across problems of different sizes and λ gives the same bits as fresh
-/// solves, and a failed solve does not poison it.
+/// solves, and a failed solve does not poison it; solving inside the statistics
+/// (`into_model`) gives the same bits too, for scalar and per-step λ.
 #[test]
-fn reused_workspace_matches_fresh_solves() {
+fn reused_workspace_and_in_place_solves_match_fresh_solves() {
     let mut ws = CosmicWorkspace::default();
     for (seed, p, q, n) in [(1, 2, 1, 300), (2, 4, 2, 40), (3, 1, 1, 500), (4, 2, 1, 10)] {
         let stats = CosmicStats::from_dataset(&random_dataset(seed, p, q, n, 3)).unwrap();
-        for lambda in [1e-4, 1.0, 1e4] {
-            let l = Lambda::Scalar(lambda);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let per_step = Lambda::PerStep(random_weights(&mut rng, n));
+        for l in [1e-4, 1.0, 1e4]
+            .map(Lambda::Scalar)
+            .into_iter()
+            .chain([per_step])
+        {
             let reused = stats.solve_with(&l, DT, &mut ws).unwrap();
-            assert_eq!(reused, stats.solve(&l, DT).unwrap());
+            let fresh = stats.solve(&l, DT).unwrap();
+            assert_eq!(reused, fresh);
+            assert_eq!(stats.clone().into_model(&l, DT).unwrap(), fresh);
         }
         assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
     }
@@ -557,6 +575,11 @@ fn long_horizons_are_exact_and_thread_count_independent() {
             .install(|| {
                 let mut stats = CosmicStats::from_dataset(&data).unwrap();
                 let fresh = stats.solve(&Lambda::Scalar(0.3), DT).unwrap();
+                let in_place = stats.clone().into_model(&Lambda::Scalar(0.3), DT).unwrap();
+                assert_eq!(
+                    fresh, in_place,
+                    "{threads} threads: in place changed the model"
+                );
                 // Refit through cleared statistics and a warm workspace.
                 let mut ws = CosmicWorkspace::default();
                 stats.solve_with(&Lambda::Scalar(2.0), DT, &mut ws).unwrap();

@@ -80,8 +80,9 @@ impl Lambda {
 
 /// Per-step sufficient statistics of the COSMIC least-squares problem.
 ///
-/// Storage is flat: step `k` owns one column-major `d x (d + p)` block `[S_k | Θ_k]`, which is
-/// `Σ_l v wᵀ` with `w = [v; x']`: one rank-1 update per sample, over contiguous memory.
+/// Storage is flat and column-major: all `S_k` (`d x d`) one after the other, and all `Θ_k`
+/// (`d x p`), so that [`CosmicStats::into_model`] solves in place, writing each pivot inverse
+/// over its `S_k` and the solution over the `Θ_k`.
 /// A trajectory of `n` steps contributes to steps `0..n`; the horizon is the longest one seen.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CosmicStats {
@@ -89,7 +90,8 @@ pub struct CosmicStats {
     q: usize,
     horizon: usize,
     trajectories: usize,
-    blocks: Vec<f64>,
+    gram: Vec<f64>,
+    cross: Vec<f64>,
     target_sq: Vec<f64>,
     count: Vec<usize>,
     /// `Σ_k [S_k | Θ_k]`, computed on first use (span check, time-invariant fit) and
@@ -115,7 +117,8 @@ impl CosmicStats {
             q: n_inputs,
             horizon: 0,
             trajectories: 0,
-            blocks: Vec::new(),
+            gram: Vec::new(),
+            cross: Vec::new(),
             pooled: Derived::default(),
             target_sq: Vec::new(),
             count: Vec::new(),
@@ -140,7 +143,8 @@ impl CosmicStats {
     pub fn clear(&mut self) {
         self.horizon = 0;
         self.trajectories = 0;
-        self.blocks.clear();
+        self.gram.clear();
+        self.cross.clear();
         self.target_sq.clear();
         self.count.clear();
         self.pooled = Derived::default();
@@ -164,13 +168,13 @@ impl CosmicStats {
         let filled = self.horizon;
         self.grow(longest);
         let (p, d) = (self.p, self.d());
-        let block_len = self.block_len();
-        self.blocks
-            .par_chunks_mut(STEP_CHUNK * block_len)
+        self.gram
+            .par_chunks_mut(STEP_CHUNK * d * d)
+            .zip(self.cross.par_chunks_mut(STEP_CHUNK * d * p))
             .zip(self.target_sq.par_chunks_mut(STEP_CHUNK))
             .zip(self.count.par_chunks_mut(STEP_CHUNK))
             .enumerate()
-            .for_each(|(chunk, ((blocks, target_sq), count))| {
+            .for_each(|(chunk, (((gram, cross), target_sq), count))| {
                 let first = chunk * STEP_CHUNK;
                 if first >= longest {
                     return;
@@ -180,7 +184,8 @@ impl CosmicStats {
                     first,
                     steps,
                     filled: filled.saturating_sub(first).min(steps),
-                    blocks,
+                    gram,
+                    cross,
                     target_sq,
                     count,
                 };
@@ -201,7 +206,8 @@ impl CosmicStats {
             ));
         }
         self.grow(other.horizon);
-        add_into(&mut self.blocks, &other.blocks);
+        add_into(&mut self.gram, &other.gram);
+        add_into(&mut self.cross, &other.cross);
         add_into(&mut self.target_sq, &other.target_sq);
         for (a, b) in self.count.iter_mut().zip(&other.count) {
             *a += b;
@@ -344,6 +350,27 @@ impl CosmicStats {
             .collect()
     }
 
+    /// The COSMIC model for `lambda`, solved inside the statistics' own storage: the pivot
+    /// inverses overwrite the `S_k` and the solution the `Θ_k`. The result is bitwise that of
+    /// [`CosmicStats::solve`]; what it saves is all fresh memory but the model's (a one-shot fit
+    /// into fresh memory touches half as much).
+    pub fn into_model(mut self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+        let weights = lambda.weights(self.horizon)?;
+        self.check_span()?;
+        let (n, p, d) = (self.horizon, self.p, self.d());
+        BlockTridiag::solve_laplacian_in_place(
+            d,
+            n,
+            p,
+            &mut self.gram,
+            &mut self.cross,
+            1.0 / n as f64,
+            &weights,
+            &mut BlockTridiagWorkspace::default(),
+        )?;
+        model_from_solution(&self.cross, p, d, dt)
+    }
+
     fn solve_weights(
         &self,
         weights: &[f64],
@@ -367,18 +394,7 @@ impl CosmicStats {
         };
         ws.factor
             .refactor_solve_laplacian(&system, solution, &mut ws.block)?;
-        let q = d - p;
-        let (mut a, mut b) = (zeroed(n * p * p), zeroed(n * p * q));
-        a.par_chunks_mut(STEP_CHUNK * p * p)
-            .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
-            .zip(solution.par_chunks(STEP_CHUNK * dp))
-            .for_each(|((a, b), c)| {
-                let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
-                for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
-                    unstack(ck, p, d, ak, bk);
-                }
-            });
-        LtvModel::from_flat(a, b, p, q, dt)
+        model_from_solution(solution, p, d, dt)
     }
 
     /// The cost terms of `model` on these statistics (see [`CosmicCost`]); `model` must cover the
@@ -464,54 +480,38 @@ impl CosmicStats {
         self.p + self.q
     }
 
-    /// Values per step: the `d x (d + p)` block `[S_k | Θ_k]`.
-    fn block_len(&self) -> usize {
-        self.d() * (self.d() + self.p)
-    }
-
-    /// `Σ_k [S_k | Θ_k]`: summed in step order within fixed chunks of steps (in parallel), then
-    /// over the chunks in order, so the result does not depend on the thread count.
+    /// `[Σ_k S_k | Σ_k Θ_k]` (`d x (d + p)`): summed in step order within fixed chunks of steps
+    /// (in parallel), then over the chunks in order, so the result does not depend on the
+    /// thread count.
     fn pooled_blocks(&self) -> &[f64] {
         self.pooled.0.get_or_init(|| {
-            let block_len = self.block_len();
-            let chunk_sums: Vec<Vec<f64>> = self
-                .blocks
-                .par_chunks(STEP_CHUNK * block_len)
-                .map(|chunk| {
-                    let mut sum = vec![0.0; block_len];
-                    for block in chunk.chunks_exact(block_len) {
-                        add_into(&mut sum, block);
-                    }
-                    sum
-                })
-                .collect();
-            let mut sum = vec![0.0; block_len];
-            for chunk_sum in &chunk_sums {
-                add_into(&mut sum, chunk_sum);
-            }
-            sum
+            let mut pooled = pooled_sum(&self.gram, self.d() * self.d());
+            pooled.extend(pooled_sum(&self.cross, self.d() * self.p));
+            pooled
         })
     }
 
     fn gram_slice(&self, k: usize) -> &[f64] {
-        let start = k * self.block_len();
-        &self.blocks[start..start + self.d() * self.d()]
+        let dd = self.d() * self.d();
+        &self.gram[k * dd..(k + 1) * dd]
     }
 
     fn cross_slice(&self, k: usize) -> &[f64] {
-        let start = k * self.block_len();
-        &self.blocks[start + self.d() * self.d()..start + self.block_len()]
+        let dp = self.d() * self.p;
+        &self.cross[k * dp..(k + 1) * dp]
     }
 
     fn grow(&mut self, horizon: usize) {
         if horizon > self.horizon {
-            let block_len = self.block_len();
-            if self.horizon == 0 && self.blocks.capacity() < horizon * block_len {
-                self.blocks = zeroed(horizon * block_len);
+            let (dd, dp) = (self.d() * self.d(), self.d() * self.p);
+            if self.horizon == 0 && self.gram.capacity() < horizon * dd {
+                self.gram = zeroed(horizon * dd);
+                self.cross = zeroed(horizon * dp);
                 self.target_sq = zeroed(horizon);
                 self.count = zeroed(horizon);
             } else {
-                self.blocks.resize(horizon * block_len, 0.0);
+                self.gram.resize(horizon * dd, 0.0);
+                self.cross.resize(horizon * dp, 0.0);
                 self.target_sq.resize(horizon, 0.0);
                 self.count.resize(horizon, 0);
             }
@@ -618,7 +618,7 @@ impl Identifier for Cosmic {
     }
 
     fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        CosmicStats::from_dataset(data)?.solve(&Lambda::Scalar(self.params.lambda), data.dt())
+        CosmicStats::from_dataset(data)?.into_model(&Lambda::Scalar(self.params.lambda), data.dt())
     }
 }
 
@@ -630,7 +630,8 @@ struct StepBlock<'a> {
     /// Steps `0..filled` of the range already hold statistics; the rest may be fresh zeroed
     /// memory that nothing has touched yet.
     filled: usize,
-    blocks: &'a mut [f64],
+    gram: &'a mut [f64],
+    cross: &'a mut [f64],
     target_sq: &'a mut [f64],
     count: &'a mut [usize],
 }
@@ -647,8 +648,8 @@ impl StepBlock<'_> {
     fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
         let (p, q) = (p_dim.get(), q_dim.get());
         let d = p + q;
-        let block_len = d * (d + p);
-        let tile = (TILE_VALUES / block_len).max(4);
+        let (dd, dp) = (d * d, d * p);
+        let tile = (TILE_VALUES / (dd + dp)).max(4);
         let mut small = [0.0; 32];
         let mut large = Vec::new();
         let w: &mut [f64] = if d + p <= small.len() {
@@ -663,7 +664,8 @@ impl StepBlock<'_> {
             // and the write after it is a second fault with a TLB flush on every core (an IPI,
             // costly on a VM). Storing zeros over the fresh steps of the L1 tile costs nothing.
             let fresh = self.filled.max(tile_start)..tile_end.max(self.filled);
-            self.blocks[fresh.start * block_len..fresh.end * block_len].fill(0.0);
+            self.gram[fresh.start * dd..fresh.end * dd].fill(0.0);
+            self.cross[fresh.start * dp..fresh.end * dp].fill(0.0);
             self.target_sq[fresh.clone()].fill(0.0);
             self.count[fresh].fill(0);
             for t in trajectories {
@@ -676,12 +678,11 @@ impl StepBlock<'_> {
                     w[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
                     w[p..d].copy_from_slice(&u[k * q..(k + 1) * q]);
                     w[d..].copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
-                    let block = &mut self.blocks[i * block_len..(i + 1) * block_len];
-                    for (col, &wj) in block.chunks_exact_mut(d).zip(w.iter()) {
-                        for (b, &vm) in col.iter_mut().zip(&w[..d]) {
-                            *b += vm * wj;
-                        }
-                    }
+                    // S_k += v vᵀ and Θ_k += v x'ᵀ, column by column.
+                    let gram = &mut self.gram[i * dd..(i + 1) * dd];
+                    rank_one_update(gram, &w[..d], &w[..d]);
+                    let cross = &mut self.cross[i * dp..(i + 1) * dp];
+                    rank_one_update(cross, &w[..d], &w[d..]);
                     self.target_sq[i] += w[d..].iter().map(|x| x * x).sum::<f64>();
                     self.count[i] += 1;
                 }
@@ -777,10 +778,57 @@ macro_rules! with_states_inputs {
 }
 use with_states_inputs;
 
+/// `block += v wᵀ` (column-major, `v.len()` rows).
+#[inline(always)]
+fn rank_one_update(block: &mut [f64], v: &[f64], w: &[f64]) {
+    for (col, &wj) in block.chunks_exact_mut(v.len()).zip(w) {
+        for (b, &vm) in col.iter_mut().zip(v) {
+            *b += vm * wj;
+        }
+    }
+}
+
+/// `Σ_k` of the blocks of `len` values in `blocks`, summed in block order within fixed chunks
+/// (in parallel), then over the chunks in order.
+fn pooled_sum(blocks: &[f64], len: usize) -> Vec<f64> {
+    let chunk_sums: Vec<Vec<f64>> = blocks
+        .par_chunks(STEP_CHUNK * len)
+        .map(|chunk| {
+            let mut sum = vec![0.0; len];
+            for block in chunk.chunks_exact(len) {
+                add_into(&mut sum, block);
+            }
+            sum
+        })
+        .collect();
+    let mut sum = vec![0.0; len];
+    for chunk_sum in &chunk_sums {
+        add_into(&mut sum, chunk_sum);
+    }
+    sum
+}
+
 fn add_into(a: &mut [f64], b: &[f64]) {
     for (x, y) in a.iter_mut().zip(b) {
         *x += y;
     }
+}
+
+/// The model whose `C(k) = [A(k)ᵀ; B(k)ᵀ]` are the `d x p` blocks of `solution` (in parallel).
+fn model_from_solution(solution: &[f64], p: usize, d: usize, dt: f64) -> Result<LtvModel> {
+    let (q, dp) = (d - p, d * p);
+    let n = solution.len() / dp;
+    let (mut a, mut b) = (zeroed(n * p * p), zeroed(n * p * q));
+    a.par_chunks_mut(STEP_CHUNK * p * p)
+        .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
+        .zip(solution.par_chunks(STEP_CHUNK * dp))
+        .for_each(|((a, b), c)| {
+            let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
+            for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
+                unstack(ck, p, d, ak, bk);
+            }
+        });
+    LtvModel::from_flat(a, b, p, q, dt)
 }
 
 /// `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).

@@ -204,25 +204,7 @@ impl BlockTridiag {
         } = *system;
         self.d = 0;
         self.n = 0;
-        if d == 0 || n == 0 {
-            return Err(Error::shape(
-                "block-tridiagonal blocks",
-                "at least one block of size >= 1",
-                format!("{n} blocks of size {d}"),
-            ));
-        }
-        if weights.len() + 1 != n {
-            return Err(Error::shape(
-                "block-tridiagonal weights",
-                n - 1,
-                weights.len(),
-            ));
-        }
-        if let Some(k) = weights.iter().position(|w| !w.is_finite()) {
-            return Err(Error::NonFinite {
-                what: format!("block-tridiagonal weight {}", k + 1),
-            });
-        }
+        check_laplacian(d, n, weights)?;
         assert_eq!(
             out.len(),
             n * d * m,
@@ -234,7 +216,15 @@ impl BlockTridiag {
         }
         let tmp = ws.blocks(d * m);
         let inverses = &mut self.inverses[..n * d * d];
-        with_dim!(d, |dim| factor_laplacian(dim, system, inverses, out, tmp))?;
+        let input = Input {
+            gram: Given(&system.gram),
+            rhs: Given(&system.rhs),
+            scale: system.scale,
+            m,
+        };
+        with_dim!(d, |dim| factor_laplacian(
+            dim, n, weights, &input, inverses, out, tmp
+        ))?;
         self.coupling.clear();
         self.coupling.extend_from_slice(weights);
         self.d = d;
@@ -242,6 +232,51 @@ impl BlockTridiag {
         if m > 0 {
             let inverses = &self.inverses[..n * d * d];
             let mut split = Split::new(d, n, inverses, &self.coupling, out, m);
+            with_dim!(d, |dim| split.backward(dim, m));
+        }
+        Ok(())
+    }
+
+    /// Solves `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` in place, for
+    /// a one-shot solve that needs no factorization afterwards: `gram` holds the `N` blocks `G_k`
+    /// (`d x d`) and is overwritten by the pivot inverses, `rhs` holds the `N` blocks `B_k`
+    /// (`d x m`) and is overwritten by the solution `X`. The arithmetic is that of
+    /// [`BlockTridiag::refactor_solve_laplacian`], so the solution is bitwise the same; what it
+    /// saves is the `N d (d + m)` values of fresh memory for pivots and solution. On error both
+    /// buffers are unspecified.
+    ///
+    /// # Panics
+    /// When `gram.len()` is not `n * d * d` or `rhs.len()` is not `n * d * m`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_laplacian_in_place(
+        d: usize,
+        n: usize,
+        m: usize,
+        gram: &mut [f64],
+        rhs: &mut [f64],
+        scale: f64,
+        weights: &[f64],
+        ws: &mut BlockTridiagWorkspace,
+    ) -> Result<()> {
+        check_laplacian(d, n, weights)?;
+        assert_eq!(gram.len(), n * d * d, "block-tridiagonal flat Gram length");
+        assert_eq!(
+            rhs.len(),
+            n * d * m,
+            "block-tridiagonal flat solution length"
+        );
+        let tmp = ws.blocks(d * m);
+        let input = Input::<InPlaceFn, InPlaceFn> {
+            gram: InPlace,
+            rhs: InPlace,
+            scale,
+            m,
+        };
+        with_dim!(d, |dim| factor_laplacian(
+            dim, n, weights, &input, gram, rhs, tmp
+        ))?;
+        if m > 0 {
+            let mut split = Split::new(d, n, gram, weights, rhs, m);
             with_dim!(d, |dim| split.backward(dim, m));
         }
         Ok(())
@@ -540,54 +575,89 @@ impl Chain {
     }
 }
 
+/// Where the fused factorization reads a block of the Gram matrices or of the right-hand side.
+enum Source<'s, F> {
+    /// From the caller's function of the block index.
+    Given(&'s F),
+    /// From the output slot of the same block (pivot inverse or solution), before it is
+    /// overwritten.
+    InPlace,
+}
+
+use Source::{Given, InPlace};
+
+/// The function type of an [`InPlace`] source (never called).
+type InPlaceFn = fn(usize) -> &'static [f64];
+
+impl<'s, 'a, F: Fn(usize) -> &'a [f64]> Source<'s, F> {
+    /// Block `k`, or `None` when it is in its output slot.
+    #[inline(always)]
+    fn get(&self, k: usize) -> Option<&'a [f64]> {
+        match self {
+            Given(f) => Some(f(k)),
+            InPlace => None,
+        }
+    }
+}
+
+/// The inputs of the fused factorization: Gram blocks, right-hand side (`m` columns) and
+/// their common scale.
+struct Input<'s, G, B> {
+    gram: Source<'s, G>,
+    rhs: Source<'s, B>,
+    scale: f64,
+    m: usize,
+}
+
 /// The Laplacian pivots of one half, fused with its forward elimination into `out` (the
 /// half's blocks). Leaves in `chain.passed` what the half passes on to the middle block.
 fn factor_half_laplacian<'a, 'b, N: Dim>(
     dim: N,
     half: Half,
-    system: &LaplacianSystem<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
+    input: &Input<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
     chain: &mut Chain,
 ) -> Result<()> {
     let dd = dim.get() * dim.get();
-    let (m, scale) = (system.m, system.scale);
+    let (m, scale) = (input.m, input.scale);
     let len = dim.get() * m;
     for i in 0..half.len {
         let k = half.block(i);
         let global = half.offset + k;
-        chain.enter(&(system.gram)(global)[..dd], scale, i == 0);
         let inverse = &mut inverses[k * dd..(k + 1) * dd];
+        match input.gram.get(global) {
+            Some(gram) => chain.enter(&gram[..dd], scale, i == 0),
+            None => chain.enter(inverse, scale, i == 0),
+        }
         chain
             .eliminate(dim, half.coupling[k], inverse)
             .map_err(|p| not_pd(global, p))?;
-        let source = Some(((system.rhs)(global), scale));
+        let source = input.rhs.get(global);
         let prev = (i > 0).then(|| half.block(i - 1));
         let prev = prev.map(|j| (j, half.coupling[j]));
-        forward_step(dim, inverse, out, len, k, source, prev, m, tmp);
+        forward_step(dim, inverse, out, len, k, source, scale, prev, m, tmp);
     }
     Ok(())
 }
 
-/// The twisted Laplacian factorization of `system` into `inverses`, fused with the forward
-/// elimination of its right-hand side into `out`.
+/// The twisted Laplacian factorization (`n` blocks, `weights` between them) of `input` into
+/// `inverses`, fused with the forward elimination of its right-hand side into `out`.
 fn factor_laplacian<'a, 'b, N: Dim>(
     dim: N,
-    system: &LaplacianSystem<
-        '_,
-        impl Fn(usize) -> &'a [f64] + Sync,
-        impl Fn(usize) -> &'b [f64] + Sync,
-    >,
+    n: usize,
+    weights: &[f64],
+    input: &Input<'_, impl Fn(usize) -> &'a [f64] + Sync, impl Fn(usize) -> &'b [f64] + Sync>,
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
 ) -> Result<()> {
     let dd = dim.get() * dim.get();
-    let (n, m, scale) = (system.n, system.m, system.scale);
+    let (m, scale) = (input.m, input.scale);
     let len = dim.get() * m;
     let mid = middle(n);
-    let (above, below) = Half::split(n, system.weights);
+    let (above, below) = Half::split(n, weights);
     let (inv_above, inv_mid, inv_below) = split_blocks(inverses, n, dd);
     let (out_above, out_mid, out_below) = split_blocks(out, n, len);
     let (tmp_above, tmp_below) = tmp.split_at_mut(len);
@@ -596,16 +666,17 @@ fn factor_laplacian<'a, 'b, N: Dim>(
         n >= PARALLEL_MIN_BLOCKS,
         || {
             let ch = &mut chain_above;
-            factor_half_laplacian(dim, above, system, inv_above, out_above, tmp_above, ch)
+            factor_half_laplacian(dim, above, input, inv_above, out_above, tmp_above, ch)
         },
         || {
             let ch = &mut chain_below;
-            factor_half_laplacian(dim, below, system, inv_below, out_below, tmp_below, ch)
+            factor_half_laplacian(dim, below, input, inv_below, out_below, tmp_below, ch)
         },
     );
     a.and(b)?;
     // The middle pivot: its Gram block plus what both halves pass on.
-    let mut z: Vec<f64> = (system.gram)(mid)[..dd].iter().map(|g| scale * g).collect();
+    let gram_mid = input.gram.get(mid).unwrap_or(inv_mid);
+    let mut z: Vec<f64> = gram_mid[..dd].iter().map(|g| scale * g).collect();
     for (half, chain) in [(above, &chain_above), (below, &chain_below)] {
         if half.len > 0 {
             for (zi, p) in z.iter_mut().zip(&chain.passed) {
@@ -615,7 +686,8 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     }
     cholesky_in_place(&mut z, dim).map_err(|p| not_pd(mid, p))?;
     spd_inverse_from_cholesky(&z, dim, &mut chain_above.l_inv, inv_mid);
-    for (t, &b) in tmp_above.iter_mut().zip(&(system.rhs)(mid)[..len]) {
+    let rhs_mid = input.rhs.get(mid).unwrap_or(out_mid);
+    for (t, &b) in tmp_above.iter_mut().zip(&rhs_mid[..len]) {
         *t = scale * b;
     }
     let halves = [(above, &*out_above), (below, &*out_below)];
@@ -625,8 +697,8 @@ fn factor_laplacian<'a, 'b, N: Dim>(
 
 /// Forward elimination of block `k` (blocks of `len` values in `rhs`):
 /// `z_k = T_k⁻¹ (s b_k + c_j z_j)` into block `k`, with `c_j z_j` from the previous block `j` of
-/// the walk and `s b_k` from `source` (`None`: `b_k` is block `k` itself, `s = 1`). `tmp` holds
-/// `y_k`; it is built by arithmetic loops, not copies, so that no per-step `memcpy` call or
+/// the walk and `b_k` from `source` (`None`: `b_k` is block `k` itself). `tmp` holds `y_k`; it
+/// is built by arithmetic loops, not copies, so that no per-step `memcpy` call or
 /// store-forwarding stall is left in the chain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -636,19 +708,20 @@ fn forward_step<N: Dim>(
     rhs: &mut [f64],
     len: usize,
     k: usize,
-    source: Option<(&[f64], f64)>,
+    source: Option<&[f64]>,
+    s: f64,
     prev: Option<(usize, f64)>,
     m: usize,
     tmp: &mut [f64],
 ) {
     match (source, prev) {
-        (Some((b, s)), Some((j, c))) => {
+        (Some(b), Some((j, c))) => {
             let z = &rhs[j * len..(j + 1) * len];
             for ((t, &bi), &zi) in tmp.iter_mut().zip(&b[..len]).zip(z) {
                 *t = s * bi + c * zi;
             }
         }
-        (Some((b, s)), None) => {
+        (Some(b), None) => {
             for (t, &bi) in tmp.iter_mut().zip(&b[..len]) {
                 *t = s * bi;
             }
@@ -656,10 +729,14 @@ fn forward_step<N: Dim>(
         (None, Some((j, c))) => {
             let (b, z) = two_blocks(rhs, len, k, j);
             for ((t, &bi), &zi) in tmp.iter_mut().zip(&*b).zip(z) {
-                *t = bi + c * zi;
+                *t = s * bi + c * zi;
             }
         }
-        (None, None) => tmp.copy_from_slice(&rhs[k * len..(k + 1) * len]),
+        (None, None) => {
+            for (t, &bi) in tmp.iter_mut().zip(&rhs[k * len..(k + 1) * len]) {
+                *t = s * bi;
+            }
+        }
     }
     gemm_into(&mut rhs[k * len..(k + 1) * len], inverse, tmp, dim, m);
 }
@@ -713,7 +790,7 @@ fn forward_half<N: Dim>(
         let prev = (i > 0).then(|| half.block(i - 1));
         let inverse = &inverses[k * dd..(k + 1) * dd];
         let prev = prev.map(|j| (j, half.coupling[j]));
-        forward_step(dim, inverse, rhs, len, k, None, prev, m, tmp);
+        forward_step(dim, inverse, rhs, len, k, None, 1.0, prev, m, tmp);
     }
 }
 
@@ -825,6 +902,31 @@ impl<'a> Split<'a> {
             || backward_half(dim, self.below, self.inv_below, self.rhs_below, x_mid, m),
         );
     }
+}
+
+/// The sizes and weights of a Laplacian system: at least one block of size >= 1, `n - 1`
+/// finite weights.
+fn check_laplacian(d: usize, n: usize, weights: &[f64]) -> Result<()> {
+    if d == 0 || n == 0 {
+        return Err(Error::shape(
+            "block-tridiagonal blocks",
+            "at least one block of size >= 1",
+            format!("{n} blocks of size {d}"),
+        ));
+    }
+    if weights.len() + 1 != n {
+        return Err(Error::shape(
+            "block-tridiagonal weights",
+            n - 1,
+            weights.len(),
+        ));
+    }
+    if let Some(k) = weights.iter().position(|w| !w.is_finite()) {
+        return Err(Error::NonFinite {
+            what: format!("block-tridiagonal weight {}", k + 1),
+        });
+    }
+    Ok(())
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {
