@@ -205,6 +205,13 @@ impl CosmicStats {
                 format!("({}, {})", other.p, other.q),
             ));
         }
+        if self.horizon == 0 {
+            // A copy writes fresh memory once; adding into it would read zero pages first.
+            let trajectories = self.trajectories;
+            *self = other.clone();
+            self.trajectories += trajectories;
+            return Ok(());
+        }
         self.grow(other.horizon);
         add_into(&mut self.gram, &other.gram);
         add_into(&mut self.cross, &other.cross);
