@@ -643,15 +643,16 @@ struct StepBlock<'a> {
     count: &'a mut [usize],
 }
 
-/// Statistics values per cache tile of steps (16 kB: the tile's blocks stay in L1 while every
-/// trajectory streams through it).
-const TILE_VALUES: usize = 2048;
+/// Statistics values per cache tile of steps (256 kB: the tile's blocks stay in L2 while every
+/// group of trajectories streams through it, in streams long enough for the prefetchers).
+const TILE_VALUES: usize = 32768;
 
 impl StepBlock<'_> {
     /// Adds every trajectory's transitions in this range, tile by tile: per tile of steps, each
-    /// run's samples stream through once while the tile's statistics stay in L1. Each step still
-    /// sums its trajectories in their given order. The dimensions are compile-time constants for
-    /// the common sizes, so the rank-1 updates unroll.
+    /// group of [`GROUP`] trajectories streams through once, and each step's block is summed
+    /// over the group in registers (one load and store of the block per group, not per sample).
+    /// Each step still sums its trajectories in their given order. The dimensions are
+    /// compile-time constants for the common sizes, so the rank-1 updates unroll.
     fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
         let (p, q) = (p_dim.get(), q_dim.get());
         let d = p + q;
@@ -665,38 +666,62 @@ impl StepBlock<'_> {
             large.resize(d + p, 0.0);
             &mut large
         };
+        let mut stack = [0.0; STACK_BLOCK];
+        let mut heap = Vec::new();
+        let acc: &mut [f64] = if dd + dp <= STACK_BLOCK {
+            &mut stack[..dd + dp]
+        } else {
+            heap.resize(dd + dp, 0.0);
+            &mut heap
+        };
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
             // Fresh zero pages are first written, not read: a read maps the shared zero page,
             // and the write after it is a second fault with a TLB flush on every core (an IPI,
-            // costly on a VM). Storing zeros over the fresh steps of the L1 tile costs nothing.
+            // costly on a VM). Storing zeros over the fresh steps of the tile costs little.
             let fresh = self.filled.max(tile_start)..tile_end.max(self.filled);
             self.gram[fresh.start * dd..fresh.end * dd].fill(0.0);
             self.cross[fresh.start * dp..fresh.end * dp].fill(0.0);
             self.target_sq[fresh.clone()].fill(0.0);
             self.count[fresh].fill(0);
-            for t in trajectories {
-                let x = t.x().as_slice();
-                let u = t.u().as_slice();
-                let covered = t.len().saturating_sub(self.first).min(tile_end);
+            for group in trajectories.chunks(GROUP) {
+                let longest = group.iter().map(Trajectory::len).max().unwrap_or(0);
+                let covered = longest.saturating_sub(self.first).min(tile_end);
                 for i in tile_start..covered {
                     let k = self.first + i;
-                    // w = [x(k); u(k); x(k+1)]; constant lengths after monomorphization.
-                    w[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
-                    w[p..d].copy_from_slice(&u[k * q..(k + 1) * q]);
-                    w[d..].copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
-                    // S_k += v vᵀ and Θ_k += v x'ᵀ, column by column.
                     let gram = &mut self.gram[i * dd..(i + 1) * dd];
-                    rank_one_update(gram, &w[..d], &w[..d]);
                     let cross = &mut self.cross[i * dp..(i + 1) * dp];
-                    rank_one_update(cross, &w[..d], &w[d..]);
-                    self.target_sq[i] += w[d..].iter().map(|x| x * x).sum::<f64>();
-                    self.count[i] += 1;
+                    let (acc_gram, acc_cross) = acc.split_at_mut(dd);
+                    acc_gram.copy_from_slice(gram);
+                    acc_cross.copy_from_slice(cross);
+                    let (mut target_sq, mut count) = (self.target_sq[i], self.count[i]);
+                    for t in group.iter().filter(|t| k < t.len()) {
+                        let (x, u) = (t.x().as_slice(), t.u().as_slice());
+                        // w = [x(k); u(k); x(k+1)]; constant lengths after monomorphization.
+                        w[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
+                        w[p..d].copy_from_slice(&u[k * q..(k + 1) * q]);
+                        w[d..].copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
+                        // S_k += v vᵀ and Θ_k += v x'ᵀ, column by column.
+                        rank_one_update(acc_gram, &w[..d], &w[..d]);
+                        rank_one_update(acc_cross, &w[..d], &w[d..]);
+                        target_sq += w[d..].iter().map(|x| x * x).sum::<f64>();
+                        count += 1;
+                    }
+                    gram.copy_from_slice(acc_gram);
+                    cross.copy_from_slice(acc_cross);
+                    (self.target_sq[i], self.count[i]) = (target_sq, count);
                 }
             }
         }
     }
 }
+
+/// Largest statistics block `d x (d + p)` accumulated on the stack (d = 9, p = 6).
+const STACK_BLOCK: usize = 135;
+
+/// Trajectories accumulated together, step by step, in registers: few enough that their
+/// streams stay within what the hardware prefetchers follow.
+const GROUP: usize = 8;
 
 /// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
 /// and to the runtime `usize` values otherwise.
