@@ -38,16 +38,13 @@ impl fmt::Display for Case {
     }
 }
 
-/// All combinations except the two largest for p=6, q=3 (N=1e5 with L=100: 0.7 GB of data),
-/// or the one named by `LTVKIT_BENCH_CASE`.
+/// All combinations (the largest, p=6, q=3, N=1e5, L=100, holds 0.7 GB of data), or the one
+/// named by `LTVKIT_BENCH_CASE`.
 fn cases() -> Vec<Case> {
     let mut out = Vec::new();
     for (p, q) in [(2, 1), (6, 3)] {
         for steps in [1_000, 10_000, 100_000] {
             for runs in [1, 10, 100] {
-                if p == 6 && steps * runs > 1_000_000 {
-                    continue;
-                }
                 let case = Case { p, q, steps, runs };
                 if std::env::var("LTVKIT_BENCH_CASE").map_or(true, |c| c == case.to_string()) {
                     out.push(case);
