@@ -1,6 +1,7 @@
 //! The one error type of the library. Every message names what is at fault (trajectory, step,
 //! field, parameter) so that a user can find it in their own data.
 
+use rayon::prelude::*;
 use thiserror::Error;
 
 /// Result alias used throughout the library.
@@ -87,8 +88,22 @@ pub(crate) fn check_positive(name: &str, value: f64) -> Result<()> {
 }
 
 /// Index of the first non-finite value. Scans in branch-free chunks (which vectorize: this runs
-/// over whole datasets and models) and looks for the index only in the failing chunk.
+/// over whole datasets and models), large inputs in parallel blocks (the first failing block
+/// wins, so the answer does not depend on the thread count), and looks for the index only in
+/// the failing chunk.
 pub(crate) fn first_non_finite(values: &[f64]) -> Option<usize> {
+    const PARALLEL_BLOCK: usize = 1 << 15;
+    if values.len() < 2 * PARALLEL_BLOCK {
+        return first_non_finite_serial(values);
+    }
+    let block = values
+        .par_chunks(PARALLEL_BLOCK)
+        .position_first(|b| first_non_finite_serial(b).is_some())?;
+    let start = block * PARALLEL_BLOCK;
+    first_non_finite_serial(&values[start..]).map(|i| start + i)
+}
+
+fn first_non_finite_serial(values: &[f64]) -> Option<usize> {
     const CHUNK: usize = 64;
     values
         .chunks(CHUNK)
@@ -110,7 +125,7 @@ mod tests {
     #[test]
     fn first_non_finite_finds_the_first_bad_value_in_any_chunk() {
         assert_eq!(first_non_finite(&[]), None);
-        for len in [1, 63, 64, 65, 200] {
+        for len in [1, 63, 64, 65, 200, 65_536, 200_000] {
             let mut v = vec![1.0; len];
             assert_eq!(first_non_finite(&v), None);
             for bad in [0, len / 2, len - 1] {
