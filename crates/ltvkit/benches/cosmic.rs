@@ -10,7 +10,8 @@ use std::fmt;
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
-use ltvkit::identify::cosmic::{CosmicStats, CosmicWorkspace, Lambda};
+use ltvkit::identify::cosmic::{Cosmic, CosmicStats, CosmicWorkspace, Lambda};
+use ltvkit::Identifier;
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -98,10 +99,20 @@ fn solve_reuse(bencher: Bencher, case: Case) {
         });
 }
 
-/// What `Cosmic::fit` does: statistics into fresh memory, solved in place
-/// ([`CosmicStats::into_model`]).
+/// `Cosmic::fit`: the statistics computed tile by tile inside the solve, pivots, solution and
+/// model in fresh memory.
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit(bencher: Bencher, case: Case) {
+    let data = dataset(case);
+    let cosmic = Cosmic::new(1.0).unwrap();
+    bencher
+        .counter(ItemsCount::new(case.steps))
+        .bench(|| cosmic.fit(&data).unwrap());
+}
+
+/// Statistics into fresh memory, then solved inside them ([`CosmicStats::into_model`]).
+#[divan::bench(args = cases(), sample_count = 20)]
+fn fit_in_place(bencher: Bencher, case: Case) {
     let data = dataset(case);
     bencher.counter(ItemsCount::new(case.steps)).bench(|| {
         CosmicStats::from_dataset(&data)

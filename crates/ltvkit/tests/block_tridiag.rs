@@ -1,6 +1,6 @@
 //! The block-tridiagonal factor/solve against a dense Cholesky solve of the assembled matrix.
 
-use ltvkit::linalg::{BlockTridiag, LaplacianSystem};
+use ltvkit::linalg::{BlockTridiag, LaplacianSystem, LaplacianTiles};
 use ltvkit::Error;
 use nalgebra::DMatrix;
 use proptest::prelude::*;
@@ -273,6 +273,106 @@ fn fused_factor_solve_equals_factor_then_solve() {
         factor.solve_flat_in_place(&mut again, m, &mut factor.workspace(m));
         assert_eq!(again, separate);
     }
+}
+
+/// Blocks handed out a tile at a time from flat arrays; the sum records which blocks were
+/// filled.
+struct FlatTiles<'a> {
+    d: usize,
+    m: usize,
+    gram: &'a [f64],
+    rhs: &'a [f64],
+}
+
+impl LaplacianTiles for FlatTiles<'_> {
+    type Sum = Vec<usize>;
+
+    fn fill(&self, first: usize, gram: &mut [f64], rhs: &mut [f64], filled: &mut Vec<usize>) {
+        let (dd, len) = (self.d * self.d, self.d * self.m);
+        let count = gram.len() / dd;
+        gram.copy_from_slice(&self.gram[first * dd..(first + count) * dd]);
+        rhs.copy_from_slice(&self.rhs[first * len..(first + count) * len]);
+        filled.extend(first..first + count);
+    }
+}
+
+/// Blocks produced tile by tile give bitwise the fused solve of the stored blocks, with every
+/// block filled exactly once: one block, odd and even N, N across several tiles, and N from
+/// 4096 on (two threads).
+#[test]
+fn tiled_solve_equals_fused_solve() {
+    for (seed, d, n, m) in [
+        (11, 3, 1, 2),
+        (12, 2, 2, 1),
+        (13, 3, 11, 2),
+        (14, 9, 601, 6),
+        (15, 3, 5001, 2),
+    ] {
+        let (gram, w) = random_problem(seed, d, n, d);
+        let flat: Vec<f64> = gram.iter().flat_map(|g| g.iter().copied()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let rhs: Vec<f64> = (0..n * d * m)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let system = LaplacianSystem {
+            d,
+            n,
+            m,
+            gram: |k| &flat[k * d * d..(k + 1) * d * d],
+            rhs: |k| &rhs[k * d * m..(k + 1) * d * m],
+            scale: 0.25,
+            weights: &w,
+        };
+        let mut fused = vec![f64::NAN; n * d * m];
+        BlockTridiag::empty()
+            .refactor_solve_laplacian(&system, &mut fused, &mut Default::default())
+            .unwrap();
+        let tiles = FlatTiles {
+            d,
+            m,
+            gram: &flat,
+            rhs: &rhs,
+        };
+        let (mut inverses, mut tiled) = (vec![0.0; n * d * d], vec![f64::NAN; n * d * m]);
+        let filled = BlockTridiag::solve_laplacian_tiles(
+            d,
+            n,
+            m,
+            &tiles,
+            0.25,
+            &w,
+            &mut inverses,
+            &mut tiled,
+            &mut Default::default(),
+        )
+        .unwrap();
+        assert_eq!(tiled, fused, "d={d} n={n}");
+        let mut all: Vec<usize> = filled.concat();
+        all.sort_unstable();
+        assert_eq!(all, (0..n).collect::<Vec<_>>(), "d={d} n={n}");
+    }
+    // A singular system is reported, not solved.
+    let zero = vec![0.0; 3 * 4];
+    let tiles = FlatTiles {
+        d: 2,
+        m: 1,
+        gram: &zero,
+        rhs: &zero,
+    };
+    let (mut inverses, mut out) = (vec![0.0; 12], vec![0.0; 6]);
+    let err = BlockTridiag::solve_laplacian_tiles(
+        2,
+        3,
+        1,
+        &tiles,
+        1.0,
+        &[1.0, 1.0],
+        &mut inverses,
+        &mut out,
+        &mut Default::default(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("pivot block 1"), "{err}");
 }
 
 /// Refactoring in place (as the ADMM does when ρ changes) equals a fresh factorization, also

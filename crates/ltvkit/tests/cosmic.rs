@@ -580,6 +580,12 @@ fn long_horizons_are_exact_and_thread_count_independent() {
                     fresh, in_place,
                     "{threads} threads: in place changed the model"
                 );
+                // The identifier computes the statistics inside the solve at this horizon.
+                let streamed = Cosmic::new(0.3).unwrap().fit(&data).unwrap();
+                assert_eq!(
+                    fresh, streamed,
+                    "{threads} threads: streaming changed the model"
+                );
                 // Refit through cleared statistics and a warm workspace.
                 let mut ws = CosmicWorkspace::default();
                 stats.solve_with(&Lambda::Scalar(2.0), DT, &mut ws).unwrap();
@@ -601,6 +607,29 @@ fn long_horizons_are_exact_and_thread_count_independent() {
     assert!(
         at_solution <= 1e-9 * at_zero,
         "gradient {at_solution:e} vs {at_zero:e} at zero"
+    );
+}
+
+/// At long horizons (the streamed fit) rank-deficient data still give the statistics path's
+/// error, with the rank.
+#[test]
+fn long_rank_deficient_horizon_is_the_same_clear_error() {
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let n = 6000;
+    let x = uniform(&mut rng, 2, n + 1);
+    let data = Dataset::new(
+        vec![Trajectory::new(x, DMatrix::zeros(1, n)).unwrap()],
+        DT,
+        0.0,
+    );
+    let err = Cosmic::new(1.0).unwrap().fit(&data.unwrap()).unwrap_err();
+    assert_eq!(
+        err,
+        Error::RankDeficient {
+            rank: 2,
+            needed: 3,
+            step: None
+        }
     );
 }
 

@@ -31,9 +31,10 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
 use crate::identify::Identifier;
+use crate::linalg::block_tridiag::PARALLEL_MIN_BLOCKS;
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
-use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
+use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
 use crate::model::LtvModel;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
@@ -279,18 +280,7 @@ impl CosmicStats {
     /// to unit diagonal (so the check does not depend on the units of states and inputs), above
     /// [`SPAN_RTOL`] times the largest.
     pub fn span_rank(&self) -> usize {
-        let g = self.pooled_gram();
-        let d = self.d();
-        let active: Vec<usize> = (0..d).filter(|&i| g[(i, i)] > 0.0).collect();
-        if active.is_empty() {
-            return 0;
-        }
-        let scale: Vec<f64> = active.iter().map(|&i| g[(i, i)].sqrt().recip()).collect();
-        let m = active.len();
-        let scaled = DMatrix::from_fn(m, m, |i, j| g[(active[i], active[j])] * scale[i] * scale[j]);
-        let eig = SymmetricEigen::new(scaled).eigenvalues;
-        let largest = eig.iter().copied().fold(0.0, f64::max);
-        eig.iter().filter(|&&e| e > SPAN_RTOL * largest).count()
+        span_rank(&self.pooled_gram())
     }
 
     /// `RankDeficient { rank, needed: d, step: None }` unless the regressors span R^d; also
@@ -625,8 +615,112 @@ impl Identifier for Cosmic {
         format!("lambda={:e}", self.params.lambda)
     }
 
+    /// Bitwise the model of [`CosmicStats::solve`], computed without storing the statistics
+    /// (each tile of steps is accumulated just before the solve eliminates it); where that
+    /// solve fails or the span check does not pass, the statistics path decides (and names
+    /// the rank).
+    ///
+    /// Shorter horizons, whose solve runs on one thread, take the statistics path: its
+    /// accumulation is parallel over chunks of steps.
     fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        CosmicStats::from_dataset(data)?.into_model(&Lambda::Scalar(self.params.lambda), data.dt())
+        let lambda = Lambda::Scalar(self.params.lambda);
+        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
+            fit_streamed(data, &lambda)?
+        } else {
+            None
+        };
+        match streamed {
+            Some(model) => Ok(model),
+            None => CosmicStats::from_dataset(data)?.into_model(&lambda, data.dt()),
+        }
+    }
+}
+
+/// The COSMIC model with the statistics of each tile of steps computed from the trajectories
+/// just before the block-tridiagonal elimination reaches them
+/// ([`BlockTridiag::solve_laplacian_tiles`]): they never go to memory, which saves a write and
+/// a read of `N d (d + p)` values and the fresh memory for them. `None` when the solve fails or
+/// the pooled Gram matrix (summed along the way) does not have full rank.
+fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<LtvModel>> {
+    let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
+    let d = p + q;
+    if p == 0 || n == 0 {
+        return Ok(None);
+    }
+    let weights = lambda.weights(n)?;
+    let (mut inverses, mut solution) = (zeroed(n * d * d), zeroed(n * d * p));
+    let tiles = StatsTiles {
+        p,
+        q,
+        trajectories: data.trajectories(),
+    };
+    let solved = BlockTridiag::solve_laplacian_tiles(
+        d,
+        n,
+        p,
+        &tiles,
+        1.0 / n as f64,
+        &weights,
+        &mut inverses,
+        &mut solution,
+        &mut BlockTridiagWorkspace::default(),
+    );
+    let Ok(sums) = solved else {
+        return Ok(None);
+    };
+    drop(inverses);
+    let mut pooled = vec![0.0; d * d];
+    for sum in sums.iter().filter(|s| !s.pooled_gram.is_empty()) {
+        add_into(&mut pooled, &sum.pooled_gram);
+    }
+    if span_rank(&DMatrix::from_column_slice(d, d, &pooled)) < d {
+        return Ok(None);
+    }
+    model_from_solution(&solution, p, d, data.dt()).map(Some)
+}
+
+/// The statistics of a set of trajectories, produced a tile of steps at a time.
+struct StatsTiles<'a> {
+    p: usize,
+    q: usize,
+    trajectories: &'a [Trajectory],
+}
+
+/// What [`StatsTiles`] keeps per half of the solve: the pooled Gram matrix, and scratch for
+/// the per-step sums the solve does not need.
+#[derive(Default)]
+struct TileSums {
+    pooled_gram: Vec<f64>,
+    target_sq: Vec<f64>,
+    count: Vec<usize>,
+}
+
+impl LaplacianTiles for StatsTiles<'_> {
+    type Sum = TileSums;
+
+    fn fill(&self, first: usize, gram: &mut [f64], cross: &mut [f64], sums: &mut TileSums) {
+        let (p, d) = (self.p, self.p + self.q);
+        let steps = gram.len() / (d * d);
+        sums.target_sq.resize(steps.max(sums.target_sq.len()), 0.0);
+        sums.count.resize(steps.max(sums.count.len()), 0);
+        let block = StepBlock {
+            first,
+            steps,
+            filled: 0,
+            gram: &mut *gram,
+            cross,
+            target_sq: &mut sums.target_sq[..steps],
+            count: &mut sums.count[..steps],
+        };
+        with_states_inputs!(p, d - p, |pn, qn| block.accumulate(
+            pn,
+            qn,
+            self.trajectories
+        ));
+        sums.pooled_gram.resize(d * d, 0.0);
+        for block in gram.chunks_exact(d * d) {
+            add_into(&mut sums.pooled_gram, block);
+        }
     }
 }
 
@@ -810,6 +904,22 @@ macro_rules! with_states_inputs {
     }};
 }
 use with_states_inputs;
+
+/// Rank of a pooled Gram matrix `g`: the eigenvalues of `g` equilibrated to unit diagonal above
+/// [`SPAN_RTOL`] times the largest.
+fn span_rank(g: &DMatrix<f64>) -> usize {
+    let d = g.nrows();
+    let active: Vec<usize> = (0..d).filter(|&i| g[(i, i)] > 0.0).collect();
+    if active.is_empty() {
+        return 0;
+    }
+    let scale: Vec<f64> = active.iter().map(|&i| g[(i, i)].sqrt().recip()).collect();
+    let m = active.len();
+    let scaled = DMatrix::from_fn(m, m, |i, j| g[(active[i], active[j])] * scale[i] * scale[j]);
+    let eig = SymmetricEigen::new(scaled).eigenvalues;
+    let largest = eig.iter().copied().fold(0.0, f64::max);
+    eig.iter().filter(|&&e| e > SPAN_RTOL * largest).count()
+}
 
 /// `block += v wᵀ` (column-major, `v.len()` rows).
 #[inline(always)]

@@ -43,6 +43,8 @@
 //! matrix); the generic recursion of [`BlockTridiag::new`] would lose `log10(w / ‖G‖)` digits
 //! there.
 
+use std::ops::Range;
+
 use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
@@ -81,6 +83,22 @@ impl BlockTridiagWorkspace {
         &mut self.blocks[..2 * len]
     }
 }
+
+/// Blocks of a Laplacian system produced on the fly, a tile of consecutive blocks at a time
+/// ([`BlockTridiag::solve_laplacian_tiles`]): COSMIC computes the statistics of a tile of
+/// steps from the trajectories just before the elimination reaches them, so they are never
+/// stored.
+pub trait LaplacianTiles: Sync {
+    /// What the producer sums alongside, per half (COSMIC: the pooled Gram matrix).
+    type Sum: Default + Send;
+
+    /// Writes blocks `first ..` of `G` (`d x d` each) into `gram` and of `B` (`d x m` each)
+    /// into `rhs`, as many as `gram` holds, overwriting what is there, and adds to `sum`.
+    fn fill(&self, first: usize, gram: &mut [f64], rhs: &mut [f64], sum: &mut Self::Sum);
+}
+
+/// Values per tile of [`LaplacianTiles`] (256 kB: the tile stays in L2 until eliminated).
+const TILE_VALUES: usize = 32768;
 
 /// The system `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` of COSMIC
 /// (`s = 1/N`, `G_k = S_k`, `B_k = Θ_k`, `w = λ`), given by flat column-major blocks where they
@@ -282,6 +300,66 @@ impl BlockTridiag {
         Ok(())
     }
 
+    /// Solves the system of [`BlockTridiag::solve_laplacian_in_place`] with blocks that are
+    /// never stored: `tiles` fills each tile of consecutive blocks just before the elimination
+    /// reaches it (each half on its own thread for long horizons), so `G_k` and `B_k` stay in
+    /// cache. The pivot inverses go to `inverses` (`n * d * d`), the solution to `out`
+    /// (`n * d * m`). The arithmetic is that of [`BlockTridiag::refactor_solve_laplacian`] on
+    /// the same blocks, so the solution is bitwise the same. Returns what `tiles` summed over
+    /// the blocks above the middle block, the middle block, and below it.
+    ///
+    /// # Panics
+    /// When `inverses` or `out` have the wrong length.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_laplacian_tiles<T: LaplacianTiles>(
+        d: usize,
+        n: usize,
+        m: usize,
+        tiles: &T,
+        scale: f64,
+        weights: &[f64],
+        inverses: &mut [f64],
+        out: &mut [f64],
+        ws: &mut BlockTridiagWorkspace,
+    ) -> Result<[T::Sum; 3]> {
+        check_laplacian(d, n, weights)?;
+        assert_eq!(
+            inverses.len(),
+            n * d * d,
+            "block-tridiagonal flat pivot length"
+        );
+        assert_eq!(
+            out.len(),
+            n * d * m,
+            "block-tridiagonal flat solution length"
+        );
+        let (dd, len) = (d * d, d * m);
+        let tile = (TILE_VALUES / (dd + len)).max(16);
+        let mut mid_sum = T::Sum::default();
+        let (mut mid_gram, mut mid_rhs) = (vec![0.0; dd], vec![0.0; len]);
+        tiles.fill(middle(n), &mut mid_gram, &mut mid_rhs, &mut mid_sum);
+        let tmp = ws.blocks(len);
+        let shape = (n, m, scale);
+        let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
+        let (above, below) = with_dim!(d, |dim| {
+            let run_half = |half: Half,
+                            inv: &mut [f64],
+                            out: &mut [f64],
+                            tmp: &mut [f64],
+                            chain: &mut Chain| {
+                tiled_half(dim, half, tiles, (tile, m, scale), inv, out, tmp, chain)
+            };
+            twisted(
+                dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
+            )
+        })?;
+        if m > 0 {
+            let mut split = Split::new(d, n, inverses, weights, out, m);
+            with_dim!(d, |dim| split.backward(dim, m));
+        }
+        Ok([above, mid_sum, below])
+    }
+
     /// Number of diagonal blocks N.
     pub fn blocks(&self) -> usize {
         self.n
@@ -368,7 +446,7 @@ impl BlockTridiag {
 
 /// From this many blocks on, the two halves are factored and solved on two threads
 /// (`rayon::join`). The arithmetic is the same either way, so results do not depend on it.
-const PARALLEL_MIN_BLOCKS: usize = 4096;
+pub(crate) const PARALLEL_MIN_BLOCKS: usize = 4096;
 
 /// The block where the downward and the upward elimination meet.
 fn middle(n: usize) -> usize {
@@ -620,10 +698,27 @@ fn factor_half_laplacian<'a, 'b, N: Dim>(
     tmp: &mut [f64],
     chain: &mut Chain,
 ) -> Result<()> {
+    let walk = 0..half.len;
+    eliminate_walk(dim, half, input, walk, inverses, out, tmp, chain)
+}
+
+/// Steps `walk` of one half's elimination (see [`factor_half_laplacian`]), reading the blocks
+/// they visit from `input`.
+#[allow(clippy::too_many_arguments)]
+fn eliminate_walk<'a, 'b, N: Dim>(
+    dim: N,
+    half: Half,
+    input: &Input<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
+    walk: Range<usize>,
+    inverses: &mut [f64],
+    out: &mut [f64],
+    tmp: &mut [f64],
+    chain: &mut Chain,
+) -> Result<()> {
     let dd = dim.get() * dim.get();
     let (m, scale) = (input.m, input.scale);
     let len = dim.get() * m;
-    for i in 0..half.len {
+    for i in walk {
         let k = half.block(i);
         let global = half.offset + k;
         let inverse = &mut inverses[k * dd..(k + 1) * dd];
@@ -653,8 +748,35 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     out: &mut [f64],
     tmp: &mut [f64],
 ) -> Result<()> {
+    let mid = middle(n);
+    let mid_blocks = (input.gram.get(mid), input.rhs.get(mid));
+    let run_half =
+        |half: Half, inverses: &mut [f64], out: &mut [f64], tmp: &mut [f64], chain: &mut Chain| {
+            factor_half_laplacian(dim, half, input, inverses, out, tmp, chain)
+        };
+    let shape = (n, input.m, input.scale);
+    twisted(
+        dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
+    )
+    .map(|_| ())
+}
+
+/// The twisted elimination of `shape = (n blocks, m right-hand-side columns, scale)`: both
+/// halves by `run_half` (on two threads for long horizons), then the middle block, whose
+/// Gram and right-hand-side blocks are `mid_blocks` (`None`: in their output slots). Returns
+/// what the two halves returned.
+#[allow(clippy::too_many_arguments)]
+fn twisted<N: Dim, S: Send>(
+    dim: N,
+    (n, m, scale): (usize, usize, f64),
+    weights: &[f64],
+    mid_blocks: (Option<&[f64]>, Option<&[f64]>),
+    run_half: impl Fn(Half, &mut [f64], &mut [f64], &mut [f64], &mut Chain) -> Result<S> + Sync,
+    inverses: &mut [f64],
+    out: &mut [f64],
+    tmp: &mut [f64],
+) -> Result<(S, S)> {
     let dd = dim.get() * dim.get();
-    let (m, scale) = (input.m, input.scale);
     let len = dim.get() * m;
     let mid = middle(n);
     let (above, below) = Half::split(n, weights);
@@ -664,18 +786,12 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     let (mut chain_above, mut chain_below) = (Chain::new(dd), Chain::new(dd));
     let (a, b) = both(
         n >= PARALLEL_MIN_BLOCKS,
-        || {
-            let ch = &mut chain_above;
-            factor_half_laplacian(dim, above, input, inv_above, out_above, tmp_above, ch)
-        },
-        || {
-            let ch = &mut chain_below;
-            factor_half_laplacian(dim, below, input, inv_below, out_below, tmp_below, ch)
-        },
+        || run_half(above, inv_above, out_above, tmp_above, &mut chain_above),
+        || run_half(below, inv_below, out_below, tmp_below, &mut chain_below),
     );
-    a.and(b)?;
+    let sums = (a?, b?);
     // The middle pivot: its Gram block plus what both halves pass on.
-    let gram_mid = input.gram.get(mid).unwrap_or(inv_mid);
+    let gram_mid = mid_blocks.0.unwrap_or(inv_mid);
     let mut z: Vec<f64> = gram_mid[..dd].iter().map(|g| scale * g).collect();
     for (half, chain) in [(above, &chain_above), (below, &chain_below)] {
         if half.len > 0 {
@@ -686,13 +802,54 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     }
     cholesky_in_place(&mut z, dim).map_err(|p| not_pd(mid, p))?;
     spd_inverse_from_cholesky(&z, dim, &mut chain_above.l_inv, inv_mid);
-    let rhs_mid = input.rhs.get(mid).unwrap_or(out_mid);
+    let rhs_mid = mid_blocks.1.unwrap_or(out_mid);
     for (t, &b) in tmp_above.iter_mut().zip(&rhs_mid[..len]) {
         *t = scale * b;
     }
     let halves = [(above, &*out_above), (below, &*out_below)];
     middle_step(dim, inv_mid, out_mid, halves, m, tmp_above);
-    Ok(())
+    Ok(sums)
+}
+
+/// One half of [`BlockTridiag::solve_laplacian_tiles`]: the elimination walk in tiles of
+/// `tile` blocks, each filled by `tiles` just before the walk reaches it.
+#[allow(clippy::too_many_arguments)]
+fn tiled_half<N: Dim, T: LaplacianTiles>(
+    dim: N,
+    half: Half,
+    tiles: &T,
+    (tile, m, scale): (usize, usize, f64),
+    inverses: &mut [f64],
+    out: &mut [f64],
+    tmp: &mut [f64],
+    chain: &mut Chain,
+) -> Result<T::Sum> {
+    let (dd, len) = (dim.get() * dim.get(), dim.get() * m);
+    let mut sum = T::Sum::default();
+    let (mut gram, mut rhs) = (vec![0.0; tile * dd], vec![0.0; tile * len]);
+    for start in (0..half.len).step_by(tile) {
+        let end = (start + tile).min(half.len);
+        // The blocks visited by walk steps start..end, a contiguous range from `first`.
+        let first = half.offset + if half.below { half.len - end } else { start };
+        let count = end - start;
+        tiles.fill(
+            first,
+            &mut gram[..count * dd],
+            &mut rhs[..count * len],
+            &mut sum,
+        );
+        let (g, b) = (&gram[..], &rhs[..]);
+        let gram_of = |k: usize| &g[(k - first) * dd..(k - first + 1) * dd];
+        let rhs_of = |k: usize| &b[(k - first) * len..(k - first + 1) * len];
+        let input = Input {
+            gram: Given(&gram_of),
+            rhs: Given(&rhs_of),
+            scale,
+            m,
+        };
+        eliminate_walk(dim, half, &input, start..end, inverses, out, tmp, chain)?;
+    }
+    Ok(sum)
 }
 
 /// Forward elimination of block `k` (blocks of `len` values in `rhs`):

@@ -6,4 +6,4 @@ pub mod block_tridiag;
 pub(crate) mod buffer;
 pub mod small;
 
-pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem};
+pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
