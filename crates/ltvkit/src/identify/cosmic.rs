@@ -16,7 +16,10 @@
 //! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) straight from
 //! the statistics by [`BlockTridiag::refactor_solve_laplacian`], or inside their storage by
 //! [`BlockTridiag::solve_laplacian_in_place`] for a one-shot fit (its two halves on two threads
-//! for long horizons, with results independent of the thread count).
+//! for long horizons, with results independent of the thread count). [`Cosmic::fit`] on long
+//! horizons does not store the statistics at all: each tile of steps is accumulated from the
+//! trajectories just before the solve eliminates it ([`BlockTridiag::solve_laplacian_tiles`]),
+//! with bitwise the same model.
 //!
 //! Existence: with every `λ_k > 0`, `Σ_k cₖᵀ (S_k/N) cₖ + Σ_k λ_k ‖c_k - c_{k-1}‖² = 0` forces all
 //! `c_k` equal to one `c` (the path is connected) with `cᵀ (Σ_k S_k) c = 0`; so the system is
