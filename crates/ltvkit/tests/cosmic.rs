@@ -254,6 +254,74 @@ fn noise_free_data_recovers_the_system() {
     }
 }
 
+/// Autonomous data (no inputs, q = 0) are valid: the system is recovered, on the statistics
+/// path and on the streamed one (N >= 4096), bitwise as by `CosmicStats::solve`.
+#[test]
+fn input_free_data_recover_the_autonomous_system() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    for n in [80, 4500] {
+        // Rotations by a slowly varying angle: the state neither decays nor grows, so every
+        // step stays excited without inputs.
+        let a = (0..n)
+            .map(|k| {
+                let angle = 0.3 + 0.1 * (0.05 * k as f64).sin();
+                let (s, c) = angle.sin_cos();
+                DMatrix::from_row_slice(2, 2, &[c, -s, s, c])
+            })
+            .collect();
+        let truth = LtvModel::new(a, vec![DMatrix::zeros(2, 0); n], DT).unwrap();
+        let data = simulate(&mut rng, &truth, 5);
+        assert!(worst_step_condition(&data) < 1e4);
+        let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap();
+        assert_eq!(model.n_inputs(), 0);
+        let err = model_distance(&model, &truth);
+        assert!(err < 1e-6, "N={n}: {err:e}");
+        let stats = CosmicStats::from_dataset(&data).unwrap();
+        assert_eq!(model, stats.solve(&Lambda::Scalar(1e-10), DT).unwrap());
+    }
+}
+
+/// Near the span tolerance the streamed fit (N >= 4096), whose pooled Gram matrix is summed in
+/// another order, leaves the rank decision to the statistics path: `fit` and
+/// `CosmicStats::solve` agree on every input (u = x + ε noise, ε across the cutoff).
+#[test]
+fn borderline_rank_is_decided_as_by_the_statistics() {
+    let n = 5000;
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let x = DMatrix::from_fn(1, n + 1, |_, _| rng.random_range(-1.0..1.0));
+    let noise: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let (mut accepted, mut rejected) = (0, 0);
+    // Around the cutoff, 6e-12 apart, plus one value where the two sums' ranks differ.
+    let scan = (0..200).map(|i| 1.978e-6 + 6e-12 * i as f64);
+    for eps in scan.chain([1.978594529189356e-6]) {
+        let u = DMatrix::from_fn(1, n, |_, k| x[(0, k)] + eps * noise[k]);
+        let data = Dataset::new(vec![Trajectory::new(x.clone(), u).unwrap()], DT, 0.0).unwrap();
+        let via_stats = CosmicStats::from_dataset(&data)
+            .unwrap()
+            .solve(&Lambda::Scalar(1.0), DT);
+        let via_fit = Cosmic::new(1.0).unwrap().fit(&data);
+        match (&via_stats, &via_fit) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a, b, "eps={eps:e}");
+                accepted += 1;
+            }
+            (Err(a), Err(b)) => {
+                assert_eq!(a, b, "eps={eps:e}");
+                rejected += 1;
+            }
+            _ => panic!(
+                "eps={eps:e}: statistics {via_stats:?} vs fit {:?}",
+                via_fit.is_ok()
+            ),
+        }
+    }
+    // The scan crosses the cutoff: both outcomes occur.
+    assert!(
+        accepted > 0 && rejected > 0,
+        "{accepted} accepted, {rejected} rejected"
+    );
+}
+
 /// λ = 1e12 makes all C(k) equal: the time-invariant least squares.
 #[test]
 fn huge_lambda_is_time_invariant_least_squares() {

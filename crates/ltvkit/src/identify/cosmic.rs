@@ -676,7 +676,9 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<LtvModel>> {
     for sum in sums.iter().filter(|s| !s.pooled_gram.is_empty()) {
         add_into(&mut pooled, &sum.pooled_gram);
     }
-    if span_rank(&DMatrix::from_column_slice(d, d, &pooled)) < d {
+    // Summed in another order than the statistics' pooled sum: only a decision that no
+    // rounding can flip is taken here, the rest goes to the statistics path.
+    if !full_rank_in_any_order(&DMatrix::from_column_slice(d, d, &pooled), n) {
         return Ok(None);
     }
     model_from_solution(&solution, p, d, data.dt()).map(Some)
@@ -911,17 +913,44 @@ use with_states_inputs;
 /// Rank of a pooled Gram matrix `g`: the eigenvalues of `g` equilibrated to unit diagonal above
 /// [`SPAN_RTOL`] times the largest.
 fn span_rank(g: &DMatrix<f64>) -> usize {
+    let eig = equilibrated_eigenvalues(g);
+    let largest = eig.iter().copied().fold(0.0, f64::max);
+    eig.iter().filter(|&&e| e > SPAN_RTOL * largest).count()
+}
+
+/// Whether [`span_rank`] finds full rank for `g` summed over `steps` Gram blocks in *any*
+/// order: the smallest equilibrated eigenvalue clears the tolerance by more than the rounding
+/// of the sum can move it. Each equilibrated entry of a sum of `steps` positive semidefinite
+/// blocks is off by at most `steps ε` from any other summation order (Cauchy–Schwarz bounds
+/// `Σ_k |S_k,ij|` by `√(G_ii G_jj)`), so the eigenvalues move by at most `d steps ε` (Weyl);
+/// the margin doubles that for both sums and once more for the equilibration.
+fn full_rank_in_any_order(g: &DMatrix<f64>, steps: usize) -> bool {
     let d = g.nrows();
-    let active: Vec<usize> = (0..d).filter(|&i| g[(i, i)] > 0.0).collect();
+    let eig = equilibrated_eigenvalues(g);
+    if eig.len() < d {
+        return false;
+    }
+    let shift = 4.0 * d as f64 * steps as f64 * f64::EPSILON;
+    let largest = eig.iter().copied().fold(0.0, f64::max);
+    let smallest = eig.iter().copied().fold(f64::INFINITY, f64::min);
+    smallest - shift > SPAN_RTOL * (largest + shift)
+}
+
+/// The eigenvalues of `g` restricted to its nonzero diagonal and equilibrated to unit diagonal
+/// (so that the rank does not depend on the units of states and inputs).
+fn equilibrated_eigenvalues(g: &DMatrix<f64>) -> Vec<f64> {
+    let active: Vec<usize> = (0..g.nrows()).filter(|&i| g[(i, i)] > 0.0).collect();
     if active.is_empty() {
-        return 0;
+        return Vec::new();
     }
     let scale: Vec<f64> = active.iter().map(|&i| g[(i, i)].sqrt().recip()).collect();
     let m = active.len();
     let scaled = DMatrix::from_fn(m, m, |i, j| g[(active[i], active[j])] * scale[i] * scale[j]);
-    let eig = SymmetricEigen::new(scaled).eigenvalues;
-    let largest = eig.iter().copied().fold(0.0, f64::max);
-    eig.iter().filter(|&&e| e > SPAN_RTOL * largest).count()
+    SymmetricEigen::new(scaled)
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect()
 }
 
 /// `block += v wᵀ` (column-major, `v.len()` rows).
@@ -965,15 +994,26 @@ fn model_from_solution(solution: &[f64], p: usize, d: usize, dt: f64) -> Result<
     let (q, dp) = (d - p, d * p);
     let n = solution.len() / dp;
     let (mut a, mut b) = (zeroed(n * p * p), zeroed(n * p * q));
-    a.par_chunks_mut(STEP_CHUNK * p * p)
-        .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
-        .zip(solution.par_chunks(STEP_CHUNK * dp))
-        .for_each(|((a, b), c)| {
-            let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
-            for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
-                unstack(ck, p, d, ak, bk);
-            }
-        });
+    if q == 0 {
+        // No inputs: B is empty (and has no chunks to pair with A's).
+        a.par_chunks_mut(STEP_CHUNK * p * p)
+            .zip(solution.par_chunks(STEP_CHUNK * dp))
+            .for_each(|(a, c)| {
+                for (ak, ck) in a.chunks_exact_mut(p * p).zip(c.chunks_exact(dp)) {
+                    unstack(ck, p, d, ak, &mut []);
+                }
+            });
+    } else {
+        a.par_chunks_mut(STEP_CHUNK * p * p)
+            .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
+            .zip(solution.par_chunks(STEP_CHUNK * dp))
+            .for_each(|((a, b), c)| {
+                let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
+                for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
+                    unstack(ck, p, d, ak, bk);
+                }
+            });
+    }
     LtvModel::from_flat(a, b, p, q, dt)
 }
 
