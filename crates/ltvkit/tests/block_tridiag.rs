@@ -218,6 +218,33 @@ fn bad_shapes_and_values_are_errors() {
     assert!(err.to_string().contains("block 1"), "{err}");
 }
 
+/// The fused factor-and-solve of the system with flat Gram blocks `gram`, right-hand side
+/// `rhs` (`n` blocks of `d x m`), scale `scale` and weights `w`: the factorization kept and the
+/// solution.
+fn fused_solve(
+    (d, n, m): (usize, usize, usize),
+    gram: &[f64],
+    rhs: &[f64],
+    scale: f64,
+    w: &[f64],
+) -> (BlockTridiag, Vec<f64>) {
+    let system = LaplacianSystem {
+        d,
+        n,
+        m,
+        gram: |k| &gram[k * d * d..(k + 1) * d * d],
+        rhs: |k| &rhs[k * d * m..(k + 1) * d * m],
+        scale,
+        weights: w,
+    };
+    let mut solution = vec![f64::NAN; n * d * m];
+    let mut factor = BlockTridiag::empty();
+    factor
+        .refactor_solve_laplacian(&system, &mut solution, &mut Default::default())
+        .unwrap();
+    (factor, solution)
+}
+
 /// The fused factor-and-solve (right-hand side read in place and scaled) gives bitwise the
 /// result of factoring, then solving the scaled right-hand side, for every
 /// N from 1 (the middle block alone) up, odd and even.
@@ -235,20 +262,7 @@ fn fused_factor_solve_equals_factor_then_solve() {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let rhs: Vec<_> = (0..n).map(|_| random_matrix(&mut rng, d, m)).collect();
         let rhs_flat: Vec<f64> = rhs.iter().flat_map(|b| b.iter().copied()).collect();
-        let system = LaplacianSystem {
-            d,
-            n,
-            m,
-            gram: |k| &flat[k * d * d..(k + 1) * d * d],
-            rhs: |k| &rhs_flat[k * d * m..(k + 1) * d * m],
-            scale: 0.5,
-            weights: &w,
-        };
-        let mut fused = vec![f64::NAN; n * d * m];
-        let mut factor = BlockTridiag::empty();
-        factor
-            .refactor_solve_laplacian(&system, &mut fused, &mut Default::default())
-            .unwrap();
+        let (factor, fused) = fused_solve((d, n, m), &flat, &rhs_flat, 0.5, &w);
         let half: Vec<_> = gram.iter().map(|g| g * 0.5).collect();
         let half_rhs: Vec<_> = rhs.iter().map(|b| b * 0.5).collect();
         let separate = BlockTridiag::laplacian(&half, &w).unwrap().solve(&half_rhs);
@@ -314,19 +328,7 @@ fn tiled_solve_equals_fused_solve() {
         let rhs: Vec<f64> = (0..n * d * m)
             .map(|_| rng.random_range(-1.0..1.0))
             .collect();
-        let system = LaplacianSystem {
-            d,
-            n,
-            m,
-            gram: |k| &flat[k * d * d..(k + 1) * d * d],
-            rhs: |k| &rhs[k * d * m..(k + 1) * d * m],
-            scale: 0.25,
-            weights: &w,
-        };
-        let mut fused = vec![f64::NAN; n * d * m];
-        BlockTridiag::empty()
-            .refactor_solve_laplacian(&system, &mut fused, &mut Default::default())
-            .unwrap();
+        let (_, fused) = fused_solve((d, n, m), &flat, &rhs, 0.25, &w);
         let tiles = FlatTiles {
             d,
             m,
