@@ -247,11 +247,7 @@ impl BlockTridiag {
         self.coupling.extend_from_slice(weights);
         self.d = d;
         self.n = n;
-        if m > 0 {
-            let inverses = &self.inverses[..n * d * d];
-            let mut split = Split::new(d, n, inverses, &self.coupling, out, m);
-            with_dim!(d, |dim| split.backward(dim, m));
-        }
+        back_substitute(d, n, &self.inverses[..n * d * d], weights, out, m);
         Ok(())
     }
 
@@ -293,10 +289,7 @@ impl BlockTridiag {
         with_dim!(d, |dim| factor_laplacian(
             dim, n, weights, &input, gram, rhs, tmp
         ))?;
-        if m > 0 {
-            let mut split = Split::new(d, n, gram, weights, rhs, m);
-            with_dim!(d, |dim| split.backward(dim, m));
-        }
+        back_substitute(d, n, gram, weights, rhs, m);
         Ok(())
     }
 
@@ -353,10 +346,7 @@ impl BlockTridiag {
                 dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
             )
         })?;
-        if m > 0 {
-            let mut split = Split::new(d, n, inverses, weights, out, m);
-            with_dim!(d, |dim| split.backward(dim, m));
-        }
+        back_substitute(d, n, inverses, weights, out, m);
         Ok([above, mid_sum, below])
     }
 
@@ -1084,6 +1074,22 @@ fn check_laplacian(d: usize, n: usize, weights: &[f64]) -> Result<()> {
         });
     }
     Ok(())
+}
+
+/// The back substitution of a fused factor-and-solve: `out` holds the forward elimination
+/// (`n` blocks of `d x m`) and receives the solution.
+fn back_substitute(
+    d: usize,
+    n: usize,
+    inverses: &[f64],
+    weights: &[f64],
+    out: &mut [f64],
+    m: usize,
+) {
+    if m > 0 {
+        let mut split = Split::new(d, n, inverses, weights, out, m);
+        with_dim!(d, |dim| split.backward(dim, m));
+    }
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {
