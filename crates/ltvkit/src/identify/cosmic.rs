@@ -34,7 +34,7 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
 use crate::identify::Identifier;
-use crate::linalg::block_tridiag::PARALLEL_MIN_BLOCKS;
+use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
@@ -743,12 +743,9 @@ struct StepBlock<'a> {
     count: &'a mut [usize],
 }
 
-/// Statistics values per cache tile of steps (256 kB: the tile's blocks stay in L2 while every
-/// group of trajectories streams through it, in streams long enough for the prefetchers).
-const TILE_VALUES: usize = 32768;
-
 impl StepBlock<'_> {
-    /// Adds every trajectory's transitions in this range, tile by tile: per tile of steps, each
+    /// Adds every trajectory's transitions in this range, tile by tile (L2-sized, so that the
+    /// trajectories' streams are long enough for the prefetchers): per tile of steps, each
     /// group of [`GROUP`] trajectories streams through once, and each step's block is summed
     /// over the group in registers (one load and store of the block per group, not per sample).
     /// Each step still sums its trajectories in their given order. The dimensions are

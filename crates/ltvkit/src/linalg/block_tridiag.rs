@@ -97,8 +97,9 @@ pub trait LaplacianTiles: Sync {
     fn fill(&self, first: usize, gram: &mut [f64], rhs: &mut [f64], sum: &mut Self::Sum);
 }
 
-/// Values per tile of [`LaplacianTiles`] (256 kB: the tile stays in L2 until eliminated).
-const TILE_VALUES: usize = 32768;
+/// Values per tile of blocks produced and consumed while cache-resident (256 kB: a tile stays
+/// in L2): the tiles of [`LaplacianTiles`], and COSMIC's statistics tiles.
+pub(crate) const TILE_VALUES: usize = 32768;
 
 /// The system `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` of COSMIC
 /// (`s = 1/N`, `G_k = S_k`, `B_k = Θ_k`, `w = λ`), given by flat column-major blocks where they
