@@ -755,22 +755,18 @@ impl StepBlock<'_> {
         let d = p + q;
         let (dd, dp) = (d * d, d * p);
         let tile = (TILE_VALUES / (dd + dp)).max(4);
-        let mut small = [0.0; 32];
-        let mut large = Vec::new();
-        let w: &mut [f64] = if d + p <= small.len() {
-            &mut small[..d + p]
-        } else {
-            large.resize(d + p, 0.0);
-            &mut large
-        };
-        let mut stack = [0.0; STACK_BLOCK];
+        // w = [x(k); u(k); x(k+1)] and the block accumulator: on the stack for the
+        // compile-time sizes.
+        let scratch_len = d + p + dd + dp;
+        let mut stack = [0.0; STACK_SCRATCH];
         let mut heap = Vec::new();
-        let acc: &mut [f64] = if dd + dp <= STACK_BLOCK {
-            &mut stack[..dd + dp]
+        let scratch: &mut [f64] = if scratch_len <= STACK_SCRATCH {
+            &mut stack[..scratch_len]
         } else {
-            heap.resize(dd + dp, 0.0);
+            heap.resize(scratch_len, 0.0);
             &mut heap
         };
+        let (w, acc) = scratch.split_at_mut(d + p);
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
             // Fresh zero pages are first written, not read: a read maps the shared zero page,
@@ -813,8 +809,9 @@ impl StepBlock<'_> {
     }
 }
 
-/// Largest statistics block `d x (d + p)` accumulated on the stack (d = 9, p = 6).
-const STACK_BLOCK: usize = 135;
+/// Stack scratch of the accumulation: `w` and one `d x (d + p)` block for the largest
+/// compile-time sizes (d = 9, p = 6: 15 + 135 values).
+const STACK_SCRATCH: usize = 150;
 
 /// Trajectories accumulated together, step by step, in registers: few enough that their
 /// streams stay within what the hardware prefetchers follow.
