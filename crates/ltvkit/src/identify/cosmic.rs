@@ -987,27 +987,23 @@ fn add_into(a: &mut [f64], b: &[f64]) {
 fn model_from_solution(solution: &[f64], p: usize, d: usize, dt: f64) -> Result<LtvModel> {
     let (q, dp) = (d - p, d * p);
     let n = solution.len() / dp;
-    let (mut a, mut b) = (zeroed(n * p * p), zeroed(n * p * q));
-    if q == 0 {
-        // No inputs: B is empty (and has no chunks to pair with A's).
-        a.par_chunks_mut(STEP_CHUNK * p * p)
-            .zip(solution.par_chunks(STEP_CHUNK * dp))
-            .for_each(|(a, c)| {
-                for (ak, ck) in a.chunks_exact_mut(p * p).zip(c.chunks_exact(dp)) {
-                    unstack(ck, p, d, ak, &mut []);
-                }
-            });
+    let (pp, pq) = (p * p, p * q);
+    let (mut a, mut b) = (zeroed(n * pp), zeroed(n * pq));
+    // B's chunks paired with A's; with no inputs (q = 0) they are all empty.
+    let b_chunks: Vec<&mut [f64]> = if pq == 0 {
+        (0..n.div_ceil(STEP_CHUNK)).map(|_| &mut [][..]).collect()
     } else {
-        a.par_chunks_mut(STEP_CHUNK * p * p)
-            .zip(b.par_chunks_mut(STEP_CHUNK * p * q))
-            .zip(solution.par_chunks(STEP_CHUNK * dp))
-            .for_each(|((a, b), c)| {
-                let steps = a.chunks_exact_mut(p * p).zip(b.chunks_exact_mut(p * q));
-                for ((ak, bk), ck) in steps.zip(c.chunks_exact(dp)) {
-                    unstack(ck, p, d, ak, bk);
-                }
-            });
-    }
+        b.chunks_mut(STEP_CHUNK * pq).collect()
+    };
+    a.par_chunks_mut(STEP_CHUNK * pp)
+        .zip(b_chunks)
+        .zip(solution.par_chunks(STEP_CHUNK * dp))
+        .for_each(|((a, b), c)| {
+            let steps = a.chunks_exact_mut(pp).zip(c.chunks_exact(dp));
+            for (s, (ak, ck)) in steps.enumerate() {
+                unstack(ck, p, d, ak, &mut b[s * pq..(s + 1) * pq]);
+            }
+        });
     LtvModel::from_flat(a, b, p, q, dt)
 }
 
