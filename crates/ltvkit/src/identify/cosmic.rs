@@ -645,11 +645,9 @@ impl Identifier for Cosmic {
 /// a read of `N d (d + p)` values and the fresh memory for them. `None` when the solve fails or
 /// the pooled Gram matrix (summed along the way) does not have full rank.
 fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<LtvModel>> {
+    // A dataset has p >= 1 and N >= 1 (its invariants).
     let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
     let d = p + q;
-    if p == 0 || n == 0 {
-        return Ok(None);
-    }
     let weights = lambda.weights(n)?;
     let (mut inverses, mut solution) = (zeroed(n * d * d), zeroed(n * d * p));
     let tiles = StatsTiles {
