@@ -353,8 +353,9 @@ impl CosmicStats {
 
     /// The COSMIC model for `lambda`, solved inside the statistics' own storage: the pivot
     /// inverses overwrite the `S_k` and the solution the `Θ_k`. The result is bitwise that of
-    /// [`CosmicStats::solve`]; what it saves is the fresh memory for pivots and solution (a
-    /// one-shot fit at N = 1e5, p = 2, q = 1 touches 19 MB of fresh memory instead of 32 MB).
+    /// [`CosmicStats::solve`]; what it saves is the `N d (d + p)` values of fresh memory for
+    /// pivots and solution (at N = 1e5, p = 2, q = 1 the fit's buffers add up to 19 MB
+    /// instead of 32 MB).
     pub fn into_model(mut self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
         let weights = lambda.weights(self.horizon)?;
         self.check_span()?;
