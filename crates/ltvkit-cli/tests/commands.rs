@@ -7,7 +7,8 @@ use std::fs;
 
 use nalgebra::DMatrix;
 
-use ltvkit::{Config, LtvModel};
+use ltvkit::paper::Config;
+use ltvkit::LtvModel;
 use ltvkit_cli::{config_file, io};
 
 use common::{ltvkit, ltvkit_env, ltvkit_line, ok, predict_json, simulate, stdout};

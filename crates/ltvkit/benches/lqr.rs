@@ -1,10 +1,10 @@
 //! LQR design (N = 1000, p = 2, q = 1; target <= 100 µs) and closed-loop tracking runs.
 
 use divan::Bencher;
-use ltvkit::config::{ControlConfig, PlantConfig};
-use ltvkit::control::{design, design_with, reference as tracking_reference, run, track};
-use ltvkit::control::{Lqr, LqrWeights, LqrWorkspace};
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::control::{design, design_with, Lqr, LqrWorkspace};
+use ltvkit::paper::config::{ControlConfig, PlantConfig};
+use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit::paper::tracking::{reference as tracking_reference, run, track, weights};
 use ltvkit::LtvModel;
 use nalgebra::DMatrix;
 use rand::SeedableRng;
@@ -45,14 +45,14 @@ fn reference() -> DMatrix<f64> {
 #[divan::bench]
 fn design_allocating(bencher: Bencher) {
     let (m, r) = (model(), reference());
-    let w = LqrWeights::from_config(&ControlConfig::default(), 2, 1).unwrap();
+    let w = weights(&ControlConfig::default(), 1).unwrap();
     bencher.bench(|| design(&m, &w, &r).unwrap());
 }
 
 #[divan::bench]
 fn design_into_workspace(bencher: Bencher) {
     let (m, r) = (model(), reference());
-    let w = LqrWeights::from_config(&ControlConfig::default(), 2, 1).unwrap();
+    let w = weights(&ControlConfig::default(), 1).unwrap();
     let mut ws = LqrWorkspace::new(2, 1);
     let mut out = Lqr::zeros(2, 1, STEPS);
     bencher.bench_local(|| design_with(&m, &w, &r, &mut ws, &mut out).unwrap());
@@ -66,7 +66,7 @@ fn closed_loop_four_initial_conditions(bencher: Bencher, scenario: Scenario) {
     let model = plant.linearization().unwrap();
     let config = ControlConfig::default();
     let r = tracking_reference(&config, plant.dt(), model.horizon());
-    let lqr = design(&model, &LqrWeights::from_config(&config, 2, 1).unwrap(), &r).unwrap();
+    let lqr = design(&model, &weights(&config, 1).unwrap(), &r).unwrap();
     bencher.bench_local(|| {
         config
             .initial_conditions

@@ -4,21 +4,18 @@
 //!
 //! The library does no file I/O and prints nothing; the `ltvkit` CLI crate does.
 
-pub mod config;
 pub mod control;
 pub mod data;
+pub mod discretize;
 pub mod error;
-pub mod excite;
-pub mod experiment;
 pub mod identify;
 pub mod linalg;
 pub mod metrics;
 pub mod model;
-pub mod plant;
-pub mod study;
+pub mod paper;
+pub mod progress;
 pub mod tune;
 
-pub use config::Config;
 pub use data::{Dataset, Trajectory};
 pub use error::{Error, Result};
 pub use identify::{Identifier, Method};

@@ -1,12 +1,12 @@
 //! Absurd sizes from user input are errors naming the setting, never an allocation abort,
 //! a capacity-overflow panic or an integer overflow.
 
-use ltvkit::config::{Config, LogGrid, MAX_GRID_POINTS, MAX_PLANT_NODES};
-use ltvkit::experiment::{generate_with, Split, MAX_DATASET_VALUES};
 use ltvkit::identify::tv::{self, TvParams, MAX_ANDERSON_MEMORY};
 use ltvkit::identify::tvera::TveraParams;
 use ltvkit::identify::tvokid::TvokidParams;
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::config::{Config, LogGrid, MAX_GRID_POINTS, MAX_PLANT_NODES};
+use ltvkit::paper::experiment::{generate_with, Split, MAX_DATASET_VALUES};
+use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit::{Dataset, Identifier, Trajectory};
 use nalgebra::DMatrix;
 

@@ -1,9 +1,10 @@
 //! Closed-loop tracking on the true plants: against the model rollout where the model is exact,
 //! determinism, and the tracking figures of the linearization model on the default `ltv` plant.
 
-use ltvkit::config::{ControlConfig, PlantConfig};
-use ltvkit::control::{design, reference, track, Lqr, LqrWeights};
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::control::{design, Lqr};
+use ltvkit::paper::config::{ControlConfig, PlantConfig};
+use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit::paper::tracking::{reference, track, weights};
 use ltvkit::LtvModel;
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
@@ -44,12 +45,12 @@ fn model_closed_loop(model: &LtvModel, lqr: &Lqr, x0: [f64; 2]) -> DMatrix<f64> 
 fn assert_closed_loop_matches_model(plant: &Plant, model: &LtvModel, tol: f64) {
     let config = ControlConfig::default();
     let tracking = track(plant, model, &config, 7).unwrap();
-    let weights = LqrWeights::from_config(&config, 2, 1).unwrap();
+    let weights = weights(&config, 1).unwrap();
     let r = reference(&config, plant.dt(), model.horizon());
     let lqr = design(model, &weights, &r).unwrap();
     for (run, &x0) in tracking.runs.iter().zip(&config.initial_conditions) {
         let expected = model_closed_loop(model, &lqr, x0);
-        let diff = (&run.x - &expected).amax();
+        let diff = (&run.run.x - &expected).amax();
         eprintln!("x0 = {x0:?}: max |closed loop - model rollout| = {diff:e}");
         assert!(
             diff <= tol,
@@ -127,8 +128,9 @@ fn linearization_tracks_the_default_ltv_plant() {
     let errors: Vec<f64> = tracking
         .runs
         .iter()
-        .flat_map(|run| {
-            (1..run.x.ncols()).map(|k| (run.x[(0, k)] - tracking.reference[(0, k)]).abs())
+        .flat_map(|r| {
+            let x = &r.run.x;
+            (1..x.ncols()).map(|k| (x[(0, k)] - tracking.reference[(0, k)]).abs())
         })
         .collect();
     let n = errors.len() as f64;
@@ -163,7 +165,7 @@ fn tracking_is_deterministic_and_independent_of_threads() {
     let one = on(1, 3);
     assert_eq!(one, on(2, 3));
     // NLD's disturbance is random: another seed gives another realization.
-    assert_ne!(one.runs[0].x, on(2, 4).runs[0].x);
+    assert_ne!(one.runs[0].run.x, on(2, 4).runs[0].run.x);
 }
 
 #[test]
@@ -177,7 +179,10 @@ fn mismatched_model_or_config_is_a_named_error() {
     let three =
         LtvModel::time_invariant(DMatrix::identity(3, 3), DMatrix::zeros(3, 1), 10, 0.01).unwrap();
     let err = track(&plant, &three, &config, 0).unwrap_err().to_string();
-    assert!(err.contains("3 states"), "{err}");
+    assert!(
+        err.contains("model states") && err.contains("got 3"),
+        "{err}"
+    );
     let empty = ControlConfig {
         initial_conditions: vec![],
         ..ControlConfig::default()
@@ -188,13 +193,13 @@ fn mismatched_model_or_config_is_a_named_error() {
 
 #[test]
 fn track_uses_the_documented_closed_loop_stream() {
-    use ltvkit::control::run;
-    use ltvkit::experiment::{rng_for, stream, Split};
+    use ltvkit::paper::experiment::{rng_for, stream, Split};
+    use ltvkit::paper::tracking::run;
     let plant = Plant::new(Scenario::Nld, &PlantConfig::default()).unwrap();
     let model = plant.linearization().unwrap();
     let config = ControlConfig::default();
     let tracking = track(&plant, &model, &config, 11).unwrap();
-    let weights = LqrWeights::from_config(&config, 2, 1).unwrap();
+    let weights = weights(&config, 1).unwrap();
     let lqr = design(&model, &weights, &tracking.reference).unwrap();
     for (i, &x0) in config.initial_conditions.iter().enumerate() {
         let mut rng = rng_for(11, Scenario::Nld, Split::Test, i, stream::CLOSED_LOOP);

@@ -1,12 +1,12 @@
 //! The tuned COSMIC model against the linearization in closed loop (paper Table 2): tune λ on
 //! the validation split, design the LQR on the chosen model, track on the true plant.
 
-use ltvkit::config::Config;
-use ltvkit::control::{track, Tracking};
-use ltvkit::experiment::{generate, Split};
 use ltvkit::identify::cosmic::CosmicParams;
 use ltvkit::metrics::TrackingStats;
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::config::Config;
+use ltvkit::paper::experiment::{generate, Split};
+use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit::paper::tracking::{track, Tracking};
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::Identifier;
 

@@ -1,8 +1,8 @@
 //! Dataset generation: split layout, noise model and bitwise determinism.
 
-use ltvkit::config::Config;
-use ltvkit::experiment::{generate, generate_with, rng_for, stream, Split};
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::config::Config;
+use ltvkit::paper::experiment::{generate, generate_with, rng_for, stream, Split};
+use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit::Dataset;
 use rand::RngCore;
 
@@ -77,8 +77,8 @@ fn trajectories_draw_different_noise_excitation_and_initial_states() {
     let config = Config::default();
     let train = generate(&config, Scenario::Nld, Split::Train).unwrap();
     let quiet = Config {
-        splits: ltvkit::config::SplitsConfig {
-            train: ltvkit::config::SplitConfig {
+        splits: ltvkit::paper::config::SplitsConfig {
+            train: ltvkit::paper::config::SplitConfig {
                 measurement_noise_std: 0.0,
                 ..config.splits.train.clone()
             },

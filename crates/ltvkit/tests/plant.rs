@@ -3,11 +3,12 @@
 
 use std::f64::consts::PI;
 
-use ltvkit::config::{Config, Frame, PlantConfig};
-use ltvkit::experiment::{self, Split};
-use ltvkit::identify::baseline::{baseline, BaselineKind};
+use ltvkit::discretize::zoh;
 use ltvkit::metrics::prediction_loss;
-use ltvkit::plant::{zoh, Plant, Scenario};
+use ltvkit::paper::baseline::{baseline, BaselineKind};
+use ltvkit::paper::config::{Config, Frame, PlantConfig};
+use ltvkit::paper::experiment::{self, Split};
+use ltvkit::paper::plant::{Plant, Scenario};
 use nalgebra::{DMatrix, DVector, Dyn, Matrix, Storage};
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -51,7 +52,7 @@ fn rk4_vs_zoh(scenario: Scenario, config: &PlantConfig, u: &[f64], x0: [f64; 2])
     let plant = Plant::new(scenario, config).unwrap();
     let p = plant.parameters_at_step(0);
     let (a_c, b_c) = Plant::continuous(p);
-    let (a, b) = zoh(&a_c, &b_c, config.dt);
+    let (a, b) = zoh(&a_c, &b_c, config.dt).unwrap();
     let states = plant.simulate(x0, u, &mut rng(0));
     let mut x = DVector::from_column_slice(&x0);
     let (mut err, mut scale) = (0.0f64, 0.0f64);
@@ -79,7 +80,7 @@ fn rk4_with_frozen_parameters_matches_exact_zoh_over_1000_steps() {
     let plant = Plant::new(Scenario::Ltv, &config).unwrap();
     // ω_p = 0 freezes C_s cos²(π/4) and C_d (1.5 + 1).
     assert_eq!(plant.parameters(0, 0.0), plant.parameters(999, 9.995));
-    let u = ltvkit::excite::chirp(
+    let u = ltvkit::paper::excite::chirp(
         &Config::default().excitation,
         0.1,
         3.0,
@@ -132,7 +133,7 @@ proptest! {
             substeps: 20,
             ..PlantConfig::default()
         };
-        let u = ltvkit::excite::chirp(
+        let u = ltvkit::paper::excite::chirp(
             &Config::default().excitation, 0.5, 2.0, dt, 200, &mut rng(seed),
         );
         let rel = rk4_vs_zoh(Scenario::InstReconfig, &config, &u, x0);
@@ -148,7 +149,7 @@ proptest! {
     ) {
         let a_c = DMatrix::from_fn(n, n, |i, j| entries[i * 5 + j]);
         let b_c = DMatrix::from_fn(n, m, |i, j| entries[25 + i * 2 + j]);
-        let (a, b) = zoh(&a_c, &b_c, dt);
+        let (a, b) = zoh(&a_c, &b_c, dt).unwrap();
         let (a_ref, b_ref) = zoh_series(&a_c, &b_c, dt);
         prop_assert!(max_abs_diff(&a, &a_ref) < 1e-12);
         prop_assert!(max_abs_diff(&b, &b_ref) < 1e-12);
@@ -184,7 +185,7 @@ fn zoh_where_the_spring_vanishes_is_finite_and_matches_closed_form_and_series() 
     // And with an exactly singular A_c.
     let a_c = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, -1.25]);
     let b_c = DMatrix::from_row_slice(2, 1, &[0.0, 1.0]);
-    let (a, b) = zoh(&a_c, &b_c, 0.01);
+    let (a, b) = zoh(&a_c, &b_c, 0.01).unwrap();
     let (a_ref, b_ref) = zoh_without_spring(1.25, 1.0, 0.01);
     let (a_ser, b_ser) = zoh_series(&a_c, &b_c, 0.01);
     assert!(max_abs_diff(&a, &a_ref) < 1e-12 && max_abs_diff(&b, &b_ref) < 1e-12);
@@ -260,7 +261,7 @@ fn nominal_lti_uses_nominal_or_frame_zero_parameters_at_every_step() {
                 damping: config.damping,
             }
         };
-        let (a_c, b_c) = Plant::continuous(ltvkit::plant::Parameters {
+        let (a_c, b_c) = Plant::continuous(ltvkit::paper::plant::Parameters {
             mass: f.mass,
             spring: f.spring,
             damping: f.damping,

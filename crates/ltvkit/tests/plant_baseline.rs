@@ -1,10 +1,10 @@
 //! The model-based baselines run through the `Identifier` interface.
 
-use ltvkit::config::Config;
-use ltvkit::experiment::{generate, Split};
-use ltvkit::identify::baseline::{baseline, Baseline, BaselineKind};
 use ltvkit::identify::Identifier;
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::baseline::{baseline, Baseline, BaselineKind};
+use ltvkit::paper::config::Config;
+use ltvkit::paper::experiment::{generate, Split};
+use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
 

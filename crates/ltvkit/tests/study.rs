@@ -2,12 +2,13 @@
 //! reports agree with recomputing them from the parts, and a failing method is recorded rather
 //! than aborting the study.
 
-use ltvkit::config::Config;
-use ltvkit::experiment::{generate, Split};
 use ltvkit::identify::cosmic::{CosmicStats, Lambda};
 use ltvkit::metrics::prediction_loss;
-use ltvkit::plant::Scenario;
-use ltvkit::study::{quick_config, run_study, NoProgress, StudyResults};
+use ltvkit::paper::config::Config;
+use ltvkit::paper::experiment::{generate, Split};
+use ltvkit::paper::plant::Scenario;
+use ltvkit::paper::study::{quick_config, run_study, StudyResults};
+use ltvkit::progress::NoProgress;
 
 fn short_config() -> Config {
     let mut c = quick_config(&Config::default());

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use ltvkit::identify::baseline::{baseline, BaselineKind};
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::baseline::{baseline, BaselineKind};
+use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};

@@ -6,14 +6,15 @@ use std::time::Instant;
 
 use serde_json::{Map, Value};
 
-use ltvkit::config::{LogGrid, MAX_GRID_POINTS};
 use ltvkit::identify::cosmic::{CosmicParams, CosmicStats, Lambda};
 use ltvkit::identify::lti::LtiParams;
 use ltvkit::identify::tv::{self, TvParams};
 use ltvkit::identify::tvera::{Tvera, TveraParams};
 use ltvkit::identify::tvokid::TvokidParams;
+use ltvkit::paper::config::{LogGrid, MAX_GRID_POINTS};
+use ltvkit::paper::Config;
 use ltvkit::tune::{tune, TuneResult};
-use ltvkit::{Config, Dataset, Identifier, LtvModel, Method};
+use ltvkit::{Dataset, Identifier, LtvModel, Method};
 use ltvkit_cli::bail;
 use ltvkit_cli::error::{CliError, CliResult, Context};
 

@@ -6,7 +6,8 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use ltvkit::study::{quick_config, run_study, Progress};
+use ltvkit::paper::study::{quick_config, run_study};
+use ltvkit::progress::Progress;
 use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
 

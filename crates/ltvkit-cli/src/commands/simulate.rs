@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use ltvkit::experiment::{self, Split};
-use ltvkit::plant::Scenario;
+use ltvkit::paper::experiment::{self, Split};
+use ltvkit::paper::plant::Scenario;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
-use ltvkit::control::track;
-use ltvkit::plant::{Plant, Scenario};
+use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit::paper::tracking::track;
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
@@ -69,7 +69,7 @@ pub fn run(args: Args) -> CliResult<()> {
         let trajectories = result
             .runs
             .iter()
-            .map(|r| (r.x.clone(), r.u.clone(), false));
+            .map(|r| (r.run.x.clone(), r.run.u.clone(), false));
         let runs = Dataset::from_parts(trajectories, model.dt(), 0.0).context(&context)?;
         let n1 = model.horizon() + 1;
         let reference: Vec<f64> = (0..n1)

@@ -1,9 +1,9 @@
 //! A synthetic but fully populated `StudyResults` for the report tests: five scenarios, eight
 //! models each, with a diverged model, a failed one and one without residuals.
 
-use ltvkit::config::Config;
 use ltvkit::metrics::{mean_std, PredictionLoss, TrackingStats};
-use ltvkit::study::{
+use ltvkit::paper::config::Config;
+use ltvkit::paper::study::{
     GridPoint, LambdaPoint, ModelKind, ModelResults, ScenarioResults, Schedule, StageTiming,
     StudyResults,
 };

@@ -1,185 +1,158 @@
-//! Closed-loop reference tracking on the true plant (DESIGN.md section 5): the LQR designed on a
-//! model is applied to the real (simulated) plant, with its saturation and disturbances.
+//! Closed-loop simulation: a controller designed on a model, run on the true system.
 //!
-//! At each step the true state is measured, `u_k = -K_k x_k + f_k` is computed and held over the
-//! sample period of the true plant. The tracking error is `e_k = |x1(k) - r1(k)|`.
+//! The true system is anything that maps `(k, x(k), u(k))` to `x(k+1)` ([`System`]): an
+//! [`LtvModel`] (the model itself, or a better one standing in for the plant), or a step function
+//! wrapping a simulator ([`StepFn`]). At each step the true state is measured, the controller's
+//! input `u_k = -K_k x_k + f_k` is computed and held over the sample period.
 
 use nalgebra::DMatrix;
-use rand::Rng;
-use rayon::prelude::*;
 
-use crate::config::ControlConfig;
-use crate::control::lqr::{design, Lqr, LqrWeights};
+use crate::control::lqr::Lqr;
 use crate::error::{Error, Result};
-use crate::experiment::{rng_for, stream, Split};
-use crate::metrics::TrackingStats;
 use crate::model::LtvModel;
-use crate::plant::Plant;
 
-/// The reference over `steps` sample periods from `t = 0`, `2 x (steps + 1)`: position
-/// `r1(t) = Σ a sin(ω t)` and velocity `r2(t) = ṙ1(t) = Σ a ω cos(ω t)` at `t = k dt`.
-pub fn reference(config: &ControlConfig, dt: f64, steps: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(2, steps + 1, |i, k| {
-        let t = k as f64 * dt;
-        config
-            .reference
-            .iter()
-            .map(|s| {
-                if i == 0 {
-                    s.amplitude * (s.frequency * t).sin()
-                } else {
-                    s.amplitude * s.frequency * (s.frequency * t).cos()
-                }
-            })
-            .sum()
-    })
+/// A true system: one sample period from step `k`.
+pub trait System {
+    fn n_states(&self) -> usize;
+    fn n_inputs(&self) -> usize;
+    /// Writes `x(k+1)` into `next` (length p) from `x = x(k)` (length p) under the input `u`
+    /// (length q) held over the period. Non-finite values are allowed: a diverging loop is
+    /// reported by the run, not by the system.
+    fn step(&mut self, k: usize, x: &[f64], u: &[f64], next: &mut [f64]);
+}
+
+impl System for &LtvModel {
+    fn n_states(&self) -> usize {
+        LtvModel::n_states(self)
+    }
+
+    fn n_inputs(&self) -> usize {
+        LtvModel::n_inputs(self)
+    }
+
+    fn step(&mut self, k: usize, x: &[f64], u: &[f64], next: &mut [f64]) {
+        let (a, b) = (self.a_slice(k), self.b_slice(k));
+        let p = x.len();
+        next.fill(0.0);
+        for (j, &xj) in x.iter().enumerate() {
+            for (n, &aij) in next.iter_mut().zip(&a[j * p..(j + 1) * p]) {
+                *n += aij * xj;
+            }
+        }
+        for (j, &uj) in u.iter().enumerate() {
+            for (n, &bij) in next.iter_mut().zip(&b[j * p..(j + 1) * p]) {
+                *n += bij * uj;
+            }
+        }
+    }
+}
+
+/// A true system given by its step function `f(k, x, u, next)`, e.g. a nonlinear simulator.
+pub struct StepFn<F> {
+    n_states: usize,
+    n_inputs: usize,
+    step: F,
+}
+
+impl<F: FnMut(usize, &[f64], &[f64], &mut [f64])> StepFn<F> {
+    pub fn new(n_states: usize, n_inputs: usize, step: F) -> Self {
+        StepFn {
+            n_states,
+            n_inputs,
+            step,
+        }
+    }
+}
+
+impl<F: FnMut(usize, &[f64], &[f64], &mut [f64])> System for StepFn<F> {
+    fn n_states(&self) -> usize {
+        self.n_states
+    }
+
+    fn n_inputs(&self) -> usize {
+        self.n_inputs
+    }
+
+    fn step(&mut self, k: usize, x: &[f64], u: &[f64], next: &mut [f64]) {
+        (self.step)(k, x, u, next)
+    }
 }
 
 /// One closed-loop run from one initial state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ClosedLoopRun {
-    /// True states `x(0..=N)`, `2 x (N+1)`; non-finite from the step the loop diverged.
+    /// True states `x(0..=N)`, `p x (N+1)`; non-finite from the step the loop diverged.
     pub x: DMatrix<f64>,
-    /// Commanded inputs `u(0..N)`, `1 x N` (before the plant's saturation, if any).
+    /// Inputs `u(0..N)` the controller commanded, `q x N`.
     pub u: DMatrix<f64>,
-    /// `e_k = |x1(k) - r1(k)|` for `k = 0..=N` (+inf where the state is not finite); the
-    /// statistics use `k >= 1`.
-    pub error: Vec<f64>,
 }
 
 impl ClosedLoopRun {
-    /// Tracking statistics of this run over `k = 1..N`.
-    pub fn stats(&self) -> TrackingStats {
-        TrackingStats::from_errors(&self.error[1..])
+    /// `|x_i(k) - r_i(k)|` for `k = 0..=N` (`reference` is `p x (N+1)`), +inf where the state
+    /// is not finite.
+    pub fn abs_error(&self, reference: &DMatrix<f64>, state: usize) -> Result<Vec<f64>> {
+        if reference.shape() != self.x.shape() {
+            return Err(Error::shape(
+                "closed-loop reference",
+                format!(
+                    "{} x {} (states x steps + 1)",
+                    self.x.nrows(),
+                    self.x.ncols()
+                ),
+                format!("{} x {}", reference.nrows(), reference.ncols()),
+            ));
+        }
+        if state >= self.x.nrows() {
+            return Err(Error::shape(
+                "closed-loop error state index",
+                format!("< {}", self.x.nrows()),
+                state,
+            ));
+        }
+        Ok((0..self.x.ncols())
+            .map(|k| {
+                let e = (self.x[(state, k)] - reference[(state, k)]).abs();
+                if e.is_finite() {
+                    e
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect())
     }
 }
 
-/// Runs `lqr` on the true plant from `x0` for the controller's horizon, tracking `reference`
-/// (`2 x (N+1)`), with plant disturbances drawn from `rng`.
-pub fn run<R: Rng + ?Sized>(
-    plant: &Plant,
-    lqr: &Lqr,
-    reference: &DMatrix<f64>,
-    x0: [f64; 2],
-    rng: &mut R,
-) -> Result<ClosedLoopRun> {
-    let n = lqr.horizon();
-    if lqr.n_states() != 2 || lqr.n_inputs() != 1 {
+/// Runs `lqr` on `system` from `x0` for the controller's horizon: `u_k = -K_k x_k + f_k`, held
+/// over step `k` of the true system.
+pub fn simulate(lqr: &Lqr, mut system: impl System, x0: &[f64]) -> Result<ClosedLoopRun> {
+    let (p, q, n) = (lqr.n_states(), lqr.n_inputs(), lqr.horizon());
+    if (system.n_states(), system.n_inputs()) != (p, q) {
         return Err(Error::shape(
-            "closed-loop controller (states, inputs)",
-            "(2, 1) as the spring-mass-damper plant",
-            format!("({}, {})", lqr.n_states(), lqr.n_inputs()),
+            "closed-loop system (states, inputs)",
+            format!("({p}, {q}) as the controller"),
+            format!("({}, {})", system.n_states(), system.n_inputs()),
         ));
     }
-    if reference.shape() != (2, n + 1) {
-        return Err(Error::shape(
-            "closed-loop reference",
-            format!("2 x {} (controller horizon + 1)", n + 1),
-            format!("{} x {}", reference.nrows(), reference.ncols()),
-        ));
+    if x0.len() != p {
+        return Err(Error::shape("closed-loop initial state", p, x0.len()));
     }
     if x0.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite {
             what: format!("closed-loop initial state {x0:?}"),
         });
     }
-    let mut x = DMatrix::zeros(2, n + 1);
-    let mut u = DMatrix::zeros(1, n);
-    let mut error = vec![0.0; n + 1];
-    let mut state = x0;
-    for k in 0..=n {
-        x[(0, k)] = state[0];
-        x[(1, k)] = state[1];
-        let e = (state[0] - reference[(0, k)]).abs();
-        error[k] = if e.is_finite() { e } else { f64::INFINITY };
-        if k == n {
-            break;
-        }
-        let gain = &lqr.k[k];
-        let uk = lqr.f[k][0] - gain[(0, 0)] * state[0] - gain[(0, 1)] * state[1];
-        u[(0, k)] = uk;
-        state = plant.step(k, state, uk, rng);
+    let mut x = DMatrix::zeros(p, n + 1);
+    let mut u = DMatrix::zeros(q, n);
+    x.column_mut(0).copy_from_slice(x0);
+    let mut state = x0.to_vec();
+    let mut input = vec![0.0; q];
+    let mut next = vec![0.0; p];
+    for k in 0..n {
+        lqr.control_into(k, &state, &mut input);
+        u.column_mut(k).copy_from_slice(&input);
+        system.step(k, &state, &input, &mut next);
+        x.column_mut(k + 1).copy_from_slice(&next);
+        std::mem::swap(&mut state, &mut next);
     }
-    Ok(ClosedLoopRun { x, u, error })
-}
-
-/// The closed-loop study of one model on one plant.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tracking {
-    /// One run per initial condition, in the configuration's order.
-    pub runs: Vec<ClosedLoopRun>,
-    /// Statistics over all runs and `k = 1..N`.
-    pub stats: TrackingStats,
-    /// Per-run statistics, in the same order.
-    pub per_run: Vec<TrackingStats>,
-    /// The reference that was tracked, `2 x (N+1)`.
-    pub reference: DMatrix<f64>,
-}
-
-/// Designs the LQR of `config` on `model` (horizon and sample time of the model) and runs it on
-/// `plant` from every initial condition of `config`, in parallel. Initial condition `i` draws
-/// its disturbances from [`rng_for`]`(seed, scenario, Test, i, CLOSED_LOOP)`, a stream no
-/// dataset uses, so the result is the same for any number of threads.
-pub fn track(
-    plant: &Plant,
-    model: &LtvModel,
-    config: &ControlConfig,
-    seed: u64,
-) -> Result<Tracking> {
-    if (model.dt() - plant.dt()).abs() > 1e-9 * plant.dt() {
-        return Err(Error::param(
-            "model dt",
-            format!(
-                "the model was built for dt = {} s but the plant samples at dt = {} s",
-                model.dt(),
-                plant.dt()
-            ),
-        ));
-    }
-    check_control_config(config)?;
-    let weights = LqrWeights::from_config(config, model.n_states(), model.n_inputs())?;
-    let reference = reference(config, plant.dt(), model.horizon());
-    let lqr = design(model, &weights, &reference)?;
-    let runs = config
-        .initial_conditions
-        .par_iter()
-        .enumerate()
-        .map(|(i, &x0)| {
-            let mut rng = rng_for(seed, plant.scenario(), Split::Test, i, stream::CLOSED_LOOP);
-            run(plant, &lqr, &reference, x0, &mut rng)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let all: Vec<f64> = runs
-        .iter()
-        .flat_map(|r| r.error[1..].iter().copied())
-        .collect();
-    Ok(Tracking {
-        stats: TrackingStats::from_errors(&all),
-        per_run: runs.iter().map(ClosedLoopRun::stats).collect(),
-        runs,
-        reference,
-    })
-}
-
-fn check_control_config(config: &ControlConfig) -> Result<()> {
-    if config.initial_conditions.is_empty() {
-        return Err(Error::Config(
-            "control.initial_conditions must hold at least one initial state".into(),
-        ));
-    }
-    for (i, x0) in config.initial_conditions.iter().enumerate() {
-        if x0.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Config(format!(
-                "control.initial_conditions[{i}] = {x0:?} is not finite"
-            )));
-        }
-    }
-    for (i, s) in config.reference.iter().enumerate() {
-        if !(s.amplitude.is_finite() && s.frequency.is_finite()) {
-            return Err(Error::Config(format!(
-                "control.reference[{i}] needs a finite amplitude and frequency"
-            )));
-        }
-    }
-    Ok(())
+    Ok(ClosedLoopRun { x, u })
 }

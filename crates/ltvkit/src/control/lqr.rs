@@ -1,4 +1,4 @@
-//! Finite-horizon LTV LQR with an affine tracking term (paper Algorithm 1, DESIGN.md section 5).
+//! Finite-horizon LTV LQR with an affine tracking term (the paper's Algorithm 1 plus the affine term).
 //!
 //! Minimizes, on the model `x(k+1) = A(k) x(k) + B(k) u(k)`,
 //!
@@ -18,10 +18,9 @@
 //!
 //! and the optimal control is `u_k = -K_k x_k + f_k`.
 
-use nalgebra::{DMatrix, DVector, DVectorView};
+use nalgebra::{DMatrix, DVector};
 
-use crate::config::ControlConfig;
-use crate::error::{check_positive, Error, Result};
+use crate::error::{Error, Result};
 use crate::model::LtvModel;
 
 /// The quadratic weights: state `Q` (p x p), input `R` (q x q), terminal `H` (p x p).
@@ -48,45 +47,6 @@ impl LqrWeights {
             return Err(Error::shape("LQR weight R", "at least 1 x 1", "0 x 0"));
         }
         Ok(LqrWeights { q, r, h })
-    }
-
-    /// The paper's diagonal weights for the 2-state (position, velocity) plant:
-    /// `Q = diag(q_x, q_x·q_v_ratio)`, `R = q_x·r_ratio·I_q`, `H = Q`.
-    ///
-    /// Only `n_states = 2` has a meaning for these settings; any other state dimension needs
-    /// explicit weights via [`LqrWeights::new`].
-    pub fn from_config(config: &ControlConfig, n_states: usize, n_inputs: usize) -> Result<Self> {
-        if n_states != 2 {
-            return Err(Error::param(
-                "control weights",
-                format!(
-                    "q_x / q_v_ratio describe a (position, velocity) state; the model has \
-                     {n_states} states, so give Q, R, H explicitly with LqrWeights::new"
-                ),
-            ));
-        }
-        if n_inputs == 0 {
-            return Err(Error::param("control weights", "the model has no inputs"));
-        }
-        let positive = [
-            ("control.q_x", config.q_x),
-            ("control.r_ratio", config.r_ratio),
-        ];
-        for (name, v) in positive {
-            check_positive(name, v)?;
-        }
-        if !(config.q_v_ratio.is_finite() && config.q_v_ratio >= 0.0) {
-            return Err(Error::param(
-                "control.q_v_ratio",
-                format!("must be finite and >= 0, got {}", config.q_v_ratio),
-            ));
-        }
-        let q = DMatrix::from_diagonal(&DVector::from_column_slice(&[
-            config.q_x,
-            config.q_x * config.q_v_ratio,
-        ]));
-        let r = DMatrix::identity(n_inputs, n_inputs) * (config.q_x * config.r_ratio);
-        LqrWeights::new(q.clone(), r, q)
     }
 
     pub fn n_states(&self) -> usize {
@@ -166,15 +126,21 @@ impl Lqr {
 
     /// `u_k = -K_k x + f_k`. Panics if `k >= N` or `x` has the wrong length (programming errors).
     pub fn control(&self, k: usize, x: &DVector<f64>) -> DVector<f64> {
-        let mut u = self.f[k].clone();
-        u.gemv(-1.0, &self.k[k], x, 1.0);
+        let mut u = DVector::zeros(self.n_inputs());
+        self.control_into(k, x.as_slice(), u.as_mut_slice());
         u
     }
 
-    /// Allocation-free [`Lqr::control`] into `u` (length q).
-    pub fn control_into(&self, k: usize, x: DVectorView<'_, f64>, u: &mut DVector<f64>) {
-        u.copy_from(&self.f[k]);
-        u.gemv(-1.0, &self.k[k], &x, 1.0);
+    /// Allocation-free [`Lqr::control`]: `u_i = f_i - Σ_j K_ij x_j` into `u` (length q).
+    pub fn control_into(&self, k: usize, x: &[f64], u: &mut [f64]) {
+        let gain = &self.k[k];
+        for (i, (ui, &fi)) in u.iter_mut().zip(self.f[k].iter()).enumerate() {
+            let mut v = fi;
+            for (j, &xj) in x.iter().enumerate() {
+                v -= gain[(i, j)] * xj;
+            }
+            *ui = v;
+        }
     }
 
     /// Optimal cost-to-go `V_k(x) = ½ xᵀ P_k x - s_kᵀ x + c_k` from state `x` at step `k`.
@@ -572,19 +538,6 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("semi-definite"), "{err}");
-    }
-
-    #[test]
-    fn config_weights_are_the_paper_defaults_and_need_two_states() {
-        let w = LqrWeights::from_config(&ControlConfig::default(), 2, 1).unwrap();
-        assert_eq!(
-            w.q,
-            DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 0.1]))
-        );
-        assert_eq!(w.r, DMatrix::from_element(1, 1, 1e-3));
-        assert_eq!(w.h, w.q);
-        let err = LqrWeights::from_config(&ControlConfig::default(), 3, 1).unwrap_err();
-        assert!(err.to_string().contains("3 states"), "{err}");
     }
 
     #[test]

@@ -1,7 +1,7 @@
-//! Finite-horizon LQR and closed-loop simulation on the true plants.
+//! Finite-horizon LQR on any LTV model, and closed-loop simulation on any true system.
 
 pub mod closed_loop;
 pub mod lqr;
 
-pub use closed_loop::{reference, run, track, ClosedLoopRun, Tracking};
+pub use closed_loop::{simulate, ClosedLoopRun, StepFn, System};
 pub use lqr::{design, design_with, Lqr, LqrWeights, LqrWorkspace};

@@ -8,7 +8,6 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::model::LtvModel;
 
-pub mod baseline;
 pub mod cosmic;
 pub mod lti;
 pub mod markov;

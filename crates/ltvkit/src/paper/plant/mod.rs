@@ -24,16 +24,15 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::config::PlantConfig;
+use crate::discretize::zoh;
 use crate::error::{Error, Result};
 use crate::model::LtvModel;
+use crate::paper::config::PlantConfig;
 
-pub mod discretize;
 pub mod integrate;
 pub mod schedule;
 pub mod smd;
 
-pub use discretize::zoh;
 pub use schedule::{Parameters, Schedule};
 use smd::Coefficients;
 
@@ -276,6 +275,8 @@ impl Plant {
     pub fn linearization(&self) -> Result<LtvModel> {
         let (a, b) = (0..self.steps)
             .map(|k| Self::discretize(self.parameters_at_step(k), self.config.dt))
+            .collect::<Result<Vec<_>>>()?
+            .into_iter()
             .unzip();
         LtvModel::new(a, b, self.config.dt)
     }
@@ -283,7 +284,7 @@ impl Plant {
     /// The time-invariant baseline: the nominal constant parameters (frame 0 for the
     /// reconfiguring scenarios) discretized by zero-order hold, used at every step.
     pub fn nominal_lti(&self) -> Result<LtvModel> {
-        let (a, b) = Self::discretize(self.schedule.nominal(), self.config.dt);
+        let (a, b) = Self::discretize(self.schedule.nominal(), self.config.dt)?;
         LtvModel::time_invariant(a, b, self.steps, self.config.dt)
     }
 
@@ -303,7 +304,7 @@ impl Plant {
         (a_c, b_c)
     }
 
-    fn discretize(p: Parameters, dt: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    fn discretize(p: Parameters, dt: f64) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
         let (a_c, b_c) = Self::continuous(p);
         zoh(&a_c, &b_c, dt)
     }

@@ -7,12 +7,8 @@
 
 use std::time::Instant;
 
-use crate::config::Config;
-use crate::control::closed_loop::{reference, track};
 use crate::data::Dataset;
 use crate::error::Result;
-use crate::experiment::{generate, Split};
-use crate::identify::baseline::{baseline, BaselineKind};
 use crate::identify::cosmic::{CosmicStats, Lambda};
 use crate::identify::lti::LtiParams;
 use crate::identify::tv::{self, TvParams};
@@ -21,11 +17,15 @@ use crate::identify::tvokid::TvokidParams;
 use crate::identify::Identifier;
 use crate::metrics::{position_residuals, prediction_loss};
 use crate::model::LtvModel;
-use crate::plant::{Plant, Scenario};
+use crate::paper::baseline::{baseline, BaselineKind};
+use crate::paper::config::Config;
+use crate::paper::experiment::{generate, Split};
+use crate::paper::plant::{Plant, Scenario};
+use crate::paper::tracking::{reference, track};
 use crate::tune::tune;
 
-use super::progress::Progress;
 use super::results::*;
+use crate::progress::Progress;
 
 /// The configuration `--quick` runs: fewer trajectories and small grids, same plants and horizon.
 pub fn quick_config(config: &Config) -> Config {
@@ -404,7 +404,7 @@ fn evaluate_scenario(
                         row.responses = t
                             .runs
                             .iter()
-                            .map(|r| r.x.row(0).iter().copied().collect())
+                            .map(|r| r.run.x.row(0).iter().copied().collect())
                             .collect();
                     }
                     Err(e) => row.failure = Some(format!("LQR design failed: {e}")),

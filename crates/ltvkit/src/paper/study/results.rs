@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 
-use crate::config::Config;
 use crate::metrics::{PredictionLoss, TrackingStats};
+use crate::paper::config::Config;
 
 /// The whole study: one entry per scenario, in the order run.
 #[derive(Debug, Clone, Serialize)]

@@ -8,7 +8,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::Identifier;
 use crate::model::LtvModel;
-use crate::plant::Plant;
+use crate::paper::plant::Plant;
 
 /// Which baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

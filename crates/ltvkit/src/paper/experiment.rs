@@ -14,11 +14,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal, StandardUniform};
 use rayon::prelude::*;
 
-use crate::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::excite;
-use crate::plant::{Plant, Scenario};
+use crate::paper::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
+use crate::paper::excite;
+use crate::paper::plant::{Plant, Scenario};
 
 /// The random streams of one trajectory (the `stream` argument of [`rng_for`]).
 pub mod stream {

@@ -1,10 +1,8 @@
 //! The paper's study end to end: scenarios x methods -> tables and figure data.
 
 mod pipeline;
-mod progress;
 mod results;
 
 pub use pipeline::{quick_config, run_study};
-pub use progress::{NoProgress, Progress};
 
 pub use results::*;
