@@ -1,11 +1,11 @@
-//! TOML configuration files: parse into [`ltvkit::paper::Config`] and explain mistakes in one line.
+//! TOML configuration files: parse into [`ltvkit_paper::Config`] and explain mistakes in one line.
 //!
 //! Every section denies unknown keys and defaults what it omits, so a file naming only
 //! `[plant] dt = 0.005` changes just that value. Errors name the file, line and dotted key.
 
 use std::path::Path;
 
-use ltvkit::paper::Config;
+use ltvkit_paper::Config;
 
 use crate::error::{CliError, CliResult};
 

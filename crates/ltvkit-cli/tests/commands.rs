@@ -7,9 +7,9 @@ use std::fs;
 
 use nalgebra::DMatrix;
 
-use ltvkit::paper::Config;
 use ltvkit::LtvModel;
 use ltvkit_cli::{config_file, io};
+use ltvkit_paper::Config;
 
 use common::{ltvkit, ltvkit_env, ltvkit_line, ok, predict_json, simulate, stdout};
 

@@ -54,11 +54,7 @@ fn at_step(step: Option<usize>) -> String {
 }
 
 impl Error {
-    pub(crate) fn shape(
-        what: impl Into<String>,
-        expected: impl ToString,
-        got: impl ToString,
-    ) -> Self {
+    pub fn shape(what: impl Into<String>, expected: impl ToString, got: impl ToString) -> Self {
         Error::Shape {
             what: what.into(),
             expected: expected.to_string(),
@@ -66,7 +62,7 @@ impl Error {
         }
     }
 
-    pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
+    pub fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
         Error::InvalidParameter {
             name: name.into(),
             reason: reason.into(),
@@ -76,7 +72,7 @@ impl Error {
 
 /// `InvalidParameter` naming `name` unless `value` is finite and > 0 (sample times, weights,
 /// penalties, step sizes).
-pub(crate) fn check_positive(name: &str, value: f64) -> Result<()> {
+pub fn check_positive(name: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {

@@ -12,7 +12,6 @@ pub mod identify;
 pub mod linalg;
 pub mod metrics;
 pub mod model;
-pub mod paper;
 pub mod progress;
 pub mod tune;
 

@@ -1,10 +1,12 @@
 //! The tracking LQR against independent computations: a dense KKT solve of the whole
 //! finite-horizon problem, and the DARE solved by the structure-preserving doubling algorithm.
 
-use ltvkit::control::{design, Lqr, LqrWeights};
+use ltvkit::control::{design, simulate, Lqr, LqrWeights, StepFn};
 use ltvkit::LtvModel;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// A random small tracking problem: model, weights, reference, initial state.
 #[derive(Debug, Clone)]
@@ -58,20 +60,11 @@ fn cost(w: &LqrWeights, reference: &DMatrix<f64>, x: &DMatrix<f64>, u: &DMatrix<
     j + 0.5 * (e.transpose() * &w.h * &e)[(0, 0)]
 }
 
-/// The LQR law applied to the model from `x0`: states p x (N+1), inputs q x N.
+/// The LQR law applied to the model itself from `x0` by the core closed loop: states
+/// p x (N+1), inputs q x N.
 fn closed_loop(pb: &Problem, lqr: &Lqr) -> (DMatrix<f64>, DMatrix<f64>) {
-    let (p, q, n) = (pb.model.n_states(), pb.model.n_inputs(), pb.model.horizon());
-    let mut x = DMatrix::zeros(p, n + 1);
-    let mut u = DMatrix::zeros(q, n);
-    x.set_column(0, &pb.x0);
-    for k in 0..n {
-        let xk = x.column(k).into_owned();
-        let uk = lqr.control(k, &xk);
-        let next = pb.model.a(k) * &xk + pb.model.b(k) * &uk;
-        u.set_column(k, &uk);
-        x.set_column(k + 1, &next);
-    }
-    (x, u)
+    let run = simulate(lqr, &pb.model, pb.x0.as_slice()).unwrap();
+    (run.x, run.u)
 }
 
 /// The whole problem as one equality-constrained QP over z = (x_1..x_N, u_0..u_{N-1}), solved
@@ -152,6 +145,64 @@ proptest! {
             prop_assert!(min >= -1e-10 * p.amax().max(1.0), "P({}) eigenvalue {}", k, min);
         }
     }
+}
+
+/// A random 4-state, 2-input LTV model over 60 steps, with full weights and a reference: the
+/// core's design and closed loop (on the model as the true system, given as an `LtvModel` and as
+/// a step function) equal the dense KKT solution of the whole problem.
+#[test]
+fn four_state_two_input_design_and_closed_loop_equal_the_dense_solution() {
+    let (p, q, n) = (4, 2, 60);
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let mut random = |rows: usize, cols: usize, range: f64| {
+        DMatrix::from_fn(rows, cols, |_, _| rng.random_range(-range..range))
+    };
+    let a: Vec<_> = (0..n)
+        .map(|_| DMatrix::identity(p, p) + random(p, p, 0.3))
+        .collect();
+    let b: Vec<_> = (0..n).map(|_| random(p, q, 1.0)).collect();
+    let m = random(p, p, 1.0);
+    let weights = LqrWeights::new(
+        m.transpose() * &m + DMatrix::identity(p, p) * 0.1,
+        DMatrix::from_row_slice(2, 2, &[0.5, 0.1, 0.1, 0.3]),
+        DMatrix::identity(p, p) * 2.0,
+    )
+    .unwrap();
+    let pb = Problem {
+        model: LtvModel::new(a, b, 0.05).unwrap(),
+        weights,
+        reference: random(p, n + 1, 2.0),
+        x0: random(p, 1, 1.0).column(0).into_owned(),
+    };
+    let lqr = design(&pb.model, &pb.weights, &pb.reference).unwrap();
+    let (x_ref, u_ref) = kkt_solve(&pb);
+    let (x, u) = closed_loop(&pb, &lqr);
+    assert!(
+        close(&u, &u_ref, 1e-9),
+        "inputs differ from the KKT solution"
+    );
+    assert!(
+        close(&x, &x_ref, 1e-9),
+        "states differ from the KKT solution"
+    );
+    let model = &pb.model;
+    let stepped = StepFn::new(p, q, |k, xk: &[f64], uk: &[f64], next: &mut [f64]| {
+        let x = DVector::from_column_slice(xk);
+        let u = DVector::from_column_slice(uk);
+        next.copy_from_slice((model.a(k) * x + model.b(k) * u).as_slice());
+    });
+    let run = simulate(&lqr, stepped, pb.x0.as_slice()).unwrap();
+    assert!(close(&run.u, &u_ref, 1e-9) && close(&run.x, &x_ref, 1e-9));
+    let j_ref = cost(&pb.weights, &pb.reference, &x_ref, &u_ref);
+    let j_value = lqr.cost_to_go(0, &pb.x0);
+    assert!(
+        (j_value - j_ref).abs() <= 1e-9 * j_ref.abs().max(1.0),
+        "{j_value} vs {j_ref}"
+    );
+    let err = simulate(&lqr, &pb.model, &[0.0; 3])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("closed-loop initial state"), "{err}");
 }
 
 /// Stabilizing DARE solution `X = AᵀXA - AᵀXB (R + BᵀXB)⁻¹ BᵀXA + Q` by the

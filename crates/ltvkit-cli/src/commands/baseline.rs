@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use ltvkit::paper::baseline::{baseline, BaselineKind};
-use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};
+use ltvkit_paper::baseline::{baseline, BaselineKind};
+use ltvkit_paper::plant::{Plant, Scenario};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

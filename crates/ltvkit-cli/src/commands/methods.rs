@@ -11,12 +11,12 @@ use ltvkit::identify::lti::LtiParams;
 use ltvkit::identify::tv::{self, TvParams};
 use ltvkit::identify::tvera::{Tvera, TveraParams};
 use ltvkit::identify::tvokid::TvokidParams;
-use ltvkit::paper::config::{LogGrid, MAX_GRID_POINTS};
-use ltvkit::paper::Config;
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::{Dataset, Identifier, LtvModel, Method};
 use ltvkit_cli::bail;
 use ltvkit_cli::error::{CliError, CliResult, Context};
+use ltvkit_paper::config::{LogGrid, MAX_GRID_POINTS};
+use ltvkit_paper::Config;
 
 use super::json_number;
 use super::settings::Settings;

@@ -6,10 +6,10 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use ltvkit::paper::study::{quick_config, run_study};
 use ltvkit::progress::Progress;
 use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_paper::study::{quick_config, run_study};
 
 use crate::report::write_report;
 

@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use ltvkit::paper::experiment::{self, Split};
-use ltvkit::paper::plant::Scenario;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{config_file, io};
+use ltvkit_paper::experiment::{self, Split};
+use ltvkit_paper::plant::Scenario;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -1,7 +1,7 @@
 //! The study's figures as chart descriptions: parameter schedules, model variation, residual
 //! ECDFs, the COSMIC λ sweep and the closed-loop position responses.
 
-use ltvkit::paper::study::{ScenarioResults, StudyResults};
+use ltvkit_paper::study::{ScenarioResults, StudyResults};
 
 use super::chart::{Chart, Panel, Series, Stroke};
 use super::format::slug;
@@ -218,7 +218,7 @@ fn lambda_figures(results: &StudyResults) -> [Figure; 2] {
     let s = sweep_scenario(results);
     let label = s.map(|s| s.label.as_str()).unwrap_or("no scenario");
     let sweep = s.map(|s| s.cosmic_sweep.as_slice()).unwrap_or_default();
-    let pick = |f: fn(&ltvkit::paper::study::LambdaPoint) -> f64| -> Vec<(f64, f64)> {
+    let pick = |f: fn(&ltvkit_paper::study::LambdaPoint) -> f64| -> Vec<(f64, f64)> {
         sweep.iter().map(|p| (p.lambda, f(p))).collect()
     };
     let mut cost = Panel::new("λ [-]", "COSMIC cost term [-]");

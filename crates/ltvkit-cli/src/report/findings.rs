@@ -2,7 +2,7 @@
 //! and how COSMIC's controller tracks compared with the paper's two baselines. No claim here is
 //! written by hand; every sentence is computed from `StudyResults`.
 
-use ltvkit::paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
+use ltvkit_paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
 
 use super::format::{ratio, value};
 use super::tables::{Prediction, Tracking};

@@ -1,7 +1,7 @@
 //! The report directory of `ltvkit paper`: tables, figures with their data, `report.md`,
 //! a self-contained `report.html` and `run.json` (DESIGN.md section 6).
 //!
-//! Everything is computed from `ltvkit::paper::study::StudyResults`; nothing is recomputed or
+//! Everything is computed from `ltvkit_paper::study::StudyResults`; nothing is recomputed or
 //! hand-written. Every file is written atomically (temporary file in the same directory, then
 //! rename), so a reader never sees a half-written file.
 
@@ -21,7 +21,7 @@ use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use ltvkit::paper::study::StudyResults;
+use ltvkit_paper::study::StudyResults;
 use rayon::prelude::*;
 
 use document::{Block, Cell, Document, FigureRef, Table};
@@ -226,13 +226,13 @@ fn settings(results: &StudyResults) -> Vec<String> {
         .steps()
         .map(|n| n.to_string())
         .unwrap_or_else(|_| "invalid".to_string());
-    let split = |name: &str, s: &ltvkit::paper::config::SplitConfig| {
+    let split = |name: &str, s: &ltvkit_paper::config::SplitConfig| {
         format!(
             "{name}: {} forced + {} free trajectories, chirp {}–{} rad/s, measurement noise σ_m = {}",
             s.forced, s.free, s.omega0, s.omega1, s.measurement_noise_std
         )
     };
-    let grid = |g: &ltvkit::paper::config::LogGrid| {
+    let grid = |g: &ltvkit_paper::config::LogGrid| {
         format!("logspace({}, {}, {})", g.start, g.stop, g.points)
     };
     let t = &c.tuning;
@@ -502,8 +502,8 @@ mod tests {
         assert_eq!(run["version"], env!("CARGO_PKG_VERSION"));
         assert_eq!(run["config"]["plant"]["dt"], 0.01);
         assert_eq!(run["timings"][1]["seconds"], 20.5);
-        let config: ltvkit::paper::Config = toml::from_str(&read(&files, "config.toml")).unwrap();
-        assert_eq!(config, ltvkit::paper::Config::default());
+        let config: ltvkit_paper::Config = toml::from_str(&read(&files, "config.toml")).unwrap();
+        assert_eq!(config, ltvkit_paper::Config::default());
         assert_eq!(
             run["scenarios"][2]["models"][0]["prediction_status"],
             "diverged"

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use ltvkit::paper::study::StudyResults;
+use ltvkit_paper::study::StudyResults;
 use serde_json::{json, Value};
 
 use super::tables::{Prediction, Tracking};

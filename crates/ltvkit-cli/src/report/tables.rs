@@ -4,7 +4,7 @@
 //! same seed give byte-identical files. Best values are compared on their printed form, so equal
 //! printed values are all marked, as in the paper.
 
-use ltvkit::paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
+use ltvkit_paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
 
 use super::document::{Cell, Table};
 use super::format::{csv_value, tex, value};

@@ -2,8 +2,8 @@
 //! models each, with a diverged model, a failed one and one without residuals.
 
 use ltvkit::metrics::{mean_std, PredictionLoss, TrackingStats};
-use ltvkit::paper::config::Config;
-use ltvkit::paper::study::{
+use ltvkit_paper::config::Config;
+use ltvkit_paper::study::{
     GridPoint, LambdaPoint, ModelKind, ModelResults, ScenarioResults, Schedule, StageTiming,
     StudyResults,
 };

@@ -6,13 +6,13 @@ use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use rayon::prelude::*;
 
-use crate::control::{design, simulate, ClosedLoopRun, Lqr, LqrWeights, StepFn};
-use crate::error::{check_positive, Error, Result};
-use crate::metrics::TrackingStats;
-use crate::model::LtvModel;
-use crate::paper::config::ControlConfig;
-use crate::paper::experiment::{rng_for, stream, Split};
-use crate::paper::plant::Plant;
+use crate::config::ControlConfig;
+use crate::experiment::{rng_for, stream, Split};
+use crate::plant::Plant;
+use ltvkit::control::{design, simulate, ClosedLoopRun, Lqr, LqrWeights, StepFn};
+use ltvkit::error::{check_positive, Error, Result};
+use ltvkit::metrics::TrackingStats;
+use ltvkit::model::LtvModel;
 
 /// The reference over `steps` sample periods from `t = 0`, `2 x (steps + 1)`: position
 /// `r1(t) = Σ a sin(ω t)` and velocity `r2(t) = ṙ1(t) = Σ a ω cos(ω t)` at `t = k dt`.

@@ -5,10 +5,10 @@ use std::f64::consts::PI;
 
 use ltvkit::discretize::zoh;
 use ltvkit::metrics::prediction_loss;
-use ltvkit::paper::baseline::{baseline, BaselineKind};
-use ltvkit::paper::config::{Config, Frame, PlantConfig};
-use ltvkit::paper::experiment::{self, Split};
-use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit_paper::baseline::{baseline, BaselineKind};
+use ltvkit_paper::config::{Config, Frame, PlantConfig};
+use ltvkit_paper::experiment::{self, Split};
+use ltvkit_paper::plant::{Plant, Scenario};
 use nalgebra::{DMatrix, DVector, Dyn, Matrix, Storage};
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -80,7 +80,7 @@ fn rk4_with_frozen_parameters_matches_exact_zoh_over_1000_steps() {
     let plant = Plant::new(Scenario::Ltv, &config).unwrap();
     // ω_p = 0 freezes C_s cos²(π/4) and C_d (1.5 + 1).
     assert_eq!(plant.parameters(0, 0.0), plant.parameters(999, 9.995));
-    let u = ltvkit::paper::excite::chirp(
+    let u = ltvkit_paper::excite::chirp(
         &Config::default().excitation,
         0.1,
         3.0,
@@ -133,7 +133,7 @@ proptest! {
             substeps: 20,
             ..PlantConfig::default()
         };
-        let u = ltvkit::paper::excite::chirp(
+        let u = ltvkit_paper::excite::chirp(
             &Config::default().excitation, 0.5, 2.0, dt, 200, &mut rng(seed),
         );
         let rel = rk4_vs_zoh(Scenario::InstReconfig, &config, &u, x0);
@@ -261,7 +261,7 @@ fn nominal_lti_uses_nominal_or_frame_zero_parameters_at_every_step() {
                 damping: config.damping,
             }
         };
-        let (a_c, b_c) = Plant::continuous(ltvkit::paper::plant::Parameters {
+        let (a_c, b_c) = Plant::continuous(ltvkit_paper::plant::Parameters {
             mass: f.mass,
             spring: f.spring,
             damping: f.damping,

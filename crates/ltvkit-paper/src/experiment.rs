@@ -14,11 +14,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal, StandardUniform};
 use rayon::prelude::*;
 
-use crate::data::Dataset;
-use crate::error::{Error, Result};
-use crate::paper::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
-use crate::paper::excite;
-use crate::paper::plant::{Plant, Scenario};
+use crate::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
+use crate::excite;
+use crate::plant::{Plant, Scenario};
+use ltvkit::data::Dataset;
+use ltvkit::error::{Error, Result};
 
 /// The random streams of one trajectory (the `stream` argument of [`rng_for`]).
 pub mod stream {

@@ -5,7 +5,7 @@ use std::f64::consts::TAU;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal, Uniform};
 
-use crate::paper::config::ExcitationConfig;
+use crate::config::ExcitationConfig;
 
 /// The disturbed chirp `u(t_k) = A sin((ω1 - ω0)/T t_k² + ω0 t_k + φ) + d_c(t_k)` at the
 /// `steps` sample instants `t_k = k dt`, with `T = steps dt`, the phase `φ ~ U(0, 2π)` drawn

@@ -2,7 +2,7 @@
 
 use std::f64::consts::FRAC_PI_4;
 
-use crate::paper::config::{Frame, PlantConfig};
+use crate::config::{Frame, PlantConfig};
 
 use super::Scenario;
 

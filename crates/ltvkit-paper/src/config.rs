@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use ltvkit::error::{Error, Result};
 
 /// The whole configuration of a study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -7,25 +7,25 @@
 
 use std::time::Instant;
 
-use crate::data::Dataset;
-use crate::error::Result;
-use crate::identify::cosmic::{CosmicStats, Lambda};
-use crate::identify::lti::LtiParams;
-use crate::identify::tv::{self, TvParams};
-use crate::identify::tvera::TveraParams;
-use crate::identify::tvokid::TvokidParams;
-use crate::identify::Identifier;
-use crate::metrics::{position_residuals, prediction_loss};
-use crate::model::LtvModel;
-use crate::paper::baseline::{baseline, BaselineKind};
-use crate::paper::config::Config;
-use crate::paper::experiment::{generate, Split};
-use crate::paper::plant::{Plant, Scenario};
-use crate::paper::tracking::{reference, track};
-use crate::tune::tune;
+use crate::baseline::{baseline, BaselineKind};
+use crate::config::Config;
+use crate::experiment::{generate, Split};
+use crate::plant::{Plant, Scenario};
+use crate::tracking::{reference, track};
+use ltvkit::data::Dataset;
+use ltvkit::error::Result;
+use ltvkit::identify::cosmic::{CosmicStats, Lambda};
+use ltvkit::identify::lti::LtiParams;
+use ltvkit::identify::tv::{self, TvParams};
+use ltvkit::identify::tvera::TveraParams;
+use ltvkit::identify::tvokid::TvokidParams;
+use ltvkit::identify::Identifier;
+use ltvkit::metrics::{position_residuals, prediction_loss};
+use ltvkit::model::LtvModel;
+use ltvkit::tune::tune;
 
 use super::results::*;
-use crate::progress::Progress;
+use ltvkit::progress::Progress;
 
 /// The configuration `--quick` runs: fewer trajectories and small grids, same plants and horizon.
 pub fn quick_config(config: &Config) -> Config {

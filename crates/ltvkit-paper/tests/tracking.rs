@@ -2,10 +2,10 @@
 //! determinism, and the tracking figures of the linearization model on the default `ltv` plant.
 
 use ltvkit::control::{design, Lqr};
-use ltvkit::paper::config::{ControlConfig, PlantConfig};
-use ltvkit::paper::plant::{Plant, Scenario};
-use ltvkit::paper::tracking::{reference, track, weights};
 use ltvkit::LtvModel;
+use ltvkit_paper::config::{ControlConfig, PlantConfig};
+use ltvkit_paper::plant::{Plant, Scenario};
+use ltvkit_paper::tracking::{reference, track, weights};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -193,8 +193,8 @@ fn mismatched_model_or_config_is_a_named_error() {
 
 #[test]
 fn track_uses_the_documented_closed_loop_stream() {
-    use ltvkit::paper::experiment::{rng_for, stream, Split};
-    use ltvkit::paper::tracking::run;
+    use ltvkit_paper::experiment::{rng_for, stream, Split};
+    use ltvkit_paper::tracking::run;
     let plant = Plant::new(Scenario::Nld, &PlantConfig::default()).unwrap();
     let model = plant.linearization().unwrap();
     let config = ControlConfig::default();

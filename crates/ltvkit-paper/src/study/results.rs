@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 
-use crate::metrics::{PredictionLoss, TrackingStats};
-use crate::paper::config::Config;
+use crate::config::Config;
+use ltvkit::metrics::{PredictionLoss, TrackingStats};
 
 /// The whole study: one entry per scenario, in the order run.
 #[derive(Debug, Clone, Serialize)]

@@ -4,11 +4,11 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::data::Dataset;
-use crate::error::{Error, Result};
-use crate::identify::Identifier;
-use crate::model::LtvModel;
-use crate::paper::plant::Plant;
+use crate::plant::Plant;
+use ltvkit::data::Dataset;
+use ltvkit::error::{Error, Result};
+use ltvkit::identify::Identifier;
+use ltvkit::model::LtvModel;
 
 /// Which baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -1,9 +1,9 @@
 //! Dataset generation: split layout, noise model and bitwise determinism.
 
-use ltvkit::paper::config::Config;
-use ltvkit::paper::experiment::{generate, generate_with, rng_for, stream, Split};
-use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit::Dataset;
+use ltvkit_paper::config::Config;
+use ltvkit_paper::experiment::{generate, generate_with, rng_for, stream, Split};
+use ltvkit_paper::plant::{Plant, Scenario};
 use rand::RngCore;
 
 fn bits(d: &Dataset) -> Vec<u64> {
@@ -77,8 +77,8 @@ fn trajectories_draw_different_noise_excitation_and_initial_states() {
     let config = Config::default();
     let train = generate(&config, Scenario::Nld, Split::Train).unwrap();
     let quiet = Config {
-        splits: ltvkit::paper::config::SplitsConfig {
-            train: ltvkit::paper::config::SplitConfig {
+        splits: ltvkit_paper::config::SplitsConfig {
+            train: ltvkit_paper::config::SplitConfig {
                 measurement_noise_std: 0.0,
                 ..config.splits.train.clone()
             },

@@ -3,12 +3,12 @@
 
 use ltvkit::identify::cosmic::CosmicParams;
 use ltvkit::metrics::TrackingStats;
-use ltvkit::paper::config::Config;
-use ltvkit::paper::experiment::{generate, Split};
-use ltvkit::paper::plant::{Plant, Scenario};
-use ltvkit::paper::tracking::{track, Tracking};
 use ltvkit::tune::{tune, TuneResult};
 use ltvkit::Identifier;
+use ltvkit_paper::config::Config;
+use ltvkit_paper::experiment::{generate, Split};
+use ltvkit_paper::plant::{Plant, Scenario};
+use ltvkit_paper::tracking::{track, Tracking};
 
 fn tuned_cosmic(config: &Config, scenario: Scenario) -> TuneResult<f64> {
     let train = generate(config, scenario, Split::Train).unwrap();

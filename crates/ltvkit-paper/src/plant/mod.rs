@@ -24,10 +24,10 @@ use nalgebra::DMatrix;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::discretize::zoh;
-use crate::error::{Error, Result};
-use crate::model::LtvModel;
-use crate::paper::config::PlantConfig;
+use crate::config::PlantConfig;
+use ltvkit::discretize::zoh;
+use ltvkit::error::{Error, Result};
+use ltvkit::model::LtvModel;
 
 pub mod integrate;
 pub mod schedule;

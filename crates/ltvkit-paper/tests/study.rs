@@ -4,11 +4,11 @@
 
 use ltvkit::identify::cosmic::{CosmicStats, Lambda};
 use ltvkit::metrics::prediction_loss;
-use ltvkit::paper::config::Config;
-use ltvkit::paper::experiment::{generate, Split};
-use ltvkit::paper::plant::Scenario;
-use ltvkit::paper::study::{quick_config, run_study, StudyResults};
 use ltvkit::progress::NoProgress;
+use ltvkit_paper::config::Config;
+use ltvkit_paper::experiment::{generate, Split};
+use ltvkit_paper::plant::Scenario;
+use ltvkit_paper::study::{quick_config, run_study, StudyResults};
 
 fn short_config() -> Config {
     let mut c = quick_config(&Config::default());

@@ -1,11 +1,11 @@
 //! The model-based baselines run through the `Identifier` interface.
 
 use ltvkit::identify::Identifier;
-use ltvkit::paper::baseline::{baseline, Baseline, BaselineKind};
-use ltvkit::paper::config::Config;
-use ltvkit::paper::experiment::{generate, Split};
-use ltvkit::paper::plant::{Plant, Scenario};
 use ltvkit::{Dataset, Trajectory};
+use ltvkit_paper::baseline::{baseline, Baseline, BaselineKind};
+use ltvkit_paper::config::Config;
+use ltvkit_paper::experiment::{generate, Split};
+use ltvkit_paper::plant::{Plant, Scenario};
 use nalgebra::DMatrix;
 
 #[test]

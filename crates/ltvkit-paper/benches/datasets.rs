@@ -1,9 +1,9 @@
 //! Dataset generation cost: every default split of every scenario, and one plant step.
 
 use divan::{black_box, Bencher};
-use ltvkit::paper::config::Config;
-use ltvkit::paper::experiment::{generate, generate_on, Split};
-use ltvkit::paper::plant::{Plant, Scenario};
+use ltvkit_paper::config::Config;
+use ltvkit_paper::experiment::{generate, generate_on, Split};
+use ltvkit_paper::plant::{Plant, Scenario};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
