@@ -702,7 +702,7 @@ fn absurd_sizes_and_non_finite_settings() {
         (
             "tv",
             vec!["--set", "lambda=inf"],
-            vec!["`lambda`", "finite and > 0", "inf"],
+            vec!["--set lambda=inf", "finite number"],
         ),
         (
             "cosmic",
@@ -728,7 +728,7 @@ fn absurd_sizes_and_non_finite_settings() {
         identify_fails(
             method,
             &["--set", &sizes],
-            &["the ensemble has 3 steps", "p + q + 1"],
+            &["the ensemble has 3 steps", "future_steps + past_steps + 1"],
         );
     }
     for (forced, free) in [(max.as_str(), "0"), ("1", max.as_str())] {

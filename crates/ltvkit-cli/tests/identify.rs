@@ -64,10 +64,6 @@ fn identify_errors_are_one_line_and_keep_the_output() {
     .unwrap();
     let cases: &[(&[&str], &[&str])] = &[
         (
-            &["--method", "cosmic", "--data", "val.npz"],
-            &["needs --lambda"],
-        ),
-        (
             &["--method", "cosmic", "--data", "val.npz", "--lambda", "0"],
             &["lambda", "> 0"],
         ),
@@ -85,7 +81,7 @@ fn identify_errors_are_one_line_and_keep_the_output() {
             &[
                 "--method", "cosmic", "--data", "val.npz", "--lambda", "1", "--set", "rho=2",
             ],
-            &["unknown --set key `rho`", "accepted keys: lambda"],
+            &["unknown field `rho`", "expected `lambda`"],
         ),
         (
             &["--method", "lti", "--data", "val.npz", "--set", "ridge"],
@@ -93,7 +89,7 @@ fn identify_errors_are_one_line_and_keep_the_output() {
         ),
         (
             &["--method", "lti", "--data", "val.npz", "--set", "ridge=abc"],
-            &["--set ridge=abc", "expected a number"],
+            &["`ridge`", "invalid type: string \"abc\", expected f64"],
         ),
         (
             &["--method", "lti", "--data", "val.npz", "--set", "ridge=-1"],
@@ -162,7 +158,10 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
     let v = json(&out);
     let grid = v["tuning"]["grid"].as_array().unwrap();
     assert_eq!(grid.len(), 7);
-    let lambdas: Vec<f64> = grid.iter().map(|p| p["lambda"].as_f64().unwrap()).collect();
+    let lambdas: Vec<f64> = grid
+        .iter()
+        .map(|p| p["hyperparameters"]["lambda"].as_f64().unwrap())
+        .collect();
     for (i, l) in lambdas.iter().enumerate() {
         let expected = 10f64.powi(i as i32 - 4);
         assert!(
@@ -174,8 +173,8 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
     let best = (0..7)
         .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
         .unwrap();
-    assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
-    assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
+    assert_eq!(v["tuning"]["best"], best);
+    assert_eq!(v["hyperparameters"], grid[best]["hyperparameters"]);
     assert_eq!(
         v["tuning"]["validation_loss"].as_f64().unwrap(),
         losses[best]
@@ -184,7 +183,7 @@ fn tuning_picks_the_grid_minimum_and_equals_a_direct_fit() {
     let p = predict_json(d, "tuned.npz", "val.npz");
     assert_eq!(p["mean"].as_f64().unwrap(), losses[best]);
     // Nothing is refitted: a direct fit at the chosen λ writes the identical file.
-    let chosen = grid[best]["lambda"].as_f64().unwrap().to_string();
+    let chosen = lambdas[best].to_string();
     ok(&ltvkit(
         d,
         &[
@@ -250,10 +249,6 @@ fn tuning_errors() {
         (
             &["--method", "cosmic", "--grid", "0:1:3", "--lambda", "1"],
             &["--grid needs --tune"],
-        ),
-        (
-            &["--method", "lti", "--tune", "val.npz"],
-            &["lti has no hyperparameter to tune"],
         ),
         (
             &["--method", "cosmic", "--tune", "absent.npz"],

@@ -51,13 +51,12 @@ fn tv_settings_go_through_the_parameter_struct() {
         ),
         (
             &["--set", "refit=maybe", "--lambda", "1"],
-            &["--set refit=maybe", "true or false"],
+            &["`refit`", "invalid type: string \"maybe\""],
         ),
         (
             &["--set", "refit=false,refit.window=3", "--lambda", "1"],
             &["contradicts"],
         ),
-        (&[], &["needs --lambda"]),
         (&["--lambda", "0"], &["lambda", "> 0"]),
     ];
     for (args, needles) in cases {
@@ -93,8 +92,8 @@ fn tv_tuning_scores_every_lambda_of_the_grid() {
     let best = (0..4)
         .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
         .unwrap();
-    assert_eq!(v["tuning"]["chosen"], grid[best]["lambda"]);
-    assert_eq!(v["hyperparameters"]["lambda"], grid[best]["lambda"]);
+    assert_eq!(v["tuning"]["best"], best);
+    assert_eq!(v["hyperparameters"], grid[best]["hyperparameters"]);
     let p = ok(&ltvkit_line(
         d,
         "predict --model tv.npz --data val.npz --json",
@@ -113,29 +112,38 @@ fn realization_methods_fit_and_tune_on_the_ensemble() {
         d,
         "identify --method tvokid --data ens.npz --set o=6,p=8,q=8 --out tvokid.npz --json",
     ));
-    let h = json(&out)["hyperparameters"].clone();
+    let v = json(&out);
+    let h = &v["hyperparameters"];
     assert_eq!(
         (
             h["observer_order"].as_u64(),
-            h["p"].as_u64(),
-            h["q"].as_u64(),
-            h["order"].as_u64()
+            h["future_steps"].as_u64(),
+            h["past_steps"].as_u64(),
         ),
-        (Some(6), Some(8), Some(8), Some(2))
+        (Some(6), Some(8), Some(8))
     );
+    // The order follows from the data (two states), and the fit says so.
+    assert!(h["order"].is_null());
+    assert_eq!(v["diagnostics"]["order"], 2);
     assert!(test_loss(d, "tvokid.npz").is_finite());
     let out = ok(&ltvkit_line(
         d,
-        "identify --method tvera --data ens.npz --set n=2,w=25 --out tvera.npz --json",
+        "identify --method tvera --data ens.npz --set p=10,q=10,n=2,w=25 --out tvera.npz --json",
     ));
     let h = json(&out)["hyperparameters"].clone();
     assert_eq!(
-        (h["p"].as_u64(), h["window"].as_u64()),
+        (h["future_steps"].as_u64(), h["window"].as_u64()),
         (Some(10), Some(25))
     );
     assert!(test_loss(d, "tvera.npz").is_finite());
 
-    for (method, grid, key) in [("tvera", "4,6,8", "p"), ("tvokid", "4,6", "observer_order")] {
+    // A bare grid sweeps the method's first grid key: the Hankel sizes for tvera, the observer
+    // order (at each default size, 10 and 20) for tvokid.
+    for (method, grid, key, expected) in [
+        ("tvera", "4,6,8", "future_steps", vec![4, 6, 8]),
+        ("tvokid", "4,6", "observer_order", vec![4, 6, 4, 6]),
+        ("tvokid", "4;sizes=6,8", "past_steps", vec![6, 8]),
+    ] {
         let out = ok(&ltvkit(
             d,
             &[
@@ -154,11 +162,12 @@ fn realization_methods_fit_and_tune_on_the_ensemble() {
             ],
         ));
         let v = json(&out);
-        assert_eq!(v["tuning"]["parameter"], key);
         let points = v["tuning"]["grid"].as_array().unwrap();
-        let values: Vec<u64> = points.iter().map(|p| p[key].as_u64().unwrap()).collect();
-        let expected: Vec<u64> = grid.split(',').map(|s| s.parse().unwrap()).collect();
-        assert_eq!(values, expected);
+        let values: Vec<u64> = points
+            .iter()
+            .map(|p| p["hyperparameters"][key].as_u64().unwrap())
+            .collect();
+        assert_eq!(values, expected, "{method} --grid {grid}");
         let losses: Vec<f64> = points
             .iter()
             .map(|p| p["loss"].as_f64().unwrap_or(f64::INFINITY))
@@ -166,7 +175,8 @@ fn realization_methods_fit_and_tune_on_the_ensemble() {
         let best = (0..losses.len())
             .min_by(|&a, &b| losses[a].total_cmp(&losses[b]))
             .unwrap();
-        assert_eq!(v["tuning"]["chosen"], points[best][key], "{method}");
+        assert_eq!(v["tuning"]["best"], best, "{method}");
+        assert_eq!(v["hyperparameters"], points[best]["hyperparameters"]);
     }
 }
 
@@ -181,7 +191,7 @@ fn realization_method_errors() {
         (&["--method", "tvokid"], &["train.npz", "free"]),
         (
             &["--method", "tvera", "--set", "n=2,order=2"],
-            &["give `order` or `n`, not both"],
+            &["duplicate field `order`"],
         ),
         (
             &["--method", "tvokid", "--set", "o=0"],
@@ -189,11 +199,11 @@ fn realization_method_errors() {
         ),
         (
             &["--method", "tvokid", "--set", "o=-1"],
-            &["--set o=-1", "non-negative integer"],
+            &["`o`", "expected usize"],
         ),
         (
             &["--method", "tvera", "--set", "lambda=3"],
-            &["unknown --set key `lambda`"],
+            &["unknown field `lambda`"],
         ),
         (
             &["--method", "tvera", "--lambda", "3"],
@@ -207,7 +217,7 @@ fn realization_method_errors() {
             &[
                 "--method", "tvokid", "--tune", "val.npz", "--grid", "-6:6:25",
             ],
-            &["--grid `-6:6:25`"],
+            &["`observer_order`", "expected a sequence"],
         ),
     ];
     for (args, needles) in cases {

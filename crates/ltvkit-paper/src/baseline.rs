@@ -7,7 +7,6 @@ use std::str::FromStr;
 use crate::plant::Plant;
 use ltvkit::data::Dataset;
 use ltvkit::error::{Error, Result};
-use ltvkit::identify::Identifier;
 use ltvkit::model::LtvModel;
 
 /// Which baseline.
@@ -67,9 +66,9 @@ pub fn baseline(plant: &Plant, kind: BaselineKind) -> Result<LtvModel> {
     }
 }
 
-/// A baseline as an [`Identifier`], so that it runs through the same evaluation pipeline as the
-/// data-driven methods. It ignores the data's values and only checks that the data are of this
-/// plant (2 states, 1 input, same dt, start on a sample instant inside the horizon).
+/// A baseline over the steps of a dataset, so that it can be compared with the models fitted on
+/// those data. It ignores the data's values and only checks that the data are of this plant
+/// (2 states, 1 input, same dt, start on a sample instant inside the horizon).
 #[derive(Debug, Clone)]
 pub struct Baseline {
     plant: Plant,
@@ -90,17 +89,9 @@ impl Baseline {
     }
 }
 
-impl Identifier for Baseline {
-    fn name(&self) -> &'static str {
-        self.kind.name()
-    }
-
-    fn hyperparameters(&self) -> String {
-        String::new()
-    }
-
+impl Baseline {
     /// The baseline model over the data's steps `k0 .. k0 + horizon`, `k0 = t0 / dt`.
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
+    pub fn fit(&self, data: &Dataset) -> Result<LtvModel> {
         if data.n_states() != 2 || data.n_inputs() != 1 {
             return Err(Error::shape(
                 "baseline data (states, inputs)",

@@ -7,6 +7,11 @@
 use serde::{Deserialize, Serialize};
 
 use ltvkit::error::{Error, Result};
+use ltvkit::identify::cosmic::CosmicGrid;
+use ltvkit::identify::tv::TvGrid;
+use ltvkit::identify::tvera::TveraGrid;
+use ltvkit::identify::tvokid::TvokidGrid;
+use ltvkit::tune::LogGrid;
 
 /// The whole configuration of a study.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -399,51 +404,8 @@ impl Default for ControlConfig {
     }
 }
 
-/// A logarithmic grid `10^start ..= 10^stop` with `points` values.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LogGrid {
-    pub start: f64,
-    pub stop: f64,
-    pub points: usize,
-}
-
-/// The most points a λ grid may have: every point is a fit, and far fewer resolve the
-/// validation loss curve (the defaults use 25 and 17).
-pub const MAX_GRID_POINTS: usize = 10_000;
-
-impl LogGrid {
-    /// Checks finite bounds and at most [`MAX_GRID_POINTS`] points; `name` is the config key.
-    pub fn validate(&self, name: &str) -> Result<()> {
-        if !(self.start.is_finite() && self.stop.is_finite()) {
-            return Err(Error::Config(format!(
-                "{name}: the log10 bounds must be finite, got start = {} and stop = {}",
-                self.start, self.stop
-            )));
-        }
-        if self.points > MAX_GRID_POINTS {
-            return Err(Error::Config(format!(
-                "{name}.points = {} exceeds the limit of {MAX_GRID_POINTS}",
-                self.points
-            )));
-        }
-        Ok(())
-    }
-
-    pub fn values(&self) -> Vec<f64> {
-        match self.points {
-            0 => vec![],
-            1 => vec![10f64.powf(self.start)],
-            n => (0..n)
-                .map(|i| {
-                    10f64.powf(self.start + (self.stop - self.start) * i as f64 / (n - 1) as f64)
-                })
-                .collect(),
-        }
-    }
-}
-
-/// Hyperparameter grids searched on the validation split (DESIGN.md section 5).
+/// Hyperparameter grids searched on the validation split. The defaults are the methods' own
+/// default grids, so `ltvkit identify --tune` searches the same points.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TuningConfig {
@@ -462,20 +424,40 @@ pub struct TuningConfig {
 
 impl Default for TuningConfig {
     fn default() -> Self {
+        let tvokid = TvokidGrid::default();
         TuningConfig {
-            cosmic_lambda: LogGrid {
-                start: -6.0,
-                stop: 6.0,
-                points: 25,
-            },
-            tv_lambda: LogGrid {
-                start: -6.0,
-                stop: 2.0,
-                points: 17,
-            },
-            tvera_pq: vec![4, 6, 8, 10, 15, 20],
-            tvokid_order: vec![2, 4, 6, 8, 10, 15],
-            tvokid_pq: vec![10, 20],
+            cosmic_lambda: CosmicGrid::default().lambda,
+            tv_lambda: TvGrid::default().lambda,
+            tvera_pq: TveraGrid::default().sizes,
+            tvokid_order: tvokid.observer_order,
+            tvokid_pq: tvokid.sizes,
+        }
+    }
+}
+
+impl TuningConfig {
+    pub fn cosmic(&self) -> CosmicGrid {
+        CosmicGrid {
+            lambda: self.cosmic_lambda,
+        }
+    }
+
+    pub fn tv(&self) -> TvGrid {
+        TvGrid {
+            lambda: self.tv_lambda,
+        }
+    }
+
+    pub fn tvera(&self) -> TveraGrid {
+        TveraGrid {
+            sizes: self.tvera_pq.clone(),
+        }
+    }
+
+    pub fn tvokid(&self) -> TvokidGrid {
+        TvokidGrid {
+            observer_order: self.tvokid_order.clone(),
+            sizes: self.tvokid_pq.clone(),
         }
     }
 }

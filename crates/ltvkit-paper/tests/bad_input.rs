@@ -1,7 +1,8 @@
 //! Absurd sizes in a configuration are errors naming the setting, never an allocation abort, a
 //! capacity-overflow panic or an integer overflow.
 
-use ltvkit_paper::config::{Config, LogGrid, MAX_GRID_POINTS, MAX_PLANT_NODES};
+use ltvkit::tune::{LogGrid, MAX_GRID_POINTS};
+use ltvkit_paper::config::{Config, MAX_PLANT_NODES};
 use ltvkit_paper::experiment::{generate_with, Split, MAX_DATASET_VALUES};
 use ltvkit_paper::plant::{Plant, Scenario};
 

@@ -1,6 +1,5 @@
-//! The model-based baselines run through the `Identifier` interface.
+//! The model-based baselines over the steps of a dataset.
 
-use ltvkit::identify::Identifier;
 use ltvkit::{Dataset, Trajectory};
 use ltvkit_paper::baseline::{baseline, Baseline, BaselineKind};
 use ltvkit_paper::config::Config;
@@ -9,14 +8,14 @@ use ltvkit_paper::plant::{Plant, Scenario};
 use nalgebra::DMatrix;
 
 #[test]
-fn identifier_returns_the_baseline_over_the_data_steps() {
+fn the_baseline_over_the_data_steps_is_the_plant_baseline() {
     let config = Config::default();
     for scenario in Scenario::ALL {
         let plant = Plant::new(scenario, &config.plant).unwrap();
         let data = generate(&config, scenario, Split::Validation).unwrap();
         for kind in BaselineKind::ALL {
             let id = Baseline::new(plant.clone(), kind);
-            assert_eq!(id.name(), kind.name());
+            assert_eq!(id.kind(), kind);
             assert_eq!(id.fit(&data).unwrap(), baseline(&plant, kind).unwrap());
         }
     }

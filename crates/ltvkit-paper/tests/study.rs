@@ -8,7 +8,7 @@ use ltvkit::progress::NoProgress;
 use ltvkit_paper::config::Config;
 use ltvkit_paper::experiment::{generate, Split};
 use ltvkit_paper::plant::Scenario;
-use ltvkit_paper::study::{quick_config, run_study, StudyResults};
+use ltvkit_paper::study::{quick_config, run_study, ModelId, StudyResults};
 
 fn short_config() -> Config {
     let mut c = quick_config(&Config::default());
@@ -25,19 +25,9 @@ fn every_scenario_has_every_model_and_the_cosmic_row_is_reproducible() {
     let config = short_config();
     let results = run(&config);
     assert_eq!(results.scenarios.len(), Scenario::ALL.len());
-    let keys = [
-        "cosmic",
-        "cosmic-single",
-        "tv",
-        "tvera",
-        "tvokid",
-        "lti",
-        "linearization",
-        "nominal-lti",
-    ];
     for s in &results.scenarios {
-        let found: Vec<&str> = s.models.iter().map(|m| m.key.as_str()).collect();
-        assert_eq!(found, keys, "{}", s.scenario);
+        let found: Vec<ModelId> = s.models.iter().map(|m| m.model).collect();
+        assert_eq!(found, ModelId::ALL, "{:?}", s.scenario);
         assert_eq!(s.time.len(), 401);
         assert_eq!(s.reference.len(), 401);
         assert_eq!(s.cosmic_sweep.len(), config.tuning.cosmic_lambda.points);
@@ -57,7 +47,7 @@ fn every_scenario_has_every_model_and_the_cosmic_row_is_reproducible() {
         .values()
         .into_iter()
         .map(|l| {
-            let m = stats.solve(&Lambda::Scalar(l), train.dt()).unwrap();
+            let m = stats.solve(&Lambda::Scalar(l), train.dt()).unwrap().model;
             (prediction_loss(&m, &validation).unwrap().mean, m)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -80,11 +70,15 @@ fn a_method_that_cannot_fit_is_recorded_not_fatal() {
     config.splits.ensemble.forced = 2;
     let results = run(&config);
     for s in &results.scenarios {
-        let tvera = s.models.iter().find(|m| m.key == "tvera").unwrap();
+        let tvera = s.models.iter().find(|m| m.model == ModelId::Tvera).unwrap();
         assert!(tvera.test_loss.is_none());
         let reason = tvera.failure.as_deref().unwrap();
         assert!(reason.contains("forced runs"), "{reason}");
-        let cosmic = s.models.iter().find(|m| m.key == "cosmic").unwrap();
+        let cosmic = s
+            .models
+            .iter()
+            .find(|m| m.model == ModelId::Cosmic)
+            .unwrap();
         assert!(cosmic.test_loss.is_some());
     }
 }

@@ -1,32 +1,27 @@
 //! The tuned COSMIC model against the linearization in closed loop (paper Table 2): tune λ on
 //! the validation split, design the LQR on the chosen model, track on the true plant.
 
-use ltvkit::identify::cosmic::CosmicParams;
+use ltvkit::identify::cosmic::{CosmicDiagnostics, CosmicParams, Lambda};
+use ltvkit::identify::{Cosmic, Method};
 use ltvkit::metrics::TrackingStats;
-use ltvkit::tune::{tune, TuneResult};
-use ltvkit::Identifier;
+use ltvkit::tune::{tune, Tuned};
 use ltvkit_paper::config::Config;
 use ltvkit_paper::experiment::{generate, Split};
 use ltvkit_paper::plant::{Plant, Scenario};
 use ltvkit_paper::tracking::{track, Tracking};
 
-fn tuned_cosmic(config: &Config, scenario: Scenario) -> TuneResult<f64> {
+fn tuned_cosmic(config: &Config, scenario: Scenario) -> Tuned<CosmicParams, CosmicDiagnostics> {
     let train = generate(config, scenario, Split::Train).unwrap();
     let validation = generate(config, scenario, Split::Validation).unwrap();
-    let grid = config.tuning.cosmic_lambda.values();
-    tune(
-        &grid,
-        |&lambda| CosmicParams { lambda }.check()?.fit(&train),
-        &validation,
-    )
-    .unwrap()
+    let grid = Cosmic::grid(&CosmicParams::default(), &config.tuning.cosmic());
+    tune::<Cosmic>(&grid, &train, &validation).unwrap()
 }
 
 fn compare(scenario: Scenario) -> (f64, Tracking, Tracking, Tracking) {
     let config = Config::default();
     let plant = Plant::new(scenario, &config.plant).unwrap();
     let tuned = tuned_cosmic(&config, scenario);
-    let cosmic = track(&plant, &tuned.model, &config.control, config.seed).unwrap();
+    let cosmic = track(&plant, &tuned.fit().model, &config.control, config.seed).unwrap();
     let linear = track(
         &plant,
         &plant.linearization().unwrap(),
@@ -41,7 +36,10 @@ fn compare(scenario: Scenario) -> (f64, Tracking, Tracking, Tracking) {
         config.seed,
     )
     .unwrap();
-    (tuned.params, cosmic, linear, lti)
+    let Lambda::Scalar(lambda) = tuned.params().lambda else {
+        unreachable!("the grid is scalar")
+    };
+    (lambda, cosmic, linear, lti)
 }
 
 fn line(name: &str, s: &TrackingStats) -> String {

@@ -11,7 +11,7 @@ use std::fmt;
 use divan::counter::ItemsCount;
 use divan::Bencher;
 use ltvkit::identify::cosmic::{Cosmic, CosmicStats, CosmicWorkspace, Lambda};
-use ltvkit::Identifier;
+use ltvkit::prelude::*;
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -110,14 +110,14 @@ fn fit(bencher: Bencher, case: Case) {
         .bench(|| cosmic.fit(&data).unwrap());
 }
 
-/// Statistics into fresh memory, then solved inside them ([`CosmicStats::into_model`]).
+/// Statistics into fresh memory, then solved inside them ([`CosmicStats::into_fit`]).
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit_in_place(bencher: Bencher, case: Case) {
     let data = dataset(case);
     bencher.counter(ItemsCount::new(case.steps)).bench(|| {
         CosmicStats::from_dataset(&data)
             .unwrap()
-            .into_model(&Lambda::Scalar(1.0), 0.01)
+            .into_fit(&Lambda::Scalar(1.0), 0.01)
             .unwrap()
     });
 }
@@ -145,7 +145,9 @@ fn fit_reuse(bencher: Bencher, case: Case) {
 #[divan::bench(args = cases(), sample_count = 10)]
 fn sweep25(bencher: Bencher, case: Case) {
     let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
-    let lambdas: Vec<f64> = (0..25).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect();
+    let lambdas: Vec<Lambda> = (0..25)
+        .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
+        .collect();
     bencher
         .counter(ItemsCount::new(case.steps))
         .bench(|| stats.sweep(&lambdas, 0.01));
@@ -156,8 +158,10 @@ fn sweep25(bencher: Bencher, case: Case) {
 #[divan::bench(args = cases(), sample_count = 10)]
 fn sweep25_reduced(bencher: Bencher, case: Case) {
     let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
-    let lambdas: Vec<f64> = (0..25).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect();
+    let lambdas: Vec<Lambda> = (0..25)
+        .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
+        .collect();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench(|| stats.sweep_with(&lambdas, 0.01, |_, m| m.horizon()));
+        .bench(|| stats.sweep_with(&lambdas, 0.01, |_, fit| fit.model.horizon()));
 }

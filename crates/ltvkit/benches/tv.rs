@@ -11,8 +11,8 @@ use std::sync::OnceLock;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SupportedConeT};
 use divan::Bencher;
-use ltvkit::identify::tv::{self, DifferenceOrder, Tv, TvParams};
-use ltvkit::{Dataset, Trajectory};
+use ltvkit::identify::tv::{self, DifferenceOrder, Tv, TvParams, TvStatus};
+use ltvkit::prelude::*;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -200,8 +200,9 @@ fn report() {
     let f_tight = tv::objective(data, &c_tight, LAMBDA, DifferenceOrder::First).unwrap();
     let f_admm = Tv::new(params(LAMBDA, 1e-6))
         .unwrap()
-        .solve(data)
+        .fit(data)
         .unwrap()
+        .diagnostics
         .objective;
     let f_ref = f_tight.min(f_admm);
     let rel = |f: f64| (f - f_ref).abs() / f_ref;
@@ -214,14 +215,14 @@ fn report() {
     eprintln!("  clarabel (default tolerances): |f - f_ref|/f_ref = {clarabel_err:.2e}");
     let mut admm_err: f64 = 0.0;
     for tol in [1e-2, 1e-3, 1e-6] {
-        let f = Tv::new(params(LAMBDA, tol)).unwrap().solve(data).unwrap();
-        admm_err = admm_err.max(rel(f.objective));
+        let f = Tv::new(params(LAMBDA, tol)).unwrap().fit(data).unwrap();
+        admm_err = admm_err.max(rel(f.diagnostics.objective));
         eprintln!(
             "  ADMM tol {tol:e}: {} iterations, {} factorizations, certified {}, |f - f_ref|/f_ref = {:.2e}",
-            f.iterations,
-            f.factorizations,
-            f.certified,
-            rel(f.objective)
+            f.diagnostics.iterations,
+            f.diagnostics.factorizations,
+            (f.diagnostics.status == TvStatus::Certified),
+            rel(f.diagnostics.objective)
         );
     }
     let ms = |t: Option<f64>| t.map_or("n/a".to_string(), |t| format!("{:.2} ms", t * 1e3));
@@ -240,7 +241,7 @@ fn report() {
     for tol in [1e-2, 1e-6] {
         let tv = Tv::new(params(LAMBDA, tol)).unwrap();
         let t = cpu_time_per_call(|| {
-            tv.solve(data).unwrap();
+            tv.fit(data).unwrap();
         });
         let ratio = match (cl, t) {
             (Some(c), Some(t)) => format!("{:.1}x", c / t),
@@ -253,24 +254,30 @@ fn report() {
     }
     let grid = grid();
     let sweep_params = params(1.0, 1e-6);
-    let sweep = tv::sweep_fits(data, &grid, &sweep_params);
-    let warm: usize = sweep.iter().map(|r| r.as_ref().unwrap().iterations).sum();
+    let sweep = tv::sweep(data, &grid, &sweep_params);
+    let warm: usize = sweep
+        .iter()
+        .map(|r| r.as_ref().unwrap().diagnostics.iterations)
+        .sum();
     let cold_fits: Vec<_> = grid
         .iter()
-        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap())
+        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().fit(data).unwrap())
         .collect();
-    let cold: usize = cold_fits.iter().map(|f| f.iterations).sum();
+    let cold: usize = cold_fits.iter().map(|f| f.diagnostics.iterations).sum();
     let worst = sweep
         .iter()
         .zip(&cold_fits)
-        .map(|(w, c)| (w.as_ref().unwrap().objective - c.objective).abs() / c.objective.abs())
+        .map(|(w, c)| {
+            (w.as_ref().unwrap().diagnostics.objective - c.diagnostics.objective).abs()
+                / c.diagnostics.objective.abs()
+        })
         .fold(0.0, f64::max);
     let t_warm = cpu_time_per_call(|| {
         tv::sweep(data, &grid, &sweep_params);
     });
     let t_cold = cpu_time_per_call(|| {
         for &l in &grid {
-            Tv::new(params(l, 1e-6)).unwrap().solve(data).unwrap();
+            Tv::new(params(l, 1e-6)).unwrap().fit(data).unwrap();
         }
     });
     let speedup = match (t_warm, t_cold) {
@@ -288,7 +295,7 @@ fn report() {
 fn admm_single_trajectory(bencher: Bencher) {
     let data = dataset();
     let tv = Tv::new(params(LAMBDA, 1e-6)).unwrap();
-    bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
+    bencher.bench(|| tv.fit(divan::black_box(data)).unwrap());
 }
 
 /// Looser tolerances (the objective error of each is printed by the report).
@@ -296,7 +303,7 @@ fn admm_single_trajectory(bencher: Bencher) {
 fn admm_single_trajectory_tol(bencher: Bencher, tol: f64) {
     let data = dataset();
     let tv = Tv::new(params(LAMBDA, tol)).unwrap();
-    bencher.bench(|| tv.solve(divan::black_box(data)).unwrap());
+    bencher.bench(|| tv.fit(divan::black_box(data)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
@@ -316,7 +323,7 @@ fn admm_sweep_17_cold(bencher: Bencher) {
             .map(|&l| {
                 Tv::new(params(l, 1e-6))
                     .unwrap()
-                    .solve(divan::black_box(data))
+                    .fit(divan::black_box(data))
             })
             .collect::<Vec<_>>()
     });

@@ -6,7 +6,7 @@
 use divan::Bencher;
 use ltvkit::identify::tvera::TveraParams;
 use ltvkit::identify::tvokid::TvokidParams;
-use ltvkit::{Dataset, Identifier, LtvModel, Trajectory};
+use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -14,6 +14,25 @@ use rand_distr::StandardNormal;
 
 fn main() {
     divan::main();
+}
+
+/// p = q = 10 (the sizes of the module header), order from the data (2).
+fn tvera_params() -> TveraParams {
+    TveraParams {
+        future_steps: 10,
+        past_steps: 10,
+        ..TveraParams::default()
+    }
+}
+
+/// p = q = o = 10, order from the data (2).
+fn tvokid_params() -> TvokidParams {
+    TvokidParams {
+        future_steps: 10,
+        past_steps: 10,
+        observer_order: 10,
+        ..TvokidParams::default()
+    }
 }
 
 fn oscillator(horizon: usize) -> LtvModel {
@@ -58,27 +77,27 @@ fn ensemble(forced: usize, free: usize, horizon: usize) -> Dataset {
 #[divan::bench(sample_count = 10)]
 fn tvera_80_runs_n1000(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
-    let tvera = TveraParams::default().check().unwrap();
+    let tvera = tvera_params().check().unwrap();
     bencher.bench(|| tvera.fit(divan::black_box(&data)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
 fn tvokid_tvera_80_runs_n1000(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
-    let tvokid = TvokidParams::default().check().unwrap();
+    let tvokid = tvokid_params().check().unwrap();
     bencher.bench(|| tvokid.fit(divan::black_box(&data)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
 fn direct_markov_only(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
-    let tvera = TveraParams::default().check().unwrap();
+    let tvera = tvera_params().check().unwrap();
     bencher.bench(|| tvera.markov_parameters(divan::black_box(&data)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
 fn tvokid_markov_only(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
-    let tvokid = TvokidParams::default().check().unwrap();
+    let tvokid = tvokid_params().check().unwrap();
     bencher.bench(|| tvokid.markov_parameters(divan::black_box(&data)).unwrap());
 }

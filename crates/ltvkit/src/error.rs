@@ -47,6 +47,18 @@ pub enum Error {
     /// An invalid configuration.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// No point of a tuning grid gave a finite validation loss; one reason per point.
+    #[error("tuning: none of the {} grid points gave a finite validation loss ({})", reasons.len(), numbered(reasons))]
+    TuningFailed { reasons: Vec<String> },
+}
+
+fn numbered(reasons: &[String]) -> String {
+    let parts: Vec<String> = reasons
+        .iter()
+        .enumerate()
+        .map(|(i, r)| format!("point {i}: {r}"))
+        .collect();
+    parts.join("; ")
 }
 
 fn at_step(step: Option<usize>) -> String {

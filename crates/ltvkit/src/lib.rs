@@ -15,7 +15,13 @@ pub mod model;
 pub mod progress;
 pub mod tune;
 
+/// The traits and types most code needs in scope: `use ltvkit::prelude::*;`.
+pub mod prelude {
+    pub use crate::identify::{Fit, Method, Params};
+    pub use crate::{Dataset, Error, LtvModel, Result, Trajectory};
+}
+
 pub use data::{Dataset, Trajectory};
 pub use error::{Error, Result};
-pub use identify::{Identifier, Method};
+pub use identify::{Fit, Method, Params, Registry};
 pub use model::LtvModel;

@@ -1,134 +1,184 @@
-//! Hyperparameter search: fit every grid point (in parallel), score each fitted model by its
-//! trajectory prediction loss on the validation set, keep the best (DESIGN.md section 5).
+//! Hyperparameter search: fit every grid point, score each fitted model by its trajectory
+//! prediction loss on the validation set, keep the best.
 //!
-//! The fitted model of the chosen point is returned as is (nothing is refitted), so it is the one
-//! evaluated on the test set. Results are collected in grid order and the choice is a sequential
-//! scan, so the outcome does not depend on the number of threads.
+//! The grid is fitted by the method itself ([`Method::fit_grid`]: COSMIC solves every λ on one
+//! set of statistics, LTVModels warm-starts along λ), so the study, the command line and the
+//! bindings tune alike. The fit of the chosen point is returned as is (nothing is refitted), so
+//! it is the one evaluated on test data. Results are kept in grid order and the choice is a
+//! sequential scan, so the outcome does not depend on the number of threads.
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
+use crate::identify::{Fit, Method};
 use crate::metrics::{prediction_loss, PredictionLoss};
-use crate::model::LtvModel;
+
+/// A logarithmic grid `10^start ..= 10^stop` with `points` values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogGrid {
+    pub start: f64,
+    pub stop: f64,
+    pub points: usize,
+}
+
+/// The most points a grid may have: every point is a fit, and far fewer resolve a validation
+/// loss curve (the default λ grids have 25 and 17).
+pub const MAX_GRID_POINTS: usize = 10_000;
+
+impl LogGrid {
+    /// Checks finite bounds and 1 to [`MAX_GRID_POINTS`] points; `name` names the grid in errors.
+    pub fn validate(&self, name: &str) -> Result<()> {
+        if !(self.start.is_finite() && self.stop.is_finite()) {
+            return Err(Error::param(
+                name,
+                format!(
+                    "the log10 bounds must be finite, got start = {} and stop = {}",
+                    self.start, self.stop
+                ),
+            ));
+        }
+        if self.points == 0 || self.points > MAX_GRID_POINTS {
+            return Err(Error::param(
+                format!("{name}.points"),
+                format!(
+                    "must be between 1 and the limit of {MAX_GRID_POINTS}, got {}",
+                    self.points
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn values(&self) -> Vec<f64> {
+        match self.points {
+            0 => vec![],
+            1 => vec![10f64.powf(self.start)],
+            n => (0..n)
+                .map(|i| {
+                    10f64.powf(self.start + (self.stop - self.start) * i as f64 / (n - 1) as f64)
+                })
+                .collect(),
+        }
+    }
+}
+
+/// A fit and its loss on the validation set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scored<D> {
+    pub fit: Fit<D>,
+    pub validation: PredictionLoss,
+}
 
 /// One evaluated grid point.
 #[derive(Debug, Clone, PartialEq)]
-pub struct GridPoint<P> {
+pub struct GridPoint<P, D> {
     pub params: P,
-    /// Mean validation prediction loss; +inf when the fit failed or the model diverged.
-    pub loss: f64,
-    /// The full validation loss, or the message of the error that stopped the fit or scoring.
-    pub outcome: std::result::Result<PredictionLoss, String>,
+    /// The fit and its validation loss, or the error that stopped the fit or the scoring.
+    pub outcome: Result<Scored<D>>,
 }
 
-impl<P> GridPoint<P> {
-    /// True when the point was fitted and scored (its loss may still be +inf if it diverged).
-    pub fn succeeded(&self) -> bool {
-        self.outcome.is_ok()
+impl<P, D> GridPoint<P, D> {
+    /// Mean validation loss; +inf when the fit failed or the model diverged.
+    pub fn loss(&self) -> f64 {
+        match &self.outcome {
+            Ok(scored) => scored.validation.mean,
+            Err(_) => f64::INFINITY,
+        }
     }
 }
 
-/// Every grid point's loss (in grid order, for plots) and the chosen point with its model.
+/// Every grid point (in grid order, for plots) and which one was chosen.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TuneResult<P> {
-    pub points: Vec<GridPoint<P>>,
-    /// Index of the chosen point in `points`.
+pub struct Tuned<P, D> {
+    pub points: Vec<GridPoint<P, D>>,
+    /// Index of the chosen point in `points`: the smallest mean validation loss, the first
+    /// in grid order on ties.
     pub best: usize,
-    /// The chosen point's parameters.
-    pub params: P,
-    /// The model fitted at the chosen point.
-    pub model: LtvModel,
 }
 
-impl<P> TuneResult<P> {
-    /// The chosen point's mean validation loss.
-    pub fn best_loss(&self) -> f64 {
-        self.points[self.best].loss
+impl<P, D> Tuned<P, D> {
+    fn chosen(&self) -> &Scored<D> {
+        match &self.points[self.best].outcome {
+            Ok(scored) => scored,
+            Err(_) => unreachable!("the chosen point has a finite loss, hence a fit"),
+        }
+    }
+
+    /// The chosen point's parameters.
+    pub fn params(&self) -> &P {
+        &self.points[self.best].params
+    }
+
+    /// The fit at the chosen point.
+    pub fn fit(&self) -> &Fit<D> {
+        &self.chosen().fit
+    }
+
+    /// The chosen point's validation loss.
+    pub fn validation(&self) -> &PredictionLoss {
+        &self.chosen().validation
+    }
+
+    /// The fit at the chosen point, moved out.
+    pub fn into_fit(mut self) -> Fit<D> {
+        match self.points.swap_remove(self.best).outcome {
+            Ok(scored) => scored.fit,
+            Err(_) => unreachable!("the chosen point has a finite loss, hence a fit"),
+        }
     }
 }
 
-/// Fits `fit(point)` for every point of `grid` in parallel, scores it with
-/// [`prediction_loss`] on `validation`, and chooses the smallest mean loss (ties: the first in
-/// grid order). Fails if the grid is empty or no point gives a finite loss; the error then names
-/// each point's failure.
-pub fn tune<P, F>(grid: &[P], fit: F, validation: &Dataset) -> Result<TuneResult<P>>
-where
-    P: Clone + Send + Sync,
-    F: Fn(&P) -> Result<LtvModel> + Sync,
-{
+/// Fits `grid` on `train` with the method's own [`Method::fit_grid`], scores every model with
+/// [`prediction_loss`] on `validation` (in parallel), and chooses the smallest mean loss.
+/// Fails if the grid is empty or no point gives a finite loss; the error then names each
+/// point's failure.
+pub fn tune<M: Method>(
+    grid: &[M::Params],
+    train: &Dataset,
+    validation: &Dataset,
+) -> Result<Tuned<M::Params, M::Diagnostics>> {
     if grid.is_empty() {
         return Err(Error::param("tuning grid", "has no points"));
     }
-    let evaluated: Vec<(GridPoint<P>, Option<LtvModel>)> = grid
+    let fits = M::fit_grid(grid, train);
+    let points: Vec<GridPoint<M::Params, M::Diagnostics>> = grid
         .par_iter()
-        .map(|params| {
-            let scored = fit(params).and_then(|model| {
-                let loss = prediction_loss(&model, validation)?;
-                Ok((model, loss))
-            });
-            match scored {
-                Ok((model, loss)) => (
-                    GridPoint {
-                        params: params.clone(),
-                        loss: loss.mean,
-                        outcome: Ok(loss),
-                    },
-                    Some(model),
-                ),
-                Err(err) => (
-                    GridPoint {
-                        params: params.clone(),
-                        loss: f64::INFINITY,
-                        outcome: Err(err.to_string()),
-                    },
-                    None,
-                ),
-            }
+        .zip(fits)
+        .map(|(params, fit)| GridPoint {
+            params: params.clone(),
+            outcome: fit.and_then(|fit| {
+                let validation = prediction_loss(&fit.model, validation)?;
+                Ok(Scored { fit, validation })
+            }),
         })
         .collect();
-
     let mut best: Option<usize> = None;
-    for (i, (point, _)) in evaluated.iter().enumerate() {
+    for (i, point) in points.iter().enumerate() {
         let better = match best {
-            None => point.loss.is_finite(),
-            Some(b) => point.loss < evaluated[b].0.loss,
+            None => point.loss().is_finite(),
+            Some(b) => point.loss() < points[b].loss(),
         };
         if better {
             best = Some(i);
         }
     }
-    let Some(best) = best else {
-        let reasons: Vec<String> = evaluated
-            .iter()
-            .enumerate()
-            .map(|(i, (point, _))| match &point.outcome {
-                Ok(loss) => format!(
-                    "point {i}: model diverged on {} of {} validation trajectories",
-                    loss.diverged,
-                    loss.per_trajectory.len()
-                ),
-                Err(msg) => format!("point {i}: {msg}"),
-            })
-            .collect();
-        return Err(Error::Numerical(format!(
-            "tuning: none of the {} grid points gave a finite validation loss ({})",
-            grid.len(),
-            reasons.join("; ")
-        )));
-    };
-    let mut points = Vec::with_capacity(evaluated.len());
-    let mut model = None;
-    for (i, (point, fitted)) in evaluated.into_iter().enumerate() {
-        if i == best {
-            model = fitted;
-        }
-        points.push(point);
+    match best {
+        Some(best) => Ok(Tuned { points, best }),
+        None => Err(Error::TuningFailed {
+            reasons: points
+                .iter()
+                .map(|point| match &point.outcome {
+                    Ok(scored) => format!(
+                        "model diverged on {} of {} validation trajectories",
+                        scored.validation.diverged,
+                        scored.validation.per_trajectory.len()
+                    ),
+                    Err(e) => e.to_string(),
+                })
+                .collect(),
+        }),
     }
-    Ok(TuneResult {
-        params: points[best].params.clone(),
-        model: model.expect("the chosen point has a finite loss, hence a fitted model"),
-        points,
-        best,
-    })
 }

@@ -4,7 +4,7 @@
 use ltvkit::identify::tv::{self, TvParams, MAX_ANDERSON_MEMORY};
 use ltvkit::identify::tvera::TveraParams;
 use ltvkit::identify::tvokid::TvokidParams;
-use ltvkit::{Dataset, Identifier, Trajectory};
+use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 
 fn message<T: std::fmt::Debug>(r: ltvkit::Result<T>) -> String {
@@ -56,22 +56,22 @@ fn anderson_memory_is_bounded_before_anything_is_allocated() {
 fn huge_hankel_sizes_fail_the_data_checks_without_overflow() {
     let data = small_ensemble();
     let tvera = TveraParams {
-        p: usize::MAX,
-        q: usize::MAX,
+        future_steps: usize::MAX,
+        past_steps: usize::MAX,
         ..TveraParams::default()
     };
     let err = message(tvera.check().and_then(|t| t.fit(&data)));
     assert!(
-        err.contains("has 5 steps") && err.contains("p + q + 1"),
+        err.contains("has 5 steps") && err.contains("future_steps + past_steps + 1"),
         "{err}"
     );
     let tvokid = TvokidParams {
-        p: usize::MAX,
-        q: 2,
+        future_steps: usize::MAX,
+        past_steps: 2,
         ..TvokidParams::default()
     };
     let err = message(tvokid.check().and_then(|t| t.fit(&data)));
-    assert!(err.contains("p + q + 1"), "{err}");
+    assert!(err.contains("future_steps + past_steps + 1"), "{err}");
 }
 
 #[test]

@@ -220,7 +220,7 @@ fn bad_shapes_and_values_are_errors() {
 
 /// The fused factor-and-solve of the system with flat Gram blocks `gram`, right-hand side
 /// `rhs` (`n` blocks of `d x m`), scale `scale` and weights `w`: the factorization kept and the
-/// solution.
+/// solution. Checks the energy it returns against `Xᵀ (s B)` from the solution.
 fn fused_solve(
     (d, n, m): (usize, usize, usize),
     gram: &[f64],
@@ -239,9 +239,14 @@ fn fused_solve(
     };
     let mut solution = vec![f64::NAN; n * d * m];
     let mut factor = BlockTridiag::empty();
-    factor
+    let energy = factor
         .refactor_solve_laplacian(&system, &mut solution, &mut Default::default())
         .unwrap();
+    let direct: f64 = solution.iter().zip(rhs).map(|(x, b)| x * scale * b).sum();
+    assert!(
+        (energy - direct).abs() <= 1e-10 * direct.abs().max(1e-300),
+        "energy {energy} vs Xᵀ(sB) {direct}"
+    );
     (factor, solution)
 }
 
@@ -270,7 +275,7 @@ fn fused_factor_solve_equals_factor_then_solve() {
         assert_eq!(fused, separate, "d={d} n={n}");
         // Solved in place: pivots over the Gram blocks, solution over the right-hand side.
         let (mut gram_in_place, mut in_place) = (flat.clone(), rhs_flat.clone());
-        BlockTridiag::solve_laplacian_in_place(
+        let energy = BlockTridiag::solve_laplacian_in_place(
             d,
             n,
             m,
@@ -282,6 +287,15 @@ fn fused_factor_solve_equals_factor_then_solve() {
         )
         .unwrap();
         assert_eq!(in_place, separate, "in place, d={d} n={n}");
+        let direct: f64 = in_place
+            .iter()
+            .zip(&rhs_flat)
+            .map(|(x, b)| x * 0.5 * b)
+            .sum();
+        assert!(
+            (energy - direct).abs() <= 1e-10 * direct.abs(),
+            "d={d} n={n}"
+        );
         // The kept factorization solves further right-hand sides.
         let mut again: Vec<f64> = half_rhs.iter().flat_map(|b| b.iter().copied()).collect();
         factor.solve_flat_in_place(&mut again, m, &mut factor.workspace(m));
@@ -336,7 +350,7 @@ fn tiled_solve_equals_fused_solve() {
             rhs: &rhs,
         };
         let (mut inverses, mut tiled) = (vec![0.0; n * d * d], vec![f64::NAN; n * d * m]);
-        let filled = BlockTridiag::solve_laplacian_tiles(
+        let (filled, energy) = BlockTridiag::solve_laplacian_tiles(
             d,
             n,
             m,
@@ -349,6 +363,11 @@ fn tiled_solve_equals_fused_solve() {
         )
         .unwrap();
         assert_eq!(tiled, fused, "d={d} n={n}");
+        let direct: f64 = tiled.iter().zip(&rhs).map(|(x, b)| x * 0.25 * b).sum();
+        assert!(
+            (energy - direct).abs() <= 1e-10 * direct.abs(),
+            "d={d} n={n}"
+        );
         let mut all: Vec<usize> = filled.concat();
         all.sort_unstable();
         assert_eq!(all, (0..n).collect::<Vec<_>>(), "d={d} n={n}");

@@ -6,7 +6,7 @@ use ltvkit::identify::cosmic::{
     regularizer, Cosmic, CosmicParams, CosmicStats, CosmicWorkspace, Lambda,
 };
 use ltvkit::identify::lti::LtiParams;
-use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
+use ltvkit::prelude::*;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use rand::seq::SliceRandom;
@@ -167,15 +167,24 @@ proptest! {
             prop_assert_eq!(result.unwrap_err(), Error::RankDeficient { rank: samples, needed: d, step: None });
             return Ok(());
         }
-        let model = result.unwrap();
+        let fit = result.unwrap();
+        let model = &fit.model;
         prop_assert_eq!(model.horizon(), n);
-        prop_assert_eq!(&stats.into_model(&lambda, DT).unwrap(), &model, "in-place solve differs");
+        prop_assert_eq!(&stats.clone().into_fit(&lambda, DT).unwrap(), &fit, "in-place solve differs");
+        // The cost terms from the solve's energy equal those evaluated on the statistics.
+        let cost = stats.cost(model, &lambda).unwrap();
+        let got = fit.diagnostics.cost;
+        let scale = (0..n).map(|k| stats.target_sq(k)).sum::<f64>() / n as f64;
+        prop_assert!((got.fidelity - cost.fidelity).abs() <= 1e-12 * scale, "fidelity {} vs {}", got.fidelity, cost.fidelity);
+        prop_assert!((got.regularizer - cost.regularizer).abs() <= 1e-12 * cost.regularizer.max(1e-300));
+        prop_assert!((got.penalty - cost.penalty).abs() <= 1e-12 * cost.penalty.max(1e-300));
+        prop_assert_eq!(&fit.diagnostics.lambda, &lambda);
         let (h, g) = dense_normal_equations(&data, &weights);
         let dense = h.lu().solve(&g).unwrap();
-        let err = (unknown_vector(&model) - &dense).norm() / dense.norm();
+        let err = (unknown_vector(model) - &dense).norm() / dense.norm();
         prop_assert!(err < 1e-9, "relative error to dense solve {err:e}");
 
-        let grad = block_norm(&gradient(&data, &model, &weights));
+        let grad = block_norm(&gradient(&data, model, &weights));
         let grad0 = block_norm(&gradient(&data, &zero_model(p, q, n), &weights));
         prop_assert!(grad < 1e-9 * grad0, "gradient {grad:e} vs {grad0:e} at zero");
     }
@@ -247,7 +256,7 @@ fn noise_free_data_recovers_the_system() {
                 })
                 .find(|(_, data)| worst_step_condition(data) < 1e4)
                 .unwrap_or_else(|| panic!("no well-excited draw for p={p} q={q} L={runs}"));
-            let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap();
+            let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap().model;
             let err = model_distance(&model, &truth);
             assert!(err < 1e-6, "p={p} q={q} L={runs}: {err:e}");
         }
@@ -272,12 +281,15 @@ fn input_free_data_recover_the_autonomous_system() {
         let truth = LtvModel::new(a, vec![DMatrix::zeros(2, 0); n], DT).unwrap();
         let data = simulate(&mut rng, &truth, 5);
         assert!(worst_step_condition(&data) < 1e4);
-        let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap();
+        let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap().model;
         assert_eq!(model.n_inputs(), 0);
         let err = model_distance(&model, &truth);
         assert!(err < 1e-6, "N={n}: {err:e}");
         let stats = CosmicStats::from_dataset(&data).unwrap();
-        assert_eq!(model, stats.solve(&Lambda::Scalar(1e-10), DT).unwrap());
+        assert_eq!(
+            model,
+            stats.solve(&Lambda::Scalar(1e-10), DT).unwrap().model
+        );
     }
 }
 
@@ -328,12 +340,13 @@ fn huge_lambda_is_time_invariant_least_squares() {
     for (seed, p, q) in [(1, 2, 1), (2, 4, 2), (3, 1, 3)] {
         let data = random_dataset(seed, p, q, 60, 6);
         let stats = CosmicStats::from_dataset(&data).unwrap();
-        let cosmic = stats.solve(&Lambda::Scalar(1e12), DT).unwrap();
+        let cosmic = stats.solve(&Lambda::Scalar(1e12), DT).unwrap().model;
         let lti = LtiParams::default()
             .check()
             .unwrap()
-            .solve_model(&stats, DT)
-            .unwrap();
+            .solve_fit(&stats, DT)
+            .unwrap()
+            .model;
         let err = model_distance(&cosmic, &lti);
         assert!(err < 1e-6, "seed {seed}: {err:e}");
     }
@@ -384,11 +397,11 @@ fn merged_shards_equal_the_whole() {
 #[test]
 fn permuting_trajectories_changes_nothing() {
     let data = random_dataset(9, 2, 1, 300, 12);
-    let model = Cosmic::new(0.3).unwrap().fit(&data).unwrap();
+    let model = Cosmic::new(0.3).unwrap().fit(&data).unwrap().model;
     let mut shuffled = data.trajectories().to_vec();
     shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(3));
     let permuted = Dataset::new(shuffled, DT, 0.0).unwrap();
-    let other = Cosmic::new(0.3).unwrap().fit(&permuted).unwrap();
+    let other = Cosmic::new(0.3).unwrap().fit(&permuted).unwrap().model;
     assert!(model_distance(&other, &model) < 1e-12);
 }
 
@@ -408,9 +421,9 @@ fn zero_input_single_trajectory_is_rank_deficient() {
     assert_eq!(Cosmic::new(1.0).unwrap().fit(&data).unwrap_err(), expected);
     let stats = CosmicStats::from_dataset(&data).unwrap();
     assert_eq!(stats.span_rank(), 2);
-    let in_place = stats.clone().into_model(&Lambda::Scalar(1.0), DT);
+    let in_place = stats.clone().into_fit(&Lambda::Scalar(1.0), DT);
     assert_eq!(in_place.unwrap_err(), expected);
-    for r in stats.sweep(&[1e-3, 1.0], DT) {
+    for r in stats.sweep(&[Lambda::Scalar(1e-3), Lambda::Scalar(1.0)], DT) {
         assert_eq!(r.unwrap_err(), expected);
     }
     assert_eq!(
@@ -445,7 +458,7 @@ fn cost_terms_match_the_raw_data() {
     let stats = CosmicStats::from_dataset(&data).unwrap();
     let weights = random_weights(&mut ChaCha8Rng::seed_from_u64(2), 70);
     let lambda = Lambda::PerStep(weights.clone());
-    let model = stats.solve(&lambda, DT).unwrap();
+    let model = stats.solve(&lambda, DT).unwrap().model;
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     let perturbed = LtvModel::new(
         (0..model.horizon())
@@ -497,62 +510,81 @@ fn cost_terms_match_the_raw_data() {
 fn sweep_equals_individual_solves_in_order() {
     let data = random_dataset(31, 2, 1, 400, 4);
     let stats = CosmicStats::from_dataset(&data).unwrap();
-    let lambdas: Vec<f64> = (0..25).map(|i| 10f64.powf(-6.0 + 0.5 * i as f64)).collect();
+    let lambdas: Vec<Lambda> = (0..25)
+        .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
+        .collect();
     let sweep = stats.sweep(&lambdas, DT);
     assert_eq!(sweep.len(), 25);
     let mut last: Option<(f64, f64)> = None;
     for (l, r) in lambdas.iter().zip(&sweep) {
-        let model = r.as_ref().unwrap();
-        assert_eq!(model, &stats.solve(&Lambda::Scalar(*l), DT).unwrap());
+        let fit = r.as_ref().unwrap();
+        assert_eq!(fit, &stats.solve(l, DT).unwrap());
         // Regularized least squares: the data term grows and the variation shrinks with λ.
-        let cost = stats.cost(model, &Lambda::Scalar(*l)).unwrap();
+        let cost = stats.cost(&fit.model, l).unwrap();
         if let Some((fid, reg)) = last {
             assert!(
                 cost.fidelity >= fid * (1.0 - 1e-9),
-                "fidelity not monotone at λ={l}"
+                "fidelity not monotone at λ={l:?}"
             );
             assert!(
                 cost.regularizer <= reg * (1.0 + 1e-6) + 1e-300,
-                "variation not monotone at λ={l}"
+                "variation not monotone at λ={l:?}"
             );
         }
         last = Some((cost.fidelity, cost.regularizer));
     }
-    let summaries = stats.sweep_with(&lambdas, DT, |l, m| {
-        (l, m.a(7).clone_owned(), regularizer(&m))
+    let summaries = stats.sweep_with(&lambdas, DT, |l, fit| {
+        (
+            l.clone(),
+            fit.model.a(7).clone_owned(),
+            regularizer(&fit.model),
+        )
     });
     for ((l, r), s) in lambdas.iter().zip(&sweep).zip(&summaries) {
         let (sl, a7, reg) = s.as_ref().unwrap();
-        let model = r.as_ref().unwrap();
+        let model = &r.as_ref().unwrap().model;
         assert_eq!(
             (sl, a7, *reg),
             (l, &model.a(7).clone_owned(), regularizer(model))
         );
     }
-    let mixed = stats.sweep(&[1.0, -1.0, f64::NAN], DT);
+    let mixed = stats.sweep(&[1.0.into(), (-1.0).into(), f64::NAN.into()], DT);
     assert!(mixed[0].is_ok());
     assert!(matches!(mixed[1], Err(Error::InvalidParameter { .. })));
     assert!(matches!(mixed[2], Err(Error::InvalidParameter { .. })));
 }
 
 #[test]
-fn identifier_contract() {
+fn method_contract() {
     let data = random_dataset(41, 2, 1, 100, 3);
-    let cosmic = CosmicParams { lambda: 0.01 }.check().unwrap();
-    assert_eq!(cosmic.name(), "cosmic");
-    assert_eq!(cosmic.hyperparameters(), "lambda=1e-2");
-    assert_eq!(CosmicParams::default().lambda, 1.0);
-    let model = cosmic.fit(&data).unwrap();
+    let params = CosmicParams {
+        lambda: Lambda::Scalar(0.01),
+    };
+    let cosmic = params.check().unwrap();
+    assert_eq!(Cosmic::NAME, "cosmic");
+    assert_eq!(Cosmic::describe(&params), "lambda=1e-2");
+    assert_eq!(CosmicParams::default().lambda, Lambda::Scalar(0.1));
+    let fit = cosmic.fit(&data).unwrap();
     let stats = CosmicStats::from_dataset(&data).unwrap();
-    assert_eq!(model, stats.solve(&Lambda::Scalar(0.01), DT).unwrap());
-    assert_eq!(model.dt(), DT);
-    assert_eq!(model.horizon(), 100);
+    assert_eq!(fit, stats.solve(&Lambda::Scalar(0.01), DT).unwrap());
+    assert_eq!(fit.model.dt(), DT);
+    assert_eq!(fit.model.horizon(), 100);
+    // Per-step λ through the parameters, and the serde form: a number or an array.
+    let per_step: CosmicParams =
+        serde_json::from_str(&format!("{{\"lambda\": {:?}}}", vec![0.01; 99])).unwrap();
+    assert_eq!(
+        per_step.check().unwrap().fit(&data).unwrap().model,
+        fit.model
+    );
+    let scalar: CosmicParams = serde_json::from_str("{\"lambda\": 0.01}").unwrap();
+    assert_eq!(scalar, params);
+    assert!(serde_json::from_str::<CosmicParams>("{\"lambda\": 1, \"rho\": 2}").is_err());
 }
 
 #[test]
 fn bad_lambda_and_shapes_are_clear_errors() {
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-        let err = CosmicParams { lambda: bad }.check().unwrap_err();
+        let err = Cosmic::new(bad).unwrap_err();
         assert!(err.to_string().contains("lambda"), "{err}");
     }
     let data = random_dataset(51, 2, 1, 10, 2);
@@ -566,11 +598,11 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     let err = stats.solve(&Lambda::Scalar(1.0), -1.0).unwrap_err();
     assert!(err.to_string().contains("dt"), "{err}");
     // The consuming solve checks the same things before it overwrites anything.
-    let err = stats.clone().into_model(&Lambda::PerStep(vec![1.0; 8]), DT);
+    let err = stats.clone().into_fit(&Lambda::PerStep(vec![1.0; 8]), DT);
     assert!(matches!(err.unwrap_err(), Error::Shape { .. }));
-    let err = stats.clone().into_model(&Lambda::Scalar(f64::NAN), DT);
+    let err = stats.clone().into_fit(&Lambda::Scalar(f64::NAN), DT);
     assert!(err.unwrap_err().to_string().contains("lambda"));
-    let err = stats.clone().into_model(&Lambda::Scalar(1.0), 0.0);
+    let err = stats.clone().into_fit(&Lambda::Scalar(1.0), 0.0);
     assert!(err.unwrap_err().to_string().contains("dt"));
 
     let mut other = CosmicStats::new(3, 1);
@@ -599,9 +631,9 @@ fn bad_lambda_and_shapes_are_clear_errors() {
 #[test]
 fn single_step_horizon_is_plain_least_squares() {
     let data = random_dataset(61, 2, 1, 1, 6);
-    let model = Cosmic::new(1.0).unwrap().fit(&data).unwrap();
+    let model = Cosmic::new(1.0).unwrap().fit(&data).unwrap().model;
     let lti = LtiParams::default().check().unwrap().fit(&data).unwrap();
-    assert!(model_distance(&model, &lti) < 1e-12);
+    assert!(model_distance(&model, &lti.model) < 1e-12);
 }
 
 /// A workspace reused across problems of different sizes and λ gives the same bits as fresh
@@ -622,7 +654,7 @@ fn reused_workspace_and_in_place_solves_match_fresh_solves() {
             let reused = stats.solve_with(&l, DT, &mut ws).unwrap();
             let fresh = stats.solve(&l, DT).unwrap();
             assert_eq!(reused, fresh);
-            assert_eq!(stats.clone().into_model(&l, DT).unwrap(), fresh);
+            assert_eq!(stats.clone().into_fit(&l, DT).unwrap(), fresh);
         }
         assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
     }
@@ -643,7 +675,7 @@ fn long_horizons_are_exact_and_thread_count_independent() {
             .install(|| {
                 let mut stats = CosmicStats::from_dataset(&data).unwrap();
                 let fresh = stats.solve(&Lambda::Scalar(0.3), DT).unwrap();
-                let in_place = stats.clone().into_model(&Lambda::Scalar(0.3), DT).unwrap();
+                let in_place = stats.clone().into_fit(&Lambda::Scalar(0.3), DT).unwrap();
                 assert_eq!(
                     fresh, in_place,
                     "{threads} threads: in place changed the model"
@@ -671,7 +703,7 @@ fn long_horizons_are_exact_and_thread_count_independent() {
         &zero_model(2, 1, data.horizon()),
         &weights,
     ));
-    let at_solution = block_norm(&gradient(&data, &one, &weights));
+    let at_solution = block_norm(&gradient(&data, &one.model, &weights));
     assert!(
         at_solution <= 1e-9 * at_zero,
         "gradient {at_solution:e} vs {at_zero:e} at zero"

@@ -3,7 +3,7 @@
 
 use ltvkit::identify::cosmic::CosmicStats;
 use ltvkit::identify::lti::{Lti, LtiParams};
-use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
+use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -59,7 +59,7 @@ proptest! {
         let (v, y) = stacked_regression(&data);
         prop_assume!(v.nrows() >= 2 * (p + q));
         let c = v.clone().svd(true, true).solve(&y, 1e-14).unwrap();
-        let model = lti(0.0).fit(&data).unwrap();
+        let model = lti(0.0).fit(&data).unwrap().model;
         prop_assert_eq!(model.horizon(), n);
         let (a, b) = (c.rows(0, p).transpose(), c.rows(p, q).transpose());
         let scale = c.amax();
@@ -99,7 +99,7 @@ fn ridge_equals_dense_ridge_and_handles_rank_deficiency() {
             step: None
         }
     );
-    let model = lti(1e-3).fit(&free).unwrap();
+    let model = lti(1e-3).fit(&free).unwrap().model;
     assert_eq!(model.b(0).amax(), 0.0);
 }
 
@@ -116,7 +116,10 @@ fn noise_free_lti_data_is_recovered_exactly() {
             Trajectory::new(truth.rollout(x0.column(0), &u).unwrap(), u).unwrap()
         })
         .collect();
-    let model = lti(0.0).fit(&Dataset::new(runs, DT, 0.0).unwrap()).unwrap();
+    let model = lti(0.0)
+        .fit(&Dataset::new(runs, DT, 0.0).unwrap())
+        .unwrap()
+        .model;
     assert!((model.a(17) - a).amax() < 1e-12);
     assert!((model.b(17) - b).amax() < 1e-12);
     assert_eq!(model.dt(), DT);
@@ -125,8 +128,8 @@ fn noise_free_lti_data_is_recovered_exactly() {
 #[test]
 fn contract_and_bad_parameters() {
     let l = LtiParams::default().check().unwrap();
-    assert_eq!(l.name(), "lti");
-    assert_eq!(l.hyperparameters(), "ridge=0");
+    assert_eq!(Lti::NAME, "lti");
+    assert_eq!(Lti::describe(l.params()), "ridge=0");
     for bad in [-1.0, f64::NAN, f64::INFINITY] {
         let err = LtiParams { ridge: bad }.check().unwrap_err();
         assert!(err.to_string().contains("ridge"), "{err}");

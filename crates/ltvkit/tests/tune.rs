@@ -1,13 +1,17 @@
-//! Grid search with a fake identifier whose best point is known: the scalar model
+//! Grid search with a fake method whose best point is known: the scalar model
 //! `x(k+1) = a x(k) + u(k)` fitted as "the grid value a", validated on data from `a = 0.8`.
 
+use ltvkit::identify::{Fit, Method, Params};
 use ltvkit::tune::tune;
 use ltvkit::{Dataset, Error, LtvModel, Trajectory};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
+use serde::{Deserialize, Serialize};
 
 const TRUE_A: f64 = 0.8;
 const STEPS: usize = 20;
+/// The grid value whose "fit" has the wrong state count, so that scoring it fails.
+const WRONG_SHAPE: f64 = 42.0;
 
 fn scalar_model(a: f64) -> LtvModel {
     LtvModel::time_invariant(
@@ -17,6 +21,76 @@ fn scalar_model(a: f64) -> LtvModel {
         0.1,
     )
     .unwrap()
+}
+
+/// The fake method: its model is the grid value; it fails for negative `a`, diverges for huge
+/// `a`, and has two states at [`WRONG_SHAPE`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct GivenParams {
+    a: f64,
+}
+
+struct Given(GivenParams);
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct GivenGrid {
+    a: Vec<f64>,
+}
+
+impl Params for GivenParams {
+    type Method = Given;
+    fn check(&self) -> ltvkit::Result<Given> {
+        Ok(Given(self.clone()))
+    }
+}
+
+impl Method for Given {
+    type Params = GivenParams;
+    type Diagnostics = ();
+    type Grid = GivenGrid;
+    const NAME: &'static str = "given";
+
+    fn params(&self) -> &GivenParams {
+        &self.0
+    }
+
+    fn fit(&self, _data: &Dataset) -> ltvkit::Result<Fit<()>> {
+        let a = self.0.a;
+        if a < 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "a".into(),
+                reason: format!("negative ({a})"),
+            });
+        }
+        let model = if a == WRONG_SHAPE {
+            LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), STEPS, 0.1)?
+        } else {
+            scalar_model(a)
+        };
+        Ok(Fit {
+            model,
+            diagnostics: (),
+        })
+    }
+
+    fn describe(params: &GivenParams) -> String {
+        format!("a={}", params.a)
+    }
+
+    fn grid(_base: &GivenParams, grid: &GivenGrid) -> Vec<GivenParams> {
+        grid.a.iter().map(|&a| GivenParams { a }).collect()
+    }
+}
+
+fn points(values: &[f64]) -> Vec<GivenParams> {
+    Given::grid(&GivenParams::default(), &GivenGrid { a: values.to_vec() })
+}
+
+/// Tunes over `values` with `validation()` as both the training (unused) and validation data.
+fn run(values: &[f64]) -> ltvkit::Result<ltvkit::tune::Tuned<GivenParams, ()>> {
+    let data = validation();
+    tune::<Given>(&points(values), &data, &data)
 }
 
 /// Hand rollout of the scalar system, independent of `LtvModel::rollout`.
@@ -62,77 +136,63 @@ fn expected_loss(a: f64) -> f64 {
     total / 3.0
 }
 
-/// The fake identifier: fails for negative `a`, diverges for huge `a`.
-fn fit(a: &f64) -> ltvkit::Result<LtvModel> {
-    if *a < 0.0 {
-        return Err(Error::InvalidParameter {
-            name: "a".into(),
-            reason: format!("negative ({a})"),
-        });
-    }
-    Ok(scalar_model(*a))
-}
-
 #[test]
 fn picks_the_known_best_point_and_records_failures() {
     let grid = vec![0.2, -1.0, 0.5, TRUE_A, 1e200, 1.1, TRUE_A + 1e-3];
-    let result = tune(&grid, fit, &validation()).unwrap();
+    let result = run(&grid).unwrap();
     assert_eq!(result.best, 3);
-    assert_eq!(result.params, TRUE_A);
-    assert_eq!(result.model, scalar_model(TRUE_A));
-    assert!(result.best_loss() < 1e-14);
+    assert_eq!(result.params().a, TRUE_A);
+    assert_eq!(result.fit().model, scalar_model(TRUE_A));
+    assert!(result.validation().mean < 1e-14);
     assert_eq!(result.points.len(), grid.len());
     for (point, &a) in result.points.iter().zip(&grid) {
-        assert_eq!(point.params, a);
+        assert_eq!(point.params.a, a);
     }
     let failed = &result.points[1];
-    assert!(!failed.succeeded() && failed.loss == f64::INFINITY);
-    assert!(failed.outcome.as_ref().unwrap_err().contains("negative"));
+    assert!(failed.outcome.is_err() && failed.loss() == f64::INFINITY);
+    assert!(failed
+        .outcome
+        .as_ref()
+        .unwrap_err()
+        .to_string()
+        .contains("negative"));
     let diverged = &result.points[4];
-    assert!(diverged.succeeded() && diverged.loss == f64::INFINITY);
+    assert!(diverged.outcome.is_ok() && diverged.loss() == f64::INFINITY);
     for i in [0, 2, 5, 6] {
         let expected = expected_loss(grid[i]);
         assert!(
-            (result.points[i].loss - expected).abs() <= 1e-12 * expected,
+            (result.points[i].loss() - expected).abs() <= 1e-12 * expected,
             "point {i}: {} vs {expected}",
-            result.points[i].loss
+            result.points[i].loss()
         );
     }
+    assert_eq!(result.into_fit().model, scalar_model(TRUE_A));
 }
 
 #[test]
 fn ties_go_to_the_first_point() {
-    let grid = vec![0.3, 0.6, 1.0, 0.6];
-    let result = tune(&grid, fit, &validation()).unwrap();
-    assert_eq!(result.best, 1);
+    assert_eq!(run(&[0.3, 0.6, 1.0, 0.6]).unwrap().best, 1);
 }
 
 #[test]
 fn no_usable_point_is_an_error_naming_each_point() {
-    let err = tune(&[-1.0, 1e200, -2.0], fit, &validation()).unwrap_err();
+    let err = run(&[-1.0, 1e200, -2.0]).unwrap_err();
+    assert!(matches!(&err, Error::TuningFailed { reasons } if reasons.len() == 3));
     let msg = err.to_string();
     assert!(msg.contains("point 0") && msg.contains("negative"), "{msg}");
     assert!(msg.contains("point 1: model diverged"), "{msg}");
-    assert!(tune(&[] as &[f64], fit, &validation()).is_err());
+    assert!(run(&[]).is_err());
 }
 
 #[test]
 fn a_scoring_error_is_recorded_per_point() {
     // A model with two states cannot be scored on one-state data.
-    let wrong = |a: &f64| {
-        if *a > 0.5 {
-            LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), STEPS, 0.1)
-        } else {
-            Ok(scalar_model(*a))
-        }
-    };
-    let result = tune(&[0.9, 0.4], wrong, &validation()).unwrap();
+    let result = run(&[WRONG_SHAPE, 0.4]).unwrap();
     assert_eq!(result.best, 1);
-    assert!(result.points[0]
-        .outcome
-        .as_ref()
-        .unwrap_err()
-        .contains("shape"));
+    assert!(matches!(
+        result.points[0].outcome.as_ref().unwrap_err(),
+        Error::Shape { .. }
+    ));
 }
 
 proptest! {
@@ -141,15 +201,14 @@ proptest! {
     #[test]
     fn same_result_on_one_and_two_threads(grid in prop::collection::vec(-0.5f64..1.2, 1..12)) {
         prop_assume!(grid.iter().any(|&a| a >= 0.0));
-        let data = validation();
-        let run = |threads: usize| {
+        let on = |threads: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap()
-                .install(|| tune(&grid, fit, &data).unwrap())
+                .install(|| run(&grid).unwrap())
         };
-        let (one, two) = (run(1), run(2));
+        let (one, two) = (on(1), on(2));
         prop_assert_eq!(&one, &two);
         // The chosen point is the grid value closest in loss, i.e. a minimum of the hand loss.
         let best_hand = grid
@@ -157,6 +216,6 @@ proptest! {
             .filter(|&&a| a >= 0.0)
             .map(|&a| expected_loss(a))
             .fold(f64::INFINITY, f64::min);
-        prop_assert!((one.best_loss() - best_hand).abs() <= 1e-12 * best_hand.max(1e-300));
+        prop_assert!((one.validation().mean - best_hand).abs() <= 1e-12 * best_hand.max(1e-300));
     }
 }

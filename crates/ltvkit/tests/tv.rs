@@ -4,8 +4,8 @@
 
 mod tv_common;
 
-use ltvkit::identify::tv::{self, DifferenceOrder, RefitParams, Tv, TvParams};
-use ltvkit::{Dataset, Error, Identifier};
+use ltvkit::identify::tv::{self, DifferenceOrder, RefitParams, Tv, TvParams, TvStatus};
+use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use tv_common::*;
 
@@ -21,9 +21,9 @@ fn tight(lambda: f64, order: DifferenceOrder) -> TvParams {
 }
 
 fn compare_with_clarabel(data: &Dataset, lambda: f64, order: DifferenceOrder) -> (f64, f64) {
-    let fit = Tv::new(tight(lambda, order)).unwrap().solve(data).unwrap();
+    let fit = Tv::new(tight(lambda, order)).unwrap().fit(data).unwrap();
     let (c_ref, f_ref) = clarabel_tv(data, lambda, order, 1e-10);
-    let c = stacked(&fit.penalized);
+    let c = stacked(fit.penalized());
     // The reference objective recomputed from the data at clarabel's point (clarabel's own
     // value includes the slack of its epigraph variables).
     let f_ref_data = tv::objective(data, &c_ref, lambda, order).unwrap();
@@ -31,7 +31,7 @@ fn compare_with_clarabel(data: &Dataset, lambda: f64, order: DifferenceOrder) ->
         (f_ref - f_ref_data).abs() <= 1e-6 * f_ref.abs(),
         "{f_ref} vs {f_ref_data}"
     );
-    let rel = (fit.objective - f_ref_data).abs() / f_ref_data.abs();
+    let rel = (fit.diagnostics.objective - f_ref_data).abs() / f_ref_data.abs();
     (rel, max_block_diff(&c, &c_ref))
 }
 
@@ -128,9 +128,9 @@ fn subgradient_conditions_hold() {
     ];
     for (seed, lengths, lambda, order) in cases {
         let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
-        let fit = Tv::new(tight(lambda, order)).unwrap().solve(&data).unwrap();
+        let fit = Tv::new(tight(lambda, order)).unwrap().fit(&data).unwrap();
         let (stat, excess, misalign) =
-            subgradient_check(&data, &stacked(&fit.penalized), lambda, order);
+            subgradient_check(&data, &stacked(fit.penalized()), lambda, order);
         println!(
             "seed {seed}: stationarity {stat:.2e}, ‖Γ‖-1 {excess:.2e}, misalignment {misalign:.2e}"
         );
@@ -177,8 +177,8 @@ fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
             }),
             ..tight(1e-3, DifferenceOrder::First)
         };
-        let fit = Tv::new(params).unwrap().solve(&data).unwrap();
-        let jumps = fit.penalized.variation();
+        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+        let jumps = fit.penalized().variation();
         let (at, _) = jumps
             .iter()
             .enumerate()
@@ -188,7 +188,7 @@ fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
             located.abs_diff(100) <= 2,
             "seed {seed}: largest jump at step {located}"
         );
-        assert_eq!(fit.change_points, vec![100], "seed {seed}");
+        assert_eq!(fit.diagnostics.change_points, vec![100], "seed {seed}");
         for k in [0, 57, 99, 100, 150, 199] {
             let (a, b) = &truth[usize::from(k >= 100)];
             let ea = (fit.model.a(k) - a).amax();
@@ -241,10 +241,10 @@ fn large_lambda_gives_the_time_invariant_least_squares_model() {
         for lambda in [2.0 * lambda_max, 1e12] {
             let fit = Tv::new(tight(lambda, DifferenceOrder::First))
                 .unwrap()
-                .solve(&data)
+                .fit(&data)
                 .unwrap();
             for k in 0..n {
-                let err = (fit.penalized.stacked(k) - &c_ls).amax();
+                let err = (fit.penalized().stacked(k) - &c_ls).amax();
                 assert!(err <= 1e-6, "seed {seed}, λ {lambda:e}, step {k}: {err:e}");
             }
         }
@@ -256,26 +256,31 @@ fn warm_started_sweep_matches_independent_solves() {
     let data = jump_dataset(61, 2, 1, &[150], 0.05);
     let grid: Vec<f64> = (0..9).map(|i| 10f64.powf(-5.0 + 0.5 * i as f64)).collect();
     let params = tight(1.0, DifferenceOrder::First);
-    let sweep = tv::sweep_fits(&data, &grid, &params);
-    let models = tv::sweep(&data, &grid, &params);
+    let sweep = tv::sweep(&data, &grid, &params);
     assert_eq!(sweep.len(), grid.len());
+    // The method's grid fit is this sweep.
+    let points: Vec<TvParams> = grid
+        .iter()
+        .map(|&lambda| TvParams { lambda, ..params })
+        .collect();
+    assert_eq!(Tv::fit_grid(&points, &data), sweep);
     let (mut warm, mut cold) = (0, 0);
-    for ((&lambda, fit), model) in grid.iter().zip(&sweep).zip(&models) {
+    for (&lambda, fit) in grid.iter().zip(&sweep) {
         let fit = fit.as_ref().unwrap();
-        assert_eq!(&fit.model, model.as_ref().unwrap());
         let alone = Tv::new(TvParams { lambda, ..params })
             .unwrap()
-            .solve(&data)
+            .fit(&data)
             .unwrap();
-        let rel = (fit.objective - alone.objective).abs() / alone.objective;
+        let rel = (fit.diagnostics.objective - alone.diagnostics.objective).abs()
+            / alone.diagnostics.objective;
         assert!(rel <= 1e-7, "λ = {lambda:e}: {rel:e}");
         let f = tv::objective(&data, &stacked(&fit.model), lambda, DifferenceOrder::First).unwrap();
         assert!(
-            (f - fit.objective).abs() <= 1e-12 * f,
+            (f - fit.diagnostics.objective).abs() <= 1e-12 * f,
             "objective reported for the wrong λ"
         );
-        warm += fit.iterations;
-        cold += alone.iterations;
+        warm += fit.diagnostics.iterations;
+        cold += alone.diagnostics.iterations;
     }
     println!("sweep iterations: warm {warm}, cold {cold}");
     assert!(
@@ -316,7 +321,7 @@ fn bad_input_gets_clear_errors() {
         ..tight(1e-2, DifferenceOrder::First)
     })
     .unwrap()
-    .solve(&data)
+    .fit(&data)
     .unwrap_err();
     match err {
         Error::NotConverged {
@@ -355,16 +360,16 @@ fn bad_input_gets_clear_errors() {
 }
 
 #[test]
-fn identifier_names_and_hyperparameters() {
+fn method_names_and_hyperparameters() {
     let tv = Tv::new(TvParams {
         lambda: 0.01,
         ..TvParams::default()
     })
     .unwrap();
-    assert_eq!(tv.name(), "tv");
-    assert_eq!(tv.hyperparameters(), "lambda=1e-2");
+    assert_eq!(Tv::NAME, "tv");
+    assert_eq!(Tv::describe(tv.params()), "lambda=1e-2");
     let data = jump_dataset(81, 2, 1, &[30, 20], 0.05);
-    let model = tv.fit(&data).unwrap();
+    let model = tv.fit(&data).unwrap().model;
     assert_eq!(model.horizon(), 30);
     assert_eq!((model.n_states(), model.n_inputs()), (2, 1));
 }
@@ -433,10 +438,14 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
         }),
         ..tight(1e-3, DifferenceOrder::Second)
     };
-    let fit = Tv::new(params).unwrap().solve(&data).unwrap();
+    let fit = Tv::new(params).unwrap().fit(&data).unwrap();
     // The jump must be found exactly; an extra split inside an affine piece is harmless
     // (both parts still fit exactly), so only membership is required.
-    assert!(fit.change_points.contains(&100), "{:?}", fit.change_points);
+    assert!(
+        fit.diagnostics.change_points.contains(&100),
+        "{:?}",
+        fit.diagnostics.change_points
+    );
     for k in [0, 40, 99, 100, 160, 199] {
         let (a, b) = truth(k);
         let ea = (fit.model.a(k) - a).amax();
@@ -453,7 +462,7 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
 fn horizons_without_differences_are_per_step_least_squares() {
     for (n, order) in [(1, DifferenceOrder::First), (2, DifferenceOrder::Second)] {
         let data = jump_dataset(101, 2, 1, &[n; 5], 0.05);
-        let fit = Tv::new(tight(1e-2, order)).unwrap().solve(&data).unwrap();
+        let fit = Tv::new(tight(1e-2, order)).unwrap().fit(&data).unwrap();
         let (s, t, _) = step_stats(&data);
         for k in 0..n {
             let want = s[k].clone().cholesky().unwrap().solve(&t[k]);
@@ -474,10 +483,10 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
             eps_rel: 1e-3,
             ..TvParams::default()
         };
-        let fit = Tv::new(loose).unwrap().solve(&data).unwrap();
+        let fit = Tv::new(loose).unwrap().fit(&data).unwrap();
         let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
         let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
-        let rel = (fit.objective - f_ref) / f_ref;
+        let rel = (fit.diagnostics.objective - f_ref) / f_ref;
         assert!(
             rel <= 1e-9,
             "seed {seed}: objective {:e} above clarabel's",
@@ -485,7 +494,7 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
         );
         let (stat, excess, _) = subgradient_check(
             &data,
-            &stacked(&fit.penalized),
+            &stacked(fit.penalized()),
             lambda,
             DifferenceOrder::First,
         );
@@ -513,22 +522,26 @@ fn polish_and_check_gives_the_verified_optimum() {
             lambda,
             ..TvParams::default()
         };
-        let fit = Tv::new(params).unwrap().solve(&data).unwrap();
+        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
         let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
         let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
-        let rel = (fit.objective - f_ref) / f_ref;
+        let rel = (fit.diagnostics.objective - f_ref) / f_ref;
         println!(
             "seed {seed}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
-            fit.certified, fit.iterations
+            (fit.diagnostics.status == TvStatus::Certified),
+            fit.diagnostics.iterations
         );
-        assert!(fit.certified, "seed {seed}: no certificate");
+        assert!(
+            (fit.diagnostics.status == TvStatus::Certified),
+            "seed {seed}: no certificate"
+        );
         assert!(
             rel <= 1e-9,
             "seed {seed}: objective {rel:e} above clarabel's"
         );
         let (stat, excess, misalign) = subgradient_check(
             &data,
-            &stacked(&fit.penalized),
+            &stacked(fit.penalized()),
             lambda,
             DifferenceOrder::First,
         );

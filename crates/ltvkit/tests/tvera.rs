@@ -4,7 +4,7 @@ mod tvera_support;
 
 use ltvkit::identify::markov::MarkovParameters;
 use ltvkit::identify::tvera::{realize, HankelShape, Junction, Tvera, TveraParams};
-use ltvkit::{Dataset, Error, Identifier, LtvModel, Trajectory};
+use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use tvera_support::{
     eigenvalue_distance, ensemble, oscillator, physical_errors, random_system,
@@ -21,9 +21,9 @@ fn short_horizon_case(n: usize, r: usize, seed: u64) -> (LtvModel, Dataset, Tver
     let forced = (horizon + 1) * r + 6;
     let data = ensemble(&truth, forced, 2 * n + 4, 1.0, 0.0, seed + 100);
     let tvera = TveraParams {
-        p,
-        q,
-        order: n,
+        future_steps: p,
+        past_steps: q,
+        order: Some(n),
         window: Some(horizon),
     }
     .check()
@@ -49,8 +49,8 @@ fn direct_markov_parameters_are_exact_when_the_window_covers_the_past() {
 fn realized_model_matches_the_true_system_in_physical_coordinates() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 20 + case as u64);
-        let (model, summary) = tvera.fit_detailed(&data).unwrap();
-        let p = tvera.hankel().p;
+        let (model, summary) = tvera.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
+        let p = tvera.hankel(1).future;
         assert_eq!(model.horizon(), truth.horizon());
         assert_eq!(summary.realized_steps, truth.horizon() - p);
         assert_eq!(summary.copied_steps, p);
@@ -87,7 +87,7 @@ fn raw_realization_has_the_true_frame_independent_eigenvalues() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 30 + case as u64);
         let real = tvera.realize(&data, Junction::Transform).unwrap();
-        let q = tvera.hankel().q;
+        let q = tvera.hankel(1).past;
         for k in 0..real.a.len() {
             let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
             assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
@@ -109,7 +109,7 @@ fn raw_realization_has_the_true_frame_independent_eigenvalues() {
 fn skipping_the_junction_transformation_breaks_the_model_at_the_junction() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 20 + case as u64);
-        let q = tvera.hankel().q;
+        let q = tvera.hankel(1).past;
         let skipped = tvera.realize(&data, Junction::Skip).unwrap();
         let model = skipped.physical(truth.horizon(), truth.dt()).unwrap();
         let (ea, eb) = physical_errors(&model, &truth, skipped.a.len());
@@ -147,9 +147,9 @@ fn a_short_window_on_a_long_horizon_leaves_the_older_inputs_as_noise() {
     let truth = random_system(2, 1, 80, 7);
     let data = ensemble(&truth, 60, 8, 1.0, 0.0, 8);
     let tvera = TveraParams {
-        p: 3,
-        q: 3,
-        order: 2,
+        future_steps: 3,
+        past_steps: 3,
+        order: Some(2),
         window: None,
     }
     .check()
@@ -174,7 +174,16 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     let truth = oscillator(300);
     let data = ensemble(&truth, 40, 40, 4.0, 1e-3, 3);
     let test = ensemble(&truth, 8, 0, 4.0, 0.0, 4);
-    let (model, summary) = Tvera::default().fit_detailed(&data).unwrap();
+    let (model, summary) = TveraParams {
+        future_steps: 10,
+        past_steps: 10,
+        ..Default::default()
+    }
+    .check()
+    .unwrap()
+    .fit(&data)
+    .map(|f| (f.model, f.diagnostics))
+    .unwrap();
     assert_eq!(model.horizon(), 300);
     assert_eq!(summary.copied_steps, 10);
     let loss = ltvkit::metrics::prediction_loss(&model, &test).unwrap();
@@ -197,13 +206,27 @@ fn identical_results_for_any_thread_count() {
 
 #[test]
 fn names_and_hyperparameters() {
-    let tvera = Tvera::default();
-    assert_eq!(tvera.name(), "tvera");
-    assert_eq!(tvera.hyperparameters(), "p=10 q=10 order=2 window=21");
+    let params = TveraParams {
+        future_steps: 10,
+        past_steps: 12,
+        ..Default::default()
+    };
+    let tvera = params.check().unwrap();
+    assert_eq!(Tvera::NAME, "tvera");
+    assert_eq!(Tvera::describe(&params), "p=10 q=12");
+    assert_eq!(tvera.window(), 23);
+    assert_eq!(
+        tvera.hankel(3).order,
+        3,
+        "the order defaults to the state count"
+    );
     assert_eq!(TveraParams::default().window, None);
+    // The serde form takes the paper's letters as aliases.
+    let short: TveraParams = serde_json::from_str("{\"p\": 10, \"q\": 12}").unwrap();
+    assert_eq!(short, params);
 }
 
-fn expect_err(result: ltvkit::Result<LtvModel>, needle: &str) -> Error {
+fn expect_err<T: std::fmt::Debug>(result: ltvkit::Result<T>, needle: &str) -> Error {
     let err = result.unwrap_err();
     assert!(err.to_string().contains(needle), "`{err}` lacks `{needle}`");
     err
@@ -212,21 +235,39 @@ fn expect_err(result: ltvkit::Result<LtvModel>, needle: &str) -> Error {
 #[test]
 fn bad_parameters_and_data_are_clear_errors() {
     let params = TveraParams {
-        p: 3,
-        q: 3,
-        order: 2,
+        future_steps: 3,
+        past_steps: 3,
+        order: Some(2),
         window: Some(10),
     };
     for (bad, needle) in [
-        (TveraParams { p: 0, ..params }, "`p`"),
-        (TveraParams { q: 0, ..params }, "`q`"),
-        (TveraParams { order: 0, ..params }, "`order`"),
+        (
+            TveraParams {
+                future_steps: 0,
+                ..params
+            },
+            "`future_steps`",
+        ),
+        (
+            TveraParams {
+                past_steps: 0,
+                ..params
+            },
+            "`past_steps`",
+        ),
+        (
+            TveraParams {
+                order: Some(0),
+                ..params
+            },
+            "`order`",
+        ),
         (
             TveraParams {
                 window: Some(5),
                 ..params
             },
-            "at least p + q = 6",
+            "at least future_steps + past_steps = 6",
         ),
     ] {
         let err = bad.check().unwrap_err();
@@ -245,33 +286,36 @@ fn bad_parameters_and_data_are_clear_errors() {
     );
     expect_err(
         fit(TveraParams {
-            p: 1,
-            order: 3,
+            future_steps: 1,
+            order: Some(3),
             window: Some(10),
             ..params
         }),
-        "p·m",
+        "future_steps·m",
     );
     expect_err(
         fit(TveraParams {
-            q: 1,
+            past_steps: 1,
             window: Some(10),
             ..params
         }),
-        "q·r",
+        "past_steps·r",
     );
     expect_err(
-        fit(TveraParams { order: 3, ..params }),
+        fit(TveraParams {
+            order: Some(3),
+            ..params
+        }),
         "exceeds the 2 measured states",
     );
     expect_err(
         fit(TveraParams {
-            p: 6,
-            q: 6,
+            future_steps: 6,
+            past_steps: 6,
             window: Some(12),
             ..params
         }),
-        "needs at least p + q + 1 = 13",
+        "needs at least future_steps + past_steps + 1 = 13",
     );
 
     let few = ensemble(&truth, 10, 6, 1.0, 0.0, 2);
@@ -320,17 +364,21 @@ fn realize_validates_its_inputs() {
     let (truth, data, tvera) = short_horizon_case(2, 1, 4);
     let markov = tvera.markov_parameters(&data).unwrap();
     let free = data.free();
-    let shape = tvera.hankel();
-    let zero_q = HankelShape { q: 0, ..shape };
+    let shape = tvera.hankel(2);
+    let zero_q = HankelShape { past: 0, ..shape };
     let err = realize(&markov, &free, zero_q, Junction::Transform).unwrap_err();
-    assert!(err.to_string().contains("`q`"), "{err}");
+    assert!(err.to_string().contains("`past_steps`"), "{err}");
     let too_wide = HankelShape {
-        p: 5,
-        q: 5,
+        future: 5,
+        past: 5,
         ..shape
     };
     let err = realize(&markov, &free, too_wide, Junction::Transform).unwrap_err();
-    assert!(err.to_string().contains("lags up to p + q = 10"), "{err}");
+    assert!(
+        err.to_string()
+            .contains("lags up to future_steps + past_steps = 10"),
+        "{err}"
+    );
     let short = ensemble(&random_system(2, 1, 5, 9), 0, 4, 1.0, 0.0, 9);
     let err = realize(&markov, &short.free(), shape, Junction::Transform).unwrap_err();
     assert!(err.to_string().contains("free response 0"), "{err}");
@@ -339,7 +387,7 @@ fn realize_validates_its_inputs() {
     assert_eq!(real, tvera.realize(&data, Junction::Transform).unwrap());
     assert_eq!(
         real.physical(truth.horizon(), truth.dt()).unwrap(),
-        tvera.fit(&data).unwrap()
+        tvera.fit(&data).unwrap().model
     );
 }
 
@@ -383,8 +431,8 @@ mod properties {
             let horizon = p + q + extra_steps;
             let truth = random_system(n, r, horizon, seed);
             let data = ensemble(&truth, (horizon + 1) * r + 4, n + 3, 1.0, 0.0, seed + 1);
-            let tvera = TveraParams { p, q, order: n, window: Some(horizon) }.check().unwrap();
-            let (model, summary) = tvera.fit_detailed(&data).unwrap();
+            let tvera = TveraParams { future_steps: p, past_steps: q, order: Some(n), window: Some(horizon) }.check().unwrap();
+            let (model, summary) = tvera.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
             prop_assert_eq!(summary.realized_steps, horizon - p);
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let worst = ea.iter().chain(&eb).fold(0.0f64, |m, &v| m.max(v));

@@ -5,7 +5,7 @@ mod tvera_support;
 
 use ltvkit::identify::tvera::Junction;
 use ltvkit::identify::tvokid::{Tvokid, TvokidParams};
-use ltvkit::{Dataset, Error, Identifier, LtvModel};
+use ltvkit::prelude::*;
 use tvera_support::{
     eigenvalue_distance, ensemble, oscillator, physical_errors, random_system,
     raw_output_transition, raw_step_invariant, transition, true_markov,
@@ -20,9 +20,9 @@ fn long_horizon_case(n: usize, r: usize, o: usize, seed: u64) -> (LtvModel, Data
     let forced = (o + 1) * r + n + 6;
     let data = ensemble(&truth, forced, 2 * n + 4, 1.0, 0.0, seed + 100);
     let tvokid = TvokidParams {
-        p: 4,
-        q: 4,
-        order: n,
+        future_steps: 4,
+        past_steps: 4,
+        order: Some(n),
         observer_order: o,
     }
     .check()
@@ -59,9 +59,9 @@ fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
 fn realized_model_matches_the_true_system_at_every_realized_step() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvokid) = long_horizon_case(n, r, 2, 60 + case as u64);
-        let (model, summary) = tvokid.fit_detailed(&data).unwrap();
+        let (model, summary) = tvokid.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
         assert_eq!(model.horizon(), truth.horizon());
-        assert_eq!(summary.copied_steps, tvokid.hankel().p);
+        assert_eq!(summary.copied_steps, tvokid.hankel(1).future);
         let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
         assert!(
             worst(&ea) < 1e-6 && worst(&eb) < 1e-6,
@@ -74,7 +74,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
             let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
             assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
         }
-        let q = tvokid.hankel().q;
+        let q = tvokid.hankel(1).past;
         let d = eigenvalue_distance(
             &raw_output_transition(&real, 1, q + 5),
             &transition(&truth, q + 5, 1),
@@ -86,7 +86,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
 #[test]
 fn the_junction_transformation_matters_for_tvokid_too() {
     let (truth, data, tvokid) = long_horizon_case(3, 1, 2, 70);
-    let q = tvokid.hankel().q;
+    let q = tvokid.hankel(1).past;
     let skipped = tvokid.realize(&data, Junction::Skip).unwrap();
     let model = skipped.physical(truth.horizon(), truth.dt()).unwrap();
     let (ea, eb) = physical_errors(&model, &truth, skipped.a.len());
@@ -102,9 +102,9 @@ fn observer_markov_parameters_reproduce_the_outputs() {
     let data = ensemble(&truth, 20, 4, 1.0, 0.0, 81);
     let fresh = ensemble(&truth, 1, 0, 1.0, 0.0, 82);
     let tvokid = TvokidParams {
-        p: 3,
-        q: 3,
-        order: 2,
+        future_steps: 3,
+        past_steps: 3,
+        order: Some(2),
         observer_order: 4,
     }
     .check()
@@ -131,7 +131,17 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     let truth = oscillator(1000);
     let data = ensemble(&truth, 40, 40, 4.0, 1e-3, 5);
     let test = ensemble(&truth, 8, 0, 4.0, 0.0, 6);
-    let (model, summary) = Tvokid::default().fit_detailed(&data).unwrap();
+    let (model, summary) = TvokidParams {
+        future_steps: 10,
+        past_steps: 10,
+        observer_order: 10,
+        ..Default::default()
+    }
+    .check()
+    .unwrap()
+    .fit(&data)
+    .map(|f| (f.model, f.diagnostics))
+    .unwrap();
     assert_eq!(model.horizon(), 1000);
     assert_eq!(summary.copied_steps, 10);
     let loss = ltvkit::metrics::prediction_loss(&model, &test).unwrap();
@@ -144,9 +154,9 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     let truth = random_system(2, 1, 40, 90);
     // (o + 1)·r + n = 4·1 + 2 = 6 runs needed for o = 3.
     let params = TvokidParams {
-        p: 3,
-        q: 3,
-        order: 2,
+        future_steps: 3,
+        past_steps: 3,
+        order: Some(2),
         observer_order: 3,
     };
     let few = ensemble(&truth, 5, 4, 1.0, 0.0, 91);
@@ -154,7 +164,8 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     assert!(matches!(err, Error::InsufficientData(_)), "{err}");
     assert!(
         err.to_string()
-            .contains("needs at least (o + 1)·r + n = 6 forced runs, got 5"),
+            .contains("needs at least (o + 1)·r + n = 6 forced runs from rest")
+            && err.to_string().ends_with("got 5"),
         "{err}"
     );
     let enough = ensemble(&truth, 6, 4, 1.0, 0.0, 91);
@@ -176,12 +187,15 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     .fit(&enough)
     .unwrap_err();
     assert!(err.to_string().contains("longer than the data"), "{err}");
-    let err = TvokidParams { q: 1, ..params }
-        .check()
-        .unwrap()
-        .fit(&enough)
-        .unwrap_err();
-    assert!(err.to_string().contains("q·r"), "{err}");
+    let err = TvokidParams {
+        past_steps: 1,
+        ..params
+    }
+    .check()
+    .unwrap()
+    .fit(&enough)
+    .unwrap_err();
+    assert!(err.to_string().contains("past_steps·r"), "{err}");
     let no_free = ensemble(&truth, 10, 0, 1.0, 0.0, 92);
     let err = params.check().unwrap().fit(&no_free).unwrap_err();
     assert!(err.to_string().contains("free responses"), "{err}");
@@ -189,9 +203,27 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
 
 #[test]
 fn names_and_hyperparameters() {
-    let tvokid = Tvokid::default();
-    assert_eq!(tvokid.name(), "tvokid");
-    assert_eq!(tvokid.hyperparameters(), "p=10 q=10 order=2 o=10");
+    let params = TvokidParams {
+        future_steps: 10,
+        past_steps: 10,
+        observer_order: 10,
+        ..Default::default()
+    };
+    let tvokid = params.check().unwrap();
+    assert_eq!(Tvokid::NAME, "tvokid");
+    assert_eq!(Tvokid::describe(&params), "o=10 p=q=10");
+    assert_eq!(
+        tvokid.hankel(4).order,
+        4,
+        "the order defaults to the state count"
+    );
+    let short: TvokidParams = serde_json::from_str("{\"o\": 10, \"p\": 10, \"q\": 10}").unwrap();
+    assert_eq!(short, params);
+    // The default grid: every observer order for every Hankel size, sizes outer.
+    let grid = Tvokid::grid(&TvokidParams::default(), &Default::default());
+    assert_eq!(grid.len(), 12);
+    assert_eq!((grid[0].observer_order, grid[0].future_steps), (2, 10));
+    assert_eq!((grid[11].observer_order, grid[11].past_steps), (15, 20));
 }
 
 #[test]
@@ -227,8 +259,8 @@ mod properties {
             let (p, q) = (2, n.div_ceil(r) + extra_q);
             let truth = random_system(n, r, horizon, seed);
             let data = ensemble(&truth, (o + 1) * r + n + 3, n + 3, 1.0, 0.0, seed + 1);
-            let tvokid = TvokidParams { p, q, order: n, observer_order: o }.check().unwrap();
-            let (model, summary) = tvokid.fit_detailed(&data).unwrap();
+            let tvokid = TvokidParams { future_steps: p, past_steps: q, order: Some(n), observer_order: o }.check().unwrap();
+            let (model, summary) = tvokid.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let w = worst(&ea).max(worst(&eb));
             prop_assert!(w < 1e-6, "worst relative error {:e}", w);

@@ -1,37 +1,40 @@
 //! `ltvkit identify`: fit one model from a dataset file, with fixed hyperparameters or tuned on
-//! a validation file.
+//! a validation file. Every method goes through the library's registry: its hyperparameters are
+//! the JSON of `--set` and `--lambda`, its grid the JSON of `--grid`, and tuning is the same code
+//! the paper's study runs.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use ltvkit::{Dataset, LtvModel, Method};
+use ltvkit::identify::{FitSummary, Registry, TuneSummary, TunedPoint};
+use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
-use ltvkit_cli::{bail, config_file, io};
+use ltvkit_cli::{bail, io};
 
-use super::methods::{self, Tuning};
-use super::settings::Settings;
+use super::settings;
 use super::{describe_dataset, describe_model, json_number, print_json};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// cosmic, tv, tvera, tvokid or lti.
-    #[arg(long)]
-    method: Method,
+    /// The method: cosmic, tv, tvera, tvokid or lti.
+    #[arg(long, value_parser = known_method)]
+    method: String,
     /// Training dataset (.npz or .csv); for tvera / tvokid an ensemble with its `free` flags.
     #[arg(long, value_name = "FILE")]
     data: PathBuf,
-    /// Regularization weight λ (cosmic, tv).
+    /// Regularization weight λ (cosmic, tv) [default: the method's].
     #[arg(long, value_name = "X", allow_negative_numbers = true)]
     lambda: Option<f64>,
-    /// Tune the main hyperparameter on this validation dataset (smallest mean prediction loss):
-    /// λ for cosmic and tv, p = q for tvera, the observer order for tvokid.
+    /// Tune on this validation dataset (smallest mean prediction loss over the method's grid:
+    /// λ for cosmic and tv, p = q for tvera, the observer order and p = q for tvokid).
     #[arg(long, value_name = "VALFILE")]
     tune: Option<PathBuf>,
     /// Tuning grid: `a:b:n` (n values of λ log-spaced from 10^a to 10^b) for cosmic and tv, a
-    /// list `4,6,8` for tvera and tvokid [default: the configuration's `[tuning]` grids].
+    /// list `4,6,8` for tvera and tvokid, or `key=spec;key=spec` for a grid of several keys
+    /// (tvokid: `observer_order=2,4;sizes=10,20`) [default: the method's grid].
     #[arg(long, value_name = "GRID", allow_hyphen_values = true)]
     grid: Option<String>,
     /// Method hyperparameters, `key=value` (repeatable or comma-separated), e.g.
@@ -42,9 +45,6 @@ pub struct Args {
     /// Use only the first L trajectories of the data (e.g. 1 for a single-trajectory fit).
     #[arg(long, value_name = "L")]
     trajectories: Option<usize>,
-    /// TOML configuration merged over the defaults (its `[tuning]` grids).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
     /// Output model (.npz).
     #[arg(long, value_name = "MODEL.npz")]
     out: PathBuf,
@@ -53,13 +53,19 @@ pub struct Args {
     json: bool,
 }
 
-/// A fitted model with what produced it.
-struct Outcome {
-    model: LtvModel,
-    hyperparameters: Map<String, Value>,
-    description: String,
-    seconds: f64,
-    tuning: Option<Tuning>,
+/// `name` if the registry has a method of that name.
+fn known_method(name: &str) -> Result<String, String> {
+    match Registry::builtin().get(name) {
+        Ok(_) => Ok(name.to_string()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A tuning run as the summary reports it.
+struct Tuning {
+    validation: String,
+    points: Vec<TunedPoint>,
+    best: usize,
 }
 
 fn select(data: Dataset, count: Option<usize>, file: &str) -> CliResult<Dataset> {
@@ -115,121 +121,158 @@ pub fn run(args: Args) -> CliResult<()> {
     inputs.extend(args.tune.as_deref());
     io::check_not_an_input(&args.out, &inputs)?;
     let context = format!("identify --method {}", args.method);
-    let mut settings = Settings::parse(&context, &args.set)?;
+    let registry = Registry::builtin();
+    let method = registry.get(&args.method).context(&context)?;
+    let defaults = method.default_params();
+    let mut params = settings::hyperparameters(&context, &args.set, &defaults)?;
+    if let Some(lambda) = args.lambda {
+        if defaults.get("lambda").is_none() {
+            bail!("{context}: --lambda does not apply to {}", args.method);
+        }
+        if params.get("lambda").is_some() {
+            bail!("{context}: give λ once, as --lambda or --set lambda");
+        }
+        if !lambda.is_finite() {
+            bail!("{context}: invalid parameter `lambda`: must be finite and > 0, got {lambda}");
+        }
+        params["lambda"] = json_number(lambda);
+    }
     if args.grid.is_some() && args.tune.is_none() {
         bail!("{context}: --grid needs --tune VALFILE");
     }
-    let lambda = methods::lambda_of(args.method, args.lambda, &mut settings, &context)?;
-    let config = config_file::load_or_default(args.config.as_deref())?;
+    let grid = match &args.grid {
+        Some(text) => settings::grid(text, &method.default_grid()).context(&context)?,
+        None => Value::Object(Map::new()),
+    };
     let file = args.data.display().to_string();
-    let (data, outcome) = match &args.tune {
-        None => {
-            let fixed = methods::fixed(args.method, lambda, &mut settings, &context)?;
-            let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
-            let start = Instant::now();
-            let model = fixed
-                .identifier
-                .fit(&data)
-                .context(format!("{context} on {file}"))?;
-            let outcome = Outcome {
-                model,
-                hyperparameters: fixed.hyperparameters,
-                description: fixed.identifier.hyperparameters(),
-                seconds: start.elapsed().as_secs_f64(),
-                tuning: None,
-            };
-            (data, outcome)
-        }
+    let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
+    let fit_context = format!("{context} on {file}");
+    let started = Instant::now();
+    let (fit, tuning) = match &args.tune {
+        None => (method.fit(&params, &data).context(&fit_context)?, None),
         Some(valpath) => {
-            if lambda.is_some() {
+            if args.lambda.is_some() {
                 bail!("{context}: --lambda and --tune exclude each other (--grid sets the tuned values)");
             }
-            let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
             let validation = io::read_dataset(valpath)?;
             let valfile = valpath.display().to_string();
             check_validation(&data, &validation, &file, &valfile)?;
-            let tuned = methods::tuned(
-                args.method,
-                args.grid.as_deref(),
-                &mut settings,
-                &config,
-                &data,
-                &validation,
-                &valfile,
-                &format!("{context} on {file}"),
-            )?;
-            let outcome = Outcome {
-                model: tuned.model,
-                hyperparameters: tuned.hyperparameters,
-                description: tuned.description,
-                seconds: tuned.seconds,
-                tuning: Some(tuned.tuning),
+            let tuned = method
+                .tune(&params, &grid, &data, &validation)
+                .context(&fit_context)?;
+            let TuneSummary { points, best, fit } = tuned;
+            let tuning = Tuning {
+                validation: valfile,
+                points,
+                best,
             };
-            (data, outcome)
+            (fit, Some(tuning))
         }
     };
-    io::write_model(&args.out, &outcome.model)?;
+    let seconds = started.elapsed().as_secs_f64();
+    io::write_model(&args.out, &fit.model)?;
+    for warning in warnings(&fit) {
+        eprintln!("warning: {warning}");
+    }
     if args.json {
-        print_json(&summary_json(&args, &file, &data, outcome));
+        let summary = summary_json(&args, &file, &data, &fit, seconds, tuning.as_ref());
+        print_json(&summary);
         return Ok(());
     }
     say!("data:  {file} ({})", describe_dataset(&data));
-    if let Some(t) = &outcome.tuning {
-        say!("tuning {} on {}:", t.key, t.validation);
-        say!("  {:>14}  validation loss", t.key);
-        for i in 0..t.values.len() {
-            let mark = if i == t.best { "*" } else { " " };
-            let loss = match (&t.errors[i], t.losses[i]) {
-                (Some(e), _) => format!("failed: {e}"),
-                (None, l) if l.is_finite() => format!("{l:.6e}"),
-                (None, _) => "diverged".to_string(),
-            };
-            say!("{mark} {:>14}  {loss}", t.labels[i]);
+    let chosen = match &tuning {
+        Some(t) => {
+            say!("tuning on {}:", t.validation);
+            say!("  {:>16}  validation loss", "hyperparameters");
+            for (i, point) in t.points.iter().enumerate() {
+                let mark = if i == t.best { "*" } else { " " };
+                let loss = match (&point.error, point.loss) {
+                    (Some(e), _) => format!("failed: {e}"),
+                    (None, l) if l.is_finite() => format!("{l:.6e}"),
+                    (None, _) => "diverged".to_string(),
+                };
+                say!("{mark} {:>16}  {loss}", point.description);
+            }
+            fit.description.clone()
         }
-    }
+        None => given(&params),
+    };
     say!(
-        "fit:   {} ({}) in {:.3} ms",
+        "fit:   {} ({chosen}) in {:.3} ms",
         args.method,
-        outcome.description,
-        outcome.seconds * 1e3
+        seconds * 1e3
     );
     say!(
         "wrote {}: {}",
         args.out.display(),
-        describe_model(&outcome.model)
+        describe_model(&fit.model)
     );
     Ok(())
 }
 
-fn summary_json(args: &Args, file: &str, data: &Dataset, outcome: Outcome) -> Value {
+/// The hyperparameters given on the command line as `k=v`, or `defaults`.
+fn given(params: &Value) -> String {
+    match params {
+        Value::Object(m) if !m.is_empty() => m
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        _ => "defaults".to_string(),
+    }
+}
+
+/// The diagnostics' `warnings`, if the method reports any.
+fn warnings(fit: &FitSummary) -> Vec<String> {
+    match fit.diagnostics.get("warnings") {
+        Some(Value::Array(items)) => items
+            .iter()
+            .filter_map(|w| w.as_str().map(str::to_string))
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+fn summary_json(
+    args: &Args,
+    file: &str,
+    data: &Dataset,
+    fit: &FitSummary,
+    seconds: f64,
+    tuning: Option<&Tuning>,
+) -> Value {
     let mut summary = json!({
-        "method": args.method.name(),
-        "hyperparameters": Value::Object(outcome.hyperparameters),
-        "fit_seconds": outcome.seconds,
+        "method": args.method,
+        "hyperparameters": fit.params,
+        "description": fit.description,
+        "diagnostics": fit.diagnostics,
+        "fit_seconds": seconds,
         "data": file,
         "trajectories": data.len(),
         "out": args.out.display().to_string(),
-        "horizon": outcome.model.horizon(),
-        "n_states": outcome.model.n_states(),
-        "n_inputs": outcome.model.n_inputs(),
-        "dt": outcome.model.dt(),
+        "horizon": fit.model.horizon(),
+        "n_states": fit.model.n_states(),
+        "n_inputs": fit.model.n_inputs(),
+        "dt": fit.model.dt(),
     });
-    if let Some(t) = &outcome.tuning {
-        let grid: Vec<Value> = (0..t.values.len())
-            .map(|i| {
+    if let Some(t) = tuning {
+        let grid: Vec<Value> = t
+            .points
+            .iter()
+            .map(|p| {
                 json!({
-                    t.key: t.values[i].clone(),
-                    "loss": json_number(t.losses[i]),
-                    "error": t.errors[i],
+                    "hyperparameters": p.params,
+                    "description": p.description,
+                    "loss": json_number(p.loss),
+                    "error": p.error.as_ref().map(|e| e.to_string()),
                 })
             })
             .collect();
         summary["tuning"] = json!({
             "validation": t.validation,
-            "parameter": t.key,
             "grid": grid,
-            "chosen": t.values[t.best].clone(),
-            "validation_loss": json_number(t.losses[t.best]),
+            "best": t.best,
+            "validation_loss": json_number(t.points[t.best].loss),
         });
     }
     summary

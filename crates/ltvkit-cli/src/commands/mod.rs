@@ -4,7 +4,7 @@ pub mod baseline;
 pub mod config;
 pub mod convert;
 pub mod identify;
-pub mod methods;
+
 pub mod paper;
 pub mod predict;
 pub mod settings;

@@ -1,7 +1,8 @@
 //! The study's figures as chart descriptions: parameter schedules, model variation, residual
 //! ECDFs, the COSMIC λ sweep and the closed-loop position responses.
 
-use ltvkit_paper::study::{ScenarioResults, StudyResults};
+use ltvkit_paper::plant::Scenario;
+use ltvkit_paper::study::{ModelId, ScenarioResults, StudyResults};
 
 use super::chart::{Chart, Panel, Series, Stroke};
 use super::format::slug;
@@ -47,13 +48,13 @@ fn schedule(s: &ScenarioResults) -> Figure {
     };
     Figure {
         group: "Parameter schedules",
-        stem: format!("schedule_{}", slug(&s.scenario)),
+        stem: format!("schedule_{}", slug(s.scenario.name())),
         caption: format!(
             "Parameter schedules of the {} scenario: mass m, spring constant C_s and damping C_d",
-            s.label
+            s.scenario.label()
         ),
         chart: Chart {
-            title: format!("Parameter schedules: {}", s.label),
+            title: format!("Parameter schedules: {}", s.scenario.label()),
             panels: vec![
                 panel("m", "kg", &sch.mass, 0),
                 panel("C_s", "N/m", &sch.spring, 1),
@@ -88,14 +89,14 @@ fn variation(s: &ScenarioResults, dt: f64) -> Figure {
     panel.vlines = s.reconfiguration_times.clone();
     Figure {
         group: "Model variation",
-        stem: format!("variation_{}", slug(&s.scenario)),
+        stem: format!("variation_{}", slug(s.scenario.name())),
         caption: format!(
             "Step-to-step variation of the model matrices C(k) = [A(k)ᵀ; B(k)ᵀ] of the linearization \
              and of the tuned COSMIC model, {} scenario (log scale)",
-            s.label
+            s.scenario.label()
         ),
         chart: Chart {
-            title: format!("Model variation: {}", s.label),
+            title: format!("Model variation: {}", s.scenario.label()),
             panels: vec![panel],
         },
     }
@@ -129,20 +130,22 @@ fn ecdf(s: &ScenarioResults) -> Figure {
     let mut panel = Panel::new("relative absolute position residual [-]", "ECDF [-]");
     panel.x_log = true;
     for (i, m) in s.models.iter().enumerate() {
-        panel
-            .series
-            .push(Series::new(m.name.clone(), ecdf_points(&m.residuals), i));
+        panel.series.push(Series::new(
+            m.model.name().to_string(),
+            ecdf_points(&m.residuals),
+            i,
+        ));
     }
     Figure {
         group: "Residual ECDFs",
-        stem: format!("ecdf_{}", slug(&s.scenario)),
+        stem: format!("ecdf_{}", slug(s.scenario.name())),
         caption: format!(
             "ECDFs of the relative absolute position residuals |x̂1(k) − x1(k)| / mean_k |x1(k)| on the \
              test trajectories, {} scenario",
-            s.label
+            s.scenario.label()
         ),
         chart: Chart {
-            title: format!("Residual ECDF: {}", s.label),
+            title: format!("Residual ECDF: {}", s.scenario.label()),
             panels: vec![panel],
         },
     }
@@ -151,7 +154,7 @@ fn ecdf(s: &ScenarioResults) -> Figure {
 fn response(s: &ScenarioResults, results: &StudyResults) -> Figure {
     let mut panel = Panel::new("t [s]", "position x1 [m]");
     panel.vlines = s.reconfiguration_times.clone();
-    let cosmic = s.models.iter().find(|m| m.key == "cosmic");
+    let cosmic = s.models.iter().find(|m| m.model == ModelId::Cosmic);
     let responses = cosmic.map(|m| m.responses.as_slice()).unwrap_or_default();
     let ics = &results.config.control.initial_conditions;
     for (i, r) in responses.iter().enumerate() {
@@ -185,15 +188,15 @@ fn response(s: &ScenarioResults, results: &StudyResults) -> Figure {
     panel.series.push(reference);
     Figure {
         group: "Closed-loop responses",
-        stem: format!("response_{}", slug(&s.scenario)),
+        stem: format!("response_{}", slug(s.scenario.name())),
         caption: format!(
             "Position responses of the LQR designed on the COSMIC model, applied to the true {} plant \
              from each initial condition, against the reference (dashed vertical lines: reconfiguration \
              instants)",
-            s.label
+            s.scenario.label()
         ),
         chart: Chart {
-            title: format!("COSMIC LQR closed loop: {}", s.label),
+            title: format!("COSMIC LQR closed loop: {}", s.scenario.label()),
             panels: vec![panel],
         },
     }
@@ -204,7 +207,7 @@ fn sweep_scenario(results: &StudyResults) -> Option<&ScenarioResults> {
     results
         .scenarios
         .iter()
-        .find(|s| s.scenario == "ltv" && !s.cosmic_sweep.is_empty())
+        .find(|s| s.scenario == Scenario::Ltv && !s.cosmic_sweep.is_empty())
         .or_else(|| {
             results
                 .scenarios
@@ -216,7 +219,7 @@ fn sweep_scenario(results: &StudyResults) -> Option<&ScenarioResults> {
 
 fn lambda_figures(results: &StudyResults) -> [Figure; 2] {
     let s = sweep_scenario(results);
-    let label = s.map(|s| s.label.as_str()).unwrap_or("no scenario");
+    let label = s.map(|s| s.scenario.label()).unwrap_or("no scenario");
     let sweep = s.map(|s| s.cosmic_sweep.as_slice()).unwrap_or_default();
     let pick = |f: fn(&ltvkit_paper::study::LambdaPoint) -> f64| -> Vec<(f64, f64)> {
         sweep.iter().map(|p| (p.lambda, f(p))).collect()

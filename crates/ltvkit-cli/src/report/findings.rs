@@ -2,7 +2,7 @@
 //! and how COSMIC's controller tracks compared with the paper's two baselines. No claim here is
 //! written by hand; every sentence is computed from `StudyResults`.
 
-use ltvkit_paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
+use ltvkit_paper::study::{ModelId, ModelKind, ModelResults, ScenarioResults, StudyResults};
 
 use super::format::{ratio, value};
 use super::tables::{Prediction, Tracking};
@@ -25,7 +25,7 @@ fn ranked_identified(s: &ScenarioResults) -> Vec<(&ModelResults, f64)> {
     let mut ranked: Vec<(&ModelResults, f64)> = s
         .models
         .iter()
-        .filter(|m| m.kind == ModelKind::Identified)
+        .filter(|m| m.model.kind() == ModelKind::Identified)
         .filter_map(|m| Prediction::of(m).mean().map(|v| (m, v)))
         .collect();
     ranked.sort_by(|a, b| a.1.total_cmp(&b.1));
@@ -66,32 +66,32 @@ fn prediction_sentence(s: &ScenarioResults) -> String {
     let mut sentence = match ranked.as_slice() {
         [] => format!(
             "{}: no identified model produced a finite test loss.",
-            s.label
+            s.scenario.label()
         ),
         [(best, v), rest @ ..] => {
             let mut text = format!(
                 "{}: {} has the lowest mean test loss among the identified models ({})",
-                s.label,
-                best.name,
+                s.scenario.label(),
+                best.model.name(),
                 value(*v)
             );
             match rest.first() {
                 Some((second, v2)) => {
-                    let runner_up = format!("the runner-up {}", second.name);
+                    let runner_up = format!("the runner-up {}", second.model.name());
                     text.push_str(&format!(", {}", compare(*v, &runner_up, *v2)));
                 }
                 None => text.push_str(", the only identified model with a finite loss"),
             }
-            if let Some(lin) = s.models.iter().find(|m| m.key == "linearization") {
+            if let Some(lin) = s.models.iter().find(|m| m.model == ModelId::Linearization) {
                 match Prediction::of(lin) {
                     Prediction::Ok { mean, .. } => {
-                        text.push_str(&format!(", and {}", compare(*v, &lin.name, mean)))
+                        text.push_str(&format!(", and {}", compare(*v, lin.model.name(), mean)))
                     }
                     Prediction::Diverged { .. } => {
-                        text.push_str(&format!(", while {} diverged", lin.name))
+                        text.push_str(&format!(", while {} diverged", lin.model.name()))
                     }
                     Prediction::Failed(_) => {
-                        text.push_str(&format!(", while {} has no result", lin.name))
+                        text.push_str(&format!(", while {} has no result", lin.model.name()))
                     }
                 }
             }
@@ -103,13 +103,13 @@ fn prediction_sentence(s: &ScenarioResults) -> String {
         .models
         .iter()
         .filter(|m| matches!(Prediction::of(m), Prediction::Diverged { .. }))
-        .map(|m| m.name.as_str())
+        .map(|m| m.model.name())
         .collect();
     let failed: Vec<&str> = s
         .models
         .iter()
         .filter(|m| matches!(Prediction::of(m), Prediction::Failed(_)))
-        .map(|m| m.name.as_str())
+        .map(|m| m.model.name())
         .collect();
     if !diverged.is_empty() {
         sentence.push_str(&format!(" Diverged: {}.", diverged.join(", ")));
@@ -120,36 +120,41 @@ fn prediction_sentence(s: &ScenarioResults) -> String {
     sentence
 }
 
-fn tracking_rmse<'a>(s: &'a ScenarioResults, key: &str) -> Option<(&'a ModelResults, Tracking)> {
+fn tracking_rmse(s: &ScenarioResults, id: ModelId) -> Option<(&ModelResults, Tracking)> {
     s.models
         .iter()
-        .find(|m| m.key == key)
+        .find(|m| m.model == id)
         .map(|m| (m, Tracking::of(m)))
 }
 
 fn tracking_sentence(s: &ScenarioResults) -> String {
-    let Some((cosmic, t)) = tracking_rmse(s, "cosmic") else {
-        return format!("{}: there is no COSMIC controller.", s.label);
+    let Some((cosmic, t)) = tracking_rmse(s, ModelId::Cosmic) else {
+        return format!("{}: there is no COSMIC controller.", s.scenario.label());
     };
     let Some([_, _, rmse]) = t.values() else {
         return match t {
-            Tracking::Diverged => format!("{}: the COSMIC closed loop diverged.", s.label),
-            _ => format!("{}: the COSMIC controller has no tracking result.", s.label),
+            Tracking::Diverged => {
+                format!("{}: the COSMIC closed loop diverged.", s.scenario.label())
+            }
+            _ => format!(
+                "{}: the COSMIC controller has no tracking result.",
+                s.scenario.label()
+            ),
         };
     };
     let mut parts = Vec::new();
-    for key in ["linearization", "nominal-lti"] {
-        if let Some((m, other)) = tracking_rmse(s, key) {
+    for id in [ModelId::Linearization, ModelId::NominalLti] {
+        if let Some((m, other)) = tracking_rmse(s, id) {
             parts.push(match other.values() {
-                Some([_, _, r]) => compare(rmse, &m.name, r),
-                None => format!("while {} has no finite result", m.name),
+                Some([_, _, r]) => compare(rmse, m.model.name(), r),
+                None => format!("while {} has no finite result", m.model.name()),
             });
         }
     }
     let mut text = format!(
         "{}: the tracking RMSE of the {} controller is {}",
-        s.label,
-        cosmic.name,
+        s.scenario.label(),
+        cosmic.model.name(),
         value(rmse)
     );
     if !parts.is_empty() {
@@ -165,7 +170,7 @@ fn tracking_sentence(s: &ScenarioResults) -> String {
         if value(r) != value(rmse) {
             text.push_str(&format!(
                 "; the lowest RMSE is that of {} ({})",
-                m.name,
+                m.model.name(),
                 value(r)
             ));
         } else {
@@ -178,12 +183,12 @@ fn tracking_sentence(s: &ScenarioResults) -> String {
 
 /// How often each model is the best identified one, as a sentence.
 fn summary(results: &StudyResults) -> String {
-    let mut wins: Vec<(String, Vec<String>)> = Vec::new();
+    let mut wins: Vec<(&str, Vec<&str>)> = Vec::new();
     for s in &results.scenarios {
         if let Some((m, _)) = best_identified(s) {
-            match wins.iter_mut().find(|(name, _)| *name == m.name) {
-                Some((_, labels)) => labels.push(s.label.clone()),
-                None => wins.push((m.name.clone(), vec![s.label.clone()])),
+            match wins.iter_mut().find(|(name, _)| *name == m.model.name()) {
+                Some((_, labels)) => labels.push(s.scenario.label()),
+                None => wins.push((m.model.name(), vec![s.scenario.label()])),
             }
         }
     }
@@ -230,7 +235,7 @@ mod tests {
         let s = &mut results.scenarios[0];
         // Only COSMIC and the baselines keep a loss: COSMIC is the only finite identified model.
         for m in s.models.iter_mut() {
-            if m.kind == ModelKind::Identified && m.key != "cosmic" {
+            if m.model.kind() == ModelKind::Identified && m.model != ModelId::Cosmic {
                 m.test_loss = None;
                 m.failure = Some("rank deficient".into());
             }
@@ -241,10 +246,10 @@ mod tests {
             "{text}"
         );
         assert!(text.ends_with(
-            "Failed: TVERA, TVERA/TVOKID, LTVModels, COSMIC single trajectory, Time-invariant least squares."
+            "Failed: TVERA, TVERA/TVOKID, LTVModels, COSMIC single trajectory, LTI least squares."
         ));
         // No identified model at all.
-        s.models.retain(|m| m.kind == ModelKind::Baseline);
+        s.models.retain(|m| m.model.kind() == ModelKind::Baseline);
         assert_eq!(
             prediction_sentence(s),
             "LTV: no identified model produced a finite test loss."

@@ -21,7 +21,7 @@ use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use ltvkit_paper::study::StudyResults;
+use ltvkit_paper::study::{ModelId, StudyResults};
 use rayon::prelude::*;
 
 use document::{Block, Cell, Document, FigureRef, Table};
@@ -232,9 +232,8 @@ fn settings(results: &StudyResults) -> Vec<String> {
             s.forced, s.free, s.omega0, s.omega1, s.measurement_noise_std
         )
     };
-    let grid = |g: &ltvkit_paper::config::LogGrid| {
-        format!("logspace({}, {}, {})", g.start, g.stop, g.points)
-    };
+    let grid =
+        |g: &ltvkit::tune::LogGrid| format!("logspace({}, {}, {})", g.start, g.stop, g.points);
     let t = &c.tuning;
     let reference: Vec<String> = c
         .control
@@ -304,25 +303,30 @@ fn timing_tables(results: &StudyResults) -> (Table, Table) {
     // Models as rows, scenarios as columns; a model absent from a scenario shows "-".
     let mut fits = Table {
         header: std::iter::once("Model (tuning + fit seconds)".to_string())
-            .chain(results.scenarios.iter().map(|s| s.label.clone()))
+            .chain(
+                results
+                    .scenarios
+                    .iter()
+                    .map(|s| s.scenario.label().to_string()),
+            )
             .collect(),
         ..Table::default()
     };
-    let mut keys: Vec<(&str, &str)> = Vec::new();
+    let mut ids: Vec<ModelId> = Vec::new();
     for s in &results.scenarios {
         for m in &s.models {
-            if !keys.iter().any(|(k, _)| *k == m.key) {
-                keys.push((&m.key, &m.name));
+            if !ids.contains(&m.model) {
+                ids.push(m.model);
             }
         }
     }
-    for (key, name) in keys {
-        let mut row = vec![Cell::plain(name)];
+    for id in ids {
+        let mut row = vec![Cell::plain(id.name())];
         for s in &results.scenarios {
             row.push(Cell::plain(
                 s.models
                     .iter()
-                    .find(|m| m.key == key)
+                    .find(|m| m.model == id)
                     .map(|m| format::seconds(m.fit_seconds))
                     .unwrap_or_else(|| "-".to_string()),
             ));
@@ -413,7 +417,10 @@ fn build_document(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use testdata::{MODELS, SCENARIOS};
+    use ltvkit_paper::plant::Scenario;
+    use testdata::MODELS;
+
+    const SCENARIOS: [Scenario; 5] = Scenario::ALL;
 
     const TABLE_FILES: [&str; 6] = [
         "table1_prediction.md",
@@ -522,8 +529,8 @@ mod tests {
         let mut reader = csv::Reader::from_reader(csv1.as_bytes());
         let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
         assert_eq!(rows.len(), SCENARIOS.len() * MODELS.len());
-        for (scenario, _) in SCENARIOS {
-            for (_, key, _, _) in MODELS {
+        for scenario in SCENARIOS.map(|s| s.name()) {
+            for key in MODELS.map(|(id, _)| id.key()) {
                 let row = rows
                     .iter()
                     .find(|r| &r[0] == scenario && &r[3] == key)
@@ -562,7 +569,7 @@ mod tests {
 
         let tex1 = read(&files, "table1_prediction.tex");
         assert_eq!(tex1.lines().filter(|l| l.contains(" & mean & ")).count(), 5);
-        assert!(tex1.contains("\\textbf{Time-invariant least squares}"));
+        assert!(tex1.contains("\\textbf{LTI least squares}"));
         let ltv_mean = tex1
             .lines()
             .find(|l| l.starts_with("LTV \\eqref{eq:LTV:cont} & mean"))
@@ -586,7 +593,7 @@ mod tests {
             }
         }
         // Paper order within each scenario, equation reference on the first row only.
-        for (i, (scenario, label)) in SCENARIOS.iter().enumerate() {
+        for (i, (scenario, label)) in SCENARIOS.map(|s| (s.name(), s.label())).iter().enumerate() {
             let group = &rows2[i * MODELS.len()..(i + 1) * MODELS.len()];
             assert!(
                 group[0].starts_with(&format!("{label} \\eqref{{")),

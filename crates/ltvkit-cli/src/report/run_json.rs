@@ -29,9 +29,9 @@ pub fn run_json(results: &StudyResults, files: &[PathBuf]) -> Value {
                         Tracking::Missing(_) => "missing",
                     };
                     json!({
-                        "name": m.name,
-                        "key": m.key,
-                        "kind": m.kind,
+                        "name": m.model.name(),
+                        "key": m.model.key(),
+                        "kind": m.model.kind(),
                         "hyperparameters": m.hyperparameters,
                         "prediction_status": prediction_status,
                         "test_loss": m.test_loss.as_ref().map(|l| json!({
@@ -51,7 +51,7 @@ pub fn run_json(results: &StudyResults, files: &[PathBuf]) -> Value {
                 .collect();
             json!({
                 "scenario": s.scenario,
-                "label": s.label,
+                "label": s.scenario.label(),
                 "reconfiguration_times": s.reconfiguration_times,
                 "models": models,
                 "cosmic_sweep": s.cosmic_sweep,

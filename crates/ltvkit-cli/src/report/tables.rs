@@ -4,7 +4,8 @@
 //! same seed give byte-identical files. Best values are compared on their printed form, so equal
 //! printed values are all marked, as in the paper.
 
-use ltvkit_paper::study::{ModelKind, ModelResults, ScenarioResults, StudyResults};
+use ltvkit_paper::plant::Scenario;
+use ltvkit_paper::study::{ModelId, ModelKind, ModelResults, ScenarioResults, StudyResults};
 
 use super::document::{Cell, Table};
 use super::format::{csv_value, tex, value};
@@ -19,17 +20,17 @@ pub struct TableFiles {
 }
 
 /// The paper's Table 2 puts these controller models first, in this order.
-pub const PAPER_CONTROLLERS: [&str; 3] = ["cosmic", "linearization", "nominal-lti"];
+pub const PAPER_CONTROLLERS: [ModelId; 3] =
+    [ModelId::Cosmic, ModelId::Linearization, ModelId::NominalLti];
 
 /// Paper equation labels, so `table2_tracking.tex` can replace the paper's `errors.tex`.
-fn equation_label(scenario: &str) -> Option<&'static str> {
+fn equation_label(scenario: Scenario) -> &'static str {
     match scenario {
-        "ltv" => Some("eq:LTV:cont"),
-        "nl" => Some("eq:NL:cont"),
-        "nld" => Some("eq:NLD:cont"),
-        "inst-reconfig" => Some("eq:inst_reconfig:cont"),
-        "reconfig" => Some("eq:reconfig:cont"),
-        _ => None,
+        Scenario::Ltv => "eq:LTV:cont",
+        Scenario::Nl => "eq:NL:cont",
+        Scenario::Nld => "eq:NLD:cont",
+        Scenario::InstReconfig => "eq:inst_reconfig:cont",
+        Scenario::Reconfig => "eq:reconfig:cont",
     }
 }
 
@@ -104,7 +105,7 @@ fn prediction_best(s: &ScenarioResults) -> PredictionBest {
     let identified = || {
         s.models
             .iter()
-            .filter(|m| m.kind == ModelKind::Identified)
+            .filter(|m| m.model.kind() == ModelKind::Identified)
             .map(Prediction::of)
     };
     PredictionBest {
@@ -164,7 +165,7 @@ pub fn prediction(results: &StudyResults) -> TableFiles {
         let best = prediction_best(s);
         for m in &s.models {
             let p = Prediction::of(m);
-            let identified = m.kind == ModelKind::Identified;
+            let identified = m.model.kind() == ModelKind::Identified;
             let best_mean = identified && is_best(p.mean(), &best.mean);
             let best_std = identified && is_best(p.std(), &best.std);
             let hyper = if m.hyperparameters.is_empty() {
@@ -194,9 +195,9 @@ pub fn prediction(results: &StudyResults) -> TableFiles {
                 ),
             };
             table.rows.push(vec![
-                Cell::plain(&s.label),
-                Cell::bold_if(&m.name, best_mean),
-                Cell::plain(kind_name(m.kind)),
+                Cell::plain(s.scenario.label()),
+                Cell::bold_if(m.model.name(), best_mean),
+                Cell::plain(kind_name(m.model.kind())),
                 Cell::plain(hyper),
                 Cell::bold_if(mean, best_mean),
                 Cell::bold_if(std, best_std),
@@ -221,11 +222,11 @@ pub fn prediction(results: &StudyResults) -> TableFiles {
                 (_, None) => failed_csv("no model was fitted"),
             };
             csv_rows.push(vec![
-                s.scenario.clone(),
-                s.label.clone(),
-                m.name.clone(),
-                m.key.clone(),
-                kind_name(m.kind).to_string(),
+                s.scenario.name().to_string(),
+                s.scenario.label().to_string(),
+                m.model.name().to_string(),
+                m.model.key().to_string(),
+                kind_name(m.model.kind()).to_string(),
                 m.hyperparameters.clone(),
                 status.to_string(),
                 cmean,
@@ -266,12 +267,12 @@ fn failed_csv(reason: &str) -> (&'static str, String, String, String, String, St
 
 /// The paper's layout of Table 1: methods as columns, mean / std / hyperparameter rows per scenario.
 fn prediction_tex(results: &StudyResults) -> String {
-    // Union of the models, in order of first appearance, identified by key.
-    let mut columns: Vec<(&str, &str)> = Vec::new();
+    // Union of the models, in order of first appearance.
+    let mut columns: Vec<ModelId> = Vec::new();
     for s in &results.scenarios {
         for m in &s.models {
-            if !columns.iter().any(|(k, _)| *k == m.key) {
-                columns.push((&m.key, &m.name));
+            if !columns.contains(&m.model) {
+                columns.push(m.model);
             }
         }
     }
@@ -281,15 +282,17 @@ fn prediction_tex(results: &StudyResults) -> String {
         "c".repeat(columns.len())
     ));
     out.push_str("\\hline\n\\textbf{System} & \\textbf{RMSE}");
-    for (_, name) in &columns {
-        out.push_str(&format!(" & \\textbf{{{}}}", tex(name)));
+    for id in &columns {
+        out.push_str(&format!(" & \\textbf{{{}}}", tex(id.name())));
     }
     out.push_str(" \\\\\n\\hline\n");
     for s in &results.scenarios {
         let best = prediction_best(s);
-        let find = |key: &str| s.models.iter().find(|m| m.key == key);
-        let cell = |key: &str, pick: fn(&Prediction) -> Option<f64>, best: &Option<String>| {
-            match find(key) {
+        let find = |id: ModelId| s.models.iter().find(|m| m.model == id);
+        let cell =
+            |id: ModelId, pick: fn(&Prediction) -> Option<f64>, best: &Option<String>| match find(
+                id,
+            ) {
                 None => "--".to_string(),
                 Some(m) => {
                     let p = Prediction::of(m);
@@ -299,7 +302,7 @@ fn prediction_tex(results: &StudyResults) -> String {
                         Prediction::Ok { .. } => {
                             let v = pick(&p);
                             let text = v.map(value).unwrap_or_default();
-                            if m.kind == ModelKind::Identified && is_best(v, best) {
+                            if m.model.kind() == ModelKind::Identified && is_best(v, best) {
                                 format!("\\textbf{{{text}}}")
                             } else {
                                 text
@@ -307,19 +310,19 @@ fn prediction_tex(results: &StudyResults) -> String {
                         }
                     }
                 }
-            }
-        };
-        let system = match equation_label(&s.scenario) {
-            Some(label) => format!("{} \\eqref{{{label}}}", tex(&s.label)),
-            None => tex(&s.label),
-        };
+            };
+        let system = format!(
+            "{} \\eqref{{{}}}",
+            tex(s.scenario.label()),
+            equation_label(s.scenario)
+        );
         let mut mean_row = format!("{system} & mean");
         let mut std_row = " & std".to_string();
         let mut hyper_row = " & hyper.".to_string();
-        for (key, _) in &columns {
-            mean_row.push_str(&format!(" & {}", cell(key, Prediction::mean, &best.mean)));
-            std_row.push_str(&format!(" & {}", cell(key, Prediction::std, &best.std)));
-            let h = find(key)
+        for &id in &columns {
+            mean_row.push_str(&format!(" & {}", cell(id, Prediction::mean, &best.mean)));
+            std_row.push_str(&format!(" & {}", cell(id, Prediction::std, &best.std)));
+            let h = find(id)
                 .map(|m| m.hyperparameters.as_str())
                 .filter(|h| !h.is_empty())
                 .map(tex)
@@ -370,12 +373,12 @@ impl Tracking {
 pub fn tracking_order(s: &ScenarioResults) -> Vec<&ModelResults> {
     let mut ordered: Vec<&ModelResults> = PAPER_CONTROLLERS
         .iter()
-        .filter_map(|key| s.models.iter().find(|m| m.key == *key))
+        .filter_map(|id| s.models.iter().find(|m| m.model == *id))
         .collect();
     ordered.extend(
         s.models
             .iter()
-            .filter(|m| !PAPER_CONTROLLERS.contains(&m.key.as_str())),
+            .filter(|m| !PAPER_CONTROLLERS.contains(&m.model)),
     );
     ordered
 }
@@ -434,8 +437,8 @@ pub fn tracking(results: &StudyResults) -> TableFiles {
                 Tracking::Ok { .. } => String::new(),
             };
             table.rows.push(vec![
-                Cell::plain(&s.label),
-                Cell::plain(&m.name),
+                Cell::plain(s.scenario.label()),
+                Cell::plain(m.model.name()),
                 Cell::bold_if(&texts[0], marks[0]),
                 Cell::bold_if(&texts[1], marks[1]),
                 Cell::bold_if(&texts[2], marks[2]),
@@ -461,11 +464,11 @@ pub fn tracking(results: &StudyResults) -> TableFiles {
             };
             let [cm, cs, cr] = nums;
             csv_rows.push(vec![
-                s.scenario.clone(),
-                s.label.clone(),
-                m.name.clone(),
-                m.key.clone(),
-                kind_name(m.kind).to_string(),
+                s.scenario.name().to_string(),
+                s.scenario.label().to_string(),
+                m.model.name().to_string(),
+                m.model.key().to_string(),
+                kind_name(m.model.kind()).to_string(),
                 status.to_string(),
                 cm,
                 cs,
@@ -474,14 +477,18 @@ pub fn tracking(results: &StudyResults) -> TableFiles {
             ]);
 
             // The paper's errors.tex row format.
-            let system = match (row, equation_label(&s.scenario)) {
-                (0, Some(label)) => format!("{} \\eqref{{{label}}}", tex(&s.label)),
-                _ => tex(&s.label),
+            let system = match row {
+                0 => format!(
+                    "{} \\eqref{{{}}}",
+                    tex(s.scenario.label()),
+                    equation_label(s.scenario)
+                ),
+                _ => tex(s.scenario.label()),
             };
-            let controller = if m.key == "cosmic" {
-                format!("\\textbf{{{}}}", tex(&m.name))
+            let controller = if m.model == ModelId::Cosmic {
+                format!("\\textbf{{{}}}", tex(m.model.name()))
             } else {
-                tex(&m.name)
+                tex(m.model.name())
             };
             let cells: Vec<String> = texts
                 .iter()

@@ -3,39 +3,22 @@
 
 use ltvkit::metrics::{mean_std, PredictionLoss, TrackingStats};
 use ltvkit_paper::config::Config;
+use ltvkit_paper::plant::Scenario;
 use ltvkit_paper::study::{
-    GridPoint, LambdaPoint, ModelKind, ModelResults, ScenarioResults, Schedule, StageTiming,
+    GridPoint, LambdaPoint, ModelId, ModelResults, ScenarioResults, Schedule, StageTiming,
     StudyResults,
 };
 
-pub const SCENARIOS: [(&str, &str); 5] = [
-    ("ltv", "LTV"),
-    ("nl", "NL"),
-    ("nld", "NLD"),
-    ("inst-reconfig", "LTV inst reconfig"),
-    ("reconfig", "LTV reconfig"),
-];
-
-/// (name, key, kind, base loss): the base loss is scaled per scenario below.
-pub const MODELS: [(&str, &str, ModelKind, f64); 8] = [
-    ("TVERA", "tvera", ModelKind::Identified, 0.71),
-    ("TVERA/TVOKID", "tvokid", ModelKind::Identified, 0.52),
-    ("LTVModels", "tv", ModelKind::Identified, 0.37),
-    (
-        "COSMIC single trajectory",
-        "cosmic-single",
-        ModelKind::Identified,
-        0.36,
-    ),
-    ("COSMIC", "cosmic", ModelKind::Identified, 0.012),
-    (
-        "Time-invariant least squares",
-        "lti",
-        ModelKind::Identified,
-        0.9,
-    ),
-    ("Linearization", "linearization", ModelKind::Baseline, 0.02),
-    ("Time-invariant", "nominal-lti", ModelKind::Baseline, 1.3),
+/// (model, base loss): the base loss is scaled per scenario below.
+pub const MODELS: [(ModelId, f64); 8] = [
+    (ModelId::Tvera, 0.71),
+    (ModelId::Tvokid, 0.52),
+    (ModelId::Tv, 0.37),
+    (ModelId::CosmicSingle, 0.36),
+    (ModelId::Cosmic, 0.012),
+    (ModelId::Lti, 0.9),
+    (ModelId::Linearization, 0.02),
+    (ModelId::NominalLti, 1.3),
 ];
 
 fn loss(per_trajectory: Vec<f64>) -> PredictionLoss {
@@ -50,21 +33,23 @@ fn loss(per_trajectory: Vec<f64>) -> PredictionLoss {
 }
 
 fn model(si: usize, mi: usize, steps: usize, time: &[f64], reference: &[f64]) -> ModelResults {
-    let (name, key, kind, base) = MODELS[mi];
+    let (id, base) = MODELS[mi];
     // In NL the LTVModels method wins (as in the paper); elsewhere COSMIC does.
-    let base = if si == 1 && key == "tv" { 0.005 } else { base };
+    let base = if si == 1 && id == ModelId::Tv {
+        0.005
+    } else {
+        base
+    };
     let scale = 1.0 + 0.25 * si as f64;
     let per_trajectory: Vec<f64> = (0..12)
         .map(|l| base * scale * (1.0 + 0.1 * ((l * 7 + mi) % 5) as f64))
         .collect();
     let mut m = ModelResults {
-        name: name.to_string(),
-        key: key.to_string(),
-        kind,
-        hyperparameters: match key {
-            "cosmic" | "cosmic-single" | "tv" => "lambda=1e-2".to_string(),
-            "tvera" => "p=q=10".to_string(),
-            "tvokid" => "o=10".to_string(),
+        model: id,
+        hyperparameters: match id {
+            ModelId::Cosmic | ModelId::CosmicSingle | ModelId::Tv => "lambda=1e-2".to_string(),
+            ModelId::Tvera => "p=q=10".to_string(),
+            ModelId::Tvokid => "o=10".to_string(),
             _ => String::new(),
         },
         tuning: vec![
@@ -104,25 +89,25 @@ fn model(si: usize, mi: usize, steps: usize, time: &[f64], reference: &[f64]) ->
         fit_seconds: 0.01 * (mi + 1) as f64,
     };
     // Time-invariant tracks much worse in the reconfiguration scenarios, as in the paper.
-    if key == "nominal-lti" && si >= 3 {
+    if id == ModelId::NominalLti && si >= 3 {
         m.tracking = Some(TrackingStats::from_errors(&[13.0, 14.0, 15.0]));
     }
     // TVERA diverges on NLD; TVOKID fails on reconfig; the time-invariant fit has no residuals on LTV.
-    if key == "tvera" && si == 2 {
+    if id == ModelId::Tvera && si == 2 {
         let mut l = loss(vec![0.5, f64::INFINITY, 0.7]);
         l.diverged = 1;
         m.test_loss = Some(l);
         m.residuals.push(f64::INFINITY);
         m.tracking = Some(TrackingStats::from_errors(&[f64::INFINITY]));
     }
-    if key == "tvokid" && si == 4 {
+    if id == ModelId::Tvokid && si == 4 {
         m.test_loss = None;
         m.failure = Some("too few forced runs: need 12, have 8".into());
         m.residuals.clear();
         m.tracking = None;
         m.responses.clear();
     }
-    if key == "lti" && si == 0 {
+    if id == ModelId::Lti && si == 0 {
         m.residuals.clear();
     }
     m
@@ -131,10 +116,10 @@ fn model(si: usize, mi: usize, steps: usize, time: &[f64], reference: &[f64]) ->
 pub fn results(steps: usize) -> StudyResults {
     let config = Config::default();
     let dt = config.plant.dt;
-    let scenarios = SCENARIOS
+    let scenarios = Scenario::ALL
         .iter()
         .enumerate()
-        .map(|(si, (scenario, label))| {
+        .map(|(si, &scenario)| {
             let time: Vec<f64> = (0..=steps).map(|k| k as f64 * dt).collect();
             let reference: Vec<f64> = time
                 .iter()
@@ -149,8 +134,7 @@ pub fn results(steps: usize) -> StudyResults {
             };
             let frame = |t: f64| ((t / 2.0).floor() as usize) % 5;
             ScenarioResults {
-                scenario: scenario.to_string(),
-                label: label.to_string(),
+                scenario,
                 models: (0..MODELS.len())
                     .map(|mi| model(si, mi, steps, &time, &reference))
                     .collect(),

@@ -36,8 +36,9 @@ pub mod smd;
 pub use schedule::{Parameters, Schedule};
 use smd::Coefficients;
 
-/// The five plants of the study.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+/// The five plants of the study; written as their command-line names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Scenario {
     /// Linear, continuously varying spring and damping.
     Ltv,

@@ -1,9 +1,10 @@
 //! The paper's study end to end: for every scenario generate the splits, tune and fit every
 //! method, score it on the test split, design an LQR on it and run it on the true plant.
 //!
-//! Stages run one after another (so their timings mean something); inside a stage, grid points
-//! and closed-loop runs go in parallel. Every random draw derives from the config's seed, so the
-//! numbers are the same for any thread count.
+//! Every method is tuned by the core's [`tune`] on its validation split, exactly as
+//! `ltvkit identify --tune` does. Stages run one after another (so their timings mean
+//! something); inside a stage, grid points and closed-loop runs go in parallel. Every random
+//! draw derives from the config's seed, so the numbers are the same for any thread count.
 
 use std::time::Instant;
 
@@ -14,18 +15,15 @@ use crate::plant::{Plant, Scenario};
 use crate::tracking::{reference, track};
 use ltvkit::data::Dataset;
 use ltvkit::error::Result;
-use ltvkit::identify::cosmic::{CosmicStats, Lambda};
-use ltvkit::identify::lti::LtiParams;
-use ltvkit::identify::tv::{self, TvParams};
-use ltvkit::identify::tvera::TveraParams;
-use ltvkit::identify::tvokid::TvokidParams;
-use ltvkit::identify::Identifier;
+use ltvkit::identify::{
+    Cosmic, CosmicStats, Lambda, Lti, LtiParams, Method, Params, Tv, Tvera, Tvokid,
+};
 use ltvkit::metrics::{position_residuals, prediction_loss};
 use ltvkit::model::LtvModel;
-use ltvkit::tune::tune;
+use ltvkit::progress::Progress;
+use ltvkit::tune::{tune, Tuned};
 
 use super::results::*;
-use ltvkit::progress::Progress;
 
 /// The configuration `--quick` runs: fewer trajectories and small grids, same plants and horizon.
 pub fn quick_config(config: &Config) -> Config {
@@ -59,13 +57,23 @@ struct ScenarioData {
 
 /// A method's outcome before evaluation.
 struct Fitted {
-    name: &'static str,
-    key: &'static str,
-    kind: ModelKind,
+    model_id: ModelId,
     model: std::result::Result<LtvModel, String>,
     hyperparameters: String,
     tuning: Vec<GridPoint>,
     seconds: f64,
+}
+
+impl Fitted {
+    fn failed(model_id: ModelId, reason: String) -> Self {
+        Fitted {
+            model_id,
+            model: Err(reason),
+            hyperparameters: String::new(),
+            tuning: Vec::new(),
+            seconds: 0.0,
+        }
+    }
 }
 
 /// Runs the whole study. `config` is used as given (apply [`quick_config`] first for `--quick`).
@@ -101,55 +109,67 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
 
     let mut fitted: Vec<Vec<Fitted>> = data.iter().map(|_| Vec::new()).collect();
     let mut sweeps: Vec<Vec<LambdaPoint>> = data.iter().map(|_| Vec::new()).collect();
-    type Stage<'a> = (
-        &'a str,
-        Box<dyn Fn(&ScenarioData, &mut Vec<LambdaPoint>) -> Fitted + 'a>,
-    );
-    let stages: Vec<Stage> = vec![
-        (
-            "COSMIC",
-            Box::new(|d, sweep| fit_cosmic(config, d, &d.train, "COSMIC", "cosmic", Some(sweep))),
-        ),
-        (
-            "COSMIC single trajectory",
-            Box::new(|d, _| {
-                let single = d.train.take(1);
-                match single {
-                    Ok(single) => fit_cosmic(
-                        config,
-                        d,
-                        &single,
-                        "COSMIC single trajectory",
-                        "cosmic-single",
-                        None,
-                    ),
-                    Err(e) => failed("COSMIC single trajectory", "cosmic-single", e.to_string()),
-                }
-            }),
-        ),
-        ("LTVModels", Box::new(|d, _| fit_tv(config, d))),
-        ("TVERA", Box::new(|d, _| fit_tvera(config, d))),
-        ("TVERA/TVOKID", Box::new(|d, _| fit_tvokid(config, d))),
-        ("LTI least squares", Box::new(|d, _| fit_lti(d))),
-    ];
-    for (stage, fit) in &stages {
+    let t = &config.tuning;
+    for model_id in ModelId::ALL {
+        if model_id.kind() == ModelKind::Baseline {
+            continue;
+        }
+        let stage = model_id.name();
         let started = Instant::now();
         progress.start(stage, data.len() as u64);
         for (i, d) in data.iter().enumerate() {
-            fitted[i].push(fit(d, &mut sweeps[i]));
+            let fit_started = Instant::now();
+            let single = || d.train.take(1);
+            let fit = match model_id {
+                ModelId::Cosmic => {
+                    let tuned = tune_on::<Cosmic>(&t.cosmic(), &d.train, &d.validation);
+                    if let Ok(tuned) = &tuned {
+                        sweeps[i] = cosmic_sweep(config, d, tuned);
+                    }
+                    fitted_of::<Cosmic>(model_id, tuned)
+                }
+                ModelId::CosmicSingle => match single() {
+                    Ok(one) => fitted_of::<Cosmic>(
+                        model_id,
+                        tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
+                    ),
+                    Err(e) => Fitted::failed(model_id, e.to_string()),
+                },
+                ModelId::Tv => match single() {
+                    Ok(one) => {
+                        fitted_of::<Tv>(model_id, tune_on::<Tv>(&t.tv(), &one, &d.validation))
+                    }
+                    Err(e) => Fitted::failed(model_id, e.to_string()),
+                },
+                ModelId::Tvera => fitted_of::<Tvera>(
+                    model_id,
+                    tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
+                ),
+                ModelId::Tvokid => fitted_of::<Tvokid>(
+                    model_id,
+                    tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
+                ),
+                ModelId::Lti => untuned::<Lti>(model_id, &LtiParams::default(), &d.train),
+                ModelId::Linearization | ModelId::NominalLti => unreachable!("baselines"),
+            };
+            fitted[i].push(Fitted {
+                seconds: fit_started.elapsed().as_secs_f64(),
+                ..fit
+            });
             progress.advance();
         }
         progress.finish();
         timed(stage, started);
     }
     for (i, d) in data.iter().enumerate() {
-        for kind in BaselineKind::ALL {
+        for (kind, model_id) in [
+            (BaselineKind::Linearization, ModelId::Linearization),
+            (BaselineKind::NominalLti, ModelId::NominalLti),
+        ] {
             let started = Instant::now();
             let model = baseline(&d.plant, kind).map_err(|e| e.to_string());
             fitted[i].push(Fitted {
-                name: kind.label(),
-                key: kind.name(),
-                kind: ModelKind::Baseline,
+                model_id,
                 model,
                 hyperparameters: String::new(),
                 tuning: Vec::new(),
@@ -176,190 +196,92 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
     })
 }
 
-fn failed(name: &'static str, key: &'static str, reason: String) -> Fitted {
+/// The core's tuning of `M` over `grid` (the method's defaults for what it does not sweep).
+fn tune_on<M: Method>(
+    grid: &M::Grid,
+    train: &Dataset,
+    validation: &Dataset,
+) -> Result<Tuned<M::Params, M::Diagnostics>> {
+    tune::<M>(&M::grid(&M::Params::default(), grid), train, validation)
+}
+
+/// The chosen model and the tuning record of every grid point.
+fn fitted_of<M: Method>(
+    model_id: ModelId,
+    tuned: Result<Tuned<M::Params, M::Diagnostics>>,
+) -> Fitted {
+    let tuned = match tuned {
+        Ok(tuned) => tuned,
+        Err(e) => return Fitted::failed(model_id, e.to_string()),
+    };
+    let tuning = tuned
+        .points
+        .iter()
+        .map(|p| GridPoint {
+            hyperparameters: M::describe(&p.params),
+            validation_loss: p.loss(),
+            error: p.outcome.as_ref().err().map(|e| e.to_string()),
+        })
+        .collect();
+    let hyperparameters = M::describe(tuned.params());
     Fitted {
-        name,
-        key,
-        kind: ModelKind::Identified,
-        model: Err(reason),
+        model_id,
+        model: Ok(tuned.into_fit().model),
+        hyperparameters,
+        tuning,
+        seconds: 0.0,
+    }
+}
+
+/// A method fitted with fixed hyperparameters (no tuning record).
+fn untuned<M: Method>(model_id: ModelId, params: &M::Params, data: &Dataset) -> Fitted {
+    let model = params
+        .check()
+        .and_then(|method| method.fit(data))
+        .map(|fit| fit.model)
+        .map_err(|e| e.to_string());
+    Fitted {
+        model_id,
+        model,
         hyperparameters: String::new(),
         tuning: Vec::new(),
         seconds: 0.0,
     }
 }
 
-/// Scores every candidate on the validation split, keeps the lowest mean loss (first on ties).
-fn choose<P: Clone + Send + Sync>(
-    name: &'static str,
-    key: &'static str,
-    grid: &[P],
-    describe: impl Fn(&P) -> String,
-    fit: impl Fn(&P) -> Result<LtvModel> + Sync,
-    validation: &Dataset,
-    started: Instant,
-) -> Fitted {
-    let (model, hyperparameters, tuning) = match tune(grid, fit, validation) {
-        Ok(result) => {
-            let tuning = result
-                .points
-                .iter()
-                .map(|p| GridPoint {
-                    hyperparameters: describe(&p.params),
-                    validation_loss: p.loss,
-                    error: p.outcome.as_ref().err().cloned(),
-                })
-                .collect();
-            (Ok(result.model), describe(&result.params), tuning)
-        }
-        Err(e) => (Err(e.to_string()), String::new(), Vec::new()),
-    };
-    Fitted {
-        name,
-        key,
-        kind: ModelKind::Identified,
-        model,
-        hyperparameters,
-        tuning,
-        seconds: started.elapsed().as_secs_f64(),
-    }
-}
-
-fn fit_cosmic(
+/// COSMIC's λ sweep for the figures: each λ's cost terms (the objective of its model on the
+/// training statistics), validation loss and tracking RMSE.
+fn cosmic_sweep(
     config: &Config,
     d: &ScenarioData,
-    train: &Dataset,
-    name: &'static str,
-    key: &'static str,
-    sweep: Option<&mut Vec<LambdaPoint>>,
-) -> Fitted {
-    let started = Instant::now();
-    let stats = match CosmicStats::from_dataset(train) {
-        Ok(s) => s,
-        Err(e) => return failed(name, key, e.to_string()),
+    tuned: &Tuned<<Cosmic as Method>::Params, <Cosmic as Method>::Diagnostics>,
+) -> Vec<LambdaPoint> {
+    let Ok(stats) = CosmicStats::from_dataset(&d.train) else {
+        return Vec::new();
     };
-    let grid = config.tuning.cosmic_lambda.values();
-    // One solve per λ, shared by the tuning and the λ-sweep figure.
-    let models = stats.sweep(&grid, train.dt());
-    let indices: Vec<usize> = (0..grid.len()).collect();
-    let fitted = choose(
-        name,
-        key,
-        &indices,
-        |&i| format!("lambda={:.0e}", grid[i]),
-        |&i| models[i].clone(),
-        &d.validation,
-        started,
-    );
-    if let Some(sweep) = sweep {
-        *sweep = grid
-            .iter()
-            .zip(&models)
-            .zip(&fitted.tuning)
-            .filter_map(|((&lambda, model), point)| {
-                let model = model.as_ref().ok()?;
-                let cost = stats.cost(model, &Lambda::Scalar(lambda)).ok()?;
-                let tracking_rmse = track(&d.plant, model, &config.control, config.seed)
-                    .ok()
-                    .map(|t| t.stats.rmse);
-                Some(LambdaPoint {
-                    lambda,
-                    data_fidelity: cost.fidelity,
-                    regularizer: cost.regularizer,
-                    total: cost.total,
-                    validation_loss: point.validation_loss,
-                    tracking_rmse,
-                })
-            })
-            .collect();
-    }
-    fitted
-}
-
-fn fit_tv(config: &Config, d: &ScenarioData) -> Fitted {
-    let (name, key) = ("LTVModels", "tv");
-    let started = Instant::now();
-    let single = match d.train.take(1) {
-        Ok(s) => s,
-        Err(e) => return failed(name, key, e.to_string()),
-    };
-    let lambdas = config.tuning.tv_lambda.values();
-    let models = tv::sweep(&single, &lambdas, &TvParams::default());
-    let indices: Vec<usize> = (0..lambdas.len()).collect();
-    choose(
-        name,
-        key,
-        &indices,
-        |&i| format!("lambda={:.0e}", lambdas[i]),
-        |&i| models[i].clone(),
-        &d.validation,
-        started,
-    )
-}
-
-fn fit_tvera(config: &Config, d: &ScenarioData) -> Fitted {
-    let started = Instant::now();
-    let grid: Vec<TveraParams> = config
-        .tuning
-        .tvera_pq
+    tuned
+        .points
         .iter()
-        .map(|&pq| TveraParams {
-            p: pq,
-            q: pq,
-            ..TveraParams::default()
-        })
-        .collect();
-    choose(
-        "TVERA",
-        "tvera",
-        &grid,
-        |p| format!("p=q={}", p.p),
-        |p| p.check()?.fit(&d.ensemble),
-        &d.validation,
-        started,
-    )
-}
-
-fn fit_tvokid(config: &Config, d: &ScenarioData) -> Fitted {
-    let started = Instant::now();
-    let t = &config.tuning;
-    let grid: Vec<TvokidParams> = t
-        .tvokid_pq
-        .iter()
-        .flat_map(|&pq| {
-            t.tvokid_order.iter().map(move |&o| TvokidParams {
-                p: pq,
-                q: pq,
-                observer_order: o,
-                ..TvokidParams::default()
+        .filter_map(|point| {
+            let scored = point.outcome.as_ref().ok()?;
+            let model = &scored.fit.model;
+            let cost = stats.cost(model, &point.params.lambda).ok()?;
+            let Lambda::Scalar(lambda) = point.params.lambda else {
+                return None;
+            };
+            let tracking_rmse = track(&d.plant, model, &config.control, config.seed)
+                .ok()
+                .map(|t| t.stats.rmse);
+            Some(LambdaPoint {
+                lambda,
+                data_fidelity: cost.fidelity,
+                regularizer: cost.regularizer,
+                total: cost.total,
+                validation_loss: point.loss(),
+                tracking_rmse,
             })
         })
-        .collect();
-    choose(
-        "TVERA/TVOKID",
-        "tvokid",
-        &grid,
-        |p| format!("o={} p=q={}", p.observer_order, p.p),
-        |p| p.check()?.fit(&d.ensemble),
-        &d.validation,
-        started,
-    )
-}
-
-fn fit_lti(d: &ScenarioData) -> Fitted {
-    let started = Instant::now();
-    let model = LtiParams::default()
-        .check()
-        .and_then(|lti| lti.fit(&d.train))
-        .map_err(|e| e.to_string());
-    Fitted {
-        name: "LTI least squares",
-        key: "lti",
-        kind: ModelKind::Identified,
-        model,
-        hyperparameters: String::new(),
-        tuning: Vec::new(),
-        seconds: started.elapsed().as_secs_f64(),
-    }
+        .collect()
 }
 
 fn evaluate_scenario(
@@ -377,9 +299,7 @@ fn evaluate_scenario(
     let mut variation_cosmic = Vec::new();
     for f in fitted {
         let mut row = ModelResults {
-            name: f.name.to_string(),
-            key: f.key.to_string(),
-            kind: f.kind,
+            model: f.model_id,
             hyperparameters: f.hyperparameters,
             tuning: f.tuning,
             test_loss: None,
@@ -391,9 +311,9 @@ fn evaluate_scenario(
         };
         match f.model {
             Ok(model) => {
-                match f.key {
-                    "linearization" => variation_linearization = model.variation(),
-                    "cosmic" => variation_cosmic = model.variation(),
+                match f.model_id {
+                    ModelId::Linearization => variation_linearization = model.variation(),
+                    ModelId::Cosmic => variation_cosmic = model.variation(),
                     _ => {}
                 }
                 row.test_loss = Some(prediction_loss(&model, &d.test)?);
@@ -426,8 +346,7 @@ fn evaluate_scenario(
     };
     let r = reference(&config.control, dt, steps);
     Ok(ScenarioResults {
-        scenario: d.scenario.name().to_string(),
-        label: d.scenario.label().to_string(),
+        scenario: d.scenario,
         models,
         schedule,
         reconfiguration_times: plant.reconfiguration_times(),

@@ -4,6 +4,7 @@
 use serde::Serialize;
 
 use crate::config::Config;
+use crate::plant::Scenario;
 use ltvkit::metrics::{PredictionLoss, TrackingStats};
 
 /// The whole study: one entry per scenario, in the order run.
@@ -27,10 +28,7 @@ pub struct StageTiming {
 /// Everything measured on one scenario.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScenarioResults {
-    /// Command-line name, e.g. `inst-reconfig`.
-    pub scenario: String,
-    /// Label for tables and figures, e.g. `LTV inst reconfig`.
-    pub label: String,
+    pub scenario: Scenario,
     /// One row per model, in table order (identified methods first, then the baselines).
     pub models: Vec<ModelResults>,
     /// Parameter schedules sampled at every step: t, m(t), C_s(t), C_d(t).
@@ -64,16 +62,72 @@ pub enum ModelKind {
     Baseline,
 }
 
+/// The models of the study, in table order; written as their keys (`cosmic`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelId {
+    Cosmic,
+    CosmicSingle,
+    Tv,
+    Tvera,
+    Tvokid,
+    Lti,
+    Linearization,
+    NominalLti,
+}
+
+impl ModelId {
+    pub const ALL: [ModelId; 8] = [
+        ModelId::Cosmic,
+        ModelId::CosmicSingle,
+        ModelId::Tv,
+        ModelId::Tvera,
+        ModelId::Tvokid,
+        ModelId::Lti,
+        ModelId::Linearization,
+        ModelId::NominalLti,
+    ];
+
+    /// The short machine name (the method's command-line name for the identified models).
+    pub fn key(self) -> &'static str {
+        match self {
+            ModelId::Cosmic => "cosmic",
+            ModelId::CosmicSingle => "cosmic-single",
+            ModelId::Tv => "tv",
+            ModelId::Tvera => "tvera",
+            ModelId::Tvokid => "tvokid",
+            ModelId::Lti => "lti",
+            ModelId::Linearization => "linearization",
+            ModelId::NominalLti => "nominal-lti",
+        }
+    }
+
+    /// The name in the tables (the paper's where it has one).
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelId::Cosmic => "COSMIC",
+            ModelId::CosmicSingle => "COSMIC single trajectory",
+            ModelId::Tv => "LTVModels",
+            ModelId::Tvera => "TVERA",
+            ModelId::Tvokid => "TVERA/TVOKID",
+            ModelId::Lti => "LTI least squares",
+            ModelId::Linearization => "Linearization",
+            ModelId::NominalLti => "Time-invariant",
+        }
+    }
+
+    pub fn kind(self) -> ModelKind {
+        match self {
+            ModelId::Linearization | ModelId::NominalLti => ModelKind::Baseline,
+            _ => ModelKind::Identified,
+        }
+    }
+}
+
 /// One model on one scenario: how it was chosen, how it predicts, how its LQR tracks.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelResults {
-    /// Table name: `COSMIC`, `COSMIC single trajectory`, `LTVModels`, `TVERA`, `TVERA/TVOKID`,
-    /// `LTI least squares`, `Linearization`, `Time-invariant` (the nominal-parameter baseline).
-    pub name: String,
-    /// Short machine name: `cosmic`, `cosmic-single`, `tv`, `tvera`, `tvokid`, `lti`,
-    /// `linearization`, `nominal-lti`.
-    pub key: String,
-    pub kind: ModelKind,
+    pub model: ModelId,
     /// The chosen hyperparameters in short form (`lambda=1e-2`), empty for baselines.
     pub hyperparameters: String,
     /// Every tuning grid point: its hyperparameters and validation loss (+inf when the fit failed).

@@ -30,15 +30,17 @@ use std::sync::OnceLock;
 
 use nalgebra::{DMatrix, SymmetricEigen};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
-use crate::identify::Identifier;
+use crate::identify::{Fit, Method, Params};
 use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
 use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
 use crate::model::LtvModel;
+use crate::tune::LogGrid;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
@@ -49,14 +51,34 @@ pub const SPAN_RTOL: f64 = 1e-12;
 const STEP_CHUNK: usize = 2048;
 
 /// The smoothness weights: one λ for every step, or `λ_1 .. λ_{N-1}` (the weight of
-/// `‖C(k) - C(k-1)‖²`, length N-1).
-#[derive(Debug, Clone, PartialEq)]
+/// `‖C(k) - C(k-1)‖²`, length N-1). In serde form a number or an array.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
 pub enum Lambda {
     Scalar(f64),
     PerStep(Vec<f64>),
 }
 
+impl From<f64> for Lambda {
+    fn from(lambda: f64) -> Self {
+        Lambda::Scalar(lambda)
+    }
+}
+
 impl Lambda {
+    /// Checks every weight: finite and > 0 (the length is checked against the data).
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Lambda::Scalar(l) => check_positive("lambda", *l),
+            Lambda::PerStep(w) => {
+                for (k, &l) in w.iter().enumerate() {
+                    check_positive(&format!("lambda[{k}] (between steps {k} and {})", k + 1), l)?;
+                }
+                Ok(())
+            }
+        }
+    }
+
     /// The `horizon - 1` weights, validated: finite and > 0.
     pub fn weights(&self, horizon: usize) -> Result<Vec<f64>> {
         let n = horizon.saturating_sub(1);
@@ -305,8 +327,8 @@ impl CosmicStats {
         Ok(())
     }
 
-    /// The COSMIC model for smoothness weights `lambda` over the statistics' horizon.
-    pub fn solve(&self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+    /// The COSMIC fit for smoothness weights `lambda` over the statistics' horizon.
+    pub fn solve(&self, lambda: &Lambda, dt: f64) -> Result<Fit<CosmicDiagnostics>> {
         self.solve_with(lambda, dt, &mut CosmicWorkspace::default())
     }
 
@@ -317,50 +339,48 @@ impl CosmicStats {
         lambda: &Lambda,
         dt: f64,
         ws: &mut CosmicWorkspace,
-    ) -> Result<LtvModel> {
+    ) -> Result<Fit<CosmicDiagnostics>> {
         let weights = lambda.weights(self.horizon)?;
         self.check_span()?;
-        self.solve_weights(&weights, dt, ws)
+        self.solve_weights(lambda, &weights, dt, ws)
     }
 
-    /// The solutions for several scalar λ (in parallel, results in the order of `lambdas`),
-    /// reusing the statistics, the span check, and one workspace per worker thread. Each result
-    /// is bitwise identical to [`CosmicStats::solve`] with that λ, whatever the thread count.
-    pub fn sweep(&self, lambdas: &[f64], dt: f64) -> Vec<Result<LtvModel>> {
-        self.sweep_with(lambdas, dt, |_, model| model)
+    /// The fits for several λ (in parallel, results in the order of `lambdas`), reusing the
+    /// statistics, the span check, and one workspace per worker thread. Each result is bitwise
+    /// identical to [`CosmicStats::solve`] with that λ, whatever the thread count.
+    pub fn sweep(&self, lambdas: &[Lambda], dt: f64) -> Vec<Result<Fit<CosmicDiagnostics>>> {
+        self.sweep_with(lambdas, dt, |_, fit| fit)
     }
 
-    /// A λ sweep that hands each model to `f` (e.g. "validation loss of this model") as soon as
-    /// it is solved and keeps only `f`'s result: the models do not all live at once, so their
-    /// memory is reused across λ (25 live models of N = 1e5 steps with p = 2, q = 1 are
-    /// ~120 MB). Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
-    pub fn sweep_with<T, F>(&self, lambdas: &[f64], dt: f64, f: F) -> Vec<Result<T>>
+    /// A λ sweep that hands each fit to `f` (e.g. "validation loss of this model") as soon as
+    /// it is solved and keeps only `f`'s result, so that the models do not all live at once.
+    /// Parallel; results in the order of `lambdas`, each as deterministic as `solve`.
+    pub fn sweep_with<T, F>(&self, lambdas: &[Lambda], dt: f64, f: F) -> Vec<Result<T>>
     where
         T: Send,
-        F: Fn(f64, LtvModel) -> T + Sync,
+        F: Fn(&Lambda, Fit<CosmicDiagnostics>) -> T + Sync,
     {
         if let Err(e) = self.check_span() {
             return lambdas.iter().map(|_| Err(e.clone())).collect();
         }
         lambdas
             .par_iter()
-            .map_init(CosmicWorkspace::default, |ws, &l| {
-                let weights = Lambda::Scalar(l).weights(self.horizon)?;
-                Ok(f(l, self.solve_weights(&weights, dt, ws)?))
+            .map_init(CosmicWorkspace::default, |ws, lambda| {
+                let weights = lambda.weights(self.horizon)?;
+                Ok(f(lambda, self.solve_weights(lambda, &weights, dt, ws)?))
             })
             .collect()
     }
 
-    /// The COSMIC model for `lambda`, solved inside the statistics' own storage: the pivot
-    /// inverses overwrite the `S_k` and the solution the `Θ_k`. The result is bitwise that of
-    /// [`CosmicStats::solve`]; what it saves is the `N d (d + p)` values of fresh memory for
-    /// pivots and solution (at N = 1e5, p = 2, q = 1 the fit's buffers add up to 19 MB
-    /// instead of 32 MB).
-    pub fn into_model(mut self, lambda: &Lambda, dt: f64) -> Result<LtvModel> {
+    /// The COSMIC fit for `lambda`, solved inside the statistics' own storage: the pivot
+    /// inverses overwrite the `S_k` and the solution the `Θ_k`, so no memory is needed for
+    /// either. The result is bitwise that of [`CosmicStats::solve`].
+    pub fn into_fit(mut self, lambda: &Lambda, dt: f64) -> Result<Fit<CosmicDiagnostics>> {
         let weights = lambda.weights(self.horizon)?;
         self.check_span()?;
         let (n, p, d) = (self.horizon, self.p, self.d());
-        BlockTridiag::solve_laplacian_in_place(
+        let target = self.target_total();
+        let energy = BlockTridiag::solve_laplacian_in_place(
             d,
             n,
             p,
@@ -370,15 +390,16 @@ impl CosmicStats {
             &weights,
             &mut BlockTridiagWorkspace::default(),
         )?;
-        model_from_solution(&self.cross, p, d, dt)
+        fit_from_solution(&self.cross, p, d, dt, lambda, &weights, target, energy)
     }
 
     fn solve_weights(
         &self,
+        lambda: &Lambda,
         weights: &[f64],
         dt: f64,
         ws: &mut CosmicWorkspace,
-    ) -> Result<LtvModel> {
+    ) -> Result<Fit<CosmicDiagnostics>> {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let dp = d * p;
         if ws.rhs.len() < n * dp {
@@ -394,9 +415,16 @@ impl CosmicStats {
             scale: 1.0 / n as f64,
             weights,
         };
-        ws.factor
+        let energy = ws
+            .factor
             .refactor_solve_laplacian(&system, solution, &mut ws.block)?;
-        model_from_solution(solution, p, d, dt)
+        let target = self.target_total();
+        fit_from_solution(solution, p, d, dt, lambda, weights, target, energy)
+    }
+
+    /// `Σ_k Σ_l ‖x_l(k+1)‖²`.
+    fn target_total(&self) -> f64 {
+        self.target_sq.iter().sum()
     }
 
     /// The cost terms of `model` on these statistics (see [`CosmicCost`]); `model` must cover the
@@ -544,7 +572,7 @@ impl Default for CosmicWorkspace {
 }
 
 /// The terms of the COSMIC objective at one model.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CosmicCost {
     /// `1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²`.
     pub fidelity: f64,
@@ -563,89 +591,162 @@ pub fn regularizer(model: &LtvModel) -> f64 {
 
 /// `‖C(k) - C(k-1)‖_F²` for k = 1..N-1.
 fn step_variations(model: &LtvModel) -> Vec<f64> {
+    let (pp, pq) = (
+        model.n_states() * model.n_states(),
+        model.n_states() * model.n_inputs(),
+    );
+    let (a, b) = (model.a_flat(), model.b_flat());
     (1..model.horizon())
         .map(|k| {
-            (model.a(k) - model.a(k - 1)).norm_squared()
-                + (model.b(k) - model.b(k - 1)).norm_squared()
+            squared_distance(&a[k * pp..(k + 1) * pp], &a[(k - 1) * pp..k * pp])
+                + squared_distance(&b[k * pq..(k + 1) * pq], &b[(k - 1) * pq..k * pq])
         })
         .collect()
 }
 
-/// COSMIC hyperparameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The default λ: what tuning picks on the paper's plants lies between 3e-2 and 1e2, and 0.1
+/// stays within 1.3x of the tuned validation loss on all five.
+pub const DEFAULT_LAMBDA: f64 = 0.1;
+
+/// COSMIC hyperparameters (unchecked).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CosmicParams {
-    /// Smoothness weight λ (> 0). Default 1.0, the centre of the default tuning grid
-    /// logspace(-6, 6, 25); tune it on validation data.
-    pub lambda: f64,
+    /// Smoothness weight: one λ > 0, or `N - 1` per-step weights. Default [`DEFAULT_LAMBDA`].
+    pub lambda: Lambda,
 }
 
 impl Default for CosmicParams {
     fn default() -> Self {
-        CosmicParams { lambda: 1.0 }
+        CosmicParams {
+            lambda: Lambda::Scalar(DEFAULT_LAMBDA),
+        }
     }
 }
 
-impl CosmicParams {
-    /// Validates λ (finite, > 0).
-    pub fn check(self) -> Result<Cosmic> {
-        check_positive("lambda", self.lambda)?;
-        Ok(Cosmic { params: self })
+impl Params for CosmicParams {
+    type Method = Cosmic;
+
+    /// Validates λ (finite, > 0; a per-step λ's length is checked against the data).
+    fn check(&self) -> Result<Cosmic> {
+        self.lambda.validate()?;
+        Ok(Cosmic {
+            params: self.clone(),
+        })
     }
 }
 
 /// The COSMIC identifier with validated parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Cosmic {
     params: CosmicParams,
 }
 
 impl Cosmic {
-    /// Shorthand for `CosmicParams { lambda }.check()`.
+    /// Shorthand for `CosmicParams { lambda: Lambda::Scalar(lambda) }.check()`.
     pub fn new(lambda: f64) -> Result<Self> {
-        CosmicParams { lambda }.check()
-    }
-
-    pub fn params(&self) -> &CosmicParams {
-        &self.params
+        CosmicParams {
+            lambda: Lambda::Scalar(lambda),
+        }
+        .check()
     }
 }
 
-impl Identifier for Cosmic {
-    fn name(&self) -> &'static str {
-        "cosmic"
-    }
+/// What a COSMIC fit reports: its λ and the terms of the objective at the solution.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CosmicDiagnostics {
+    pub lambda: Lambda,
+    pub cost: CosmicCost,
+}
 
-    fn hyperparameters(&self) -> String {
-        format!("lambda={:e}", self.params.lambda)
-    }
+/// The λ values a COSMIC tuning run sweeps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CosmicGrid {
+    /// Default logspace(-6, 6, 25).
+    pub lambda: LogGrid,
+}
 
-    /// Bitwise the model of [`CosmicStats::solve`], computed without storing the statistics
-    /// (each tile of steps is accumulated just before the solve eliminates it); where that
-    /// solve fails or the span check does not pass, the statistics path decides (and names
-    /// the rank).
-    ///
-    /// Shorter horizons, whose solve runs on one thread, take the statistics path: its
-    /// accumulation is parallel over chunks of steps.
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        let lambda = Lambda::Scalar(self.params.lambda);
-        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
-            fit_streamed(data, &lambda)?
-        } else {
-            None
-        };
-        match streamed {
-            Some(model) => Ok(model),
-            None => CosmicStats::from_dataset(data)?.into_model(&lambda, data.dt()),
+impl Default for CosmicGrid {
+    fn default() -> Self {
+        CosmicGrid {
+            lambda: LogGrid {
+                start: -6.0,
+                stop: 6.0,
+                points: 25,
+            },
         }
     }
 }
 
-/// The COSMIC model with the statistics of each tile of steps computed from the trajectories
+impl Method for Cosmic {
+    type Params = CosmicParams;
+    type Diagnostics = CosmicDiagnostics;
+    type Grid = CosmicGrid;
+    const NAME: &'static str = "cosmic";
+
+    fn params(&self) -> &CosmicParams {
+        &self.params
+    }
+
+    /// Bitwise the fit of [`CosmicStats::solve`]. Long horizons (whose solve runs its two
+    /// halves on two threads) do not store the statistics: each tile of steps is accumulated
+    /// just before the solve eliminates it; where that solve fails or the span check does not
+    /// pass, the statistics path decides (and names the rank). Shorter horizons take the
+    /// statistics path, whose accumulation is parallel over chunks of steps.
+    fn fit(&self, data: &Dataset) -> Result<Fit<CosmicDiagnostics>> {
+        let lambda = &self.params.lambda;
+        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
+            fit_streamed(data, lambda)?
+        } else {
+            None
+        };
+        match streamed {
+            Some(fit) => Ok(fit),
+            None => CosmicStats::from_dataset(data)?.into_fit(lambda, data.dt()),
+        }
+    }
+
+    fn describe(params: &CosmicParams) -> String {
+        match &params.lambda {
+            Lambda::Scalar(l) => format!("lambda={l:.0e}"),
+            Lambda::PerStep(_) => "lambda=per-step".to_string(),
+        }
+    }
+
+    fn grid(_base: &CosmicParams, grid: &CosmicGrid) -> Vec<CosmicParams> {
+        grid.lambda
+            .values()
+            .into_iter()
+            .map(|l| CosmicParams {
+                lambda: Lambda::Scalar(l),
+            })
+            .collect()
+    }
+
+    /// One set of statistics, every λ solved on it ([`CosmicStats::sweep`]).
+    fn fit_grid(grid: &[CosmicParams], data: &Dataset) -> Vec<Result<Fit<CosmicDiagnostics>>> {
+        let checked = grid.iter().map(|p| p.check().map(|_| ()));
+        let stats = match CosmicStats::from_dataset(data) {
+            Ok(stats) => stats,
+            Err(e) => return checked.map(|_| Err(e.clone())).collect(),
+        };
+        let lambdas: Vec<Lambda> = grid.iter().map(|p| p.lambda.clone()).collect();
+        stats
+            .sweep(&lambdas, data.dt())
+            .into_iter()
+            .zip(checked)
+            .map(|(fit, valid)| valid.and(fit))
+            .collect()
+    }
+}
+
+/// The COSMIC fit with the statistics of each tile of steps computed from the trajectories
 /// just before the block-tridiagonal elimination reaches them
-/// ([`BlockTridiag::solve_laplacian_tiles`]): they never go to memory, which saves a write and
-/// a read of `N d (d + p)` values and the fresh memory for them. `None` when the solve fails or
-/// the pooled Gram matrix (summed along the way) does not have full rank.
-fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<LtvModel>> {
+/// ([`BlockTridiag::solve_laplacian_tiles`]): they never go to memory, only the per-step
+/// `Σ_l ‖x_l(k+1)‖²` for the cost. `None` when the solve fails or the pooled Gram matrix
+/// (summed along the way) does not have full rank.
+fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiagnostics>>> {
     // A dataset has p >= 1 and N >= 1 (its invariants).
     let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
     let d = p + q;
@@ -667,20 +768,28 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<LtvModel>> {
         &mut solution,
         &mut BlockTridiagWorkspace::default(),
     );
-    let Ok(sums) = solved else {
+    let Ok((sums, energy)) = solved else {
         return Ok(None);
     };
     drop(inverses);
     let mut pooled = vec![0.0; d * d];
-    for sum in sums.iter().filter(|s| !s.pooled_gram.is_empty()) {
-        add_into(&mut pooled, &sum.pooled_gram);
+    let mut target_sq = vec![0.0; n];
+    for sum in &sums {
+        if !sum.pooled_gram.is_empty() {
+            add_into(&mut pooled, &sum.pooled_gram);
+        }
+        for (first, values) in &sum.targets {
+            target_sq[*first..*first + values.len()].copy_from_slice(values);
+        }
     }
     // Summed in another order than the statistics' pooled sum: only a decision that no
     // rounding can flip is taken here, the rest goes to the statistics path.
     if !full_rank_in_any_order(&DMatrix::from_column_slice(d, d, &pooled), n) {
         return Ok(None);
     }
-    model_from_solution(&solution, p, d, data.dt()).map(Some)
+    // In step order, as the statistics sum it.
+    let target = target_sq.iter().sum();
+    fit_from_solution(&solution, p, d, data.dt(), lambda, &weights, target, energy).map(Some)
 }
 
 /// The statistics of a set of trajectories, produced a tile of steps at a time.
@@ -690,11 +799,13 @@ struct StatsTiles<'a> {
     trajectories: &'a [Trajectory],
 }
 
-/// What [`StatsTiles`] keeps per half of the solve: the pooled Gram matrix, and scratch for
-/// the per-step sums the solve does not need.
+/// What [`StatsTiles`] keeps per half of the solve: the pooled Gram matrix, each tile's
+/// `Σ_l ‖x_l(k+1)‖²` by its first step (for the cost), and scratch for the per-step counts the
+/// solve does not need.
 #[derive(Default)]
 struct TileSums {
     pooled_gram: Vec<f64>,
+    targets: Vec<(usize, Vec<f64>)>,
     target_sq: Vec<f64>,
     count: Vec<usize>,
 }
@@ -721,6 +832,7 @@ impl LaplacianTiles for StatsTiles<'_> {
             qn,
             self.trajectories
         ));
+        sums.targets.push((first, sums.target_sq[..steps].to_vec()));
         sums.pooled_gram.resize(d * d, 0.0);
         for block in gram.chunks_exact(d * d) {
             add_into(&mut sums.pooled_gram, block);
@@ -982,8 +1094,21 @@ fn add_into(a: &mut [f64], b: &[f64]) {
     }
 }
 
-/// The model whose `C(k) = [A(k)ᵀ; B(k)ᵀ]` are the `d x p` blocks of `solution` (in parallel).
-fn model_from_solution(solution: &[f64], p: usize, d: usize, dt: f64) -> Result<LtvModel> {
+/// The COSMIC fit whose `C(k) = [A(k)ᵀ; B(k)ᵀ]` are the `d x p` blocks of `solution`: the
+/// model, unstacked in parallel, and its cost terms from the step variations (summed per chunk
+/// of steps as the chunk is unstacked, then over the chunks in order), the solve's `energy`
+/// `Σ_k tr(C(k)ᵀ Θ_k)/N` and `target = Σ_k Σ_l ‖x_l(k+1)‖²` (see [`CosmicCost`]).
+#[allow(clippy::too_many_arguments)]
+fn fit_from_solution(
+    solution: &[f64],
+    p: usize,
+    d: usize,
+    dt: f64,
+    lambda: &Lambda,
+    weights: &[f64],
+    target: f64,
+    energy: f64,
+) -> Result<Fit<CosmicDiagnostics>> {
     let (q, dp) = (d - p, d * p);
     let n = solution.len() / dp;
     let (pp, pq) = (p * p, p * q);
@@ -994,16 +1119,52 @@ fn model_from_solution(solution: &[f64], p: usize, d: usize, dt: f64) -> Result<
     } else {
         b.chunks_mut(STEP_CHUNK * pq).collect()
     };
-    a.par_chunks_mut(STEP_CHUNK * pp)
+    let chunk_variations: Vec<(f64, f64)> = a
+        .par_chunks_mut(STEP_CHUNK * pp)
         .zip(b_chunks)
         .zip(solution.par_chunks(STEP_CHUNK * dp))
-        .for_each(|((a, b), c)| {
+        .enumerate()
+        .map(|(chunk, ((a, b), c))| {
             let steps = a.chunks_exact_mut(pp).zip(c.chunks_exact(dp));
             for (s, (ak, ck)) in steps.enumerate() {
                 unstack(ck, p, d, ak, &mut b[s * pq..(s + 1) * pq]);
             }
-        });
-    LtvModel::from_flat(a, b, p, q, dt)
+            let first = chunk * STEP_CHUNK;
+            let (mut plain, mut weighted) = (0.0, 0.0);
+            for k in first.max(1)..first + c.len() / dp {
+                let v = squared_distance(
+                    &solution[k * dp..(k + 1) * dp],
+                    &solution[(k - 1) * dp..k * dp],
+                );
+                plain += v;
+                weighted += weights[k - 1] * v;
+            }
+            (plain, weighted)
+        })
+        .collect();
+    let (plain, weighted) = chunk_variations
+        .iter()
+        .fold((0.0, 0.0), |(x, y), (v, w)| (x + v, y + w));
+    let (regularizer, penalty) = (0.5 * plain, 0.5 * weighted);
+    // The stationarity condition gives Σ tr(CᵀSC)/N = energy - 2 penalty; the fidelity is a
+    // sum of squares, so rounding below zero means zero.
+    let fidelity = (0.5 * (target / n as f64 - energy) - penalty).max(0.0);
+    Ok(Fit {
+        model: LtvModel::from_flat(a, b, p, q, dt)?,
+        diagnostics: CosmicDiagnostics {
+            lambda: lambda.clone(),
+            cost: CosmicCost {
+                fidelity,
+                regularizer,
+                penalty,
+                total: fidelity + penalty,
+            },
+        },
+    })
+}
+
+fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
 /// `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).

@@ -4,31 +4,35 @@
 //! "Time-invariant" data-driven baseline; the model repeats `(A, B)` over the data horizon.
 
 use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::cosmic::CosmicStats;
-use crate::identify::Identifier;
+use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
 
-/// Time-invariant least-squares hyperparameters.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// Time-invariant least-squares hyperparameters (unchecked).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct LtiParams {
     /// Ridge weight ρ ≥ 0 added to the normal matrix. Default 0 (plain least squares, which
     /// needs the regressors to span R^d); ρ > 0 makes rank-deficient data solvable.
     pub ridge: f64,
 }
 
-impl LtiParams {
+impl Params for LtiParams {
+    type Method = Lti;
+
     /// Validates the ridge weight (finite, ≥ 0).
-    pub fn check(self) -> Result<Lti> {
+    fn check(&self) -> Result<Lti> {
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
             return Err(Error::param(
                 "ridge",
                 format!("must be finite and >= 0, got {}", self.ridge),
             ));
         }
-        Ok(Lti { params: self })
+        Ok(Lti { params: *self })
     }
 }
 
@@ -38,11 +42,28 @@ pub struct Lti {
     params: LtiParams,
 }
 
-impl Lti {
-    pub fn params(&self) -> &LtiParams {
-        &self.params
-    }
+/// What a time-invariant fit reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LtiDiagnostics {
+    /// `1/(2N) Σ_k Σ_l ‖Cᵀ v_l(k) - x_l(k+1)‖²` at the fitted `(A, B)`.
+    pub fidelity: f64,
+}
 
+/// The ridge weights a tuning run sweeps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LtiGrid {
+    /// Default: plain least squares only.
+    pub ridge: Vec<f64>,
+}
+
+impl Default for LtiGrid {
+    fn default() -> Self {
+        LtiGrid { ridge: vec![0.0] }
+    }
+}
+
+impl Lti {
     /// `(A, B)` from accumulated statistics.
     pub fn solve(&self, stats: &CosmicStats) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
         if self.params.ridge == 0.0 {
@@ -69,23 +90,51 @@ impl Lti {
         Ok((a, b))
     }
 
-    /// The time-invariant model over the statistics' horizon.
-    pub fn solve_model(&self, stats: &CosmicStats, dt: f64) -> Result<LtvModel> {
+    /// The time-invariant fit over the statistics' horizon.
+    pub fn solve_fit(&self, stats: &CosmicStats, dt: f64) -> Result<Fit<LtiDiagnostics>> {
         let (a, b) = self.solve(stats)?;
-        LtvModel::time_invariant(a, b, stats.horizon(), dt)
+        let model = LtvModel::time_invariant(a, b, stats.horizon(), dt)?;
+        let fidelity = stats.data_fidelity(&model)?;
+        Ok(Fit {
+            model,
+            diagnostics: LtiDiagnostics { fidelity },
+        })
     }
 }
 
-impl Identifier for Lti {
-    fn name(&self) -> &'static str {
-        "lti"
+impl Method for Lti {
+    type Params = LtiParams;
+    type Diagnostics = LtiDiagnostics;
+    type Grid = LtiGrid;
+    const NAME: &'static str = "lti";
+
+    fn params(&self) -> &LtiParams {
+        &self.params
     }
 
-    fn hyperparameters(&self) -> String {
-        format!("ridge={}", self.params.ridge)
+    fn fit(&self, data: &Dataset) -> Result<Fit<LtiDiagnostics>> {
+        self.solve_fit(&CosmicStats::from_dataset(data)?, data.dt())
     }
 
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        self.solve_model(&CosmicStats::from_dataset(data)?, data.dt())
+    fn describe(params: &LtiParams) -> String {
+        format!("ridge={}", params.ridge)
+    }
+
+    fn grid(_base: &LtiParams, grid: &LtiGrid) -> Vec<LtiParams> {
+        grid.ridge
+            .iter()
+            .map(|&ridge| LtiParams { ridge })
+            .collect()
+    }
+
+    /// One set of statistics for every ridge weight.
+    fn fit_grid(grid: &[LtiParams], data: &Dataset) -> Vec<Result<Fit<LtiDiagnostics>>> {
+        let stats = CosmicStats::from_dataset(data);
+        grid.iter()
+            .map(|params| {
+                let stats = stats.as_ref().map_err(Clone::clone)?;
+                params.check()?.solve_fit(stats, data.dt())
+            })
+            .collect()
     }
 }

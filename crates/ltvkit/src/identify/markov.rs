@@ -261,6 +261,47 @@ impl<'a> Ensemble<'a> {
     }
 }
 
+/// A forced run starting farther from rest than this fraction of its RMS state is reported:
+/// the estimators assume `x(0) = 0`, and a start of a few percent biases the Markov parameters
+/// (measurement noise of a thousandth does not).
+pub const REST_TOLERANCE: f64 = 0.05;
+
+impl Ensemble<'_> {
+    /// Doubts about the data that do not make the estimate impossible: forced runs that do not
+    /// start from rest (farther than [`REST_TOLERANCE`] of their RMS state).
+    pub fn warnings(&self) -> Vec<String> {
+        let ratios: Vec<f64> = self
+            .forced
+            .iter()
+            .map(|run| {
+                let start = run.state(0).norm();
+                let n = run.len();
+                let rms =
+                    ((1..=n).map(|k| run.state(k).norm_squared()).sum::<f64>() / n as f64).sqrt();
+                if rms > 0.0 {
+                    start / rms
+                } else if start > 0.0 {
+                    f64::INFINITY
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let off = ratios.iter().filter(|&&r| r > REST_TOLERANCE).count();
+        if off == 0 {
+            return Vec::new();
+        }
+        let worst = ratios.iter().copied().fold(0.0, f64::max);
+        vec![format!(
+            "{off} of {} forced runs do not start from rest: the largest |x(0)| is {:.1} % of \
+             its run's RMS state; the Markov parameters assume forced runs from x(0) = 0, so \
+             the realization is biased",
+            self.forced.len(),
+            100.0 * worst
+        )]
+    }
+}
+
 /// Moore–Penrose pseudo-inverse with the [`RCOND`] cut-off.
 pub(crate) fn pinv(m: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
     let svd = Svd::new(m, step)?;

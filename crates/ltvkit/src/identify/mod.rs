@@ -1,77 +1,85 @@
-//! Identification methods. Each has a `*Params` struct whose `check()` validates the
-//! hyperparameters, and implements [`Identifier`]: `fit(&Dataset) -> Result<LtvModel>`.
+//! Identification methods: trajectory data in, an LTV model with the method's diagnostics out.
+//!
+//! Every method follows one convention (after linfa): its unchecked hyperparameters are a plain
+//! serde struct implementing [`Params`]; [`Params::check`] validates them and gives the
+//! [`Method`]; [`Method::fit`] returns a [`Fit`]: the model plus the method's own diagnostics
+//! (COSMIC's cost terms, the LTVModels solver's iterations and status, the TVERA/TVOKID Hankel
+//! singular values). Each method also knows its default tuning grid and how to fit a whole grid
+//! at once, reusing what it can (COSMIC's statistics, warm starts for LTVModels), so that
+//! [`crate::tune::tune`] is the one tuning code for every caller.
+//!
+//! [`Registry`] lists the methods by name behind an object-safe face ([`AnyMethod`]) for the
+//! command line and bindings; adding a method is writing its module and one registry entry.
 
-use std::fmt;
-use std::str::FromStr;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 use crate::data::Dataset;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::LtvModel;
 
 pub mod cosmic;
 pub mod lti;
 pub mod markov;
+mod registry;
 pub mod tv;
 pub mod tvera;
 pub mod tvokid;
 
-/// A method that turns trajectory data into an LTV model.
-pub trait Identifier: Sync {
-    /// The method's command-line name (`cosmic`, `tv`, ...).
-    fn name(&self) -> &'static str;
-    /// The hyperparameters in a short human form for reports, e.g. `lambda=1e-2`.
-    fn hyperparameters(&self) -> String;
+pub use cosmic::{Cosmic, CosmicParams, CosmicStats, Lambda};
+pub use lti::{Lti, LtiParams};
+pub use registry::{AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};
+pub use tv::{Tv, TvParams};
+pub use tvera::{Tvera, TveraParams};
+pub use tvokid::{Tvokid, TvokidParams};
+
+/// A method's unchecked hyperparameters: a serde struct whose `Default` is the method's
+/// defaults (which work without tuning) and whose unknown keys are errors.
+pub trait Params:
+    Clone + std::fmt::Debug + PartialEq + Default + Serialize + DeserializeOwned + Send + Sync + 'static
+{
+    /// The method these parameters configure.
+    type Method: Method<Params = Self>;
+
+    /// Validates every field that does not depend on the data.
+    fn check(&self) -> Result<Self::Method>;
+}
+
+/// An identification method with validated hyperparameters.
+pub trait Method: Sized + Sync {
+    type Params: Params<Method = Self>;
+    /// What a fit reports besides the model.
+    type Diagnostics: Clone + std::fmt::Debug + Serialize + Send + Sync;
+    /// The values a tuning grid sweeps (serde, with the default grid as `Default`).
+    type Grid: Clone + std::fmt::Debug + Default + Serialize + DeserializeOwned + Send + Sync;
+
+    /// The name on the command line and in files, e.g. `cosmic`.
+    const NAME: &'static str;
+
+    fn params(&self) -> &Self::Params;
+
     /// Fits a model covering the data's horizon.
-    fn fit(&self, data: &Dataset) -> Result<LtvModel>;
-}
+    fn fit(&self, data: &Dataset) -> Result<Fit<Self::Diagnostics>>;
 
-/// The data-driven methods, as named on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Method {
-    Cosmic,
-    Tv,
-    Tvera,
-    Tvokid,
-    Lti,
-}
+    /// The tuned hyperparameters in the short form the reports print, e.g. `lambda=3e-2`.
+    fn describe(params: &Self::Params) -> String;
 
-impl Method {
-    pub const ALL: [Method; 5] = [
-        Method::Cosmic,
-        Method::Tv,
-        Method::Tvera,
-        Method::Tvokid,
-        Method::Lti,
-    ];
+    /// The points of `grid`: `base` with the swept values put in.
+    fn grid(base: &Self::Params, grid: &Self::Grid) -> Vec<Self::Params>;
 
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Cosmic => "cosmic",
-            Method::Tv => "tv",
-            Method::Tvera => "tvera",
-            Method::Tvokid => "tvokid",
-            Method::Lti => "lti",
-        }
+    /// Fits every point of a grid on `data`, results in grid order. The default fits each point
+    /// on its own, in parallel; methods override it to share work between points.
+    fn fit_grid(grid: &[Self::Params], data: &Dataset) -> Vec<Result<Fit<Self::Diagnostics>>> {
+        use rayon::prelude::*;
+        grid.par_iter()
+            .map(|params| params.check()?.fit(data))
+            .collect()
     }
 }
 
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| {
-                Error::param(
-                    "method",
-                    format!("unknown method `{s}` (expected cosmic, tv, tvera, tvokid or lti)"),
-                )
-            })
-    }
+/// A fitted model and the method's diagnostics of the fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit<D> {
+    pub model: LtvModel,
+    pub diagnostics: D,
 }

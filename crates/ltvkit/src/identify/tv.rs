@@ -32,8 +32,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{check_positive, Error, Result};
-use crate::identify::Identifier;
+use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
+use crate::tune::LogGrid;
 
 mod admm;
 mod anderson;
@@ -73,11 +74,15 @@ impl Default for RefitParams {
     }
 }
 
-/// Hyperparameters and solver settings (unchecked; see [`TvParams::check`]).
+/// The default λ: tuning on the paper's plants (single trajectories) picks 3e-6 on three and
+/// 1e-5 on two, and 3e-6 stays within 1.2x of the tuned validation loss on all five.
+pub const DEFAULT_LAMBDA: f64 = 3e-6;
+
+/// Hyperparameters and solver settings (unchecked; see [`Params::check`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TvParams {
-    /// Penalty weight λ > 0. Default 1e-2.
+    /// Penalty weight λ > 0. Default [`DEFAULT_LAMBDA`].
     pub lambda: f64,
     /// Penalize first (default) or second differences.
     pub order: DifferenceOrder,
@@ -111,7 +116,7 @@ pub struct TvParams {
 impl Default for TvParams {
     fn default() -> Self {
         TvParams {
-            lambda: 1e-2,
+            lambda: DEFAULT_LAMBDA,
             order: DifferenceOrder::First,
             alpha: 1.6,
             eps_abs: 1e-6,
@@ -130,9 +135,11 @@ impl Default for TvParams {
 /// `m x m` Gram matrix), and memories beyond a few tens do not accelerate further.
 pub const MAX_ANDERSON_MEMORY: usize = 100;
 
-impl TvParams {
+impl Params for TvParams {
+    type Method = Tv;
+
     /// Validates every field.
-    pub fn check(&self) -> Result<Tv> {
+    fn check(&self) -> Result<Tv> {
         check_positive("lambda", self.lambda)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 2.0) {
             return Err(Error::param(
@@ -178,7 +185,9 @@ impl TvParams {
         }
         Ok(Tv { params: *self })
     }
+}
 
+impl TvParams {
     fn settings(&self) -> AdmmSettings {
         AdmmSettings {
             alpha: self.alpha,
@@ -199,13 +208,21 @@ pub struct Tv {
     params: TvParams,
 }
 
-/// A fit with the solver's diagnostics.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TvFit {
-    /// The identified model: the refit if one was asked for, otherwise the TV solution.
-    pub model: LtvModel,
-    /// The ADMM (penalized) solution.
-    pub penalized: LtvModel,
+/// How the LTVModels solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TvStatus {
+    /// The support polish's optimality certificate holds (the subgradient conditions of the
+    /// full problem verified to 1e-9): the solution is exact to rounding whatever the tolerance.
+    Certified,
+    /// ADMM met the requested tolerances; the solution is optimal to them.
+    Converged,
+}
+
+/// What an LTVModels fit reports besides the model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TvDiagnostics {
+    pub status: TvStatus,
     /// `f_TV` of the penalized solution.
     pub objective: f64,
     /// Change points (first step of each new segment) of the refit; empty without a refit.
@@ -219,48 +236,93 @@ pub struct TvFit {
     pub rho: f64,
     /// Number of C-step factorizations (1 + ρ changes).
     pub factorizations: usize,
-    /// Whether the penalized solution carries the optimality certificate of the support
-    /// polish (subgradient conditions of the full problem verified to 1e-9), i.e. is exact to
-    /// rounding whatever the tolerance; otherwise it is ADMM's point at the tolerance asked.
-    pub certified: bool,
+    /// The penalized (ADMM) solution, when a refit replaced it as the model.
+    #[serde(skip)]
+    pub penalized: Option<LtvModel>,
+}
+
+/// The λ values a tuning run sweeps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TvGrid {
+    /// Default logspace(-6, 2, 17).
+    pub lambda: LogGrid,
+}
+
+impl Default for TvGrid {
+    fn default() -> Self {
+        TvGrid {
+            lambda: LogGrid {
+                start: -6.0,
+                stop: 2.0,
+                points: 17,
+            },
+        }
+    }
 }
 
 impl Tv {
     pub fn new(params: TvParams) -> Result<Self> {
         params.check()
     }
+}
 
-    pub fn params(&self) -> &TvParams {
+impl Fit<TvDiagnostics> {
+    /// The penalized (ADMM) solution: the model itself unless a refit replaced it.
+    pub fn penalized(&self) -> &LtvModel {
+        self.diagnostics.penalized.as_ref().unwrap_or(&self.model)
+    }
+}
+
+impl Method for Tv {
+    type Params = TvParams;
+    type Diagnostics = TvDiagnostics;
+    type Grid = TvGrid;
+    const NAME: &'static str = "tv";
+
+    fn params(&self) -> &TvParams {
         &self.params
     }
 
-    /// Fits and returns the diagnostics.
-    pub fn solve(&self, data: &Dataset) -> Result<TvFit> {
+    fn fit(&self, data: &Dataset) -> Result<Fit<TvDiagnostics>> {
         let stats = prepare(data)?;
         let mut admm = Admm::new(&stats, self.params.order, self.params.anderson);
         let (fit, _) = fit_one(data, &stats, &mut admm, &self.params, None)?;
         Ok(fit)
     }
-}
 
-impl Identifier for Tv {
-    fn name(&self) -> &'static str {
-        "tv"
-    }
-
-    fn hyperparameters(&self) -> String {
-        let mut s = format!("lambda={:e}", self.params.lambda);
-        if self.params.order == DifferenceOrder::Second {
-            s.push_str(", order=2");
+    fn describe(params: &TvParams) -> String {
+        let mut s = format!("lambda={:.0e}", params.lambda);
+        if params.order == DifferenceOrder::Second {
+            s.push_str(" order=2");
         }
-        if let Some(r) = &self.params.refit {
-            s.push_str(&format!(", refit={:e}", r.threshold));
+        if let Some(r) = &params.refit {
+            s.push_str(&format!(" refit={:.0e}", r.threshold));
         }
         s
     }
 
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        self.solve(data).map(|f| f.model)
+    fn grid(base: &TvParams, grid: &TvGrid) -> Vec<TvParams> {
+        grid.lambda
+            .values()
+            .into_iter()
+            .map(|lambda| TvParams { lambda, ..*base })
+            .collect()
+    }
+
+    /// A warm-started sweep along λ ([`sweep`]) when the points differ only in λ, independent
+    /// fits otherwise.
+    fn fit_grid(grid: &[TvParams], data: &Dataset) -> Vec<Result<Fit<TvDiagnostics>>> {
+        let Some(first) = grid.first() else {
+            return Vec::new();
+        };
+        let same = |p: &TvParams| TvParams { lambda: 0.0, ..*p };
+        if grid.iter().all(|p| same(p) == same(first)) {
+            let lambdas: Vec<f64> = grid.iter().map(|p| p.lambda).collect();
+            sweep(data, &lambdas, first)
+        } else {
+            grid.iter().map(|p| p.check()?.fit(data)).collect()
+        }
     }
 }
 
@@ -283,7 +345,7 @@ fn fit_one(
     admm: &mut Admm<'_>,
     params: &TvParams,
     warm: Option<&AdmmState>,
-) -> Result<(TvFit, AdmmState)> {
+) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
     // Polish and check: for first differences, ADMM runs to a loose tolerance first and the
     // support polish is tried; only when its optimality certificate fails does ADMM resume
     // (same ρ, factorization and iterates) with a tolerance ten times tighter, down to the
@@ -374,24 +436,34 @@ fn fit_one(
         }
     };
     let penalized = LtvModel::from_stacked(&c, p, data.dt())?;
-    let (model, change_points) = match &params.refit {
+    let (model, penalized, change_points) = match &params.refit {
         Some(r) => {
             let (c, points) = refit::refit(stats, &c, params.order, r.threshold, r.window)?;
-            (LtvModel::from_stacked(&c, p, data.dt())?, points)
+            (
+                LtvModel::from_stacked(&c, p, data.dt())?,
+                Some(penalized),
+                points,
+            )
         }
-        None => (penalized.clone(), Vec::new()),
+        None => (penalized, None, Vec::new()),
     };
-    let fit = TvFit {
+    let fit = Fit {
         model,
-        penalized,
-        objective,
-        change_points,
-        iterations: report.iterations,
-        primal: report.primal,
-        dual: report.dual,
-        rho: report.rho,
-        factorizations: report.factorizations,
-        certified: is_certified,
+        diagnostics: TvDiagnostics {
+            status: if is_certified {
+                TvStatus::Certified
+            } else {
+                TvStatus::Converged
+            },
+            objective,
+            change_points,
+            iterations: report.iterations,
+            primal: report.primal,
+            dual: report.dual,
+            rho: report.rho,
+            factorizations: report.factorizations,
+            penalized,
+        },
     };
     Ok((fit, state))
 }
@@ -403,15 +475,11 @@ fn fit_one(
 /// time of independent solves, at nearly the same iteration count (the gain is in the
 /// statistics, factorizations and polish attempts not repeated); the ascending order was the
 /// better one (descending took 1.5x the iterations).
-pub fn sweep(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<LtvModel>> {
-    sweep_fits(data, lambdas, params)
-        .into_iter()
-        .map(|r| r.map(|f| f.model))
-        .collect()
-}
-
-/// [`sweep`] with the diagnostics of every fit.
-pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Result<TvFit>> {
+pub fn sweep(
+    data: &Dataset,
+    lambdas: &[f64],
+    params: &TvParams,
+) -> Vec<Result<Fit<TvDiagnostics>>> {
     // The settings other than λ are checked before the solver allocates its workspace.
     let settings = TvParams {
         lambda: 1.0,
@@ -424,7 +492,8 @@ pub fn sweep_fits(data: &Dataset, lambdas: &[f64], params: &TvParams) -> Vec<Res
     let mut admm = Admm::new(&stats, params.order, params.anderson);
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
     order.sort_by(|&a, &b| lambdas[a].total_cmp(&lambdas[b]));
-    let mut results: Vec<Option<Result<TvFit>>> = (0..lambdas.len()).map(|_| None).collect();
+    let mut results: Vec<Option<Result<Fit<TvDiagnostics>>>> =
+        (0..lambdas.len()).map(|_| None).collect();
     let mut warm: Option<AdmmState> = None;
     for i in order {
         let p = TvParams {

@@ -13,68 +13,88 @@
 
 use nalgebra::DMatrix;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::markov::{pinv, Ensemble, MarkovParameters, Svd};
-use crate::identify::Identifier;
+use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
 
-/// TVERA hyperparameters (unchecked). Defaults: `p = 10`, `q = 10`, `order = 2`,
-/// `window = None` (meaning `p + q + 1`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The default Hankel sizes: tuning on the paper's five plants picks p = q = 15 on every one.
+pub const DEFAULT_HANKEL_SIZE: usize = 15;
+
+/// TVERA hyperparameters (unchecked).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TveraParams {
-    /// Block rows of the Hankel matrix beyond the first (future outputs used per step).
-    pub p: usize,
-    /// Block columns of the Hankel matrix (past inputs used per step).
-    pub q: usize,
-    /// Realization order n (the state dimension of the realized model).
-    pub order: usize,
-    /// Input lags of the direct Markov-parameter regression; `None` for `p + q + 1`.
-    /// It must be at least `p + q`, the largest lag a Hankel matrix uses.
+    /// Block rows of the Hankel matrix beyond the first: the future outputs used per step
+    /// (the paper's p). Default [`DEFAULT_HANKEL_SIZE`].
+    #[serde(alias = "p")]
+    pub future_steps: usize,
+    /// Block columns of the Hankel matrix: the past inputs used per step (the paper's q).
+    /// Default [`DEFAULT_HANKEL_SIZE`].
+    #[serde(alias = "q")]
+    pub past_steps: usize,
+    /// Realization order n (the state dimension of the realized model); `None` (default) for
+    /// the number of measured states, the only order whose realization maps exactly to
+    /// physical coordinates.
+    #[serde(alias = "n")]
+    pub order: Option<usize>,
+    /// Input lags of the direct Markov-parameter regression; `None` (default) for
+    /// `future_steps + past_steps + 1`. It must be at least `future_steps + past_steps`, the
+    /// largest lag a Hankel matrix uses.
+    #[serde(alias = "w")]
     pub window: Option<usize>,
 }
 
 impl Default for TveraParams {
     fn default() -> Self {
         TveraParams {
-            p: 10,
-            q: 10,
-            order: 2,
+            future_steps: DEFAULT_HANKEL_SIZE,
+            past_steps: DEFAULT_HANKEL_SIZE,
+            order: None,
             window: None,
         }
     }
 }
 
-impl TveraParams {
+impl Params for TveraParams {
+    type Method = Tvera;
+
     /// Validates the parameters that do not depend on the data.
-    pub fn check(&self) -> Result<Tvera> {
+    fn check(&self) -> Result<Tvera> {
         let hankel = HankelShape {
-            p: self.p,
-            q: self.q,
-            order: self.order,
+            future: self.future_steps,
+            past: self.past_steps,
+            order: self.order.unwrap_or(1),
         };
         hankel.check()?;
-        let window = self.window.unwrap_or(hankel.max_lag().saturating_add(1));
-        if window < hankel.max_lag() {
-            return Err(Error::param(
-                "window",
-                format!(
-                    "must be at least p + q = {} (the largest lag in a Hankel matrix), got {window}",
-                    hankel.max_lag()
-                ),
-            ));
+        if let Some(window) = self.window {
+            if window < hankel.max_lag() {
+                return Err(Error::param(
+                    "window",
+                    format!(
+                        "must be at least future_steps + past_steps = {} (the largest lag in a \
+                         Hankel matrix), got {window}",
+                        hankel.max_lag()
+                    ),
+                ));
+            }
         }
-        Ok(Tvera { hankel, window })
+        Ok(Tvera { params: *self })
     }
 }
 
 /// Sizes of the generalized Hankel matrices and the realization order, shared by TVERA and
-/// TVOKID/TVERA.
+/// TVOKID/TVERA: `H_k = [h_{k+a, k-1-b}]` with `a = 0..=future` and `b = 0..past-1`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct HankelShape {
-    pub p: usize,
-    pub q: usize,
+    /// Block rows beyond the first (the paper's p).
+    pub future: usize,
+    /// Block columns (the paper's q).
+    pub past: usize,
+    /// Realization order n.
     pub order: usize,
 }
 
@@ -83,12 +103,16 @@ impl HankelShape {
     pub fn max_lag(&self) -> usize {
         // Saturating: sizes come from users, and an absurd one must fail the checks, not
         // overflow on the way to them.
-        self.p.saturating_add(self.q)
+        self.future.saturating_add(self.past)
     }
 
-    /// `p, q, order >= 1`.
+    /// `future, past, order >= 1`.
     pub fn check(&self) -> Result<()> {
-        for (name, value) in [("p", self.p), ("q", self.q), ("order", self.order)] {
+        for (name, value) in [
+            ("future_steps", self.future),
+            ("past_steps", self.past),
+            ("order", self.order),
+        ] {
             if value == 0 {
                 return Err(Error::param(name, "must be at least 1"));
             }
@@ -96,8 +120,8 @@ impl HankelShape {
         Ok(())
     }
 
-    /// The data-dependent conditions: `p·m >= n`, `q·r >= n`, `n <= m` (full-state outputs),
-    /// a horizon of at least `p + q + 1` steps, and at least n free responses.
+    /// The data-dependent conditions: `future·m >= n`, `past·r >= n`, `n <= m` (full-state
+    /// outputs), a horizon of at least `future + past + 1` steps, and at least n free responses.
     pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
         self.check_sizes(
             ensemble.outputs,
@@ -111,25 +135,25 @@ impl HankelShape {
     fn check_sizes(&self, m: usize, r: usize, horizon: usize, free_runs: usize) -> Result<()> {
         self.check()?;
         let n = self.order;
-        if self.p.saturating_mul(m) < n {
+        if self.future.saturating_mul(m) < n {
             return Err(Error::param(
-                "p",
+                "future_steps",
                 format!(
-                    "p·m = {}·{m} = {} is below the order n = {n}: the shifted observability \
-                     matrix cannot have rank n",
-                    self.p,
-                    self.p.saturating_mul(m)
+                    "future_steps·m = {}·{m} = {} is below the order n = {n}: the shifted \
+                     observability matrix cannot have rank n",
+                    self.future,
+                    self.future.saturating_mul(m)
                 ),
             ));
         }
-        if self.q.saturating_mul(r) < n {
+        if self.past.saturating_mul(r) < n {
             return Err(Error::param(
-                "q",
+                "past_steps",
                 format!(
-                    "q·r = {}·{r} = {} is below the order n = {n}: the Hankel matrix cannot \
-                     have rank n",
-                    self.q,
-                    self.q.saturating_mul(r)
+                    "past_steps·r = {}·{r} = {} is below the order n = {n}: the Hankel matrix \
+                     cannot have rank n",
+                    self.past,
+                    self.past.saturating_mul(r)
                 ),
             ));
         }
@@ -145,15 +169,16 @@ impl HankelShape {
         let needed = self.max_lag().saturating_add(1);
         if horizon < needed {
             return Err(Error::InsufficientData(format!(
-                "the ensemble has {horizon} steps; TVERA with p = {}, q = {} needs at least \
-                 p + q + 1 = {needed}",
-                self.p, self.q,
+                "the ensemble has {horizon} steps; the realization with future_steps = {}, \
+                 past_steps = {} needs at least future_steps + past_steps + 1 = {needed}",
+                self.future, self.past,
             )));
         }
         if free_runs < n {
             return Err(Error::InsufficientData(format!(
-                "TVERA realizes its first q steps from the free responses and needs at least \
-                 order n = {n} of them (trajectories with free = true), got {free_runs}"
+                "the realization takes its first past_steps steps from the free responses and \
+                 needs at least order n = {n} of them (trajectories with free = true, u = 0, \
+                 from varied initial states), got {free_runs}"
             )));
         }
         Ok(())
@@ -169,8 +194,9 @@ pub enum Junction {
     Skip,
 }
 
-/// What a realization did, for reports and order selection.
-#[derive(Debug, Clone, PartialEq)]
+/// What a realization did, for reports and order selection: the diagnostics of a TVERA or
+/// TVOKID/TVERA fit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RealizationSummary {
     /// Realization order n.
     pub order: usize,
@@ -186,7 +212,11 @@ pub struct RealizationSummary {
     /// The step of `hankel_singular_values[0]` (= q).
     pub hankel_first_step: usize,
     /// The junction transformation `T = pinv(O_q^forced) O_q^free` (n x n).
+    #[serde(skip)]
     pub junction: DMatrix<f64>,
+    /// What in the data makes the realization doubtful (e.g. forced runs that do not start
+    /// from rest).
+    pub warnings: Vec<String>,
 }
 
 /// A raw realization `(Â_k, B̂_k, Ĉ_k)` in its own per-step frames: `x̂(k+1) = Â_k x̂(k) + B̂_k
@@ -237,14 +267,18 @@ pub fn realize(
     shape: HankelShape,
     junction: Junction,
 ) -> Result<Realization> {
-    let HankelShape { p, q, order: n } = shape;
+    let HankelShape {
+        future: p,
+        past: q,
+        order: n,
+    } = shape;
     let (m, horizon) = (markov.outputs(), markov.horizon());
     shape.check_sizes(m, markov.inputs(), horizon, free.len())?;
     if markov.max_lag() < shape.max_lag() {
         return Err(Error::param(
             "Markov parameters",
             format!(
-                "lags up to p + q = {} needed, {} stored",
+                "lags up to future_steps + past_steps = {} needed, {} stored",
                 shape.max_lag(),
                 markov.max_lag()
             ),
@@ -254,7 +288,10 @@ pub fn realize(
         if run.n_states() != m || run.len() < p + q {
             return Err(Error::shape(
                 format!("free response {l}"),
-                format!("{m} states over at least p + q = {} steps", p + q),
+                format!(
+                    "{m} states over at least future_steps + past_steps = {} steps",
+                    p + q
+                ),
                 format!("{} states over {} steps", run.n_states(), run.len()),
             ));
         }
@@ -302,6 +339,7 @@ pub fn realize(
             hankel_singular_values: forced.singular_values,
             hankel_first_step: q,
             junction: junction_t,
+            warnings: Vec::new(),
         },
     })
 }
@@ -314,7 +352,11 @@ struct ForcedFactors {
 }
 
 fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<ForcedFactors> {
-    let HankelShape { p, q, order: n } = shape;
+    let HankelShape {
+        future: p,
+        past: q,
+        order: n,
+    } = shape;
     let (m, r) = (markov.outputs(), markov.inputs());
     let steps: Vec<usize> = (q..=markov.horizon() - p).collect();
     let factors: Vec<(DMatrix<f64>, DMatrix<f64>, Vec<f64>)> = steps
@@ -364,7 +406,11 @@ fn free_factors(
     markov: &MarkovParameters,
     shape: HankelShape,
 ) -> Result<FreeFactors> {
-    let HankelShape { p, q, order: n } = shape;
+    let HankelShape {
+        future: p,
+        past: q,
+        order: n,
+    } = shape;
     let (m, r, runs) = (markov.outputs(), markov.inputs(), free.len());
     let mut stacked = DMatrix::zeros(p * m, runs);
     let mut observability = Vec::with_capacity(q + 1);
@@ -408,55 +454,52 @@ fn free_factors(
 }
 
 /// TVERA with the Markov parameters estimated directly from the forced runs (validated
-/// parameters; build it with [`TveraParams::check`]).
+/// parameters; build it with [`Params::check`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tvera {
-    hankel: HankelShape,
-    window: usize,
-}
-
-impl Default for Tvera {
-    fn default() -> Self {
-        TveraParams::default()
-            .check()
-            .expect("default TVERA parameters are valid")
-    }
+    params: TveraParams,
 }
 
 impl Tvera {
-    /// Same as [`TveraParams::check`].
     pub fn new(params: TveraParams) -> Result<Self> {
         params.check()
     }
 
-    pub fn hankel(&self) -> HankelShape {
-        self.hankel
+    /// The Hankel sizes and the order for data with `n_states` measured states.
+    pub fn hankel(&self, n_states: usize) -> HankelShape {
+        HankelShape {
+            future: self.params.future_steps,
+            past: self.params.past_steps,
+            order: self.params.order.unwrap_or(n_states),
+        }
     }
 
-    /// The regression window w (resolved default).
+    /// The regression window w (default `future_steps + past_steps + 1`).
     pub fn window(&self) -> usize {
-        self.window
+        let lag = self.hankel(1).max_lag();
+        self.params.window.unwrap_or(lag.saturating_add(1))
     }
 
     /// The data-dependent checks: those of [`HankelShape::check_data`], a window no longer than
     /// the data, and at least `(w + 1)·r` forced runs.
     pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
-        self.hankel.check_data(ensemble)?;
-        if self.window > ensemble.horizon {
+        self.hankel(ensemble.outputs).check_data(ensemble)?;
+        let window = self.window();
+        if window > ensemble.horizon {
             return Err(Error::param(
                 "window",
                 format!(
-                    "window w = {} is longer than the data ({} steps)",
-                    self.window, ensemble.horizon
+                    "window w = {window} is longer than the data ({} steps)",
+                    ensemble.horizon
                 ),
             ));
         }
-        let needed = (self.window + 1) * ensemble.inputs;
+        let needed = (window + 1) * ensemble.inputs;
         if ensemble.forced.len() < needed {
             return Err(Error::InsufficientData(format!(
-                "TVERA's direct Markov-parameter regression with window w = {} and {} input(s) \
-                 needs at least (w + 1)·r = {needed} forced runs, got {}",
-                self.window,
+                "TVERA's direct Markov-parameter regression with window w = {window} and {} \
+                 input(s) needs at least (w + 1)·r = {needed} forced runs from rest (one \
+                 regression per step across the runs, w + 1 input lags each), got {}",
                 ensemble.inputs,
                 ensemble.forced.len()
             )));
@@ -464,42 +507,82 @@ impl Tvera {
         Ok(())
     }
 
-    /// The directly estimated Markov parameters (lags up to p + q).
+    /// The directly estimated Markov parameters (lags up to future_steps + past_steps).
     pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
-        MarkovParameters::direct(&ensemble, self.window, self.hankel.max_lag())
+        let lag = self.hankel(ensemble.outputs).max_lag();
+        MarkovParameters::direct(&ensemble, self.window(), lag)
     }
 
     /// The raw realization (per-step frames), with or without the junction transformation.
     pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
-        let markov = MarkovParameters::direct(&ensemble, self.window, self.hankel.max_lag())?;
-        realize(&markov, &ensemble.free, self.hankel, junction)
-    }
-
-    /// The model in physical coordinates over the data horizon, and what the realization did.
-    pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
-        let realization = self.realize(data, Junction::Transform)?;
-        let model = realization.physical(data.horizon(), data.dt())?;
-        Ok((model, realization.summary))
+        let shape = self.hankel(ensemble.outputs);
+        let markov = MarkovParameters::direct(&ensemble, self.window(), shape.max_lag())?;
+        let mut realization = realize(&markov, &ensemble.free, shape, junction)?;
+        realization.summary.warnings = ensemble.warnings();
+        Ok(realization)
     }
 }
 
-impl Identifier for Tvera {
-    fn name(&self) -> &'static str {
-        "tvera"
+/// The Hankel sizes a TVERA tuning run sweeps.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TveraGrid {
+    /// Values of future_steps = past_steps. Default 4, 6, 8, 10, 15, 20.
+    pub sizes: Vec<usize>,
+}
+
+impl Default for TveraGrid {
+    fn default() -> Self {
+        TveraGrid {
+            sizes: vec![4, 6, 8, 10, 15, 20],
+        }
+    }
+}
+
+/// `p=q=15`, or `p=15 q=10` for unequal sizes (the paper's letters).
+pub(crate) fn describe_hankel(future: usize, past: usize) -> String {
+    if future == past {
+        format!("p=q={future}")
+    } else {
+        format!("p={future} q={past}")
+    }
+}
+
+impl Method for Tvera {
+    type Params = TveraParams;
+    type Diagnostics = RealizationSummary;
+    type Grid = TveraGrid;
+    const NAME: &'static str = "tvera";
+
+    fn params(&self) -> &TveraParams {
+        &self.params
     }
 
-    fn hyperparameters(&self) -> String {
-        format!(
-            "p={} q={} order={} window={}",
-            self.hankel.p, self.hankel.q, self.hankel.order, self.window
-        )
+    /// The model in physical coordinates over the data horizon, and what the realization did.
+    fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
+        let realization = self.realize(data, Junction::Transform)?;
+        Ok(Fit {
+            model: realization.physical(data.horizon(), data.dt())?,
+            diagnostics: realization.summary,
+        })
     }
 
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        self.fit_detailed(data).map(|(model, _)| model)
+    fn describe(params: &TveraParams) -> String {
+        describe_hankel(params.future_steps, params.past_steps)
+    }
+
+    fn grid(base: &TveraParams, grid: &TveraGrid) -> Vec<TveraParams> {
+        grid.sizes
+            .iter()
+            .map(|&size| TveraParams {
+                future_steps: size,
+                past_steps: size,
+                ..*base
+            })
+            .collect()
     }
 }

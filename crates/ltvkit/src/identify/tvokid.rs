@@ -16,56 +16,62 @@
 
 use nalgebra::DMatrix;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::markov::{Ensemble, MarkovParameters, StepRegression};
-use crate::identify::tvera::{realize, HankelShape, Junction, Realization, RealizationSummary};
-use crate::identify::Identifier;
-use crate::model::LtvModel;
+use crate::identify::tvera::{
+    describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
+};
+use crate::identify::{Fit, Method, Params};
 
-/// TVOKID/TVERA hyperparameters (unchecked). Defaults: `p = 10`, `q = 10`, `order = 2`,
-/// `observer_order = 10`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
+/// the paper's five plants: observer order 2 with Hankel sizes p = q = 20.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TvokidParams {
-    /// Hankel block rows beyond the first (as TVERA).
-    pub p: usize,
-    /// Hankel block columns (as TVERA).
-    pub q: usize,
-    /// Realization order n.
-    pub order: usize,
+    /// Hankel block rows beyond the first (the paper's p, as TVERA). Default 20.
+    #[serde(alias = "p")]
+    pub future_steps: usize,
+    /// Hankel block columns (the paper's q, as TVERA). Default 20.
+    #[serde(alias = "q")]
+    pub past_steps: usize,
+    /// Realization order n; `None` (default) for the number of measured states.
+    #[serde(alias = "n")]
+    pub order: Option<usize>,
     /// Observer order o: the input/output lags of the per-step regression. A deadbeat observer
-    /// exists from `o >= ceil(n / m)`.
+    /// exists from `o >= ceil(n / m)`. Default 2.
+    #[serde(alias = "o")]
     pub observer_order: usize,
 }
 
 impl Default for TvokidParams {
     fn default() -> Self {
         TvokidParams {
-            p: 10,
-            q: 10,
-            order: 2,
-            observer_order: 10,
+            future_steps: 20,
+            past_steps: 20,
+            order: None,
+            observer_order: 2,
         }
     }
 }
 
-impl TvokidParams {
+impl Params for TvokidParams {
+    type Method = Tvokid;
+
     /// Validates the parameters that do not depend on the data.
-    pub fn check(&self) -> Result<Tvokid> {
-        let hankel = HankelShape {
-            p: self.p,
-            q: self.q,
-            order: self.order,
-        };
-        hankel.check()?;
+    fn check(&self) -> Result<Tvokid> {
+        HankelShape {
+            future: self.future_steps,
+            past: self.past_steps,
+            order: self.order.unwrap_or(1),
+        }
+        .check()?;
         if self.observer_order == 0 {
             return Err(Error::param("observer_order", "must be at least 1"));
         }
-        Ok(Tvokid {
-            hankel,
-            observer_order: self.observer_order,
-        })
+        Ok(Tvokid { params: *self })
     }
 }
 
@@ -211,41 +217,37 @@ impl ObserverMarkov {
     }
 }
 
-/// TVOKID/TVERA (validated parameters; build it with [`TvokidParams::check`]).
+/// TVOKID/TVERA (validated parameters; build it with [`Params::check`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tvokid {
-    hankel: HankelShape,
-    observer_order: usize,
-}
-
-impl Default for Tvokid {
-    fn default() -> Self {
-        TvokidParams::default()
-            .check()
-            .expect("default TVOKID parameters are valid")
-    }
+    params: TvokidParams,
 }
 
 impl Tvokid {
-    /// Same as [`TvokidParams::check`].
     pub fn new(params: TvokidParams) -> Result<Self> {
         params.check()
     }
 
-    pub fn hankel(&self) -> HankelShape {
-        self.hankel
+    /// The Hankel sizes and the order for data with `n_states` measured states.
+    pub fn hankel(&self, n_states: usize) -> HankelShape {
+        HankelShape {
+            future: self.params.future_steps,
+            past: self.params.past_steps,
+            order: self.params.order.unwrap_or(n_states),
+        }
     }
 
     pub fn observer_order(&self) -> usize {
-        self.observer_order
+        self.params.observer_order
     }
 
     /// The data-dependent checks: those of [`HankelShape::check_data`], an observer order no
     /// longer than the data, and at least `(o + 1)·r + n` forced runs (the rank of the
     /// observer regressors: o + 1 inputs and the state o steps back).
     pub fn check_data(&self, ensemble: &Ensemble<'_>) -> Result<()> {
-        self.hankel.check_data(ensemble)?;
-        let o = self.observer_order;
+        let shape = self.hankel(ensemble.outputs);
+        shape.check_data(ensemble)?;
+        let o = self.params.observer_order;
         if o > ensemble.horizon {
             return Err(Error::param(
                 "observer_order",
@@ -255,13 +257,14 @@ impl Tvokid {
                 ),
             ));
         }
-        let needed = (o + 1) * ensemble.inputs + self.hankel.order;
+        let needed = (o + 1) * ensemble.inputs + shape.order;
         if ensemble.forced.len() < needed {
             return Err(Error::InsufficientData(format!(
                 "TVOKID with observer order o = {o}, {} input(s) and order n = {} needs at least \
-                 (o + 1)·r + n = {needed} forced runs, got {}",
+                 (o + 1)·r + n = {needed} forced runs from rest (one regression per step across \
+                 the runs, on o + 1 inputs and the state o steps back), got {}",
                 ensemble.inputs,
-                self.hankel.order,
+                shape.order,
                 ensemble.forced.len()
             )));
         }
@@ -272,45 +275,89 @@ impl Tvokid {
     pub fn observer_markov(&self, data: &Dataset) -> Result<ObserverMarkov> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
-        ObserverMarkov::estimate(&ensemble, self.observer_order)
+        ObserverMarkov::estimate(&ensemble, self.params.observer_order)
     }
 
-    /// The system Markov parameters (lags up to p + q) recovered from the observer ones.
+    /// The system Markov parameters (lags up to future_steps + past_steps) recovered from the
+    /// observer ones.
     pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
         self.observer_markov(data)?
-            .system_markov(self.hankel.max_lag())
+            .system_markov(self.hankel(data.n_states()).max_lag())
     }
 
     /// The raw realization (per-step frames), with or without the junction transformation.
     pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
-        let markov = ObserverMarkov::estimate(&ensemble, self.observer_order)?
-            .system_markov(self.hankel.max_lag())?;
-        realize(&markov, &ensemble.free, self.hankel, junction)
-    }
-
-    /// The model in physical coordinates over the data horizon, and what the realization did.
-    pub fn fit_detailed(&self, data: &Dataset) -> Result<(LtvModel, RealizationSummary)> {
-        let realization = self.realize(data, Junction::Transform)?;
-        let model = realization.physical(data.horizon(), data.dt())?;
-        Ok((model, realization.summary))
+        let shape = self.hankel(ensemble.outputs);
+        let markov = ObserverMarkov::estimate(&ensemble, self.params.observer_order)?
+            .system_markov(shape.max_lag())?;
+        let mut realization = realize(&markov, &ensemble.free, shape, junction)?;
+        realization.summary.warnings = ensemble.warnings();
+        Ok(realization)
     }
 }
 
-impl Identifier for Tvokid {
-    fn name(&self) -> &'static str {
-        "tvokid"
+/// The grid a TVOKID tuning run sweeps: every observer order for every Hankel size.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TvokidGrid {
+    /// Observer orders o. Default 2, 4, 6, 8, 10, 15.
+    pub observer_order: Vec<usize>,
+    /// Values of future_steps = past_steps. Default 10, 20.
+    pub sizes: Vec<usize>,
+}
+
+impl Default for TvokidGrid {
+    fn default() -> Self {
+        TvokidGrid {
+            observer_order: vec![2, 4, 6, 8, 10, 15],
+            sizes: vec![10, 20],
+        }
+    }
+}
+
+impl Method for Tvokid {
+    type Params = TvokidParams;
+    type Diagnostics = RealizationSummary;
+    type Grid = TvokidGrid;
+    const NAME: &'static str = "tvokid";
+
+    fn params(&self) -> &TvokidParams {
+        &self.params
     }
 
-    fn hyperparameters(&self) -> String {
+    /// The model in physical coordinates over the data horizon, and what the realization did.
+    fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
+        let realization = self.realize(data, Junction::Transform)?;
+        Ok(Fit {
+            model: realization.physical(data.horizon(), data.dt())?,
+            diagnostics: realization.summary,
+        })
+    }
+
+    fn describe(params: &TvokidParams) -> String {
         format!(
-            "p={} q={} order={} o={}",
-            self.hankel.p, self.hankel.q, self.hankel.order, self.observer_order
+            "o={} {}",
+            params.observer_order,
+            describe_hankel(params.future_steps, params.past_steps)
         )
     }
 
-    fn fit(&self, data: &Dataset) -> Result<LtvModel> {
-        self.fit_detailed(data).map(|(model, _)| model)
+    /// Sizes outer, observer orders inner.
+    fn grid(base: &TvokidParams, grid: &TvokidGrid) -> Vec<TvokidParams> {
+        grid.sizes
+            .iter()
+            .flat_map(|&size| {
+                grid.observer_order
+                    .iter()
+                    .map(move |&observer_order| TvokidParams {
+                        future_steps: size,
+                        past_steps: size,
+                        observer_order,
+                        ..*base
+                    })
+            })
+            .collect()
     }
 }

@@ -42,6 +42,10 @@
 //! data (COSMIC with λ → ∞, where the middle pivot tends to `Σ_k G_k`, the time-invariant normal
 //! matrix); the generic recursion of [`BlockTridiag::new`] would lose `log10(w / ‖G‖)` digits
 //! there.
+//!
+//! The fused factor-and-solve paths also return the energy `Xᵀ B = Bᵀ M⁻¹ B` of the solution, as
+//! `Σ_k tr(y_kᵀ T_k⁻¹ y_k)` over the forward elimination `y` (an LDLᵀ identity that holds in any
+//! elimination order): COSMIC's cost terms follow from it without the statistics.
 
 use std::ops::Range;
 
@@ -197,14 +201,16 @@ impl BlockTridiag {
             weights,
         };
         self.refactor_solve_laplacian(&system, &mut [], &mut BlockTridiagWorkspace::default())
+            .map(|_| ())
     }
 
     /// Factors `system`'s matrix into this factorization (as
     /// [`BlockTridiag::refactor_laplacian_flat`]) and solves its right-hand side into `out`
     /// (`N` blocks of `d x m`). The forward elimination runs inside the factorization, reading
     /// the right-hand side where it lies, so a one-shot solve (COSMIC) makes one pass over the
-    /// pivots less and no copy of the right-hand side. On error the factorization is left empty
-    /// and `out` is unspecified.
+    /// pivots less and no copy of the right-hand side. Returns the energy `Xᵀ (sB)` of the
+    /// solution, from the elimination (see the module docs). On error the factorization is left
+    /// empty and `out` is unspecified.
     ///
     /// # Panics
     /// When `out.len()` is not `n * d * m`.
@@ -213,7 +219,7 @@ impl BlockTridiag {
         system: &LaplacianSystem<'_, G, B>,
         out: &mut [f64],
         ws: &mut BlockTridiagWorkspace,
-    ) -> Result<()>
+    ) -> Result<f64>
     where
         G: Fn(usize) -> &'a [f64] + Sync,
         B: Fn(usize) -> &'b [f64] + Sync,
@@ -241,7 +247,7 @@ impl BlockTridiag {
             scale: system.scale,
             m,
         };
-        with_dim!(d, |dim| factor_laplacian(
+        let energy = with_dim!(d, |dim| factor_laplacian(
             dim, n, weights, &input, inverses, out, tmp
         ))?;
         self.coupling.clear();
@@ -249,7 +255,7 @@ impl BlockTridiag {
         self.d = d;
         self.n = n;
         back_substitute(d, n, &self.inverses[..n * d * d], weights, out, m);
-        Ok(())
+        Ok(energy)
     }
 
     /// Solves `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` in place, for
@@ -257,7 +263,8 @@ impl BlockTridiag {
     /// (`d x d`) and is overwritten by the pivot inverses, `rhs` holds the `N` blocks `B_k`
     /// (`d x m`) and is overwritten by the solution `X`. The arithmetic is that of
     /// [`BlockTridiag::refactor_solve_laplacian`], so the solution is bitwise the same; what it
-    /// saves is the `N d (d + m)` values of fresh memory for pivots and solution. On error both
+    /// saves is the `N d (d + m)` values of fresh memory for pivots and solution. Returns the
+    /// energy `Xᵀ (sB)` as [`BlockTridiag::refactor_solve_laplacian`] does. On error both
     /// buffers are unspecified.
     ///
     /// # Panics
@@ -272,7 +279,7 @@ impl BlockTridiag {
         scale: f64,
         weights: &[f64],
         ws: &mut BlockTridiagWorkspace,
-    ) -> Result<()> {
+    ) -> Result<f64> {
         check_laplacian(d, n, weights)?;
         assert_eq!(gram.len(), n * d * d, "block-tridiagonal flat Gram length");
         assert_eq!(
@@ -287,11 +294,11 @@ impl BlockTridiag {
             scale,
             m,
         };
-        with_dim!(d, |dim| factor_laplacian(
+        let energy = with_dim!(d, |dim| factor_laplacian(
             dim, n, weights, &input, gram, rhs, tmp
         ))?;
         back_substitute(d, n, gram, weights, rhs, m);
-        Ok(())
+        Ok(energy)
     }
 
     /// Solves the system of [`BlockTridiag::solve_laplacian_in_place`] with blocks that are
@@ -300,7 +307,8 @@ impl BlockTridiag {
     /// cache. The pivot inverses go to `inverses` (`n * d * d`), the solution to `out`
     /// (`n * d * m`). The arithmetic is that of [`BlockTridiag::refactor_solve_laplacian`] on
     /// the same blocks, so the solution is bitwise the same. Returns what `tiles` summed over
-    /// the blocks above the middle block, the middle block, and below it.
+    /// the blocks above the middle block, the middle block, and below it, and the energy
+    /// `Xᵀ (sB)`.
     ///
     /// # Panics
     /// When `inverses` or `out` have the wrong length.
@@ -315,7 +323,7 @@ impl BlockTridiag {
         inverses: &mut [f64],
         out: &mut [f64],
         ws: &mut BlockTridiagWorkspace,
-    ) -> Result<[T::Sum; 3]> {
+    ) -> Result<([T::Sum; 3], f64)> {
         check_laplacian(d, n, weights)?;
         assert_eq!(
             inverses.len(),
@@ -335,7 +343,7 @@ impl BlockTridiag {
         let tmp = ws.blocks(len);
         let shape = (n, m, scale);
         let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
-        let (above, below) = with_dim!(d, |dim| {
+        let ((above, below), energy) = with_dim!(d, |dim| {
             let run_half = |half: Half,
                             inv: &mut [f64],
                             out: &mut [f64],
@@ -348,7 +356,7 @@ impl BlockTridiag {
             )
         })?;
         back_substitute(d, n, inverses, weights, out, m);
-        Ok([above, mid_sum, below])
+        Ok(([above, mid_sum, below], energy))
     }
 
     /// Number of diagonal blocks N.
@@ -583,6 +591,8 @@ struct Chain {
     l_inv: Vec<f64>,
     w_block: Vec<f64>,
     passed: Vec<f64>,
+    /// `Σ tr(y_kᵀ T_k⁻¹ y_k)` over the blocks eliminated so far (see [`twisted`]).
+    energy: f64,
 }
 
 impl Chain {
@@ -593,6 +603,7 @@ impl Chain {
             l_inv: vec![0.0; dd],
             w_block: vec![0.0; dd],
             passed: vec![0.0; dd],
+            energy: 0.0,
         }
     }
 
@@ -724,12 +735,19 @@ fn eliminate_walk<'a, 'b, N: Dim>(
         let prev = (i > 0).then(|| half.block(i - 1));
         let prev = prev.map(|j| (j, half.coupling[j]));
         forward_step(dim, inverse, out, len, k, source, scale, prev, m, tmp);
+        chain.energy += dot(tmp, &out[k * len..(k + 1) * len]);
     }
     Ok(())
 }
 
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// The twisted Laplacian factorization (`n` blocks, `weights` between them) of `input` into
-/// `inverses`, fused with the forward elimination of its right-hand side into `out`.
+/// `inverses`, fused with the forward elimination of its right-hand side into `out`; returns the
+/// energy of [`twisted`].
 fn factor_laplacian<'a, 'b, N: Dim>(
     dim: N,
     n: usize,
@@ -738,7 +756,7 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
-) -> Result<()> {
+) -> Result<f64> {
     let mid = middle(n);
     let mid_blocks = (input.gram.get(mid), input.rhs.get(mid));
     let run_half =
@@ -749,13 +767,15 @@ fn factor_laplacian<'a, 'b, N: Dim>(
     twisted(
         dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
     )
-    .map(|_| ())
+    .map(|(_, energy)| energy)
 }
 
 /// The twisted elimination of `shape = (n blocks, m right-hand-side columns, scale)`: both
 /// halves by `run_half` (on two threads for long horizons), then the middle block, whose
 /// Gram and right-hand-side blocks are `mid_blocks` (`None`: in their output slots). Returns
-/// what the two halves returned.
+/// what the two halves returned, and the energy `Σ_k tr(y_kᵀ T_k⁻¹ y_k)` of the forward
+/// elimination `y` (the right-hand side eliminated down to block k), which equals
+/// `(sB)ᵀ M⁻¹ (sB) = Xᵀ (sB)` for the solution X: an LDLᵀ identity in any elimination order.
 #[allow(clippy::too_many_arguments)]
 fn twisted<N: Dim, S: Send>(
     dim: N,
@@ -766,7 +786,7 @@ fn twisted<N: Dim, S: Send>(
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
-) -> Result<(S, S)> {
+) -> Result<((S, S), f64)> {
     let dd = dim.get() * dim.get();
     let len = dim.get() * m;
     let mid = middle(n);
@@ -799,7 +819,8 @@ fn twisted<N: Dim, S: Send>(
     }
     let halves = [(above, &*out_above), (below, &*out_below)];
     middle_step(dim, inv_mid, out_mid, halves, m, tmp_above);
-    Ok(sums)
+    let energy = chain_above.energy + chain_below.energy + dot(tmp_above, out_mid);
+    Ok((sums, energy))
 }
 
 /// One half of [`BlockTridiag::solve_laplacian_tiles`]: the elimination walk in tiles of

@@ -1,0 +1,204 @@
+//! The methods by name, behind one object-safe face for the command line and bindings:
+//! hyperparameters and grids go in as JSON objects (the serde form of the method's `Params` and
+//! `Grid`: missing keys take the defaults, unknown keys are errors), fits and tuning records
+//! come out with their diagnostics as JSON.
+
+use std::marker::PhantomData;
+
+use serde::de::DeserializeOwned;
+use serde_json::Value;
+
+use crate::data::Dataset;
+use crate::error::{Error, Result};
+use crate::identify::{cosmic, lti, tv, tvera, tvokid, Fit, Method, Params};
+use crate::model::LtvModel;
+use crate::tune::tune;
+
+/// A fit as a front end reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitSummary {
+    pub model: LtvModel,
+    /// The hyperparameters, every field (defaults filled in).
+    pub params: Value,
+    /// The short form of the tuned hyperparameters, e.g. `lambda=3e-2`.
+    pub description: String,
+    /// The method's diagnostics.
+    pub diagnostics: Value,
+}
+
+/// One grid point of a tuning run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TunedPoint {
+    pub params: Value,
+    pub description: String,
+    /// Mean validation loss; +inf when the fit failed or the model diverged.
+    pub loss: f64,
+    pub error: Option<Error>,
+}
+
+/// A tuning run: every grid point in grid order, the chosen one, and its fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TuneSummary {
+    pub points: Vec<TunedPoint>,
+    pub best: usize,
+    pub fit: FitSummary,
+}
+
+/// A method seen through JSON, so that a front end needs no code per method.
+pub trait AnyMethod: Send + Sync {
+    /// The name on the command line and in files.
+    fn name(&self) -> &'static str;
+    /// The default hyperparameters, every field.
+    fn default_params(&self) -> Value;
+    /// The default tuning grid, every field.
+    fn default_grid(&self) -> Value;
+    /// Fits with the hyperparameters `params` (a JSON object).
+    fn fit(&self, params: &Value, data: &Dataset) -> Result<FitSummary>;
+    /// Tunes over `grid` (a JSON object of the method's grid), the hyperparameters not swept
+    /// taken from `params`, with the same [`tune`] every caller uses.
+    fn tune(
+        &self,
+        params: &Value,
+        grid: &Value,
+        train: &Dataset,
+        validation: &Dataset,
+    ) -> Result<TuneSummary>;
+}
+
+/// A [`Method`] as an [`AnyMethod`].
+struct Registered<M>(PhantomData<fn() -> M>);
+
+/// `value` as a `T`; an error names the first key of the object that does not fit (serde's own
+/// messages name the key only for unknown fields), else `what`.
+fn from_json<T: DeserializeOwned>(value: &Value, what: &str) -> Result<T> {
+    serde_json::from_value(value.clone()).map_err(|e| {
+        let culprit = value.as_object().and_then(|object| {
+            let mut prefix = serde_json::Map::new();
+            object.iter().find_map(|(key, v)| {
+                prefix.insert(key.clone(), v.clone());
+                serde_json::from_value::<T>(Value::Object(prefix.clone()))
+                    .is_err()
+                    .then(|| key.clone())
+            })
+        });
+        Error::param(culprit.as_deref().unwrap_or(what), e.to_string())
+    })
+}
+
+fn to_json(value: &impl serde::Serialize) -> Value {
+    serde_json::to_value(value).unwrap_or(Value::Null)
+}
+
+fn summary<M: Method>(params: &M::Params, fit: Fit<M::Diagnostics>) -> FitSummary {
+    FitSummary {
+        model: fit.model,
+        params: to_json(params),
+        description: M::describe(params),
+        diagnostics: to_json(&fit.diagnostics),
+    }
+}
+
+impl<M: Method + 'static> AnyMethod for Registered<M> {
+    fn name(&self) -> &'static str {
+        M::NAME
+    }
+
+    fn default_params(&self) -> Value {
+        to_json(&M::Params::default())
+    }
+
+    fn default_grid(&self) -> Value {
+        to_json(&M::Grid::default())
+    }
+
+    fn fit(&self, params: &Value, data: &Dataset) -> Result<FitSummary> {
+        let params: M::Params = from_json(params, "hyperparameters")?;
+        let fit = params.check()?.fit(data)?;
+        Ok(summary::<M>(&params, fit))
+    }
+
+    fn tune(
+        &self,
+        params: &Value,
+        grid: &Value,
+        train: &Dataset,
+        validation: &Dataset,
+    ) -> Result<TuneSummary> {
+        let base: M::Params = from_json(params, "hyperparameters")?;
+        base.check()?;
+        let grid: M::Grid = from_json(grid, "tuning grid")?;
+        let tuned = tune::<M>(&M::grid(&base, &grid), train, validation)?;
+        let best = tuned.best;
+        let points = tuned
+            .points
+            .iter()
+            .map(|point| TunedPoint {
+                params: to_json(&point.params),
+                description: M::describe(&point.params),
+                loss: point.loss(),
+                error: point.outcome.as_ref().err().cloned(),
+            })
+            .collect();
+        let params = tuned.params().clone();
+        Ok(TuneSummary {
+            points,
+            best,
+            fit: summary::<M>(&params, tuned.into_fit()),
+        })
+    }
+}
+
+/// The methods by name.
+pub struct Registry {
+    methods: Vec<Box<dyn AnyMethod>>,
+}
+
+impl Registry {
+    /// No methods.
+    pub fn empty() -> Self {
+        Registry {
+            methods: Vec::new(),
+        }
+    }
+
+    /// The methods of ltvkit, one entry each.
+    pub fn builtin() -> Self {
+        let mut registry = Registry::empty();
+        registry
+            .register::<cosmic::Cosmic>()
+            .register::<tv::Tv>()
+            .register::<tvera::Tvera>()
+            .register::<tvokid::Tvokid>()
+            .register::<lti::Lti>();
+        registry
+    }
+
+    /// Adds `M` (replacing a method of the same name).
+    pub fn register<M: Method + 'static>(&mut self) -> &mut Self {
+        self.methods.retain(|m| m.name() != M::NAME);
+        self.methods.push(Box::new(Registered::<M>(PhantomData)));
+        self
+    }
+
+    /// The method called `name`, or an error listing the known names.
+    pub fn get(&self, name: &str) -> Result<&dyn AnyMethod> {
+        self.methods
+            .iter()
+            .find(|m| m.name() == name)
+            .map(|m| m.as_ref())
+            .ok_or_else(|| {
+                Error::param(
+                    "method",
+                    format!(
+                        "unknown method `{name}` (expected one of {})",
+                        self.names().join(", ")
+                    ),
+                )
+            })
+    }
+
+    /// The names, in registration order.
+    pub fn names(&self) -> Vec<&'static str> {
+        self.methods.iter().map(|m| m.name()).collect()
+    }
+}
