@@ -28,7 +28,7 @@
 
 use std::sync::OnceLock;
 
-use nalgebra::{DMatrix, SymmetricEigen};
+use nalgebra::{DMatrix, DMatrixView, SymmetricEigen};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -275,13 +275,13 @@ impl CosmicStats {
     }
 
     /// `S_k = Σ_l v_l(k) v_l(k)ᵀ` (`d x d`).
-    pub fn gram(&self, k: usize) -> DMatrix<f64> {
-        DMatrix::from_column_slice(self.d(), self.d(), self.gram_slice(k))
+    pub fn gram(&self, k: usize) -> DMatrixView<'_, f64> {
+        DMatrixView::from_slice(self.gram_slice(k), self.d(), self.d())
     }
 
     /// `Θ_k = Σ_l v_l(k) x_l(k+1)ᵀ` (`d x p`).
-    pub fn cross(&self, k: usize) -> DMatrix<f64> {
-        DMatrix::from_column_slice(self.d(), self.p, self.cross_slice(k))
+    pub fn cross(&self, k: usize) -> DMatrixView<'_, f64> {
+        DMatrixView::from_slice(self.cross_slice(k), self.d(), self.p)
     }
 
     /// `Σ_l ‖x_l(k+1)‖²`.
@@ -506,8 +506,13 @@ impl CosmicStats {
         Ok(())
     }
 
-    fn d(&self) -> usize {
+    /// The regressor dimension `d = p + q` of `v = [x; u]`.
+    pub fn regressors(&self) -> usize {
         self.p + self.q
+    }
+
+    fn d(&self) -> usize {
+        self.regressors()
     }
 
     /// `[Σ_k S_k | Σ_k Θ_k]` (`d x (d + p)`): summed in step order within fixed chunks of steps
@@ -521,12 +526,12 @@ impl CosmicStats {
         })
     }
 
-    fn gram_slice(&self, k: usize) -> &[f64] {
+    pub(crate) fn gram_slice(&self, k: usize) -> &[f64] {
         let dd = self.d() * self.d();
         &self.gram[k * dd..(k + 1) * dd]
     }
 
-    fn cross_slice(&self, k: usize) -> &[f64] {
+    pub(crate) fn cross_slice(&self, k: usize) -> &[f64] {
         let dp = self.d() * self.p;
         &self.cross[k * dp..(k + 1) * dp]
     }

@@ -32,6 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{check_positive, Error, Result};
+use crate::identify::cosmic::CosmicStats;
 use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::LogGrid;
@@ -43,7 +44,6 @@ mod difference;
 mod kernels;
 mod polish;
 mod refit;
-mod stats;
 
 pub use difference::DifferenceOrder;
 
@@ -51,7 +51,6 @@ use admm::{Admm, AdmmReport, AdmmSettings, AdmmState};
 
 /// The loose ADMM tolerance at which the verified support polish is first tried.
 const EARLY_POLISH_TOL: f64 = 1e-2;
-use stats::StepStats;
 
 /// Settings of the debiasing refit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -326,22 +325,16 @@ impl Method for Tv {
     }
 }
 
-fn prepare(data: &Dataset) -> Result<StepStats> {
-    let stats = StepStats::from_dataset(data);
-    let rank = stats.total_rank();
-    if rank < stats.dim() {
-        return Err(Error::RankDeficient {
-            rank,
-            needed: stats.dim(),
-            step: None,
-        });
-    }
+/// The data's statistics, with the span check of every least-squares method.
+fn prepare(data: &Dataset) -> Result<CosmicStats> {
+    let stats = CosmicStats::from_dataset(data)?;
+    stats.check_span()?;
     Ok(stats)
 }
 
 fn fit_one(
     data: &Dataset,
-    stats: &StepStats,
+    stats: &CosmicStats,
     admm: &mut Admm<'_>,
     params: &TvParams,
     warm: Option<&AdmmState>,
@@ -380,7 +373,7 @@ fn fit_one(
         factorizations += report.factorizations;
         if first {
             // A support the polish already failed on is not retried until the last stage.
-            let support = polish::support(&state.z, stats.dim() * stats.n_states);
+            let support = polish::support(&state.z, stats.regressors() * stats.n_states());
             if last || failed_support.as_ref() != Some(&support) {
                 certified = polish::newton_on_support(stats, &state.c, &state.z, params.lambda);
                 failed_support = Some(support);

@@ -29,8 +29,8 @@ use super::anderson::Anderson;
 use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
 use super::kernels::{dist_sq, norm};
-use super::stats::StepStats;
 use crate::error::{Error, Result};
+use crate::identify::cosmic::CosmicStats;
 
 /// The loop's settings (validated by `TvParams::check`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,7 +80,7 @@ struct CStep {
 
 /// The solver for one dataset's statistics; reusable across λ values.
 pub(crate) struct Admm<'a> {
-    stats: &'a StepStats,
+    stats: &'a CosmicStats,
     order: DifferenceOrder,
     n: usize,
     block: usize,
@@ -121,15 +121,15 @@ fn group_threshold(w: &[f64], block: usize, kappa: f64, z: &mut [f64], u: &mut [
 }
 
 impl<'a> Admm<'a> {
-    pub fn new(stats: &'a StepStats, order: DifferenceOrder, memory: usize) -> Self {
+    pub fn new(stats: &'a CosmicStats, order: DifferenceOrder, memory: usize) -> Self {
         let n = stats.horizon();
-        let (d, p) = (stats.dim(), stats.n_states);
+        let (d, p) = (stats.regressors(), stats.n_states());
         let block = d * p;
         let n_diff = order.rows(n);
         let inv_n = 1.0 / n as f64;
         let mut linear = Vec::with_capacity(n * block);
-        for t in &stats.cross {
-            linear.extend(t.iter().map(|v| v * inv_n));
+        for k in 0..n {
+            linear.extend(stats.cross_slice(k).iter().map(|v| v * inv_n));
         }
         let nz = n_diff * block;
         Admm {
@@ -159,12 +159,12 @@ impl<'a> Admm<'a> {
     /// model: differences below about 1% of the model count as noise at first. Residual
     /// balancing corrects it from there.
     pub fn default_rho(&self, lambda: f64) -> f64 {
-        let d = self.stats.dim();
+        let d = self.stats.regressors();
         let mut gram = DMatrix::zeros(d, d);
-        let mut cross = DMatrix::zeros(d, self.stats.n_states);
-        for (s, t) in self.stats.gram.iter().zip(&self.stats.cross) {
-            gram += s;
-            cross += t;
+        let mut cross = DMatrix::zeros(d, self.stats.n_states());
+        for k in 0..self.n {
+            gram += self.stats.gram(k);
+            cross += self.stats.cross(k);
         }
         let scale = gram
             .cholesky()
@@ -182,8 +182,8 @@ impl<'a> Admm<'a> {
     /// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
     /// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
     fn max_rho(&self) -> f64 {
-        let d = self.stats.dim() as f64;
-        let trace: f64 = self.stats.gram.iter().map(|s| s.trace()).sum();
+        let d = self.stats.regressors() as f64;
+        let trace: f64 = (0..self.n).map(|k| self.stats.gram(k).trace()).sum();
         let n = self.n as f64;
         let mean = trace / (n * n * d);
         if mean.is_finite() && mean > 0.0 {
@@ -198,14 +198,12 @@ impl<'a> Admm<'a> {
             return Ok(());
         }
         let inv_n = 1.0 / self.n as f64;
-        let d = self.stats.dim();
+        let d = self.stats.regressors();
         let band = self.order.gram_band(self.n);
-        let diag: Vec<DMatrix<f64>> = self
-            .stats
-            .gram
+        let diag: Vec<DMatrix<f64>> = band[0]
             .iter()
-            .zip(&band[0])
-            .map(|(s, &deg)| s * inv_n + DMatrix::identity(d, d) * (rho * deg))
+            .enumerate()
+            .map(|(k, &deg)| self.stats.gram(k) * inv_n + DMatrix::identity(d, d) * (rho * deg))
             .collect();
         let off: Vec<Vec<f64>> = band[1..]
             .iter()
@@ -304,7 +302,7 @@ impl<'a> Admm<'a> {
                 }
             }
         }
-        let cols = self.stats.n_states;
+        let cols = self.stats.n_states();
         let (_, step) = self.factor.as_mut().expect("factored before iterating");
         step.factor
             .solve_flat_in_place(&mut self.c, cols, &mut step.scratch);
@@ -349,7 +347,7 @@ impl<'a> Admm<'a> {
         warm: Option<&AdmmState>,
     ) -> Result<(AdmmState, AdmmReport)> {
         let block = self.block;
-        let (d, p) = (self.stats.dim(), self.stats.n_states);
+        let (d, p) = (self.stats.regressors(), self.stats.n_states());
         // Warm starts keep the previous ρ scaled like λ (so κ = λ/ρ and U = Y/ρ carry over).
         let rho0 = match warm {
             Some(w) => (w.rho * lambda / w.lambda).min(self.max_rho().max(w.rho)),

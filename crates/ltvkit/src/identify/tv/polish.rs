@@ -18,15 +18,15 @@ use std::ops::AddAssign;
 use nalgebra::{DMatrix, DVector};
 
 use super::difference::DifferenceOrder;
-use super::stats::StepStats;
+use crate::identify::cosmic::CosmicStats;
 
 pub(crate) fn consistent_with(
-    stats: &StepStats,
+    stats: &CosmicStats,
     z: &[f64],
     order: DifferenceOrder,
 ) -> Option<Vec<DMatrix<f64>>> {
     let n = stats.horizon();
-    let (d, p) = (stats.dim(), stats.n_states);
+    let (d, p) = (stats.regressors(), stats.n_states());
     let block = d * p;
     let m = order.order();
     if n <= m {
@@ -45,10 +45,11 @@ pub(crate) fn consistent_with(
     let mut gram = DMatrix::zeros(m * d, m * d);
     let mut rhs = DMatrix::zeros(m * d, p);
     let mut resid = DMatrix::zeros(d, p);
-    for (k, ((s_k, t_k), p_k)) in stats.gram.iter().zip(&stats.cross).zip(&part).enumerate() {
+    for (k, p_k) in part.iter().enumerate() {
+        let (s_k, t_k) = (stats.gram(k), stats.cross(k));
         let tau = k as f64 / n as f64;
-        resid.copy_from(t_k);
-        resid.gemm(-1.0, s_k, p_k, 1.0);
+        resid.copy_from(&t_k);
+        resid.gemm(-1.0, &s_k, p_k, 1.0);
         for a in 0..m {
             let ta = tau.powi(a as i32);
             for b in 0..m {
@@ -109,7 +110,7 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// full problem, with its subgradients `Γ_r` (flat blocks; `λ Γ` is the exact dual); None after `MAX_SUPPORT_CHANGES` changes, when the support cycles, or when
 /// the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
 pub(crate) fn newton_on_support(
-    stats: &StepStats,
+    stats: &CosmicStats,
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
@@ -119,7 +120,7 @@ pub(crate) fn newton_on_support(
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
     const KKT_TOL: f64 = 1e-9;
     let n = stats.horizon();
-    let (d, p) = (stats.dim(), stats.n_states);
+    let (d, p) = (stats.regressors(), stats.n_states());
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let mut starts = support(z, block);
@@ -172,10 +173,10 @@ pub(crate) fn newton_on_support(
         let mut worst: Option<(f64, usize, Vec<f64>)> = None;
         let mut misfit: f64 = 0.0;
         let w = inv_n / lambda;
-        for (k, (s_k, t_k)) in stats.gram.iter().zip(&stats.cross).enumerate() {
+        for k in 0..n {
             // Γ += (S_k C_k - Θ_k) / (N λ), on the raw column-major slices.
             let ck = &out[seg * block..(seg + 1) * block];
-            let (sk, tk) = (s_k.as_slice(), t_k.as_slice());
+            let (sk, tk) = (stats.gram_slice(k), stats.cross_slice(k));
             for col in 0..p {
                 let cc = &ck[col * d..(col + 1) * d];
                 for a in 0..d {
@@ -265,9 +266,9 @@ struct SegmentSums {
 }
 
 impl SegmentSums {
-    fn new(stats: &StepStats) -> Self {
+    fn new(stats: &CosmicStats) -> Self {
         let n = stats.horizon();
-        let (d, p) = (stats.dim(), stats.n_states);
+        let (d, p) = (stats.regressors(), stats.n_states());
         let inv_n = 1.0 / n as f64;
         let (dd, dp) = (d * d, d * p);
         let mut gram = vec![0.0; (n + 1) * dd];
@@ -277,7 +278,7 @@ impl SegmentSums {
             for ((o, &prev), &v) in hi[..dd]
                 .iter_mut()
                 .zip(&lo[k * dd..])
-                .zip(stats.gram[k].as_slice())
+                .zip(stats.gram_slice(k))
             {
                 *o = prev + inv_n * v;
             }
@@ -285,7 +286,7 @@ impl SegmentSums {
             for ((o, &prev), &v) in hi[..dp]
                 .iter_mut()
                 .zip(&lo[k * dp..])
-                .zip(stats.cross[k].as_slice())
+                .zip(stats.cross_slice(k))
             {
                 *o = prev + inv_n * v;
             }
@@ -524,7 +525,7 @@ mod tests {
         let x = DMatrix::from_fn(2, n + 1, |i, k| ((k * (i + 3)) as f64 * 0.37).sin());
         let u = DMatrix::from_fn(1, n, |_, k| ((k * 5) as f64 * 0.21).cos());
         let data = Dataset::new(vec![Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
-        let stats = StepStats::from_dataset(&data);
+        let stats = CosmicStats::from_dataset(&data).unwrap();
         for order in [DifferenceOrder::First, DifferenceOrder::Second] {
             let block = 6;
             let rows = order.rows(n);

@@ -13,8 +13,8 @@
 use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
-use super::stats::StepStats;
 use crate::error::{Error, Result};
+use crate::identify::cosmic::CosmicStats;
 
 /// Steps `k` where a new segment starts: clusters of consecutive differences above
 /// `threshold`, each represented by its largest difference.
@@ -49,12 +49,12 @@ struct SegmentFit {
 }
 
 fn segment_normal(
-    stats: &StepStats,
+    stats: &CosmicStats,
     start: usize,
     end: usize,
     degree: usize,
 ) -> (DMatrix<f64>, DMatrix<f64>, f64) {
-    let (d, p) = (stats.dim(), stats.n_states);
+    let (d, p) = (stats.regressors(), stats.n_states());
     let m = (degree + 1) * d;
     let mut gram = DMatrix::zeros(m, m);
     let mut cross = DMatrix::zeros(m, p);
@@ -67,21 +67,21 @@ fn segment_normal(
             for b in 0..=degree {
                 let tab = ta * tau.powi(b as i32);
                 let mut view = gram.view_mut((a * d, b * d), (d, d));
-                for (g, s) in view.iter_mut().zip(stats.gram[k].iter()) {
+                for (g, s) in view.iter_mut().zip(stats.gram_slice(k).iter()) {
                     *g += tab * s;
                 }
             }
             let mut view = cross.view_mut((a * d, 0), (d, p));
-            for (g, t) in view.iter_mut().zip(stats.cross[k].iter()) {
+            for (g, t) in view.iter_mut().zip(stats.cross_slice(k).iter()) {
                 *g += ta * t;
             }
         }
-        target += stats.target_sq[k];
+        target += stats.target_sq(k);
     }
     (gram, cross, target)
 }
 
-fn fit_segment(stats: &StepStats, start: usize, end: usize, degree: usize) -> Option<SegmentFit> {
+fn fit_segment(stats: &CosmicStats, start: usize, end: usize, degree: usize) -> Option<SegmentFit> {
     let (gram, cross, target) = segment_normal(stats, start, end, degree);
     let m = gram.nrows();
     // Rank check relative to the segment's own scale, then a Cholesky solve.
@@ -103,14 +103,14 @@ fn fit_segment(stats: &StepStats, start: usize, end: usize, degree: usize) -> Op
 /// Refits `c` piecewise between the detected change points; returns the refitted sequence
 /// and the final change points (segment starts, excluding 0).
 pub(crate) fn refit(
-    stats: &StepStats,
+    stats: &CosmicStats,
     c: &[DMatrix<f64>],
     order: DifferenceOrder,
     threshold: f64,
     window: usize,
 ) -> Result<(Vec<DMatrix<f64>>, Vec<usize>)> {
     let n = stats.horizon();
-    let (d, p) = (stats.dim(), stats.n_states);
+    let (d, p) = (stats.regressors(), stats.n_states());
     let block = d * p;
     let flat: Vec<f64> = c.iter().flat_map(|m| m.iter().copied()).collect();
     let mut diff = vec![0.0; order.rows(n) * block];
@@ -184,7 +184,7 @@ pub(crate) fn refit(
             }
             Some(_) if points.is_empty() => {
                 return Err(Error::RankDeficient {
-                    rank: stats.total_rank(),
+                    rank: stats.span_rank(),
                     needed: d * (degree + 1),
                     step: None,
                 });
