@@ -123,10 +123,14 @@ impl Baseline {
         let k0 = k0 as usize;
         let end = k0 + data.horizon();
         if end > self.plant.steps() {
-            return Err(Error::InsufficientData(format!(
-                "data cover steps {k0}..{end} but the plant horizon has {} steps",
-                self.plant.steps()
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "data cover steps {k0}..{end} but the plant horizon has {} steps",
+                    self.plant.steps()
+                ),
+                end,
+                self.plant.steps(),
+            ));
         }
         let full = baseline(&self.plant, self.kind)?;
         full.steps(k0..end)?.with_dt(dt)

@@ -187,9 +187,11 @@ pub fn generate_on(
     let forced = forced.unwrap_or(split_config.forced);
     let free = free.unwrap_or(split_config.free);
     if forced == 0 && free == 0 {
-        return Err(Error::InsufficientData(format!(
-            "split {split} has no trajectories (forced = 0, free = 0)"
-        )));
+        return Err(Error::insufficient(
+            format!("split {split} has no trajectories (forced = 0, free = 0)"),
+            1,
+            0,
+        ));
     }
     // Each trajectory holds (N + 1) states of 2 values and N inputs: 3 N + 2 values.
     let per_trajectory = 3 * plant.steps() + 2;

@@ -59,16 +59,3 @@ fn tuned_cosmic_tracks_the_ltv_plant_within_twice_the_linearization() {
     assert!(cosmic.stats.mean <= 2.0 * linear.stats.mean, "mean");
     assert!(cosmic.stats.rmse <= 2.0 * linear.stats.rmse, "RMSE");
 }
-
-/// All five scenarios, for the figures of a report (`cargo test -- --ignored --nocapture`).
-#[test]
-#[ignore]
-fn tracking_table_of_every_scenario() {
-    for scenario in Scenario::ALL {
-        let (lambda, cosmic, linear, lti) = compare(scenario);
-        eprintln!("{} (COSMIC λ = {lambda:e})", scenario.label());
-        eprintln!("  {}", line("COSMIC", &cosmic.stats));
-        eprintln!("  {}", line("Linearization", &linear.stats));
-        eprintln!("  {}", line("LTI", &lti.stats));
-    }
-}

@@ -93,9 +93,13 @@ impl Trajectory {
     fn validate(&self, index: usize) -> Result<()> {
         let n = self.u.ncols();
         if n == 0 {
-            return Err(Error::InsufficientData(format!(
-                "trajectory {index} has no steps (at least one input and two states needed)"
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "trajectory {index} has no steps (at least one input and two states needed)"
+                ),
+                1,
+                0,
+            ));
         }
         if self.x.ncols() != n + 1 {
             return Err(Error::shape(
@@ -177,7 +181,7 @@ impl Dataset {
         check_t0(t0)?;
         let first = trajectories
             .first()
-            .ok_or_else(|| Error::InsufficientData("dataset has no trajectories".into()))?;
+            .ok_or_else(|| Error::insufficient("dataset has no trajectories", 1, 0))?;
         let (p, q) = (first.n_states(), first.n_inputs());
         for (l, t) in trajectories.iter().enumerate() {
             if t.n_states() != p {

@@ -29,9 +29,13 @@ pub enum Error {
     /// A hyperparameter or setting outside its valid range.
     #[error("invalid parameter `{name}`: {reason}")]
     InvalidParameter { name: String, reason: String },
-    /// Not enough trajectories, runs or steps for the method.
-    #[error("insufficient data: {0}")]
-    InsufficientData(String),
+    /// Not enough trajectories, runs or steps: `needed` of what `what` describes, `got` given.
+    #[error("insufficient data: {what}")]
+    InsufficientData {
+        what: String,
+        needed: usize,
+        got: usize,
+    },
     /// An iterative solver hit its iteration cap.
     #[error(
         "not converged after {iterations} iterations (primal residual {primal:.3e}, dual residual {dual:.3e})"
@@ -41,7 +45,11 @@ pub enum Error {
         primal: f64,
         dual: f64,
     },
-    /// A numerical factorization failed (matrix not positive definite or singular).
+    /// A matrix that must be positive definite is not: `what` names it, `block` is the step or
+    /// block whose factorization failed.
+    #[error("not positive definite: {what}")]
+    NotPositiveDefinite { what: String, block: usize },
+    /// A numerical computation failed in another way (e.g. an iteration that did not settle).
     #[error("numerical failure: {0}")]
     Numerical(String),
     /// An invalid configuration.
@@ -71,6 +79,15 @@ impl Error {
             what: what.into(),
             expected: expected.to_string(),
             got: got.to_string(),
+        }
+    }
+
+    /// `InsufficientData`: `needed` of something, `got` given; `what` says what and why.
+    pub fn insufficient(what: impl Into<String>, needed: usize, got: usize) -> Self {
+        Error::InsufficientData {
+            what: what.into(),
+            needed,
+            got,
         }
     }
 

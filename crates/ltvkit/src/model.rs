@@ -24,7 +24,7 @@ impl LtvModel {
     pub fn new(a: Vec<DMatrix<f64>>, b: Vec<DMatrix<f64>>, dt: f64) -> Result<Self> {
         check_positive("dt", dt)?;
         if a.is_empty() {
-            return Err(Error::InsufficientData("model has no steps".into()));
+            return Err(Error::insufficient("model has no steps", 1, 0));
         }
         if a.len() != b.len() {
             return Err(Error::shape("model B steps", a.len(), b.len()));
@@ -80,7 +80,7 @@ impl LtvModel {
         }
         let (pp, pq) = (p * p, p * q);
         if a.is_empty() {
-            return Err(Error::InsufficientData("model has no steps".into()));
+            return Err(Error::insufficient("model has no steps", 1, 0));
         }
         if !a.len().is_multiple_of(pp) {
             return Err(Error::shape(

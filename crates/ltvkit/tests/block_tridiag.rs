@@ -171,7 +171,10 @@ fn not_positive_definite_names_the_block() {
     // Coupling 1 between identity blocks: the second pivot is I - I = 0.
     let err = BlockTridiag::new(&diag, &[1.0, 0.1]).unwrap_err();
     match &err {
-        Error::Numerical(msg) => assert!(msg.contains("pivot block 1"), "{msg}"),
+        Error::NotPositiveDefinite { what, block } => {
+            assert_eq!(*block, 1);
+            assert!(what.contains("pivot block 1"), "{what}");
+        }
         other => panic!("unexpected {other:?}"),
     }
     // Zero Gram blocks: the Laplacian alone is singular (constant vectors); the middle block,

@@ -616,7 +616,7 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     assert!(matches!(other.merge(&stats), Err(Error::Shape { .. })));
     assert!(matches!(
         other.solve(&Lambda::Scalar(1.0), DT),
-        Err(Error::InsufficientData(_))
+        Err(Error::InsufficientData { .. })
     ));
     // A NaN can no longer reach the statistics: the trajectory constructor refuses it.
     let (x, mut u, _) = data.trajectories()[1].clone().into_parts();

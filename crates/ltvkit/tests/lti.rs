@@ -135,9 +135,12 @@ fn contract_and_bad_parameters() {
         assert!(err.to_string().contains("ridge"), "{err}");
     }
     let empty = CosmicStats::new(2, 1);
-    assert!(matches!(l.solve(&empty), Err(Error::InsufficientData(_))));
+    assert!(matches!(
+        l.solve(&empty),
+        Err(Error::InsufficientData { .. })
+    ));
     assert!(matches!(
         lti(1.0).solve(&empty),
-        Err(Error::InsufficientData(_))
+        Err(Error::InsufficientData { .. })
     ));
 }

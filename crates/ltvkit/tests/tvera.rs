@@ -323,7 +323,14 @@ fn bad_parameters_and_data_are_clear_errors() {
         params.check().unwrap().fit(&few),
         "needs at least (w + 1)·r = 11",
     );
-    assert!(matches!(err, Error::InsufficientData(_)));
+    assert!(matches!(
+        err,
+        Error::InsufficientData {
+            needed: 11,
+            got: 10,
+            ..
+        }
+    ));
 
     let no_free = ensemble(&truth, 30, 0, 1.0, 0.0, 2);
     expect_err(params.check().unwrap().fit(&no_free), "free responses");
@@ -338,7 +345,7 @@ fn bad_parameters_and_data_are_clear_errors() {
     let bad_free = Dataset::new(runs, data.dt(), 0.0).unwrap();
     expect_err(
         params.check().unwrap().fit(&bad_free),
-        "trajectory 35 is marked as a free",
+        "trajectory 35 free flag",
     );
 
     let mut runs = data.trajectories().to_vec();

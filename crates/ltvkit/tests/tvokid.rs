@@ -161,7 +161,7 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     };
     let few = ensemble(&truth, 5, 4, 1.0, 0.0, 91);
     let err = params.check().unwrap().fit(&few).unwrap_err();
-    assert!(matches!(err, Error::InsufficientData(_)), "{err}");
+    assert!(matches!(err, Error::InsufficientData { .. }), "{err}");
     assert!(
         err.to_string()
             .contains("needs at least (o + 1)·r + n = 6 forced runs from rest")

@@ -282,11 +282,14 @@ fn backward_pass(
         mul_tn(g.as_mut_slice(), 1.0, b, pb.as_slice(), (q, p, q), 1.0);
         mul_tn(bts.as_mut_slice(), 1.0, b, s_next, (q, p, 1), 0.0);
         cholesky_in_place(g.as_mut_slice(), q).map_err(|(column, pivot)| {
-            Error::Numerical(format!(
-                "LQR step {k}: G = R + B(k)ᵀ P(k+1) B(k) is not positive definite \
-                 (pivot {pivot:e} in column {column}); R must be positive definite unless \
-                 B(k) has full column rank, and the model must be finite"
-            ))
+            Error::NotPositiveDefinite {
+                what: format!(
+                    "LQR step {k}: G = R + B(k)ᵀ P(k+1) B(k) (pivot {pivot:e} in column \
+                     {column}); R must be positive definite unless B(k) has full column rank, \
+                     and the model must be finite"
+                ),
+                block: k,
+            }
         })?;
         mul_tn(k_k.as_mut_slice(), 1.0, pb.as_slice(), a, (q, p, p), 0.0);
         for column in k_k.as_mut_slice().chunks_exact_mut(q) {

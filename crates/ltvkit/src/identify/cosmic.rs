@@ -155,9 +155,7 @@ impl CosmicStats {
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
         if data.trajectories().is_empty() {
-            return Err(Error::InsufficientData(
-                "dataset has no trajectories".into(),
-            ));
+            return Err(Error::insufficient("dataset has no trajectories", 1, 0));
         }
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
         stats.accumulate_chunk(data.trajectories())?;
@@ -312,8 +310,10 @@ impl CosmicStats {
     /// `InsufficientData` for empty statistics.
     pub fn check_span(&self) -> Result<()> {
         if self.horizon == 0 {
-            return Err(Error::InsufficientData(
-                "COSMIC statistics are empty (no trajectory accumulated)".into(),
+            return Err(Error::insufficient(
+                "COSMIC statistics are empty (no trajectory accumulated)",
+                1,
+                0,
             ));
         }
         let rank = self.span_rank();

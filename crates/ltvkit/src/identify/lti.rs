@@ -69,8 +69,10 @@ impl Lti {
         if self.params.ridge == 0.0 {
             stats.check_span()?;
         } else if stats.horizon() == 0 {
-            return Err(Error::InsufficientData(
-                "time-invariant least squares: no data accumulated".into(),
+            return Err(Error::insufficient(
+                "time-invariant least squares: no data accumulated",
+                1,
+                0,
             ));
         }
         let p = stats.n_states();
@@ -78,11 +80,9 @@ impl Lti {
         let gram = stats.pooled_gram() + DMatrix::identity(d, d) * self.params.ridge;
         let c = gram
             .cholesky()
-            .ok_or_else(|| {
-                Error::Numerical(
-                    "time-invariant least squares: pooled normal matrix is not positive definite"
-                        .into(),
-                )
+            .ok_or_else(|| Error::NotPositiveDefinite {
+                what: "time-invariant least squares: the pooled normal matrix".into(),
+                block: 0,
             })?
             .solve(&stats.pooled_cross());
         let a = c.rows(0, p).transpose();

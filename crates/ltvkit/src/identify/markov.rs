@@ -218,8 +218,10 @@ impl<'a> Ensemble<'a> {
         let horizon = match data.trajectories().first() {
             Some(t) => t.len(),
             None => {
-                return Err(Error::InsufficientData(
-                    "the ensemble has no trajectories".into(),
+                return Err(Error::insufficient(
+                    "the ensemble has no trajectories",
+                    1,
+                    0,
                 ))
             }
         };
@@ -238,10 +240,13 @@ impl<'a> Ensemble<'a> {
                     .enumerate()
                     .find(|(_, col)| col.iter().any(|&v| v != 0.0))
                 {
-                    return Err(Error::InsufficientData(format!(
-                        "trajectory {l} is marked as a free response but has a nonzero input at \
-                         step {k} (free responses need u = 0)"
-                    )));
+                    return Err(Error::param(
+                        format!("trajectory {l} free flag"),
+                        format!(
+                            "marks a free response but the input at step {k} is nonzero (free \
+                             responses need u = 0)"
+                        ),
+                    ));
                 }
             }
         }
@@ -253,8 +258,10 @@ impl<'a> Ensemble<'a> {
             inputs: data.n_inputs(),
         };
         if ensemble.forced.is_empty() {
-            return Err(Error::InsufficientData(
-                "the ensemble has no forced runs (trajectories with free = false)".into(),
+            return Err(Error::insufficient(
+                "the ensemble has no forced runs (trajectories with free = false)",
+                1,
+                0,
             ));
         }
         Ok(ensemble)

@@ -168,18 +168,26 @@ impl HankelShape {
         }
         let needed = self.max_lag().saturating_add(1);
         if horizon < needed {
-            return Err(Error::InsufficientData(format!(
-                "the ensemble has {horizon} steps; the realization with future_steps = {}, \
-                 past_steps = {} needs at least future_steps + past_steps + 1 = {needed}",
-                self.future, self.past,
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "the ensemble has {horizon} steps; the realization with future_steps = {}, \
+                     past_steps = {} needs at least future_steps + past_steps + 1 = {needed}",
+                    self.future, self.past,
+                ),
+                needed,
+                horizon,
+            ));
         }
         if free_runs < n {
-            return Err(Error::InsufficientData(format!(
-                "the realization takes its first past_steps steps from the free responses and \
-                 needs at least order n = {n} of them (trajectories with free = true, u = 0, \
-                 from varied initial states), got {free_runs}"
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "the realization takes its first past_steps steps from the free responses \
+                     and needs at least order n = {n} of them (trajectories with free = true, \
+                     u = 0, from varied initial states), got {free_runs}"
+                ),
+                n,
+                free_runs,
+            ));
         }
         Ok(())
     }
@@ -236,13 +244,17 @@ impl Realization {
     pub fn physical(&self, horizon: usize, dt: f64) -> Result<LtvModel> {
         let realized = self.a.len().min(horizon);
         if realized == 0 || self.b.len() < realized || self.c.len() < realized + 1 {
-            return Err(Error::InsufficientData(format!(
-                "a realization with {} A, {} B and {} C steps cannot cover {horizon} steps \
-                 (at least one realized step and one more C needed)",
-                self.a.len(),
-                self.b.len(),
-                self.c.len()
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "a realization with {} A, {} B and {} C steps cannot cover {horizon} steps \
+                     (at least one realized step and one more C needed)",
+                    self.a.len(),
+                    self.b.len(),
+                    self.c.len()
+                ),
+                1,
+                realized,
+            ));
         }
         let mut a = Vec::with_capacity(horizon);
         let mut b = Vec::with_capacity(horizon);
@@ -496,13 +508,17 @@ impl Tvera {
         }
         let needed = (window + 1) * ensemble.inputs;
         if ensemble.forced.len() < needed {
-            return Err(Error::InsufficientData(format!(
-                "TVERA's direct Markov-parameter regression with window w = {window} and {} \
-                 input(s) needs at least (w + 1)·r = {needed} forced runs from rest (one \
-                 regression per step across the runs, w + 1 input lags each), got {}",
-                ensemble.inputs,
-                ensemble.forced.len()
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "TVERA's direct Markov-parameter regression with window w = {window} and {} \
+                     input(s) needs at least (w + 1)·r = {needed} forced runs from rest (one \
+                     regression per step across the runs, w + 1 input lags each), got {}",
+                    ensemble.inputs,
+                    ensemble.forced.len()
+                ),
+                needed,
+                ensemble.forced.len(),
+            ));
         }
         Ok(())
     }

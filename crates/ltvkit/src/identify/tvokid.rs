@@ -183,8 +183,10 @@ impl ObserverMarkov {
         let (m, r) = match self.feedthrough.first() {
             Some(d) => d.shape(),
             None => {
-                return Err(Error::InsufficientData(
-                    "observer Markov parameters cover no steps".into(),
+                return Err(Error::insufficient(
+                    "observer Markov parameters cover no steps",
+                    1,
+                    0,
                 ))
             }
         };
@@ -259,14 +261,18 @@ impl Tvokid {
         }
         let needed = (o + 1) * ensemble.inputs + shape.order;
         if ensemble.forced.len() < needed {
-            return Err(Error::InsufficientData(format!(
-                "TVOKID with observer order o = {o}, {} input(s) and order n = {} needs at least \
-                 (o + 1)·r + n = {needed} forced runs from rest (one regression per step across \
-                 the runs, on o + 1 inputs and the state o steps back), got {}",
-                ensemble.inputs,
-                shape.order,
-                ensemble.forced.len()
-            )));
+            return Err(Error::insufficient(
+                format!(
+                    "TVOKID with observer order o = {o}, {} input(s) and order n = {} needs at \
+                     least (o + 1)·r + n = {needed} forced runs from rest (one regression per \
+                     step across the runs, on o + 1 inputs and the state o steps back), got {}",
+                    ensemble.inputs,
+                    shape.order,
+                    ensemble.forced.len()
+                ),
+                needed,
+                ensemble.forced.len(),
+            ));
         }
         Ok(())
     }

@@ -131,7 +131,7 @@ impl BlockTridiag {
     /// the lower triangles are read) and couplings `coupling` (`N - 1` finite values; block
     /// `(k, k-1)` is `-coupling[k-1] I`).
     ///
-    /// Errors: `Shape` for inconsistent sizes, `NonFinite` for NaN/inf entries, `Numerical`
+    /// Errors: `Shape` for inconsistent sizes, `NonFinite` for NaN/inf entries, `NotPositiveDefinite`
     /// naming the pivot block when the matrix is not positive definite.
     pub fn new(diag: &[DMatrix<f64>], coupling: &[f64]) -> Result<Self> {
         let (d, n) = check_blocks("block-tridiagonal diagonal", diag, coupling)?;
@@ -1115,11 +1115,13 @@ fn back_substitute(
 }
 
 fn not_pd(block: usize, pivot: usize) -> Error {
-    Error::Numerical(format!(
-        "block-tridiagonal matrix is not positive definite: pivot block {block} fails at its \
-         leading minor of order {}",
-        pivot + 1
-    ))
+    Error::NotPositiveDefinite {
+        what: format!(
+            "block-tridiagonal matrix: pivot block {block} fails at its leading minor of order {}",
+            pivot + 1
+        ),
+        block,
+    }
 }
 
 /// Validates block shapes and finiteness; returns `(d, N)`.

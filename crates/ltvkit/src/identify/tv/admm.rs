@@ -489,9 +489,10 @@ impl<'a> Admm<'a> {
 
 fn c_step_error(e: Error, rho: f64) -> Error {
     match e {
-        Error::Numerical(msg) => Error::Numerical(format!(
-            "TV C-step matrix (S/N + ρ DᵀD, ρ = {rho:.3e}) could not be factored: {msg}"
-        )),
+        Error::NotPositiveDefinite { what, block } => Error::NotPositiveDefinite {
+            what: format!("TV C-step matrix (S/N + ρ DᵀD, ρ = {rho:.3e}): {what}"),
+            block,
+        },
         other => other,
     }
 }

@@ -88,9 +88,10 @@ impl BlockBanded {
                     pivot -= l[lkk + c + t * d] * l[lkk + c + t * d];
                 }
                 if !(pivot > 0.0 && pivot.is_finite()) {
-                    return Err(Error::Numerical(format!(
-                        "block-banded system not positive definite at block {k}, column {c}"
-                    )));
+                    return Err(Error::NotPositiveDefinite {
+                        what: format!("block-banded system at block {k}, column {c}"),
+                        block: k,
+                    });
                 }
                 let diag_c = pivot.sqrt();
                 l[lkk + c + c * d] = diag_c;
@@ -382,7 +383,7 @@ mod tests {
         let off = vec![vec![0.0, 2.0, 2.0]];
         assert!(matches!(
             BlockBanded::new(&diag, &off),
-            Err(Error::Numerical(_))
+            Err(Error::NotPositiveDefinite { .. })
         ));
     }
 }
