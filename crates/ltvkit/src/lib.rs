@@ -9,7 +9,7 @@ pub mod data;
 pub mod discretize;
 pub mod error;
 pub mod identify;
-pub mod linalg;
+pub(crate) mod linalg;
 pub mod metrics;
 pub mod model;
 pub mod progress;

@@ -1,6 +1,6 @@
 //! COSMIC: closed-form identification of an LTV model from many trajectories.
 //!
-//! It minimizes (DESIGN.md section 4)
+//! It minimizes
 //!
 //! ```text
 //! f(C) = 1/(2N) Σ_k Σ_l ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²  +  1/2 Σ_{k=1}^{N-1} λ_k ‖C(k) - C(k-1)‖_F²
@@ -13,13 +13,15 @@
 //!
 //! The stationarity condition is the block-tridiagonal system
 //! `(S_k/N + (λ_k + λ_{k+1}) I) C(k) - λ_k C(k-1) - λ_{k+1} C(k+1) = Θ_k/N`, i.e.
-//! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) straight from
-//! the statistics by [`BlockTridiag::refactor_solve_laplacian`], or inside their storage by
-//! [`BlockTridiag::solve_laplacian_in_place`] for a one-shot fit (its two halves on two threads
-//! for long horizons, with results independent of the thread count). [`Cosmic::fit`] on long
-//! horizons does not store the statistics at all: each tile of steps is accumulated from the
-//! trajectories just before the solve eliminates it ([`BlockTridiag::solve_laplacian_tiles`]),
-//! with bitwise the same model.
+//! `blockdiag(S_k/N) + (path Laplacian with weights λ) ⊗ I`, solved in O(N d³) by a twisted
+//! block LDLᵀ elimination that keeps full precision as λ → ∞ (its two halves on two threads for
+//! long horizons, with results independent of the thread count): straight from the statistics
+//! ([`CosmicStats::solve`]), inside their storage ([`CosmicStats::into_fit`]), or, in
+//! [`Cosmic::fit`] on long horizons, from statistics computed a tile of steps at a time just
+//! before the elimination reaches them and never stored, with bitwise the same result. The cost
+//! terms of the fit come from the elimination too: at the solution,
+//! `Σ_k tr(C(k)ᵀ S_k C(k))/N = E - 2 penalty` with the energy `E = Σ_k tr(C(k)ᵀ Θ_k)/N`, so
+//! `fidelity = (Σ_k Σ_l ‖x_l(k+1)‖²/N - E)/2 - penalty`.
 //!
 //! Existence: with every `λ_k > 0`, `Σ_k cₖᵀ (S_k/N) cₖ + Σ_k λ_k ‖c_k - c_{k-1}‖² = 0` forces all
 //! `c_k` equal to one `c` (the path is connected) with `cᵀ (Σ_k S_k) c = 0`; so the system is
@@ -35,10 +37,13 @@ use serde::{Deserialize, Serialize};
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
 use crate::identify::{Fit, Method, Params};
+use crate::linalg::block_tridiag::{
+    solve_laplacian, solve_laplacian_in_place, solve_laplacian_tiles, BlockTridiagWorkspace,
+    LaplacianSystem, LaplacianTiles,
+};
 use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
-use crate::linalg::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
 use crate::model::LtvModel;
 use crate::tune::LogGrid;
 
@@ -380,7 +385,7 @@ impl CosmicStats {
         self.check_span()?;
         let (n, p, d) = (self.horizon, self.p, self.d());
         let target = self.target_total();
-        let energy = BlockTridiag::solve_laplacian_in_place(
+        let energy = solve_laplacian_in_place(
             d,
             n,
             p,
@@ -402,10 +407,10 @@ impl CosmicStats {
     ) -> Result<Fit<CosmicDiagnostics>> {
         let (n, p, d) = (self.horizon, self.p, self.d());
         let dp = d * p;
-        if ws.rhs.len() < n * dp {
-            ws.rhs = zeroed(n * dp);
+        if ws.solution.len() < n * dp {
+            ws.solution = zeroed(n * dp);
         }
-        let solution = &mut ws.rhs[..n * dp];
+        let solution = &mut ws.solution[..n * dp];
         let system = LaplacianSystem {
             d,
             n,
@@ -415,9 +420,7 @@ impl CosmicStats {
             scale: 1.0 / n as f64,
             weights,
         };
-        let energy = ws
-            .factor
-            .refactor_solve_laplacian(&system, solution, &mut ws.block)?;
+        let energy = solve_laplacian(&system, solution, &mut ws.block)?;
         let target = self.target_total();
         fit_from_solution(solution, p, d, dt, lambda, weights, target, energy)
     }
@@ -555,25 +558,14 @@ impl CosmicStats {
     }
 }
 
-/// Reusable storage for [`CosmicStats::solve_with`]: the block-tridiagonal factorization and the
-/// solution (`N d²` and `N d p` values), so that repeated solves (λ sweeps, tuning, refits with
+/// Reusable storage for [`CosmicStats::solve_with`]: the pivots and the solution (`N d²` and
+/// `N d p` values), so that repeated solves (λ sweeps, tuning, refits with
 /// [`CosmicStats::clear`]) do not allocate and fault in fresh memory every time; only the
 /// returned model is new.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct CosmicWorkspace {
-    factor: BlockTridiag,
-    rhs: Vec<f64>,
+    solution: Vec<f64>,
     block: BlockTridiagWorkspace,
-}
-
-impl Default for CosmicWorkspace {
-    fn default() -> Self {
-        CosmicWorkspace {
-            factor: BlockTridiag::empty(),
-            rhs: Vec::new(),
-            block: BlockTridiagWorkspace::default(),
-        }
-    }
 }
 
 /// The terms of the COSMIC objective at one model.
@@ -748,7 +740,7 @@ impl Method for Cosmic {
 
 /// The COSMIC fit with the statistics of each tile of steps computed from the trajectories
 /// just before the block-tridiagonal elimination reaches them
-/// ([`BlockTridiag::solve_laplacian_tiles`]): they never go to memory, only the per-step
+/// ([`solve_laplacian_tiles`]): they never go to memory, only the per-step
 /// `Σ_l ‖x_l(k+1)‖²` for the cost. `None` when the solve fails or the pooled Gram matrix
 /// (summed along the way) does not have full rank.
 fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiagnostics>>> {
@@ -762,7 +754,7 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiag
         q,
         trajectories: data.trajectories(),
     };
-    let solved = BlockTridiag::solve_laplacian_tiles(
+    let solved = solve_laplacian_tiles(
         d,
         n,
         p,

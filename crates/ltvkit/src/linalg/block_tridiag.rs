@@ -1,81 +1,51 @@
-//! Factor / solve for symmetric positive-definite block-tridiagonal matrices whose off-diagonal
-//! blocks are multiples of the identity:
+//! Solves of COSMIC's normal equations: symmetric positive-definite block-tridiagonal systems
+//! "data plus path Laplacian",
 //!
 //! ```text
-//!     [ D_0      -c_1 I                         ]
-//!     [ -c_1 I   D_1      -c_2 I                ]
-//! M = [          -c_2 I   D_2     ...           ]
-//!     [                   ...     ...  -c_{N-1}I]
-//!     [                        -c_{N-1}I D_{N-1}]
+//! (blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B,
 //! ```
 //!
-//! This is the normal-equation matrix of COSMIC (`D_k = S_k/N + (λ_k + λ_{k+1}) I`, `c_k = λ_k`)
-//! and of the LTVModels ADMM C-step (ρ in place of λ).
+//! i.e. diagonal blocks `D_k = s G_k + (w_k + w_{k+1}) I` (`w_0 = w_N = 0`) and couplings
+//! `-w_k I` between blocks `k-1` and `k`, with `G_k = S_k`, `B_k = Θ_k`, `s = 1/N`, `w = λ`.
 //!
 //! The factorization is a *twisted* block LDLᵀ: blocks above the middle block `m = (N-1)/2` are
-//! eliminated downward, blocks below it upward, and the two eliminations meet at `m`. The pivot
-//! blocks (Schur complements) are
+//! eliminated downward, blocks below it upward, and the two eliminations meet at `m`. Each chain
+//! computes its pivots as `T_k = R_k + w I` (w the weight toward the next block of the chain)
+//! with `R = s G` at an end block and `R_next = s G_next + (R_k - R_k T_k⁻¹ R_k)`; the middle
+//! pivot is `s G_m` plus what both chains pass on. This never forms `2w - w²/w`, so it keeps
+//! full precision when the weights dwarf the data (COSMIC with λ → ∞, where the middle pivot
+//! tends to `Σ_k G_k`, the time-invariant normal matrix).
 //!
-//! ```text
-//! T_0 = D_0,      T_k = D_k - c_k² T_{k-1}⁻¹            (k < m, downward)
-//! T_{N-1} = D_{N-1},  T_k = D_k - c_{k+1}² T_{k+1}⁻¹    (k > m, upward)
-//! T_m = D_m - c_m² T_{m-1}⁻¹ - c_{m+1}² T_{m+1}⁻¹
-//! ```
+//! The two chains are independent (on two threads for long horizons, with the same arithmetic
+//! either way), and the core overlaps their latencies on one thread: the recursion is a chain of
+//! small dependent factorizations. Each pivot is checked positive definite by a Cholesky
+//! factorization and stored as its explicit inverse `L⁻ᵀ L⁻¹`, so that the elimination is a chain
+//! of small matrix products. The forward elimination (`z_k = T_k⁻¹ (s b_k + w z_neighbour)`) runs
+//! inside the factorization; the back substitution (`x_k = z_k + w T_k⁻¹ x_neighbour`) follows.
 //!
-//! The two chains are independent, so the core overlaps their latencies (the recursion is a
-//! chain of small dependent factorizations, latency-bound, not flop-bound): the same arithmetic
-//! takes about half the time of a one-sided elimination, on one thread, whatever the thread count.
-//! Each pivot is checked positive definite by a Cholesky factorization and stored as its explicit
-//! inverse `L⁻ᵀ L⁻¹`, so that a solve is a chain of small matrix products (no divisions, no
-//! triangular dependency chains: for the d = 3 .. 9 blocks of COSMIC that is several times
-//! faster, with the same forward accuracy for these well-scaled pivots). Factoring costs
-//! O(N d³) once; every solve then costs O(N d² m) and allocates nothing given a
-//! [`BlockTridiagWorkspace`]: forward elimination toward the middle
-//! (`z_k = T_k⁻¹ (b_k + c z_neighbour)`), then back substitution outward
-//! (`x_k = z_k + c T_k⁻¹ x_neighbour`).
-//!
-//! For the "data plus path Laplacian" structure `D_k = G_k + (w_k + w_{k+1}) I`, `c_k = w_k`,
-//! [`BlockTridiag::laplacian`] computes each chain's pivots as `T_k = R_k + w I` (w the weight
-//! toward the next block of the chain) with `R = G` at an end block and
-//! `R_next = G_next + (R_k - R_k T_k⁻¹ R_k)`; the middle pivot is `G_m` plus what both chains
-//! pass on. It never forms `2w - w²/w`, so it keeps full precision when the weights dwarf the
-//! data (COSMIC with λ → ∞, where the middle pivot tends to `Σ_k G_k`, the time-invariant normal
-//! matrix); the generic recursion of [`BlockTridiag::new`] would lose `log10(w / ‖G‖)` digits
-//! there.
-//!
-//! The fused factor-and-solve paths also return the energy `Xᵀ B = Bᵀ M⁻¹ B` of the solution, as
-//! `Σ_k tr(y_kᵀ T_k⁻¹ y_k)` over the forward elimination `y` (an LDLᵀ identity that holds in any
-//! elimination order): COSMIC's cost terms follow from it without the statistics.
+//! Three entry points share this elimination: [`solve_laplacian`] (pivots in a reusable
+//! workspace: λ sweeps), [`solve_laplacian_in_place`] (pivots over the Gram blocks, solution over
+//! the right-hand side: one-shot fits) and [`solve_laplacian_tiles`] (blocks produced a tile at a
+//! time, never stored: the streamed COSMIC fit). All three also return the energy
+//! `Xᵀ (sB) = (sB)ᵀ M⁻¹ (sB)` of the solution, as `Σ_k tr(y_kᵀ T_k⁻¹ y_k)` over the forward
+//! elimination `y` (an LDLᵀ identity that holds in any elimination order): COSMIC's cost terms
+//! follow from it without the statistics.
 
 use std::ops::Range;
 
-use nalgebra::DMatrix;
-
 use crate::error::{Error, Result};
 use crate::linalg::buffer::zeroed;
+use crate::linalg::small::with_dim;
 use crate::linalg::small::{
     cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky, Dim,
 };
-use crate::with_dim;
 
-/// Reusable factorization of an SPD block-tridiagonal matrix with `N` diagonal blocks `D_k`
-/// (`d x d`) and couplings `-c_k I` between blocks `k-1` and `k`.
-#[derive(Debug, Clone)]
-pub struct BlockTridiag {
-    d: usize,
-    n: usize,
-    /// Inverses of the pivot blocks `T_k`, `n` blocks of `d * d`, column-major.
-    inverses: Vec<f64>,
-    /// `c_1 .. c_{N-1}`.
-    coupling: Vec<f64>,
-}
-
-/// Scratch space for the solves: two `d x m` blocks (one per half), and a flat copy of the
-/// right-hand side for [`BlockTridiag::solve_in_place`].
+/// Storage of the solves, reused across calls (λ sweeps, refits): the pivot inverses of
+/// [`solve_laplacian`] (`N d²` values) and two `d x m` scratch blocks (one per half).
 #[derive(Debug, Clone, Default)]
-pub struct BlockTridiagWorkspace {
+pub(crate) struct BlockTridiagWorkspace {
+    inverses: Vec<f64>,
     blocks: Vec<f64>,
-    flat: Vec<f64>,
 }
 
 impl BlockTridiagWorkspace {
@@ -89,10 +59,10 @@ impl BlockTridiagWorkspace {
 }
 
 /// Blocks of a Laplacian system produced on the fly, a tile of consecutive blocks at a time
-/// ([`BlockTridiag::solve_laplacian_tiles`]): COSMIC computes the statistics of a tile of
+/// ([`solve_laplacian_tiles`]): COSMIC computes the statistics of a tile of
 /// steps from the trajectories just before the elimination reaches them, so they are never
 /// stored.
-pub trait LaplacianTiles: Sync {
+pub(crate) trait LaplacianTiles: Sync {
     /// What the producer sums alongside, per half (COSMIC: the pooled Gram matrix).
     type Sum: Default + Send;
 
@@ -109,7 +79,7 @@ pub(crate) const TILE_VALUES: usize = 32768;
 /// (`s = 1/N`, `G_k = S_k`, `B_k = Θ_k`, `w = λ`), given by flat column-major blocks where they
 /// lie, so that nothing is copied or scaled beforehand.
 #[derive(Debug, Clone, Copy)]
-pub struct LaplacianSystem<'w, G, B> {
+pub(crate) struct LaplacianSystem<'w, G, B> {
     /// Block size d.
     pub d: usize,
     /// Number of blocks N.
@@ -126,321 +96,150 @@ pub struct LaplacianSystem<'w, G, B> {
     pub weights: &'w [f64],
 }
 
-impl BlockTridiag {
-    /// Factors the matrix with diagonal blocks `diag` (`N` blocks, all `d x d`, symmetric: only
-    /// the lower triangles are read) and couplings `coupling` (`N - 1` finite values; block
-    /// `(k, k-1)` is `-coupling[k-1] I`).
-    ///
-    /// Errors: `Shape` for inconsistent sizes, `NonFinite` for NaN/inf entries, `NotPositiveDefinite`
-    /// naming the pivot block when the matrix is not positive definite.
-    pub fn new(diag: &[DMatrix<f64>], coupling: &[f64]) -> Result<Self> {
-        let (d, n) = check_blocks("block-tridiagonal diagonal", diag, coupling)?;
-        let inverses = with_dim!(d, |dim| factor_generic(dim, n, diag, coupling))?;
-        Ok(BlockTridiag {
-            d,
-            n,
-            inverses,
-            coupling: coupling.to_vec(),
-        })
+/// Solves `system` into `out` (`N` blocks of `d x m`): the twisted factorization, with the
+/// forward elimination fused into it (reading the right-hand side where it lies, so nothing is
+/// copied), then the back substitution. The pivot inverses go to `ws`. Returns the energy
+/// `Xᵀ (sB)` of the solution (see the module docs). On error `out` is unspecified.
+///
+/// # Panics
+/// When `out.len()` is not `n * d * m`.
+pub(crate) fn solve_laplacian<'a, 'b, G, B>(
+    system: &LaplacianSystem<'_, G, B>,
+    out: &mut [f64],
+    ws: &mut BlockTridiagWorkspace,
+) -> Result<f64>
+where
+    G: Fn(usize) -> &'a [f64] + Sync,
+    B: Fn(usize) -> &'b [f64] + Sync,
+{
+    let LaplacianSystem {
+        d, n, m, weights, ..
+    } = *system;
+    check_laplacian(d, n, weights)?;
+    assert_eq!(
+        out.len(),
+        n * d * m,
+        "block-tridiagonal flat solution length"
+    );
+    if ws.inverses.len() < n * d * d {
+        // The old pivots need no copy.
+        ws.inverses = zeroed(n * d * d);
     }
-
-    /// Factors `blockdiag(G_k) + (path Laplacian with weights w) ⊗ I`, i.e. diagonal blocks
-    /// `G_k + (w_k + w_{k+1}) I` (with `w_0 = w_N = 0`) and couplings `w_k`, by the
-    /// cancellation-free recursion described in the module docs. `gram` holds the `N` symmetric
-    /// blocks `G_k` (positive semidefinite for the matrix to be positive definite), `weights` the
-    /// `N - 1` weights (finite, > 0 for the recursion's guarantees).
-    pub fn laplacian(gram: &[DMatrix<f64>], weights: &[f64]) -> Result<Self> {
-        let (d, _) = check_blocks("block-tridiagonal Gram", gram, weights)?;
-        Self::laplacian_flat(d, gram.len(), |k| gram[k].as_slice(), 1.0, weights)
+    let BlockTridiagWorkspace { inverses, blocks } = ws;
+    if blocks.len() < 2 * d * m {
+        blocks.resize(2 * d * m, 0.0);
     }
+    let tmp = &mut blocks[..2 * d * m];
+    let inverses = &mut inverses[..n * d * d];
+    let input = Input {
+        gram: Given(&system.gram),
+        rhs: Given(&system.rhs),
+        scale: system.scale,
+        m,
+    };
+    let energy = with_dim!(d, |dim| factor_laplacian(
+        dim, n, weights, &input, inverses, out, tmp
+    ))?;
+    back_substitute(d, n, inverses, weights, out, m);
+    Ok(energy)
+}
 
-    /// [`BlockTridiag::laplacian`] on blocks given as flat column-major `d * d` slices, scaled
-    /// by `scale` (`G_k = scale * gram(k)`), so that callers holding statistics in flat storage
-    /// (COSMIC) factor without copying them into matrices. Entries are assumed finite.
-    pub fn laplacian_flat<'a>(
-        d: usize,
-        n: usize,
-        gram: impl Fn(usize) -> &'a [f64] + Sync,
-        scale: f64,
-        weights: &[f64],
-    ) -> Result<Self> {
-        let mut factor = BlockTridiag::empty();
-        factor.refactor_laplacian_flat(d, n, gram, scale, weights)?;
-        Ok(factor)
-    }
+/// Solves `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` in place, for
+/// a one-shot solve that needs no factorization afterwards: `gram` holds the `N` blocks `G_k`
+/// (`d x d`) and is overwritten by the pivot inverses, `rhs` holds the `N` blocks `B_k`
+/// (`d x m`) and is overwritten by the solution `X`. The arithmetic is that of
+/// [`solve_laplacian`], so the solution is bitwise the same; what it
+/// saves is the `N d (d + m)` values of fresh memory for pivots and solution. Returns the
+/// energy `Xᵀ (sB)` as [`solve_laplacian`] does. On error both
+/// buffers are unspecified.
+///
+/// # Panics
+/// When `gram.len()` is not `n * d * d` or `rhs.len()` is not `n * d * m`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve_laplacian_in_place(
+    d: usize,
+    n: usize,
+    m: usize,
+    gram: &mut [f64],
+    rhs: &mut [f64],
+    scale: f64,
+    weights: &[f64],
+    ws: &mut BlockTridiagWorkspace,
+) -> Result<f64> {
+    check_laplacian(d, n, weights)?;
+    assert_eq!(gram.len(), n * d * d, "block-tridiagonal flat Gram length");
+    assert_eq!(
+        rhs.len(),
+        n * d * m,
+        "block-tridiagonal flat solution length"
+    );
+    let tmp = ws.blocks(d * m);
+    let input = Input::<InPlaceFn, InPlaceFn> {
+        gram: InPlace,
+        rhs: InPlace,
+        scale,
+        m,
+    };
+    let energy = with_dim!(d, |dim| factor_laplacian(
+        dim, n, weights, &input, gram, rhs, tmp
+    ))?;
+    back_substitute(d, n, gram, weights, rhs, m);
+    Ok(energy)
+}
 
-    /// An empty factorization (no blocks), to be filled by
-    /// [`BlockTridiag::refactor_laplacian_flat`].
-    pub fn empty() -> Self {
-        BlockTridiag {
-            d: 0,
-            n: 0,
-            inverses: Vec::new(),
-            coupling: Vec::new(),
-        }
-    }
-
-    /// [`BlockTridiag::laplacian_flat`] into this factorization, reusing its storage (no
-    /// allocation when the size does not grow): for solvers that refactor often (λ sweeps,
-    /// ADMM with a changing ρ). On error the factorization is left empty.
-    pub fn refactor_laplacian_flat<'a>(
-        &mut self,
-        d: usize,
-        n: usize,
-        gram: impl Fn(usize) -> &'a [f64] + Sync,
-        scale: f64,
-        weights: &[f64],
-    ) -> Result<()> {
-        let system = LaplacianSystem {
-            d,
-            n,
-            m: 0,
-            gram,
-            rhs: |_| -> &[f64] { &[] },
-            scale,
-            weights,
-        };
-        self.refactor_solve_laplacian(&system, &mut [], &mut BlockTridiagWorkspace::default())
-            .map(|_| ())
-    }
-
-    /// Factors `system`'s matrix into this factorization (as
-    /// [`BlockTridiag::refactor_laplacian_flat`]) and solves its right-hand side into `out`
-    /// (`N` blocks of `d x m`). The forward elimination runs inside the factorization, reading
-    /// the right-hand side where it lies, so a one-shot solve (COSMIC) makes one pass over the
-    /// pivots less and no copy of the right-hand side. Returns the energy `Xᵀ (sB)` of the
-    /// solution, from the elimination (see the module docs). On error the factorization is left
-    /// empty and `out` is unspecified.
-    ///
-    /// # Panics
-    /// When `out.len()` is not `n * d * m`.
-    pub fn refactor_solve_laplacian<'a, 'b, G, B>(
-        &mut self,
-        system: &LaplacianSystem<'_, G, B>,
-        out: &mut [f64],
-        ws: &mut BlockTridiagWorkspace,
-    ) -> Result<f64>
-    where
-        G: Fn(usize) -> &'a [f64] + Sync,
-        B: Fn(usize) -> &'b [f64] + Sync,
-    {
-        let LaplacianSystem {
-            d, n, m, weights, ..
-        } = *system;
-        self.d = 0;
-        self.n = 0;
-        check_laplacian(d, n, weights)?;
-        assert_eq!(
-            out.len(),
-            n * d * m,
-            "block-tridiagonal flat solution length"
-        );
-        if self.inverses.len() < n * d * d {
-            // The old pivots need no copy.
-            self.inverses = zeroed(n * d * d);
-        }
-        let tmp = ws.blocks(d * m);
-        let inverses = &mut self.inverses[..n * d * d];
-        let input = Input {
-            gram: Given(&system.gram),
-            rhs: Given(&system.rhs),
-            scale: system.scale,
-            m,
-        };
-        let energy = with_dim!(d, |dim| factor_laplacian(
-            dim, n, weights, &input, inverses, out, tmp
-        ))?;
-        self.coupling.clear();
-        self.coupling.extend_from_slice(weights);
-        self.d = d;
-        self.n = n;
-        back_substitute(d, n, &self.inverses[..n * d * d], weights, out, m);
-        Ok(energy)
-    }
-
-    /// Solves `(blockdiag(s G_k) + (path Laplacian with weights w) ⊗ I) X = s B` in place, for
-    /// a one-shot solve that needs no factorization afterwards: `gram` holds the `N` blocks `G_k`
-    /// (`d x d`) and is overwritten by the pivot inverses, `rhs` holds the `N` blocks `B_k`
-    /// (`d x m`) and is overwritten by the solution `X`. The arithmetic is that of
-    /// [`BlockTridiag::refactor_solve_laplacian`], so the solution is bitwise the same; what it
-    /// saves is the `N d (d + m)` values of fresh memory for pivots and solution. Returns the
-    /// energy `Xᵀ (sB)` as [`BlockTridiag::refactor_solve_laplacian`] does. On error both
-    /// buffers are unspecified.
-    ///
-    /// # Panics
-    /// When `gram.len()` is not `n * d * d` or `rhs.len()` is not `n * d * m`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn solve_laplacian_in_place(
-        d: usize,
-        n: usize,
-        m: usize,
-        gram: &mut [f64],
-        rhs: &mut [f64],
-        scale: f64,
-        weights: &[f64],
-        ws: &mut BlockTridiagWorkspace,
-    ) -> Result<f64> {
-        check_laplacian(d, n, weights)?;
-        assert_eq!(gram.len(), n * d * d, "block-tridiagonal flat Gram length");
-        assert_eq!(
-            rhs.len(),
-            n * d * m,
-            "block-tridiagonal flat solution length"
-        );
-        let tmp = ws.blocks(d * m);
-        let input = Input::<InPlaceFn, InPlaceFn> {
-            gram: InPlace,
-            rhs: InPlace,
-            scale,
-            m,
-        };
-        let energy = with_dim!(d, |dim| factor_laplacian(
-            dim, n, weights, &input, gram, rhs, tmp
-        ))?;
-        back_substitute(d, n, gram, weights, rhs, m);
-        Ok(energy)
-    }
-
-    /// Solves the system of [`BlockTridiag::solve_laplacian_in_place`] with blocks that are
-    /// never stored: `tiles` fills each tile of consecutive blocks just before the elimination
-    /// reaches it (each half on its own thread for long horizons), so `G_k` and `B_k` stay in
-    /// cache. The pivot inverses go to `inverses` (`n * d * d`), the solution to `out`
-    /// (`n * d * m`). The arithmetic is that of [`BlockTridiag::refactor_solve_laplacian`] on
-    /// the same blocks, so the solution is bitwise the same. Returns what `tiles` summed over
-    /// the blocks above the middle block, the middle block, and below it, and the energy
-    /// `Xᵀ (sB)`.
-    ///
-    /// # Panics
-    /// When `inverses` or `out` have the wrong length.
-    #[allow(clippy::too_many_arguments)]
-    pub fn solve_laplacian_tiles<T: LaplacianTiles>(
-        d: usize,
-        n: usize,
-        m: usize,
-        tiles: &T,
-        scale: f64,
-        weights: &[f64],
-        inverses: &mut [f64],
-        out: &mut [f64],
-        ws: &mut BlockTridiagWorkspace,
-    ) -> Result<([T::Sum; 3], f64)> {
-        check_laplacian(d, n, weights)?;
-        assert_eq!(
-            inverses.len(),
-            n * d * d,
-            "block-tridiagonal flat pivot length"
-        );
-        assert_eq!(
-            out.len(),
-            n * d * m,
-            "block-tridiagonal flat solution length"
-        );
-        let (dd, len) = (d * d, d * m);
-        let tile = (TILE_VALUES / (dd + len)).max(16);
-        let mut mid_sum = T::Sum::default();
-        let (mut mid_gram, mut mid_rhs) = (vec![0.0; dd], vec![0.0; len]);
-        tiles.fill(middle(n), &mut mid_gram, &mut mid_rhs, &mut mid_sum);
-        let tmp = ws.blocks(len);
-        let shape = (n, m, scale);
-        let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
-        let ((above, below), energy) = with_dim!(d, |dim| {
-            let run_half = |half: Half,
-                            inv: &mut [f64],
-                            out: &mut [f64],
-                            tmp: &mut [f64],
-                            chain: &mut Chain| {
+/// Solves the system of [`solve_laplacian_in_place`] with blocks that are
+/// never stored: `tiles` fills each tile of consecutive blocks just before the elimination
+/// reaches it (each half on its own thread for long horizons), so `G_k` and `B_k` stay in
+/// cache. The pivot inverses go to `inverses` (`n * d * d`), the solution to `out`
+/// (`n * d * m`). The arithmetic is that of [`solve_laplacian`] on
+/// the same blocks, so the solution is bitwise the same. Returns what `tiles` summed over
+/// the blocks above the middle block, the middle block, and below it, and the energy
+/// `Xᵀ (sB)`.
+///
+/// # Panics
+/// When `inverses` or `out` have the wrong length.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn solve_laplacian_tiles<T: LaplacianTiles>(
+    d: usize,
+    n: usize,
+    m: usize,
+    tiles: &T,
+    scale: f64,
+    weights: &[f64],
+    inverses: &mut [f64],
+    out: &mut [f64],
+    ws: &mut BlockTridiagWorkspace,
+) -> Result<([T::Sum; 3], f64)> {
+    check_laplacian(d, n, weights)?;
+    assert_eq!(
+        inverses.len(),
+        n * d * d,
+        "block-tridiagonal flat pivot length"
+    );
+    assert_eq!(
+        out.len(),
+        n * d * m,
+        "block-tridiagonal flat solution length"
+    );
+    let (dd, len) = (d * d, d * m);
+    let tile = (TILE_VALUES / (dd + len)).max(16);
+    let mut mid_sum = T::Sum::default();
+    let (mut mid_gram, mut mid_rhs) = (vec![0.0; dd], vec![0.0; len]);
+    tiles.fill(middle(n), &mut mid_gram, &mut mid_rhs, &mut mid_sum);
+    let tmp = ws.blocks(len);
+    let shape = (n, m, scale);
+    let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
+    let ((above, below), energy) = with_dim!(d, |dim| {
+        let run_half =
+            |half: Half, inv: &mut [f64], out: &mut [f64], tmp: &mut [f64], chain: &mut Chain| {
                 tiled_half(dim, half, tiles, (tile, m, scale), inv, out, tmp, chain)
             };
-            twisted(
-                dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
-            )
-        })?;
-        back_substitute(d, n, inverses, weights, out, m);
-        Ok(([above, mid_sum, below], energy))
-    }
-
-    /// Number of diagonal blocks N.
-    pub fn blocks(&self) -> usize {
-        self.n
-    }
-
-    /// Size d of each block.
-    pub fn block_size(&self) -> usize {
-        self.d
-    }
-
-    /// A workspace for solves with `m` right-hand-side columns (also through
-    /// [`BlockTridiag::solve_in_place`], which solves a flat copy).
-    pub fn workspace(&self, m: usize) -> BlockTridiagWorkspace {
-        BlockTridiagWorkspace {
-            blocks: vec![0.0; 2 * self.d * m],
-            flat: vec![0.0; self.n * self.d * m],
-        }
-    }
-
-    /// Solves `M X = B` in place: `rhs[k]` is the `d x m` block `k` of `B` and is overwritten by
-    /// block `k` of `X`. Allocates nothing when `ws` came from [`BlockTridiag::workspace`] with
-    /// at least `m` columns.
-    ///
-    /// # Panics
-    /// When `rhs` does not have `N` blocks of `d` rows and equal column counts (a programming
-    /// error, like a dimension mismatch in nalgebra's `solve`).
-    pub fn solve_in_place(&self, rhs: &mut [DMatrix<f64>], ws: &mut BlockTridiagWorkspace) {
-        assert_eq!(rhs.len(), self.n, "block-tridiagonal rhs: block count");
-        let m = rhs.first().map_or(0, |b| b.ncols());
-        for (k, b) in rhs.iter().enumerate() {
-            assert_eq!(
-                b.shape(),
-                (self.d, m),
-                "block-tridiagonal rhs: shape of block {k}"
-            );
-        }
-        let mut flat = std::mem::take(&mut ws.flat);
-        flat.clear();
-        for b in rhs.iter() {
-            flat.extend_from_slice(b.as_slice());
-        }
-        self.solve_flat_in_place(&mut flat, m, ws);
-        for (b, x) in rhs.iter_mut().zip(flat.chunks_exact(self.d * m)) {
-            b.as_mut_slice().copy_from_slice(x);
-        }
-        ws.flat = flat;
-    }
-
-    /// [`BlockTridiag::solve_in_place`] on a flat right-hand side: `N` consecutive column-major
-    /// `d x m` blocks (`rhs.len() == N * d * m`).
-    ///
-    /// # Panics
-    /// When `rhs.len()` is not `N * d * m`.
-    pub fn solve_flat_in_place(&self, rhs: &mut [f64], m: usize, ws: &mut BlockTridiagWorkspace) {
-        assert_eq!(
-            rhs.len(),
-            self.n * self.d * m,
-            "block-tridiagonal flat rhs length"
-        );
-        if self.n == 0 || m == 0 {
-            return;
-        }
-        let tmp = ws.blocks(self.d * m);
-        let inverses = &self.inverses[..self.n * self.d * self.d];
-        let mut split = Split::new(self.d, self.n, inverses, &self.coupling, rhs, m);
-        with_dim!(self.d, |dim| {
-            split.forward(dim, m, tmp);
-            split.backward(dim, m);
-        })
-    }
-
-    /// Allocating convenience: returns the solution of `M X = B`.
-    ///
-    /// # Panics
-    /// As [`BlockTridiag::solve_in_place`].
-    pub fn solve(&self, rhs: &[DMatrix<f64>]) -> Vec<DMatrix<f64>> {
-        let mut x = rhs.to_vec();
-        let m = rhs.first().map_or(0, |b| b.ncols());
-        let mut ws = self.workspace(m);
-        self.solve_in_place(&mut x, &mut ws);
-        x
-    }
+        twisted(
+            dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
+        )
+    })?;
+    back_substitute(d, n, inverses, weights, out, m);
+    Ok(([above, mid_sum, below], energy))
 }
 
 /// From this many blocks on, the two halves are factored and solved on two threads
@@ -523,63 +322,6 @@ fn split_blocks(data: &mut [f64], n: usize, len: usize) -> (&mut [f64], &mut [f6
     let (above, rest) = data.split_at_mut(middle(n) * len);
     let (mid, below) = rest.split_at_mut(len);
     (above, mid, below)
-}
-
-/// The generic pivots of one half: `T = D - c² T_prev⁻¹` along the walk.
-fn factor_half_generic<N: Dim>(
-    dim: N,
-    half: Half,
-    diag: &[DMatrix<f64>],
-    inverses: &mut [f64],
-) -> Result<()> {
-    let dd = dim.get() * dim.get();
-    let mut t = vec![0.0; dd];
-    let mut scratch = vec![0.0; dd];
-    for i in 0..half.len {
-        let k = half.block(i);
-        t.copy_from_slice(diag[half.offset + k].as_slice());
-        if i > 0 {
-            let j = half.block(i - 1);
-            let c2 = half.coupling[j] * half.coupling[j];
-            for (ti, pi) in t.iter_mut().zip(&inverses[j * dd..(j + 1) * dd]) {
-                *ti -= c2 * pi;
-            }
-        }
-        cholesky_in_place(&mut t, dim).map_err(|p| not_pd(half.offset + k, p))?;
-        spd_inverse_from_cholesky(&t, dim, &mut scratch, &mut inverses[k * dd..(k + 1) * dd]);
-    }
-    Ok(())
-}
-
-/// The twisted factorization of the generic form (module docs); returns the pivot inverses.
-fn factor_generic<N: Dim>(
-    dim: N,
-    n: usize,
-    diag: &[DMatrix<f64>],
-    coupling: &[f64],
-) -> Result<Vec<f64>> {
-    let dd = dim.get() * dim.get();
-    let mid = middle(n);
-    let mut inverses = vec![0.0; n * dd];
-    let (above, below) = Half::split(n, coupling);
-    let (inv_above, inv_mid, inv_below) = split_blocks(&mut inverses, n, dd);
-    let (a, b) = both(
-        n >= PARALLEL_MIN_BLOCKS,
-        || factor_half_generic(dim, above, diag, inv_above),
-        || factor_half_generic(dim, below, diag, inv_below),
-    );
-    a.and(b)?;
-    let mut t = diag[mid].as_slice().to_vec();
-    for (half, inv) in [(above, &*inv_above), (below, &*inv_below)] {
-        if let Some((j, c)) = half.last() {
-            for (ti, pi) in t.iter_mut().zip(&inv[j * dd..(j + 1) * dd]) {
-                *ti -= c * c * pi;
-            }
-        }
-    }
-    cholesky_in_place(&mut t, dim).map_err(|p| not_pd(mid, p))?;
-    spd_inverse_from_cholesky(&t, dim, &mut vec![0.0; dd], inv_mid);
-    Ok(inverses)
 }
 
 /// One elimination chain of the Laplacian recursion, walking toward the middle block. `r` is the
@@ -823,7 +565,7 @@ fn twisted<N: Dim, S: Send>(
     Ok((sums, energy))
 }
 
-/// One half of [`BlockTridiag::solve_laplacian_tiles`]: the elimination walk in tiles of
+/// One half of [`solve_laplacian_tiles`]: the elimination walk in tiles of
 /// `tile` blocks, each filled by `tiles` just before the walk reaches it.
 #[allow(clippy::too_many_arguments)]
 fn tiled_half<N: Dim, T: LaplacianTiles>(
@@ -943,26 +685,6 @@ fn middle_step<N: Dim>(
     gemm_into(block, inverse, tmp, dim, m);
 }
 
-/// Forward elimination of one half.
-fn forward_half<N: Dim>(
-    dim: N,
-    half: Half,
-    inverses: &[f64],
-    rhs: &mut [f64],
-    m: usize,
-    tmp: &mut [f64],
-) {
-    let dd = dim.get() * dim.get();
-    let len = dim.get() * m;
-    for i in 0..half.len {
-        let k = half.block(i);
-        let prev = (i > 0).then(|| half.block(i - 1));
-        let inverse = &inverses[k * dd..(k + 1) * dd];
-        let prev = prev.map(|j| (j, half.coupling[j]));
-        forward_step(dim, inverse, rhs, len, k, None, 1.0, prev, m, tmp);
-    }
-}
-
 /// Back substitution of one half, outward from the solved middle block `x_mid`:
 /// `x_k = z_k + c_k T_k⁻¹ x_next`.
 fn backward_half<N: Dim>(
@@ -988,13 +710,13 @@ fn backward_half<N: Dim>(
     }
 }
 
-/// A stored factorization and a flat right-hand side, split at the middle block.
+/// The pivot inverses and the forward-eliminated right-hand side, split at the middle block,
+/// for the back substitution.
 struct Split<'a> {
     n: usize,
     above: Half<'a>,
     below: Half<'a>,
     inv_above: &'a [f64],
-    inv_mid: &'a [f64],
     inv_below: &'a [f64],
     rhs_above: &'a mut [f64],
     rhs_mid: &'a mut [f64],
@@ -1013,53 +735,18 @@ impl<'a> Split<'a> {
         let dd = d * d;
         let (above, below) = Half::split(n, coupling);
         let (inv_above, rest) = inverses.split_at(middle(n) * dd);
-        let (inv_mid, inv_below) = rest.split_at(dd);
+        let inv_below = &rest[dd..];
         let (rhs_above, rhs_mid, rhs_below) = split_blocks(rhs, n, d * m);
         Split {
             n,
             above,
             below,
             inv_above,
-            inv_mid,
             inv_below,
             rhs_above,
             rhs_mid,
             rhs_below,
         }
-    }
-
-    /// Forward elimination of both halves, then of the middle block.
-    fn forward<N: Dim>(&mut self, dim: N, m: usize, tmp: &mut [f64]) {
-        let (tmp_above, tmp_below) = tmp.split_at_mut(dim.get() * m);
-        both(
-            self.n >= PARALLEL_MIN_BLOCKS,
-            || {
-                forward_half(
-                    dim,
-                    self.above,
-                    self.inv_above,
-                    self.rhs_above,
-                    m,
-                    tmp_above,
-                )
-            },
-            || {
-                forward_half(
-                    dim,
-                    self.below,
-                    self.inv_below,
-                    self.rhs_below,
-                    m,
-                    tmp_below,
-                )
-            },
-        );
-        tmp_above.copy_from_slice(self.rhs_mid);
-        let halves = [
-            (self.above, &*self.rhs_above),
-            (self.below, &*self.rhs_below),
-        ];
-        middle_step(dim, self.inv_mid, self.rhs_mid, halves, m, tmp_above);
     }
 
     /// Back substitution of both halves, once the middle block is solved.
@@ -1124,44 +811,5 @@ fn not_pd(block: usize, pivot: usize) -> Error {
     }
 }
 
-/// Validates block shapes and finiteness; returns `(d, N)`.
-fn check_blocks(what: &str, blocks: &[DMatrix<f64>], coupling: &[f64]) -> Result<(usize, usize)> {
-    let first = blocks
-        .first()
-        .ok_or_else(|| Error::shape(format!("{what} blocks"), "at least one block", "none"))?;
-    let d = first.nrows();
-    if d == 0 {
-        return Err(Error::shape(
-            format!("{what} block 0"),
-            "size >= 1",
-            "0 x 0",
-        ));
-    }
-    for (k, b) in blocks.iter().enumerate() {
-        if b.shape() != (d, d) {
-            return Err(Error::shape(
-                format!("{what} block {k}"),
-                format!("{d} x {d}"),
-                format!("{} x {}", b.nrows(), b.ncols()),
-            ));
-        }
-        if b.iter().any(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                what: format!("{what} block {k}"),
-            });
-        }
-    }
-    if coupling.len() + 1 != blocks.len() {
-        return Err(Error::shape(
-            "block-tridiagonal couplings",
-            blocks.len() - 1,
-            coupling.len(),
-        ));
-    }
-    if let Some(k) = coupling.iter().position(|c| !c.is_finite()) {
-        return Err(Error::NonFinite {
-            what: format!("block-tridiagonal coupling {}", k + 1),
-        });
-    }
-    Ok((d, blocks.len()))
-}
+#[cfg(test)]
+mod tests;

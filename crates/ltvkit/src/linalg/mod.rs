@@ -1,9 +1,7 @@
-//! Structured linear algebra for the identification methods: the symmetric positive-definite
-//! block-tridiagonal solver shared by COSMIC and the LTVModels ADMM C-step, and the small dense
-//! kernels (on flat column-major slices, allocation free) it is built from.
+//! Structured linear algebra for the identification methods: the block-tridiagonal solve of
+//! COSMIC's normal equations, and the small dense kernels (on flat column-major slices,
+//! allocation free) it is built from. Crate-private: the methods are the public face.
 
-pub mod block_tridiag;
+pub(crate) mod block_tridiag;
 pub(crate) mod buffer;
-pub mod small;
-
-pub use block_tridiag::{BlockTridiag, BlockTridiagWorkspace, LaplacianSystem, LaplacianTiles};
+pub(crate) mod small;

@@ -4,8 +4,7 @@
 //! temporaries would dominate the cost.
 //!
 //! Sizes are passed as a [`Dim`]: a plain `usize`, or [`Const<D>`] which makes the size a
-//! compile-time constant after inlining, so the loops unroll. [`with_dim!`](crate::with_dim)
-//! turns a runtime size into `Const<1>` .. `Const<12>` (dynamic beyond).
+//! compile-time constant after inlining, so the loops unroll. `with_dim!` turns a runtime size into `Const<1>` .. `Const<12>` (dynamic beyond).
 
 /// A matrix dimension, known at run time (`usize`) or at compile time ([`Const`]).
 pub trait Dim: Copy + Send + Sync {
@@ -32,7 +31,6 @@ impl<const D: usize> Dim for Const<D> {
 
 /// Calls `$body` with `$n` bound to `Const<d>` for `d` in 1..=12 and to `d` (a `usize`)
 /// otherwise, so that size-generic code is monomorphized for the small sizes that matter.
-#[macro_export]
 macro_rules! with_dim {
     ($d:expr, |$n:ident| $body:expr) => {{
         use $crate::linalg::small::Const;
@@ -92,6 +90,7 @@ macro_rules! with_dim {
         }
     }};
 }
+pub(crate) use with_dim;
 
 /// In-place Cholesky factorization `A = L Lᵀ` of the symmetric `n x n` matrix `a` (only its lower
 /// triangle is read). On success the lower triangle holds `L` and the strict upper triangle is

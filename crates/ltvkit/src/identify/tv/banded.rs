@@ -343,40 +343,6 @@ mod tests {
         }
     }
 
-    /// First differences: the same answer as the shared block-tridiagonal solver.
-    #[test]
-    fn agrees_with_block_tridiag() {
-        let mut rng = ChaCha8Rng::seed_from_u64(99);
-        let (n, d, cols) = (40, 3, 2);
-        let diag: Vec<DMatrix<f64>> = (0..n)
-            .map(|_| {
-                let g = DMatrix::from_fn(d, d, |_, _| rng.random_range(-1.0..1.0));
-                &g * g.transpose() + DMatrix::identity(d, d) * 2.5
-            })
-            .collect();
-        let c: Vec<f64> = (1..n).map(|_| rng.random_range(0.1..1.0)).collect();
-        let mut off = vec![0.0; n];
-        for k in 1..n {
-            off[k] = -c[k - 1];
-        }
-        let rhs: Vec<f64> = (0..n * d * cols)
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
-        let tri = crate::linalg::block_tridiag::BlockTridiag::new(&diag, &c).unwrap();
-        let mut want = rhs.clone();
-        tri.solve_flat_in_place(&mut want, cols, &mut tri.workspace(cols));
-        let mut got = rhs;
-        BlockBanded::new(&diag, &[off])
-            .unwrap()
-            .solve_flat_in_place(&mut got, cols, &mut [0.0; 3]);
-        let err = want
-            .iter()
-            .zip(&got)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
-        assert!(err < 1e-12, "{err}");
-    }
-
     #[test]
     fn rejects_indefinite() {
         let diag = vec![DMatrix::identity(2, 2); 3];
