@@ -15,10 +15,10 @@ use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 
 mod lstsq;
-pub mod svd;
+mod svd;
 
 pub(crate) use lstsq::StepRegression;
-pub use svd::Svd;
+pub(crate) use svd::Svd;
 
 /// Singular values below `RCOND · σ_max` count as zero in the least-squares and
 /// pseudo-inverse solves: it keeps noisy or rank-deficient data (observer regressors with more
