@@ -1,8 +1,4 @@
-//! ltvkit: identification of linear time-varying (LTV) models from trajectory data, finite-horizon
-//! LQR on them, and the benchmark that compares methods by prediction and tracking on the true
-//! (simulated) plants.
-//!
-//! The library does no file I/O and prints nothing; the `ltvkit` CLI crate does.
+#![doc = include_str!("../README.md")]
 
 pub mod control;
 pub mod data;
@@ -20,6 +16,8 @@ pub mod prelude {
     pub use crate::identify::{Fit, Method, Params};
     pub use crate::{Dataset, Error, LtvModel, Result, Trajectory};
 }
+
+pub use nalgebra;
 
 pub use data::{Dataset, Trajectory};
 pub use error::{Error, Result};

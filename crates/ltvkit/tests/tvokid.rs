@@ -4,7 +4,10 @@
 mod tvera_support;
 
 use ltvkit::identify::tvera::Junction;
+use ltvkit::identify::tvera::TveraParams;
 use ltvkit::identify::tvokid::{Tvokid, TvokidParams};
+use ltvkit::metrics::prediction_loss;
+use ltvkit::nalgebra::DMatrix;
 use ltvkit::prelude::*;
 use tvera_support::{
     eigenvalue_distance, ensemble, oscillator, physical_errors, random_system,
@@ -266,4 +269,69 @@ mod properties {
             prop_assert!(w < 1e-6, "worst relative error {:e}", w);
         }
     }
+}
+
+/// The defaults work on a system the paper never saw: with three states and two inputs the
+/// realization order follows from the data, and both realization methods recover a smoothly
+/// varying system from a noise-free ensemble with no hyperparameter given (on the steps they
+/// realize; the last `future_steps` copy the last realized one). TVERA's direct regression is
+/// exact only as far as its 31-step window covers the system's memory (here 0.75^31 ≈ 1e-4).
+#[test]
+fn defaults_fit_a_three_state_two_input_system() {
+    let horizon = 400;
+    let a = |k: usize| {
+        let s = 0.05 * (0.01 * k as f64).sin();
+        DMatrix::from_row_slice(
+            3,
+            3,
+            &[0.7, 0.1 + s, 0.0, -0.1, 0.65, 0.05, 0.0, -0.05, 0.72],
+        )
+    };
+    let b = DMatrix::from_row_slice(3, 2, &[0.1, 0.0, 0.0, 0.1, 0.05, 0.05]);
+    let truth = LtvModel::new((0..horizon).map(a).collect(), vec![b; horizon], 0.01).unwrap();
+    let data = ensemble(&truth, 70, 8, 1.0, 0.0, 301);
+    let realized = horizon - 20;
+    let test = ensemble(&truth.steps(0..realized).unwrap(), 6, 0, 1.0, 0.0, 302);
+    let tvokid = TvokidParams::default().check().unwrap().fit(&data).unwrap();
+    assert_eq!(tvokid.diagnostics.order, 3);
+    assert_eq!(tvokid.diagnostics.realized_steps, realized);
+    assert!(tvokid.diagnostics.warnings.is_empty());
+    let tvera = TveraParams::default().check().unwrap().fit(&data).unwrap();
+    assert_eq!(tvera.diagnostics.order, 3);
+    for (name, model, tol) in [
+        ("tvokid", &tvokid.model, 1e-9),
+        ("tvera", &tvera.model, 1e-3),
+    ] {
+        let loss = prediction_loss(model, &test).unwrap().mean;
+        eprintln!("{name} with defaults: test loss {loss:e}");
+        assert!(loss < tol, "{name}: {loss:e}");
+    }
+}
+
+/// Forced runs that do not start from rest are reported in the diagnostics.
+#[test]
+fn forced_runs_away_from_rest_are_a_warning() {
+    let truth = random_system(2, 1, 40, 310);
+    let data = ensemble(&truth, 20, 6, 1.0, 0.0, 311);
+    let (mut runs, dt) = (data.clone().into_trajectories(), data.dt());
+    for run in runs.iter_mut().filter(|r| !r.is_free()).take(3) {
+        let (mut x, u, free) = run.clone().into_parts();
+        x.column_mut(0).fill(0.5);
+        *run = Trajectory::new(x, u).unwrap().with_free(free);
+    }
+    let shifted = Dataset::new(runs, dt, 0.0).unwrap();
+    let params = TvokidParams {
+        future_steps: 4,
+        past_steps: 4,
+        ..TvokidParams::default()
+    };
+    let clean = params.check().unwrap().fit(&data).unwrap();
+    assert!(clean.diagnostics.warnings.is_empty());
+    let fit = params.check().unwrap().fit(&shifted).unwrap();
+    let warnings = &fit.diagnostics.warnings;
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].starts_with("3 of 20 forced runs do not start from rest"),
+        "{warnings:?}"
+    );
 }

@@ -634,6 +634,34 @@ impl Params for CosmicParams {
 }
 
 /// The COSMIC identifier with validated parameters.
+///
+/// ```
+/// # use ltvkit::nalgebra::DMatrix;
+/// # use ltvkit::prelude::*;
+/// # fn oscillator(n: usize) -> ltvkit::Result<LtvModel> {
+/// #     let a = |k: usize| {
+/// #         let c = 0.5 + 0.3 * (0.01 * k as f64).sin();
+/// #         DMatrix::from_row_slice(2, 2, &[0.99, 0.1, -0.1 * c, 0.98])
+/// #     };
+/// #     LtvModel::new((0..n).map(a).collect(), vec![DMatrix::from_row_slice(2, 1, &[0.0, 0.1]); n], 0.1)
+/// # }
+/// # fn run(model: &LtvModel, l: usize, x0: [f64; 2], forced: bool) -> ltvkit::Result<Trajectory> {
+/// #     let n = model.horizon();
+/// #     let u = DMatrix::from_fn(1, n, |_, k| if forced { ((k * (l + 3)) as f64 * 0.7).sin() } else { 0.0 });
+/// #     let x = model.rollout(DMatrix::from_column_slice(2, 1, &x0).column(0), &u)?;
+/// #     Ok(Trajectory::new(x, u)?.with_free(!forced))
+/// # }
+/// # fn main() -> ltvkit::Result<()> {
+/// use ltvkit::identify::{Cosmic, CosmicParams, Lambda};
+/// let truth = oscillator(300)?;
+/// let runs = (0..6).map(|l| run(&truth, l, [0.1 * l as f64, 0.0], true));
+/// let data = Dataset::new(runs.collect::<ltvkit::Result<_>>()?, 0.1, 0.0)?;
+/// let fit = CosmicParams { lambda: Lambda::Scalar(1e-6) }.check()?.fit(&data)?;
+/// assert!((fit.model.a(150) - truth.a(150)).amax() < 1e-3);
+/// println!("fidelity {:e}, regularizer {:e}", fit.diagnostics.cost.fidelity, fit.diagnostics.cost.regularizer);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Cosmic {
     params: CosmicParams,

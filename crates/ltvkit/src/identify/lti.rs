@@ -37,6 +37,27 @@ impl Params for LtiParams {
 }
 
 /// The time-invariant least-squares identifier with validated parameters.
+///
+/// ```
+/// use ltvkit::identify::LtiParams;
+/// use ltvkit::nalgebra::DMatrix;
+/// use ltvkit::prelude::*;
+/// # fn main() -> ltvkit::Result<()> {
+/// let truth = LtvModel::time_invariant(
+///     DMatrix::from_row_slice(2, 2, &[0.9, 0.1, 0.0, 0.8]),
+///     DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+///     50,
+///     0.1,
+/// )?;
+/// let u = DMatrix::from_fn(1, 50, |_, k| (k as f64 * 0.9).sin());
+/// let x = truth.rollout(DMatrix::from_column_slice(2, 1, &[1.0, -1.0]).column(0), &u)?;
+/// let data = Dataset::new(vec![Trajectory::new(x, u)?], 0.1, 0.0)?;
+/// let fit = LtiParams::default().check()?.fit(&data)?;
+/// assert!((fit.model.a(0) - truth.a(0)).amax() < 1e-12);
+/// assert!(fit.diagnostics.fidelity < 1e-12);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lti {
     params: LtiParams,

@@ -202,6 +202,34 @@ impl TvParams {
 }
 
 /// The validated LTVModels identifier.
+///
+/// ```
+/// # use ltvkit::nalgebra::DMatrix;
+/// # use ltvkit::prelude::*;
+/// # fn oscillator(n: usize) -> ltvkit::Result<LtvModel> {
+/// #     let a = |k: usize| {
+/// #         let c = 0.5 + 0.3 * (0.01 * k as f64).sin();
+/// #         DMatrix::from_row_slice(2, 2, &[0.99, 0.1, -0.1 * c, 0.98])
+/// #     };
+/// #     LtvModel::new((0..n).map(a).collect(), vec![DMatrix::from_row_slice(2, 1, &[0.0, 0.1]); n], 0.1)
+/// # }
+/// # fn run(model: &LtvModel, l: usize, x0: [f64; 2], forced: bool) -> ltvkit::Result<Trajectory> {
+/// #     let n = model.horizon();
+/// #     let u = DMatrix::from_fn(1, n, |_, k| if forced { ((k * (l + 3)) as f64 * 0.7).sin() } else { 0.0 });
+/// #     let x = model.rollout(DMatrix::from_column_slice(2, 1, &x0).column(0), &u)?;
+/// #     Ok(Trajectory::new(x, u)?.with_free(!forced))
+/// # }
+/// # fn main() -> ltvkit::Result<()> {
+/// use ltvkit::identify::tv::{Tv, TvParams, TvStatus};
+/// let truth = oscillator(200)?;
+/// let data = Dataset::new(vec![run(&truth, 0, [0.5, 0.0], true)?], 0.1, 0.0)?;
+/// let fit = TvParams { lambda: 1e-4, ..TvParams::default() }.check()?.fit(&data)?;
+/// assert_eq!(fit.model.horizon(), 200);
+/// let d = &fit.diagnostics;
+/// println!("{:?} after {} iterations, objective {:e}", d.status, d.iterations, d.objective);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tv {
     params: TvParams,

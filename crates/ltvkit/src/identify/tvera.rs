@@ -467,6 +467,40 @@ fn free_factors(
 
 /// TVERA with the Markov parameters estimated directly from the forced runs (validated
 /// parameters; build it with [`Params::check`]).
+///
+/// ```
+/// # use ltvkit::nalgebra::DMatrix;
+/// # use ltvkit::prelude::*;
+/// # fn oscillator(n: usize) -> ltvkit::Result<LtvModel> {
+/// #     let a = |k: usize| {
+/// #         let c = 0.5 + 0.3 * (0.01 * k as f64).sin();
+/// #         DMatrix::from_row_slice(2, 2, &[0.99, 0.1, -0.1 * c, 0.98])
+/// #     };
+/// #     LtvModel::new((0..n).map(a).collect(), vec![DMatrix::from_row_slice(2, 1, &[0.0, 0.1]); n], 0.1)
+/// # }
+/// # fn run(model: &LtvModel, l: usize, x0: [f64; 2], forced: bool) -> ltvkit::Result<Trajectory> {
+/// #     let n = model.horizon();
+/// #     let u = DMatrix::from_fn(1, n, |_, k| if forced { ((k * (l + 3)) as f64 * 0.7).sin() } else { 0.0 });
+/// #     let x = model.rollout(DMatrix::from_column_slice(2, 1, &x0).column(0), &u)?;
+/// #     Ok(Trajectory::new(x, u)?.with_free(!forced))
+/// # }
+/// # fn main() -> ltvkit::Result<()> {
+/// let truth = oscillator(30)?;
+/// // Forced runs from rest, and free responses (u = 0) from varied initial states.
+/// let forced = (0..40).map(|l| run(&truth, l, [0.0, 0.0], true));
+/// let free = (0..10).map(|l| run(&truth, l, [(l as f64).sin(), (l as f64).cos()], false));
+/// let ensemble = Dataset::new(forced.chain(free).collect::<ltvkit::Result<_>>()?, 0.1, 0.0)?;
+/// use ltvkit::identify::TveraParams;
+/// // A regression window over the whole horizon makes the direct Markov parameters exact.
+/// let params = TveraParams { future_steps: 4, past_steps: 4, window: Some(30), ..TveraParams::default() };
+/// let fit = params.check()?.fit(&ensemble)?;
+/// assert!((fit.model.a(10) - truth.a(10)).amax() < 1e-6);
+/// // The Hankel singular values: a gap after the second says the order is 2.
+/// let s = &fit.diagnostics.hankel_singular_values[0];
+/// assert!(s[2] < 1e-8 * s[1]);
+/// # Ok(())
+/// # }
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Tvera {
     params: TveraParams,
