@@ -3,19 +3,18 @@
 //! Each step solves `min ‖Φ θ - Y‖_F` across the runs (`Φ`: runs x regressors) for the
 //! minimum-norm `θ`. The regressors can be exactly rank-deficient (observer lags beyond what the
 //! state needs, a zero initial output) or outnumber the runs, so the solve is rank revealing,
-//! by faer's Householder QR with column pivoting, without forming `ΦᵀΦ` (which would square the
+//! by Householder QR with column pivoting and without forming `ΦᵀΦ` (which would square the
 //! condition number):
 //! - at least as many runs as regressors: `Φ P = Q R`; when every `|R_jj| > RCOND·|R_00|`,
 //!   `θ = P R⁻¹ Qᵀ Y`, the unique least-squares solution;
 //! - fewer runs than regressors: `Φᵀ P = Q R`; when R is well conditioned (the runs are
 //!   independent), `θ = Q R⁻ᵀ Pᵀ Y`, the minimum-norm interpolant;
-//! - otherwise (numerically rank-deficient): `θ = Φ⁺ Y` with the pseudo-inverse from the SVD
-//!   cut at `RCOND·σ_max`.
+//! - otherwise (numerically rank-deficient): `θ = Φ⁺ Y` with the pseudo-inverse from the Jacobi
+//!   SVD cut at `RCOND·σ_max`.
 //!
-//! Noisy data is full rank and takes one of the QR paths.
+//! Noisy data is full rank and takes one of the fast paths. The factorizations run in place in
+//! buffers sized once for the largest step.
 
-use faer::linalg::solvers::SolveLstsq;
-use faer::{Mat, MatRef};
 use nalgebra::DMatrix;
 
 use super::svd::Svd;
@@ -30,17 +29,138 @@ pub(crate) struct StepRegression {
     /// `runs x m`.
     pub(crate) y: DMatrix<f64>,
     active: usize,
+    /// `Φ` (or `Φᵀ`), overwritten by the factorization: R on and above the diagonal, the
+    /// Householder vectors below it.
+    work: Vec<f64>,
+    /// `Y`, overwritten by `Qᵀ Y` (overdetermined case).
+    rhs: Vec<f64>,
+    qr: PivotedQr,
 }
 
-/// True when the diagonal of the triangular factor stays above `RCOND·|R_00|`.
-fn well_conditioned(r: MatRef<'_, f64>) -> bool {
-    let k = r.nrows().min(r.ncols());
-    let r00 = r[(0, 0)].abs();
-    r00 > 0.0 && (0..k).all(|i| r[(i, i)].abs() > RCOND * r00)
+/// Bookkeeping of an in-place Householder QR with column pivoting.
+#[derive(Default)]
+struct PivotedQr {
+    permutation: Vec<usize>,
+    /// First entries and squared norms of the Householder vectors.
+    heads: Vec<f64>,
+    betas: Vec<f64>,
+    norms: Vec<f64>,
+    reference_norms: Vec<f64>,
+    scratch: Vec<f64>,
 }
 
-fn to_nalgebra(m: MatRef<'_, f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
+impl PivotedQr {
+    /// Factors the `rows x cols` column-major `a` (leading dimension `rows`) in place as
+    /// `A P = Q R`, applying `Qᵀ` to the `rhs_cols` columns of `rhs` on the way. Returns the
+    /// number of reflectors, `min(rows, cols)`.
+    fn factor(
+        &mut self,
+        a: &mut [f64],
+        rows: usize,
+        cols: usize,
+        rhs: &mut [f64],
+        rhs_cols: usize,
+    ) -> usize {
+        let ld = rows;
+        let k = rows.min(cols);
+        self.permutation.clear();
+        self.permutation.extend(0..cols);
+        self.heads.clear();
+        self.heads.resize(k, 0.0);
+        self.betas.clear();
+        self.betas.resize(k, 0.0);
+        self.scratch.clear();
+        self.scratch.resize(rows, 0.0);
+        // Squared norms of the trailing part of each column, downdated row by row and
+        // recomputed when cancellation has eaten most of them.
+        self.norms.clear();
+        self.norms
+            .extend((0..cols).map(|c| a[c * ld..(c + 1) * ld].iter().map(|x| x * x).sum::<f64>()));
+        self.reference_norms.clear();
+        self.reference_norms.extend_from_slice(&self.norms);
+        let (norms, reference) = (&mut self.norms, &mut self.reference_norms);
+        for j in 0..k {
+            let pivot = (j..cols).fold(j, |best, c| if norms[c] > norms[best] { c } else { best });
+            if pivot != j {
+                for r in 0..rows {
+                    a.swap(j * ld + r, pivot * ld + r);
+                }
+                self.permutation.swap(j, pivot);
+                norms.swap(j, pivot);
+                reference.swap(j, pivot);
+            }
+            // Reflector H = I - v vᵀ (2 / vᵀv) of a[j..rows, j] onto α e_1.
+            let len = rows - j;
+            let col = &a[j * ld + j..(j + 1) * ld];
+            let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm == 0.0 {
+                continue;
+            }
+            let alpha = if col[0] > 0.0 { -norm } else { norm };
+            let v = &mut self.scratch[..len];
+            v.copy_from_slice(col);
+            v[0] -= alpha;
+            let vv: f64 = v.iter().map(|x| x * x).sum();
+            self.heads[j] = v[0];
+            self.betas[j] = vv;
+            a[j * ld + j] = alpha;
+            a[j * ld + j + 1..(j + 1) * ld].copy_from_slice(&v[1..]);
+            if vv == 0.0 {
+                continue;
+            }
+            let v = &self.scratch[..len];
+            let apply = |target: &mut [f64]| {
+                let s: f64 = target.iter().zip(v).map(|(t, w)| t * w).sum();
+                let f = 2.0 * s / vv;
+                for (t, w) in target.iter_mut().zip(v) {
+                    *t -= f * w;
+                }
+            };
+            for c in j + 1..cols {
+                apply(&mut a[c * ld + j..(c + 1) * ld]);
+            }
+            for c in 0..rhs_cols {
+                apply(&mut rhs[c * ld + j..(c + 1) * ld]);
+            }
+            for c in j + 1..cols {
+                let top = a[c * ld + j];
+                norms[c] -= top * top;
+                if norms[c] <= 1e-3 * reference[c] {
+                    norms[c] = a[c * ld + j + 1..(c + 1) * ld].iter().map(|x| x * x).sum();
+                    reference[c] = norms[c];
+                }
+            }
+        }
+        k
+    }
+
+    /// True when the first `k` diagonal entries of R stay above `RCOND·|R_00|`.
+    fn well_conditioned(a: &[f64], ld: usize, k: usize) -> bool {
+        let r00 = a[0].abs();
+        r00 > 0.0 && (0..k).all(|i| a[i * ld + i].abs() > RCOND * r00)
+    }
+
+    /// Overwrites the `rows`-vector `x` (leading part filled, rest zero) by `Q x`.
+    fn apply_q(&self, a: &[f64], ld: usize, k: usize, x: &mut [f64]) {
+        for j in (0..k).rev() {
+            let vv = self.betas[j];
+            if vv == 0.0 {
+                continue;
+            }
+            let tail = &a[j * ld + j + 1..(j + 1) * ld];
+            let mut s = self.heads[j] * x[j];
+            s += tail
+                .iter()
+                .zip(&x[j + 1..ld])
+                .map(|(v, t)| v * t)
+                .sum::<f64>();
+            let f = 2.0 * s / vv;
+            x[j] -= f * self.heads[j];
+            for (t, v) in x[j + 1..ld].iter_mut().zip(tail) {
+                *t -= f * v;
+            }
+        }
+    }
 }
 
 impl StepRegression {
@@ -49,6 +169,9 @@ impl StepRegression {
             phi: DMatrix::zeros(runs, max_regressors),
             y: DMatrix::zeros(runs, outputs),
             active: 0,
+            work: vec![0.0; runs * max_regressors],
+            rhs: vec![0.0; runs.max(max_regressors) * outputs],
+            qr: PivotedQr::default(),
         }
     }
 
@@ -62,16 +185,13 @@ impl StepRegression {
     /// names the time step in a (rare) SVD convergence error.
     pub(crate) fn solve(&mut self, step: usize) -> Result<DMatrix<f64>> {
         let (runs, d) = (self.phi.nrows(), self.active);
-        let phi_slice = &self.phi.as_slice()[..runs * d];
-        if d == 0 || phi_slice.iter().all(|&v| v == 0.0) {
+        if d == 0 || self.phi.columns(0, d).iter().all(|&v| v == 0.0) {
             return Ok(DMatrix::zeros(d, self.y.ncols()));
         }
-        let phi = MatRef::from_column_major_slice(phi_slice, runs, d);
-        let y = MatRef::from_column_major_slice(self.y.as_slice(), runs, self.y.ncols());
         let fast = if runs >= d {
-            overdetermined(phi, y)
+            self.overdetermined()
         } else {
-            underdetermined(phi, y)
+            self.underdetermined()
         };
         match fast {
             Some(theta) => Ok(theta),
@@ -81,40 +201,65 @@ impl StepRegression {
             }
         }
     }
-}
 
-/// `Φ P = Q R`, `θ = P R⁻¹ (Qᵀ Y)[0..d]`; `None` when R is ill-conditioned.
-fn overdetermined(phi: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Option<DMatrix<f64>> {
-    let qr = phi.col_piv_qr();
-    if !well_conditioned(qr.thin_R()) {
-        return None;
-    }
-    let theta: Mat<f64> = qr.solve_lstsq(y);
-    Some(to_nalgebra(theta.as_ref()))
-}
-
-/// `Φᵀ P = Q R` (`Φᵀ` is d x runs), `θ = Q R⁻ᵀ Pᵀ Y`; `None` when R is ill-conditioned.
-fn underdetermined(phi: MatRef<'_, f64>, y: MatRef<'_, f64>) -> Option<DMatrix<f64>> {
-    let qr = phi.transpose().col_piv_qr();
-    let r = qr.thin_R();
-    if !well_conditioned(r) {
-        return None;
-    }
-    let runs = phi.nrows();
-    let order = qr.P().arrays().0;
-    // Rᵀ z = Pᵀ Y by forward substitution (Rᵀ is lower triangular).
-    let mut z = Mat::<f64>::zeros(runs, y.ncols());
-    for c in 0..y.ncols() {
-        for i in 0..runs {
-            let mut acc = y[(order[i], c)];
-            for l in 0..i {
-                acc -= r[(l, i)] * z[(l, c)];
-            }
-            z[(i, c)] = acc / r[(i, i)];
+    /// `Φ P = Q R`, `θ = P R⁻¹ (Qᵀ Y)[0..d]`; `None` when R is ill-conditioned.
+    fn overdetermined(&mut self) -> Option<DMatrix<f64>> {
+        let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
+        let work = &mut self.work[..runs * d];
+        work.copy_from_slice(&self.phi.as_slice()[..runs * d]);
+        let rhs = &mut self.rhs[..runs * m];
+        rhs.copy_from_slice(self.y.as_slice());
+        let k = self.qr.factor(work, runs, d, rhs, m);
+        if !PivotedQr::well_conditioned(work, runs, k) {
+            return None;
         }
+        let mut permuted = DMatrix::zeros(d, m);
+        for c in 0..m {
+            for i in (0..d).rev() {
+                let mut acc = rhs[c * runs + i];
+                for col in i + 1..d {
+                    acc -= work[col * runs + i] * permuted[(col, c)];
+                }
+                permuted[(i, c)] = acc / work[i * runs + i];
+            }
+        }
+        let mut theta = DMatrix::zeros(d, m);
+        for (i, &original) in self.qr.permutation.iter().enumerate() {
+            theta.row_mut(original).copy_from(&permuted.row(i));
+        }
+        Some(theta)
     }
-    let theta = qr.compute_thin_Q() * z;
-    Some(to_nalgebra(theta.as_ref()))
+
+    /// `Φᵀ P = Q R` (`Φᵀ` is d x runs), `θ = Q [R⁻ᵀ Pᵀ Y; 0]`; `None` when R is ill-conditioned.
+    fn underdetermined(&mut self) -> Option<DMatrix<f64>> {
+        let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
+        let work = &mut self.work[..runs * d];
+        for r in 0..runs {
+            for c in 0..d {
+                work[r * d + c] = self.phi[(r, c)];
+            }
+        }
+        let k = self.qr.factor(work, d, runs, &mut [], 0);
+        if !PivotedQr::well_conditioned(work, d, k) {
+            return None;
+        }
+        let mut theta = DMatrix::zeros(d, m);
+        let x = &mut self.rhs[..d];
+        for c in 0..m {
+            // Rᵀ z = Pᵀ Y: forward substitution (Rᵀ is lower triangular).
+            x.fill(0.0);
+            for i in 0..runs {
+                let mut acc = self.y[(self.qr.permutation[i], c)];
+                for (l, &xl) in x.iter().enumerate().take(i) {
+                    acc -= work[i * d + l] * xl;
+                }
+                x[i] = acc / work[i * d + i];
+            }
+            self.qr.apply_q(work, d, k, x);
+            theta.column_mut(c).copy_from_slice(x);
+        }
+        Some(theta)
+    }
 }
 
 #[cfg(test)]

@@ -1,12 +1,22 @@
-//! The thin singular value decomposition of the realization (Hankel blocks, stacked free
-//! responses, observability blocks), by faer, with the truncations TVERA needs.
+//! Thin singular value decomposition by one-sided Jacobi rotations (Hestenes).
+//!
+//! The realization needs SVDs it can trust: nalgebra 0.33's Golub–Kahan SVD returns wrong
+//! factors for some small matrices (nalgebra issue #1172; e.g. `U Σ Vᵀ ≠ M` for some 8 x 3
+//! matrices with two close singular values). One-sided Jacobi is simple, converges for every
+//! matrix, and is accurate to rounding even for tiny singular values; the matrices here are
+//! small (Hankel blocks, stacked free responses, observability blocks).
 
 use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 
+/// Sweeps after which the iteration is declared stuck (it converges quadratically, in well under
+/// 20 sweeps in practice).
+const MAX_SWEEPS: usize = 80;
+
 /// `M = U diag(s) Vᵀ` with `s` descending; `U` is `rows x k`, `V` is `cols x k`,
-/// `k = min(rows, cols)`.
+/// `k = min(rows, cols)`. Singular vectors of zero singular values may be zero columns
+/// (they never matter for truncation or pseudo-inverses).
 #[derive(Debug, Clone)]
 pub struct Svd {
     pub u: DMatrix<f64>,
@@ -17,25 +27,27 @@ pub struct Svd {
 impl Svd {
     /// Decomposes `m`; `step` names the time step in a (rare) convergence error.
     pub fn new(m: &DMatrix<f64>, step: usize) -> Result<Self> {
-        let (rows, cols) = m.shape();
-        let k = rows.min(cols);
-        if k == 0 {
-            return Ok(Svd {
-                u: DMatrix::zeros(rows, 0),
-                singular_values: Vec::new(),
-                v: DMatrix::zeros(cols, 0),
-            });
+        if m.nrows() >= 2 * m.ncols() {
+            // Tall: Jacobi on the transposed triangular factor of `M = Q R` — fewer rows to
+            // rotate, and `Rᵀ` has better separated columns, so fewer sweeps (Drmač's
+            // preconditioning). `Rᵀ = U' Σ V'ᵀ` gives `M = (Q V') Σ U'ᵀ`.
+            let qr = m.clone().qr();
+            let inner = one_sided_jacobi(qr.r().transpose(), step)?;
+            Ok(Svd {
+                u: qr.q() * inner.v,
+                singular_values: inner.singular_values,
+                v: inner.u,
+            })
+        } else if m.nrows() >= m.ncols() {
+            one_sided_jacobi(m.clone(), step)
+        } else {
+            let t = one_sided_jacobi(m.transpose(), step)?;
+            Ok(Svd {
+                u: t.v,
+                singular_values: t.singular_values,
+                v: t.u,
+            })
         }
-        let a = faer::MatRef::from_column_major_slice(m.as_slice(), rows, cols);
-        let svd = a.thin_svd().map_err(|e| {
-            Error::Numerical(format!("SVD at step {step} did not converge ({e:?})"))
-        })?;
-        let (u, s, v) = (svd.U(), svd.S().column_vector(), svd.V());
-        Ok(Svd {
-            u: DMatrix::from_fn(rows, k, |i, j| u[(i, j)]),
-            singular_values: (0..k).map(|i| s[i]).collect(),
-            v: DMatrix::from_fn(cols, k, |i, j| v[(i, j)]),
-        })
     }
 
     /// The largest singular value (0 for an empty matrix).
@@ -63,6 +75,96 @@ impl Svd {
             v_scaled.column_mut(i).scale_mut(inv);
         }
         v_scaled * self.u.transpose()
+    }
+}
+
+/// Hestenes' method on a tall matrix: rotate column pairs until all are orthogonal; the column
+/// norms are the singular values, the accumulated rotations `V`.
+fn one_sided_jacobi(mut a: DMatrix<f64>, step: usize) -> Result<Svd> {
+    let (rows, cols) = a.shape();
+    let mut v = DMatrix::identity(cols, cols);
+    // Orthogonality to rounding: the computed inner product carries an error of about
+    // `rows·ε·‖a_i‖‖a_j‖`, so a tighter threshold could rotate forever.
+    let tol = rows.max(1) as f64 * f64::EPSILON;
+    // Columns this far below the matrix norm are left alone: their squared norms reach the
+    // subnormal range, where rotations can no longer make them orthogonal.
+    let negligible = (a.norm() * 1e-100).powi(2);
+    let mut converged = cols < 2;
+    let mut squares = vec![0.0; cols];
+    for _ in 0..MAX_SWEEPS {
+        if converged {
+            break;
+        }
+        // Exact squared column norms once a sweep; updated in closed form after each rotation.
+        for (i, sq) in squares.iter_mut().enumerate() {
+            *sq = a.column(i).norm_squared();
+        }
+        let mut rotated = false;
+        for i in 0..cols {
+            for j in i + 1..cols {
+                let (alpha, beta) = (squares[i], squares[j]);
+                if alpha <= negligible || beta <= negligible {
+                    continue;
+                }
+                let data = a.as_slice();
+                let gamma: f64 = data[i * rows..(i + 1) * rows]
+                    .iter()
+                    .zip(&data[j * rows..(j + 1) * rows])
+                    .map(|(x, y)| x * y)
+                    .sum();
+                if gamma.abs() <= tol * (alpha.sqrt() * beta.sqrt()) {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = zeta.signum() / (zeta.abs() + (1.0 + zeta * zeta).sqrt());
+                let c = 1.0 / (1.0 + t * t).sqrt();
+                let s = c * t;
+                rotate(&mut a, i, j, c, s);
+                rotate(&mut v, i, j, c, s);
+                squares[i] = (alpha - t * gamma).max(0.0);
+                squares[j] = beta + t * gamma;
+            }
+        }
+        converged = !rotated;
+    }
+    if !converged {
+        return Err(Error::Numerical(format!(
+            "singular value decomposition did not converge at step {step}"
+        )));
+    }
+    let norms: Vec<f64> = (0..cols).map(|i| a.column(i).norm()).collect();
+    let mut order: Vec<usize> = (0..cols).collect();
+    order.sort_by(|&x, &y| norms[y].total_cmp(&norms[x]));
+    let mut u = DMatrix::zeros(rows, cols);
+    let mut v_sorted = DMatrix::zeros(cols, cols);
+    let mut singular_values = Vec::with_capacity(cols);
+    for (to, &from) in order.iter().enumerate() {
+        let s = norms[from];
+        if s > 0.0 {
+            u.column_mut(to).copy_from(&(a.column(from) / s));
+        }
+        v_sorted.column_mut(to).copy_from(&v.column(from));
+        singular_values.push(s);
+    }
+    Ok(Svd {
+        u,
+        singular_values,
+        v: v_sorted,
+    })
+}
+
+/// Columns `(i, j) ← (c·col_i - s·col_j, s·col_i + c·col_j)`.
+fn rotate(m: &mut DMatrix<f64>, i: usize, j: usize, c: f64, s: f64) {
+    let rows = m.nrows();
+    let data = m.as_mut_slice();
+    let (head, tail) = data.split_at_mut(j * rows);
+    let ci = &mut head[i * rows..(i + 1) * rows];
+    let cj = &mut tail[..rows];
+    for (x, y) in ci.iter_mut().zip(cj.iter_mut()) {
+        let (xi, yj) = (*x, *y);
+        *x = c * xi - s * yj;
+        *y = s * xi + c * yj;
     }
 }
 
