@@ -48,7 +48,7 @@ pub struct Frame {
     pub damping: f64,
 }
 
-/// Spring-mass-damper plant parameters (DESIGN.md section 2).
+/// Spring-mass-damper plant parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlantConfig {
@@ -275,7 +275,7 @@ impl Default for SplitConfig {
     }
 }
 
-/// The four splits of DESIGN.md section 3.
+/// The four splits: train, validation, test and the ensemble of the realization methods.
 ///
 /// Each split has its own defaults, so a file naming one key of `[splits.test]` keeps the other
 /// test defaults (not the train ones): deserialization goes through `PartialSplits`.
@@ -358,7 +358,7 @@ impl From<PartialSplits> for SplitsConfig {
     }
 }
 
-/// LQR weights, reference and closed-loop initial conditions (DESIGN.md section 5).
+/// LQR weights, reference and closed-loop initial conditions.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControlConfig {

@@ -1,5 +1,5 @@
-//! Dataset generation: the training, validation, test and ensemble splits of DESIGN.md
-//! section 3, simulated on the true plants.
+//! Dataset generation: the training, validation, test and ensemble splits of the study,
+//! simulated on the true plants.
 //!
 //! Every random draw comes from [`rng_for`]: a ChaCha8 generator keyed by (seed, scenario,
 //! split, trajectory index) with one stream per purpose, so a trajectory's data does not depend

@@ -3,6 +3,10 @@
 //! the number of steps N, so divan's throughput column reads as steps per second (time per step
 //! = 1 / throughput).
 //!
+//! Fresh memory: a COSMIC fit over 1e5 steps touches about 30 MB of fresh statistics, pivots and
+//! model; with 4 KiB pages the faults cost about 0.5 ms per MB on the 2-vCPU development VM, so
+//! the big buffers ask for transparent huge pages (`linalg::buffer`).
+//!
 //! Run: `cargo bench -p ltvkit --bench cosmic` (filter e.g. `-- fit`; one case only with e.g.
 //! `LTVKIT_BENCH_CASE='p2q1 N=1e5 L=10'`, since divan filters by function, not argument).
 

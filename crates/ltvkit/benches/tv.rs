@@ -5,6 +5,11 @@
 //! Before the timings, `main` prints the objective accuracy of each solver against the lowest
 //! objective found (clarabel at 1e-10, or ADMM's certified optimum if lower), so that the speed
 //! ratio is read at equal accuracy, and the sweep's CPU time and iterations warm and cold.
+//!
+//! The warm-started sweep took about half the CPU time of independent solves at nearly the same
+//! iteration count (the gain is in the statistics, factorizations and polish attempts not
+//! repeated); walking the grid from the smallest λ up was the better order (descending took 1.5x
+//! the iterations).
 
 use std::sync::OnceLock;
 

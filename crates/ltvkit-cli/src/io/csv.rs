@@ -1,4 +1,4 @@
-//! Long-format CSV datasets (DESIGN.md section 6): one row per state sample,
+//! Long-format CSV datasets: one row per state sample,
 //! header `trajectory,k,t,x1..xp,u1..uq`; the u cells are empty on the last row (k = N) of each
 //! trajectory, which has no input. Trajectories may have different lengths.
 //!

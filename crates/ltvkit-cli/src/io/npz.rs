@@ -1,4 +1,4 @@
-//! NumPy `.npz` archives for datasets and models (DESIGN.md section 6).
+//! NumPy `.npz` archives for datasets and models.
 //!
 //! dataset: `x` float64 (L, N+1, p), `u` float64 (L, N, q), `dt` float64 scalar, optional `free`
 //! (L,) uint8 (1 = free-response run) and optional `t0` float64 scalar (start time, written only

@@ -1,5 +1,5 @@
 //! The report directory of `ltvkit paper`: tables, figures with their data, `report.md`,
-//! a self-contained `report.html` and `run.json` (DESIGN.md section 6).
+//! a self-contained `report.html` and `run.json`.
 //!
 //! Everything is computed from `ltvkit_paper::study::StudyResults`; nothing is recomputed or
 //! hand-written. Every file is written atomically (temporary file in the same directory, then

@@ -1,5 +1,5 @@
 //! The ground-truth plants: five perturbed or reconfiguring spring-mass-damper systems
-//! (DESIGN.md section 2, paper section "spring-mass-damper"), their true simulation and their
+//! (the paper's section "spring-mass-damper"), their true simulation and their
 //! linearized / time-invariant discrete models.
 //!
 //! Modelling decisions where the paper is silent:

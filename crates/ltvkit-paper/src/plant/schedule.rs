@@ -1,4 +1,4 @@
-//! Parameter schedules `m(t), C_s(t), C_d(t)` of the five scenarios (DESIGN.md section 2).
+//! Parameter schedules `m(t), C_s(t), C_d(t)` of the five scenarios.
 
 use std::f64::consts::FRAC_PI_4;
 

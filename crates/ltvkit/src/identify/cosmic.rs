@@ -113,7 +113,7 @@ impl Lambda {
 /// Per-step sufficient statistics of the COSMIC least-squares problem.
 ///
 /// Storage is flat and column-major: all `S_k` (`d x d`) one after the other, and all `Θ_k`
-/// (`d x p`), so that [`CosmicStats::into_model`] solves in place, writing each pivot inverse
+/// (`d x p`), so that [`CosmicStats::into_fit`] solves in place, writing each pivot inverse
 /// over its `S_k` and the solution over the `Θ_k`.
 /// A trajectory of `n` steps contributes to steps `0..n`; the horizon is the longest one seen.
 #[derive(Debug, Clone, PartialEq)]
@@ -1154,17 +1154,28 @@ fn fit_from_solution(
             for (s, (ak, ck)) in steps.enumerate() {
                 unstack(ck, p, d, ak, &mut b[s * pq..(s + 1) * pq]);
             }
-            let first = chunk * STEP_CHUNK;
-            let (mut plain, mut weighted) = (0.0, 0.0);
-            for k in first.max(1)..first + c.len() / dp {
-                let v = squared_distance(
-                    &solution[k * dp..(k + 1) * dp],
-                    &solution[(k - 1) * dp..k * dp],
-                );
-                plain += v;
-                weighted += weights[k - 1] * v;
+            // ‖C(k) - C(k-1)‖² for the chunk's steps k >= 1 (C(k-1) may be the last of the
+            // previous chunk); weighted per step only for a per-step λ.
+            let first = (chunk * STEP_CHUNK).max(1);
+            let end = chunk * STEP_CHUNK + c.len() / dp;
+            let (current, previous) = (
+                &solution[first * dp..end * dp],
+                &solution[(first - 1) * dp..(end - 1) * dp],
+            );
+            match lambda {
+                Lambda::Scalar(l) => {
+                    let plain = squared_distance(current, previous);
+                    (plain, l * plain)
+                }
+                Lambda::PerStep(_) => current
+                    .chunks_exact(dp)
+                    .zip(previous.chunks_exact(dp))
+                    .zip(&weights[first - 1..])
+                    .fold((0.0, 0.0), |(plain, weighted), ((c, p), &w)| {
+                        let v = squared_distance(c, p);
+                        (plain + v, weighted + w * v)
+                    }),
             }
-            (plain, weighted)
         })
         .collect();
     let (plain, weighted) = chunk_variations

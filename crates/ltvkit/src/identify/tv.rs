@@ -24,8 +24,6 @@
 //!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
 //! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
-//!
-//! Measured: see `benches/tv.rs` (single trajectory, N = 1000, p = 2, q = 1, λ = 1e-3).
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -492,10 +490,7 @@ fn fit_one(
 /// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
 /// The grid is walked from the smallest λ up, each solve warm-started from the previous
 /// solution (its dual and ρ scaled by the λ ratio); a certified solution passes on its exact
-/// primal-dual pair. Measured on the 17-point grid of `benches/tv.rs`: about half the CPU
-/// time of independent solves, at nearly the same iteration count (the gain is in the
-/// statistics, factorizations and polish attempts not repeated); the ascending order was the
-/// better one (descending took 1.5x the iterations).
+/// primal-dual pair (`benches/tv.rs` compares it with independent solves).
 pub fn sweep(
     data: &Dataset,
     lambdas: &[f64],

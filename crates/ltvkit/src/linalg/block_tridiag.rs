@@ -37,7 +37,8 @@ use crate::error::{Error, Result};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::with_dim;
 use crate::linalg::small::{
-    cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky, Dim,
+    block_dot, cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky,
+    Dim,
 };
 
 /// Storage of the solves, reused across calls (λ sweeps, refits): the pivot inverses of
@@ -333,19 +334,21 @@ struct Chain {
     l_inv: Vec<f64>,
     w_block: Vec<f64>,
     passed: Vec<f64>,
-    /// `Σ tr(y_kᵀ T_k⁻¹ y_k)` over the blocks eliminated so far (see [`twisted`]).
-    energy: f64,
+    /// `Σ_k y_k ⊙ T_k⁻¹ y_k` over the blocks eliminated so far, entry by entry (`d x m`): the
+    /// energy of [`twisted`] is the sum of its entries. Kept per entry so that the sums are
+    /// independent of each other and of the elimination chain.
+    energy: Vec<f64>,
 }
 
 impl Chain {
-    fn new(dd: usize) -> Self {
+    fn new(dd: usize, len: usize) -> Self {
         Chain {
             r: vec![0.0; dd],
             t: vec![0.0; dd],
             l_inv: vec![0.0; dd],
             w_block: vec![0.0; dd],
             passed: vec![0.0; dd],
-            energy: 0.0,
+            energy: vec![0.0; len],
         }
     }
 
@@ -477,14 +480,12 @@ fn eliminate_walk<'a, 'b, N: Dim>(
         let prev = (i > 0).then(|| half.block(i - 1));
         let prev = prev.map(|j| (j, half.coupling[j]));
         forward_step(dim, inverse, out, len, k, source, scale, prev, m, tmp);
-        chain.energy += dot(tmp, &out[k * len..(k + 1) * len]);
+        let z = &out[k * len..(k + 1) * len];
+        for ((e, &y), &z) in chain.energy.iter_mut().zip(&tmp[..len]).zip(z) {
+            *e += y * z;
+        }
     }
     Ok(())
-}
-
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The twisted Laplacian factorization (`n` blocks, `weights` between them) of `input` into
@@ -536,7 +537,7 @@ fn twisted<N: Dim, S: Send>(
     let (inv_above, inv_mid, inv_below) = split_blocks(inverses, n, dd);
     let (out_above, out_mid, out_below) = split_blocks(out, n, len);
     let (tmp_above, tmp_below) = tmp.split_at_mut(len);
-    let (mut chain_above, mut chain_below) = (Chain::new(dd), Chain::new(dd));
+    let (mut chain_above, mut chain_below) = (Chain::new(dd, len), Chain::new(dd, len));
     let (a, b) = both(
         n >= PARALLEL_MIN_BLOCKS,
         || run_half(above, inv_above, out_above, tmp_above, &mut chain_above),
@@ -561,7 +562,9 @@ fn twisted<N: Dim, S: Send>(
     }
     let halves = [(above, &*out_above), (below, &*out_below)];
     middle_step(dim, inv_mid, out_mid, halves, m, tmp_above);
-    let energy = chain_above.energy + chain_below.energy + dot(tmp_above, out_mid);
+    let energy = chain_above.energy.iter().sum::<f64>()
+        + chain_below.energy.iter().sum::<f64>()
+        + block_dot(tmp_above, out_mid, dim, m);
     Ok((sums, energy))
 }
 

@@ -1,9 +1,8 @@
 //! Large zeroed buffers that ask the OS for transparent huge pages.
 //!
-//! A fresh buffer is faulted in page by page on first touch. With 4 KiB pages that costs about
-//! 0.5 ms per MB on a virtual machine (one fault, often a hypervisor exit, every 4 KiB). A
-//! COSMIC fit over 1e5 steps touches about 30 MB of fresh statistics, pivots and model, so the
-//! faults can take longer than the arithmetic. Linux backs memory advised `MADV_HUGEPAGE` with
+//! A fresh buffer is faulted in page by page on first touch, one fault (on a virtual machine often
+//! a hypervisor exit) every 4 KiB, which for COSMIC's long horizons can cost more than the
+//! arithmetic (`benches/cosmic.rs` has the figures). Linux backs memory advised `MADV_HUGEPAGE` with
 //! 2 MiB pages where it can (the default `transparent_hugepage=madvise` setting honours the
 //! hint), 512 times fewer faults. The hint never changes the contents; where it is unsupported
 //! or refused, the buffer is simply backed by ordinary pages.

@@ -204,6 +204,19 @@ pub fn gemm_into(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize) {
     }
 }
 
+/// `Σ_ij a_ij b_ij` of two `n x m` column-major blocks.
+#[inline(always)]
+pub fn block_dot(a: &[f64], b: &[f64], n: impl Dim, m: usize) -> f64 {
+    let n = n.get();
+    let mut sum = 0.0;
+    for (ac, bc) in a.chunks_exact(n).zip(b.chunks_exact(n)).take(m) {
+        for (x, y) in ac.iter().zip(bc) {
+            sum += x * y;
+        }
+    }
+    sum
+}
+
 /// Inverse of a lower-triangular `n x n` matrix into `out` (lower triangular; the strict upper
 /// triangle is zeroed). The diagonal of `L⁻¹` is `1 / l_ii`, so each of the `n` divisions is done
 /// once and the rest is multiply-adds.
