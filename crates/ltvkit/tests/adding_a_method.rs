@@ -119,7 +119,11 @@ impl Method for Windowed {
 fn switching(runs: std::ops::Range<usize>) -> (LtvModel, Dataset) {
     let n = 200;
     let a = |k: usize| {
-        let s = if (k / 50).is_multiple_of(2) { 0.2 } else { -0.3 };
+        let s = if (k / 50).is_multiple_of(2) {
+            0.2
+        } else {
+            -0.3
+        };
         DMatrix::from_row_slice(2, 2, &[0.9, s, 0.0, 0.8])
     };
     let truth = LtvModel::new(

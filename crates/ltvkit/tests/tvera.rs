@@ -49,7 +49,10 @@ fn direct_markov_parameters_are_exact_when_the_window_covers_the_past() {
 fn realized_model_matches_the_true_system_in_physical_coordinates() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 20 + case as u64);
-        let (model, summary) = tvera.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
+        let Fit {
+            model,
+            diagnostics: summary,
+        } = tvera.fit(&data).unwrap();
         let p = tvera.hankel(1).future;
         assert_eq!(model.horizon(), truth.horizon());
         assert_eq!(summary.realized_steps, truth.horizon() - p);
@@ -174,7 +177,10 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     let truth = oscillator(300);
     let data = ensemble(&truth, 40, 40, 4.0, 1e-3, 3);
     let test = ensemble(&truth, 8, 0, 4.0, 0.0, 4);
-    let (model, summary) = TveraParams {
+    let Fit {
+        model,
+        diagnostics: summary,
+    } = TveraParams {
         future_steps: 10,
         past_steps: 10,
         ..Default::default()
@@ -182,7 +188,6 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     .check()
     .unwrap()
     .fit(&data)
-    .map(|f| (f.model, f.diagnostics))
     .unwrap();
     assert_eq!(model.horizon(), 300);
     assert_eq!(summary.copied_steps, 10);
@@ -439,7 +444,10 @@ mod properties {
             let truth = random_system(n, r, horizon, seed);
             let data = ensemble(&truth, (horizon + 1) * r + 4, n + 3, 1.0, 0.0, seed + 1);
             let tvera = TveraParams { future_steps: p, past_steps: q, order: Some(n), window: Some(horizon) }.check().unwrap();
-            let (model, summary) = tvera.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
+            let Fit {
+        model,
+        diagnostics: summary,
+    } = tvera.fit(&data).unwrap();
             prop_assert_eq!(summary.realized_steps, horizon - p);
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let worst = ea.iter().chain(&eb).fold(0.0f64, |m, &v| m.max(v));

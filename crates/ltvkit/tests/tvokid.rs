@@ -62,7 +62,10 @@ fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
 fn realized_model_matches_the_true_system_at_every_realized_step() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvokid) = long_horizon_case(n, r, 2, 60 + case as u64);
-        let (model, summary) = tvokid.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
+        let Fit {
+            model,
+            diagnostics: summary,
+        } = tvokid.fit(&data).unwrap();
         assert_eq!(model.horizon(), truth.horizon());
         assert_eq!(summary.copied_steps, tvokid.hankel(1).future);
         let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
@@ -134,7 +137,10 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     let truth = oscillator(1000);
     let data = ensemble(&truth, 40, 40, 4.0, 1e-3, 5);
     let test = ensemble(&truth, 8, 0, 4.0, 0.0, 6);
-    let (model, summary) = TvokidParams {
+    let Fit {
+        model,
+        diagnostics: summary,
+    } = TvokidParams {
         future_steps: 10,
         past_steps: 10,
         observer_order: 10,
@@ -143,7 +149,6 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     .check()
     .unwrap()
     .fit(&data)
-    .map(|f| (f.model, f.diagnostics))
     .unwrap();
     assert_eq!(model.horizon(), 1000);
     assert_eq!(summary.copied_steps, 10);
@@ -263,7 +268,10 @@ mod properties {
             let truth = random_system(n, r, horizon, seed);
             let data = ensemble(&truth, (o + 1) * r + n + 3, n + 3, 1.0, 0.0, seed + 1);
             let tvokid = TvokidParams { future_steps: p, past_steps: q, order: Some(n), observer_order: o }.check().unwrap();
-            let (model, summary) = tvokid.fit(&data).map(|f| (f.model, f.diagnostics)).unwrap();
+            let Fit {
+        model,
+        diagnostics: summary,
+    } = tvokid.fit(&data).unwrap();
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let w = worst(&ea).max(worst(&eb));
             prop_assert!(w < 1e-6, "worst relative error {:e}", w);

@@ -270,6 +270,14 @@ impl Realization {
         }
         LtvModel::new(a, b, dt)
     }
+
+    /// The fit of TVERA or TVOKID/TVERA: [`Realization::physical`] and the summary.
+    pub fn into_fit(self, horizon: usize, dt: f64) -> Result<Fit<RealizationSummary>> {
+        Ok(Fit {
+            model: self.physical(horizon, dt)?,
+            diagnostics: self.summary,
+        })
+    }
 }
 
 /// Runs TVERA on Markov parameters (lags up to `p + q` at least) and the free responses.
@@ -614,11 +622,8 @@ impl Method for Tvera {
 
     /// The model in physical coordinates over the data horizon, and what the realization did.
     fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
-        let realization = self.realize(data, Junction::Transform)?;
-        Ok(Fit {
-            model: realization.physical(data.horizon(), data.dt())?,
-            diagnostics: realization.summary,
-        })
+        self.realize(data, Junction::Transform)?
+            .into_fit(data.horizon(), data.dt())
     }
 
     fn describe(params: &TveraParams) -> String {

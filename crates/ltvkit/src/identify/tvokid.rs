@@ -366,11 +366,8 @@ impl Method for Tvokid {
 
     /// The model in physical coordinates over the data horizon, and what the realization did.
     fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
-        let realization = self.realize(data, Junction::Transform)?;
-        Ok(Fit {
-            model: realization.physical(data.horizon(), data.dt())?,
-            diagnostics: realization.summary,
-        })
+        self.realize(data, Junction::Transform)?
+            .into_fit(data.horizon(), data.dt())
     }
 
     fn describe(params: &TvokidParams) -> String {
