@@ -1,6 +1,6 @@
 //! `ltvkit`: identify linear time-varying models from trajectory data, design LQR on them, and
-//! benchmark the methods. A thin shell over the `ltvkit` library: argument parsing, files,
-//! printing.
+//! benchmark the methods. A thin shell over the `ltvkit` and `ltvkit-paper` libraries: argument
+//! parsing, files, printing.
 
 mod commands;
 mod report;

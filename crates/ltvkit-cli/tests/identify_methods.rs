@@ -217,7 +217,7 @@ fn realization_method_errors() {
             &[
                 "--method", "tvokid", "--tune", "val.npz", "--grid", "-6:6:25",
             ],
-            &["`observer_order`", "expected a sequence"],
+            &["--grid `-6:6:25`", "`observer_order` is a list"],
         ),
     ];
     for (args, needles) in cases {

@@ -9,7 +9,7 @@ use crate::error::{check_positive, Error, Result};
 /// Both blocks come from ONE exponential of the augmented matrix `[[A_c, B_c], [0, 0]] dt`:
 /// its top-left block is `e^{A_c dt}` and its top-right block is `∫_0^dt e^{A_c s} ds B_c`.
 /// Unlike the textbook `A_c^{-1} (e^{A_c dt} - I) B_c`, this never inverts `A_c`, which is
-/// singular whenever the spring constant `C_s(t)` passes through zero.
+/// singular for any system with an integrator or a zero stiffness.
 ///
 /// Errors: `Shape` unless `A_c` is square and `B_c` has its rows, `NonFinite` for a NaN or
 /// infinite entry, `InvalidParameter` unless `dt` is finite and > 0.

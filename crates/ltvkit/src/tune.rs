@@ -2,8 +2,8 @@
 //! prediction loss on the validation set, keep the best.
 //!
 //! The grid is fitted by the method itself ([`Method::fit_grid`]: COSMIC solves every λ on one
-//! set of statistics, LTVModels warm-starts along λ), so the study, the command line and the
-//! bindings tune alike. The fit of the chosen point is returned as is (nothing is refitted), so
+//! set of statistics, LTVModels warm-starts along λ), so the paper's study and the command line
+//! tune alike. The fit of the chosen point is returned as is (nothing is refitted), so
 //! it is the one evaluated on test data. Results are kept in grid order and the choice is a
 //! sequential scan, so the outcome does not depend on the number of threads.
 
@@ -140,8 +140,14 @@ pub fn tune<M: Method>(
     train: &Dataset,
     validation: &Dataset,
 ) -> Result<Tuned<M::Params, M::Diagnostics>> {
-    if grid.is_empty() {
-        return Err(Error::param("tuning grid", "has no points"));
+    if grid.is_empty() || grid.len() > MAX_GRID_POINTS {
+        return Err(Error::param(
+            "tuning grid",
+            format!(
+                "has {} points, needs between 1 and the limit of {MAX_GRID_POINTS}",
+                grid.len()
+            ),
+        ));
     }
     let fits = M::fit_grid(grid, train);
     let points: Vec<GridPoint<M::Params, M::Diagnostics>> = grid

@@ -182,6 +182,12 @@ fn no_usable_point_is_an_error_naming_each_point() {
     assert!(msg.contains("point 0") && msg.contains("negative"), "{msg}");
     assert!(msg.contains("point 1: model diverged"), "{msg}");
     assert!(run(&[]).is_err());
+    let huge = vec![0.5; ltvkit::tune::MAX_GRID_POINTS + 1];
+    let err = run(&huge).unwrap_err().to_string();
+    assert!(
+        err.contains("tuning grid") && err.contains("limit"),
+        "{err}"
+    );
 }
 
 #[test]

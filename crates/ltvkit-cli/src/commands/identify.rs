@@ -38,8 +38,8 @@ pub struct Args {
     #[arg(long, value_name = "GRID", allow_hyphen_values = true)]
     grid: Option<String>,
     /// Method hyperparameters, `key=value` (repeatable or comma-separated), e.g.
-    /// `--set p=10,q=10,o=10` (tvera, tvokid), `--set order=second,refit=true` (tv),
-    /// `--set ridge=1e-9` (lti).
+    /// `--set p=10,q=10` (tvera, tvokid), `--set o=4` (tvokid), `--set order=second,refit=true`
+    /// (tv), `--set ridge=1e-9` (lti).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Use only the first L trajectories of the data (e.g. 1 for a single-trajectory fit).

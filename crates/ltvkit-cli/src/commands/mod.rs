@@ -4,7 +4,6 @@ pub mod baseline;
 pub mod config;
 pub mod convert;
 pub mod identify;
-
 pub mod paper;
 pub mod predict;
 pub mod settings;

@@ -41,9 +41,9 @@ pub fn hyperparameters(context: &str, raw: &[String], defaults: &Value) -> CliRe
                     Value::Object(fields) => {
                         fields.insert(field.to_string(), value);
                     }
-                    _ => {
-                        bail!("{context}: --set {section}={text} contradicts the {section}.* keys")
-                    }
+                    _ => bail!(
+                        "{context}: --set {key}={text} contradicts an earlier --set {section}"
+                    ),
                 }
             }
             None => {
@@ -54,10 +54,16 @@ pub fn hyperparameters(context: &str, raw: &[String], defaults: &Value) -> CliRe
                     (Value::Bool(false), true) => Value::Null,
                     (value, _) => value,
                 };
-                if object.contains_key(key) {
-                    bail!("{context}: --set {key}={text} contradicts the {key}.* keys");
+                match (object.get(key), &value) {
+                    // `a=true` after `a.b=..`: the section is on already.
+                    (Some(Value::Object(_)), Value::Object(_)) => {}
+                    (Some(_), _) => bail!(
+                        "{context}: --set {key}={text} contradicts an earlier --set {key}.* key"
+                    ),
+                    (None, _) => {
+                        object.insert(key.to_string(), value);
+                    }
                 }
-                object.insert(key.to_string(), value);
             }
         }
     }
@@ -99,14 +105,26 @@ pub fn grid(text: &str, defaults: &Value) -> CliResult<Value> {
                 None => bail!("--grid: this method has no tuning grid"),
             },
         };
-        if !fields.contains_key(&key) {
+        let Some(default) = fields.get(&key) else {
             let known: Vec<&str> = fields.keys().map(String::as_str).collect();
             bail!(
                 "--grid `{text}`: unknown grid key `{key}` (this method sweeps {})",
                 known.join(", ")
             );
+        };
+        let value = spec_value(spec, text)?;
+        // The default says what the key is: a log grid (an object) or a list of values.
+        match (default, &value) {
+            (Value::Object(_), Value::Array(_)) => bail!(
+                "--grid `{text}`: `{key}` is a log grid: expected a:b:n (log10 bounds and the \
+                 number of points), e.g. -6:6:25"
+            ),
+            (Value::Array(_), Value::Object(_)) => bail!(
+                "--grid `{text}`: `{key}` is a list: expected comma-separated values, e.g. 4,6,8"
+            ),
+            _ => {}
         }
-        object.insert(key, spec_value(spec, text)?);
+        object.insert(key, value);
     }
     Ok(Value::Object(object))
 }
@@ -173,7 +191,14 @@ mod tests {
         let on = hyperparameters("c", &["refit=true".into()], &defaults).unwrap();
         assert_eq!(on, json!({"refit": {}}));
         let err = hyperparameters("c", &["refit=false,refit.window=3".into()], &defaults);
+        assert!(err
+            .unwrap_err()
+            .message()
+            .contains("--set refit.window=3 contradicts an earlier --set refit"));
+        let err = hyperparameters("c", &["refit.window=3,refit=false".into()], &defaults);
         assert!(err.unwrap_err().message().contains("contradicts"));
+        let both = hyperparameters("c", &["refit.window=3,refit=true".into()], &defaults);
+        assert_eq!(both.unwrap(), json!({"refit": {"window": 3}}));
         let err = hyperparameters("c", &["lambda=nan".into()], &defaults);
         assert!(err.unwrap_err().message().contains("finite number"));
         let err = hyperparameters("c", &["lambda".into()], &defaults);
@@ -190,9 +215,12 @@ mod tests {
             log,
             json!({"lambda": {"start": -1.0, "stop": 1.0, "points": 3}})
         );
-        for bad in ["1:2", "a:2:3", "0:1:0", "4,x", "foo=1"] {
+        for bad in ["1:2", "a:2:3", "0:1:0", "4,x", "foo=1", "-6:6:25"] {
             let err = grid(bad, &defaults).unwrap_err();
             assert!(err.message().contains(&format!("--grid `{bad}`")), "{err}");
         }
+        // A list where a log grid is expected is an error, not three log-grid fields.
+        let err = grid("1,10,100", &json!({"lambda": {}})).unwrap_err();
+        assert!(err.message().contains("a:b:n"), "{err}");
     }
 }

@@ -120,34 +120,34 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
         for (i, d) in data.iter().enumerate() {
             let fit_started = Instant::now();
             let single = || d.train.take(1);
+            let mut cosmic = None;
             let fit = match model_id {
                 ModelId::Cosmic => {
                     let tuned = tune_on::<Cosmic>(&t.cosmic(), &d.train, &d.validation);
-                    if let Ok(tuned) = &tuned {
-                        sweeps[i] = cosmic_sweep(config, d, tuned);
-                    }
-                    fitted_of::<Cosmic>(model_id, tuned)
+                    let fit = fitted_of::<Cosmic>(model_id, &tuned);
+                    cosmic = tuned.ok();
+                    fit
                 }
                 ModelId::CosmicSingle => match single() {
                     Ok(one) => fitted_of::<Cosmic>(
                         model_id,
-                        tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
+                        &tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
                     ),
                     Err(e) => Fitted::failed(model_id, e.to_string()),
                 },
                 ModelId::Tv => match single() {
                     Ok(one) => {
-                        fitted_of::<Tv>(model_id, tune_on::<Tv>(&t.tv(), &one, &d.validation))
+                        fitted_of::<Tv>(model_id, &tune_on::<Tv>(&t.tv(), &one, &d.validation))
                     }
                     Err(e) => Fitted::failed(model_id, e.to_string()),
                 },
                 ModelId::Tvera => fitted_of::<Tvera>(
                     model_id,
-                    tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
+                    &tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
                 ),
                 ModelId::Tvokid => fitted_of::<Tvokid>(
                     model_id,
-                    tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
+                    &tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
                 ),
                 ModelId::Lti => untuned::<Lti>(model_id, &LtiParams::default(), &d.train),
                 ModelId::Linearization | ModelId::NominalLti => unreachable!("baselines"),
@@ -156,6 +156,10 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
                 seconds: fit_started.elapsed().as_secs_f64(),
                 ..fit
             });
+            // The λ-sweep figure's tracking runs are part of the stage, not of the fit.
+            if let Some(tuned) = &cosmic {
+                sweeps[i] = cosmic_sweep(config, d, tuned);
+            }
             progress.advance();
         }
         progress.finish();
@@ -208,7 +212,7 @@ fn tune_on<M: Method>(
 /// The chosen model and the tuning record of every grid point.
 fn fitted_of<M: Method>(
     model_id: ModelId,
-    tuned: Result<Tuned<M::Params, M::Diagnostics>>,
+    tuned: &Result<Tuned<M::Params, M::Diagnostics>>,
 ) -> Fitted {
     let tuned = match tuned {
         Ok(tuned) => tuned,
@@ -226,7 +230,7 @@ fn fitted_of<M: Method>(
     let hyperparameters = M::describe(tuned.params());
     Fitted {
         model_id,
-        model: Ok(tuned.into_fit().model),
+        model: Ok(tuned.fit().model.clone()),
         hyperparameters,
         tuning,
         seconds: 0.0,

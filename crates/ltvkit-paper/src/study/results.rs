@@ -88,7 +88,8 @@ impl ModelId {
         ModelId::NominalLti,
     ];
 
-    /// The short machine name (the method's command-line name for the identified models).
+    /// The short machine name: the method's command-line name, `cosmic-single` for COSMIC on
+    /// one trajectory, `linearization` and `nominal-lti` for the baselines.
     pub fn key(self) -> &'static str {
         match self {
             ModelId::Cosmic => "cosmic",

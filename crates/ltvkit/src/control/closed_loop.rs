@@ -15,6 +15,10 @@ use crate::model::LtvModel;
 pub trait System {
     fn n_states(&self) -> usize;
     fn n_inputs(&self) -> usize;
+    /// The steps `k = 0..horizon` the system can take, if it has a limit.
+    fn horizon(&self) -> Option<usize> {
+        None
+    }
     /// Writes `x(k+1)` into `next` (length p) from `x = x(k)` (length p) under the input `u`
     /// (length q) held over the period. Non-finite values are allowed: a diverging loop is
     /// reported by the run, not by the system.
@@ -28,6 +32,10 @@ impl System for &LtvModel {
 
     fn n_inputs(&self) -> usize {
         LtvModel::n_inputs(self)
+    }
+
+    fn horizon(&self) -> Option<usize> {
+        Some(LtvModel::horizon(self))
     }
 
     fn step(&mut self, k: usize, x: &[f64], u: &[f64], next: &mut [f64]) {
@@ -131,6 +139,13 @@ pub fn simulate(lqr: &Lqr, mut system: impl System, x0: &[f64]) -> Result<Closed
             "closed-loop system (states, inputs)",
             format!("({p}, {q}) as the controller"),
             format!("({}, {})", system.n_states(), system.n_inputs()),
+        ));
+    }
+    if let Some(steps) = system.horizon().filter(|&steps| steps < n) {
+        return Err(Error::shape(
+            "closed-loop system horizon",
+            format!("at least {n} steps (the controller's)"),
+            steps,
         ));
     }
     if x0.len() != p {

@@ -1,4 +1,5 @@
-//! Finite-horizon LTV LQR with an affine tracking term (the paper's Algorithm 1 plus the affine term).
+//! Finite-horizon LTV LQR with an affine tracking term (the paper's Algorithm 1 extended to a
+//! reference).
 //!
 //! Minimizes, on the model `x(k+1) = A(k) x(k) + B(k) u(k)`,
 //!
@@ -132,8 +133,11 @@ impl Lqr {
     }
 
     /// Allocation-free [`Lqr::control`]: `u_i = f_i - Σ_j K_ij x_j` into `u` (length q).
+    /// Panics like [`Lqr::control`], or if `u` has the wrong length.
     pub fn control_into(&self, k: usize, x: &[f64], u: &mut [f64]) {
         let gain = &self.k[k];
+        assert_eq!(x.len(), gain.ncols(), "LQR control: state length");
+        assert_eq!(u.len(), gain.nrows(), "LQR control: input length");
         for (i, (ui, &fi)) in u.iter_mut().zip(self.f[k].iter()).enumerate() {
             let mut v = fi;
             for (j, &xj) in x.iter().enumerate() {

@@ -86,27 +86,17 @@ impl Lambda {
 
     /// The `horizon - 1` weights, validated: finite and > 0.
     pub fn weights(&self, horizon: usize) -> Result<Vec<f64>> {
+        self.validate()?;
         let n = horizon.saturating_sub(1);
-        let weights = match self {
-            Lambda::Scalar(l) => {
-                check_positive("lambda", *l)?;
-                vec![*l; n]
-            }
-            Lambda::PerStep(w) => {
-                if w.len() != n {
-                    return Err(Error::shape(
-                        "per-step lambda",
-                        format!("{n} values (horizon - 1)"),
-                        w.len(),
-                    ));
-                }
-                for (k, &l) in w.iter().enumerate() {
-                    check_positive(&format!("lambda[{k}] (between steps {k} and {})", k + 1), l)?;
-                }
-                w.clone()
-            }
-        };
-        Ok(weights)
+        match self {
+            Lambda::Scalar(l) => Ok(vec![*l; n]),
+            Lambda::PerStep(w) if w.len() == n => Ok(w.clone()),
+            Lambda::PerStep(w) => Err(Error::shape(
+                "per-step lambda",
+                format!("{n} values (horizon - 1)"),
+                w.len(),
+            )),
+        }
     }
 }
 
@@ -337,8 +327,8 @@ impl CosmicStats {
         self.solve_with(lambda, dt, &mut CosmicWorkspace::default())
     }
 
-    /// [`CosmicStats::solve`] reusing the factorization and right-hand-side storage of `ws`
-    /// (only the returned model is allocated once `ws` has grown to this size).
+    /// [`CosmicStats::solve`] reusing the pivot and solution storage of `ws`, so that repeated
+    /// solves of one size allocate little beyond the returned model.
     pub fn solve_with(
         &self,
         lambda: &Lambda,
@@ -427,7 +417,7 @@ impl CosmicStats {
 
     /// `Σ_k Σ_l ‖x_l(k+1)‖²`.
     fn target_total(&self) -> f64 {
-        self.target_sq.iter().sum()
+        lane_sum(&self.target_sq)
     }
 
     /// The cost terms of `model` on these statistics (see [`CosmicCost`]); `model` must cover the
@@ -475,7 +465,8 @@ impl CosmicStats {
             }
             total += step;
         }
-        Ok(0.5 * total / self.horizon as f64)
+        // A sum of squares: rounding below zero means zero.
+        Ok((0.5 * total / self.horizon as f64).max(0.0))
     }
 
     fn check_model(&self, model: &LtvModel) -> Result<()> {
@@ -812,8 +803,8 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiag
     if !full_rank_in_any_order(&DMatrix::from_column_slice(d, d, &pooled), n) {
         return Ok(None);
     }
-    // In step order, as the statistics sum it.
-    let target = target_sq.iter().sum();
+    // Summed as the statistics sum theirs.
+    let target = lane_sum(&target_sq);
     fit_from_solution(&solution, p, d, data.dt(), lambda, &weights, target, energy).map(Some)
 }
 
@@ -1199,8 +1190,35 @@ fn fit_from_solution(
     })
 }
 
+/// `Σ_i (a_i - b_i)²`, in the lanes of [`lane_sum`].
 fn squared_distance(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+    let mut lanes = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let mut tail = 0.0;
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        tail += (x - y) * (x - y);
+    }
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            lanes[i] += (x[i] - y[i]) * (x[i] - y[i]);
+        }
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
+}
+
+/// `Σ values` in four interleaved partial sums combined in a fixed order: the same result for
+/// the same values whatever runs it, with four independent chains of additions where one
+/// would wait on each addition in turn.
+fn lane_sum(values: &[f64]) -> f64 {
+    let mut lanes = [0.0; 4];
+    let chunks = values.chunks_exact(4);
+    let tail: f64 = chunks.remainder().iter().sum();
+    for c in chunks {
+        for i in 0..4 {
+            lanes[i] += c[i];
+        }
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
 }
 
 /// `A` and `B` (column-major) of a flat stacked `C = [Aᵀ; Bᵀ]` (`d x p`, column-major).

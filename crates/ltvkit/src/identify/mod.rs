@@ -8,8 +8,8 @@
 //! at once, reusing what it can (COSMIC's statistics, warm starts for LTVModels), so that
 //! [`crate::tune::tune`] is the one tuning code for every caller.
 //!
-//! [`Registry`] lists the methods by name behind an object-safe face ([`AnyMethod`]) for the
-//! command line and bindings; adding a method is writing its module and one registry entry.
+//! [`Registry`] lists the methods by name behind an object-safe face ([`AnyMethod`]) for front
+//! ends such as the command line; adding a method is writing its module and one registry entry.
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -26,12 +26,14 @@ pub mod tv;
 pub mod tvera;
 pub mod tvokid;
 
-pub use cosmic::{Cosmic, CosmicParams, CosmicStats, Lambda};
-pub use lti::{Lti, LtiParams};
+pub use cosmic::{
+    Cosmic, CosmicCost, CosmicDiagnostics, CosmicGrid, CosmicParams, CosmicStats, Lambda,
+};
+pub use lti::{Lti, LtiDiagnostics, LtiGrid, LtiParams};
 pub use registry::{AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};
-pub use tv::{Tv, TvParams};
-pub use tvera::{Tvera, TveraParams};
-pub use tvokid::{Tvokid, TvokidParams};
+pub use tv::{DifferenceOrder, RefitParams, Tv, TvDiagnostics, TvGrid, TvParams, TvStatus};
+pub use tvera::{RealizationSummary, Tvera, TveraGrid, TveraParams};
+pub use tvokid::{Tvokid, TvokidGrid, TvokidParams};
 
 /// A method's unchecked hyperparameters: a serde struct whose `Default` is the method's
 /// defaults (which work without tuning) and whose unknown keys are errors.

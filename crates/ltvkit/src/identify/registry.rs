@@ -1,4 +1,4 @@
-//! The methods by name, behind one object-safe face for the command line and bindings:
+//! The methods by name, behind one object-safe face for front ends (the command line):
 //! hyperparameters and grids go in as JSON objects (the serde form of the method's `Params` and
 //! `Grid`: missing keys take the defaults, unknown keys are errors), fits and tuning records
 //! come out with their diagnostics as JSON.

@@ -346,7 +346,8 @@ impl Method for Tv {
             let lambdas: Vec<f64> = grid.iter().map(|p| p.lambda).collect();
             sweep(data, &lambdas, first)
         } else {
-            grid.iter().map(|p| p.check()?.fit(data)).collect()
+            use rayon::prelude::*;
+            grid.par_iter().map(|p| p.check()?.fit(data)).collect()
         }
     }
 }
