@@ -203,6 +203,11 @@ fn four_state_two_input_design_and_closed_loop_equal_the_dense_solution() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("closed-loop initial state"), "{err}");
+    let short = pb.model.steps(0..n - 1).unwrap();
+    let err = simulate(&lqr, &short, pb.x0.as_slice())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("closed-loop system horizon"), "{err}");
 }
 
 /// Stabilizing DARE solution `X = AᵀXA - AᵀXB (R + BᵀXB)⁻¹ BᵀXA + Q` by the
