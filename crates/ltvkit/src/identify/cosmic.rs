@@ -47,6 +47,8 @@ use crate::linalg::small::Dim;
 use crate::model::LtvModel;
 use crate::tune::LogGrid;
 
+mod bytes;
+
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
 /// scaled regressors have a singular-value ratio below 1e-6.
