@@ -3,7 +3,6 @@
 //! parsing, files, printing.
 
 mod commands;
-mod report;
 
 use std::process::ExitCode;
 

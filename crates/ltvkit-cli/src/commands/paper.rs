@@ -11,7 +11,7 @@ use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_paper::study::{quick_config, run_study};
 
-use crate::report::write_report;
+use ltvkit_cli::report::write_report;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

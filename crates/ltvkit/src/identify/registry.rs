@@ -89,12 +89,15 @@ fn to_json(value: &impl serde::Serialize) -> Value {
     serde_json::to_value(value).unwrap_or(Value::Null)
 }
 
-fn summary<M: Method>(params: &M::Params, fit: Fit<M::Diagnostics>) -> FitSummary {
-    FitSummary {
-        model: fit.model,
-        params: to_json(params),
-        description: M::describe(params),
-        diagnostics: to_json(&fit.diagnostics),
+impl FitSummary {
+    /// The summary of a fit of `M` with `params`.
+    pub fn of<M: Method>(params: &M::Params, fit: Fit<M::Diagnostics>) -> Self {
+        FitSummary {
+            model: fit.model,
+            params: to_json(params),
+            description: M::describe(params),
+            diagnostics: to_json(&fit.diagnostics),
+        }
     }
 }
 
@@ -114,7 +117,7 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
     fn fit(&self, params: &Value, data: &Dataset) -> Result<FitSummary> {
         let params: M::Params = from_json(params, "hyperparameters")?;
         let fit = params.check()?.fit(data)?;
-        Ok(summary::<M>(&params, fit))
+        Ok(FitSummary::of::<M>(&params, fit))
     }
 
     fn tune(
@@ -143,7 +146,7 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         Ok(TuneSummary {
             points,
             best,
-            fit: summary::<M>(&params, tuned.into_fit()),
+            fit: FitSummary::of::<M>(&params, tuned.into_fit()),
         })
     }
 }

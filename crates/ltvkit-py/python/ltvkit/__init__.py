@@ -1,0 +1,195 @@
+"""ltvkit: identify linear time-varying (LTV) models from trajectory data, and design LQR on them.
+
+Data are time first, as in ltvkit's .npz files: states ``x`` as ``(L, N+1, p)``, ``(N+1, p)`` or
+a list of ``(N_l+1, p)`` arrays; inputs ``u`` as ``(L, N, q)``, ``(N, q)`` or a list. Every
+method returns a :class:`Fit`: the :class:`Model` and the method's diagnostics. Bad input raises
+:class:`LtvkitError`, whose message names the argument, trajectory, step or field at fault.
+
+>>> import numpy as np, ltvkit
+>>> rng = np.random.default_rng(0)
+>>> a, b = np.array([[1.0, 0.1], [-0.1, 0.98]]), np.array([[0.0], [0.1]])
+>>> u = rng.standard_normal((8, 200, 1))
+>>> x = np.zeros((8, 201, 2)); x[:, 0] = rng.standard_normal((8, 2))
+>>> for k in range(200):
+...     x[:, k + 1] = x[:, k] @ a.T + u[:, k] @ b.T
+>>> fit = ltvkit.cosmic(x, u, lambda_=1e-3, dt=0.1)
+>>> bool(np.abs(fit.model.a - a).max() < 1e-6)
+True
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+from . import _native
+from ._native import (
+    CosmicStats,
+    Dataset,
+    Fit,
+    Lqr,
+    LtvkitError,
+    Model,
+    Tuned,
+    load_dataset,
+    load_model,
+    lqr,
+)
+from . import paper, sid
+
+__all__ = [
+    "CosmicStats",
+    "Dataset",
+    "Fit",
+    "Lqr",
+    "LtvkitError",
+    "Model",
+    "Tuned",
+    "cosmic",
+    "default_grid",
+    "default_params",
+    "load_dataset",
+    "load_model",
+    "lqr",
+    "lti",
+    "methods",
+    "paper",
+    "sid",
+    "tune",
+    "tv",
+    "tvera",
+    "tvokid",
+]
+
+
+def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: float = 1.0) -> Fit:
+    """COSMIC: the closed-form smooth LTV fit of many trajectories.
+
+    Minimizes ``1/(2N) sum_k sum_l ||C(k)' v_l(k) - x_l(k+1)||^2
+    + 1/2 sum_k lambda_k ||C(k) - C(k-1)||_F^2`` with ``v = [x; u]`` and ``C(k) = [A(k)'; B(k)']``.
+
+    Parameters
+    ----------
+    x, u : array_like or list of array_like
+        The trajectories (see the module docs), or a :class:`Dataset` as ``x``.
+    lambda_ : float or array_like, optional
+        Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1.
+    dt : float, default 1.0
+        Sample time of the data.
+
+    Returns
+    -------
+    Fit
+        The model; ``diagnostics["cost"]`` holds the fidelity, regularizer, penalty and total.
+    """
+    return _native.fit("cosmic", x, u, dt=dt, lambda_=lambda_)
+
+
+def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: float = 1.0, **settings: Any) -> Fit:
+    """LTVModels: total-variation regularized LTV fit (piecewise-constant dynamics) by ADMM.
+
+    Parameters
+    ----------
+    x, u : array_like or list of array_like
+        The trajectories, or a :class:`Dataset` as ``x``.
+    lambda_ : float, optional
+        Total-variation weight.
+    dt : float, default 1.0
+    **settings
+        The solver's settings by their command-line names: ``order`` (``"first"`` or
+        ``"second"``), ``alpha``, ``eps_abs``, ``eps_rel``, ``max_iter``, ``rho``,
+        ``adaptive_rho``, ``adapt_interval``, ``anderson``, ``refit`` (a dict with
+        ``threshold`` and ``window``, or None).
+
+    Returns
+    -------
+    Fit
+        ``diagnostics`` holds the status, iterations, residuals and change points.
+    """
+    return _native.fit("tv", x, u, dt=dt, lambda_=lambda_, **settings)
+
+
+def tvera(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+    """TVERA: the time-varying eigensystem realization from free responses and Markov parameters.
+
+    Parameters
+    ----------
+    x, u : array_like or list of array_like
+        The trajectories, or a :class:`Dataset` as ``x``.
+    free : sequence of bool
+        Which trajectories are free responses (``u = 0`` from random initial states).
+    dt : float, default 1.0
+    **settings
+        ``future_steps``, ``past_steps`` (Hankel block rows and columns, default 15),
+        ``order`` (default the number of states), ``window``.
+
+    Returns
+    -------
+    Fit
+        ``diagnostics`` holds the realized order and the Hankel singular values.
+    """
+    return _native.fit("tvera", x, u, free, dt=dt, **settings)
+
+
+def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+    """TVOKID/TVERA: Markov parameters from an observer (TVOKID), realized by TVERA.
+
+    Parameters
+    ----------
+    x, u : array_like or list of array_like
+        The trajectories, or a :class:`Dataset` as ``x``.
+    free : sequence of bool
+        Which trajectories are free responses.
+    dt : float, default 1.0
+    **settings
+        ``observer_order`` (default 2), ``future_steps``, ``past_steps`` (default 20),
+        ``order``, ``window``.
+    """
+    return _native.fit("tvokid", x, u, free, dt=dt, **settings)
+
+
+def lti(x: Any, u: Any = None, *, dt: float = 1.0) -> Fit:
+    """Time-invariant least squares: one ``(A, B)`` for all steps, repeated over the horizon."""
+    return _native.fit("lti", x, u, dt=dt)
+
+
+def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = None, dt: float = 1.0, **settings: Any) -> Tuned:
+    """Tunes a method's hyperparameters by the prediction loss on validation data.
+
+    The same code as ``ltvkit identify --tune`` and the paper's study: COSMIC solves every
+    λ on one set of statistics, LTVModels warm-starts along λ, TVOKID sweeps its joint grid.
+
+    Parameters
+    ----------
+    method : str
+        ``cosmic``, ``tv``, ``tvera``, ``tvokid`` or ``lti``.
+    train, validation : Dataset or tuple
+        ``(x, u)`` or ``(x, u, free)`` tuples, or :class:`Dataset` objects.
+    grid : dict, optional
+        The swept values, e.g. ``{"lambda": {"start": -6, "stop": 6, "points": 25}}``; default
+        :func:`default_grid`.
+    dt : float, default 1.0
+        Sample time of tuple data.
+    **settings
+        Hyperparameters that are not swept, as for the method's function.
+
+    Returns
+    -------
+    Tuned
+        ``best`` (a :class:`Fit`), ``best_index`` and ``points``.
+    """
+    return _native.tune(method, train, validation, grid=grid, dt=dt, **settings)
+
+
+def methods() -> list[str]:
+    """The methods' names."""
+    return _native.methods()
+
+
+def default_params(method: str) -> dict:
+    """A method's default hyperparameters, every field (they work without tuning)."""
+    return _native.default_params(method)
+
+
+def default_grid(method: str) -> dict:
+    """A method's default tuning grid."""
+    return _native.default_grid(method)

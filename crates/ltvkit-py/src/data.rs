@@ -1,0 +1,298 @@
+//! Trajectory data from numpy: `x` as `(L, N+1, p)`, `(N+1, p)` or a list of `(N_l+1, p)`
+//! arrays, `u` likewise with `N` rows, time first as in the .npz files.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+use pyo3::prelude::*;
+use pyo3::types::{PyList, PyTuple};
+
+use ltvkit::Dataset;
+use ltvkit_cli::io;
+
+use crate::arrays::{float_array, matrix_from_rows, rows_from_matrix, stack_rows};
+use crate::error::{raise, OrRaise};
+
+/// Trajectory data: the input of every method.
+///
+/// Parameters
+/// ----------
+/// x : array_like or list of array_like
+///     States, ``(L, N+1, p)``, ``(N+1, p)`` or a list of ``(N_l+1, p)`` arrays.
+/// u : array_like or list of array_like
+///     Inputs, ``(L, N, q)``, ``(N, q)`` or a list of ``(N_l, q)`` arrays.
+/// dt : float, default 1.0
+///     Sample time.
+/// t0 : float, default 0.0
+///     Start time of every trajectory.
+/// free : sequence of bool, optional
+///     Which trajectories are free responses (``u = 0``), as TVERA and TVOKID use them.
+#[pyclass(name = "Dataset", module = "ltvkit", frozen)]
+#[derive(Clone)]
+pub struct PyDataset {
+    pub inner: Arc<Dataset>,
+}
+
+#[pymethods]
+impl PyDataset {
+    #[new]
+    #[pyo3(signature = (x, u, *, dt = 1.0, t0 = 0.0, free = None))]
+    fn new(
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        dt: f64,
+        t0: f64,
+        free: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        Ok(PyDataset {
+            inner: Arc::new(dataset(x, u, free, dt, t0)?),
+        })
+    }
+
+    /// Number of trajectories L.
+    fn __len__(&self) -> usize {
+        self.inner.len()
+    }
+
+    #[getter]
+    fn n_states(&self) -> usize {
+        self.inner.n_states()
+    }
+
+    #[getter]
+    fn n_inputs(&self) -> usize {
+        self.inner.n_inputs()
+    }
+
+    /// The longest trajectory's number of steps N.
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.inner.horizon()
+    }
+
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+
+    #[getter]
+    fn t0(&self) -> f64 {
+        self.inner.t0()
+    }
+
+    /// The states: ``(L, N+1, p)`` when all trajectories have the same length, else a list.
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let items = self.inner.trajectories().iter().map(|t| t.x().clone());
+        self.stacked(py, items.collect(), 1, self.inner.n_states())
+    }
+
+    /// The inputs: ``(L, N, q)`` when all trajectories have the same length, else a list.
+    #[getter]
+    fn u<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let items = self.inner.trajectories().iter().map(|t| t.u().clone());
+        self.stacked(py, items.collect(), 0, self.inner.n_inputs())
+    }
+
+    /// Which trajectories are free responses.
+    #[getter]
+    fn free(&self) -> Vec<bool> {
+        self.inner
+            .trajectories()
+            .iter()
+            .map(|t| t.is_free())
+            .collect()
+    }
+
+    /// Writes the dataset as .npz or .csv (by extension), atomically.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let data = self.inner.clone();
+        py.detach(|| io::write_dataset(&path, &data)).or_raise()
+    }
+
+    fn __repr__(&self) -> String {
+        let d = &self.inner;
+        format!(
+            "Dataset({} trajectories, horizon {}, {} states, {} inputs, dt {})",
+            d.len(),
+            d.horizon(),
+            d.n_states(),
+            d.n_inputs(),
+            d.dt()
+        )
+    }
+}
+
+impl PyDataset {
+    fn stacked<'py>(
+        &self,
+        py: Python<'py>,
+        items: Vec<DMatrix<f64>>,
+        extra: usize,
+        n: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        if self.inner.is_uniform() {
+            let steps = self.inner.horizon() + extra;
+            return Ok(stack_rows(py, items, (steps, n)).into_any());
+        }
+        let list = PyList::empty(py);
+        for m in items {
+            list.append(rows_from_matrix(py, m))?;
+        }
+        Ok(list.into_any())
+    }
+}
+
+/// Reads a dataset file (.npz or .csv), as the command line writes them.
+#[pyfunction]
+pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
+    let data = py.detach(|| io::read_dataset(&path)).or_raise()?;
+    Ok(PyDataset {
+        inner: Arc::new(data),
+    })
+}
+
+/// The data argument of a method: a `Dataset` (then `u` and `free` must be absent), or `x`
+/// and `u` arrays.
+pub fn data_arg(
+    x: &Bound<'_, PyAny>,
+    u: Option<&Bound<'_, PyAny>>,
+    free: Option<&Bound<'_, PyAny>>,
+    dt: f64,
+) -> PyResult<Arc<Dataset>> {
+    if let Ok(data) = x.cast::<PyDataset>() {
+        if u.is_some_and(|u| !u.is_none()) || free.is_some_and(|f| !f.is_none()) {
+            return Err(raise(
+                "u, free: give either a Dataset or the arrays x and u (with free), not both",
+            ));
+        }
+        return Ok(data.get().inner.clone());
+    }
+    match u {
+        Some(u) if !u.is_none() => Ok(Arc::new(dataset(x, u, free, dt, 0.0)?)),
+        _ => Err(raise("u: missing (the inputs of the trajectories in x)")),
+    }
+}
+
+/// A `(x, u)` or `(x, u, free)` tuple, or a `Dataset`, named `name` in errors.
+pub fn split_arg(obj: &Bound<'_, PyAny>, name: &str, dt: f64) -> PyResult<Arc<Dataset>> {
+    if let Ok(data) = obj.cast::<PyDataset>() {
+        return Ok(data.get().inner.clone());
+    }
+    let parts = obj.cast::<PyTuple>().map_err(|_| {
+        raise(format!(
+            "{name}: expected a Dataset or an (x, u) or (x, u, free) tuple"
+        ))
+    })?;
+    match parts.len() {
+        2 | 3 => {
+            let free = parts.get_item(2).ok();
+            dataset(
+                &parts.get_item(0)?,
+                &parts.get_item(1)?,
+                free.as_ref(),
+                dt,
+                0.0,
+            )
+            .map(Arc::new)
+            .map_err(|e| raise(format!("{name}: {}", e.value(obj.py()))))
+        }
+        n => Err(raise(format!(
+            "{name}: expected an (x, u) or (x, u, free) tuple, got {n} items"
+        ))),
+    }
+}
+
+/// Builds and checks the dataset; errors name `x`, `u` or `free`, and the library names the
+/// trajectory, step and entry at fault.
+fn dataset(
+    x: &Bound<'_, PyAny>,
+    u: &Bound<'_, PyAny>,
+    free: Option<&Bound<'_, PyAny>>,
+    dt: f64,
+    t0: f64,
+) -> PyResult<Dataset> {
+    let xs = trajectories(
+        x,
+        "x",
+        "(L, N+1, p), (N+1, p) or a list of (N_l+1, p) arrays",
+    )?;
+    let us = trajectories(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
+    if xs.len() != us.len() {
+        return Err(raise(format!(
+            "x, u: x holds {} trajectories but u holds {}",
+            xs.len(),
+            us.len()
+        )));
+    }
+    let flags = match free {
+        Some(f) if !f.is_none() => {
+            let flags: Vec<bool> = f
+                .extract()
+                .map_err(|_| raise("free: expected a sequence of bool, one per trajectory"))?;
+            if flags.len() != xs.len() {
+                return Err(raise(format!(
+                    "free: {} flags for {} trajectories",
+                    flags.len(),
+                    xs.len()
+                )));
+            }
+            flags
+        }
+        _ => vec![false; xs.len()],
+    };
+    let parts = xs
+        .into_iter()
+        .zip(us)
+        .zip(flags)
+        .map(|((x, u), f)| (x, u, f));
+    Dataset::from_parts(parts, dt, t0).or_raise_in("data (x, u)")
+}
+
+/// The trajectories of one argument as column-major matrices (one column per time step).
+fn trajectories(obj: &Bound<'_, PyAny>, name: &str, layout: &str) -> PyResult<Vec<DMatrix<f64>>> {
+    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+        let items: Vec<Bound<'_, PyAny>> = obj.try_iter()?.collect::<PyResult<_>>()?;
+        if items.is_empty() {
+            return Err(raise(format!("{name}: an empty list (no trajectories)")));
+        }
+        let numpy = obj.py().import("numpy")?;
+        let ndarray = numpy.getattr("ndarray")?;
+        if items
+            .iter()
+            .all(|item| item.is_instance(&ndarray).unwrap_or(false))
+        {
+            return items
+                .iter()
+                .enumerate()
+                .map(|(l, item)| {
+                    let what = format!("{name}[{l}]");
+                    let array = float_array(item, &what)?;
+                    match *array.shape.as_slice() {
+                        [steps, n] => Ok(matrix_from_rows(array.values(), steps, n)),
+                        _ => Err(raise(format!(
+                            "{what}: expected a 2-D (steps, dimension) array, got shape {}",
+                            array.shape_text()
+                        ))),
+                    }
+                })
+                .collect();
+        }
+    }
+    let array = float_array(obj, name)?;
+    match *array.shape.as_slice() {
+        [0, _, _] => Err(raise(format!(
+            "{name}: no trajectories (shape {})",
+            array.shape_text()
+        ))),
+        [count, steps, n] => Ok((0..count)
+            .map(|l| matrix_from_rows(array.item(l), steps, n))
+            .collect()),
+        [steps, n] => Ok(vec![matrix_from_rows(array.values(), steps, n)]),
+        _ => Err(raise(format!(
+            "{name}: expected {layout}, got shape {}",
+            array.shape_text()
+        ))),
+    }
+}

@@ -1,0 +1,186 @@
+//! The paper's bench from Python: its plants, datasets, baselines, closed loop and the study.
+
+use std::path::PathBuf;
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+
+use ltvkit::progress::NoProgress;
+use ltvkit_cli::{config_file, report};
+use ltvkit_paper::baseline::{baseline, BaselineKind};
+use ltvkit_paper::experiment::{generate_with, Split};
+use ltvkit_paper::study::{quick_config, run_study};
+use ltvkit_paper::tracking::track;
+use ltvkit_paper::{Config, Plant, Scenario};
+
+use crate::arrays::{rows_from_matrix, stack_rows, vector};
+use crate::data::PyDataset;
+use crate::error::{raise, OrRaise};
+use crate::json::{to_json, to_python};
+use crate::model::PyModel;
+
+/// The study's configuration: the defaults, a TOML file (as `ltvkit --config` reads), or a
+/// dict of sections merged over the defaults (`{"plant": {"dt": 0.005}}`).
+fn config_arg(config: Option<&Bound<'_, PyAny>>) -> PyResult<Config> {
+    let Some(config) = config.filter(|c| !c.is_none()) else {
+        return Ok(Config::default());
+    };
+    if config.is_instance_of::<PyDict>() {
+        let value = to_json(config, "config")?;
+        let config: Config =
+            serde_json::from_value(value).map_err(|e| raise(format!("config: {e}")))?;
+        config.validate().or_raise_in("config")?;
+        return Ok(config);
+    }
+    let path: PathBuf = config
+        .extract()
+        .map_err(|_| raise("config: expected None, a dict or the path of a TOML file"))?;
+    config_file::load(&path).or_raise()
+}
+
+fn parse<T: std::str::FromStr>(text: &str, name: &str) -> PyResult<T>
+where
+    T::Err: std::fmt::Display,
+{
+    text.parse().map_err(|e| raise(format!("{name}: {e}")))
+}
+
+/// The default configuration as a dict.
+#[pyfunction]
+pub fn paper_default_config(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
+    to_python(py, &serde_json::to_value(Config::default()).or_raise()?)
+}
+
+/// A dataset split of a scenario, as `ltvkit simulate` writes it.
+#[pyfunction]
+#[pyo3(signature = (scenario, split, *, seed = None, config = None, trajectories = None, free = None))]
+pub fn paper_simulate(
+    py: Python<'_>,
+    scenario: &str,
+    split: &str,
+    seed: Option<u64>,
+    config: Option<&Bound<'_, PyAny>>,
+    trajectories: Option<usize>,
+    free: Option<usize>,
+) -> PyResult<PyDataset> {
+    let (scenario, split): (Scenario, Split) =
+        (parse(scenario, "scenario")?, parse(split, "split")?);
+    let config = config_arg(config)?;
+    let seed = seed.unwrap_or(config.seed);
+    let data = py
+        .detach(|| generate_with(&config, scenario, split, seed, trajectories, free))
+        .or_raise_in(&format!("simulate {scenario} {split}"))?;
+    Ok(PyDataset { inner: data.into() })
+}
+
+/// A plant-derived model: `linearization` (L-LTV) or `nominal-lti`.
+#[pyfunction]
+#[pyo3(signature = (scenario, kind, *, config = None))]
+pub fn paper_baseline(
+    py: Python<'_>,
+    scenario: &str,
+    kind: &str,
+    config: Option<&Bound<'_, PyAny>>,
+) -> PyResult<PyModel> {
+    let (scenario, kind): (Scenario, BaselineKind) =
+        (parse(scenario, "scenario")?, parse(kind, "kind")?);
+    let config = config_arg(config)?;
+    let model = py
+        .detach(|| Plant::new(scenario, &config.plant).and_then(|plant| baseline(&plant, kind)))
+        .or_raise_in(&format!("baseline {scenario} {kind}"))?;
+    Ok(PyModel::new_shared(model))
+}
+
+/// The LQR of the configuration designed on `model`, run on the true plant of `scenario` from
+/// every initial condition, as `ltvkit track` runs it.
+#[pyfunction]
+#[pyo3(signature = (model, scenario, *, seed = None, config = None))]
+pub fn paper_track<'py>(
+    py: Python<'py>,
+    model: PyRef<'py, PyModel>,
+    scenario: &str,
+    seed: Option<u64>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let scenario: Scenario = parse(scenario, "scenario")?;
+    let config = config_arg(config)?;
+    let seed = seed.unwrap_or(config.seed);
+    let model = model.inner.clone();
+    let context = format!("track on {scenario}");
+    let plant = Plant::new(scenario, &config.plant).or_raise_in(&context)?;
+    if model.horizon() > plant.steps() {
+        return Err(raise(format!(
+            "{context}: the model covers {} steps but the plant horizon is {} steps",
+            model.horizon(),
+            plant.steps()
+        )));
+    }
+    let result = py
+        .detach(|| track(&plant, &model, &config.control, seed))
+        .or_raise_in(&context)?;
+    let stats = |s: &ltvkit::metrics::TrackingStats| -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("mean", s.mean)?;
+        d.set_item("std", s.std)?;
+        d.set_item("rmse", s.rmse)?;
+        d.set_item("diverged", !s.rmse.is_finite())?;
+        Ok(d)
+    };
+    let out = PyDict::new(py);
+    out.set_item("stats", stats(&result.stats)?)?;
+    let per_run = result
+        .per_run
+        .iter()
+        .map(&stats)
+        .collect::<PyResult<Vec<_>>>()?;
+    out.set_item("per_run", per_run)?;
+    let n = model.horizon();
+    let x = result.runs.iter().map(|r| r.run.x.clone()).collect();
+    let u = result.runs.iter().map(|r| r.run.u.clone()).collect();
+    out.set_item("x", stack_rows(py, x, (n + 1, model.n_states())))?;
+    out.set_item("u", stack_rows(py, u, (n, model.n_inputs())))?;
+    let errors: Vec<_> = result
+        .runs
+        .iter()
+        .map(|r| vector(py, r.error.clone()))
+        .collect();
+    out.set_item("error", errors)?;
+    out.set_item("reference", rows_from_matrix(py, result.reference))?;
+    Ok(out)
+}
+
+/// The whole study (five plants, every method, LQR tracking), as `ltvkit paper` runs it; with
+/// `out`, the same report directory is written.
+#[pyfunction]
+#[pyo3(signature = (*, out = None, quick = false, seed = None, config = None))]
+pub fn paper_run<'py>(
+    py: Python<'py>,
+    out: Option<PathBuf>,
+    quick: bool,
+    seed: Option<u64>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let mut config = config_arg(config)?;
+    if let Some(seed) = seed {
+        config.seed = seed;
+    }
+    if quick {
+        config = quick_config(&config);
+    }
+    let results = py
+        .detach(|| -> Result<_, String> {
+            let results =
+                run_study(&config, quick, &NoProgress).map_err(|e| format!("paper: {e}"))?;
+            if let Some(out) = &out {
+                report::write_report(&results, out).map_err(|e| format!("paper: {e}"))?;
+            }
+            Ok(results)
+        })
+        .map_err(raise)?;
+    let value = serde_json::to_value(&results).or_raise()?;
+    let tables = to_python(py, &value)?;
+    if let Some(out) = out {
+        tables.set_item("report", PyString::new(py, &out.display().to_string()))?;
+    }
+    Ok(tables)
+}
