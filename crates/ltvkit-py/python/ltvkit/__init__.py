@@ -147,9 +147,12 @@ def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settin
     return _native.fit("tvokid", x, u, free, dt=dt, **settings)
 
 
-def lti(x: Any, u: Any = None, *, dt: float = 1.0) -> Fit:
-    """Time-invariant least squares: one ``(A, B)`` for all steps, repeated over the horizon."""
-    return _native.fit("lti", x, u, dt=dt)
+def lti(x: Any, u: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+    """Time-invariant least squares: one ``(A, B)`` for all steps, repeated over the horizon.
+
+    ``settings``: ``ridge`` (default 0), a weight on ``||C||_F^2``.
+    """
+    return _native.fit("lti", x, u, dt=dt, **settings)
 
 
 def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = None, dt: float = 1.0, **settings: Any) -> Tuned:

@@ -1,0 +1,63 @@
+"""The GIL is released during fits, sweeps, solves and simulations: Python threads run on."""
+
+import sys
+import threading
+import time
+
+import ltvkit
+from conftest import random_system, trajectories
+
+
+def longest_stall(call):
+    """Runs `call` (one native call) in a thread while the main thread loops; returns the
+    call's duration and the longest the loop went without running meanwhile. Holding the
+    GIL, the call would stall the loop for its whole duration."""
+    looping, finished = threading.Event(), threading.Event()
+    span = []
+
+    def work():
+        looping.wait()
+        span.append(time.perf_counter())
+        try:
+            call()
+        finally:
+            span.append(time.perf_counter())
+            finished.set()
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    ticks = [time.perf_counter()]
+    looping.set()
+    while not finished.is_set():
+        ticks.append(time.perf_counter())
+    worker.join()
+    begin, end = span
+    ticks = [t for t in ticks if begin <= t <= end]
+    gaps = [b - a for a, b in zip([begin, *ticks], [*ticks, end])]
+    return end - begin, max(gaps)
+
+
+def test_python_threads_run_while_ltvkit_computes(rng):
+    a, b = random_system(rng, 20_000, 2, 1)
+    short = ltvkit.Dataset(*trajectories(rng, a, b, 4))
+    long = ltvkit.Dataset(rng.standard_normal((4, 400_001, 2)), rng.standard_normal((4, 400_000, 1)))
+    stats = ltvkit.CosmicStats.from_data(long)
+    calls = {
+        "fit": lambda: ltvkit.tv(short, lambda_=1e-3),
+        "tune": lambda: ltvkit.tune("cosmic", short, short),
+        "statistics": lambda: ltvkit.CosmicStats.from_data(long),
+        "solve": lambda: stats.solve(0.1),
+        "simulate": lambda: ltvkit.paper.simulate("nld", "train", trajectories=200),
+        "study": lambda: ltvkit.paper.run(quick=True),
+    }
+    # Thread switches at 0.1 ms instead of 5 ms, so that handing the GIL over between the
+    # threads does not itself count as a long stall.
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-4)
+    try:
+        for name, call in calls.items():
+            duration, stall = longest_stall(call)
+            assert duration > 0.015, f"{name}: {duration:.3f} s is too short to tell"
+            assert stall < 0.5 * duration, f"{name}: the loop stalled {stall:.3f} s of {duration:.3f} s"
+    finally:
+        sys.setswitchinterval(interval)
