@@ -106,7 +106,7 @@ pub fn float_array_nd<'py>(
 /// A time-major `(steps, n)` array (C order) as the `n x steps` column-major matrix the
 /// library stores: the same values in the same order.
 pub fn matrix_from_rows(values: &[f64], steps: usize, n: usize) -> DMatrix<f64> {
-    DMatrix::from_column_slice(n, steps, values)
+    DMatrix::from_vec(n, steps, values.to_vec())
 }
 
 /// An `n x steps` column-major matrix as the time-major `(steps, n)` array.

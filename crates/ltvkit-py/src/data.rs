@@ -7,12 +7,14 @@ use std::sync::Arc;
 use nalgebra::DMatrix;
 use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
+use rayon::prelude::*;
 
 use ltvkit::Dataset;
 use ltvkit_cli::io;
 
-use crate::arrays::{float_array, matrix_from_rows, rows_from_matrix, stack_rows};
+use crate::arrays::{float_array, matrix_from_rows, rows_from_matrix, stack_rows, FloatArray};
 use crate::error::{raise, OrRaise};
+use crate::threads::compute;
 
 /// Trajectory data: the input of every method.
 ///
@@ -108,7 +110,7 @@ impl PyDataset {
     /// Writes the dataset as .npz or .csv (by extension), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let data = self.inner.clone();
-        py.detach(|| io::write_dataset(&path, &data)).or_raise()
+        compute(py, || io::write_dataset(&path, &data)).or_raise()
     }
 
     fn __repr__(&self) -> String {
@@ -147,7 +149,7 @@ impl PyDataset {
 /// Reads a dataset file (.npz or .csv), as the command line writes them.
 #[pyfunction]
 pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
-    let data = py.detach(|| io::read_dataset(&path)).or_raise()?;
+    let data = compute(py, || io::read_dataset(&path)).or_raise()?;
     Ok(PyDataset {
         inner: Arc::new(data),
     })
@@ -205,7 +207,8 @@ pub fn split_arg(obj: &Bound<'_, PyAny>, name: &str, dt: f64) -> PyResult<Arc<Da
 }
 
 /// Builds and checks the dataset; errors name `x`, `u` or `free`, and the library names the
-/// trajectory, step and entry at fault.
+/// trajectory, step and entry at fault. The copy into the library's storage and the checks run
+/// with the GIL released, in parallel over trajectories.
 fn dataset(
     x: &Bound<'_, PyAny>,
     u: &Bound<'_, PyAny>,
@@ -213,12 +216,13 @@ fn dataset(
     dt: f64,
     t0: f64,
 ) -> PyResult<Dataset> {
-    let xs = trajectories(
+    let xs = Trajectories::read(
         x,
         "x",
         "(L, N+1, p), (N+1, p) or a list of (N_l+1, p) arrays",
     )?;
-    let us = trajectories(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
+    let us = Trajectories::read(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
+    let (xs, us) = (xs.blocks(), us.blocks());
     if xs.len() != us.len() {
         return Err(raise(format!(
             "x, u: x holds {} trajectories but u holds {}",
@@ -242,57 +246,108 @@ fn dataset(
         }
         _ => vec![false; xs.len()],
     };
-    let parts = xs
-        .into_iter()
-        .zip(us)
-        .zip(flags)
-        .map(|((x, u), f)| (x, u, f));
-    Dataset::from_parts(parts, dt, t0).or_raise_in("data (x, u)")
+    compute(x.py(), || {
+        let parts: Vec<_> = xs
+            .par_iter()
+            .zip(&us)
+            .zip(&flags)
+            .map(|((x, u), &free)| (x.matrix(), u.matrix(), free))
+            .collect();
+        Dataset::from_parts(parts, dt, t0)
+    })
+    .or_raise_in("data (x, u)")
 }
 
-/// The trajectories of one argument as column-major matrices (one column per time step).
-fn trajectories(obj: &Bound<'_, PyAny>, name: &str, layout: &str) -> PyResult<Vec<DMatrix<f64>>> {
-    if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
-        let items: Vec<Bound<'_, PyAny>> = obj.try_iter()?.collect::<PyResult<_>>()?;
-        if items.is_empty() {
-            return Err(raise(format!("{name}: an empty list (no trajectories)")));
-        }
-        let numpy = obj.py().import("numpy")?;
-        let ndarray = numpy.getattr("ndarray")?;
-        if items
-            .iter()
-            .all(|item| item.is_instance(&ndarray).unwrap_or(false))
-        {
-            return items
+/// One trajectory's values in an array read from Python: `steps` rows of `n`, time first.
+struct Block<'a> {
+    values: &'a [f64],
+    steps: usize,
+    n: usize,
+}
+
+impl Block<'_> {
+    fn matrix(&self) -> DMatrix<f64> {
+        matrix_from_rows(self.values, self.steps, self.n)
+    }
+}
+
+/// The arrays of one argument (one 3-D or 2-D array, or a list of 2-D arrays), held while
+/// their values are copied.
+struct Trajectories<'py> {
+    arrays: Vec<FloatArray<'py>>,
+    /// A 3-D array holds one trajectory per item; a 2-D array is one trajectory.
+    stacked: bool,
+}
+
+impl<'py> Trajectories<'py> {
+    fn read(obj: &Bound<'py, PyAny>, name: &str, layout: &str) -> PyResult<Self> {
+        if obj.is_instance_of::<PyList>() || obj.is_instance_of::<PyTuple>() {
+            let items: Vec<Bound<'py, PyAny>> = obj.try_iter()?.collect::<PyResult<_>>()?;
+            if items.is_empty() {
+                return Err(raise(format!("{name}: an empty list (no trajectories)")));
+            }
+            let ndarray = obj.py().import("numpy")?.getattr("ndarray")?;
+            if items
                 .iter()
-                .enumerate()
-                .map(|(l, item)| {
-                    let what = format!("{name}[{l}]");
-                    let array = float_array(item, &what)?;
-                    match *array.shape.as_slice() {
-                        [steps, n] => Ok(matrix_from_rows(array.values(), steps, n)),
-                        _ => Err(raise(format!(
-                            "{what}: expected a 2-D (steps, dimension) array, got shape {}",
-                            array.shape_text()
-                        ))),
-                    }
+                .all(|item| item.is_instance(&ndarray).unwrap_or(false))
+            {
+                let arrays = items
+                    .iter()
+                    .enumerate()
+                    .map(|(l, item)| {
+                        let what = format!("{name}[{l}]");
+                        let array = float_array(item, &what)?;
+                        if array.ndim() != 2 {
+                            return Err(raise(format!(
+                                "{what}: expected a 2-D (steps, dimension) array, got shape {}",
+                                array.shape_text()
+                            )));
+                        }
+                        Ok(array)
+                    })
+                    .collect::<PyResult<_>>()?;
+                return Ok(Trajectories {
+                    arrays,
+                    stacked: false,
+                });
+            }
+        }
+        let array = float_array(obj, name)?;
+        match *array.shape.as_slice() {
+            [0, _, _] => Err(raise(format!(
+                "{name}: no trajectories (shape {})",
+                array.shape_text()
+            ))),
+            [_, _, _] | [_, _] => Ok(Trajectories {
+                stacked: array.ndim() == 3,
+                arrays: vec![array],
+            }),
+            _ => Err(raise(format!(
+                "{name}: expected {layout}, got shape {}",
+                array.shape_text()
+            ))),
+        }
+    }
+
+    fn blocks(&self) -> Vec<Block<'_>> {
+        if self.stacked {
+            let array = &self.arrays[0];
+            let (steps, n) = (array.shape[1], array.shape[2]);
+            return (0..array.shape[0])
+                .map(|l| Block {
+                    values: array.item(l),
+                    steps,
+                    n,
                 })
                 .collect();
         }
-    }
-    let array = float_array(obj, name)?;
-    match *array.shape.as_slice() {
-        [0, _, _] => Err(raise(format!(
-            "{name}: no trajectories (shape {})",
-            array.shape_text()
-        ))),
-        [count, steps, n] => Ok((0..count)
-            .map(|l| matrix_from_rows(array.item(l), steps, n))
-            .collect()),
-        [steps, n] => Ok(vec![matrix_from_rows(array.values(), steps, n)]),
-        _ => Err(raise(format!(
-            "{name}: expected {layout}, got shape {}",
-            array.shape_text()
-        ))),
+        self.arrays
+            .iter()
+            .map(|array| Block {
+                values: array.values(),
+                steps: array.shape[0],
+                n: array.shape[1],
+            })
+            .collect()
     }
 }

@@ -11,6 +11,7 @@ use crate::data::{data_arg, split_arg};
 use crate::error::OrRaise;
 use crate::json::{settings, to_json, to_python};
 use crate::model::PyModel;
+use crate::threads::compute;
 
 /// A fitted model with what the method reports of the fit.
 ///
@@ -110,7 +111,7 @@ pub fn fit(
     let entry = registry.get(method).or_raise()?;
     let params = settings(params)?;
     let data = data_arg(x, u, free, dt)?;
-    let summary = py.detach(|| entry.fit(&params, &data)).or_raise()?;
+    let summary = compute(py, || entry.fit(&params, &data)).or_raise()?;
     PyFit::new(py, method, summary)
 }
 
@@ -136,9 +137,7 @@ pub fn tune(
     };
     let train = split_arg(train, "train", dt)?;
     let validation = split_arg(validation, "validation", dt)?;
-    let tuned = py
-        .detach(|| entry.tune(&params, &grid, &train, &validation))
-        .or_raise()?;
+    let tuned = compute(py, || entry.tune(&params, &grid, &train, &validation)).or_raise()?;
     let points = tuned
         .points
         .iter()

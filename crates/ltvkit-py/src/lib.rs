@@ -13,8 +13,15 @@ mod lqr;
 mod model;
 mod paper;
 mod stats;
+mod threads;
 
 use pyo3::prelude::*;
+
+/// Large buffers (trajectories, statistics, models) come and go with every call: mimalloc
+/// keeps freed memory for the next call instead of returning it to the system, which would
+/// fault every page in again.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -16,6 +16,7 @@ use crate::arrays::{
 };
 use crate::error::{raise, OrRaise};
 use crate::model::PyModel;
+use crate::threads::compute;
 
 /// A designed LQR: ``u(k) = -K(k) x(k) + f(k)`` minimizes
 /// ``1/2 (x_N - r_N)' Qf (x_N - r_N) + 1/2 sum_k (x_k - r_k)' Q (x_k - r_k) + u_k' R u_k``.
@@ -96,9 +97,7 @@ impl PyLqr {
         let x0 = float_array_nd(x0, "x0", 1, "(p,)")?.values().to_vec();
         let system = system.map_or_else(|| self.model.clone(), |m| m.inner.clone());
         let lqr = self.inner.clone();
-        let run = py
-            .detach(|| simulate(&lqr, system.as_ref(), &x0))
-            .or_raise_in("rollout")?;
+        let run = compute(py, || simulate(&lqr, system.as_ref(), &x0)).or_raise_in("rollout")?;
         PyTuple::new(
             py,
             [
@@ -175,9 +174,7 @@ pub fn lqr(
         }
         _ => DMatrix::zeros(p, n + 1),
     };
-    let designed = py
-        .detach(|| design(&model, &weights, &reference))
-        .or_raise()?;
+    let designed = compute(py, || design(&model, &weights, &reference)).or_raise()?;
     Ok(PyLqr {
         inner: Arc::new(designed),
         model,

@@ -14,6 +14,7 @@ use ltvkit_cli::io;
 use crate::arrays::{float_array, float_array_nd, matrix_from_rows, stack, stack_rows, vector};
 use crate::data::data_arg;
 use crate::error::{raise, OrRaise};
+use crate::threads::compute;
 
 /// A discrete linear time-varying model ``x(k+1) = A(k) x(k) + B(k) u(k)``.
 ///
@@ -169,13 +170,12 @@ impl PyModel {
             })
             .collect();
         let model = self.inner.clone();
-        let states = py
-            .detach(|| {
-                runs.iter()
-                    .map(|(x0, u)| model.rollout(x0.as_view(), u))
-                    .collect::<ltvkit::Result<Vec<_>>>()
-            })
-            .or_raise()?;
+        let states = compute(py, || {
+            runs.iter()
+                .map(|(x0, u)| model.rollout(x0.as_view(), u))
+                .collect::<ltvkit::Result<Vec<_>>>()
+        })
+        .or_raise()?;
         let out = stack_rows(py, states, (steps + 1, p));
         if batched {
             Ok(out.into_any())
@@ -204,7 +204,7 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let data = data_arg(x, u, None, self.inner.dt())?;
         let model = self.inner.clone();
-        let loss = py.detach(|| prediction_loss(&model, &data)).or_raise()?;
+        let loss = compute(py, || prediction_loss(&model, &data)).or_raise()?;
         let per_trajectory = loss
             .per_trajectory
             .into_iter()
@@ -216,7 +216,7 @@ impl PyModel {
     /// Writes the model as .npz (arrays a, b, dt), the command line's format, atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let model = self.inner.clone();
-        py.detach(|| io::write_model(&path, &model)).or_raise()
+        compute(py, || io::write_model(&path, &model)).or_raise()
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
@@ -240,6 +240,6 @@ impl PyModel {
 /// Reads a model file (.npz with arrays a, b, dt), as the command line writes them.
 #[pyfunction]
 pub fn load_model(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
-    let model = py.detach(|| io::read_model(&path)).or_raise()?;
+    let model = compute(py, || io::read_model(&path)).or_raise()?;
     Ok(PyModel::new_shared(model))
 }

@@ -18,6 +18,7 @@ use crate::data::PyDataset;
 use crate::error::{raise, OrRaise};
 use crate::json::{to_json, to_python};
 use crate::model::PyModel;
+use crate::threads::compute;
 
 /// The study's configuration: the defaults, a TOML file (as `ltvkit --config` reads), or a
 /// dict of sections merged over the defaults (`{"plant": {"dt": 0.005}}`).
@@ -67,9 +68,10 @@ pub fn paper_simulate(
         (parse(scenario, "scenario")?, parse(split, "split")?);
     let config = config_arg(config)?;
     let seed = seed.unwrap_or(config.seed);
-    let data = py
-        .detach(|| generate_with(&config, scenario, split, seed, trajectories, free))
-        .or_raise_in(&format!("simulate {scenario} {split}"))?;
+    let data = compute(py, || {
+        generate_with(&config, scenario, split, seed, trajectories, free)
+    })
+    .or_raise_in(&format!("simulate {scenario} {split}"))?;
     Ok(PyDataset { inner: data.into() })
 }
 
@@ -85,9 +87,10 @@ pub fn paper_baseline(
     let (scenario, kind): (Scenario, BaselineKind) =
         (parse(scenario, "scenario")?, parse(kind, "kind")?);
     let config = config_arg(config)?;
-    let model = py
-        .detach(|| Plant::new(scenario, &config.plant).and_then(|plant| baseline(&plant, kind)))
-        .or_raise_in(&format!("baseline {scenario} {kind}"))?;
+    let model = compute(py, || {
+        Plant::new(scenario, &config.plant).and_then(|plant| baseline(&plant, kind))
+    })
+    .or_raise_in(&format!("baseline {scenario} {kind}"))?;
     Ok(PyModel::new_shared(model))
 }
 
@@ -115,9 +118,8 @@ pub fn paper_track<'py>(
             plant.steps()
         )));
     }
-    let result = py
-        .detach(|| track(&plant, &model, &config.control, seed))
-        .or_raise_in(&context)?;
+    let result =
+        compute(py, || track(&plant, &model, &config.control, seed)).or_raise_in(&context)?;
     let stats = |s: &ltvkit::metrics::TrackingStats| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("mean", s.mean)?;
@@ -167,16 +169,14 @@ pub fn paper_run<'py>(
     if quick {
         config = quick_config(&config);
     }
-    let results = py
-        .detach(|| -> Result<_, String> {
-            let results =
-                run_study(&config, quick, &NoProgress).map_err(|e| format!("paper: {e}"))?;
-            if let Some(out) = &out {
-                report::write_report(&results, out).map_err(|e| format!("paper: {e}"))?;
-            }
-            Ok(results)
-        })
-        .map_err(raise)?;
+    let results = compute(py, || -> Result<_, String> {
+        let results = run_study(&config, quick, &NoProgress).map_err(|e| format!("paper: {e}"))?;
+        if let Some(out) = &out {
+            report::write_report(&results, out).map_err(|e| format!("paper: {e}"))?;
+        }
+        Ok(results)
+    })
+    .map_err(raise)?;
     let value = serde_json::to_value(&results).or_raise()?;
     let tables = to_python(py, &value)?;
     if let Some(out) = out {

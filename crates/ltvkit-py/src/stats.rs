@@ -11,6 +11,7 @@ use crate::data::data_arg;
 use crate::error::{raise, OrRaise};
 use crate::fit::PyFit;
 use crate::json::to_json;
+use crate::threads::compute;
 
 /// The sufficient statistics of COSMIC's least squares, per step: they add across
 /// trajectories, so shards of a dataset can be reduced on different workers, merged, and
@@ -39,7 +40,7 @@ impl PyCosmicStats {
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let data = data_arg(x, u, None, 1.0)?;
-        let inner = py.detach(|| CosmicStats::from_dataset(&data)).or_raise()?;
+        let inner = compute(py, || CosmicStats::from_dataset(&data)).or_raise()?;
         Ok(PyCosmicStats { inner })
     }
 
@@ -53,15 +54,14 @@ impl PyCosmicStats {
     ) -> PyResult<()> {
         let data = data_arg(x, u, None, 1.0)?;
         let stats = &mut self.inner;
-        py.detach(|| stats.accumulate_chunk(data.trajectories()))
-            .or_raise()
+        compute(py, || stats.accumulate_chunk(data.trajectories())).or_raise()
     }
 
     /// Adds the statistics of another shard (same states and inputs).
     fn merge(&mut self, py: Python<'_>, other: PyRef<'_, PyCosmicStats>) -> PyResult<()> {
         let stats = &mut self.inner;
         let other = &other.inner;
-        py.detach(|| stats.merge(other)).or_raise()
+        compute(py, || stats.merge(other)).or_raise()
     }
 
     /// The COSMIC fit for the smoothness weight ``lambda_`` (a float, or ``N-1`` per-step
@@ -82,9 +82,7 @@ impl PyCosmicStats {
         };
         let method = params.check().or_raise()?;
         let stats = &self.inner;
-        let fit = py
-            .detach(|| stats.solve(&method.params().lambda, dt))
-            .or_raise()?;
+        let fit = compute(py, || stats.solve(&method.params().lambda, dt)).or_raise()?;
         PyFit::new(py, "cosmic", FitSummary::of::<Cosmic>(&params, fit))
     }
 
