@@ -17,6 +17,12 @@ mod threads;
 
 use pyo3::prelude::*;
 
+/// Large buffers (trajectories, statistics, models) come and go with every call: mimalloc
+/// keeps freed memory for the next call instead of returning it to the system, which would
+/// fault every page in again.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("LtvkitError", m.py().get_type::<error::LtvkitError>())?;
