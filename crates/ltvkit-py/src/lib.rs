@@ -17,9 +17,10 @@ mod threads;
 
 use pyo3::prelude::*;
 
-/// Large buffers (trajectories, statistics, models) come and go with every call: mimalloc
-/// keeps freed memory for the next call instead of returning it to the system, which would
-/// fault every page in again.
+/// Large buffers (trajectories, statistics, models) come and go with every call. The system
+/// allocator maps and unmaps them each time, and unmapping stops every other thread of the
+/// process to flush its address translations, so Python threads fitting at once slowed each
+/// other down; mimalloc keeps freed memory for the next call.
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
