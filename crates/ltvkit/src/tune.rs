@@ -131,6 +131,12 @@ impl<P, D> Tuned<P, D> {
     }
 }
 
+/// The points of `grid` around `base` ([`Method::grid`]) once [`Method::check_grid`] accepts it.
+pub fn expand<M: Method>(base: &M::Params, grid: &M::Grid) -> Result<Vec<M::Params>> {
+    M::check_grid(grid)?;
+    Ok(M::grid(base, grid))
+}
+
 /// Fits `grid` on `train` with the method's own [`Method::fit_grid`], scores every model with
 /// [`prediction_loss`] on `validation` (in parallel), and chooses the smallest mean loss.
 /// Fails if the grid is empty or no point gives a finite loss; the error then names each

@@ -21,7 +21,7 @@ use ltvkit::identify::{
 use ltvkit::metrics::{position_residuals, prediction_loss};
 use ltvkit::model::LtvModel;
 use ltvkit::progress::Progress;
-use ltvkit::tune::{tune, Tuned};
+use ltvkit::tune::{expand, tune, Tuned};
 
 use super::results::*;
 
@@ -206,7 +206,11 @@ fn tune_on<M: Method>(
     train: &Dataset,
     validation: &Dataset,
 ) -> Result<Tuned<M::Params, M::Diagnostics>> {
-    tune::<M>(&M::grid(&M::Params::default(), grid), train, validation)
+    tune::<M>(
+        &expand::<M>(&M::Params::default(), grid)?,
+        train,
+        validation,
+    )
 }
 
 /// The chosen model and the tuning record of every grid point.

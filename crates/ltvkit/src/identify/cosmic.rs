@@ -54,6 +54,31 @@ mod bytes;
 /// scaled regressors have a singular-value ratio below 1e-6.
 pub const SPAN_RTOL: f64 = 1e-12;
 
+/// The most values (`N d (d + p)`: every `S_k` and `Θ_k`) statistics may hold: 2^31 values are
+/// 16 GiB, which a machine must hold in memory besides the data.
+pub const MAX_STATS_VALUES: usize = 1 << 31;
+
+/// `InvalidParameter` unless statistics of `horizon` steps of `p` states and `q` inputs fit
+/// within [`MAX_STATS_VALUES`]: checked before anything is allocated, so that absurd sizes are
+/// an error rather than an allocation failure.
+fn check_size(horizon: usize, p: usize, q: usize) -> Result<()> {
+    let d = p.saturating_add(q);
+    let values = d
+        .checked_add(p)
+        .and_then(|w| w.checked_mul(d))
+        .and_then(|block| block.checked_mul(horizon));
+    match values {
+        Some(v) if v <= MAX_STATS_VALUES => Ok(()),
+        _ => Err(Error::param(
+            "data size",
+            format!(
+                "COSMIC statistics of {horizon} steps with {p} states and {q} inputs need \
+                 N (p+q)(2p+q) values, more than the limit of {MAX_STATS_VALUES}"
+            ),
+        )),
+    }
+}
+
 /// Steps per parallel task when accumulating statistics.
 const STEP_CHUNK: usize = 2048;
 
@@ -187,6 +212,7 @@ impl CosmicStats {
             self.check_trajectory(l, t)?;
         }
         let longest = trajectories.iter().map(Trajectory::len).max().unwrap_or(0);
+        check_size(longest.max(self.horizon), self.p, self.q)?;
         let filled = self.horizon;
         self.grow(longest);
         let (p, d) = (self.p, self.d());
@@ -227,11 +253,16 @@ impl CosmicStats {
                 format!("({}, {})", other.p, other.q),
             ));
         }
+        let trajectories = self
+            .trajectories
+            .checked_add(other.trajectories)
+            .ok_or_else(|| {
+                Error::param("merged COSMIC statistics", "too many trajectories to count")
+            })?;
         if self.horizon == 0 {
             // A copy writes fresh memory once; adding into it would read zero pages first.
-            let trajectories = self.trajectories;
             *self = other.clone();
-            self.trajectories += trajectories;
+            self.trajectories = trajectories;
             return Ok(());
         }
         self.grow(other.horizon);
@@ -241,7 +272,7 @@ impl CosmicStats {
         for (a, b) in self.count.iter_mut().zip(&other.count) {
             *a += b;
         }
-        self.trajectories += other.trajectories;
+        self.trajectories = trajectories;
         self.pooled = Derived::default();
         Ok(())
     }
@@ -714,6 +745,7 @@ impl Method for Cosmic {
     /// statistics path, whose accumulation is parallel over chunks of steps.
     fn fit(&self, data: &Dataset) -> Result<Fit<CosmicDiagnostics>> {
         let lambda = &self.params.lambda;
+        check_size(data.horizon(), data.n_states(), data.n_inputs())?;
         let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
             fit_streamed(data, lambda)?
         } else {
@@ -730,6 +762,10 @@ impl Method for Cosmic {
             Lambda::Scalar(l) => format!("lambda={l:.0e}"),
             Lambda::PerStep(_) => "lambda=per-step".to_string(),
         }
+    }
+
+    fn check_grid(grid: &CosmicGrid) -> Result<()> {
+        grid.lambda.validate("lambda")
     }
 
     fn grid(_base: &CosmicParams, grid: &CosmicGrid) -> Vec<CosmicParams> {

@@ -66,8 +66,16 @@ pub trait Method: Sized + Sync {
     /// The tuned hyperparameters in the short form the reports print, e.g. `lambda=3e-2`.
     fn describe(params: &Self::Params) -> String;
 
-    /// The points of `grid`: `base` with the swept values put in.
+    /// The points of `grid`: `base` with the swept values put in. Callers with a grid from
+    /// outside use [`crate::tune::expand`], which checks it first.
     fn grid(base: &Self::Params, grid: &Self::Grid) -> Vec<Self::Params>;
+
+    /// Checks a grid before [`Method::grid`] expands it: bounds, and at most
+    /// [`crate::tune::MAX_GRID_POINTS`] points. The default accepts every grid, right for grids
+    /// that list their values (a list is as long as its input).
+    fn check_grid(_grid: &Self::Grid) -> Result<()> {
+        Ok(())
+    }
 
     /// Fits every point of a grid on `data`, results in grid order. The default fits each point
     /// on its own, in parallel; methods override it to share work between points.

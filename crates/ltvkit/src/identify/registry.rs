@@ -12,7 +12,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::{cosmic, lti, tv, tvera, tvokid, Fit, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::tune;
+use crate::tune::{expand, tune};
 
 /// A fit as a front end reports it.
 #[derive(Debug, Clone, PartialEq)]
@@ -130,7 +130,7 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         let base: M::Params = from_json(params, "hyperparameters")?;
         base.check()?;
         let grid: M::Grid = from_json(grid, "tuning grid")?;
-        let tuned = tune::<M>(&M::grid(&base, &grid), train, validation)?;
+        let tuned = tune::<M>(&expand::<M>(&base, &grid)?, train, validation)?;
         let best = tuned.best;
         let points = tuned
             .points

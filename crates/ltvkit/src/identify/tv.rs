@@ -327,6 +327,10 @@ impl Method for Tv {
         s
     }
 
+    fn check_grid(grid: &TvGrid) -> Result<()> {
+        grid.lambda.validate("lambda")
+    }
+
     fn grid(base: &TvParams, grid: &TvGrid) -> Vec<TvParams> {
         grid.lambda
             .values()

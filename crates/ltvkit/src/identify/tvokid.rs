@@ -25,6 +25,7 @@ use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
 use crate::identify::{Fit, Method, Params};
+use crate::tune::MAX_GRID_POINTS;
 
 /// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
 /// the paper's five plants: observer order 2 with Hankel sizes p = q = 20.
@@ -379,6 +380,22 @@ impl Method for Tvokid {
     }
 
     /// Sizes outer, observer orders inner.
+    fn check_grid(grid: &TvokidGrid) -> Result<()> {
+        let points = grid.sizes.len().saturating_mul(grid.observer_order.len());
+        if points > MAX_GRID_POINTS {
+            return Err(Error::param(
+                "tuning grid",
+                format!(
+                    "{} sizes x {} observer orders = {points} points, more than the limit of \
+                     {MAX_GRID_POINTS}",
+                    grid.sizes.len(),
+                    grid.observer_order.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     fn grid(base: &TvokidParams, grid: &TvokidGrid) -> Vec<TvokidParams> {
         grid.sizes
             .iter()
