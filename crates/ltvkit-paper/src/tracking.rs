@@ -128,6 +128,18 @@ pub fn track(
         ));
     }
     config.validate()?;
+    if model.horizon() > plant.steps() {
+        return Err(Error::shape(
+            "model horizon",
+            format!(
+                "at most the plant's {} steps ({} s at dt = {} s)",
+                plant.steps(),
+                plant.steps() as f64 * plant.dt(),
+                plant.dt()
+            ),
+            format!("the model covers {} steps", model.horizon()),
+        ));
+    }
     if model.n_states() != 2 {
         return Err(Error::shape(
             "model states",

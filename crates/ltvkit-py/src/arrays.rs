@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::error::raise;
+use crate::threads::compute;
 
 /// An array of floats read from `obj`: float64 in C order, borrowed from Python.
 pub struct FloatArray<'py> {
@@ -118,22 +119,35 @@ pub fn rows_from_matrix<'py>(py: Python<'py>, m: DMatrix<f64>) -> Bound<'py, PyA
         .into_pyarray(py)
 }
 
-/// Blocks `0..count` as a `(count, rows, cols)` array, each block in row-major order.
+/// Blocks `0..count` as a `(count, rows, cols)` array, each block in row-major order (copied
+/// with the GIL released).
 pub fn stack<'py, 'm>(
     py: Python<'py>,
     count: usize,
     (rows, cols): (usize, usize),
-    block: impl Fn(usize) -> DMatrixView<'m, f64>,
+    block: impl Fn(usize) -> DMatrixView<'m, f64> + Sync,
 ) -> Bound<'py, PyArray3<f64>> {
-    let mut values = Vec::with_capacity(count * rows * cols);
-    for k in 0..count {
-        let m = block(k);
-        for i in 0..rows {
-            values.extend((0..cols).map(|j| m[(i, j)]));
+    let values = compute(py, || {
+        let mut values = Vec::with_capacity(count * rows * cols);
+        for k in 0..count {
+            let m = block(k);
+            for i in 0..rows {
+                values.extend((0..cols).map(|j| m[(i, j)]));
+            }
         }
-    }
-    Array3::from_shape_vec((count, rows, cols), values)
-        .expect("the shape holds the blocks' values")
+        values
+    });
+    array3(py, (count, rows, cols), values)
+}
+
+/// `values` in C order as a `shape` array.
+pub fn array3<'py>(
+    py: Python<'py>,
+    shape: (usize, usize, usize),
+    values: Vec<f64>,
+) -> Bound<'py, PyArray3<f64>> {
+    Array3::from_shape_vec(shape, values)
+        .expect("the shape holds the values")
         .into_pyarray(py)
 }
 

@@ -113,6 +113,15 @@ impl PyDataset {
         compute(py, || io::write_dataset(&path, &data)).or_raise()
     }
 
+    /// Pickled as its arrays and flags (exact: the conversions copy values).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let data = slf.get();
+        let rebuild = py.import("ltvkit._native")?.getattr("dataset_from_parts")?;
+        let args =
+            (data.x(py)?, data.u(py)?, data.dt(), data.t0(), data.free()).into_pyobject(py)?;
+        PyTuple::new(py, [rebuild, args.into_any()])
+    }
+
     fn __repr__(&self) -> String {
         let d = &self.inner;
         format!(
@@ -146,6 +155,18 @@ impl PyDataset {
     }
 }
 
+/// Rebuilds a dataset from its parts (the pickle constructor).
+#[pyfunction]
+pub fn dataset_from_parts(
+    x: &Bound<'_, PyAny>,
+    u: &Bound<'_, PyAny>,
+    dt: f64,
+    t0: f64,
+    free: &Bound<'_, PyAny>,
+) -> PyResult<PyDataset> {
+    PyDataset::new(x, u, dt, t0, Some(free))
+}
+
 /// Reads a dataset file (.npz or .csv), as the command line writes them.
 #[pyfunction]
 pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
@@ -155,13 +176,13 @@ pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
     })
 }
 
-/// The data argument of a method: a `Dataset` (then `u` and `free` must be absent), or `x`
-/// and `u` arrays.
+/// The data argument of a method: a `Dataset` (then `u`, `free` and `dt` must be absent: it
+/// has its own), or `x` and `u` arrays sampled at `dt` (default 1).
 pub fn data_arg(
     x: &Bound<'_, PyAny>,
     u: Option<&Bound<'_, PyAny>>,
     free: Option<&Bound<'_, PyAny>>,
-    dt: f64,
+    dt: Option<f64>,
 ) -> PyResult<Arc<Dataset>> {
     if let Ok(data) = x.cast::<PyDataset>() {
         if u.is_some_and(|u| !u.is_none()) || free.is_some_and(|f| !f.is_none()) {
@@ -169,18 +190,34 @@ pub fn data_arg(
                 "u, free: give either a Dataset or the arrays x and u (with free), not both",
             ));
         }
-        return Ok(data.get().inner.clone());
+        return dataset_as_is(data, dt, "x");
     }
     match u {
-        Some(u) if !u.is_none() => Ok(Arc::new(dataset(x, u, free, dt, 0.0)?)),
+        Some(u) if !u.is_none() => Ok(Arc::new(dataset(x, u, free, dt.unwrap_or(1.0), 0.0)?)),
         _ => Err(raise("u: missing (the inputs of the trajectories in x)")),
     }
 }
 
+/// A `Dataset` argument's data; a `dt` beside it is refused rather than ignored.
+fn dataset_as_is(
+    data: &Bound<'_, PyDataset>,
+    dt: Option<f64>,
+    name: &str,
+) -> PyResult<Arc<Dataset>> {
+    let inner = &data.get().inner;
+    match dt {
+        Some(dt) if dt != inner.dt() => Err(raise(format!(
+            "dt: {name} is a Dataset sampled at dt = {}; its dt is not replaced by dt = {dt}",
+            inner.dt()
+        ))),
+        _ => Ok(inner.clone()),
+    }
+}
+
 /// A `(x, u)` or `(x, u, free)` tuple, or a `Dataset`, named `name` in errors.
-pub fn split_arg(obj: &Bound<'_, PyAny>, name: &str, dt: f64) -> PyResult<Arc<Dataset>> {
+pub fn split_arg(obj: &Bound<'_, PyAny>, name: &str, dt: Option<f64>) -> PyResult<Arc<Dataset>> {
     if let Ok(data) = obj.cast::<PyDataset>() {
-        return Ok(data.get().inner.clone());
+        return dataset_as_is(data, dt, name);
     }
     let parts = obj.cast::<PyTuple>().map_err(|_| {
         raise(format!(
@@ -194,7 +231,7 @@ pub fn split_arg(obj: &Bound<'_, PyAny>, name: &str, dt: f64) -> PyResult<Arc<Da
                 &parts.get_item(0)?,
                 &parts.get_item(1)?,
                 free.as_ref(),
-                dt,
+                dt.unwrap_or(1.0),
                 0.0,
             )
             .map(Arc::new)

@@ -97,14 +97,14 @@ impl PyTuned {
 /// Fits `method` on the data with the keyword settings (the Python functions `cosmic`, `tv`,
 /// ... call this).
 #[pyfunction]
-#[pyo3(signature = (method, x, u = None, free = None, *, dt = 1.0, **params))]
+#[pyo3(signature = (method, x, u = None, free = None, *, dt = None, **params))]
 pub fn fit(
     py: Python<'_>,
     method: &str,
     x: &Bound<'_, PyAny>,
     u: Option<&Bound<'_, PyAny>>,
     free: Option<&Bound<'_, PyAny>>,
-    dt: f64,
+    dt: Option<f64>,
     params: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyFit> {
     let registry = Registry::builtin();
@@ -118,14 +118,14 @@ pub fn fit(
 /// Tunes `method` on `train`, scoring each grid point on `validation`, with the same code the
 /// paper's study and `identify --tune` use.
 #[pyfunction]
-#[pyo3(signature = (method, train, validation, *, grid = None, dt = 1.0, **params))]
+#[pyo3(signature = (method, train, validation, *, grid = None, dt = None, **params))]
 pub fn tune(
     py: Python<'_>,
     method: &str,
     train: &Bound<'_, PyAny>,
     validation: &Bound<'_, PyAny>,
     grid: Option<&Bound<'_, PyAny>>,
-    dt: f64,
+    dt: Option<f64>,
     params: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyTuned> {
     let registry = Registry::builtin();

@@ -9,8 +9,20 @@ use serde_json::{Map, Number, Value};
 
 use crate::error::raise;
 
+/// How deep lists and dicts may nest: deeper than any parameter, grid or configuration.
+const MAX_DEPTH: usize = 32;
+
 /// `obj` as JSON; `name` (the keyword argument, e.g. `lambda_`) names it in errors.
 pub fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Value> {
+    nested(obj, name, 0)
+}
+
+fn nested(obj: &Bound<'_, PyAny>, name: &str, depth: usize) -> PyResult<Value> {
+    if depth > MAX_DEPTH {
+        return Err(raise(format!(
+            "{name}: nested more than {MAX_DEPTH} levels deep"
+        )));
+    }
     if obj.is_none() {
         return Ok(Value::Null);
     }
@@ -35,7 +47,7 @@ pub fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Value> {
                     key.repr().map_or("?".into(), |r| r.to_string())
                 ))
             })?;
-            let value = to_json(&value, &format!("{name}.{key}"))?;
+            let value = nested(&value, &format!("{name}.{key}"), depth + 1)?;
             map.insert(key, value);
         }
         return Ok(Value::Object(map));
@@ -44,7 +56,7 @@ pub fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Value> {
         let items = obj
             .try_iter()?
             .enumerate()
-            .map(|(i, item)| to_json(&item?, &format!("{name}[{i}]")))
+            .map(|(i, item)| nested(&item?, &format!("{name}[{i}]"), depth + 1))
             .collect::<PyResult<Vec<Value>>>()?;
         return Ok(Value::Array(items));
     }
@@ -52,14 +64,25 @@ pub fn to_json(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Value> {
     if obj.is_instance(&numpy.getattr("ndarray")?)?
         || obj.is_instance(&numpy.getattr("generic")?)?
     {
+        // Widened to a dtype whose `tolist` gives Python numbers (a long double's gives long
+        // doubles again).
         let kind: String = obj.getattr("dtype")?.getattr("kind")?.extract()?;
-        if !matches!(kind.as_str(), "f" | "i" | "u" | "b") {
-            return Err(raise(format!(
-                "{name}: expected numbers, got an array of dtype {}",
-                obj.getattr("dtype")?.str()?
-            )));
-        }
-        return to_json(&obj.call_method0("tolist")?, name);
+        let dtype = match kind.as_str() {
+            "f" => "float64",
+            "i" => "int64",
+            "u" => "uint64",
+            "b" => "bool",
+            _ => {
+                return Err(raise(format!(
+                    "{name}: expected numbers, got an array of dtype {}",
+                    obj.getattr("dtype")?.str()?
+                )))
+            }
+        };
+        let values = numpy
+            .call_method1("asarray", (obj, dtype))?
+            .call_method0("tolist")?;
+        return nested(&values, name, depth + 1);
     }
     Err(raise(format!(
         "{name}: unsupported value of type {}",
@@ -130,7 +153,11 @@ pub fn settings(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Value> {
             } else {
                 key
             };
-            map.insert(key, value);
+            if map.insert(key.clone(), value).is_some() {
+                return Err(raise(format!(
+                    "{key}: given twice (as `lambda` and `lambda_`)"
+                )));
+            }
         }
     }
     Ok(Value::Object(map))

@@ -19,7 +19,7 @@ use crate::model::PyModel;
 use crate::threads::compute;
 
 /// A designed LQR: ``u(k) = -K(k) x(k) + f(k)`` minimizes
-/// ``1/2 (x_N - r_N)' Qf (x_N - r_N) + 1/2 sum_k (x_k - r_k)' Q (x_k - r_k) + u_k' R u_k``.
+/// ``1/2 (x_N - r_N)' Qf (x_N - r_N) + 1/2 sum_k [(x_k - r_k)' Q (x_k - r_k) + u_k' R u_k]``.
 ///
 /// Attributes
 /// ----------

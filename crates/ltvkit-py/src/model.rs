@@ -3,15 +3,17 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use numpy::{PyArray1, PyArray3};
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
+use pyo3::IntoPyObjectExt;
 
 use ltvkit::metrics::prediction_loss;
 use ltvkit::LtvModel;
 use ltvkit_cli::io;
 
-use crate::arrays::{float_array, float_array_nd, matrix_from_rows, stack, stack_rows, vector};
+use crate::arrays::{array3, float_array, float_array_nd, matrix_from_rows, stack_rows, vector};
 use crate::data::data_arg;
 use crate::error::{raise, OrRaise};
 use crate::threads::compute;
@@ -44,7 +46,7 @@ impl PyModel {
 impl PyModel {
     #[new]
     #[pyo3(signature = (a, b, dt = 1.0))]
-    fn new(a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, dt: f64) -> PyResult<Self> {
+    fn new(py: Python<'_>, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>, dt: f64) -> PyResult<Self> {
         let a = float_array_nd(a, "a", 3, "(N, p, p)")?;
         let b = float_array_nd(b, "b", 3, "(N, p, q)")?;
         let (n, p) = (a.shape[0], a.shape[1]);
@@ -61,36 +63,25 @@ impl PyModel {
             )));
         }
         let q = b.shape[2];
-        // Each block row-major in, column-major out (the library's layout).
-        let column_major = |values: &[f64], cols: usize| -> Vec<f64> {
-            values
-                .chunks_exact((p * cols).max(1))
-                .flat_map(|block| {
-                    DMatrix::from_row_slice(p, cols, block)
-                        .data
-                        .as_vec()
-                        .clone()
-                })
-                .collect()
-        };
-        let (a_flat, b_flat) = (column_major(a.values(), p), column_major(b.values(), q));
-        Ok(PyModel::new_shared(
-            LtvModel::from_flat(a_flat, b_flat, p, q, dt).or_raise()?,
-        ))
+        let (a, b) = (a.values(), b.values());
+        let model = compute(py, || LtvModel::from_row_major(a, b, p, q, dt)).or_raise()?;
+        Ok(PyModel::new_shared(model))
     }
 
     /// ``(N, p, p)``: ``a[k]`` is ``A(k)``.
     #[getter]
     fn a<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         let m = &self.inner;
-        stack(py, m.horizon(), (m.n_states(), m.n_states()), |k| m.a(k))
+        let values = compute(py, || m.a_row_major());
+        array3(py, (m.horizon(), m.n_states(), m.n_states()), values)
     }
 
     /// ``(N, p, q)``: ``b[k]`` is ``B(k)``.
     #[getter]
     fn b<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         let m = &self.inner;
-        stack(py, m.horizon(), (m.n_states(), m.n_inputs()), |k| m.b(k))
+        let values = compute(py, || m.b_row_major());
+        array3(py, (m.horizon(), m.n_states(), m.n_inputs()), values)
     }
 
     #[getter]
@@ -156,23 +147,29 @@ impl PyModel {
         }
         let (steps, q) = (u.shape[u.shape.len() - 2], u.shape[u.shape.len() - 1]);
         let p = *x0.shape.last().expect("x0 has at least one dimension");
-        let runs: Vec<(DVector<f64>, DMatrix<f64>)> = (0..count)
+        let model = self.inner.clone();
+        if (p, q) != (model.n_states(), model.n_inputs()) {
+            return Err(raise(format!(
+                "x0, u: {p} states and {q} inputs, the model has {} and {}",
+                model.n_states(),
+                model.n_inputs()
+            )));
+        }
+        let runs: Vec<(&[f64], &[f64])> = (0..count)
             .map(|l| {
-                let (x0, u) = if batched {
+                if batched {
                     (x0.item(l), u.item(l))
                 } else {
                     (x0.values(), u.values())
-                };
-                (
-                    DVector::from_column_slice(x0),
-                    matrix_from_rows(u, steps, q),
-                )
+                }
             })
             .collect();
-        let model = self.inner.clone();
         let states = compute(py, || {
             runs.iter()
-                .map(|(x0, u)| model.rollout(x0.as_view(), u))
+                .map(|&(x0, u)| {
+                    let x0 = DVector::from_column_slice(x0);
+                    model.rollout(x0.as_view(), &matrix_from_rows(u, steps, q))
+                })
                 .collect::<ltvkit::Result<Vec<_>>>()
         })
         .or_raise()?;
@@ -202,7 +199,7 @@ impl PyModel {
         x: &Bound<'py, PyAny>,
         u: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let data = data_arg(x, u, None, self.inner.dt())?;
+        let data = data_arg(x, u, None, None)?;
         let model = self.inner.clone();
         let loss = compute(py, || prediction_loss(&model, &data)).or_raise()?;
         let per_trajectory = loss
@@ -217,6 +214,21 @@ impl PyModel {
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let model = self.inner.clone();
         compute(py, || io::write_model(&path, &model)).or_raise()
+    }
+
+    /// Pickled as its arrays (exact: the conversions copy values).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
+        let py = slf.py();
+        let model = slf.get();
+        let args = PyTuple::new(
+            py,
+            [
+                model.a(py).into_any(),
+                model.b(py).into_any(),
+                model.dt().into_bound_py_any(py)?,
+            ],
+        )?;
+        PyTuple::new(py, [slf.get_type().into_any(), args.into_any()])
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {

@@ -39,6 +39,29 @@ fn config_arg(config: Option<&Bound<'_, PyAny>>) -> PyResult<Config> {
     config_file::load(&path).or_raise()
 }
 
+/// A seed: an integer in [0, 2^64), else the configuration's.
+fn seed_arg(seed: Option<&Bound<'_, PyAny>>, config: &Config) -> PyResult<u64> {
+    match seed.filter(|s| !s.is_none()) {
+        Some(seed) => seed.extract().map_err(|_| {
+            raise(format!(
+                "seed: expected an integer in [0, 2^64), got {seed}"
+            ))
+        }),
+        None => Ok(config.seed),
+    }
+}
+
+/// A count of trajectories, if given: a non-negative integer.
+fn count_arg(count: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<usize>> {
+    count
+        .filter(|c| !c.is_none())
+        .map(|c| {
+            c.extract()
+                .map_err(|_| raise(format!("{name}: expected a non-negative integer, got {c}")))
+        })
+        .transpose()
+}
+
 fn parse<T: std::str::FromStr>(text: &str, name: &str) -> PyResult<T>
 where
     T::Err: std::fmt::Display,
@@ -59,15 +82,19 @@ pub fn paper_simulate(
     py: Python<'_>,
     scenario: &str,
     split: &str,
-    seed: Option<u64>,
+    seed: Option<&Bound<'_, PyAny>>,
     config: Option<&Bound<'_, PyAny>>,
-    trajectories: Option<usize>,
-    free: Option<usize>,
+    trajectories: Option<&Bound<'_, PyAny>>,
+    free: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyDataset> {
     let (scenario, split): (Scenario, Split) =
         (parse(scenario, "scenario")?, parse(split, "split")?);
     let config = config_arg(config)?;
-    let seed = seed.unwrap_or(config.seed);
+    let seed = seed_arg(seed, &config)?;
+    let (trajectories, free) = (
+        count_arg(trajectories, "trajectories")?,
+        count_arg(free, "free")?,
+    );
     let data = compute(py, || {
         generate_with(&config, scenario, split, seed, trajectories, free)
     })
@@ -102,24 +129,19 @@ pub fn paper_track<'py>(
     py: Python<'py>,
     model: PyRef<'py, PyModel>,
     scenario: &str,
-    seed: Option<u64>,
+    seed: Option<&Bound<'py, PyAny>>,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let scenario: Scenario = parse(scenario, "scenario")?;
     let config = config_arg(config)?;
-    let seed = seed.unwrap_or(config.seed);
+    let seed = seed_arg(seed, &config)?;
     let model = model.inner.clone();
     let context = format!("track on {scenario}");
-    let plant = Plant::new(scenario, &config.plant).or_raise_in(&context)?;
-    if model.horizon() > plant.steps() {
-        return Err(raise(format!(
-            "{context}: the model covers {} steps but the plant horizon is {} steps",
-            model.horizon(),
-            plant.steps()
-        )));
-    }
-    let result =
-        compute(py, || track(&plant, &model, &config.control, seed)).or_raise_in(&context)?;
+    let result = compute(py, || {
+        let plant = Plant::new(scenario, &config.plant)?;
+        track(&plant, &model, &config.control, seed)
+    })
+    .or_raise_in(&context)?;
     let stats = |s: &ltvkit::metrics::TrackingStats| -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("mean", s.mean)?;
@@ -159,12 +181,15 @@ pub fn paper_run<'py>(
     py: Python<'py>,
     out: Option<PathBuf>,
     quick: bool,
-    seed: Option<u64>,
+    seed: Option<&Bound<'py, PyAny>>,
     config: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let mut config = config_arg(config)?;
-    if let Some(seed) = seed {
-        config.seed = seed;
+    config.seed = seed_arg(seed, &config)?;
+    if let Some(out) = &out {
+        // Before the study, not after it: a directory that cannot be made fails at once.
+        std::fs::create_dir_all(out)
+            .map_err(|e| raise(format!("out: cannot create {}: {e}", out.display())))?;
     }
     if quick {
         config = quick_config(&config);

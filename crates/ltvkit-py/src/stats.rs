@@ -1,11 +1,12 @@
 //! COSMIC's per-step sufficient statistics: accumulate shards anywhere, merge, solve.
 
 use std::borrow::Cow;
+use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
-use ltvkit::identify::{Cosmic, CosmicParams, CosmicStats, FitSummary, Lambda, Method, Params};
+use ltvkit::identify::{Cosmic, CosmicParams, CosmicStats, FitSummary, Method, Params};
 
 use crate::data::data_arg;
 use crate::error::{raise, OrRaise};
@@ -16,19 +17,52 @@ use crate::threads::compute;
 /// The sufficient statistics of COSMIC's least squares, per step: they add across
 /// trajectories, so shards of a dataset can be reduced on different workers, merged, and
 /// solved for any λ without the data. Picklable; ``to_bytes`` is a stable format.
-#[pyclass(name = "CosmicStats", module = "ltvkit")]
+///
+/// Parameters
+/// ----------
+/// n_states, n_inputs : int
+///     The dimensions of the trajectories to come (``n_states >= 1``).
+#[pyclass(name = "CosmicStats", module = "ltvkit", frozen)]
 pub struct PyCosmicStats {
-    inner: CosmicStats,
+    /// Locked while an update or merge runs with the GIL released; other calls meanwhile raise.
+    inner: Mutex<CosmicStats>,
+}
+
+impl PyCosmicStats {
+    fn of(stats: CosmicStats) -> Self {
+        PyCosmicStats {
+            inner: Mutex::new(stats),
+        }
+    }
+
+    /// The statistics, or `LtvkitError` while another thread updates them.
+    fn lock(&self) -> PyResult<MutexGuard<'_, CosmicStats>> {
+        match self.inner.try_lock() {
+            Ok(stats) => Ok(stats),
+            Err(TryLockError::WouldBlock) => Err(raise(
+                "CosmicStats: another thread is updating these statistics",
+            )),
+            Err(TryLockError::Poisoned(poisoned)) => Ok(poisoned.into_inner()),
+        }
+    }
 }
 
 #[pymethods]
 impl PyCosmicStats {
-    /// Empty statistics for ``n_states`` states and ``n_inputs`` inputs.
     #[new]
-    fn new(n_states: usize, n_inputs: usize) -> Self {
-        PyCosmicStats {
-            inner: CosmicStats::new(n_states, n_inputs),
-        }
+    fn new(n_states: &Bound<'_, PyAny>, n_inputs: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let dimension = |obj: &Bound<'_, PyAny>, name: &str, least: usize| -> PyResult<usize> {
+            match obj.extract::<usize>() {
+                Ok(n) if n >= least => Ok(n),
+                _ => Err(raise(format!(
+                    "{name}: expected an integer >= {least}, got {obj}"
+                ))),
+            }
+        };
+        Ok(PyCosmicStats::of(CosmicStats::new(
+            dimension(n_states, "n_states", 1)?,
+            dimension(n_inputs, "n_inputs", 0)?,
+        )))
     }
 
     /// The statistics of the trajectories ``x``, ``u`` (or of a ``Dataset``).
@@ -39,33 +73,44 @@ impl PyCosmicStats {
         x: &Bound<'_, PyAny>,
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let data = data_arg(x, u, None, 1.0)?;
-        let inner = compute(py, || CosmicStats::from_dataset(&data)).or_raise()?;
-        Ok(PyCosmicStats { inner })
+        let data = data_arg(x, u, None, None)?;
+        let stats = compute(py, || CosmicStats::from_dataset(&data)).or_raise()?;
+        Ok(PyCosmicStats::of(stats))
     }
 
     /// Adds the trajectories ``x``, ``u`` (or a ``Dataset``).
     #[pyo3(signature = (x, u = None))]
     fn update(
-        &mut self,
+        &self,
         py: Python<'_>,
         x: &Bound<'_, PyAny>,
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        let data = data_arg(x, u, None, 1.0)?;
-        let stats = &mut self.inner;
+        let data = data_arg(x, u, None, None)?;
+        let mut guard = self.lock()?;
+        let stats: &mut CosmicStats = &mut guard;
         compute(py, || stats.accumulate_chunk(data.trajectories())).or_raise()
     }
 
-    /// Adds the statistics of another shard (same states and inputs).
-    fn merge(&mut self, py: Python<'_>, other: PyRef<'_, PyCosmicStats>) -> PyResult<()> {
-        let stats = &mut self.inner;
-        let other = &other.inner;
-        compute(py, || stats.merge(other)).or_raise()
+    /// Adds the statistics of another shard (same states and inputs); ``s.merge(s)`` doubles
+    /// them.
+    fn merge(&self, py: Python<'_>, other: &Bound<'_, PyCosmicStats>) -> PyResult<()> {
+        let other = other.get();
+        let (mut guard, copy);
+        let other: &CosmicStats = if std::ptr::eq(self, other) {
+            copy = self.lock()?.clone();
+            guard = self.lock()?;
+            &copy
+        } else {
+            let theirs = other.lock()?;
+            guard = self.lock()?;
+            return merge_into(py, &mut guard, &theirs);
+        };
+        merge_into(py, &mut guard, other)
     }
 
     /// The COSMIC fit for the smoothness weight ``lambda_`` (a float, or ``N-1`` per-step
-    /// weights), as ``ltvkit.cosmic`` on all the data.
+    /// weights; default 0.1), as ``ltvkit.cosmic`` on all the data.
     #[pyo3(signature = (lambda_ = None, *, dt = 1.0))]
     fn solve(
         &self,
@@ -73,52 +118,52 @@ impl PyCosmicStats {
         lambda_: Option<&Bound<'_, PyAny>>,
         dt: f64,
     ) -> PyResult<PyFit> {
-        let params = match lambda_ {
-            Some(l) if !l.is_none() => CosmicParams {
-                lambda: serde_json::from_value::<Lambda>(to_json(l, "lambda_")?)
-                    .map_err(|e| raise(format!("lambda_: {e}")))?,
-            },
-            _ => CosmicParams::default(),
-        };
+        let mut given = serde_json::Map::new();
+        if let Some(l) = lambda_.filter(|l| !l.is_none()) {
+            given.insert("lambda".into(), to_json(l, "lambda_")?);
+        }
+        let params: CosmicParams = serde_json::from_value(serde_json::Value::Object(given))
+            .map_err(|_| raise("lambda_: expected a float > 0 or N-1 per-step floats > 0"))?;
         let method = params.check().or_raise()?;
-        let stats = &self.inner;
+        let guard = self.lock()?;
+        let stats: &CosmicStats = &guard;
         let fit = compute(py, || stats.solve(&method.params().lambda, dt)).or_raise()?;
         PyFit::new(py, "cosmic", FitSummary::of::<Cosmic>(&params, fit))
     }
 
     #[getter]
-    fn n_states(&self) -> usize {
-        self.inner.n_states()
+    fn n_states(&self) -> PyResult<usize> {
+        Ok(self.lock()?.n_states())
     }
 
     #[getter]
-    fn n_inputs(&self) -> usize {
-        self.inner.n_inputs()
+    fn n_inputs(&self) -> PyResult<usize> {
+        Ok(self.lock()?.n_inputs())
     }
 
     /// Number of steps covered (the longest trajectory).
     #[getter]
-    fn horizon(&self) -> usize {
-        self.inner.horizon()
+    fn horizon(&self) -> PyResult<usize> {
+        Ok(self.lock()?.horizon())
     }
 
     /// Number of trajectories accumulated.
     #[getter]
-    fn trajectories(&self) -> usize {
-        self.inner.trajectories()
+    fn trajectories(&self) -> PyResult<usize> {
+        Ok(self.lock()?.trajectories())
     }
 
     /// The statistics as bytes in a stable format (``CosmicStats.from_bytes`` reads them).
-    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
-        PyBytes::new(py, &self.inner.to_bytes())
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        Ok(PyBytes::new(py, &self.lock()?.to_bytes()))
     }
 
     /// Reads ``to_bytes`` output; corrupt bytes raise ``LtvkitError``.
     #[staticmethod]
     fn from_bytes(data: Cow<'_, [u8]>) -> PyResult<Self> {
-        Ok(PyCosmicStats {
-            inner: CosmicStats::from_bytes(&data).or_raise()?,
-        })
+        Ok(PyCosmicStats::of(
+            CosmicStats::from_bytes(&data).or_raise()?,
+        ))
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Bound<'py, PyTuple>> {
@@ -126,25 +171,32 @@ impl PyCosmicStats {
         let rebuild = py
             .import("ltvkit._native")?
             .getattr("cosmic_stats_from_bytes")?;
-        let bytes = slf.borrow().to_bytes(py);
+        let bytes = slf.get().to_bytes(py)?;
         PyTuple::new(py, [rebuild, PyTuple::new(py, [bytes])?.into_any()])
     }
 
-    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
-        other
-            .cast::<PyCosmicStats>()
-            .is_ok_and(|o| o.borrow().inner == self.inner)
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> PyResult<bool> {
+        match other.cast::<PyCosmicStats>() {
+            Ok(other) if std::ptr::eq(self, other.get()) => Ok(true),
+            Ok(other) => Ok(*self.lock()? == *other.get().lock()?),
+            Err(_) => Ok(false),
+        }
     }
 
-    fn __repr__(&self) -> String {
-        format!(
+    fn __repr__(&self) -> PyResult<String> {
+        let stats = self.lock()?;
+        Ok(format!(
             "CosmicStats({} trajectories, horizon {}, {} states, {} inputs)",
-            self.inner.trajectories(),
-            self.inner.horizon(),
-            self.inner.n_states(),
-            self.inner.n_inputs()
-        )
+            stats.trajectories(),
+            stats.horizon(),
+            stats.n_states(),
+            stats.n_inputs()
+        ))
     }
+}
+
+fn merge_into(py: Python<'_>, stats: &mut CosmicStats, other: &CosmicStats) -> PyResult<()> {
+    compute(py, || stats.merge(other)).or_raise()
 }
 
 /// Rebuilds statistics from their bytes (the pickle constructor).

@@ -56,7 +56,7 @@ def test_other_entry_points_name_their_arguments(rng):
         (lambda: ltvkit.Model(a[:, :1], b), "a: expected (N, p, p)"),
         (lambda: ltvkit.Model(a, b[:5]), "b: expected (10, 2, q)"),
         (lambda: ltvkit.Model(a * np.nan, b), "non-finite value in model A(0)"),
-        (lambda: model.predict(np.zeros(3), u[0]), "rollout initial state"),
+        (lambda: model.predict(np.zeros(3), u[0]), "x0, u: 3 states and 1 inputs, the model has 2 and 1"),
         (lambda: model.predict(np.zeros((2, 2)), u), "2 initial states but 3 input sequences"),
         (lambda: model.predict(np.zeros(2), np.zeros((11, 1))), "at most 10 steps"),
         (lambda: ltvkit.lqr(model, q=-np.eye(2), r=1.0), "positive semi-definite"),
@@ -146,3 +146,38 @@ def test_a_thousand_random_shapes_and_dtypes_never_crash_the_interpreter():
     assert done.returncode == 0, done.stderr[-2000:]
     raised = int(done.stdout)
     assert 100 < raised < 900, f"{raised} of 1000 calls raised: the draws should mix good and bad input"
+
+
+def test_what_review_found_raises_cleanly(rng):
+    a, b = random_system(rng, 10, 2, 1)
+    x, u = trajectories(rng, a, b, 3)
+    data = ltvkit.Dataset(x, u)
+    deep = 0.1
+    for _ in range(100_000):
+        deep = [deep]
+    cycle = []
+    cycle.append(cycle)
+    cases = [
+        (lambda: ltvkit.cosmic(x, u, lambda_=deep), "nested more than 32 levels"),
+        (lambda: ltvkit.tv(x, u, refit=cycle), "nested more than 32 levels"),
+        (lambda: ltvkit.cosmic(x, u, lambda_=np.longdouble(np.inf)), "lambda_: must be finite"),
+        (lambda: ltvkit.tune("cosmic", data, data, grid={"lambda": {"start": -6, "stop": 6, "points": 10**12}}), "lambda.points"),
+        (lambda: ltvkit.tune("tvokid", data, data, grid={"observer_order": list(range(1, 201)), "sizes": list(range(1, 101))}), "more than the limit"),
+        (lambda: ltvkit.cosmic(np.ones((1, 2, 40_000)), np.ones((1, 1, 0))), "data size"),
+        (lambda: ltvkit.CosmicStats.from_data(np.ones((1, 2, 40_000)), np.ones((1, 1, 1))), "data size"),
+        (lambda: ltvkit.paper.simulate("ltv", "train", seed=-1), "seed: expected an integer"),
+        (lambda: ltvkit.paper.simulate("ltv", "train", trajectories=-1), "trajectories: expected a non-negative integer"),
+        (lambda: ltvkit.CosmicStats(0, 1), "n_states: expected an integer >= 1"),
+        (lambda: ltvkit.CosmicStats(2, -1), "n_inputs: expected an integer >= 0"),
+        (lambda: ltvkit.cosmic(data, dt=0.5), "dt: x is a Dataset sampled at dt = 1"),
+        (lambda: ltvkit.Model(a, b).predict(np.zeros((0, 7)), np.zeros((0, 3, 9))), "7 states and 9 inputs"),
+        (lambda: ltvkit.sid.to_sid_data(np.zeros(3), np.zeros((2, 2))), "x: expected ltvkit's"),
+        (lambda: ltvkit.CosmicStats.from_data(x, u).solve("big"), "lambda_: expected a float > 0"),
+        (lambda: ltvkit._native.fit("cosmic", x, u, **{"lambda": 1.0, "lambda_": 2.0}), "given twice"),
+    ]
+    for call, message in cases:
+        with pytest.raises(ltvkit.LtvkitError) as err:
+            call()
+        assert message in str(err.value), (message, str(err.value))
+    assert ltvkit.cosmic(x, u, lambda_=np.longdouble(0.5)).model == ltvkit.cosmic(x, u, lambda_=0.5).model
+    assert ltvkit.cosmic(data, dt=1.0).model == ltvkit.cosmic(data).model

@@ -69,3 +69,17 @@ def test_dataset_round_trip(tmp_path, rng):
         assert back.free == [False, True, False] and back.dt == 0.1 and len(back) == 3
     ragged = ltvkit.Dataset([x[0], x[1, :5]], [u[0], u[1, :4]])
     assert isinstance(ragged.x, list) and ragged.x[1].shape == (5, 2) and ragged.horizon == 12
+
+
+def test_models_and_datasets_pickle_exactly(rng):
+    import pickle
+
+    a, b = random_system(rng, 9, 3, 2)
+    model = ltvkit.Model(a, b, dt=0.3)
+    assert pickle.loads(pickle.dumps(model)) == model
+    x, u = trajectories(rng, a, b, 3)
+    for data in [ltvkit.Dataset(x, u, dt=0.3, t0=1.0, free=[True, False, False]),
+                 ltvkit.Dataset([x[0], x[1, :4]], [u[0], u[1, :3]])]:
+        back = pickle.loads(pickle.dumps(data))
+        assert (back.dt, back.t0, back.free, len(back)) == (data.dt, data.t0, data.free, len(data))
+        assert all(np.array_equal(p, q) for p, q in zip(back.x, data.x))

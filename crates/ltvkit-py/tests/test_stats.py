@@ -55,3 +55,28 @@ def test_corrupt_bytes_and_mismatched_shards_raise(rng):
         ltvkit.CosmicStats(2, 1).merge(ltvkit.CosmicStats(3, 1))
     with pytest.raises(ltvkit.LtvkitError, match="empty"):
         ltvkit.CosmicStats(2, 1).solve(1.0)
+
+
+def test_a_merge_with_itself_doubles_and_a_busy_object_raises(rng):
+    import threading
+
+    a, b = random_system(rng, 20, 2, 1)
+    x, u = trajectories(rng, a, b, 4)
+    stats = ltvkit.CosmicStats.from_data(x, u)
+    stats.merge(stats)
+    doubled = ltvkit.CosmicStats.from_data(x, u)
+    doubled.merge(ltvkit.CosmicStats.from_data(x, u))
+    assert stats == doubled and stats.trajectories == 8
+    busy = ltvkit.CosmicStats(2, 1)
+    big_x, big_u = rng.standard_normal((64, 100_001, 2)), rng.standard_normal((64, 100_000, 1))
+    worker = threading.Thread(target=busy.update, args=(big_x, big_u))
+    worker.start()
+    seen = set()
+    while worker.is_alive():
+        try:
+            seen.add(repr(busy) != "")
+        except ltvkit.LtvkitError as err:
+            assert "another thread is updating" in str(err)
+            seen.add("busy")
+    worker.join()
+    assert busy.trajectories == 64

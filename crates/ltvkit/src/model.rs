@@ -110,6 +110,28 @@ impl LtvModel {
         Ok(LtvModel { a, b, p, q, dt })
     }
 
+    /// From `(N, p, p)` and `(N, p, q)` arrays in C order (each block row-major, as numpy and
+    /// `.npz` files hold them); validated like [`LtvModel::from_flat`].
+    pub fn from_row_major(a: &[f64], b: &[f64], p: usize, q: usize, dt: f64) -> Result<Self> {
+        LtvModel::from_flat(
+            transpose_blocks(a, p, p),
+            transpose_blocks(b, p, q),
+            p,
+            q,
+            dt,
+        )
+    }
+
+    /// `A` as an `(N, p, p)` array in C order.
+    pub fn a_row_major(&self) -> Vec<f64> {
+        transpose_blocks(&self.a, self.p, self.p)
+    }
+
+    /// `B` as an `(N, p, q)` array in C order.
+    pub fn b_row_major(&self) -> Vec<f64> {
+        transpose_blocks(&self.b, self.q, self.p)
+    }
+
     /// The same `(A, B)` at each of `horizon` steps.
     pub fn time_invariant(
         a: DMatrix<f64>,
@@ -277,9 +299,43 @@ impl LtvModel {
     }
 }
 
+/// Each block of `rows x cols` values transposed: row-major blocks to column-major ones, or
+/// (called with the dimensions swapped) back. A trailing partial block is left as zeros, for
+/// the length checks of the constructors to report.
+fn transpose_blocks(values: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let size = rows * cols;
+    let mut out = vec![0.0; values.len()];
+    if size == 0 {
+        return out;
+    }
+    for (from, to) in values.chunks_exact(size).zip(out.chunks_exact_mut(size)) {
+        for i in 0..rows {
+            for j in 0..cols {
+                to[j * rows + i] = from[i * cols + j];
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn row_major_arrays_round_trip_and_match_the_blocks() {
+        let (n, p, q) = (3, 2, 3);
+        let a: Vec<f64> = (0..n * p * p).map(|v| v as f64 + 0.5).collect();
+        let b: Vec<f64> = (0..n * p * q).map(|v| -(v as f64)).collect();
+        let m = LtvModel::from_row_major(&a, &b, p, q, 0.1).unwrap();
+        // a[k, i, j] is A(k)[(i, j)].
+        assert_eq!(m.a(1)[(0, 1)], a[p * p + 1]);
+        assert_eq!(m.b(2)[(1, 2)], b[2 * p * q + q + 2]);
+        assert_eq!((m.a_row_major(), m.b_row_major()), (a.clone(), b.clone()));
+        assert!(LtvModel::from_row_major(&a[1..], &b, p, q, 0.1).is_err());
+        let no_inputs = LtvModel::from_row_major(&a, &[], p, 0, 0.1).unwrap();
+        assert!(no_inputs.b_row_major().is_empty());
+    }
 
     #[test]
     fn rollout_of_scalar_system_is_geometric() {

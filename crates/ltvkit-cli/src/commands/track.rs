@@ -55,15 +55,6 @@ pub fn run(args: Args) -> CliResult<()> {
             model.n_inputs()
         );
     }
-    if model.horizon() > plant.steps() {
-        bail!(
-            "{mfile} covers {} steps but the plant horizon is {} steps (plant.horizon = {} s, plant.dt = {} s)",
-            model.horizon(),
-            plant.steps(),
-            config.plant.horizon,
-            config.plant.dt
-        );
-    }
     let result = track(&plant, &model, &config.control, seed).context(&context)?;
     if let Some(out) = &args.out {
         let trajectories = result

@@ -12,7 +12,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
-use nalgebra::{DMatrix, DMatrixView};
+use nalgebra::DMatrix;
 use npyz::npz::{NpzArchive, NpzWriter};
 use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
@@ -421,13 +421,7 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
             )))
         }
     };
-    let am = (0..n)
-        .map(|k| DMatrix::from_row_slice(p, p, &a.data[k * p * p..(k + 1) * p * p]))
-        .collect();
-    let bm = (0..n)
-        .map(|k| DMatrix::from_row_slice(p, q, &b.data[k * p * q..(k + 1) * p * q]))
-        .collect();
-    LtvModel::new(am, bm, dt).context(file)
+    LtvModel::from_row_major(&a.data, &b.data, p, q, dt).context(file)
 }
 
 /// Writes one float64 or uint8 array into the archive (encoded in memory first, so the zip
@@ -554,19 +548,8 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
 pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put(npz, "a", &[n, p, p], row_major((0..n).map(|k| model.a(k))))?;
-        put(npz, "b", &[n, p, q], row_major((0..n).map(|k| model.b(k))))?;
+        put(npz, "a", &[n, p, p], model.a_row_major())?;
+        put(npz, "b", &[n, p, q], model.b_row_major())?;
         put(npz, "dt", &[], [model.dt()])
     })
-}
-
-/// The matrices' entries in C order of the stacked (N, rows, cols) array.
-fn row_major<'a>(matrices: impl Iterator<Item = DMatrixView<'a, f64>>) -> Vec<f64> {
-    let mut out = Vec::new();
-    for m in matrices {
-        for i in 0..m.nrows() {
-            out.extend(m.row(i).iter().copied());
-        }
-    }
-    out
 }

@@ -61,7 +61,7 @@ __all__ = [
 ]
 
 
-def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: float = 1.0) -> Fit:
+def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: Optional[float] = None) -> Fit:
     """COSMIC: the closed-form smooth LTV fit of many trajectories.
 
     Minimizes ``1/(2N) sum_k sum_l ||C(k)' v_l(k) - x_l(k+1)||^2
@@ -73,8 +73,8 @@ def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: float = 1.0) -> Fi
         The trajectories (see the module docs), or a :class:`Dataset` as ``x``.
     lambda_ : float or array_like, optional
         Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1.
-    dt : float, default 1.0
-        Sample time of the data.
+    dt : float, optional
+        Sample time of array data (default 1); a :class:`Dataset` has its own.
 
     Returns
     -------
@@ -84,7 +84,7 @@ def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: float = 1.0) -> Fi
     return _native.fit("cosmic", x, u, dt=dt, lambda_=lambda_)
 
 
-def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: float = 1.0, **settings: Any) -> Fit:
+def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: Optional[float] = None, **settings: Any) -> Fit:
     """LTVModels: total-variation regularized LTV fit (piecewise-constant dynamics) by ADMM.
 
     Parameters
@@ -93,7 +93,8 @@ def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: float = 1.
         The trajectories, or a :class:`Dataset` as ``x``.
     lambda_ : float, optional
         Total-variation weight.
-    dt : float, default 1.0
+    dt : float, optional
+        Sample time of array data (default 1); a :class:`Dataset` has its own.
     **settings
         The solver's settings by their command-line names: ``order`` (``"first"`` or
         ``"second"``), ``alpha``, ``eps_abs``, ``eps_rel``, ``max_iter``, ``rho``,
@@ -108,7 +109,7 @@ def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: float = 1.
     return _native.fit("tv", x, u, dt=dt, lambda_=lambda_, **settings)
 
 
-def tvera(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+def tvera(x: Any, u: Any = None, free: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
     """TVERA: the time-varying eigensystem realization from free responses and Markov parameters.
 
     Parameters
@@ -117,7 +118,8 @@ def tvera(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **setting
         The trajectories, or a :class:`Dataset` as ``x``.
     free : sequence of bool
         Which trajectories are free responses (``u = 0`` from random initial states).
-    dt : float, default 1.0
+    dt : float, optional
+        Sample time of array data (default 1); a :class:`Dataset` has its own.
     **settings
         ``future_steps``, ``past_steps`` (Hankel block rows and columns, default 15),
         ``order`` (default the number of states), ``window``.
@@ -130,7 +132,7 @@ def tvera(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **setting
     return _native.fit("tvera", x, u, free, dt=dt, **settings)
 
 
-def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
     """TVOKID/TVERA: Markov parameters from an observer (TVOKID), realized by TVERA.
 
     Parameters
@@ -139,15 +141,16 @@ def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: float = 1.0, **settin
         The trajectories, or a :class:`Dataset` as ``x``.
     free : sequence of bool
         Which trajectories are free responses.
-    dt : float, default 1.0
+    dt : float, optional
+        Sample time of array data (default 1); a :class:`Dataset` has its own.
     **settings
         ``observer_order`` (default 2), ``future_steps``, ``past_steps`` (default 20),
-        ``order``, ``window``.
+        ``order``.
     """
     return _native.fit("tvokid", x, u, free, dt=dt, **settings)
 
 
-def lti(x: Any, u: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
+def lti(x: Any, u: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
     """Time-invariant least squares: one ``(A, B)`` for all steps, repeated over the horizon.
 
     ``settings``: ``ridge`` (default 0), a weight on ``||C||_F^2``.
@@ -155,7 +158,7 @@ def lti(x: Any, u: Any = None, *, dt: float = 1.0, **settings: Any) -> Fit:
     return _native.fit("lti", x, u, dt=dt, **settings)
 
 
-def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = None, dt: float = 1.0, **settings: Any) -> Tuned:
+def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = None, dt: Optional[float] = None, **settings: Any) -> Tuned:
     """Tunes a method's hyperparameters by the prediction loss on validation data.
 
     The same code as ``ltvkit identify --tune`` and the paper's study: COSMIC solves every
@@ -170,7 +173,8 @@ def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = Non
     grid : dict, optional
         The swept values, e.g. ``{"lambda": {"start": -6, "stop": 6, "points": 25}}``; default
         :func:`default_grid`.
-    dt : float, default 1.0
+    dt : float, optional
+        Sample time of array data (default 1); a :class:`Dataset` has its own.
         Sample time of tuple data.
     **settings
         Hyperparameters that are not swept, as for the method's function.

@@ -15,25 +15,31 @@ from ._native import LtvkitError, Model
 __all__ = ["from_sid_data", "from_sid_model", "to_sid_data", "to_sid_model"]
 
 
-def _data_axes(array: Any, name: str) -> np.ndarray:
-    array = np.asarray(array)
+def _moved(array: Any, name: str, source: int, destination: int, layout: str) -> np.ndarray:
+    """`array` with its trajectory axis moved (2-D arrays, one trajectory, are the same in both
+    layouts)."""
+    try:
+        array = np.asarray(array)
+    except ValueError as e:
+        raise LtvkitError(f"{name}: not an array ({e})") from None
     if array.ndim == 2:
         return array
     if array.ndim == 3:
-        return np.moveaxis(array, 2, 0)
-    raise LtvkitError(f"{name}: expected sid's (steps, n) or (steps, n, L), got shape {array.shape}")
+        return np.moveaxis(array, source, destination)
+    raise LtvkitError(f"{name}: expected {layout}, got shape {array.shape}")
 
 
 def from_sid_data(x: Any, u: Any) -> Tuple[np.ndarray, np.ndarray]:
     """sid's ``x`` ``(N+1, p, L)`` and ``u`` ``(N, q, L)`` as ltvkit's ``(L, N+1, p)``, ``(L, N, q)``
     (2-D arrays, one trajectory, are the same in both)."""
-    return _data_axes(x, "x"), _data_axes(u, "u")
+    layout = "sid's (steps, n) or (steps, n, L)"
+    return _moved(x, "x", 2, 0, layout), _moved(u, "u", 2, 0, layout)
 
 
 def to_sid_data(x: Any, u: Any) -> Tuple[np.ndarray, np.ndarray]:
     """ltvkit's ``(L, N+1, p)``, ``(L, N, q)`` as sid's ``(N+1, p, L)``, ``(N, q, L)``."""
-    x, u = np.asarray(x), np.asarray(u)
-    return (np.moveaxis(x, 0, 2) if x.ndim == 3 else x), (np.moveaxis(u, 0, 2) if u.ndim == 3 else u)
+    layout = "ltvkit's (steps, n) or (L, steps, n)"
+    return _moved(x, "x", 0, 2, layout), _moved(u, "u", 0, 2, layout)
 
 
 def _step_last(array: Any, name: str) -> np.ndarray:
