@@ -116,8 +116,40 @@ FUZZ = textwrap.dedent(
             x.flat[rng.integers(x.size)] = np.nan
         dtype = [np.float64, np.float32, np.int32][rng.integers(3)] if rng.random() < 0.2 else np.float64
         return x.astype(dtype), (list(u) if rng.random() < 0.2 else u)
+    def value(depth=0):
+        # Any Python value a setting, grid or configuration entry might be given.
+        r = rng.integers(12 if depth < 3 else 8)
+        return [
+            lambda: float(rng.choice([0.0, 1.0, -1.0, 1e300, np.nan, np.inf, 0.5])),
+            lambda: int(rng.choice([0, 1, -1, 7, 2**40])) * int(rng.choice([1, 10**15])),
+            lambda: bool(rng.integers(2)),
+            lambda: None,
+            lambda: "x" * int(rng.integers(0, 3)),
+            lambda: np.longdouble(rng.standard_normal()),
+            lambda: np.float32(rng.standard_normal()),
+            lambda: array(),
+            lambda: [value(depth + 1) for _ in range(rng.integers(0, 3))],
+            lambda: {k: value(depth + 1) for k in rng.choice(["start", "stop", "points", "dt", "lambda", "a"], size=rng.integers(0, 3))},
+            lambda: tuple(value(depth + 1) for _ in range(rng.integers(0, 3))),
+            lambda: {"threshold": value(depth + 1), "window": value(depth + 1)},
+        ][r]()
+    keys = {
+        "tv": ["order", "alpha", "eps_abs", "max_iter", "rho", "adaptive_rho", "anderson", "refit", "bogus"],
+        "tvera": ["future_steps", "past_steps", "order", "window", "p", "q"],
+        "tvokid": ["observer_order", "future_steps", "past_steps", "order", "o"],
+        "lti": ["ridge"],
+        "cosmic": ["lambda_"],
+    }
+    def settings(method):
+        names = keys[method]
+        return {k: value() for k in rng.choice(names, size=rng.integers(0, min(3, len(names) + 1)), replace=False)}
+    good = ltvkit.Dataset(np.cumsum(rng.standard_normal((6, 31, 2)), axis=1), rng.standard_normal((6, 30, 1)))
     calls = [
         lambda: ltvkit.cosmic(*pair(), lambda_=rng.choice([0.1, 1e-12, 1e12, -1.0, np.nan])),
+        lambda: (lambda m: ltvkit._native.fit(m, good, **settings(m)))(str(rng.choice(list(keys)))),
+        lambda: ltvkit.tune(str(rng.choice(list(keys))), good, good, grid=value()),
+        lambda: ltvkit.paper.simulate("ltv", "ensemble", trajectories=2, free=2, config={"plant": value(), "excitation": value()}),
+        lambda: ltvkit.paper.simulate("ltv", "train", seed=value(), trajectories=value()),
         lambda: ltvkit.lti(*pair()),
         lambda: ltvkit.tv(*pair(), max_iter=20),
         lambda: ltvkit.tvera(*pair(), [bool(b) for b in rng.integers(0, 2, size=rng.integers(1, 5))], future_steps=1, past_steps=1),
@@ -135,6 +167,10 @@ FUZZ = textwrap.dedent(
         try:
             calls[i % len(calls)]()
         except ltvkit.LtvkitError:
+            raised += 1
+        except TypeError as e:
+            # Python's own argument checks (a str where a float goes) name the argument.
+            assert "argument" in str(e) or "must be" in str(e), e
             raised += 1
     print(raised)
     """
