@@ -6,6 +6,16 @@ use crate::data::Dataset;
 use crate::error::Result;
 use crate::model::LtvModel;
 
+/// A rollout or closed loop has diverged once a state is this many times the scale of what it
+/// is compared with (the largest magnitude of the recorded states, or of the reference; at
+/// least 1): its error is then +inf, reported as diverged, never as a huge finite number.
+pub const DIVERGENCE_FACTOR: f64 = 1e6;
+
+/// The magnitude beyond which values compared with `reference` count as diverged.
+pub fn divergence_bound(reference: &[f64]) -> f64 {
+    DIVERGENCE_FACTOR * reference.iter().fold(1.0_f64, |m, v| m.max(v.abs()))
+}
+
 /// Trajectory prediction loss over a set (paper eq. trajectory-loss).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PredictionLoss {
@@ -13,7 +23,8 @@ pub struct PredictionLoss {
     pub mean: f64,
     /// Population standard deviation of the per-trajectory RMSE; +inf when any diverged.
     pub std: f64,
-    /// `RMSE_l = sqrt(1/N Σ_{k=1..N} ‖x̂(k) - x(k)‖²)`; +inf for a diverged rollout.
+    /// `RMSE_l = sqrt(1/N Σ_{k=1..N} ‖x̂(k) - x(k)‖²)`; +inf for a diverged rollout (a
+    /// non-finite state, or one beyond [`DIVERGENCE_FACTOR`] times the recorded states' scale).
     pub per_trajectory: Vec<f64>,
     /// How many trajectories diverged.
     pub diverged: usize,
@@ -26,6 +37,10 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
         .iter()
         .map(|t| {
             let predicted = model.predict(t)?;
+            let bound = divergence_bound(t.x().as_slice());
+            if predicted.iter().any(|v| !(v.abs() <= bound)) {
+                return Ok(f64::INFINITY);
+            }
             let n = t.len();
             let mut sum = 0.0;
             for k in 1..=n {

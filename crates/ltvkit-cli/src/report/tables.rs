@@ -4,6 +4,7 @@
 //! same seed give byte-identical files. Best values are compared on their printed form, so equal
 //! printed values are all marked, as in the paper.
 
+use ltvkit::metrics::DIVERGENCE_FACTOR;
 use ltvkit_paper::plant::Scenario;
 use ltvkit_paper::study::{ModelId, ModelKind, ModelResults, ScenarioResults, StudyResults};
 
@@ -243,7 +244,9 @@ pub fn prediction(results: &StudyResults) -> TableFiles {
         "# Table 1: test trajectory prediction loss\n\n\
          Mean and standard deviation over the test trajectories of the per-trajectory RMSE of the \
          open-loop prediction from the true initial state. Bold: lowest mean (and lowest std) among \
-         the identified models of each scenario.\n\n{}",
+         the identified models of each scenario. A prediction has diverged once a state is not \
+         finite or exceeds {:e} times the largest recorded state (at least 1).\n\n{}",
+        DIVERGENCE_FACTOR,
         super::markdown::table(&table)
     );
     TableFiles {
@@ -512,7 +515,10 @@ pub fn tracking(results: &StudyResults) -> TableFiles {
         "# Table 2: closed-loop reference tracking\n\n\
          Mean, standard deviation and RMSE of the absolute position tracking error |x1 - r1| of the \
          finite-horizon LQR designed on each model and applied to the true plant, over all initial \
-         conditions and steps. Bold: lowest value per scenario and column.\n\n{}",
+         conditions and steps. Bold: lowest value per scenario and column. A closed loop has \
+         diverged once a state is not finite or exceeds {:e} times the largest reference value \
+         (at least 1).\n\n{}",
+        DIVERGENCE_FACTOR,
         super::markdown::table(&table)
     );
     TableFiles {

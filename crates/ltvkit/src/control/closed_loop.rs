@@ -9,6 +9,7 @@ use nalgebra::DMatrix;
 
 use crate::control::lqr::Lqr;
 use crate::error::{Error, Result};
+use crate::metrics::divergence_bound;
 use crate::model::LtvModel;
 
 /// A true system: one sample period from step `k`.
@@ -96,8 +97,9 @@ pub struct ClosedLoopRun {
 }
 
 impl ClosedLoopRun {
-    /// `|x_i(k) - r_i(k)|` for `k = 0..=N` (`reference` is `p x (N+1)`), +inf where the state
-    /// is not finite.
+    /// `|x_i(k) - r_i(k)|` for `k = 0..=N` (`reference` is `p x (N+1)`), +inf where the loop
+    /// has diverged: a state not finite, or beyond [`crate::metrics::DIVERGENCE_FACTOR`] times
+    /// the reference's scale.
     pub fn abs_error(&self, reference: &DMatrix<f64>, state: usize) -> Result<Vec<f64>> {
         if reference.shape() != self.x.shape() {
             return Err(Error::shape(
@@ -117,13 +119,14 @@ impl ClosedLoopRun {
                 state,
             ));
         }
+        let bound = divergence_bound(reference.as_slice());
         Ok((0..self.x.ncols())
             .map(|k| {
-                let e = (self.x[(state, k)] - reference[(state, k)]).abs();
-                if e.is_finite() {
-                    e
-                } else {
+                let diverged = self.x.column(k).iter().any(|v| !(v.abs() <= bound));
+                if diverged {
                     f64::INFINITY
+                } else {
+                    (self.x[(state, k)] - reference[(state, k)]).abs()
                 }
             })
             .collect())
