@@ -38,7 +38,7 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
         .map(|t| {
             let predicted = model.predict(t)?;
             let bound = divergence_bound(t.x().as_slice());
-            if predicted.iter().any(|v| !(v.abs() <= bound)) {
+            if predicted.iter().any(|v| v.is_nan() || v.abs() > bound) {
                 return Ok(f64::INFINITY);
             }
             let n = t.len();

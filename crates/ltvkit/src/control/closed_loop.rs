@@ -122,7 +122,11 @@ impl ClosedLoopRun {
         let bound = divergence_bound(reference.as_slice());
         Ok((0..self.x.ncols())
             .map(|k| {
-                let diverged = self.x.column(k).iter().any(|v| !(v.abs() <= bound));
+                let diverged = self
+                    .x
+                    .column(k)
+                    .iter()
+                    .any(|v| v.is_nan() || v.abs() > bound);
                 if diverged {
                     f64::INFINITY
                 } else {
