@@ -72,6 +72,9 @@ impl PyFit {
 /// points : list of dict
 ///     In grid order: ``params``, ``description``, ``loss`` (mean validation RMSE, inf when
 ///     the fit failed or diverged) and ``error`` (None, or why the point failed).
+/// edge : str or None
+///     Which chosen value lies on an edge of the grid (widen the grid then), e.g.
+///     ``lambda = 1e-6 at the lower edge of its grid``.
 #[pyclass(name = "Tuned", module = "ltvkit", frozen)]
 pub struct PyTuned {
     #[pyo3(get)]
@@ -80,6 +83,8 @@ pub struct PyTuned {
     best_index: usize,
     #[pyo3(get)]
     points: Py<PyAny>,
+    #[pyo3(get)]
+    edge: Option<String>,
 }
 
 #[pymethods]
@@ -151,6 +156,7 @@ pub fn tune(
         })
         .collect::<PyResult<Vec<_>>>()?;
     Ok(PyTuned {
+        edge: tuned.edge,
         best: Py::new(py, PyFit::new(py, method, tuned.fit)?)?,
         best_index: tuned.best,
         points: pyo3::types::PyList::new(py, points)?.into_any().unbind(),

@@ -63,6 +63,8 @@ def test_tune_chooses_what_identify_tune_chooses(files, cli, method):
                "tv": {"lambda": {"start": -7, "stop": -3, "points": 5}}, "tvokid": None}[method]
     tuned = ltvkit.tune(method, ltvkit.load_dataset(files[train]), ltvkit.load_dataset(files["validation"]), grid=py_grid)
     assert tuned.best.model == ltvkit.load_model(out)
+    summary = json.loads(cli("identify", "--method", method, "--data", files[train], "--tune", files["validation"], *grid, "--out", out, "--json"))
+    assert tuned.edge == summary["tuning"]["grid_edge"]
     losses = [point["loss"] for point in tuned.points]
     assert tuned.best_index == int(np.argmin(losses))
 

@@ -131,6 +131,38 @@ impl<P, D> Tuned<P, D> {
     }
 }
 
+/// A number that prints in the short scientific form the reports use (`1e-6`).
+#[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
+pub struct Sci(pub f64);
+
+impl std::fmt::Display for Sci {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:.0e}", self.0)
+    }
+}
+
+/// `values` as [`Sci`].
+pub fn sci(values: &[f64]) -> Vec<Sci> {
+    values.iter().copied().map(Sci).collect()
+}
+
+/// `name = value at the lower (upper) edge of its grid` when `value` is the smallest (largest)
+/// of two or more grid `values`; see [`Method::grid_edge`].
+pub fn edge<T: PartialOrd + Copy + std::fmt::Display>(
+    name: &str,
+    value: T,
+    values: &[T],
+) -> Option<String> {
+    let below = values.iter().filter(|&&v| v < value).count();
+    let above = values.iter().filter(|&&v| v > value).count();
+    match (below, above) {
+        _ if values.len() < 2 || below + above == 0 => None,
+        (0, _) => Some(format!("{name} = {value} at the lower edge of its grid")),
+        (_, 0) => Some(format!("{name} = {value} at the upper edge of its grid")),
+        _ => None,
+    }
+}
+
 /// The points of `grid` around `base` ([`Method::grid`]) once [`Method::check_grid`] accepts it.
 pub fn expand<M: Method>(base: &M::Params, grid: &M::Grid) -> Result<Vec<M::Params>> {
     M::check_grid(grid)?;
@@ -192,5 +224,36 @@ pub fn tune<M: Method>(
                 })
                 .collect(),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edges_are_the_smallest_and_largest_of_two_or_more_values() {
+        let values = [4, 6, 8];
+        assert_eq!(
+            edge("p", 4, &values).as_deref(),
+            Some("p = 4 at the lower edge of its grid")
+        );
+        assert_eq!(
+            edge("p", 8, &values).as_deref(),
+            Some("p = 8 at the upper edge of its grid")
+        );
+        assert_eq!(edge("p", 6, &values), None);
+        assert_eq!(edge("p", 4, &[4]), None);
+        assert_eq!(edge("p", 4, &[4, 4]), None);
+        let lambdas = sci(&LogGrid {
+            start: -6.0,
+            stop: 6.0,
+            points: 25,
+        }
+        .values());
+        assert_eq!(
+            edge("lambda", Sci(1e-6), &lambdas).as_deref(),
+            Some("lambda = 1e-6 at the lower edge of its grid")
+        );
     }
 }

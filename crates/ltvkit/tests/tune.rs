@@ -225,3 +225,47 @@ proptest! {
         prop_assert!((one.validation().mean - best_hand).abs() <= 1e-12 * best_hand.max(1e-300));
     }
 }
+
+#[test]
+fn a_choice_on_the_grid_edge_is_reported() {
+    use ltvkit::identify::Registry;
+    use serde_json::json;
+    // Noise-free data: the smallest λ of any grid predicts best.
+    let data = ltvkit_test_data();
+    let registry = Registry::builtin();
+    let cosmic = registry.get("cosmic").unwrap();
+    let grid = json!({"lambda": {"start": -8, "stop": -2, "points": 4}});
+    let tuned = cosmic.tune(&json!({}), &grid, &data, &data).unwrap();
+    assert_eq!(tuned.best, 0);
+    assert_eq!(
+        tuned.edge.as_deref(),
+        Some("lambda = 1e-8 at the lower edge of its grid")
+    );
+    let one = json!({"lambda": {"start": -8, "stop": -8, "points": 1}});
+    assert_eq!(
+        cosmic.tune(&json!({}), &one, &data, &data).unwrap().edge,
+        None
+    );
+}
+
+/// Runs of a slowly varying 2-state system from random states under random inputs.
+fn ltvkit_test_data() -> ltvkit::Dataset {
+    use ltvkit::nalgebra::DMatrix;
+    let n = 80;
+    let a = |k: usize| DMatrix::from_row_slice(2, 2, &[0.95, 0.1, -0.1 - 0.001 * k as f64, 0.9]);
+    let runs = (0..6)
+        .map(|l| {
+            let u = DMatrix::from_fn(1, n, |_, k| ((k * (l + 2)) as f64 * 0.37).sin());
+            let mut x = DMatrix::zeros(2, n + 1);
+            x[(0, 0)] = l as f64 * 0.3 - 0.7;
+            x[(1, 0)] = 0.5 - l as f64 * 0.2;
+            for k in 0..n {
+                let next =
+                    a(k) * x.column(k) + DMatrix::from_row_slice(2, 1, &[0.0, 0.1]) * u[(0, k)];
+                x.column_mut(k + 1).copy_from(&next);
+            }
+            ltvkit::Trajectory::new(x, u).unwrap()
+        })
+        .collect();
+    ltvkit::Dataset::new(runs, 0.1, 0.0).unwrap()
+}

@@ -65,6 +65,8 @@ fn known_method(name: &str) -> Result<String, String> {
 struct Tuning {
     validation: String,
     points: Vec<TunedPoint>,
+    /// Which chosen value lies on an edge of the grid.
+    edge: Option<String>,
     best: usize,
 }
 
@@ -160,11 +162,20 @@ pub fn run(args: Args) -> CliResult<()> {
             let tuned = method
                 .tune(&params, &grid, &data, &validation)
                 .context(&fit_context)?;
-            let TuneSummary { points, best, fit } = tuned;
+            let TuneSummary {
+                points,
+                best,
+                fit,
+                edge,
+            } = tuned;
+            if let Some(edge) = &edge {
+                eprintln!("warning: {fit_context}: {edge}; widen the grid with --grid");
+            }
             let tuning = Tuning {
                 validation: valfile,
                 points,
                 best,
+                edge,
             };
             (fit, Some(tuning))
         }
@@ -273,6 +284,7 @@ fn summary_json(
             "grid": grid,
             "best": t.best,
             "validation_loss": json_number(t.points[t.best].loss),
+            "grid_edge": t.edge,
         });
     }
     summary

@@ -44,6 +44,17 @@ pub fn run(args: Args) -> CliResult<()> {
     let progress = Bars::new(args.quiet);
     let results = run_study(&config, args.quick, &progress).context("paper")?;
     let files = write_report(&results, &args.out).context("paper")?;
+    for s in &results.scenarios {
+        for m in &s.models {
+            if let Some(edge) = &m.grid_edge {
+                eprintln!(
+                    "warning: {} {}: {edge}; widen [tuning] in the configuration",
+                    s.scenario.label(),
+                    m.model.name()
+                );
+            }
+        }
+    }
     let dir = args.out.display();
     for table in ["table1_prediction.md", "table2_tracking.md"] {
         if let Ok(text) = std::fs::read_to_string(args.out.join(table)) {

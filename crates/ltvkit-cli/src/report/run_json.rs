@@ -33,6 +33,7 @@ pub fn run_json(results: &StudyResults, files: &[PathBuf]) -> Value {
                         "key": m.model.key(),
                         "kind": m.model.kind(),
                         "hyperparameters": m.hyperparameters,
+                        "grid_edge": m.grid_edge,
                         "prediction_status": prediction_status,
                         "test_loss": m.test_loss.as_ref().map(|l| json!({
                             "mean": l.mean,

@@ -178,11 +178,14 @@ pub fn prediction(results: &StudyResults) -> TableFiles {
                 Prediction::Ok { mean, std } => (
                     value(*mean),
                     value(*std),
-                    if best_mean {
-                        "best identified".to_string()
-                    } else {
-                        String::new()
-                    },
+                    [
+                        best_mean.then(|| "best identified".to_string()),
+                        m.grid_edge.clone(),
+                    ]
+                    .into_iter()
+                    .flatten()
+                    .collect::<Vec<_>>()
+                    .join("; "),
                 ),
                 Prediction::Diverged { trajectories, of } => (
                     "diverged".to_string(),

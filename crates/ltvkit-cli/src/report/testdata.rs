@@ -52,6 +52,7 @@ fn model(si: usize, mi: usize, steps: usize, time: &[f64], reference: &[f64]) ->
             ModelId::Tvokid => "o=10".to_string(),
             _ => String::new(),
         },
+        grid_edge: (id == ModelId::Tvokid).then(|| "o = 10 at the upper edge of its grid".into()),
         tuning: vec![
             GridPoint {
                 hyperparameters: "a".into(),

@@ -60,6 +60,7 @@ struct Fitted {
     model_id: ModelId,
     model: std::result::Result<LtvModel, String>,
     hyperparameters: String,
+    grid_edge: Option<String>,
     tuning: Vec<GridPoint>,
     seconds: f64,
 }
@@ -70,6 +71,7 @@ impl Fitted {
             model_id,
             model: Err(reason),
             hyperparameters: String::new(),
+            grid_edge: None,
             tuning: Vec::new(),
             seconds: 0.0,
         }
@@ -124,7 +126,7 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
             let fit = match model_id {
                 ModelId::Cosmic => {
                     let tuned = tune_on::<Cosmic>(&t.cosmic(), &d.train, &d.validation);
-                    let fit = fitted_of::<Cosmic>(model_id, &tuned);
+                    let fit = fitted_of::<Cosmic>(model_id, &tuned, &t.cosmic());
                     cosmic = tuned.ok();
                     fit
                 }
@@ -132,22 +134,27 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
                     Ok(one) => fitted_of::<Cosmic>(
                         model_id,
                         &tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
+                        &t.cosmic(),
                     ),
                     Err(e) => Fitted::failed(model_id, e.to_string()),
                 },
                 ModelId::Tv => match single() {
-                    Ok(one) => {
-                        fitted_of::<Tv>(model_id, &tune_on::<Tv>(&t.tv(), &one, &d.validation))
-                    }
+                    Ok(one) => fitted_of::<Tv>(
+                        model_id,
+                        &tune_on::<Tv>(&t.tv(), &one, &d.validation),
+                        &t.tv(),
+                    ),
                     Err(e) => Fitted::failed(model_id, e.to_string()),
                 },
                 ModelId::Tvera => fitted_of::<Tvera>(
                     model_id,
                     &tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
+                    &t.tvera(),
                 ),
                 ModelId::Tvokid => fitted_of::<Tvokid>(
                     model_id,
                     &tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
+                    &t.tvokid(),
                 ),
                 ModelId::Lti => untuned::<Lti>(model_id, &LtiParams::default(), &d.train),
                 ModelId::Linearization | ModelId::NominalLti => unreachable!("baselines"),
@@ -176,6 +183,7 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
                 model_id,
                 model,
                 hyperparameters: String::new(),
+                grid_edge: None,
                 tuning: Vec::new(),
                 seconds: started.elapsed().as_secs_f64(),
             });
@@ -213,10 +221,12 @@ fn tune_on<M: Method>(
     )
 }
 
-/// The chosen model and the tuning record of every grid point.
+/// The chosen model, the tuning record of every grid point, and whether the choice lies on an
+/// edge of `grid`.
 fn fitted_of<M: Method>(
     model_id: ModelId,
     tuned: &Result<Tuned<M::Params, M::Diagnostics>>,
+    grid: &M::Grid,
 ) -> Fitted {
     let tuned = match tuned {
         Ok(tuned) => tuned,
@@ -236,6 +246,7 @@ fn fitted_of<M: Method>(
         model_id,
         model: Ok(tuned.fit().model.clone()),
         hyperparameters,
+        grid_edge: M::grid_edge(tuned.params(), grid),
         tuning,
         seconds: 0.0,
     }
@@ -252,6 +263,7 @@ fn untuned<M: Method>(model_id: ModelId, params: &M::Params, data: &Dataset) -> 
         model_id,
         model,
         hyperparameters: String::new(),
+        grid_edge: None,
         tuning: Vec::new(),
         seconds: 0.0,
     }
@@ -309,6 +321,7 @@ fn evaluate_scenario(
         let mut row = ModelResults {
             model: f.model_id,
             hyperparameters: f.hyperparameters,
+            grid_edge: f.grid_edge,
             tuning: f.tuning,
             test_loss: None,
             failure: None,

@@ -131,6 +131,8 @@ pub struct ModelResults {
     pub model: ModelId,
     /// The chosen hyperparameters in short form (`lambda=1e-2`), empty for baselines.
     pub hyperparameters: String,
+    /// Which chosen value lies on an edge of its tuning grid (so the grid may be too narrow).
+    pub grid_edge: Option<String>,
     /// Every tuning grid point: its hyperparameters and validation loss (+inf when the fit failed).
     pub tuning: Vec<GridPoint>,
     /// Test-split trajectory prediction loss; `None` when no model could be fitted.

@@ -182,7 +182,8 @@ def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = Non
     Returns
     -------
     Tuned
-        ``best`` (a :class:`Fit`), ``best_index`` and ``points``.
+        ``best`` (a :class:`Fit`), ``best_index``, ``points``, and ``edge``: which chosen
+        value lies on an edge of the grid, if one does (widen the grid then).
     """
     return _native.tune(method, train, validation, grid=grid, dt=dt, **settings)
 

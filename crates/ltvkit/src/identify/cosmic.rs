@@ -45,7 +45,7 @@ use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Dim;
 use crate::model::LtvModel;
-use crate::tune::LogGrid;
+use crate::tune::{edge, sci, LogGrid, Sci};
 
 mod bytes;
 
@@ -761,6 +761,13 @@ impl Method for Cosmic {
         match &params.lambda {
             Lambda::Scalar(l) => format!("lambda={l:.0e}"),
             Lambda::PerStep(_) => "lambda=per-step".to_string(),
+        }
+    }
+
+    fn grid_edge(params: &CosmicParams, grid: &CosmicGrid) -> Option<String> {
+        match params.lambda {
+            Lambda::Scalar(l) => edge("lambda", Sci(l), &sci(&grid.lambda.values())),
+            Lambda::PerStep(_) => None,
         }
     }
 

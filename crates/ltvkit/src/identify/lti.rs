@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::identify::cosmic::CosmicStats;
 use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
+use crate::tune::{edge, sci, Sci};
 
 /// Time-invariant least-squares hyperparameters (unchecked).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -139,6 +140,10 @@ impl Method for Lti {
 
     fn describe(params: &LtiParams) -> String {
         format!("ridge={}", params.ridge)
+    }
+
+    fn grid_edge(params: &LtiParams, grid: &LtiGrid) -> Option<String> {
+        edge("ridge", Sci(params.ridge), &sci(&grid.ridge))
     }
 
     fn grid(_base: &LtiParams, grid: &LtiGrid) -> Vec<LtiParams> {

@@ -77,6 +77,13 @@ pub trait Method: Sized + Sync {
         Ok(())
     }
 
+    /// Which swept value of `params` lies on an edge of `grid` (its smallest or largest value,
+    /// of two or more), in words, e.g. `lambda = 1e-6 at the lower edge of its grid`: a tuned
+    /// point there may not be the best the method can do. The default knows no edges.
+    fn grid_edge(_params: &Self::Params, _grid: &Self::Grid) -> Option<String> {
+        None
+    }
+
     /// Fits every point of a grid on `data`, results in grid order. The default fits each point
     /// on its own, in parallel; methods override it to share work between points.
     fn fit_grid(grid: &[Self::Params], data: &Dataset) -> Vec<Result<Fit<Self::Diagnostics>>> {

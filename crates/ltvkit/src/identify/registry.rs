@@ -42,6 +42,8 @@ pub struct TuneSummary {
     pub points: Vec<TunedPoint>,
     pub best: usize,
     pub fit: FitSummary,
+    /// Which chosen value lies on an edge of the grid ([`Method::grid_edge`]), if one does.
+    pub edge: Option<String>,
 }
 
 /// A method seen through JSON, so that a front end needs no code per method.
@@ -146,6 +148,7 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         Ok(TuneSummary {
             points,
             best,
+            edge: M::grid_edge(&params, &grid),
             fit: FitSummary::of::<M>(&params, tuned.into_fit()),
         })
     }

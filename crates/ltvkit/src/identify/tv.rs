@@ -33,7 +33,7 @@ use crate::error::{check_positive, Error, Result};
 use crate::identify::cosmic::CosmicStats;
 use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::LogGrid;
+use crate::tune::{edge, sci, LogGrid, Sci};
 
 mod admm;
 mod anderson;
@@ -325,6 +325,10 @@ impl Method for Tv {
             s.push_str(&format!(" refit={:.0e}", r.threshold));
         }
         s
+    }
+
+    fn grid_edge(params: &TvParams, grid: &TvGrid) -> Option<String> {
+        edge("lambda", Sci(params.lambda), &sci(&grid.lambda.values()))
     }
 
     fn check_grid(grid: &TvGrid) -> Result<()> {

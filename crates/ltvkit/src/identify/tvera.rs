@@ -20,6 +20,7 @@ use crate::error::{Error, Result};
 use crate::identify::markov::{pinv, Ensemble, MarkovParameters, Svd};
 use crate::identify::{Fit, Method, Params};
 use crate::model::LtvModel;
+use crate::tune::edge;
 
 /// The default Hankel sizes: tuning on the paper's five plants picks p = q = 15 on every one.
 pub const DEFAULT_HANKEL_SIZE: usize = 15;
@@ -628,6 +629,10 @@ impl Method for Tvera {
 
     fn describe(params: &TveraParams) -> String {
         describe_hankel(params.future_steps, params.past_steps)
+    }
+
+    fn grid_edge(params: &TveraParams, grid: &TveraGrid) -> Option<String> {
+        edge("p = q", params.future_steps, &grid.sizes)
     }
 
     fn grid(base: &TveraParams, grid: &TveraGrid) -> Vec<TveraParams> {

@@ -25,7 +25,7 @@ use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
 use crate::identify::{Fit, Method, Params};
-use crate::tune::MAX_GRID_POINTS;
+use crate::tune::{edge, MAX_GRID_POINTS};
 
 /// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
 /// the paper's five plants: observer order 2 with Hankel sizes p = q = 20.
@@ -380,6 +380,17 @@ impl Method for Tvokid {
     }
 
     /// Sizes outer, observer orders inner.
+    fn grid_edge(params: &TvokidParams, grid: &TvokidGrid) -> Option<String> {
+        let edges: Vec<String> = [
+            edge("o", params.observer_order, &grid.observer_order),
+            edge("p = q", params.future_steps, &grid.sizes),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        (!edges.is_empty()).then(|| edges.join("; "))
+    }
+
     fn check_grid(grid: &TvokidGrid) -> Result<()> {
         let points = grid.sizes.len().saturating_mul(grid.observer_order.len());
         if points > MAX_GRID_POINTS {
