@@ -67,6 +67,30 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
     })
 }
 
+/// Two-sided 97.5 % quantiles of Student's t with 1..=30 degrees of freedom (to 3 decimals).
+const T_975: [f64; 30] = [
+    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+    2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+    2.052, 2.048, 2.045, 2.042,
+];
+
+/// The mean of `values` and the half-width of its 95 % confidence interval (Student's t with
+/// n - 1 degrees of freedom on the sample standard deviation; the normal 1.96 beyond 31
+/// values). The half-width is +inf for fewer than two values; `None` for no values.
+pub fn mean_ci95(values: &[f64]) -> Option<(f64, f64)> {
+    let n = values.len();
+    let mean = values.iter().sum::<f64>() / n as f64;
+    match n {
+        0 => None,
+        1 => Some((mean, f64::INFINITY)),
+        _ => {
+            let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+            let t = T_975.get(n - 2).copied().unwrap_or(1.96);
+            Some((mean, t * (var / n as f64).sqrt()))
+        }
+    }
+}
+
 /// Mean and population standard deviation; both +inf if any value is infinite, 0 for no values.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {
@@ -146,6 +170,43 @@ impl TrackingStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `P(0 < T < t)` for Student's t with `nu` degrees of freedom, by Simpson's rule on the
+    /// density (the constant `Γ((ν+1)/2) / (√(νπ) Γ(ν/2))` by its recurrence in ν).
+    fn t_mass(nu: usize, t: f64) -> f64 {
+        let mut c = [1.0 / std::f64::consts::PI, 0.5 / std::f64::consts::SQRT_2];
+        for k in 3..=nu {
+            // c(k) = c(k-2) sqrt((k-2)/k) (k-1)/(k-2)
+            let slot = (k - 1) % 2;
+            c[slot] *= ((k - 2) as f64 / k as f64).sqrt() * (k - 1) as f64 / (k - 2) as f64;
+        }
+        let constant = c[(nu - 1) % 2];
+        let density = |x: f64| constant * (1.0 + x * x / nu as f64).powf(-(nu as f64 + 1.0) / 2.0);
+        let steps = 20_000;
+        let h = t / steps as f64;
+        let inner: f64 = (1..steps)
+            .map(|i| if i % 2 == 1 { 4.0 } else { 2.0 } * density(i as f64 * h))
+            .sum();
+        h / 3.0 * (density(0.0) + inner + density(t))
+    }
+
+    #[test]
+    fn the_t_quantiles_hold_97_5_percent() {
+        for (i, &t) in T_975.iter().enumerate() {
+            let mass = t_mass(i + 1, t);
+            assert!((mass - 0.475).abs() < 2e-4, "nu = {}: P(0 < T < {t}) = {mass}", i + 1);
+        }
+    }
+
+    #[test]
+    fn intervals_of_known_samples() {
+        assert_eq!(mean_ci95(&[]), None);
+        assert_eq!(mean_ci95(&[2.0]), Some((2.0, f64::INFINITY)));
+        // Mean 2, sample std 1, n = 3: half-width 4.303 / sqrt(3).
+        let (mean, half) = mean_ci95(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(mean, 2.0);
+        assert!((half - 4.303 / 3f64.sqrt()).abs() < 1e-12);
+    }
     use crate::data::Trajectory;
     use nalgebra::DMatrix;
 

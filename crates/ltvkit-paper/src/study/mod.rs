@@ -2,7 +2,9 @@
 
 mod pipeline;
 mod results;
+mod seeds;
 
 pub use pipeline::{quick_config, run_study};
+pub use seeds::{run_seeds, summarize, ModelOverSeeds, OverSeeds};
 
 pub use results::*;

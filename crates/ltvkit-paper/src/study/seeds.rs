@@ -1,0 +1,110 @@
+//! The study over several seeds: every cell of both tables as a mean with its 95 % interval,
+//! and how often each model was the best identified one.
+
+use serde::Serialize;
+
+use ltvkit::error::{Error, Result};
+use ltvkit::metrics::mean_ci95;
+use ltvkit::progress::Progress;
+
+use crate::config::Config;
+use crate::plant::Scenario;
+use crate::study::{run_study, ModelId, ModelKind, StudyResults};
+
+/// One table cell over seeds: the mean and 95 % interval half-width of its finite values, and
+/// in how many seeds it had none (the fit failed, or the rollout or loop diverged).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OverSeeds {
+    /// `None` when no seed gave a finite value.
+    pub mean: Option<f64>,
+    /// +inf with one finite value.
+    pub half_width: Option<f64>,
+    pub finite: usize,
+    pub missing: usize,
+}
+
+impl OverSeeds {
+    fn of(values: impl Iterator<Item = Option<f64>>) -> Self {
+        let all: Vec<Option<f64>> = values.collect();
+        let finite: Vec<f64> = all.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+        let interval = mean_ci95(&finite);
+        OverSeeds {
+            mean: interval.map(|(m, _)| m),
+            half_width: interval.map(|(_, h)| h),
+            finite: finite.len(),
+            missing: all.len() - finite.len(),
+        }
+    }
+}
+
+/// One model on one scenario over every seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelOverSeeds {
+    pub scenario: Scenario,
+    pub model: ModelId,
+    /// Mean test prediction loss (Table 1).
+    pub test_loss: OverSeeds,
+    /// Closed-loop tracking RMSE (Table 2).
+    pub tracking_rmse: OverSeeds,
+    /// Seeds in which it had the lowest mean test loss of the identified models (ties count
+    /// for each); 0 for baselines.
+    pub best_identified: usize,
+}
+
+/// The study for each seed in `seeds` (the configuration's other numbers unchanged), in order.
+pub fn run_seeds(
+    config: &Config,
+    quick: bool,
+    seeds: &[u64],
+    progress: &dyn Progress,
+) -> Result<Vec<StudyResults>> {
+    if seeds.is_empty() {
+        return Err(Error::insufficient("no seeds to run the study over", 1, 0));
+    }
+    seeds
+        .iter()
+        .map(|&seed| {
+            let mut c = config.clone();
+            c.seed = seed;
+            run_study(&c, quick, progress)
+        })
+        .collect()
+}
+
+/// Every (scenario, model) cell over the runs, in the first run's table order.
+pub fn summarize(runs: &[StudyResults]) -> Vec<ModelOverSeeds> {
+    let Some(first) = runs.first() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for (si, s) in first.scenarios.iter().enumerate() {
+        for (mi, m) in s.models.iter().enumerate() {
+            let cells = || runs.iter().map(move |r| &r.scenarios[si].models[mi]);
+            let best_identified = if m.model.kind() == ModelKind::Identified {
+                runs.iter()
+                    .filter(|r| {
+                        let models = &r.scenarios[si].models;
+                        let loss = |k: usize| models[k].test_loss.as_ref().map(|l| l.mean);
+                        let best = models
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, x)| x.model.kind() == ModelKind::Identified)
+                            .filter_map(|(k, _)| loss(k))
+                            .fold(f64::INFINITY, f64::min);
+                        best.is_finite() && loss(mi) == Some(best)
+                    })
+                    .count()
+            } else {
+                0
+            };
+            out.push(ModelOverSeeds {
+                scenario: s.scenario,
+                model: m.model,
+                test_loss: OverSeeds::of(cells().map(|c| c.test_loss.as_ref().map(|l| l.mean))),
+                tracking_rmse: OverSeeds::of(cells().map(|c| c.tracking.map(|t| t.rmse))),
+                best_identified,
+            });
+        }
+    }
+    out
+}
