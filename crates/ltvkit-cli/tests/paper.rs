@@ -127,3 +127,55 @@ fn quick_report_is_complete_valid_and_thread_independent() {
         serde_json::from_str(&fs::read_to_string(one.join("run.json")).unwrap()).unwrap();
     assert_eq!(json["quick"], serde_json::Value::Bool(true));
 }
+
+#[test]
+fn quick_study_over_three_seeds_writes_the_summary_and_each_seeds_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for args in [
+        "paper --quick --quiet --seeds 3 --seed 7 --out many",
+        "paper --quick --quiet --seed 8 --out one",
+    ] {
+        let output = Command::new(env!("CARGO_BIN_EXE_ltvkit"))
+            .current_dir(d)
+            .args(args.split(' '))
+            .output()
+            .unwrap();
+        assert!(
+            output.status.success(),
+            "{args}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let many = d.join("many");
+    // The second seed's tables are those of a single-seed run with that seed.
+    for table in ["table1_prediction.csv", "table2_tracking.csv"] {
+        assert_eq!(
+            fs::read(many.join("data/seeds/8").join(table)).unwrap(),
+            fs::read(d.join("one").join(table)).unwrap(),
+            "{table}"
+        );
+    }
+    assert!(many.join("data/seeds/7").is_dir() && many.join("data/seeds/9").is_dir());
+    let csv = fs::read_to_string(many.join("seeds.csv")).unwrap();
+    let mut reader = csv::Reader::from_reader(csv.as_bytes());
+    let header = reader.headers().unwrap().clone();
+    assert!(
+        header.iter().any(|h| h == "test_loss_half_width"),
+        "{header:?}"
+    );
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 5 * 8);
+    for row in &rows {
+        assert_eq!(&row[9], "3");
+        // No tracking figure is a huge number: a diverged loop counts as a seed without one.
+        if !row[5].is_empty() {
+            assert!(row[5].parse::<f64>().unwrap() < 1e6, "{row:?}");
+        }
+    }
+    let md = fs::read_to_string(many.join("seeds.md")).unwrap();
+    assert!(
+        md.contains("# Over seeds 7, 8, 9") && md.contains(" ± "),
+        "{md}"
+    );
+}

@@ -25,7 +25,10 @@ fn the_summary_is_the_mean_and_interval_of_the_single_seed_studies() {
     }
 
     let summary = summarize(&runs);
-    assert_eq!(summary.len(), runs[0].scenarios.len() * runs[0].scenarios[0].models.len());
+    assert_eq!(
+        summary.len(),
+        runs[0].scenarios.len() * runs[0].scenarios[0].models.len()
+    );
     for (si, s) in runs[0].scenarios.iter().enumerate() {
         let mut per_seed_best = Vec::new();
         for (mi, m) in s.models.iter().enumerate() {
@@ -35,7 +38,12 @@ fn the_summary_is_the_mean_and_interval_of_the_single_seed_studies() {
                 .unwrap();
             let values: Vec<f64> = runs
                 .iter()
-                .filter_map(|r| r.scenarios[si].models[mi].test_loss.as_ref().map(|l| l.mean))
+                .filter_map(|r| {
+                    r.scenarios[si].models[mi]
+                        .test_loss
+                        .as_ref()
+                        .map(|l| l.mean)
+                })
                 .filter(|v| v.is_finite())
                 .collect();
             assert_eq!(cell.test_loss.finite + cell.test_loss.missing, 3);

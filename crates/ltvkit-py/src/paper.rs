@@ -9,7 +9,7 @@ use ltvkit::progress::NoProgress;
 use ltvkit_cli::{config_file, report};
 use ltvkit_paper::baseline::{baseline, BaselineKind};
 use ltvkit_paper::experiment::{generate_with, Split};
-use ltvkit_paper::study::{quick_config, run_study};
+use ltvkit_paper::study::{quick_config, run_seeds, summarize};
 use ltvkit_paper::tracking::track;
 use ltvkit_paper::{Config, Plant, Scenario};
 
@@ -174,18 +174,28 @@ pub fn paper_track<'py>(
 }
 
 /// The whole study (five plants, every method, LQR tracking), as `ltvkit paper` runs it; with
-/// `out`, the same report directory is written.
+/// `out`, the same report directory is written. With `seeds` > 1 the study runs for the seed and
+/// the ones after it: the result is the first seed's, with `over_seeds` (every cell's mean and
+/// 95 % interval) and `seeds`, and `out` also gets `seeds.md`, `seeds.csv` and `data/seeds/`.
 #[pyfunction]
-#[pyo3(signature = (*, out = None, quick = false, seed = None, config = None))]
+#[pyo3(signature = (*, out = None, quick = false, seed = None, config = None, seeds = None))]
 pub fn paper_run<'py>(
     py: Python<'py>,
     out: Option<PathBuf>,
     quick: bool,
     seed: Option<&Bound<'py, PyAny>>,
     config: Option<&Bound<'py, PyAny>>,
+    seeds: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let mut config = config_arg(config)?;
     config.seed = seed_arg(seed, &config)?;
+    let count = count_arg(seeds, "seeds")?.unwrap_or(1);
+    if count == 0 {
+        return Err(raise("seeds: expected at least 1"));
+    }
+    let seeds: Vec<u64> = (0..count as u64)
+        .map(|i| config.seed.wrapping_add(i))
+        .collect();
     if let Some(out) = &out {
         // Before the study, not after it: a directory that cannot be made fails at once.
         std::fs::create_dir_all(out)
@@ -194,16 +204,26 @@ pub fn paper_run<'py>(
     if quick {
         config = quick_config(&config);
     }
-    let results = compute(py, || -> Result<_, String> {
-        let results = run_study(&config, quick, &NoProgress).map_err(|e| format!("paper: {e}"))?;
+    let runs = compute(py, || -> Result<_, String> {
+        let runs =
+            run_seeds(&config, quick, &seeds, &NoProgress).map_err(|e| format!("paper: {e}"))?;
         if let Some(out) = &out {
-            report::write_report(&results, out).map_err(|e| format!("paper: {e}"))?;
+            report::write_report(&runs[0], out).map_err(|e| format!("paper: {e}"))?;
+            if runs.len() > 1 {
+                report::write_seeds(&runs, out).map_err(|e| format!("paper: {e}"))?;
+            }
         }
-        Ok(results)
+        Ok(runs)
     })
     .map_err(raise)?;
-    let value = serde_json::to_value(&results).or_raise()?;
-    let tables = to_python(py, &value)?;
+    let tables = to_python(py, &serde_json::to_value(&runs[0]).or_raise()?)?;
+    if runs.len() > 1 {
+        tables.set_item("seeds", seeds)?;
+        tables.set_item(
+            "over_seeds",
+            to_python(py, &serde_json::to_value(summarize(&runs)).or_raise()?)?,
+        )?;
+    }
     if let Some(out) = out {
         tables.set_item("report", PyString::new(py, &out.display().to_string()))?;
     }

@@ -101,3 +101,12 @@ def test_the_quick_study_writes_the_same_tables(tmp_path, cli):
     assert scenarios == ["ltv", "nl", "nld", "inst-reconfig", "reconfig"]
     first = results["scenarios"][0]["models"][0]
     assert first["model"] == "cosmic" and first["test_loss"]["mean"] > 0
+
+
+def test_the_study_over_seeds_matches_the_cli(tmp_path, cli):
+    cli("paper", "--quick", "--quiet", "--seeds", 2, "--seed", 5, "--out", tmp_path / "cli")
+    results = ltvkit.paper.run(out=tmp_path / "py", quick=True, seed=5, seeds=2)
+    assert results["seeds"] == [5, 6]
+    assert (tmp_path / "cli" / "seeds.csv").read_bytes() == (tmp_path / "py" / "seeds.csv").read_bytes()
+    cell = results["over_seeds"][0]
+    assert cell["model"] == "cosmic" and cell["test_loss"]["finite"] == 2

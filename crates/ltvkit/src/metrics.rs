@@ -194,7 +194,11 @@ mod tests {
     fn the_t_quantiles_hold_97_5_percent() {
         for (i, &t) in T_975.iter().enumerate() {
             let mass = t_mass(i + 1, t);
-            assert!((mass - 0.475).abs() < 2e-4, "nu = {}: P(0 < T < {t}) = {mass}", i + 1);
+            assert!(
+                (mass - 0.475).abs() < 2e-4,
+                "nu = {}: P(0 < T < {t}) = {mass}",
+                i + 1
+            );
         }
     }
 

@@ -9,9 +9,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ltvkit::progress::Progress;
 use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_paper::study::{quick_config, run_study};
+use ltvkit_paper::study::{quick_config, run_seeds};
 
-use ltvkit_cli::report::write_report;
+use ltvkit_cli::report::{write_report, write_seeds};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -27,6 +27,11 @@ pub struct Args {
     /// Master seed [default: `seed` of the configuration, 42].
     #[arg(long)]
     seed: Option<u64>,
+    /// Run the study for K seeds (the master seed and the K - 1 after it): the report is the
+    /// first seed's, `seeds.md`/`seeds.csv` give every cell's mean and 95 % interval over the
+    /// seeds, and each seed's tables go to `data/seeds/`.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    seeds: u64,
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
@@ -42,8 +47,18 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let started = Instant::now();
     let progress = Bars::new(args.quiet);
-    let results = run_study(&config, args.quick, &progress).context("paper")?;
-    let files = write_report(&results, &args.out).context("paper")?;
+    let seeds: Vec<u64> = (0..args.seeds)
+        .map(|i| config.seed.wrapping_add(i))
+        .collect();
+    let mut runs = run_seeds(&config, args.quick, &seeds, &progress).context("paper")?;
+    let results = runs.remove(0);
+    let mut files = write_report(&results, &args.out).context("paper")?;
+    if !runs.is_empty() {
+        runs.insert(0, results.clone());
+        files
+            .files
+            .extend(write_seeds(&runs, &args.out).context("paper")?);
+    }
     for s in &results.scenarios {
         for m in &s.models {
             if let Some(edge) = &m.grid_edge {
@@ -56,7 +71,7 @@ pub fn run(args: Args) -> CliResult<()> {
         }
     }
     let dir = args.out.display();
-    for table in ["table1_prediction.md", "table2_tracking.md"] {
+    for table in ["table1_prediction.md", "table2_tracking.md", "seeds.md"] {
         if let Ok(text) = std::fs::read_to_string(args.out.join(table)) {
             ltvkit_cli::say!("{text}");
         }

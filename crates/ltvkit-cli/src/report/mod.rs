@@ -13,6 +13,7 @@ mod format;
 mod html;
 mod markdown;
 mod run_json;
+mod seeds;
 mod tables;
 #[cfg(test)]
 mod testdata;
@@ -25,6 +26,7 @@ use ltvkit_paper::study::{ModelId, StudyResults};
 use rayon::prelude::*;
 
 use document::{Block, Cell, Document, FigureRef, Table};
+pub use seeds::write_seeds;
 
 /// The files written, as paths under the report directory, in writing order.
 #[derive(Debug, Clone, PartialEq)]

@@ -115,7 +115,7 @@ fn prediction_best(s: &ScenarioResults) -> PredictionBest {
     }
 }
 
-fn csv_string(rows: Vec<Vec<String>>) -> String {
+pub(super) fn csv_string(rows: Vec<Vec<String>>) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     for row in rows {
         // Writing to a Vec cannot fail for I/O reasons, and every row has the header's width.

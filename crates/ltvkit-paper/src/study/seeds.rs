@@ -26,7 +26,12 @@ pub struct OverSeeds {
 impl OverSeeds {
     fn of(values: impl Iterator<Item = Option<f64>>) -> Self {
         let all: Vec<Option<f64>> = values.collect();
-        let finite: Vec<f64> = all.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+        let finite: Vec<f64> = all
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|v| v.is_finite())
+            .collect();
         let interval = mean_ci95(&finite);
         OverSeeds {
             mean: interval.map(|(m, _)| m),

@@ -49,9 +49,12 @@ def track(model: Model, scenario: str, *, seed: Optional[int] = None, config: An
 
 
 def run(out: Optional[str] = None, quick: bool = False, seed: Optional[int] = None,
-        config: Any = None) -> dict:
+        config: Any = None, seeds: int = 1) -> dict:
     """The whole study, as ``ltvkit paper`` runs it; with ``out`` the same report directory is
-    written there.
+    written there. With ``seeds`` > 1 it runs for ``seed`` and the ``seeds - 1`` after it, as
+    ``ltvkit paper --seeds``: the result is the first seed's, plus ``seeds`` and ``over_seeds``
+    (every cell's mean and 95 % interval half-width over the seeds, and how often each model was
+    the best identified one).
 
     Returns
     -------
@@ -62,7 +65,7 @@ def run(out: Optional[str] = None, quick: bool = False, seed: Optional[int] = No
         loop) are None.
     """
     return _native.paper_run(out=None if out is None else str(out), quick=quick, seed=seed,
-                             config=config)
+                             config=config, seeds=seeds)
 
 
 def default_config() -> dict:
