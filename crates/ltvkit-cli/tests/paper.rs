@@ -164,18 +164,41 @@ fn quick_study_over_three_seeds_writes_the_summary_and_each_seeds_tables() {
         header.iter().any(|h| h == "test_loss_half_width"),
         "{header:?}"
     );
+    let column = |name: &str| header.iter().position(|h| h == name).unwrap();
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 5 * 8);
     for row in &rows {
-        assert_eq!(&row[9], "3");
+        assert_eq!(&row[column("seeds")], "3");
         // No tracking figure is a huge number: a diverged loop counts as a seed without one.
-        if !row[5].is_empty() {
-            assert!(row[5].parse::<f64>().unwrap() < 1e6, "{row:?}");
+        let tracking = &row[column("tracking_mean")];
+        if !tracking.is_empty() {
+            assert!(tracking.parse::<f64>().unwrap() < 1e6, "{row:?}");
         }
     }
+    // The paper's values beside ours: its COSMIC test loss on LTV, its time-invariant
+    // tracking error on LTV inst reconfig.
+    let find = |scenario: &str, key: &str| {
+        rows.iter()
+            .find(|r| &r[column("scenario")] == scenario && &r[column("key")] == key)
+            .unwrap()
+    };
+    assert_eq!(
+        &find("ltv", "cosmic")[column("paper_test_loss_mean")],
+        "1.000000e-2"
+    );
+    assert_eq!(
+        &find("inst-reconfig", "nominal-lti")[column("paper_tracking_mean")],
+        "1.399920e1"
+    );
     let md = fs::read_to_string(many.join("seeds.md")).unwrap();
     assert!(
         md.contains("# Over seeds 7, 8, 9") && md.contains(" ± "),
         "{md}"
+    );
+    let claims: Vec<&str> = md.lines().filter(|l| l.contains(": holds in ")).collect();
+    assert_eq!(claims.len(), 4, "{md}");
+    assert!(
+        claims.iter().all(|c| c.ends_with(" of 3 seeds.")),
+        "{claims:?}"
     );
 }

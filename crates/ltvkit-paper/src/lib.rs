@@ -10,6 +10,7 @@ pub mod config;
 pub mod excite;
 pub mod experiment;
 pub mod plant;
+pub mod published;
 pub mod study;
 pub mod tracking;
 

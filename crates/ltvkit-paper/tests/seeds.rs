@@ -2,7 +2,10 @@
 //! t interval of the runs' own numbers.
 
 use ltvkit::progress::NoProgress;
-use ltvkit_paper::study::{quick_config, run_seeds, run_study, summarize, ModelKind};
+use ltvkit_paper::published;
+use ltvkit_paper::study::{
+    quick_config, run_seeds, run_study, summarize, ModelId, ModelKind, ScenarioResults,
+};
 use ltvkit_paper::Config;
 
 #[test]
@@ -64,6 +67,46 @@ fn the_summary_is_the_mean_and_interval_of_the_single_seed_studies() {
         // Every seed has a best identified model (ties may give it to several).
         assert!(per_seed_best.iter().sum::<usize>() >= 3, "{}", s.scenario);
     }
+
+    // The claims, counted again from the runs' own numbers.
+    let claims = published::claims(&runs);
+    assert_eq!(claims.len(), 4);
+    assert!(claims.iter().all(|c| c.of == 3));
+    let loss = |s: &ScenarioResults, id: ModelId| {
+        let m = s.models.iter().find(|m| m.model == id).unwrap();
+        m.test_loss.as_ref().map_or(f64::INFINITY, |l| l.mean)
+    };
+    let cosmic_best = runs
+        .iter()
+        .filter(|r| {
+            r.scenarios.iter().all(|s| {
+                s.models
+                    .iter()
+                    .filter(|m| m.model.kind() == ModelKind::Identified)
+                    .all(|m| loss(s, ModelId::Cosmic) <= loss(s, m.model))
+            })
+        })
+        .count();
+    assert_eq!(claims[0].holds, cosmic_best);
+    let mean = |s: &ScenarioResults, id: ModelId| {
+        s.models
+            .iter()
+            .find(|m| m.model == id)
+            .unwrap()
+            .tracking
+            .unwrap()
+            .mean
+    };
+    let collapse = runs
+        .iter()
+        .filter(|r| {
+            r.scenarios
+                .iter()
+                .filter(|s| s.scenario.is_reconfiguring())
+                .all(|s| mean(s, ModelId::NominalLti) >= 10.0 * mean(s, ModelId::Cosmic))
+        })
+        .count();
+    assert_eq!(claims[3].holds, collapse);
 }
 
 #[test]

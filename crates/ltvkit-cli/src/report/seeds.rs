@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use ltvkit_paper::published;
 use ltvkit_paper::study::{summarize, OverSeeds, StudyResults};
 
 use super::document::{Cell, Table};
@@ -45,8 +46,10 @@ pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>
             "Method",
             "Test loss (mean ± 95 %)",
             "Seeds without",
-            "Tracking RMSE (mean ± 95 %)",
+            "Paper",
+            "Tracking mean error (mean ± 95 %)",
             "Seeds without",
+            "Paper",
             "Best identified",
         ]
         .map(String::from)
@@ -60,9 +63,11 @@ pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>
         "test_loss_mean",
         "test_loss_half_width",
         "test_loss_seeds_without",
-        "tracking_rmse_mean",
-        "tracking_rmse_half_width",
-        "tracking_rmse_seeds_without",
+        "paper_test_loss_mean",
+        "tracking_mean",
+        "tracking_mean_half_width",
+        "tracking_mean_seeds_without",
+        "paper_tracking_mean",
         "best_identified",
         "seeds",
     ]
@@ -74,13 +79,18 @@ pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>
             table.group_starts.push(table.rows.len());
             last = Some(m.scenario);
         }
+        let paper_loss = published::prediction(m.scenario, m.model).map(|(mean, _)| mean);
+        let paper_tracking = published::tracking(m.scenario, m.model).map(|(mean, _, _)| mean);
+        let shown = |v: Option<f64>| v.map(value).unwrap_or_else(|| "-".to_string());
         table.rows.push(vec![
             Cell::plain(m.scenario.label()),
             Cell::plain(m.model.name()),
             Cell::plain(interval(&m.test_loss)),
             Cell::plain(m.test_loss.missing.to_string()),
-            Cell::plain(interval(&m.tracking_rmse)),
-            Cell::plain(m.tracking_rmse.missing.to_string()),
+            Cell::plain(shown(paper_loss)),
+            Cell::plain(interval(&m.tracking_mean)),
+            Cell::plain(m.tracking_mean.missing.to_string()),
+            Cell::plain(shown(paper_tracking)),
             Cell::plain(format!("{} of {}", m.best_identified, runs.len())),
         ]);
         let number = |v: Option<f64>| v.map(csv_value).unwrap_or_default();
@@ -90,20 +100,27 @@ pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>
             number(m.test_loss.mean),
             number(m.test_loss.half_width),
             m.test_loss.missing.to_string(),
-            number(m.tracking_rmse.mean),
-            number(m.tracking_rmse.half_width),
-            m.tracking_rmse.missing.to_string(),
+            number(paper_loss),
+            number(m.tracking_mean.mean),
+            number(m.tracking_mean.half_width),
+            m.tracking_mean.missing.to_string(),
+            number(paper_tracking),
             m.best_identified.to_string(),
             runs.len().to_string(),
         ]);
     }
+    let claims: String = published::claims(runs)
+        .iter()
+        .map(|c| format!("- {}: holds in {} of {} seeds.\n", c.claim, c.holds, c.of))
+        .collect();
     let md = format!(
         "# Over seeds {}\n\n\
          Each cell: the mean over the seeds with a finite value and the half-width of its 95 % \
          interval (Student's t); \"seeds without\" counts seeds whose fit failed or whose \
-         rollout or closed loop diverged; \"best identified\" counts the seeds in which the \
-         model had the lowest mean test loss of the identified models. Each seed's tables are in \
-         data/seeds/.\n\n{}",
+         rollout or closed loop diverged; \"paper\" is the value the paper publishes (Table 1's \
+         mean test loss, Table 2's mean tracking error); \"best identified\" counts the seeds in \
+         which the model had the lowest mean test loss of the identified models. Each seed's \
+         tables are in data/seeds/.\n\n{}\n## The paper's claims\n\n{claims}",
         seeds.join(", "),
         super::markdown::table(&table)
     );

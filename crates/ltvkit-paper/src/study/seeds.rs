@@ -49,8 +49,8 @@ pub struct ModelOverSeeds {
     pub model: ModelId,
     /// Mean test prediction loss (Table 1).
     pub test_loss: OverSeeds,
-    /// Closed-loop tracking RMSE (Table 2).
-    pub tracking_rmse: OverSeeds,
+    /// Closed-loop mean tracking error (Table 2's mean column).
+    pub tracking_mean: OverSeeds,
     /// Seeds in which it had the lowest mean test loss of the identified models (ties count
     /// for each); 0 for baselines.
     pub best_identified: usize,
@@ -106,7 +106,7 @@ pub fn summarize(runs: &[StudyResults]) -> Vec<ModelOverSeeds> {
                 scenario: s.scenario,
                 model: m.model,
                 test_loss: OverSeeds::of(cells().map(|c| c.test_loss.as_ref().map(|l| l.mean))),
-                tracking_rmse: OverSeeds::of(cells().map(|c| c.tracking.map(|t| t.rmse))),
+                tracking_mean: OverSeeds::of(cells().map(|c| c.tracking.map(|t| t.mean))),
                 best_identified,
             });
         }
