@@ -38,23 +38,18 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
         .map(|t| {
             let predicted = model.predict(t)?;
             let bound = divergence_bound(t.x().as_slice());
-            if predicted.iter().any(|v| v.is_nan() || v.abs() > bound) {
-                return Ok(f64::INFINITY);
-            }
             let n = t.len();
             let mut sum = 0.0;
-            for k in 1..=n {
-                for i in 0..t.n_states() {
-                    let e = predicted[(i, k)] - t.x()[(i, k)];
-                    sum += e * e;
+            // Column 0 is the true x(0); the prediction starts at column 1.
+            let p = t.n_states();
+            for (x_hat, x) in predicted.as_slice()[p..].iter().zip(&t.x().as_slice()[p..]) {
+                if x_hat.is_nan() || x_hat.abs() > bound {
+                    return Ok(f64::INFINITY);
                 }
+                sum += (x_hat - x) * (x_hat - x);
             }
-            let rmse = (sum / n as f64).sqrt();
-            Ok(if rmse.is_finite() {
-                rmse
-            } else {
-                f64::INFINITY
-            })
+            // Within the bound, the sum of squares is finite.
+            Ok((sum / n as f64).sqrt())
         })
         .collect::<Result<Vec<f64>>>()?;
     let diverged = per_trajectory.iter().filter(|v| v.is_infinite()).count();
