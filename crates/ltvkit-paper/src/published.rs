@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use crate::plant::Scenario;
-use crate::study::{ModelId, ModelKind, StudyResults};
+use crate::study::{ModelId, ModelKind, ModelResults, ScenarioResults, StudyResults};
 
 /// Table 1 of the paper: test prediction loss (mean, std) per scenario and identified model;
 /// the paper has no LTI least-squares or baseline columns.
@@ -115,20 +115,20 @@ pub struct Claim {
     pub of: usize,
 }
 
-fn test_loss(s: &crate::study::ScenarioResults, model: ModelId) -> Option<f64> {
-    s.models
-        .iter()
-        .find(|m| m.model == model)
+fn row(s: &ScenarioResults, model: ModelId) -> Option<&ModelResults> {
+    s.models.iter().find(|m| m.model == model)
+}
+
+/// The mean test loss, if finite.
+fn test_loss(s: &ScenarioResults, model: ModelId) -> Option<f64> {
+    row(s, model)
         .and_then(|m| m.test_loss.as_ref().map(|l| l.mean))
         .filter(|v| v.is_finite())
 }
 
 /// The mean tracking error, +inf for a diverged loop; `None` without a controller.
-fn tracking_mean(s: &crate::study::ScenarioResults, model: ModelId) -> Option<f64> {
-    s.models
-        .iter()
-        .find(|m| m.model == model)
-        .and_then(|m| m.tracking.map(|t| t.mean))
+fn tracking_mean(s: &ScenarioResults, model: ModelId) -> Option<f64> {
+    row(s, model).and_then(|m| m.tracking.map(|t| t.mean))
 }
 
 /// The paper's four claims, each checked in every run (one run per seed).
@@ -136,7 +136,7 @@ pub fn claims(runs: &[StudyResults]) -> Vec<Claim> {
     let count = |holds: &dyn Fn(&StudyResults) -> bool| runs.iter().filter(|r| holds(r)).count();
     let smoothed = [ModelId::Cosmic, ModelId::CosmicSingle, ModelId::Tv];
     let classical = [ModelId::Tvera, ModelId::Tvokid];
-    let min = |s: &crate::study::ScenarioResults, models: &[ModelId]| {
+    let min = |s: &ScenarioResults, models: &[ModelId]| {
         models
             .iter()
             .filter_map(|&m| test_loss(s, m))

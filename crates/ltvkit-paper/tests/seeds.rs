@@ -10,9 +10,11 @@ use ltvkit_paper::Config;
 
 #[test]
 fn the_summary_is_the_mean_and_interval_of_the_single_seed_studies() {
-    let config = quick_config(&Config::default());
-    let seeds = [1, 2, 3];
-    let runs = run_seeds(&config, true, &seeds, &NoProgress).unwrap();
+    let mut config = quick_config(&Config::default());
+    config.seed = 1;
+    let runs = run_seeds(&config, true, 3, &NoProgress).unwrap();
+    let seeds: Vec<u64> = runs.iter().map(|r| r.config.seed).collect();
+    assert_eq!(seeds, [1, 2, 3]);
     assert_eq!(runs.len(), 3);
     let mut second = config.clone();
     second.seed = 2;
@@ -111,7 +113,7 @@ fn the_summary_is_the_mean_and_interval_of_the_single_seed_studies() {
 
 #[test]
 fn no_seeds_is_an_error() {
-    let err = run_seeds(&Config::default(), true, &[], &NoProgress).unwrap_err();
+    let err = run_seeds(&Config::default(), true, 0, &NoProgress).unwrap_err();
     assert!(err.to_string().contains("no seeds"), "{err}");
 }
 
@@ -125,8 +127,11 @@ fn the_readme_figure_over_ten_seeds_holds() {
         .and_then(|rest| rest.split(" of 10 seeds").next())
         .and_then(|n| n.trim().parse::<usize>().ok())
         .expect("the README quotes the seeds in which COSMIC is best on every plant");
-    let seeds: Vec<u64> = (1..=10).collect();
-    let runs = run_seeds(&Config::default(), false, &seeds, &NoProgress).unwrap();
+    let config = Config {
+        seed: 1,
+        ..Config::default()
+    };
+    let runs = run_seeds(&config, false, 10, &NoProgress).unwrap();
     let claims = published::claims(&runs);
     assert_eq!(claims[0].of, 10);
     assert_eq!(claims[0].holds, quoted, "{}", claims[0].claim);

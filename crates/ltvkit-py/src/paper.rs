@@ -190,12 +190,6 @@ pub fn paper_run<'py>(
     let mut config = config_arg(config)?;
     config.seed = seed_arg(seed, &config)?;
     let count = count_arg(seeds, "seeds")?.unwrap_or(1);
-    if count == 0 {
-        return Err(raise("seeds: expected at least 1"));
-    }
-    let seeds: Vec<u64> = (0..count as u64)
-        .map(|i| config.seed.wrapping_add(i))
-        .collect();
     if let Some(out) = &out {
         // Before the study, not after it: a directory that cannot be made fails at once.
         std::fs::create_dir_all(out)
@@ -206,18 +200,16 @@ pub fn paper_run<'py>(
     }
     let runs = compute(py, || -> Result<_, String> {
         let runs =
-            run_seeds(&config, quick, &seeds, &NoProgress).map_err(|e| format!("paper: {e}"))?;
+            run_seeds(&config, quick, count, &NoProgress).map_err(|e| format!("paper: {e}"))?;
         if let Some(out) = &out {
-            report::write_report(&runs[0], out).map_err(|e| format!("paper: {e}"))?;
-            if runs.len() > 1 {
-                report::write_seeds(&runs, out).map_err(|e| format!("paper: {e}"))?;
-            }
+            report::write_study(&runs, out).map_err(|e| format!("paper: {e}"))?;
         }
         Ok(runs)
     })
     .map_err(raise)?;
     let tables = to_python(py, &serde_json::to_value(&runs[0]).or_raise()?)?;
     if runs.len() > 1 {
+        let seeds: Vec<u64> = runs.iter().map(|r| r.config.seed).collect();
         tables.set_item("seeds", seeds)?;
         tables.set_item(
             "over_seeds",

@@ -11,7 +11,7 @@ use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_paper::study::{quick_config, run_seeds};
 
-use ltvkit_cli::report::{write_report, write_seeds};
+use ltvkit_cli::report::write_study;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -47,18 +47,9 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let started = Instant::now();
     let progress = Bars::new(args.quiet);
-    let seeds: Vec<u64> = (0..args.seeds)
-        .map(|i| config.seed.wrapping_add(i))
-        .collect();
-    let mut runs = run_seeds(&config, args.quick, &seeds, &progress).context("paper")?;
-    let results = runs.remove(0);
-    let mut files = write_report(&results, &args.out).context("paper")?;
-    if !runs.is_empty() {
-        runs.insert(0, results.clone());
-        files
-            .files
-            .extend(write_seeds(&runs, &args.out).context("paper")?);
-    }
+    let runs = run_seeds(&config, args.quick, args.seeds as usize, &progress).context("paper")?;
+    let files = write_study(&runs, &args.out).context("paper")?;
+    let results = &runs[0];
     for s in &results.scenarios {
         for m in &s.models {
             if let Some(edge) = &m.grid_edge {

@@ -26,7 +26,7 @@ use ltvkit_paper::study::{ModelId, StudyResults};
 use rayon::prelude::*;
 
 use document::{Block, Cell, Document, FigureRef, Table};
-pub use seeds::write_seeds;
+use seeds::write_seeds;
 
 /// The files written, as paths under the report directory, in writing order.
 #[derive(Debug, Clone, PartialEq)]
@@ -157,6 +157,22 @@ fn render_figure(fig: &figures::Figure, out_dir: &Path) -> Result<RenderedFigure
         },
         files: [svg_rel, png_rel, data_rel],
     })
+}
+
+/// Writes the report of a study over one or more seeds: the first seed's report directory and,
+/// with more seeds, the summary over them ([`write_seeds`]).
+pub fn write_study(runs: &[StudyResults], out_dir: &Path) -> Result<ReportFiles, ReportError> {
+    let Some(first) = runs.first() else {
+        return Err(ReportError::Render {
+            path: out_dir.to_path_buf(),
+            message: "no study to report".to_string(),
+        });
+    };
+    let mut files = write_report(first, out_dir)?;
+    if runs.len() > 1 {
+        files.files.extend(write_seeds(runs, out_dir)?);
+    }
+    Ok(files)
 }
 
 /// Writes the whole report directory for `results` into `out_dir` (created if needed).

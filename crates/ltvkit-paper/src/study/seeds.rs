@@ -56,21 +56,21 @@ pub struct ModelOverSeeds {
     pub best_identified: usize,
 }
 
-/// The study for each seed in `seeds` (the configuration's other numbers unchanged), in order.
+/// The study for `count` seeds: the configuration's and the ones after it (its other numbers
+/// unchanged), in order.
 pub fn run_seeds(
     config: &Config,
     quick: bool,
-    seeds: &[u64],
+    count: usize,
     progress: &dyn Progress,
 ) -> Result<Vec<StudyResults>> {
-    if seeds.is_empty() {
+    if count == 0 {
         return Err(Error::insufficient("no seeds to run the study over", 1, 0));
     }
-    seeds
-        .iter()
-        .map(|&seed| {
+    (0..count as u64)
+        .map(|i| {
             let mut c = config.clone();
-            c.seed = seed;
+            c.seed = config.seed.wrapping_add(i);
             run_study(&c, quick, progress)
         })
         .collect()
