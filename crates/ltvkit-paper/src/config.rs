@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use ltvkit::control::TrackingLaw;
 use ltvkit::error::{Error, Result};
 use ltvkit::identify::cosmic::CosmicGrid;
 use ltvkit::identify::tv::TvGrid;
@@ -68,12 +69,14 @@ pub struct PlantConfig {
     pub omega_p: f64,
     /// Input saturation U (NL, NLD).
     pub saturation: f64,
-    /// NLD impulsive disturbance standard deviation σ_d.
+    /// NLD velocity kick standard deviation σ_d.
     pub disturbance_std: f64,
-    /// NLD disturbance centre z_d.
+    /// NLD disturbance centre z_d: kicks come while the mass is near it.
     pub disturbance_center: f64,
-    /// NLD disturbance width w_d.
+    /// NLD disturbance width w_d: the kick chance falls as a Gaussian of `x1 - z_d` of this std.
     pub disturbance_width: f64,
+    /// NLD kick chance ρ_d per sample period at `x1 = z_d`, in `[0, 1]`.
+    pub disturbance_rate: f64,
     /// Velocity jump standard deviation σ_v at frame boundaries.
     pub velocity_jump_std: f64,
     /// Reconfiguration frame length \[s\]; must be a multiple of dt.
@@ -100,9 +103,10 @@ impl Default for PlantConfig {
             cubic_damping: 0.5,
             omega_p: 0.5,
             saturation: 10.0,
-            disturbance_std: 5.0,
+            disturbance_std: 4.0,
             disturbance_center: 2.0,
-            disturbance_width: 0.1,
+            disturbance_width: 0.7,
+            disturbance_rate: 0.1,
             velocity_jump_std: 0.5,
             frame_length: 2.0,
             frames: vec![
@@ -180,6 +184,12 @@ impl PlantConfig {
                     "plant.{name} must be finite, got {v}"
                 )));
             }
+        }
+        if !(0.0..=1.0).contains(&self.disturbance_rate) {
+            return Err(Error::Config(format!(
+                "plant.disturbance_rate is a chance per sample and must be in [0, 1], got {}",
+                self.disturbance_rate
+            )));
         }
         for (name, v) in [
             ("disturbance_std", self.disturbance_std),
@@ -372,6 +382,9 @@ pub struct ControlConfig {
     pub reference: Vec<Sine>,
     /// Closed-loop initial states.
     pub initial_conditions: Vec<[f64; 2]>,
+    /// The control law: `error-feedback` `u = -K (x - r)` as the paper's Algorithm 1 (the
+    /// default), or `optimal` `u = -K x + f` with the tracking LQR's feedforward.
+    pub law: TrackingLaw,
 }
 
 /// One term `amplitude · sin(frequency · t)` of the reference.
@@ -400,6 +413,7 @@ impl Default for ControlConfig {
                 },
             ],
             initial_conditions: vec![[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0], [2.0, 0.0]],
+            law: TrackingLaw::ErrorFeedback,
         }
     }
 }

@@ -36,7 +36,8 @@ pub mod stream {
 }
 
 /// A dataset split.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,
     Validation,

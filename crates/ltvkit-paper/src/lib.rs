@@ -9,10 +9,13 @@ pub mod baseline;
 pub mod config;
 pub mod excite;
 pub mod experiment;
+pub mod explain;
 pub mod plant;
+pub mod preset;
 pub mod published;
 pub mod study;
 pub mod tracking;
 
 pub use config::Config;
 pub use plant::{Plant, Scenario};
+pub use preset::Preset;

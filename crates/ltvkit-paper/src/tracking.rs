@@ -149,7 +149,7 @@ pub fn track(
     }
     let weights = weights(config, model.n_inputs())?;
     let reference = reference(config, plant.dt(), model.horizon());
-    let lqr = design(model, &weights, &reference)?;
+    let lqr = design(model, &weights, &reference)?.with_law(config.law, &reference)?;
     let runs = config
         .initial_conditions
         .par_iter()

@@ -9,7 +9,7 @@ use ltvkit::progress::NoProgress;
 use ltvkit_cli::{config_file, report};
 use ltvkit_paper::baseline::{baseline, BaselineKind};
 use ltvkit_paper::experiment::{generate_with, Split};
-use ltvkit_paper::study::{quick_config, run_seeds, summarize};
+use ltvkit_paper::study::{quick_config, reproduce, summarize};
 use ltvkit_paper::tracking::track;
 use ltvkit_paper::{Config, Plant, Scenario};
 
@@ -198,22 +198,27 @@ pub fn paper_run<'py>(
     if quick {
         config = quick_config(&config);
     }
-    let runs = compute(py, || -> Result<_, String> {
-        let runs =
-            run_seeds(&config, quick, count, &NoProgress).map_err(|e| format!("paper: {e}"))?;
+    let study = compute(py, || -> Result<_, String> {
+        let study =
+            reproduce(&config, quick, count, &NoProgress).map_err(|e| format!("paper: {e}"))?;
         if let Some(out) = &out {
-            report::write_study(&runs, out).map_err(|e| format!("paper: {e}"))?;
+            report::write_study(&study, out).map_err(|e| format!("paper: {e}"))?;
         }
-        Ok(runs)
+        Ok(study)
     })
     .map_err(raise)?;
+    let runs = &study.runs;
     let tables = to_python(py, &serde_json::to_value(&runs[0]).or_raise()?)?;
+    tables.set_item(
+        "explanations",
+        to_python(py, &serde_json::to_value(&study.explanations).or_raise()?)?,
+    )?;
     if runs.len() > 1 {
         let seeds: Vec<u64> = runs.iter().map(|r| r.config.seed).collect();
         tables.set_item("seeds", seeds)?;
         tables.set_item(
             "over_seeds",
-            to_python(py, &serde_json::to_value(summarize(&runs)).or_raise()?)?,
+            to_python(py, &serde_json::to_value(summarize(runs)).or_raise()?)?,
         )?;
     }
     if let Some(out) = out {

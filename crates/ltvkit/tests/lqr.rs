@@ -1,7 +1,7 @@
 //! The tracking LQR against independent computations: a dense KKT solve of the whole
 //! finite-horizon problem, and the DARE solved by the structure-preserving doubling algorithm.
 
-use ltvkit::control::{design, simulate, Lqr, LqrWeights, StepFn};
+use ltvkit::control::{design, simulate, Lqr, LqrWeights, StepFn, TrackingLaw};
 use ltvkit::LtvModel;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
@@ -134,6 +134,30 @@ proptest! {
         let tol = 1e-9 * j_ref.abs().max(1.0);
         prop_assert!((j - j_ref).abs() <= tol, "cost {j} vs KKT {j_ref}");
         prop_assert!((j_value - j_ref).abs() <= tol, "value function {j_value} vs KKT {j_ref}");
+    }
+
+    /// When the reference is a zero-input trajectory of the model, the error `x - r` obeys the
+    /// model itself, so the error-feedback law is the optimal one: it must equal the KKT
+    /// solution. Its inputs are also `-K_k (x_k - r_k)` computed here from the gains.
+    #[test]
+    fn error_feedback_law_is_optimal_on_a_free_trajectory_of_the_model(pb in problem()) {
+        let mut pb = pb;
+        for k in 0..pb.model.horizon() {
+            let next = pb.model.a(k) * pb.reference.column(k);
+            pb.reference.set_column(k + 1, &next);
+        }
+        let lqr = design(&pb.model, &pb.weights, &pb.reference)
+            .unwrap()
+            .with_law(TrackingLaw::ErrorFeedback, &pb.reference)
+            .unwrap();
+        let (x, u) = closed_loop(&pb, &lqr);
+        for k in 0..pb.model.horizon() {
+            let by_hand = -(&lqr.k[k] * (x.column(k) - pb.reference.column(k)));
+            prop_assert!((u.column(k) - &by_hand).amax() <= 1e-12 * by_hand.amax().max(1.0));
+        }
+        let (x_ref, u_ref) = kkt_solve(&pb);
+        prop_assert!(close(&u, &u_ref, 1e-9), "inputs\n{u}\nvs KKT\n{u_ref}");
+        prop_assert!(close(&x, &x_ref, 1e-9), "states\n{x}\nvs KKT\n{x_ref}");
     }
 
     #[test]

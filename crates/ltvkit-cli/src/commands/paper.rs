@@ -9,15 +9,20 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ltvkit::progress::Progress;
 use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_paper::study::{quick_config, run_seeds};
+use ltvkit_paper::study::{quick_config, reproduce};
+use ltvkit_paper::Preset;
 
 use ltvkit_cli::report::write_study;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// TOML configuration merged over the embedded defaults (`ltvkit config` prints them).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "preset")]
     config: Option<PathBuf>,
+    /// A named configuration instead of the defaults: `paper-severe` (dt = 0.1 s, no velocity
+    /// jumps, a light third frame) reproduces the paper's time-invariant collapse.
+    #[arg(long, value_name = "NAME")]
+    preset: Option<String>,
     /// Report directory (created if missing; files in it are replaced).
     #[arg(long, value_name = "DIR", default_value = "report")]
     out: PathBuf,
@@ -38,7 +43,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> CliResult<()> {
-    let mut config = config_file::load_or_default(args.config.as_deref())?;
+    let mut config = match &args.preset {
+        Some(name) => name.parse::<Preset>().context("paper --preset")?.config(),
+        None => config_file::load_or_default(args.config.as_deref())?,
+    };
     if let Some(seed) = args.seed {
         config.seed = seed;
     }
@@ -47,9 +55,9 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let started = Instant::now();
     let progress = Bars::new(args.quiet);
-    let runs = run_seeds(&config, args.quick, args.seeds as usize, &progress).context("paper")?;
-    let files = write_study(&runs, &args.out).context("paper")?;
-    let results = &runs[0];
+    let study = reproduce(&config, args.quick, args.seeds as usize, &progress).context("paper")?;
+    let files = write_study(&study, &args.out).context("paper")?;
+    let results = &study.runs[0];
     for s in &results.scenarios {
         for m in &s.models {
             if let Some(edge) = &m.grid_edge {

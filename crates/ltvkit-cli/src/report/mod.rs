@@ -12,6 +12,7 @@ mod findings;
 mod format;
 mod html;
 mod markdown;
+mod reproduction;
 mod run_json;
 mod seeds;
 mod tables;
@@ -22,7 +23,7 @@ use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use ltvkit_paper::study::{ModelId, StudyResults};
+use ltvkit_paper::study::{ModelId, Reproduction, StudyResults};
 use rayon::prelude::*;
 
 use document::{Block, Cell, Document, FigureRef, Table};
@@ -159,26 +160,53 @@ fn render_figure(fig: &figures::Figure, out_dir: &Path) -> Result<RenderedFigure
     })
 }
 
-/// Writes the report of a study over one or more seeds: the first seed's report directory and,
-/// with more seeds, the summary over them ([`write_seeds`]).
-pub fn write_study(runs: &[StudyResults], out_dir: &Path) -> Result<ReportFiles, ReportError> {
-    let Some(first) = runs.first() else {
+/// Writes the report of a study over one or more seeds with its explaining experiments: the
+/// first seed's report directory with the reproduction sections, `explain.json` and, with more
+/// seeds, the summary over them ([`write_seeds`]).
+pub fn write_study(study: &Reproduction, out_dir: &Path) -> Result<ReportFiles, ReportError> {
+    let Some(first) = study.runs.first() else {
         return Err(ReportError::Render {
             path: out_dir.to_path_buf(),
             message: "no study to report".to_string(),
         });
     };
-    let mut files = write_report(first, out_dir)?;
-    if runs.len() > 1 {
-        files.files.extend(write_seeds(runs, out_dir)?);
+    fs::create_dir_all(out_dir).map_err(|e| io_error(out_dir, e))?;
+    let rendered: Vec<RenderedFigure> = reproduction::figures(study)
+        .par_iter()
+        .map(|f| render_figure(f, out_dir))
+        .collect::<Result<_, _>>()?;
+    let mut extra_files: Vec<PathBuf> = rendered.iter().flat_map(|r| r.files.clone()).collect();
+    let json_path = out_dir.join("explain.json");
+    let json =
+        serde_json::to_string_pretty(&study.explanations).map_err(|e| ReportError::Render {
+            path: json_path.clone(),
+            message: e.to_string(),
+        })?;
+    write_atomic(&json_path, format!("{json}\n").as_bytes())?;
+    extra_files.push(PathBuf::from("explain.json"));
+    if study.runs.len() > 1 {
+        extra_files.extend(write_seeds(&study.runs, out_dir)?);
     }
-    Ok(files)
+    let figures: Vec<FigureRef> = rendered.into_iter().map(|r| r.figure).collect();
+    let blocks = reproduction::blocks(study, &figures);
+    write_report_with(first, blocks, extra_files, out_dir)
 }
 
 /// Writes the whole report directory for `results` into `out_dir` (created if needed).
 pub fn write_report(results: &StudyResults, out_dir: &Path) -> Result<ReportFiles, ReportError> {
+    write_report_with(results, Vec::new(), Vec::new(), out_dir)
+}
+
+/// [`write_report`] with `extra` blocks after Table 2 and `extra_files` (already written)
+/// listed in run.json.
+fn write_report_with(
+    results: &StudyResults,
+    extra: Vec<Block>,
+    extra_files: Vec<PathBuf>,
+    out_dir: &Path,
+) -> Result<ReportFiles, ReportError> {
     fs::create_dir_all(out_dir).map_err(|e| io_error(out_dir, e))?;
-    let mut files: Vec<PathBuf> = Vec::new();
+    let mut files: Vec<PathBuf> = extra_files;
 
     let table1 = tables::prediction(results);
     let table2 = tables::tracking(results);
@@ -204,7 +232,7 @@ pub fn write_report(results: &StudyResults, out_dir: &Path) -> Result<ReportFile
         files.extend(r.files.iter().cloned());
     }
 
-    let doc = build_document(results, &table1.table, &table2.table, &rendered);
+    let doc = build_document(results, &table1.table, &table2.table, &rendered, extra);
     write_atomic(
         &out_dir.join("report.md"),
         markdown::render(&doc).as_bytes(),
@@ -359,6 +387,7 @@ fn build_document(
     table1: &Table,
     table2: &Table,
     rendered: &[RenderedFigure],
+    extra: Vec<Block>,
 ) -> Document {
     let found = findings::findings(results);
     let mut blocks = vec![
@@ -394,8 +423,9 @@ fn build_document(
                 .into(),
         ),
         Block::Table(table2.clone()),
-        Block::Heading(2, "Figures".into()),
     ];
+    blocks.extend(extra);
+    blocks.push(Block::Heading(2, "Figures".into()));
     let mut group = "";
     for r in rendered {
         if r.group != group {

@@ -22,23 +22,9 @@ fn interval(cell: &OverSeeds) -> String {
     }
 }
 
-/// Writes the summary over `runs` (one study per seed, in order) and each seed's tables into
-/// `out_dir`; returns the paths written, relative to `out_dir`.
-pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
-    let mut files = Vec::new();
-    for run in runs {
-        let dir = PathBuf::from("data")
-            .join("seeds")
-            .join(run.config.seed.to_string());
-        for (name, text) in [
-            ("table1_prediction.csv", tables::prediction(run).csv),
-            ("table2_tracking.csv", tables::tracking(run).csv),
-        ] {
-            write_atomic(&out_dir.join(&dir).join(name), text.as_bytes())?;
-            files.push(dir.join(name));
-        }
-    }
-    let seeds: Vec<String> = runs.iter().map(|r| r.config.seed.to_string()).collect();
+/// Every cell over the seeds beside the paper's value, as a report table and as CSV rows
+/// (header first).
+pub fn summary(runs: &[StudyResults]) -> (Table, Vec<Vec<String>>) {
     let summary = summarize(runs);
     let mut table = Table {
         header: [
@@ -109,18 +95,47 @@ pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>
             runs.len().to_string(),
         ]);
     }
-    let claims: String = published::claims(runs)
+    (table, csv_rows)
+}
+
+/// Each of the paper's claims with the seeds in which it holds, one line each.
+pub fn claims(runs: &[StudyResults]) -> Vec<String> {
+    published::claims(runs)
         .iter()
-        .map(|c| format!("- {}: holds in {} of {} seeds.\n", c.claim, c.holds, c.of))
-        .collect();
+        .map(|c| format!("{}: holds in {} of {} seeds.", c.claim, c.holds, c.of))
+        .collect()
+}
+
+/// What the summary's columns mean.
+pub const SUMMARY_NOTE: &str = "Each cell: the mean over the seeds with a finite value and the \
+     half-width of its 95 % interval (Student's t); \"seeds without\" counts seeds whose fit \
+     failed or whose rollout or closed loop diverged; \"paper\" is the value the paper \
+     publishes (Table 1's mean test loss, Table 2's mean tracking error); \"best identified\" \
+     counts the seeds in which the model had the lowest mean test loss of the identified \
+     models.";
+
+/// Writes the summary over `runs` (one study per seed, in order) and each seed's tables into
+/// `out_dir`; returns the paths written, relative to `out_dir`.
+pub fn write_seeds(runs: &[StudyResults], out_dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let mut files = Vec::new();
+    for run in runs {
+        let dir = PathBuf::from("data")
+            .join("seeds")
+            .join(run.config.seed.to_string());
+        for (name, text) in [
+            ("table1_prediction.csv", tables::prediction(run).csv),
+            ("table2_tracking.csv", tables::tracking(run).csv),
+        ] {
+            write_atomic(&out_dir.join(&dir).join(name), text.as_bytes())?;
+            files.push(dir.join(name));
+        }
+    }
+    let seeds: Vec<String> = runs.iter().map(|r| r.config.seed.to_string()).collect();
+    let (table, csv_rows) = summary(runs);
+    let claims: String = claims(runs).iter().map(|c| format!("- {c}\n")).collect();
     let md = format!(
-        "# Over seeds {}\n\n\
-         Each cell: the mean over the seeds with a finite value and the half-width of its 95 % \
-         interval (Student's t); \"seeds without\" counts seeds whose fit failed or whose \
-         rollout or closed loop diverged; \"paper\" is the value the paper publishes (Table 1's \
-         mean test loss, Table 2's mean tracking error); \"best identified\" counts the seeds in \
-         which the model had the lowest mean test loss of the identified models. Each seed's \
-         tables are in data/seeds/.\n\n{}\n## The paper's claims\n\n{claims}",
+        "# Over seeds {}\n\n{SUMMARY_NOTE} Each seed's tables are in data/seeds/.\n\n{}\n\
+         ## The paper's claims\n\n{claims}",
         seeds.join(", "),
         super::markdown::table(&table)
     );

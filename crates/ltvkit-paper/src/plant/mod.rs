@@ -11,9 +11,12 @@
 //! - The velocity jump `x2 += d_v` is applied to the state at the start of the first period of
 //!   a new frame (`k > 0`), so the recorded `x(k)` is the pre-jump state and the jump shows in
 //!   `x(k+1)`, as an impulsive disturbance the models cannot anticipate.
-//! - The NLD disturbance `σ_d ξ_k exp(-(x1(t_k) - z_d)² / (2 w_d²))` uses the position at the
-//!   start of the period and is held over it; `ξ_k` is drawn every step wherever the mass is,
-//!   so the random stream does not depend on the trajectory.
+//! - The NLD disturbance is impulsive: at the start of a period the velocity jumps by
+//!   `σ_d ξ_k` with probability `ρ_d exp(-(x1(t_k) - z_d)² / (2 w_d²))`, so kicks come at
+//!   random while the mass is near `z_d`. A kick leaves the open-loop trajectory offset for
+//!   good (hard to predict) while feedback recovers from it within a few samples. The chance
+//!   and `ξ_k` are drawn every step wherever the mass is, so the random stream does not depend
+//!   on the trajectory.
 //! - The saturation acts on the force seen by the plant; datasets record the command.
 
 use std::fmt;
@@ -207,9 +210,9 @@ impl Plant {
 
     /// One sample period of the TRUE plant from step `k`, state `x`, command `u`:
     /// the velocity jump first at a frame boundary (reconfiguring scenarios, `k > 0`), then the
-    /// NLD disturbance draw (held over the step), the input saturation (NL, NLD), and RK4 with
-    /// `substeps` substeps under the held input. Random draws happen only in the scenarios that
-    /// need them, always in this order.
+    /// NLD kick (its chance and size are drawn every step), the input saturation (NL, NLD), and
+    /// RK4 with `substeps` substeps under the held input. Random draws happen only in the
+    /// scenarios that need them, always in this order.
     pub fn step<R: Rng + ?Sized>(&self, k: usize, x: [f64; 2], u: f64, rng: &mut R) -> [f64; 2] {
         let c = &self.config;
         let mut x = x;
@@ -217,18 +220,13 @@ impl Plant {
             let xi: f64 = StandardNormal.sample(rng);
             x[1] += c.velocity_jump_std * xi;
         }
-        let disturbance = if self.scenario == Scenario::Nld {
+        if self.scenario == Scenario::Nld {
+            let chance: f64 = rng.random();
             let xi: f64 = StandardNormal.sample(rng);
-            smd::position_disturbance(
-                x[0],
-                xi,
-                c.disturbance_std,
-                c.disturbance_center,
-                c.disturbance_width,
-            )
-        } else {
-            0.0
-        };
+            if chance < smd::kick_probability(x[0], c) {
+                x[1] += c.disturbance_std * xi;
+            }
+        }
         let force = if self.scenario.is_nonlinear() {
             smd::saturate(u, c.saturation)
         } else {
@@ -239,7 +237,7 @@ impl Plant {
         if k < self.steps {
             let nodes = &self.nodes[k * per_step..(k + 1) * per_step];
             integrate::rk4(
-                |j, x| smd::derivative(&nodes[j], x, force, disturbance),
+                |j, x| smd::derivative(&nodes[j], x, force),
                 x,
                 h,
                 c.substeps,
@@ -250,7 +248,7 @@ impl Plant {
             integrate::rk4(
                 |j, x| {
                     let co = self.coefficients(k, t_k + j as f64 * (h / 2.0));
-                    smd::derivative(&co, x, force, disturbance)
+                    smd::derivative(&co, x, force)
                 },
                 x,
                 h,

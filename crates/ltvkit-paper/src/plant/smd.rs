@@ -1,5 +1,7 @@
 //! Spring-mass-damper dynamics `m z̈ = -C_s z - c_d(ż) + ext(u)` in first-order form.
 
+use crate::config::PlantConfig;
+
 /// The coefficients of the state derivative at one instant, divided through by the mass once
 /// so that the RK4 inner loop is pure multiply-add.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,14 +16,14 @@ pub struct Coefficients {
     pub gain: f64,
 }
 
-/// `ẋ = [x2, -C_s/m x1 - C_d/m x2 - C_d3/m x2³ + u/m + d]`, with `u` already passed through
-/// the input nonlinearity and `d` the additive acceleration disturbance.
+/// `ẋ = [x2, -C_s/m x1 - C_d/m x2 - C_d3/m x2³ + u/m]`, with `u` already passed through the
+/// input nonlinearity.
 #[inline(always)]
-pub fn derivative(c: &Coefficients, x: [f64; 2], u: f64, d: f64) -> [f64; 2] {
+pub fn derivative(c: &Coefficients, x: [f64; 2], u: f64) -> [f64; 2] {
     let v = x[1];
     [
         v,
-        -c.stiffness * x[0] - c.damping * v - c.cubic_damping * v * v * v + c.gain * u + d,
+        -c.stiffness * x[0] - c.damping * v - c.cubic_damping * v * v * v + c.gain * u,
     ]
 }
 
@@ -31,9 +33,10 @@ pub fn saturate(u: f64, limit: f64) -> f64 {
     u.clamp(-limit, limit)
 }
 
-/// The NLD disturbance acceleration `σ_d ξ exp(-(x1 - z_d)² / (2 w_d²))` for a draw `ξ`.
+/// The chance of an NLD velocity kick in a sample period that starts at position `x1`:
+/// `ρ_d exp(-(x1 - z_d)² / (2 w_d²))`.
 #[inline]
-pub fn position_disturbance(x1: f64, xi: f64, std: f64, center: f64, width: f64) -> f64 {
-    let r = (x1 - center) / width;
-    std * xi * (-0.5 * r * r).exp()
+pub fn kick_probability(x1: f64, c: &PlantConfig) -> f64 {
+    let r = (x1 - c.disturbance_center) / c.disturbance_width;
+    c.disturbance_rate * (-0.5 * r * r).exp()
 }

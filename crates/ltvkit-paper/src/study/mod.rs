@@ -1,10 +1,12 @@
 //! The paper's study end to end: scenarios x methods -> tables and figure data.
 
 mod pipeline;
+mod reproduction;
 mod results;
 mod seeds;
 
 pub use pipeline::{quick_config, run_study};
+pub use reproduction::{reproduce, Reproduction};
 pub use seeds::{run_seeds, summarize, ModelOverSeeds, OverSeeds};
 
 pub use results::*;

@@ -5,7 +5,8 @@ use serde::Serialize;
 
 use ltvkit::error::{Error, Result};
 use ltvkit::metrics::mean_ci95;
-use ltvkit::progress::Progress;
+use ltvkit::progress::{NoProgress, Progress};
+use rayon::prelude::*;
 
 use crate::config::Config;
 use crate::plant::Scenario;
@@ -57,7 +58,8 @@ pub struct ModelOverSeeds {
 }
 
 /// The study for `count` seeds: the configuration's and the ones after it (its other numbers
-/// unchanged), in order.
+/// unchanged), in order. Several seeds run in parallel and report one unit of progress each;
+/// every study draws only from its own seed, so the results do not depend on the threads.
 pub fn run_seeds(
     config: &Config,
     quick: bool,
@@ -67,13 +69,25 @@ pub fn run_seeds(
     if count == 0 {
         return Err(Error::insufficient("no seeds to run the study over", 1, 0));
     }
-    (0..count as u64)
+    let with_seed = |i: usize| {
+        let mut c = config.clone();
+        c.seed = config.seed.wrapping_add(i as u64);
+        c
+    };
+    if count == 1 {
+        return Ok(vec![run_study(&with_seed(0), quick, progress)?]);
+    }
+    progress.start("seeds", count as u64);
+    let runs = (0..count)
+        .into_par_iter()
         .map(|i| {
-            let mut c = config.clone();
-            c.seed = config.seed.wrapping_add(i);
-            run_study(&c, quick, progress)
+            let run = run_study(&with_seed(i), quick, &NoProgress);
+            progress.advance();
+            run
         })
-        .collect()
+        .collect::<Result<Vec<_>>>();
+    progress.finish();
+    runs
 }
 
 /// Every (scenario, model) cell over the runs, in the first run's table order.

@@ -61,8 +61,10 @@ def run(out: Optional[str] = None, quick: bool = False, seed: Optional[int] = No
     dict
         The study's results as plain Python data: ``config``, ``quick``, and per scenario the
         models with their tuning grids, test losses, tracking statistics, closed-loop
-        responses and COSMIC's λ sweep. Values that are not finite (a failed fit, a diverged
-        loop) are None.
+        responses and COSMIC's λ sweep, and ``explanations``: the experiments that explain
+        the differences from the paper (reconfiguration severity, the ``paper-severe`` preset,
+        velocity jumps, TVERA's Markov parameters, NLD's disturbance exposure). Values that are
+        not finite (a failed fit, a diverged loop) are None.
     """
     return _native.paper_run(out=None if out is None else str(out), quick=quick, seed=seed,
                              config=config, seeds=seeds)

@@ -18,6 +18,10 @@
 //! ```
 //!
 //! and the optimal control is `u_k = -K_k x_k + f_k`.
+//!
+//! The paper's Algorithm 1 returns only the gains: its controller is the error-feedback law
+//! `u_k = -K_k (x_k - r_k)` ([`TrackingLaw::ErrorFeedback`]), which equals the optimal law only
+//! when the reference is a trajectory of the model under zero input.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -161,6 +165,65 @@ impl Lqr {
             && self.f.iter().all(|v| v.len() == q)
             && self.p.iter().all(|m| m.shape() == (p, p))
             && self.s.iter().all(|v| v.len() == p)
+    }
+}
+
+/// How a designed controller turns the reference into an input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackingLaw {
+    /// `u_k = -K_k x_k + f_k`: the minimizer of the tracking cost on the model.
+    #[default]
+    Optimal,
+    /// `u_k = -K_k (x_k - r_k)`: the same gains, no feedforward beyond `K_k r_k`.
+    ErrorFeedback,
+}
+
+impl TrackingLaw {
+    /// The name used in configuration files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackingLaw::Optimal => "optimal",
+            TrackingLaw::ErrorFeedback => "error-feedback",
+        }
+    }
+}
+
+impl std::str::FromStr for TrackingLaw {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        [TrackingLaw::Optimal, TrackingLaw::ErrorFeedback]
+            .into_iter()
+            .find(|law| law.name() == s)
+            .ok_or_else(|| {
+                Error::param(
+                    "tracking law",
+                    format!("unknown law `{s}` (expected optimal or error-feedback)"),
+                )
+            })
+    }
+}
+
+impl Lqr {
+    /// This controller under `law` for `reference` (p x (N+1), the one it was designed for):
+    /// [`TrackingLaw::ErrorFeedback`] replaces the feedforward by `f_k = K_k r_k`. The value
+    /// function `P, s, c` stays the optimal law's.
+    pub fn with_law(mut self, law: TrackingLaw, reference: &DMatrix<f64>) -> Result<Lqr> {
+        if law == TrackingLaw::Optimal {
+            return Ok(self);
+        }
+        let (p, n) = (self.n_states(), self.horizon());
+        if reference.shape() != (p, n + 1) {
+            return Err(Error::shape(
+                "LQR reference",
+                format!("{p} x {} (states x horizon + 1)", n + 1),
+                format!("{} x {}", reference.nrows(), reference.ncols()),
+            ));
+        }
+        for (k, (gain, f)) in self.k.iter().zip(self.f.iter_mut()).enumerate() {
+            f.gemv(1.0, gain, &reference.column(k), 0.0);
+        }
+        Ok(self)
     }
 }
 

@@ -4,4 +4,4 @@ pub mod closed_loop;
 pub mod lqr;
 
 pub use closed_loop::{simulate, ClosedLoopRun, StepFn, System};
-pub use lqr::{design, design_with, Lqr, LqrWeights, LqrWorkspace};
+pub use lqr::{design, design_with, Lqr, LqrWeights, LqrWorkspace, TrackingLaw};

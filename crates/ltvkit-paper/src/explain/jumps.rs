@@ -1,0 +1,39 @@
+//! The reconfiguring plants with the frame-boundary velocity jumps off, as configured, and
+//! doubled: how much of Table 1's loss on those plants is the jumps, which no model can
+//! predict.
+
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::plant::Scenario;
+
+use super::probe::{probe, Probe};
+use ltvkit::error::Result;
+
+/// Multiples of the configured jump standard deviation.
+pub const JUMP_SCALES: [f64; 3] = [0.0, 1.0, 2.0];
+
+/// One reconfiguring plant at one jump size.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JumpPoint {
+    pub scenario: Scenario,
+    pub jump_std: f64,
+    pub probes: Vec<Probe>,
+}
+
+/// Both reconfiguring plants at every jump scale, under the configured control law.
+pub fn ablation(config: &Config) -> Result<Vec<JumpPoint>> {
+    let mut points = Vec::new();
+    for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
+        for scale in JUMP_SCALES {
+            let mut c = config.clone();
+            c.plant.velocity_jump_std = scale * config.plant.velocity_jump_std;
+            points.push(JumpPoint {
+                scenario,
+                jump_std: c.plant.velocity_jump_std,
+                probes: probe(&c, scenario, &[c.control.law])?,
+            });
+        }
+    }
+    Ok(points)
+}

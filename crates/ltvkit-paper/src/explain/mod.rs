@@ -1,0 +1,96 @@
+//! Experiments that explain where the study departs from the paper, run by the report itself:
+//! how severe a reconfiguration must be for the time-invariant LQR to collapse, what the
+//! velocity jumps do to the reconfiguring plants, why direct-Markov TVERA fails with the
+//! study's ensemble, and how often the NLD trajectories meet the disturbance.
+
+pub mod disturbance;
+pub mod jumps;
+pub mod markov_runs;
+pub mod probe;
+pub mod severity;
+
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::plant::Scenario;
+use crate::preset::Preset;
+use crate::study::quick_config;
+use ltvkit::error::Result;
+use ltvkit::progress::Progress;
+
+pub use disturbance::Exposure;
+pub use jumps::JumpPoint;
+pub use markov_runs::{MarkovPoint, MarkovStudy};
+pub use probe::Probe;
+pub use severity::SeverityPoint;
+
+/// One reconfiguring plant under a preset.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PresetProbe {
+    pub preset: String,
+    pub scenario: Scenario,
+    pub probes: Vec<Probe>,
+}
+
+/// Every explaining experiment of one configuration (the study's first seed).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Explanations {
+    pub severity: Vec<SeverityPoint>,
+    /// The reconfiguring plants under [`Preset::PaperSevere`] (with the configuration's seed).
+    pub preset: Vec<PresetProbe>,
+    pub jumps: Vec<JumpPoint>,
+    pub markov: MarkovStudy,
+    pub disturbance: Vec<Exposure>,
+}
+
+/// Runs the experiments on `config` (with `--quick`'s smaller splits, grids and sweeps when
+/// `quick`).
+pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<Explanations> {
+    config.validate()?;
+    let (config, severities, scales): (Config, &[f64], &[usize]) = if quick {
+        (
+            quick_config(config),
+            &[0.0, 1.0, 4.0, 8.0, 10.0],
+            &[1, 2, 4],
+        )
+    } else {
+        (
+            config.clone(),
+            &severity::SEVERITIES,
+            &markov_runs::RUN_SCALES,
+        )
+    };
+    progress.start("explaining experiments", 5);
+    let severity = severity::sweep(&config, severities)?;
+    progress.advance();
+    let mut severe = Preset::PaperSevere.config();
+    severe.seed = config.seed;
+    if quick {
+        severe = quick_config(&severe);
+    }
+    let preset = [Scenario::InstReconfig, Scenario::Reconfig]
+        .into_iter()
+        .map(|scenario| {
+            Ok(PresetProbe {
+                preset: Preset::PaperSevere.name().to_string(),
+                scenario,
+                probes: probe::probe(&severe, scenario, &severity::LAWS)?,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    progress.advance();
+    let jumps = jumps::ablation(&config)?;
+    progress.advance();
+    let markov = markov_runs::study(&config, scales)?;
+    progress.advance();
+    let disturbance = disturbance::exposure(&config)?;
+    progress.advance();
+    progress.finish();
+    Ok(Explanations {
+        severity,
+        preset,
+        jumps,
+        markov,
+        disturbance,
+    })
+}
