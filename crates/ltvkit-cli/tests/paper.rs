@@ -201,4 +201,47 @@ fn quick_study_over_three_seeds_writes_the_summary_and_each_seeds_tables() {
         claims.iter().all(|c| c.ends_with(" of 3 seeds.")),
         "{claims:?}"
     );
+
+    // The report itself shows the same: the intervals, the paper's values and the claims, then
+    // the explaining experiments with their figures.
+    let report = fs::read_to_string(many.join("report.md")).unwrap();
+    for needle in [
+        "## Reproduction: the paper beside this study",
+        "Over 3 seed(s) (7, 8, 9)",
+        "| Test loss (mean ± 95 %) | Seeds without | Paper |",
+        "| LTV inst reconfig | Time-invariant |",
+        "| 13.9992 |",
+        "## Explaining experiments",
+        "### Reconfiguration severity",
+        "### Preset paper-severe",
+        "### Velocity jumps",
+        "### TVERA's Markov parameters",
+        "### NLD's disturbance",
+        "figures/explain_severity.svg",
+        "figures/explain_tvera_markov.svg",
+    ] {
+        assert!(report.contains(needle), "report.md lacks {needle}");
+    }
+    let claims = report.lines().filter(|l| l.contains(": holds in ")).count();
+    assert_eq!(claims, 4, "report.md lists every claim with its hit rate");
+    // No tracking number above 1e6: a diverged loop is shown as such.
+    let tracking = fs::read_to_string(many.join("table2_tracking.csv")).unwrap();
+    let mut reader = csv::Reader::from_reader(tracking.as_bytes());
+    let header = reader.headers().unwrap().clone();
+    for row in reader.records() {
+        let row = row.unwrap();
+        for name in ["mean", "std", "rmse"] {
+            let cell = &row[header.iter().position(|h| h == name).unwrap()];
+            if let Ok(v) = cell.parse::<f64>() {
+                assert!(!v.is_finite() || v < 1e6, "{name} = {cell} in {row:?}");
+            }
+        }
+    }
+    let explained: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(many.join("explain.json")).unwrap()).unwrap();
+    assert_eq!(explained["severity"].as_array().unwrap().len(), 2 * 5);
+    for stem in ["explain_severity", "explain_tvera_markov"] {
+        let svg = fs::read_to_string(many.join("figures").join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.len() > 1000, "{stem}.svg is nearly empty");
+    }
 }

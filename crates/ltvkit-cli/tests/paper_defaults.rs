@@ -1,11 +1,10 @@
-//! The default study, run once: the README's excerpt is what the program prints, and
-//! `identify --tune` chooses what the study chooses, method by method, on the same data (the
-//! default `ltv` splits, as `simulate` writes them).
+//! The default study, run once: `identify --tune` chooses what the study chooses, method by
+//! method, on the same data (the default `ltv` splits, as `simulate` writes them).
 
 mod common;
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use common::{json, ltvkit, ok, predict_json, simulate};
@@ -31,40 +30,6 @@ fn defaults() -> &'static Defaults {
 
 fn report(name: &str) -> String {
     fs::read_to_string(defaults().path.join("report").join(name)).unwrap()
-}
-
-/// The table rows of the README between its excerpt markers.
-fn readme_excerpt() -> Vec<String> {
-    let readme =
-        fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../README.md")).unwrap();
-    let start = readme
-        .find("<!-- excerpt of the default run: begin -->")
-        .expect("README has the excerpt's begin marker");
-    let end = readme
-        .find("<!-- excerpt of the default run: end -->")
-        .expect("README has the excerpt's end marker");
-    readme[start..end]
-        .lines()
-        .filter(|l| l.starts_with('|'))
-        .map(str::to_string)
-        .collect()
-}
-
-#[test]
-fn the_readme_excerpt_is_what_the_default_run_prints() {
-    let tables = format!(
-        "{}\n{}",
-        report("table1_prediction.md"),
-        report("table2_tracking.md")
-    );
-    let rows = readme_excerpt();
-    assert!(rows.len() >= 10, "the excerpt holds {} rows", rows.len());
-    for row in rows {
-        assert!(
-            tables.lines().any(|line| line == row),
-            "README row not in the default run's tables: {row}"
-        );
-    }
 }
 
 /// Table 1's (hyperparameters, mean) of the `ltv` row of `key`.

@@ -221,7 +221,16 @@ pub fn generate_on(
         .map(|l| job.trajectory(l, l >= forced))
         .collect::<Vec<_>>();
     // Validated here, so that a diverging simulation is reported with its trajectory index.
-    Dataset::from_parts(runs, plant.dt(), 0.0)
+    Dataset::from_parts(runs, plant.dt(), 0.0).map_err(|e| match e {
+        Error::NonFinite { what } => Error::NonFinite {
+            what: format!(
+                "the {} {split} split (seed {seed}; the simulation diverged, check the \
+                 plant's dt and substeps): {what}",
+                plant.scenario()
+            ),
+        },
+        other => other,
+    })
 }
 
 /// What every trajectory of one split shares.

@@ -12,7 +12,7 @@ pub enum Preset {
     /// The paper's collapse of the time-invariant LQR on the reconfiguring plants: a sample
     /// time of 0.1 s, no velocity jumps, and a third frame of mass 0.28. The controller
     /// designed for the nominal mass over-corrects on that frame (its sampled loop is unstable
-    /// there) and recovers on the others.
+    /// there) and recovers on the others. The plant keeps the default's RK4 substep of 1 ms.
     PaperSevere,
 }
 
@@ -31,6 +31,7 @@ impl Preset {
         match self {
             Preset::PaperSevere => {
                 c.plant.dt = 0.1;
+                c.plant.substeps = 100;
                 c.plant.velocity_jump_std = 0.0;
                 c.plant.frames[2] = Frame {
                     mass: 0.28,

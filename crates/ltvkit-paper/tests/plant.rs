@@ -359,13 +359,18 @@ fn increments_vs(
 
 #[test]
 fn nld_disturbance_acts_only_near_its_centre() {
-    let config = PlantConfig::default();
+    // A narrow zone where every step kicks: far from it no step is ever disturbed.
+    let config = PlantConfig {
+        disturbance_width: 0.1,
+        disturbance_rate: 1.0,
+        ..PlantConfig::default()
+    };
     let clean = PlantConfig {
         disturbance_std: 0.0,
         ..config.clone()
     };
     let (zd, wd) = (config.disturbance_center, config.disturbance_width);
-    let (mut near, mut far) = (0usize, 0usize);
+    let (mut near, mut far, mut kicked_near) = (0usize, 0usize, 0usize);
     for (i, x0) in [[2.0, 0.0], [1.5, 1.0], [0.0, 0.0], [3.0, -2.0]]
         .iter()
         .enumerate()
@@ -378,20 +383,61 @@ fn nld_disturbance_acts_only_near_its_centre() {
             if distance > 8.0 {
                 far += 1;
                 assert!(diff < 1e-14, "x1 = {}: {diff}", x[0]);
-            } else if distance < 1.0 {
+            } else if distance < 0.5 {
                 near += 1;
+                kicked_near += usize::from(diff > 1e-6);
             }
         }
     }
     assert!(near > 20 && far > 1000, "near {near}, far {far}");
-    // Near the centre the disturbance does act: from x1 = z_d the first step already differs
-    // by about σ_d |ξ| dt²/2 in position and σ_d |ξ| dt in velocity.
-    let first = increments_vs(Scenario::Nld, &config, &clean, [zd, 0.0], &[0.0; 50]);
-    let acting = first.iter().filter(|(_, d)| *d > 1e-4).count();
-    assert!(acting > 25, "{acting} of 50 steps disturbed");
+    // Within half a width the chance is above exp(-1/8) = 0.88.
+    assert!(
+        kicked_near * 10 >= near * 8,
+        "{kicked_near} of {near} near steps kicked"
+    );
     // NL is NLD without the disturbance.
     let nl = increments_vs(Scenario::Nl, &config, &clean, [zd, 0.0], &[0.0; 50]);
     assert!(nl.iter().all(|(_, d)| *d == 0.0));
+}
+
+/// With a zone far wider than the motion, the kick chance is the rate at every step and the
+/// kick is a velocity jump of standard deviation σ_d: both within binomial and sampling error.
+#[test]
+fn nld_kicks_come_at_the_configured_rate_and_size() {
+    // Without the cubic damping, which would shrink a large kick within the step.
+    let config = PlantConfig {
+        disturbance_width: 1e6,
+        cubic_damping: 0.0,
+        ..PlantConfig::default()
+    };
+    let clean = PlantConfig {
+        disturbance_std: 0.0,
+        ..config.clone()
+    };
+    let plant = Plant::new(Scenario::Nld, &config).unwrap();
+    let reference = Plant::new(Scenario::Nld, &clean).unwrap();
+    let mut r = rng(5);
+    let steps = 4000;
+    let mut jumps = Vec::new();
+    for k in 0..steps {
+        let x = [0.3, -0.2];
+        let next = plant.step(k % 1000, x, 0.5, &mut r);
+        let undisturbed = reference.step(k % 1000, x, 0.5, &mut rng(0));
+        let dv = next[1] - undisturbed[1];
+        if dv != 0.0 {
+            jumps.push(dv);
+        }
+    }
+    let rate = jumps.len() as f64 / steps as f64;
+    let expected = config.disturbance_rate;
+    let sigma = (expected * (1.0 - expected) / steps as f64).sqrt();
+    assert!((rate - expected).abs() < 4.0 * sigma, "rate {rate}");
+    // One step after the kick the velocity offset is the kick, damped by about C_d dt / m.
+    let std = (jumps.iter().map(|v| v * v).sum::<f64>() / jumps.len() as f64).sqrt();
+    assert!(
+        (std / config.disturbance_std - 1.0).abs() < 0.15,
+        "kick std {std}"
+    );
 }
 
 #[test]

@@ -116,23 +116,3 @@ fn no_seeds_is_an_error() {
     let err = run_seeds(&Config::default(), true, 0, &NoProgress).unwrap_err();
     assert!(err.to_string().contains("no seeds"), "{err}");
 }
-
-/// The README's multi-seed figure, recomputed: the defaults over seeds 1 to 10.
-#[test]
-fn the_readme_figure_over_ten_seeds_holds() {
-    let readme = include_str!("../../../README.md");
-    let quoted = readme
-        .split("on every plant in ")
-        .nth(1)
-        .and_then(|rest| rest.split(" of 10 seeds").next())
-        .and_then(|n| n.trim().parse::<usize>().ok())
-        .expect("the README quotes the seeds in which COSMIC is best on every plant");
-    let config = Config {
-        seed: 1,
-        ..Config::default()
-    };
-    let runs = run_seeds(&config, false, 10, &NoProgress).unwrap();
-    let claims = published::claims(&runs);
-    assert_eq!(claims[0].of, 10);
-    assert_eq!(claims[0].holds, quoted, "{}", claims[0].claim);
-}

@@ -1,7 +1,7 @@
 //! Closed-loop tracking on the true plants: against the model rollout where the model is exact,
 //! determinism, and the tracking figures of the linearization model on the default `ltv` plant.
 
-use ltvkit::control::{design, Lqr};
+use ltvkit::control::{design, Lqr, TrackingLaw};
 use ltvkit::LtvModel;
 use ltvkit_paper::config::{ControlConfig, PlantConfig};
 use ltvkit_paper::plant::{Plant, Scenario};
@@ -28,28 +28,50 @@ fn probed_model(plant: &Plant) -> LtvModel {
     LtvModel::new(a, b, plant.dt()).unwrap()
 }
 
-/// `x(k+1) = A x + B (-K x + f)` on the model, written out independently of the library.
-fn model_closed_loop(model: &LtvModel, lqr: &Lqr, x0: [f64; 2]) -> DMatrix<f64> {
+/// `x(k+1) = A x + B u` on the model with `u = -K x + f` (optimal) or `u = -K (x - r)`
+/// (error feedback), written out independently of the library.
+fn model_closed_loop(
+    model: &LtvModel,
+    lqr: &Lqr,
+    law: TrackingLaw,
+    r: &DMatrix<f64>,
+    x0: [f64; 2],
+) -> DMatrix<f64> {
     let n = model.horizon();
     let mut x = DMatrix::zeros(2, n + 1);
     let mut xk = DVector::from_column_slice(&x0);
     x.set_column(0, &xk);
     for k in 0..n {
-        let u = &lqr.f[k] - &lqr.k[k] * &xk;
+        let u = match law {
+            TrackingLaw::Optimal => &lqr.f[k] - &lqr.k[k] * &xk,
+            TrackingLaw::ErrorFeedback => -(&lqr.k[k] * (&xk - r.column(k))),
+        };
         xk = model.a(k) * &xk + model.b(k) * u;
         x.set_column(k + 1, &xk);
     }
     x
 }
 
-fn assert_closed_loop_matches_model(plant: &Plant, model: &LtvModel, tol: f64) {
-    let config = ControlConfig::default();
-    let tracking = track(plant, model, &config, 7).unwrap();
-    let weights = weights(&config, 1).unwrap();
-    let r = reference(&config, plant.dt(), model.horizon());
+/// The optimal law, the one the tracking tests below check.
+fn optimal() -> ControlConfig {
+    ControlConfig {
+        law: TrackingLaw::Optimal,
+        ..ControlConfig::default()
+    }
+}
+
+fn assert_closed_loop_matches_model(
+    plant: &Plant,
+    model: &LtvModel,
+    config: &ControlConfig,
+    tol: f64,
+) {
+    let tracking = track(plant, model, config, 7).unwrap();
+    let weights = weights(config, 1).unwrap();
+    let r = reference(config, plant.dt(), model.horizon());
     let lqr = design(model, &weights, &r).unwrap();
     for (run, &x0) in tracking.runs.iter().zip(&config.initial_conditions) {
-        let expected = model_closed_loop(model, &lqr, x0);
+        let expected = model_closed_loop(model, &lqr, config.law, &r, x0);
         let diff = (&run.run.x - &expected).amax();
         eprintln!("x0 = {x0:?}: max |closed loop - model rollout| = {diff:e}");
         assert!(
@@ -63,7 +85,12 @@ fn assert_closed_loop_matches_model(plant: &Plant, model: &LtvModel, tol: f64) {
 fn exact_discretization_closed_loop_equals_model_rollout() {
     // Default time-varying LTV plant, model = its own (linear) one-step map.
     let plant = Plant::new(Scenario::Ltv, &PlantConfig::default()).unwrap();
-    assert_closed_loop_matches_model(&plant, &probed_model(&plant), 1e-8);
+    let model = probed_model(&plant);
+    assert_closed_loop_matches_model(&plant, &model, &optimal(), 1e-8);
+    // The default, the paper's error-feedback law, likewise.
+    let paper = ControlConfig::default();
+    assert_eq!(paper.law, TrackingLaw::ErrorFeedback);
+    assert_closed_loop_matches_model(&plant, &model, &paper, 1e-8);
 }
 
 #[test]
@@ -75,7 +102,7 @@ fn zoh_linearization_is_exact_for_constant_parameters() {
         ..PlantConfig::default()
     };
     let plant = Plant::new(Scenario::Ltv, &config).unwrap();
-    assert_closed_loop_matches_model(&plant, &plant.linearization().unwrap(), 1e-8);
+    assert_closed_loop_matches_model(&plant, &plant.linearization().unwrap(), &optimal(), 1e-8);
 }
 
 #[test]
@@ -98,7 +125,7 @@ fn reference_is_the_sum_of_sines_and_its_derivative() {
 #[test]
 fn linearization_tracks_the_default_ltv_plant() {
     let plant = Plant::new(Scenario::Ltv, &PlantConfig::default()).unwrap();
-    let config = ControlConfig::default();
+    let config = optimal();
     let tracking = track(&plant, &plant.linearization().unwrap(), &config, 42).unwrap();
     let s = tracking.stats;
     eprintln!(
@@ -200,7 +227,10 @@ fn track_uses_the_documented_closed_loop_stream() {
     let config = ControlConfig::default();
     let tracking = track(&plant, &model, &config, 11).unwrap();
     let weights = weights(&config, 1).unwrap();
-    let lqr = design(&model, &weights, &tracking.reference).unwrap();
+    let lqr = design(&model, &weights, &tracking.reference)
+        .unwrap()
+        .with_law(config.law, &tracking.reference)
+        .unwrap();
     for (i, &x0) in config.initial_conditions.iter().enumerate() {
         let mut rng = rng_for(11, Scenario::Nld, Split::Test, i, stream::CLOSED_LOOP);
         let alone = run(&plant, &lqr, &tracking.reference, x0, &mut rng).unwrap();

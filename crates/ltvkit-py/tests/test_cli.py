@@ -101,6 +101,9 @@ def test_the_quick_study_writes_the_same_tables(tmp_path, cli):
     assert scenarios == ["ltv", "nl", "nld", "inst-reconfig", "reconfig"]
     first = results["scenarios"][0]["models"][0]
     assert first["model"] == "cosmic" and first["test_loss"]["mean"] > 0
+    cli_explained = json.loads((tmp_path / "cli" / "explain.json").read_text())
+    assert results["explanations"]["severity"] == cli_explained["severity"]
+    assert {p["scenario"] for p in results["explanations"]["preset"]} == {"inst-reconfig", "reconfig"}
 
 
 def test_the_study_over_seeds_matches_the_cli(tmp_path, cli):

@@ -84,6 +84,23 @@ fn severity_table(points: &[SeverityPoint]) -> Table {
             t.group_starts.push(t.rows.len());
             last = Some(p.scenario);
         }
+        if p.failure.is_some() {
+            t.rows.push(vec![
+                Cell::plain(p.scenario.label()),
+                Cell::plain(format!("{}", p.severity)),
+                Cell::plain(value(p.lightest_mass_ratio)),
+                Cell::bold_if(
+                    value(p.time_invariant_radius),
+                    p.time_invariant_radius > 1.0,
+                ),
+                Cell::plain("-"),
+                Cell::plain("simulation diverged"),
+                Cell::plain("-"),
+                Cell::plain("-"),
+                Cell::plain("-"),
+            ]);
+            continue;
+        }
         for law in LAWS {
             let collapse = p.collapse_ratio(law);
             t.rows.push(vec![

@@ -14,7 +14,13 @@ use super::{write_atomic, ReportError};
 /// `mean ± half-width`, or why there is none.
 fn interval(cell: &OverSeeds) -> String {
     match (cell.mean, cell.half_width) {
+        // Equal values leave a round-off half-width; it is shown as the zero it is.
         (Some(mean), Some(half)) if half.is_finite() => {
+            let half = if half <= 1e-12 * mean.abs() {
+                0.0
+            } else {
+                half
+            };
             format!("{} ± {}", value(mean), value(half))
         }
         (Some(mean), _) => format!("{} (one seed)", value(mean)),

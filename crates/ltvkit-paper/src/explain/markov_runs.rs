@@ -169,7 +169,7 @@ mod tests {
         let k = 5;
         let by_hand = &a[4] * &a[3] * &b[2];
         assert!((h.get(k, k - 3) - by_hand).amax() < 1e-15);
-        assert_eq!(h.get(k, k - 1), b[4].as_view());
+        assert_eq!(h.get(k, k - 1).into_owned(), b[4]);
         assert!((h.get(2, 0) - &a[1] * &b[0]).amax() < 1e-15);
         // Lags reaching before step 0 are zero.
         assert!(h.row(2).columns(2, 1).iter().all(|&v| v == 0.0));

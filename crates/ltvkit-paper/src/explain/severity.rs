@@ -32,7 +32,10 @@ pub struct SeverityPoint {
     /// the plant's linearization at the frame's first step: above 1 the controller designed on
     /// the nominal model is unstable on that frame.
     pub time_invariant_radius: f64,
+    /// Empty when the plant could not be simulated at this severity (see `failure`).
     pub probes: Vec<Probe>,
+    /// Why there are no probes: a frame so light that the simulation diverges.
+    pub failure: Option<String>,
 }
 
 impl SeverityPoint {
@@ -145,12 +148,17 @@ pub fn sweep(config: &Config, severities: &[f64]) -> Result<Vec<SeverityPoint>> 
                 .iter()
                 .map(|f| f.mass)
                 .fold(f64::INFINITY, f64::min);
+            let (probes, failure) = match probe(&c, scenario, &LAWS) {
+                Ok(probes) => (probes, None),
+                Err(e) => (Vec::new(), Some(e.to_string())),
+            };
             points.push(SeverityPoint {
                 scenario,
                 severity,
                 lightest_mass_ratio: lightest / c.plant.mass,
                 time_invariant_radius: time_invariant_radius(&c, &plant)?,
-                probes: probe(&c, scenario, &LAWS)?,
+                probes,
+                failure,
             });
         }
     }

@@ -1,0 +1,82 @@
+//! The explaining experiments against what can be known without them: a jump-free
+//! piecewise-constant plant is exactly its zero-order-hold linearization, the preset collapses
+//! the time-invariant controller, the severity sweep's collapse comes with an unstable frame,
+//! and TVERA's Markov error vanishes when nothing is left out of the regression window.
+
+use ltvkit::control::TrackingLaw;
+use ltvkit_paper::explain::jumps::ablation;
+use ltvkit_paper::explain::markov_runs::study;
+use ltvkit_paper::explain::probe::{probe, Probe};
+use ltvkit_paper::explain::severity::{first_collapse, sweep, LAWS};
+use ltvkit_paper::study::{quick_config, ModelId};
+use ltvkit_paper::{Config, Preset, Scenario};
+
+fn of(probes: &[Probe], model: ModelId) -> &Probe {
+    probes.iter().find(|p| p.model == model).unwrap()
+}
+
+#[test]
+fn without_jumps_the_piecewise_constant_plant_is_its_linearization() {
+    let points = ablation(&quick_config(&Config::default())).unwrap();
+    let off = points
+        .iter()
+        .find(|p| p.scenario == Scenario::InstReconfig && p.jump_std == 0.0)
+        .unwrap();
+    // Constant parameters inside each frame: zero-order hold is exact up to RK4's error.
+    let linearization = of(&off.probes, ModelId::Linearization).test_loss.unwrap();
+    assert!(linearization < 1e-9, "{linearization}");
+    let with = points
+        .iter()
+        .find(|p| p.scenario == Scenario::InstReconfig && p.jump_std > 0.0)
+        .unwrap();
+    let jumped = of(&with.probes, ModelId::Linearization).test_loss.unwrap();
+    assert!(jumped > 1e6 * linearization, "{jumped}");
+}
+
+#[test]
+fn the_paper_severe_preset_collapses_the_time_invariant_controller() {
+    let config = quick_config(&Preset::PaperSevere.config());
+    for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
+        let probes = probe(&config, scenario, &LAWS).unwrap();
+        for (i, law) in LAWS.into_iter().enumerate() {
+            let mean = |model| of(&probes, model).tracking_mean[i].1.unwrap();
+            let (cosmic, ti) = (mean(ModelId::Cosmic), mean(ModelId::NominalLti));
+            assert!(ti >= 10.0 * cosmic, "{scenario} {law:?}: {ti} vs {cosmic}");
+            assert!(ti < 1e3, "{scenario} {law:?}: finite, not diverged: {ti}");
+        }
+    }
+}
+
+#[test]
+fn the_collapse_of_the_severity_sweep_comes_with_an_unstable_frame() {
+    let points = sweep(&quick_config(&Config::default()), &[8.0, 10.0]).unwrap();
+    for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
+        let at = |s: f64| {
+            points
+                .iter()
+                .find(|p| p.scenario == scenario && p.severity == s)
+                .unwrap()
+        };
+        assert!(at(8.0).time_invariant_radius < 1.0);
+        assert!(at(10.0).time_invariant_radius > 1.0);
+        for law in [TrackingLaw::ErrorFeedback, TrackingLaw::Optimal] {
+            let first = first_collapse(&points, scenario, law, 10.0).unwrap();
+            assert_eq!(first.severity, 10.0, "{scenario} {law:?}");
+        }
+    }
+}
+
+#[test]
+fn tvera_markov_error_is_the_window_not_the_runs() {
+    let markov = study(&quick_config(&Config::default()), &[1, 4]).unwrap();
+    assert!(
+        markov.full_window_error < 0.05,
+        "{}",
+        markov.full_window_error
+    );
+    for p in &markov.points {
+        assert!(p.median_error > 1.0, "{} runs: {}", p.runs, p.median_error);
+        assert_eq!(p.error.len(), 1000);
+    }
+    assert_eq!(markov.runs_needed(), None);
+}
