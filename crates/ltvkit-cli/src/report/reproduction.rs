@@ -3,6 +3,7 @@
 
 use ltvkit::control::TrackingLaw;
 use ltvkit_paper::explain::markov_runs::{FULL_WINDOW_STEPS, USABLE_ERROR};
+use ltvkit_paper::explain::probe::find;
 use ltvkit_paper::explain::severity::{first_collapse, LAWS};
 use ltvkit_paper::explain::{Explanations, Probe, SeverityPoint};
 use ltvkit_paper::plant::Scenario;
@@ -37,14 +38,8 @@ fn law_label(law: TrackingLaw) -> &'static str {
     }
 }
 
-fn probe_of(probes: &[Probe], model: ModelId) -> Option<&Probe> {
-    probes.iter().find(|p| p.model == model)
-}
-
 fn tracking_of(probes: &[Probe], model: ModelId, law: TrackingLaw) -> Option<f64> {
-    probe_of(probes, model)
-        .and_then(|p| p.tracking_mean.iter().find(|(l, _)| *l == law))
-        .and_then(|(_, m)| *m)
+    find(probes, model)?.tracking(law)
 }
 
 /// The over-seeds table and the claims, first in the report.
@@ -130,7 +125,7 @@ fn severity_figure(points: &[SeverityPoint]) -> Figure {
         .iter()
         .map(|&scenario| {
             let mut panel = Panel::new(
-                "severity s (lightest mass = 0.7^s nominal)",
+                "severity s (frame masses m_nom (m / m_nom)^s)",
                 "mean |x1 − r1|",
             );
             panel.title = Some(scenario.label().to_string());
@@ -240,7 +235,7 @@ fn preset_table(e: &Explanations) -> Table {
     t
 }
 
-fn jumps_table(e: &Explanations) -> Table {
+fn jumps_table(e: &Explanations, study_law: TrackingLaw) -> Table {
     let mut t = table(&[
         "Plant",
         "Jump std",
@@ -258,10 +253,8 @@ fn jumps_table(e: &Explanations) -> Table {
             t.group_starts.push(t.rows.len());
             last = Some(p.scenario);
         }
-        let loss = |model| probe_of(&p.probes, model).and_then(|q| q.test_loss);
-        let tracking = |model| {
-            probe_of(&p.probes, model).and_then(|q| q.tracking_mean.first().and_then(|t| t.1))
-        };
+        let loss = |model| find(&p.probes, model).and_then(|q| q.test_loss);
+        let tracking = |model| find(&p.probes, model).and_then(|q| q.tracking(study_law));
         let paper = published::prediction(p.scenario, ModelId::Cosmic).map(|(mean, _)| mean);
         t.rows.push(vec![
             Cell::plain(p.scenario.label()),
@@ -420,6 +413,10 @@ pub fn figures(study: &Reproduction) -> Vec<Figure> {
 /// The reproduction blocks; `figures` are the rendered [`figures`] in their order.
 pub fn blocks(study: &Reproduction, figures: &[super::document::FigureRef]) -> Vec<Block> {
     let e = &study.explanations;
+    let law = study
+        .runs
+        .first()
+        .map_or(TrackingLaw::default(), |r| r.config.control.law);
     let mut blocks = over_seeds(study);
     let figure = |i: usize| figures.get(i).cloned().map(Block::Figure);
     blocks.extend([
@@ -459,7 +456,7 @@ pub fn blocks(study: &Reproduction, figures: &[super::document::FigureRef]) -> V
              COSMIC's is near the paper's."
                 .into(),
         ),
-        Block::Table(jumps_table(e)),
+        Block::Table(jumps_table(e, law)),
         Block::Heading(3, "TVERA's Markov parameters".into()),
         Block::Paragraph(markov_finding(e)),
         Block::Table(markov_table(e)),

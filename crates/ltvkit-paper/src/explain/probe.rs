@@ -17,9 +17,6 @@ use ltvkit::metrics::prediction_loss;
 use ltvkit::model::LtvModel;
 use ltvkit::tune::{expand, tune};
 
-/// The models every probe compares: the paper's three controllers.
-pub const PROBED: [ModelId; 3] = [ModelId::Cosmic, ModelId::Linearization, ModelId::NominalLti];
-
 /// One model on one plant variant; `None` where the fit failed or the rollout or loop diverged.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Probe {
@@ -29,7 +26,23 @@ pub struct Probe {
     pub tracking_mean: Vec<(TrackingLaw, Option<f64>)>,
 }
 
-/// The [`PROBED`] models on `scenario` under `config` (its seed, splits and grids).
+impl Probe {
+    /// The mean tracking error under `law`, if it was run and did not diverge.
+    pub fn tracking(&self, law: TrackingLaw) -> Option<f64> {
+        self.tracking_mean
+            .iter()
+            .find(|(l, _)| *l == law)
+            .and_then(|(_, mean)| *mean)
+    }
+}
+
+/// The probe of `model` among `probes`.
+pub fn find(probes: &[Probe], model: ModelId) -> Option<&Probe> {
+    probes.iter().find(|p| p.model == model)
+}
+
+/// The paper's three controllers' models (COSMIC, the linearization, the time-invariant model)
+/// on `scenario` under `config` (its seed, splits and grids).
 pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Result<Vec<Probe>> {
     let plant = Plant::new(scenario, &config.plant)?;
     let train = generate(config, scenario, Split::Train)?;
@@ -39,14 +52,20 @@ pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Resul
     let cosmic = expand::<Cosmic>(&CosmicParams::default(), &grid)
         .and_then(|points| tune::<Cosmic>(&points, &train, &validation))
         .map(|tuned| tuned.fit().model.clone());
-    PROBED
-        .iter()
-        .map(|&model| {
-            let fitted: Result<LtvModel> = match model {
-                ModelId::Cosmic => cosmic.clone(),
-                ModelId::Linearization => baseline(&plant, BaselineKind::Linearization),
-                _ => baseline(&plant, BaselineKind::NominalLti),
-            };
+    let models: [(ModelId, Result<LtvModel>); 3] = [
+        (ModelId::Cosmic, cosmic),
+        (
+            ModelId::Linearization,
+            baseline(&plant, BaselineKind::Linearization),
+        ),
+        (
+            ModelId::NominalLti,
+            baseline(&plant, BaselineKind::NominalLti),
+        ),
+    ];
+    models
+        .into_iter()
+        .map(|(model, fitted)| {
             let Ok(fitted) = fitted else {
                 return Ok(Probe {
                     model,

@@ -13,7 +13,7 @@ use crate::tracking::{reference, weights};
 use ltvkit::control::{design, TrackingLaw};
 use ltvkit::error::Result;
 
-use super::probe::{probe, Probe};
+use super::probe::{find, probe, Probe};
 
 /// The severities swept.
 pub const SEVERITIES: [f64; 9] = [0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 9.0, 10.0, 12.0];
@@ -41,11 +41,7 @@ pub struct SeverityPoint {
 impl SeverityPoint {
     /// The mean tracking error of `model` under `law`; `None` if it failed or diverged.
     pub fn tracking(&self, model: ModelId, law: TrackingLaw) -> Option<f64> {
-        self.probes
-            .iter()
-            .find(|p| p.model == model)
-            .and_then(|p| p.tracking_mean.iter().find(|(l, _)| *l == law))
-            .and_then(|(_, mean)| *mean)
+        find(&self.probes, model)?.tracking(law)
     }
 
     /// The time-invariant controller's mean error over COSMIC's under `law`: +inf when the
