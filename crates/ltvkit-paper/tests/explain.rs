@@ -18,6 +18,11 @@ fn of(probes: &[Probe], model: ModelId) -> &Probe {
 #[test]
 fn without_jumps_the_piecewise_constant_plant_is_its_linearization() {
     let points = ablation(&quick_config(&Config::default())).unwrap();
+    // Without jumps COSMIC comes near the paper's 0.02 and 0.01 on both plants.
+    for p in points.iter().filter(|p| p.jump_std == 0.0) {
+        let cosmic = of(&p.probes, ModelId::Cosmic).test_loss.unwrap();
+        assert!(cosmic < 0.025, "{}: {cosmic}", p.scenario);
+    }
     let off = points
         .iter()
         .find(|p| p.scenario == Scenario::InstReconfig && p.jump_std == 0.0)

@@ -31,6 +31,15 @@ fn table(header: &[&str]) -> Table {
     }
 }
 
+/// The time-invariant / COSMIC ratio, or "diverged" when the time-invariant loop did.
+fn collapse_text(r: f64) -> String {
+    if r.is_finite() {
+        ratio(r)
+    } else {
+        "diverged".into()
+    }
+}
+
 fn law_label(law: TrackingLaw) -> &'static str {
     match law {
         TrackingLaw::ErrorFeedback => "u = -K (x - r)",
@@ -111,7 +120,7 @@ fn severity_table(points: &[SeverityPoint]) -> Table {
                 Cell::plain(shown(p.tracking(ModelId::Linearization, law))),
                 Cell::plain(shown(p.tracking(ModelId::NominalLti, law))),
                 Cell::bold_if(
-                    collapse.map(ratio).unwrap_or_else(|| "-".into()),
+                    collapse.map(collapse_text).unwrap_or_else(|| "-".into()),
                     collapse.is_some_and(|r| r >= FAR_WORSE),
                 ),
             ]);
@@ -226,7 +235,7 @@ fn preset_table(e: &Explanations) -> Table {
                 Cell::plain(shown(cosmic)),
                 Cell::plain(shown(tracking_of(&p.probes, ModelId::Linearization, law))),
                 Cell::plain(shown(ti)),
-                Cell::plain(collapse.map(ratio).unwrap_or_else(|| "-".into())),
+                Cell::plain(collapse.map(collapse_text).unwrap_or_else(|| "-".into())),
                 Cell::plain(shown(paper(ModelId::Cosmic))),
                 Cell::plain(shown(paper(ModelId::NominalLti))),
             ]);
