@@ -126,6 +126,9 @@ fn track_errors_are_one_line_and_keep_the_output() {
     let long = LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), 1500, 0.01)
         .unwrap();
     io::write_model(&d.join("long.npz"), &long).unwrap();
+    let short =
+        LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), 400, 0.01).unwrap();
+    io::write_model(&d.join("short.npz"), &short).unwrap();
     let coarse =
         LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), 100, 0.1).unwrap();
     io::write_model(&d.join("coarse.npz"), &coarse).unwrap();
@@ -143,6 +146,10 @@ fn track_errors_are_one_line_and_keep_the_output() {
         (
             &["--model", "long.npz", "--scenario", "ltv"],
             &["long.npz", "covers 1500 steps", "1000 steps"],
+        ),
+        (
+            &["--model", "short.npz", "--scenario", "ltv"],
+            &["short.npz", "covers 400 steps", "1000 steps"],
         ),
         (
             &["--model", "coarse.npz", "--scenario", "ltv"],
@@ -173,4 +180,46 @@ fn track_errors_are_one_line_and_keep_the_output() {
         all.extend_from_slice(args);
         fails_keeping_output(d, &all, "runs.npz", needles);
     }
+}
+
+/// A model whose input acts the wrong way round: its LQR pushes the true plant away from the
+/// reference. The run is the same verdict with or without `--out`: the statistics flagged as
+/// diverged, exit status 1, and no file written.
+#[test]
+fn a_diverging_closed_loop_is_flagged_with_the_same_status_with_or_without_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit_line(
+        d,
+        "baseline --scenario ltv --kind linearization --out lin.npz",
+    ));
+    let lin = io::read_model(&d.join("lin.npz")).unwrap();
+    let (a, b): (Vec<_>, Vec<_>) = (0..lin.horizon())
+        .map(|k| (lin.a(k).into_owned(), -lin.b(k)))
+        .unzip();
+    io::write_model(&d.join("wrong.npz"), &LtvModel::new(a, b, 0.01).unwrap()).unwrap();
+    let mut codes = Vec::new();
+    for line in [
+        "track --model wrong.npz --scenario ltv",
+        "track --model wrong.npz --scenario ltv --out runs.npz",
+        "track --model wrong.npz --scenario ltv --json",
+    ] {
+        let out = ltvkit_line(d, line);
+        let (stdout, stderr) = (common::stdout(&out), common::stderr(&out));
+        codes.push(out.status.code());
+        assert!(stderr.contains("closed loop diverged"), "{line}: {stderr}");
+        if line.contains("--json") {
+            assert_eq!(json(&stdout)["diverged"], serde_json::Value::Bool(true));
+        } else {
+            assert!(stdout.contains("mean diverged"), "{line}: {stdout}");
+        }
+    }
+    assert!(codes.iter().all(|c| *c == Some(1)), "{codes:?}");
+    assert!(!d.join("runs.npz").exists());
+    let leftovers: Vec<_> = fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().contains("runs"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
 }

@@ -128,11 +128,11 @@ pub fn track(
         ));
     }
     config.validate()?;
-    if model.horizon() > plant.steps() {
+    if model.horizon() != plant.steps() {
         return Err(Error::shape(
             "model horizon",
             format!(
-                "at most the plant's {} steps ({} s at dt = {} s)",
+                "the plant's {} steps ({} s at dt = {} s)",
                 plant.steps(),
                 plant.steps() as f64 * plant.dt(),
                 plant.dt()

@@ -56,7 +56,17 @@ pub fn run(args: Args) -> CliResult<()> {
         );
     }
     let result = track(&plant, &model, &config.control, seed).context(&context)?;
-    if let Some(out) = &args.out {
+    // A diverged loop is a result, flagged the same way with or without --out: the statistics
+    // are shown, nothing is written, and the command fails.
+    let diverged: Vec<[f64; 2]> = config
+        .control
+        .initial_conditions
+        .iter()
+        .zip(&result.per_run)
+        .filter(|(_, s)| !s.mean.is_finite())
+        .map(|(x0, _)| *x0)
+        .collect();
+    if let (Some(out), true) = (&args.out, diverged.is_empty()) {
         let trajectories = result
             .runs
             .iter()
@@ -106,9 +116,10 @@ pub fn run(args: Args) -> CliResult<()> {
             "std": json_number(stats.std),
             "rmse": json_number(stats.rmse),
             "per_initial_condition": per_run,
+            "diverged": !diverged.is_empty(),
             "seed": seed,
         }));
-        return Ok(());
+        return diverged_verdict(&diverged, &mfile, &args);
     }
     say!("model: {mfile} ({})", describe_model(&model));
     say!("plant: {} (seed {seed})", args.scenario);
@@ -126,19 +137,20 @@ pub fn run(args: Args) -> CliResult<()> {
         .zip(&result.per_run)
     {
         say!(
-            "{:>16}  {:>12.4e}  {:>12.4e}  {:>12.4e}",
+            "{:>16}  {:>12}  {:>12}  {:>12}",
             format!("({}, {})", x0[0], x0[1]),
-            s.mean,
-            s.std,
-            s.rmse
+            shown(s.mean),
+            shown(s.std),
+            shown(s.rmse)
         );
     }
     say!(
-        "tracking |x1 - r1|: mean {:.4e}, std {:.4e}, rmse {:.4e}",
-        stats.mean,
-        stats.std,
-        stats.rmse
+        "tracking |x1 - r1|: mean {}, std {}, rmse {}",
+        shown(stats.mean),
+        shown(stats.std),
+        shown(stats.rmse)
     );
+    diverged_verdict(&diverged, &mfile, &args)?;
     if let Some(out) = &args.out {
         say!(
             "wrote {}: {} closed-loop runs",
@@ -147,4 +159,34 @@ pub fn run(args: Args) -> CliResult<()> {
         );
     }
     Ok(())
+}
+
+/// A statistic, or `diverged` where the loop diverged.
+fn shown(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.4e}")
+    } else {
+        "diverged".to_string()
+    }
+}
+
+/// The command's failure when any loop diverged (after the statistics are printed).
+fn diverged_verdict(diverged: &[[f64; 2]], model: &str, args: &Args) -> CliResult<()> {
+    if diverged.is_empty() {
+        return Ok(());
+    }
+    let starts: Vec<String> = diverged
+        .iter()
+        .map(|x0| format!("({}, {})", x0[0], x0[1]))
+        .collect();
+    let written = match &args.out {
+        Some(out) => format!("; {} was not written", out.display()),
+        None => String::new(),
+    };
+    bail!(
+        "the LQR designed on {model} does not stabilize the {} plant: the closed loop diverged \
+         from initial condition(s) {}{written}",
+        args.scenario,
+        starts.join(", ")
+    )
 }
