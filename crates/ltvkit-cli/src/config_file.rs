@@ -7,7 +7,7 @@ use std::path::Path;
 
 use ltvkit_paper::Config;
 
-use crate::error::{CliError, CliResult};
+use crate::error::{excerpt, excerpt_chars, CliError, CliResult};
 
 /// Reads and validates a configuration file.
 pub fn load(path: &Path) -> CliResult<Config> {
@@ -46,7 +46,8 @@ pub fn default_toml() -> CliResult<String> {
 
 /// One-line description of a TOML error: file, line, dotted key and the parser's message.
 fn describe(file: &str, text: &str, error: &toml::de::Error) -> CliError {
-    let message = error.message().trim().to_string();
+    // The parser's message may quote a value of the file whole.
+    let message = excerpt_chars(error.message().trim(), 400);
     let Some(span) = error.span() else {
         return CliError::new(format!("{file}: {message}"));
     };
@@ -63,12 +64,12 @@ fn describe(file: &str, text: &str, error: &toml::de::Error) -> CliError {
         .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
     let key = line
         .split_once('=')
-        .map(|(k, _)| k.trim().trim_matches('"').to_string())
+        .map(|(k, _)| excerpt(k.trim().trim_matches('"')))
         .filter(|k| !k.is_empty() && !k.starts_with('['));
     let header = line
         .trim()
         .strip_prefix('[')
-        .map(|h| h.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+        .map(|h| excerpt(h.trim_matches(|c| c == '[' || c == ']').trim()));
     let dotted = match (header, section, key) {
         (Some(h), _, _) => Some(h),
         (None, Some(s), Some(k)) => Some(format!("{s}.{k}")),

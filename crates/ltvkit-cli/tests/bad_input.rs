@@ -793,3 +793,40 @@ fn control_settings_without_a_well_posed_lqr_are_config_errors() {
         assert!(!d.join("r").exists(), "{file}: a report was written");
     }
 }
+
+/// A huge bad cell or value is quoted by its beginning and its size, never whole.
+#[test]
+fn a_huge_bad_input_gives_a_short_error_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cell = "9".repeat(5_000_000) + "x";
+    fs::write(
+        d.join("huge.csv"),
+        format!("trajectory,k,t,x1,x2,u1\n0,0,0,{cell},2,0.5\n0,1,0.1,1,2,\n"),
+    )
+    .unwrap();
+    fs::write(d.join("huge.toml"), format!("seed = \"{cell}\"\n")).unwrap();
+    for (args, needle) in [
+        (vec!["convert", "huge.csv", "out.npz"], "column `x1`"),
+        (vec!["config", "--config", "huge.toml"], "key `seed`"),
+    ] {
+        let out = ltvkit(d, &args);
+        assert!(!out.status.success(), "{args:?}");
+        let stderr = common::stderr(&out);
+        assert!(
+            stderr.contains(needle),
+            "{args:?}: {}",
+            &stderr[..stderr.len().min(300)]
+        );
+        assert!(
+            stderr.contains(" bytes)"),
+            "{args:?}: {}",
+            &stderr[..stderr.len().min(300)]
+        );
+        assert!(
+            stderr.len() < 1000,
+            "{args:?}: a {}-byte error",
+            stderr.len()
+        );
+    }
+}

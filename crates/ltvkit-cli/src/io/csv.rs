@@ -15,7 +15,7 @@ use nalgebra::DMatrix;
 use ltvkit::Dataset;
 
 use crate::bail;
-use crate::error::{CliError, CliResult, Context};
+use crate::error::{excerpt, CliError, CliResult, Context};
 use crate::io::atomic::write_atomically;
 
 /// Column positions of a parsed header.
@@ -51,7 +51,8 @@ fn parse_header(file: &str, header: &csv::StringRecord) -> CliResult<Columns> {
             (_, _, Some(n)) => us.insert(n, i).is_some(),
             _ => {
                 return Err(CliError::new(format!(
-                    "{file}: unknown column `{name}` in the header (expected {EXPECTED_HEADER})"
+                    "{file}: unknown column `{}` in the header (expected {EXPECTED_HEADER})",
+                    excerpt(name)
                 )))
             }
         };
@@ -147,19 +148,22 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
         let id: i64 = cell(cols.trajectory).parse().map_err(|_| {
             CliError::new(format!(
                 "{at}: column `trajectory` = `{}` is not an integer",
-                cell(cols.trajectory)
+                excerpt(cell(cols.trajectory))
             ))
         })?;
         let k: u64 = cell(cols.k).parse().map_err(|_| {
             CliError::new(format!(
                 "{at}: column `k` = `{}` is not a non-negative integer",
-                cell(cols.k)
+                excerpt(cell(cols.k))
             ))
         })?;
         let number = |i: usize, name: &str| -> CliResult<f64> {
             let text = cell(i);
             let v: f64 = text.parse().map_err(|_| {
-                CliError::new(format!("{at}: column `{name}` = `{text}` is not a number"))
+                CliError::new(format!(
+                    "{at}: column `{name}` = `{}` is not a number",
+                    excerpt(text)
+                ))
             })?;
             if !v.is_finite() {
                 bail!("{at} (trajectory {id}, k = {k}): column `{name}` is {text}, values must be finite");
@@ -219,7 +223,10 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
             let flag = match cell(c) {
                 "0" | "false" | "False" => false,
                 "1" | "true" | "True" => true,
-                other => bail!("{at}: column `free` = `{other}`, expected 0 or 1"),
+                other => bail!(
+                    "{at}: column `free` = `{}`, expected 0 or 1",
+                    excerpt(other)
+                ),
             };
             if start_new {
                 block.free = flag;
