@@ -641,6 +641,12 @@ fn bad_arguments_and_output_paths() {
     fails_with(&run, &["no/such/dir/d.npz", "cannot create output file"]);
     let run = ltvkit_line(dir.path(), "simulate --scenario ltv --split train --bogus");
     fails_with(&run, &["--bogus"]);
+    // A report directory that is a file is refused before the study runs, the file kept.
+    fs::write(dir.path().join("report.txt"), "keep me").unwrap();
+    let run = ltvkit_line(dir.path(), "paper --quick --quiet --out report.txt");
+    fails_with(&run, &["report.txt", "is a file, not a directory"]);
+    assert!(common::stdout(&run).is_empty(), "no study ran");
+    assert_eq!(fs::read_to_string(dir.path().join("report.txt")).unwrap(), "keep me");
     assert!(!dir.path().join("data.txt").exists() && !dir.path().join("m.csv").exists());
 }
 

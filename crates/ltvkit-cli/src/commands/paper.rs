@@ -53,6 +53,19 @@ pub fn run(args: Args) -> CliResult<()> {
     if args.quick {
         config = quick_config(&config);
     }
+    // Before the study, not after it: an output that cannot be a directory fails at once.
+    if args.out.exists() && !args.out.is_dir() {
+        ltvkit_cli::bail!(
+            "paper: --out {} is a file, not a directory (the report is a directory of files)",
+            args.out.display()
+        );
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        ltvkit_cli::error::CliError::new(format!(
+            "paper: cannot create the report directory {}: {e}",
+            args.out.display()
+        ))
+    })?;
     let started = Instant::now();
     let progress = Bars::new(args.quiet);
     let study = reproduce(&config, args.quick, args.seeds as usize, &progress).context("paper")?;
