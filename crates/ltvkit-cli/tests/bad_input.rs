@@ -646,7 +646,10 @@ fn bad_arguments_and_output_paths() {
     let run = ltvkit_line(dir.path(), "paper --quick --quiet --out report.txt");
     fails_with(&run, &["report.txt", "is a file, not a directory"]);
     assert!(common::stdout(&run).is_empty(), "no study ran");
-    assert_eq!(fs::read_to_string(dir.path().join("report.txt")).unwrap(), "keep me");
+    assert_eq!(
+        fs::read_to_string(dir.path().join("report.txt")).unwrap(),
+        "keep me"
+    );
     assert!(!dir.path().join("data.txt").exists() && !dir.path().join("m.csv").exists());
 }
 

@@ -245,3 +245,31 @@ fn quick_study_over_three_seeds_writes_the_summary_and_each_seeds_tables() {
         assert!(svg.len() > 1000, "{stem}.svg is nearly empty");
     }
 }
+
+/// Piped stderr gets one plain line per finished stage with its time; `--quiet` silences it.
+#[test]
+fn progress_without_a_terminal_is_one_line_per_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |quiet: bool| {
+        let mut args = vec!["paper", "--quick", "--out", "r"];
+        if quiet {
+            args.push("--quiet");
+        }
+        let output = Command::new(env!("CARGO_BIN_EXE_ltvkit"))
+            .current_dir(dir.path())
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(output.status.success());
+        String::from_utf8(output.stderr).unwrap()
+    };
+    let stderr = run(false);
+    for stage in ["datasets", "COSMIC", "LTVModels", "explaining experiments"] {
+        let line = stderr
+            .lines()
+            .find(|l| l.starts_with(&format!("{stage}: done in ")))
+            .unwrap_or_else(|| panic!("no line for {stage}: {stderr}"));
+        assert!(line.ends_with(" s"), "{line}");
+    }
+    assert!(!run(true).contains(": done in "));
+}

@@ -1,5 +1,6 @@
 //! `ltvkit paper`: the whole study of the paper in one command, written as a report directory.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -37,7 +38,7 @@ pub struct Args {
     /// seeds, and each seed's tables go to `data/seeds/`.
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
     seeds: u64,
-    /// No progress bars.
+    /// No progress on stderr (bars on a terminal, one line per stage otherwise).
     #[arg(long)]
     quiet: bool,
 }
@@ -96,24 +97,34 @@ pub fn run(args: Args) -> CliResult<()> {
     Ok(())
 }
 
-/// One indicatif bar per stage on stderr; hidden with `--quiet` or when stderr is no terminal.
+/// Progress on stderr: one indicatif bar per stage on a terminal, one plain line per finished
+/// stage (with its elapsed time) when stderr is piped or logged; nothing with `--quiet`.
 struct Bars {
     quiet: bool,
-    current: Mutex<Option<ProgressBar>>,
+    terminal: bool,
+    current: Mutex<Option<Stage>>,
+}
+
+/// The running stage: its bar on a terminal, its name and start time otherwise.
+struct Stage {
+    bar: Option<ProgressBar>,
+    name: String,
+    started: Instant,
 }
 
 impl Bars {
     fn new(quiet: bool) -> Self {
         Bars {
             quiet,
+            terminal: std::io::stderr().is_terminal(),
             current: Mutex::new(None),
         }
     }
 
-    fn with_bar(&self, f: impl FnOnce(&ProgressBar)) {
+    fn with_stage(&self, f: impl FnOnce(&Stage)) {
         if let Ok(guard) = self.current.lock() {
-            if let Some(bar) = guard.as_ref() {
-                f(bar);
+            if let Some(stage) = guard.as_ref() {
+                f(stage);
             }
         }
     }
@@ -121,28 +132,44 @@ impl Bars {
 
 impl Progress for Bars {
     fn start(&self, stage: &str, total: u64) {
-        let target = if self.quiet {
-            ProgressDrawTarget::hidden()
-        } else {
-            ProgressDrawTarget::stderr()
-        };
-        let bar = ProgressBar::with_draw_target(Some(total), target);
-        if let Ok(style) =
-            ProgressStyle::with_template("{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise}")
-        {
-            bar.set_style(style.progress_chars("=> "));
+        if self.quiet {
+            return;
         }
-        bar.set_prefix(stage.to_string());
+        let bar = self.terminal.then(|| {
+            let bar = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+            if let Ok(style) = ProgressStyle::with_template(
+                "{prefix:>24} [{bar:30}] {pos}/{len} {elapsed_precise}",
+            ) {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar.set_prefix(stage.to_string());
+            bar
+        });
         if let Ok(mut guard) = self.current.lock() {
-            *guard = Some(bar);
+            *guard = Some(Stage {
+                bar,
+                name: stage.to_string(),
+                started: Instant::now(),
+            });
         }
     }
 
     fn advance(&self) {
-        self.with_bar(|bar| bar.inc(1));
+        self.with_stage(|stage| {
+            if let Some(bar) = &stage.bar {
+                bar.inc(1);
+            }
+        });
     }
 
     fn finish(&self) {
-        self.with_bar(ProgressBar::finish);
+        self.with_stage(|stage| match &stage.bar {
+            Some(bar) => bar.finish(),
+            None => eprintln!(
+                "{}: done in {:.1} s",
+                stage.name,
+                stage.started.elapsed().as_secs_f64()
+            ),
+        });
     }
 }
