@@ -38,7 +38,16 @@ enum Command {
     Convert(convert::Args),
 }
 
+/// Exit status after SIGINT, SIGTERM or SIGHUP (128 + SIGINT's number, as shells report it).
+const INTERRUPTED: i32 = 130;
+
 fn main() -> ExitCode {
+    // An interrupted command removes its unfinished outputs, as a failed one does.
+    let _ = ctrlc::set_handler(|| {
+        ltvkit_cli::io::atomic::remove_temporaries();
+        eprintln!("interrupted: unfinished outputs removed");
+        std::process::exit(INTERRUPTED);
+    });
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

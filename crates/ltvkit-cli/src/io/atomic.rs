@@ -1,28 +1,69 @@
 //! Crash-safe output: write next to the target under a temporary name, then rename.
 //!
 //! A failure (bad data, full disk, a panic) leaves no half-written file and never clobbers an
-//! existing one; the rename is atomic on the same file system.
+//! existing one; the rename is atomic on the same file system. Every temporary is known to
+//! [`remove_temporaries`], which the signal handler calls, so an interrupted or terminated
+//! command leaves none behind either.
 
+use std::collections::BTreeSet;
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 use crate::error::{CliError, CliResult};
 
 static COUNTER: AtomicUsize = AtomicUsize::new(0);
 
-/// Removes the temporary file unless it was renamed into place.
-struct TempGuard {
+/// The temporaries not yet renamed into place or removed.
+static OPEN: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
+
+/// A temporary output file: removed when dropped unless [`Temporary::keep`] was called, and
+/// removed by [`remove_temporaries`] meanwhile.
+pub struct Temporary {
     path: PathBuf,
     keep: bool,
 }
 
-impl Drop for TempGuard {
+impl Temporary {
+    /// Registers `path` (about to be created) as a temporary.
+    pub fn new(path: PathBuf) -> Self {
+        if let Ok(mut open) = OPEN.lock() {
+            open.insert(path.clone());
+        }
+        Temporary { path, keep: false }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The file was renamed into place: it is no longer a temporary.
+    pub fn keep(mut self) {
+        self.keep = true;
+    }
+}
+
+impl Drop for Temporary {
     fn drop(&mut self) {
         if !self.keep {
             let _ = fs::remove_file(&self.path);
         }
+        if let Ok(mut open) = OPEN.lock() {
+            open.remove(&self.path);
+        }
+    }
+}
+
+/// Removes every open temporary (for a signal handler, before the process exits).
+pub fn remove_temporaries() {
+    let open = match OPEN.lock() {
+        Ok(open) => open,
+        Err(poisoned) => poisoned.into_inner(),
+    };
+    for path in open.iter() {
+        let _ = fs::remove_file(path);
     }
 }
 
@@ -45,10 +86,6 @@ where
     }
     let (file, temp) = create_temp(&dir, &name.to_string_lossy())
         .map_err(|e| CliError::new(format!("{shown}: cannot create output file: {e}")))?;
-    let mut guard = TempGuard {
-        path: temp,
-        keep: false,
-    };
     let mut out = BufWriter::new(file);
     write(&mut out)?;
     let file = out
@@ -57,19 +94,25 @@ where
     file.sync_all()
         .map_err(|e| CliError::new(format!("{shown}: write failed: {e}")))?;
     drop(file);
-    fs::rename(&guard.path, path)
+    fs::rename(temp.path(), path)
         .map_err(|e| CliError::new(format!("{shown}: cannot move output into place: {e}")))?;
-    guard.keep = true;
+    temp.keep();
     Ok(())
 }
 
-fn create_temp(dir: &Path, name: &str) -> io::Result<(File, PathBuf)> {
+/// A new file `.{name}.{pid}.{n}.tmp` in `dir`, registered as a temporary before it exists.
+fn create_temp(dir: &Path, name: &str) -> io::Result<(File, Temporary)> {
     loop {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let temp = dir.join(format!(".{name}.{}.{n}.tmp", std::process::id()));
-        match OpenOptions::new().write(true).create_new(true).open(&temp) {
+        let temp = Temporary::new(dir.join(format!(".{name}.{}.{n}.tmp", std::process::id())));
+        match OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(temp.path())
+        {
             Ok(f) => return Ok((f, temp)),
-            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+            // Not ours to remove: forget the name and try the next.
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => temp.keep(),
             Err(e) => return Err(e),
         }
     }

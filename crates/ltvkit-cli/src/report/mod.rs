@@ -26,6 +26,8 @@ use std::path::{Path, PathBuf};
 use ltvkit_paper::study::{ModelId, Reproduction, StudyResults};
 use rayon::prelude::*;
 
+use crate::io::atomic::Temporary;
+
 use document::{Block, Cell, Document, FigureRef, Table};
 use seeds::write_seeds;
 
@@ -94,15 +96,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
     }
-    let tmp = temporary_path(path, "tmp");
-    if let Err(e) = fs::write(&tmp, bytes) {
-        let _ = fs::remove_file(&tmp);
-        return Err(io_error(path, e));
-    }
-    fs::rename(&tmp, path).map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        io_error(path, e)
-    })
+    let tmp = Temporary::new(temporary_path(path, "tmp"));
+    fs::write(tmp.path(), bytes).map_err(|e| io_error(path, e))?;
+    fs::rename(tmp.path(), path).map_err(|e| io_error(path, e))?;
+    tmp.keep();
+    Ok(())
 }
 
 /// Renders a chart's PNG to a temporary file and renames it into place.
@@ -110,18 +108,14 @@ fn write_png(chart: &chart::Chart, path: &Path) -> Result<(), ReportError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
     }
-    let tmp = temporary_path(path, "png");
-    if let Err(message) = chart::png(chart, &tmp) {
-        let _ = fs::remove_file(&tmp);
-        return Err(ReportError::Render {
-            path: path.to_path_buf(),
-            message,
-        });
-    }
-    fs::rename(&tmp, path).map_err(|e| {
-        let _ = fs::remove_file(&tmp);
-        io_error(path, e)
-    })
+    let tmp = Temporary::new(temporary_path(path, "png"));
+    chart::png(chart, tmp.path()).map_err(|message| ReportError::Render {
+        path: path.to_path_buf(),
+        message,
+    })?;
+    fs::rename(tmp.path(), path).map_err(|e| io_error(path, e))?;
+    tmp.keep();
+    Ok(())
 }
 
 /// A rendered figure: its document entry and the relative paths of its three files.
