@@ -6,4 +6,5 @@
 pub mod config_file;
 pub mod error;
 pub mod io;
+pub mod limits;
 pub mod report;

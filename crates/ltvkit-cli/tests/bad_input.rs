@@ -839,3 +839,81 @@ fn a_huge_bad_input_gives_a_short_error_line() {
         );
     }
 }
+
+/// Inputs that are really there but too big are refused before any work, with the estimate,
+/// the limit and how to change it; an output already there is kept.
+#[test]
+fn too_big_for_the_memory_limit_is_refused_up_front() {
+    use common::ltvkit_env;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&ltvkit_line(
+        d,
+        "simulate --scenario ltv --split train --out train.npz",
+    ));
+    ok(&ltvkit_line(d, "convert train.npz train.csv"));
+    fs::write(d.join("long.toml"), "[plant]\nhorizon = 15000.0\n").unwrap();
+    let cases: &[(&[&str], &str, &[&str])] = &[
+        (
+            &["predict", "--model", "m.npz", "--data", "train.npz"],
+            "1M",
+            &[
+                "train.npz",
+                "array `x`",
+                "would need about",
+                "limit of 1.0 MiB",
+                "LTVKIT_MEMORY_LIMIT",
+            ],
+        ),
+        (
+            &["convert", "train.csv", "again.npz"],
+            "1M",
+            &["train.csv", "would need about", "limit of 1.0 MiB"],
+        ),
+        (
+            &[
+                "simulate",
+                "--scenario",
+                "ltv",
+                "--split",
+                "train",
+                "--trajectories",
+                "200",
+                "--out",
+                "big.npz",
+            ],
+            "1M",
+            &[
+                "200 trajectories of 1000 steps",
+                "9.2 MiB",
+                "limit of 1.0 MiB",
+            ],
+        ),
+        (
+            &["paper", "--quiet", "--config", "long.toml", "--out", "r"],
+            "8G",
+            &["N = 1500000 steps", "GiB of memory", "limit of 8.0 GiB"],
+        ),
+        (
+            &[
+                "simulate",
+                "--scenario",
+                "ltv",
+                "--split",
+                "train",
+                "--out",
+                "small.npz",
+            ],
+            "lots",
+            &["LTVKIT_MEMORY_LIMIT = `lots` is not a size"],
+        ),
+    ];
+    write_small_model(&d.join("m.npz"), 1000);
+    for (args, limit, needles) in cases {
+        let sentinel = Sentinel::new(d, "kept.npz");
+        let out = ltvkit_env(d, args, &[("LTVKIT_MEMORY_LIMIT", limit)]);
+        fails_with(&out, needles);
+        sentinel.assert_intact();
+    }
+    assert!(!d.join("r").exists(), "the study never started");
+}

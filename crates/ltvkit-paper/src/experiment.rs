@@ -152,6 +152,13 @@ pub fn rng_for(
 /// The default splits hold at most 80 runs of 3002 values.
 pub const MAX_DATASET_VALUES: usize = 1 << 28;
 
+/// Bytes of one generated dataset of `runs` trajectories of `steps` steps with 2 states and
+/// one input (states, inputs and the per-trajectory bookkeeping), `None` on overflow.
+pub fn dataset_bytes(runs: usize, steps: usize) -> Option<u64> {
+    let per_run = (3 * steps as u64 + 2).checked_mul(8)?;
+    per_run.checked_mul(runs as u64)
+}
+
 /// The split of `config` for `scenario`, with the master seed `config.seed`.
 pub fn generate(config: &Config, scenario: Scenario, split: Split) -> Result<Dataset> {
     generate_with(config, scenario, split, config.seed, None, None)

@@ -8,9 +8,9 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use ltvkit::progress::Progress;
-use ltvkit_cli::config_file;
 use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_paper::study::{quick_config, reproduce};
+use ltvkit_cli::{config_file, limits};
+use ltvkit_paper::study::{quick_config, reproduce, study_bytes};
 use ltvkit_paper::Preset;
 
 use ltvkit_cli::report::write_study;
@@ -54,6 +54,15 @@ pub fn run(args: Args) -> CliResult<()> {
     if args.quick {
         config = quick_config(&config);
     }
+    let studies_at_once = (args.seeds as usize).min(rayon::current_num_threads()) as u64;
+    let need = study_bytes(&config).and_then(|b| b.checked_mul(studies_at_once));
+    limits::check(
+        &format!(
+            "paper (N = {} steps per trajectory, {studies_at_once} studies at once)",
+            config.plant.steps().unwrap_or(0)
+        ),
+        need.unwrap_or(u64::MAX),
+    )?;
     // Before the study, not after it: an output that cannot be a directory fails at once.
     if args.out.exists() && !args.out.is_dir() {
         ltvkit_cli::bail!(

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
-use ltvkit_cli::{config_file, io};
+use ltvkit_cli::{config_file, io, limits};
 use ltvkit_paper::experiment::{self, Split};
 use ltvkit_paper::plant::Scenario;
 
@@ -37,6 +37,18 @@ pub fn run(args: Args) -> CliResult<()> {
     io::Format::of(&args.out)?;
     let config = config_file::load_or_default(args.config.as_deref())?;
     let seed = args.seed.unwrap_or(config.seed);
+    let split = args.split.config(&config.splits);
+    let runs = args
+        .trajectories
+        .unwrap_or(split.forced)
+        .saturating_add(args.free.unwrap_or(split.free));
+    let steps = config.plant.steps().unwrap_or(0);
+    // The dataset, and as much again while it is written.
+    let need = experiment::dataset_bytes(runs, steps).and_then(|b| b.checked_mul(2));
+    limits::check(
+        &format!("simulate ({runs} trajectories of {steps} steps)"),
+        need.unwrap_or(u64::MAX),
+    )?;
     let data = experiment::generate_with(
         &config,
         args.scenario,

@@ -109,6 +109,10 @@ struct Block {
 /// Reads a CSV dataset, naming the line and column of every problem.
 pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     let file = path.display().to_string();
+    // Parsed values take less room than their text; the rows and the dataset hold them twice.
+    if let Ok(meta) = std::fs::metadata(path) {
+        crate::limits::check(&format!("{file}: reading"), meta.len().saturating_mul(2))?;
+    }
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)

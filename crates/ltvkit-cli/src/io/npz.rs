@@ -81,6 +81,15 @@ impl Archive {
             Err(ZipError::FileNotFound) => return Ok(None),
             Err(e) => return Err(corrupt(&e)),
         };
+        // The raw bytes, the decoded values and the dataset built from them.
+        crate::limits::check(
+            &format!(
+                "{}: reading array `{name}` ({} uncompressed)",
+                self.file,
+                crate::limits::bytes_text(entry.size())
+            ),
+            entry.size().saturating_mul(3),
+        )?;
         let mut bytes = Vec::with_capacity(entry.size().min(1 << 30) as usize);
         entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
         Ok(Some(bytes))

@@ -5,7 +5,7 @@ mod reproduction;
 mod results;
 mod seeds;
 
-pub use pipeline::{quick_config, run_study};
+pub use pipeline::{quick_config, run_study, study_bytes};
 pub use reproduction::{reproduce, Reproduction};
 pub use seeds::{run_seeds, summarize, ModelOverSeeds, OverSeeds};
 

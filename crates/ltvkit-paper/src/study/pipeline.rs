@@ -45,6 +45,26 @@ pub fn quick_config(config: &Config) -> Config {
     c
 }
 
+/// Bytes a study of `config` holds at its peak, roughly: every split of every scenario (the
+/// study keeps them all) twice over (the models and the methods' workspaces are of the same
+/// order), and the plants' precomputed RK4 nodes. `None` when the sizes overflow.
+pub fn study_bytes(config: &Config) -> Option<u64> {
+    let steps = config.plant.steps().ok()?;
+    let s = &config.splits;
+    let runs = [&s.train, &s.validation, &s.test, &s.ensemble]
+        .iter()
+        .try_fold(0usize, |sum, split| {
+            sum.checked_add(split.forced.checked_add(split.free)?)
+        })?;
+    let datasets = crate::experiment::dataset_bytes(runs, steps)?.checked_mul(2)?;
+    let nodes = (steps as u64)
+        .checked_mul(2 * config.plant.substeps as u64 + 1)?
+        .checked_mul(32)?;
+    datasets
+        .checked_add(nodes)?
+        .checked_mul(Scenario::ALL.len() as u64)
+}
+
 /// The generated splits of one scenario and its true plant.
 struct ScenarioData {
     scenario: Scenario,
