@@ -5,6 +5,7 @@
 
 pub mod config_file;
 pub mod error;
+pub mod fuzzing;
 pub mod io;
 pub mod limits;
 pub mod report;

@@ -1,0 +1,50 @@
+//! The readers as fuzz targets see them: arbitrary bytes in, a result or an error out, never a
+//! panic. The `cargo fuzz` targets in `fuzz/` and the corpus replay test call these.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use crate::{config_file, io};
+
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// Runs `read` on `bytes` written to a fresh temporary file with extension `ext`.
+fn through_file<T>(bytes: &[u8], ext: &str, read: impl FnOnce(&std::path::Path) -> T) {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let path: PathBuf =
+        std::env::temp_dir().join(format!("ltvkit-fuzz-{}-{n}.{ext}", std::process::id()));
+    if std::fs::write(&path, bytes).is_ok() {
+        let _ = read(&path);
+    }
+    let _ = std::fs::remove_file(&path);
+}
+
+/// A dataset `.npz`.
+pub fn npz_dataset(bytes: &[u8]) {
+    through_file(bytes, "npz", io::npz::read_dataset);
+}
+
+/// A model `.npz`.
+pub fn npz_model(bytes: &[u8]) {
+    through_file(bytes, "npz", io::npz::read_model);
+}
+
+/// A dataset `.csv`.
+pub fn csv_dataset(bytes: &[u8]) {
+    through_file(bytes, "csv", io::csv::read_dataset);
+}
+
+/// A configuration file (TOML).
+pub fn config_toml(bytes: &[u8]) {
+    if let Ok(text) = std::str::from_utf8(bytes) {
+        let _ = config_file::parse("fuzz.toml", text);
+    }
+}
+
+/// The targets by name, as the corpus directories are named.
+pub const TARGETS: [(&str, fn(&[u8])); 4] = [
+    ("npz_dataset", npz_dataset),
+    ("npz_model", npz_model),
+    ("csv_dataset", csv_dataset),
+    ("config_toml", config_toml),
+];
