@@ -23,3 +23,19 @@ fn ci_runs_the_readme_test_command() {
         "the test command ends .ci/run"
     );
 }
+
+/// `.ci/run` changes nothing outside the checkout: every Python package goes into its own
+/// virtual environment under `target/`.
+#[test]
+fn ci_installs_python_packages_only_into_its_own_environment() {
+    let ci = include_str!("../../../.ci/run");
+    assert!(ci.contains("venv=\"target/ci-venv\""), "{ci}");
+    let installs: Vec<&str> = ci.lines().filter(|l| l.contains("pip install")).collect();
+    assert!(!installs.is_empty());
+    for line in installs {
+        assert!(
+            line.trim_start().starts_with("\"$venv/bin/python3\" -m pip install"),
+            "{line}"
+        );
+    }
+}
