@@ -34,7 +34,8 @@ fn ci_installs_python_packages_only_into_its_own_environment() {
     assert!(!installs.is_empty());
     for line in installs {
         assert!(
-            line.trim_start().starts_with("\"$venv/bin/python3\" -m pip install"),
+            line.trim_start()
+                .starts_with("\"$venv/bin/python3\" -m pip install"),
             "{line}"
         );
     }
