@@ -41,8 +41,11 @@ pub fn config_toml(bytes: &[u8]) {
     }
 }
 
+/// A fuzz entry point: bytes in, nothing out, never a panic.
+pub type Target = fn(&[u8]);
+
 /// The targets by name, as the corpus directories are named.
-pub const TARGETS: [(&str, fn(&[u8])); 4] = [
+pub const TARGETS: [(&str, Target); 4] = [
     ("npz_dataset", npz_dataset),
     ("npz_model", npz_model),
     ("csv_dataset", csv_dataset),
