@@ -890,6 +890,23 @@ fn too_big_for_the_memory_limit_is_refused_up_front() {
             ],
         ),
         (
+            &[
+                "identify",
+                "--method",
+                "tv",
+                "--data",
+                "train.npz",
+                "--out",
+                "tv.npz",
+            ],
+            "3M",
+            &[
+                "identify --method tv on train.npz",
+                "N = 1000 steps, p = 2, q = 1",
+                "limit of 3.0 MiB",
+            ],
+        ),
+        (
             &["paper", "--quiet", "--config", "long.toml", "--out", "r"],
             "8G",
             &["N = 1500000 steps", "GiB of memory", "limit of 8.0 GiB"],
@@ -916,4 +933,18 @@ fn too_big_for_the_memory_limit_is_refused_up_front() {
         sentinel.assert_intact();
     }
     assert!(!d.join("r").exists(), "the study never started");
+    // COSMIC's smaller working set fits where TV's does not.
+    ok(&ltvkit_env(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic",
+            "--data",
+            "train.npz",
+            "--out",
+            "c.npz",
+        ],
+        &[("LTVKIT_MEMORY_LIMIT", "3M")],
+    ));
 }

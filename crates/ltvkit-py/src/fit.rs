@@ -5,10 +5,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use serde_json::Value;
 
-use ltvkit::identify::{FitSummary, Registry};
+use ltvkit::data::Dataset;
+use ltvkit::identify::{AnyMethod, DataShape, FitSummary, Registry};
 
 use crate::data::{data_arg, split_arg};
-use crate::error::OrRaise;
+use crate::error::{raise, OrRaise};
 use crate::json::{settings, to_json, to_python};
 use crate::model::PyModel;
 use crate::threads::compute;
@@ -116,8 +117,24 @@ pub fn fit(
     let entry = registry.get(method).or_raise()?;
     let params = settings(params)?;
     let data = data_arg(x, u, free, dt)?;
+    fits_in_memory(entry, &params, None, &data)?;
     let summary = compute(py, || entry.fit(&params, &data)).or_raise()?;
     PyFit::new(py, method, summary)
+}
+
+/// Refuses a fit or tuning run whose estimated working memory exceeds the limit
+/// (`LTVKIT_MEMORY_LIMIT`, else the available memory), as `ltvkit identify` does.
+fn fits_in_memory(
+    entry: &dyn AnyMethod,
+    params: &Value,
+    grid: Option<&Value>,
+    data: &Dataset,
+) -> PyResult<()> {
+    let need = entry
+        .working_bytes(params, grid, DataShape::of(data))
+        .or_raise()?;
+    let what = format!("{} on {} steps", entry.name(), data.horizon());
+    ltvkit_cli::limits::check(&what, need).map_err(|e| raise(e.to_string()))
 }
 
 /// Tunes `method` on `train`, scoring each grid point on `validation`, with the same code the
@@ -142,6 +159,7 @@ pub fn tune(
     };
     let train = split_arg(train, "train", dt)?;
     let validation = split_arg(validation, "validation", dt)?;
+    fits_in_memory(entry, &params, Some(&grid), &train)?;
     let tuned = compute(py, || entry.tune(&params, &grid, &train, &validation)).or_raise()?;
     let points = tuned
         .points

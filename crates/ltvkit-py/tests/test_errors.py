@@ -199,7 +199,7 @@ def test_what_review_found_raises_cleanly(rng):
         (lambda: ltvkit.cosmic(x, u, lambda_=np.longdouble(np.inf)), "lambda_: must be finite"),
         (lambda: ltvkit.tune("cosmic", data, data, grid={"lambda": {"start": -6, "stop": 6, "points": 10**12}}), "lambda.points"),
         (lambda: ltvkit.tune("tvokid", data, data, grid={"observer_order": list(range(1, 201)), "sizes": list(range(1, 101))}), "more than the limit"),
-        (lambda: ltvkit.cosmic(np.ones((1, 2, 40_000)), np.ones((1, 1, 0))), "data size"),
+        (lambda: ltvkit.cosmic(np.ones((1, 2, 40_000)), np.ones((1, 1, 0))), "would need about"),
         (lambda: ltvkit.CosmicStats.from_data(np.ones((1, 2, 40_000)), np.ones((1, 1, 1))), "data size"),
         (lambda: ltvkit.paper.simulate("ltv", "train", seed=-1), "seed: expected an integer"),
         (lambda: ltvkit.paper.simulate("ltv", "train", trajectories=-1), "trajectories: expected a non-negative integer"),
@@ -217,3 +217,14 @@ def test_what_review_found_raises_cleanly(rng):
         assert message in str(err.value), (message, str(err.value))
     assert ltvkit.cosmic(x, u, lambda_=np.longdouble(0.5)).model == ltvkit.cosmic(x, u, lambda_=0.5).model
     assert ltvkit.cosmic(data, dt=1.0).model == ltvkit.cosmic(data).model
+
+
+def test_a_fit_beyond_the_memory_limit_is_refused_before_it_starts(monkeypatch):
+    data = ltvkit.paper.simulate("ltv", "validation")
+    monkeypatch.setenv("LTVKIT_MEMORY_LIMIT", "64K")
+    with pytest.raises(ltvkit.LtvkitError, match="LTVKIT_MEMORY_LIMIT"):
+        ltvkit.tv(data.x, data.u, lambda_=1e-3, dt=data.dt)
+    with pytest.raises(ltvkit.LtvkitError, match="limit of 64.0 KiB"):
+        ltvkit.tune("cosmic", data, data)
+    monkeypatch.setenv("LTVKIT_MEMORY_LIMIT", "1G")
+    assert ltvkit.cosmic(data.x, data.u, lambda_=1.0, dt=data.dt).model.horizon == 1000

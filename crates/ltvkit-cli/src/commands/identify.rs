@@ -8,11 +8,11 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use ltvkit::identify::{FitSummary, Registry, TuneSummary, TunedPoint};
+use ltvkit::identify::{DataShape, FitSummary, Registry, TuneSummary, TunedPoint};
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
-use ltvkit_cli::{bail, io};
+use ltvkit_cli::{bail, io, limits};
 
 use super::settings;
 use super::{describe_dataset, describe_model, json_number, print_json};
@@ -149,6 +149,21 @@ pub fn run(args: Args) -> CliResult<()> {
     let file = args.data.display().to_string();
     let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
     let fit_context = format!("{context} on {file}");
+    let shape = DataShape::of(&data);
+    let tuned_grid = args.tune.as_ref().map(|_| &grid);
+    let need = method
+        .working_bytes(&params, tuned_grid, shape)
+        .context(&fit_context)?;
+    limits::check(
+        &format!(
+            "{fit_context} (N = {} steps, p = {}, q = {}{})",
+            shape.horizon,
+            shape.n_states,
+            shape.n_inputs,
+            if tuned_grid.is_some() { ", tuning" } else { "" }
+        ),
+        need,
+    )?;
     let started = Instant::now();
     let (fit, tuning) = match &args.tune {
         None => (method.fit(&params, &data).context(&fit_context)?, None),

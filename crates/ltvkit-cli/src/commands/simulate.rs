@@ -43,12 +43,15 @@ pub fn run(args: Args) -> CliResult<()> {
         .unwrap_or(split.forced)
         .saturating_add(args.free.unwrap_or(split.free));
     let steps = config.plant.steps().unwrap_or(0);
-    // The dataset, and as much again while it is written.
-    let need = experiment::dataset_bytes(runs, steps).and_then(|b| b.checked_mul(2));
-    limits::check(
-        &format!("simulate ({runs} trajectories of {steps} steps)"),
-        need.unwrap_or(u64::MAX),
-    )?;
+    // The dataset, and as much again while it is written; sizes beyond the library's own
+    // limit are left to its error, which names the trajectory counts.
+    let bytes = experiment::dataset_bytes(runs, steps);
+    if bytes.is_some_and(|b| b <= 8 * experiment::MAX_DATASET_VALUES as u64) {
+        limits::check(
+            &format!("simulate ({runs} trajectories of {steps} steps)"),
+            bytes.unwrap_or(u64::MAX).saturating_mul(2),
+        )?;
+    }
     let data = experiment::generate_with(
         &config,
         args.scenario,

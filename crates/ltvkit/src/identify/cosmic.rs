@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{check_positive, Error, Result};
-use crate::identify::{Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params};
 use crate::linalg::block_tridiag::{
     solve_laplacian, solve_laplacian_in_place, solve_laplacian_tiles, BlockTridiagWorkspace,
     LaplacianSystem, LaplacianTiles,
@@ -755,6 +755,12 @@ impl Method for Cosmic {
             Some(fit) => Ok(fit),
             None => CosmicStats::from_dataset(data)?.into_fit(lambda, data.dt()),
         }
+    }
+
+    /// The per-step statistics, the block-tridiagonal factor and the model: about three
+    /// `(p + q)²` blocks per step.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        shape.blocks(4)
     }
 
     fn describe(params: &CosmicParams) -> String {

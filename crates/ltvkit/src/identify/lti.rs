@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::cosmic::CosmicStats;
-use crate::identify::{Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::{edge, sci, Sci};
 
@@ -136,6 +136,11 @@ impl Method for Lti {
 
     fn fit(&self, data: &Dataset) -> Result<Fit<LtiDiagnostics>> {
         self.solve_fit(&CosmicStats::from_dataset(data)?, data.dt())
+    }
+
+    /// The per-step statistics it pools, and the model repeated over the horizon.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        shape.blocks(6)
     }
 
     fn describe(params: &LtiParams) -> String {

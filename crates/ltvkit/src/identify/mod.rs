@@ -84,6 +84,13 @@ pub trait Method: Sized + Sync {
         None
     }
 
+    /// An upper estimate of the bytes one fit allocates beyond its data, so that a front end can
+    /// refuse work that would not fit in memory before starting it. The default allows 40
+    /// [`DataShape::blocks`] per step.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        shape.blocks(40)
+    }
+
     /// Fits every point of a grid on `data`, results in grid order. The default fits each point
     /// on its own, in parallel; methods override it to share work between points.
     fn fit_grid(grid: &[Self::Params], data: &Dataset) -> Vec<Result<Fit<Self::Diagnostics>>> {
@@ -91,6 +98,38 @@ pub trait Method: Sized + Sync {
         grid.par_iter()
             .map(|params| params.check()?.fit(data))
             .collect()
+    }
+}
+
+/// The size of the data a fit sees, for memory estimates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DataShape {
+    pub n_states: usize,
+    pub n_inputs: usize,
+    /// Steps N of the longest trajectory.
+    pub horizon: usize,
+    pub trajectories: usize,
+}
+
+impl DataShape {
+    pub fn of(data: &Dataset) -> Self {
+        DataShape {
+            n_states: data.n_states(),
+            n_inputs: data.n_inputs(),
+            horizon: data.horizon(),
+            trajectories: data.len(),
+        }
+    }
+
+    /// Bytes of `count` blocks per step, each `(p + q)² + (p + q) + 1` float64 values (a square
+    /// block, a row of it and the small change of a separate allocation), saturating.
+    pub fn blocks(&self, count: u64) -> u64 {
+        let s = (self.n_states + self.n_inputs) as u64;
+        let block = s.saturating_mul(s).saturating_add(s).saturating_add(1);
+        (self.horizon as u64 + 1)
+            .saturating_mul(count)
+            .saturating_mul(block)
+            .saturating_mul(8)
     }
 }
 

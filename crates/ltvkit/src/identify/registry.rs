@@ -10,7 +10,7 @@ use serde_json::Value;
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::identify::{cosmic, lti, tv, tvera, tvokid, Fit, Method, Params};
+use crate::identify::{cosmic, lti, tv, tvera, tvokid, DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::{expand, tune};
 
@@ -65,6 +65,10 @@ pub trait AnyMethod: Send + Sync {
         train: &Dataset,
         validation: &Dataset,
     ) -> Result<TuneSummary>;
+    /// An upper estimate of the bytes a fit with `params` allocates on data of `shape`
+    /// ([`Method::working_bytes`]); with a `grid`, of the whole tuning run: as many fits at once
+    /// as there are worker threads, and every point's model kept.
+    fn working_bytes(&self, params: &Value, grid: Option<&Value>, shape: DataShape) -> Result<u64>;
 }
 
 /// A [`Method`] as an [`AnyMethod`].
@@ -151,6 +155,28 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
             edge: M::grid_edge(&params, &grid),
             fit: FitSummary::of::<M>(&params, tuned.into_fit()),
         })
+    }
+
+    fn working_bytes(&self, params: &Value, grid: Option<&Value>, shape: DataShape) -> Result<u64> {
+        let base: M::Params = from_json(params, "hyperparameters")?;
+        let Some(grid) = grid else {
+            return Ok(base.check()?.working_bytes(shape));
+        };
+        let grid: M::Grid = from_json(grid, "tuning grid")?;
+        let points = expand::<M>(&base, &grid)?;
+        let mut largest = 0;
+        for point in &points {
+            largest = largest.max(point.check()?.working_bytes(shape));
+        }
+        let at_once = points.len().min(rayon::current_num_threads()) as u64;
+        let s = (shape.n_states + shape.n_inputs) as u64;
+        let model = (shape.horizon as u64)
+            .saturating_mul(shape.n_states as u64)
+            .saturating_mul(s)
+            .saturating_mul(8);
+        Ok(largest
+            .saturating_mul(at_once)
+            .saturating_add(model.saturating_mul(points.len() as u64)))
     }
 }
 

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::Dataset;
 use crate::error::{check_positive, Error, Result};
 use crate::identify::cosmic::CosmicStats;
-use crate::identify::{Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::{edge, sci, LogGrid, Sci};
 
@@ -314,6 +314,12 @@ impl Method for Tv {
         let mut admm = Admm::new(&stats, self.params.order, self.params.anderson);
         let (fit, _) = fit_one(data, &stats, &mut admm, &self.params, None)?;
         Ok(fit)
+    }
+
+    /// ADMM's primal, split and dual copies of every step's `[A B]`, their differences, the
+    /// banded factor and the refit: some thirty `(p + q)²` blocks per step.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        shape.blocks(40)
     }
 
     fn describe(params: &TvParams) -> String {

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 use crate::identify::markov::{pinv, Ensemble, MarkovParameters, Svd};
-use crate::identify::{Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::edge;
 
@@ -586,6 +586,34 @@ impl Tvera {
     }
 }
 
+/// Bytes of a realization from Markov parameters: per step the parameters over `lags` lags,
+/// the realized factors and `extra` more values, three times over (copies and small
+/// allocations); and the largest Hankel matrix with its SVD, three times over.
+pub fn realization_bytes(shape: DataShape, hankel: HankelShape, lags: usize, extra: u64) -> u64 {
+    let (m, r) = (shape.n_states as u64, shape.n_inputs as u64);
+    // No fit uses more lags than the data has steps; larger settings are the method's error.
+    let steps = shape.horizon as u64 + 1;
+    let future = steps.min(hankel.future as u64);
+    let past = steps.min(hankel.past as u64);
+    let lags = steps.min(lags as u64);
+    let n = (hankel.order as u64).min(m.saturating_mul(steps));
+    let per_step = [
+        m.saturating_mul(lags + 1).saturating_mul(r),
+        (future + 1).saturating_mul(m).saturating_mul(n),
+        n.saturating_mul(past).saturating_mul(r),
+        n.saturating_mul(n + r + m),
+        16,
+        extra,
+    ]
+    .iter()
+    .fold(0u64, |sum, v| sum.saturating_add(*v));
+    let side = (future + 1) * m + past * r;
+    steps
+        .saturating_mul(per_step)
+        .saturating_add(side.saturating_mul(side))
+        .saturating_mul(3 * 8)
+}
+
 /// The Hankel sizes a TVERA tuning run sweeps.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -625,6 +653,13 @@ impl Method for Tvera {
     fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
         self.realize(data, Junction::Transform)?
             .into_fit(data.horizon(), data.dt())
+    }
+
+    /// The Markov parameters over the regression window and the realization's per-step
+    /// factors ([`realization_bytes`]).
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        let hankel = self.hankel(shape.n_states);
+        realization_bytes(shape, hankel, self.window(), 0)
     }
 
     fn describe(params: &TveraParams) -> String {

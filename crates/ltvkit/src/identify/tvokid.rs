@@ -24,7 +24,7 @@ use crate::identify::markov::{Ensemble, MarkovParameters, StepRegression};
 use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
-use crate::identify::{Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params};
 use crate::tune::{edge, MAX_GRID_POINTS};
 
 /// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
@@ -369,6 +369,14 @@ impl Method for Tvokid {
     fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
         self.realize(data, Junction::Transform)?
             .into_fit(data.horizon(), data.dt())
+    }
+
+    /// As TVERA's, with the observer's Markov parameters (`p x o (p + q)` per step) as well.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        let hankel = self.hankel(shape.n_states);
+        let (m, r) = (shape.n_states as u64, shape.n_inputs as u64);
+        let observer = (self.params.observer_order as u64).saturating_mul(m * (m + r));
+        crate::identify::tvera::realization_bytes(shape, hankel, hankel.max_lag(), observer)
     }
 
     fn describe(params: &TvokidParams) -> String {
