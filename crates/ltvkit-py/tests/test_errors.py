@@ -228,3 +228,18 @@ def test_a_fit_beyond_the_memory_limit_is_refused_before_it_starts(monkeypatch):
         ltvkit.tune("cosmic", data, data)
     monkeypatch.setenv("LTVKIT_MEMORY_LIMIT", "1G")
     assert ltvkit.cosmic(data.x, data.u, lambda_=1.0, dt=data.dt).model.horizon == 1000
+
+
+def test_a_compressed_archive_that_expands_beyond_the_limit_is_refused_unread(tmp_path, cli):
+    # 80 MB of zeros compress to well under 1 MB; the declared size is what counts.
+    bomb = tmp_path / "bomb.npz"
+    np.savez_compressed(bomb, x=np.zeros((1, 5_000_001, 2)), u=np.zeros((1, 5_000_000, 1)), dt=0.01)
+    assert bomb.stat().st_size < 1_000_000
+    from conftest import cli_binary
+    done = subprocess.run([cli_binary(), "convert", str(bomb), "out.csv"],
+                          capture_output=True, text=True, cwd=tmp_path,
+                          env={"LTVKIT_MEMORY_LIMIT": "100M", "PATH": "/usr/bin:/bin"})
+    assert done.returncode == 1
+    assert "bomb.npz: reading array `x` (76.3 MiB uncompressed)" in done.stderr, done.stderr
+    assert "limit of 100.0 MiB" in done.stderr
+    assert not (tmp_path / "out.csv").exists()
