@@ -203,13 +203,24 @@ fn mismatched_model_or_config_is_a_named_error() {
     let coarse = model.with_dt(0.02).unwrap();
     let err = track(&plant, &coarse, &config, 0).unwrap_err().to_string();
     assert!(err.contains("dt"), "{err}");
-    let three =
-        LtvModel::time_invariant(DMatrix::identity(3, 3), DMatrix::zeros(3, 1), 10, 0.01).unwrap();
+    let three = LtvModel::time_invariant(DMatrix::identity(3, 3), DMatrix::zeros(3, 1), 1000, 0.01)
+        .unwrap();
     let err = track(&plant, &three, &config, 0).unwrap_err().to_string();
     assert!(
         err.contains("model states") && err.contains("got 3"),
         "{err}"
     );
+    // The horizon must be the plant's: shorter is an error as longer is.
+    for steps in [10, 1001] {
+        let other =
+            LtvModel::time_invariant(DMatrix::identity(2, 2), DMatrix::zeros(2, 1), steps, 0.01)
+                .unwrap();
+        let err = track(&plant, &other, &config, 0).unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("the model covers {steps} steps")),
+            "{err}"
+        );
+    }
     let empty = ControlConfig {
         initial_conditions: vec![],
         ..ControlConfig::default()
