@@ -56,9 +56,13 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let studies_at_once = (args.seeds as usize).min(rayon::current_num_threads()) as u64;
     let need = study_bytes(&config).and_then(|b| b.checked_mul(studies_at_once));
+    let at_once = match studies_at_once {
+        1 => "one study at a time".to_string(),
+        n => format!("{n} studies at once"),
+    };
     limits::check(
         &format!(
-            "paper (N = {} steps per trajectory, {studies_at_once} studies at once)",
+            "paper (N = {} steps per trajectory, {at_once})",
             config.plant.steps().unwrap_or(0)
         ),
         need.unwrap_or(u64::MAX),
