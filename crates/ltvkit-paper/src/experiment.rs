@@ -152,11 +152,23 @@ pub fn rng_for(
 /// The default splits hold at most 80 runs of 3002 values.
 pub const MAX_DATASET_VALUES: usize = 1 << 28;
 
-/// Bytes of one generated dataset of `runs` trajectories of `steps` steps with 2 states and
-/// one input (states, inputs and the per-trajectory bookkeeping), `None` on overflow.
-pub fn dataset_bytes(runs: usize, steps: usize) -> Option<u64> {
-    let per_run = (3 * steps as u64 + 2).checked_mul(8)?;
-    per_run.checked_mul(runs as u64)
+/// Bytes of a generated dataset of `forced + free` trajectories of `steps` steps (2 states,
+/// 1 input: `3 N + 2` values each), or an error naming `trajectories` when it would hold more
+/// than [`MAX_DATASET_VALUES`] values.
+pub fn dataset_bytes(forced: usize, free: usize, steps: usize) -> Result<u64> {
+    let values = forced
+        .checked_add(free)
+        .and_then(|runs| runs.checked_mul(3 * steps + 2));
+    match values {
+        Some(v) if v <= MAX_DATASET_VALUES => Ok(8 * v as u64),
+        _ => Err(Error::param(
+            "trajectories",
+            format!(
+                "forced = {forced} and free = {free} runs of {steps} steps exceed the limit of \
+                 {MAX_DATASET_VALUES} values in one dataset"
+            ),
+        )),
+    }
 }
 
 /// The split of `config` for `scenario`, with the master seed `config.seed`.
@@ -201,21 +213,7 @@ pub fn generate_on(
             0,
         ));
     }
-    // Each trajectory holds (N + 1) states of 2 values and N inputs: 3 N + 2 values.
-    let per_trajectory = 3 * plant.steps() + 2;
-    let values = forced
-        .checked_add(free)
-        .and_then(|runs| runs.checked_mul(per_trajectory));
-    if values.is_none_or(|v| v > MAX_DATASET_VALUES) {
-        return Err(Error::param(
-            "trajectories",
-            format!(
-                "forced = {forced} and free = {free} runs of {} steps exceed the limit of \
-                 {MAX_DATASET_VALUES} values in one dataset",
-                plant.steps()
-            ),
-        ));
-    }
+    dataset_bytes(forced, free, plant.steps())?;
     let job = Job {
         plant,
         excitation: &config.excitation,

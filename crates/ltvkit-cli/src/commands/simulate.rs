@@ -38,20 +38,18 @@ pub fn run(args: Args) -> CliResult<()> {
     let config = config_file::load_or_default(args.config.as_deref())?;
     let seed = args.seed.unwrap_or(config.seed);
     let split = args.split.config(&config.splits);
-    let runs = args
-        .trajectories
-        .unwrap_or(split.forced)
-        .saturating_add(args.free.unwrap_or(split.free));
+    let (forced, free) = (
+        args.trajectories.unwrap_or(split.forced),
+        args.free.unwrap_or(split.free),
+    );
     let steps = config.plant.steps().unwrap_or(0);
-    // The dataset, and as much again while it is written; sizes beyond the library's own
-    // limit are left to its error, which names the trajectory counts.
-    let bytes = experiment::dataset_bytes(runs, steps);
-    if bytes.is_some_and(|b| b <= 8 * experiment::MAX_DATASET_VALUES as u64) {
-        limits::check(
-            &format!("simulate ({runs} trajectories of {steps} steps)"),
-            bytes.unwrap_or(u64::MAX).saturating_mul(2),
-        )?;
-    }
+    let context = format!("simulate {} {}", args.scenario, args.split);
+    // The dataset, and as much again while it is written.
+    let bytes = experiment::dataset_bytes(forced, free, steps).context(&context)?;
+    limits::check(
+        &format!("simulate ({} trajectories of {steps} steps)", forced + free),
+        bytes.saturating_mul(2),
+    )?;
     let data = experiment::generate_with(
         &config,
         args.scenario,
@@ -60,7 +58,7 @@ pub fn run(args: Args) -> CliResult<()> {
         args.trajectories,
         args.free,
     )
-    .context(format!("simulate {} {}", args.scenario, args.split))?;
+    .context(&context)?;
     io::write_dataset(&args.out, &data)?;
     say!(
         "wrote {}: {} {} split, seed {seed}, {}",

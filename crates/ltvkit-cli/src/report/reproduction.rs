@@ -3,9 +3,9 @@
 
 use ltvkit::control::TrackingLaw;
 use ltvkit_paper::explain::markov_runs::{FULL_WINDOW_STEPS, USABLE_ERROR};
-use ltvkit_paper::explain::probe::find;
+use ltvkit_paper::explain::probe::{collapse_ratio, find, tracking};
 use ltvkit_paper::explain::severity::{first_collapse, LAWS};
-use ltvkit_paper::explain::{Explanations, Probe, SeverityPoint};
+use ltvkit_paper::explain::{Explanations, SeverityPoint};
 use ltvkit_paper::plant::Scenario;
 use ltvkit_paper::published::{self, FAR_WORSE};
 use ltvkit_paper::study::{summarize, ModelId, Reproduction};
@@ -47,10 +47,6 @@ fn law_label(law: TrackingLaw) -> &'static str {
     }
 }
 
-fn tracking_of(probes: &[Probe], model: ModelId, law: TrackingLaw) -> Option<f64> {
-    find(probes, model)?.tracking(law)
-}
-
 /// The over-seeds table and the claims, first in the report.
 fn over_seeds(study: &Reproduction) -> Vec<Block> {
     let runs = &study.runs;
@@ -88,8 +84,9 @@ fn severity_table(points: &[SeverityPoint]) -> Table {
             t.group_starts.push(t.rows.len());
             last = Some(p.scenario);
         }
-        if p.failure.is_some() {
-            t.rows.push(vec![
+        // The plant's own columns, then the law's.
+        let plant = || {
+            vec![
                 Cell::plain(p.scenario.label()),
                 Cell::plain(format!("{}", p.severity)),
                 Cell::plain(value(p.lightest_mass_ratio)),
@@ -97,24 +94,18 @@ fn severity_table(points: &[SeverityPoint]) -> Table {
                     value(p.time_invariant_radius),
                     p.time_invariant_radius > 1.0,
                 ),
-                Cell::plain("-"),
-                Cell::plain("simulation diverged"),
-                Cell::plain("-"),
-                Cell::plain("-"),
-                Cell::plain("-"),
-            ]);
+            ]
+        };
+        if p.failure.is_some() {
+            let mut row = plant();
+            row.extend(["-", "simulation diverged", "-", "-", "-"].map(Cell::plain));
+            t.rows.push(row);
             continue;
         }
         for law in LAWS {
             let collapse = p.collapse_ratio(law);
-            t.rows.push(vec![
-                Cell::plain(p.scenario.label()),
-                Cell::plain(format!("{}", p.severity)),
-                Cell::plain(value(p.lightest_mass_ratio)),
-                Cell::bold_if(
-                    value(p.time_invariant_radius),
-                    p.time_invariant_radius > 1.0,
-                ),
+            let mut row = plant();
+            row.extend([
                 Cell::plain(law_label(law)),
                 Cell::plain(shown(p.tracking(ModelId::Cosmic, law))),
                 Cell::plain(shown(p.tracking(ModelId::Linearization, law))),
@@ -124,6 +115,7 @@ fn severity_table(points: &[SeverityPoint]) -> Table {
                     collapse.is_some_and(|r| r >= FAR_WORSE),
                 ),
             ]);
+            t.rows.push(row);
         }
     }
     t
@@ -226,15 +218,14 @@ fn preset_table(e: &Explanations) -> Table {
     for p in &e.preset {
         let paper = |model| published::tracking(p.scenario, model).map(|(mean, _, _)| mean);
         for law in LAWS {
-            let cosmic = tracking_of(&p.probes, ModelId::Cosmic, law);
-            let ti = tracking_of(&p.probes, ModelId::NominalLti, law);
-            let collapse = cosmic.map(|c| ti.map_or(f64::INFINITY, |ti| ti / c));
+            let of = |model| tracking(&p.probes, model, law);
+            let collapse = collapse_ratio(&p.probes, law);
             t.rows.push(vec![
                 Cell::plain(p.scenario.label()),
                 Cell::plain(law_label(law)),
-                Cell::plain(shown(cosmic)),
-                Cell::plain(shown(tracking_of(&p.probes, ModelId::Linearization, law))),
-                Cell::plain(shown(ti)),
+                Cell::plain(shown(of(ModelId::Cosmic))),
+                Cell::plain(shown(of(ModelId::Linearization))),
+                Cell::plain(shown(of(ModelId::NominalLti))),
                 Cell::plain(collapse.map(collapse_text).unwrap_or_else(|| "-".into())),
                 Cell::plain(shown(paper(ModelId::Cosmic))),
                 Cell::plain(shown(paper(ModelId::NominalLti))),

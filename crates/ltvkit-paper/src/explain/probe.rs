@@ -41,6 +41,19 @@ pub fn find(probes: &[Probe], model: ModelId) -> Option<&Probe> {
     probes.iter().find(|p| p.model == model)
 }
 
+/// The mean tracking error of `model` under `law` among `probes`; `None` if it failed or
+/// diverged.
+pub fn tracking(probes: &[Probe], model: ModelId, law: TrackingLaw) -> Option<f64> {
+    find(probes, model)?.tracking(law)
+}
+
+/// The time-invariant controller's mean error over COSMIC's under `law`: +inf when the
+/// time-invariant loop diverged and COSMIC's did not, `None` when COSMIC's has no value.
+pub fn collapse_ratio(probes: &[Probe], law: TrackingLaw) -> Option<f64> {
+    let cosmic = tracking(probes, ModelId::Cosmic, law)?;
+    Some(tracking(probes, ModelId::NominalLti, law).map_or(f64::INFINITY, |ti| ti / cosmic))
+}
+
 /// The paper's three controllers' models (COSMIC, the linearization, the time-invariant model)
 /// on `scenario` under `config` (its seed, splits and grids).
 pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Result<Vec<Probe>> {

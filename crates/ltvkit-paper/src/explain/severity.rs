@@ -13,7 +13,7 @@ use crate::tracking::{reference, weights};
 use ltvkit::control::{design, TrackingLaw};
 use ltvkit::error::Result;
 
-use super::probe::{find, probe, Probe};
+use super::probe::{self, probe, Probe};
 
 /// The severities swept.
 pub const SEVERITIES: [f64; 9] = [0.0, 1.0, 2.0, 4.0, 6.0, 8.0, 9.0, 10.0, 12.0];
@@ -39,19 +39,14 @@ pub struct SeverityPoint {
 }
 
 impl SeverityPoint {
-    /// The mean tracking error of `model` under `law`; `None` if it failed or diverged.
+    /// The mean tracking error of `model` under `law` ([`probe::tracking`]).
     pub fn tracking(&self, model: ModelId, law: TrackingLaw) -> Option<f64> {
-        find(&self.probes, model)?.tracking(law)
+        probe::tracking(&self.probes, model, law)
     }
 
-    /// The time-invariant controller's mean error over COSMIC's under `law`: +inf when the
-    /// time-invariant loop diverged and COSMIC's did not, `None` when COSMIC's has no value.
+    /// The time-invariant / COSMIC ratio under `law` ([`probe::collapse_ratio`]).
     pub fn collapse_ratio(&self, law: TrackingLaw) -> Option<f64> {
-        let cosmic = self.tracking(ModelId::Cosmic, law)?;
-        Some(
-            self.tracking(ModelId::NominalLti, law)
-                .map_or(f64::INFINITY, |ti| ti / cosmic),
-        )
+        probe::collapse_ratio(&self.probes, law)
     }
 }
 

@@ -51,12 +51,13 @@ pub fn quick_config(config: &Config) -> Config {
 pub fn study_bytes(config: &Config) -> Option<u64> {
     let steps = config.plant.steps().ok()?;
     let s = &config.splits;
-    let runs = [&s.train, &s.validation, &s.test, &s.ensemble]
+    let datasets = [&s.train, &s.validation, &s.test, &s.ensemble]
         .iter()
-        .try_fold(0usize, |sum, split| {
-            sum.checked_add(split.forced.checked_add(split.free)?)
-        })?;
-    let datasets = crate::experiment::dataset_bytes(runs, steps)?.checked_mul(2)?;
+        .try_fold(0u64, |sum, split| {
+            let bytes = crate::experiment::dataset_bytes(split.forced, split.free, steps).ok()?;
+            sum.checked_add(bytes)
+        })?
+        .checked_mul(2)?;
     let nodes = (steps as u64)
         .checked_mul(2 * config.plant.substeps as u64 + 1)?
         .checked_mul(32)?;
