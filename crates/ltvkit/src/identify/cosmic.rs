@@ -43,11 +43,13 @@ use crate::linalg::block_tridiag::{
 };
 use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
-use crate::linalg::small::Dim;
 use crate::model::LtvModel;
 use crate::tune::{edge, sci, LogGrid, Sci};
 
 mod bytes;
+mod step_sums;
+
+use step_sums::StepSums;
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
@@ -237,7 +239,7 @@ impl CosmicStats {
                     target_sq,
                     count,
                 };
-                with_states_inputs!(p, d - p, |pn, qn| block.accumulate(pn, qn, trajectories));
+                with_states_inputs!(p, d - p, |pn, qn| block.accumulate((pn, qn), trajectories));
             });
         self.trajectories += trajectories.len();
         self.pooled = Derived::default();
@@ -894,11 +896,8 @@ impl LaplacianTiles for StatsTiles<'_> {
             target_sq: &mut sums.target_sq[..steps],
             count: &mut sums.count[..steps],
         };
-        with_states_inputs!(p, d - p, |pn, qn| block.accumulate(
-            pn,
-            qn,
-            self.trajectories
-        ));
+        with_states_inputs!(p, d - p, |pn, qn| block
+            .accumulate((pn, qn), self.trajectories));
         sums.targets.push((first, sums.target_sq[..steps].to_vec()));
         sums.pooled_gram.resize(d * d, 0.0);
         for block in gram.chunks_exact(d * d) {
@@ -928,23 +927,11 @@ impl StepBlock<'_> {
     /// over the group in registers (one load and store of the block per group, not per sample).
     /// Each step still sums its trajectories in their given order. The dimensions are
     /// compile-time constants for the common sizes, so the rank-1 updates unroll.
-    fn accumulate<P: Dim, Q: Dim>(self, p_dim: P, q_dim: Q, trajectories: &[Trajectory]) {
-        let (p, q) = (p_dim.get(), q_dim.get());
+    fn accumulate(self, sizes: impl StepSums, trajectories: &[Trajectory]) {
+        let (p, q) = (sizes.states(), sizes.inputs());
         let d = p + q;
         let (dd, dp) = (d * d, d * p);
         let tile = (TILE_VALUES / (dd + dp)).max(4);
-        // w = [x(k); u(k); x(k+1)] and the block accumulator: on the stack for the
-        // compile-time sizes.
-        let scratch_len = d + p + dd + dp;
-        let mut stack = [0.0; STACK_SCRATCH];
-        let mut heap = Vec::new();
-        let scratch: &mut [f64] = if scratch_len <= STACK_SCRATCH {
-            &mut stack[..scratch_len]
-        } else {
-            heap.resize(scratch_len, 0.0);
-            &mut heap
-        };
-        let (w, acc) = scratch.split_at_mut(d + p);
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
             // Fresh zero pages are first written, not read: a read maps the shared zero page,
@@ -959,37 +946,19 @@ impl StepBlock<'_> {
                 let longest = group.iter().map(Trajectory::len).max().unwrap_or(0);
                 let covered = longest.saturating_sub(self.first).min(tile_end);
                 for i in tile_start..covered {
-                    let k = self.first + i;
-                    let gram = &mut self.gram[i * dd..(i + 1) * dd];
-                    let cross = &mut self.cross[i * dp..(i + 1) * dp];
-                    let (acc_gram, acc_cross) = acc.split_at_mut(dd);
-                    acc_gram.copy_from_slice(gram);
-                    acc_cross.copy_from_slice(cross);
-                    let (mut target_sq, mut count) = (self.target_sq[i], self.count[i]);
-                    for t in group.iter().filter(|t| k < t.len()) {
-                        let (x, u) = (t.x().as_slice(), t.u().as_slice());
-                        // w = [x(k); u(k); x(k+1)]; constant lengths after monomorphization.
-                        w[..p].copy_from_slice(&x[k * p..(k + 1) * p]);
-                        w[p..d].copy_from_slice(&u[k * q..(k + 1) * q]);
-                        w[d..].copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
-                        // S_k += v vᵀ and Θ_k += v x'ᵀ, column by column.
-                        rank_one_update(acc_gram, &w[..d], &w[..d]);
-                        rank_one_update(acc_cross, &w[..d], &w[d..]);
-                        target_sq += w[d..].iter().map(|x| x * x).sum::<f64>();
-                        count += 1;
-                    }
-                    gram.copy_from_slice(acc_gram);
-                    cross.copy_from_slice(acc_cross);
-                    (self.target_sq[i], self.count[i]) = (target_sq, count);
+                    sizes.add_step(
+                        group,
+                        self.first + i,
+                        &mut self.gram[i * dd..(i + 1) * dd],
+                        &mut self.cross[i * dp..(i + 1) * dp],
+                        &mut self.target_sq[i],
+                        &mut self.count[i],
+                    );
                 }
             }
         }
     }
 }
-
-/// Stack scratch of the accumulation: `w` and one `d x (d + p)` block for the largest
-/// compile-time sizes (d = 9, p = 6: 15 + 135 values).
-const STACK_SCRATCH: usize = 150;
 
 /// Trajectories accumulated together, step by step, in registers: few enough that their
 /// streams stay within what the hardware prefetchers follow.
@@ -1123,16 +1092,6 @@ fn equilibrated_eigenvalues(g: &DMatrix<f64>) -> Vec<f64> {
         .iter()
         .copied()
         .collect()
-}
-
-/// `block += v wᵀ` (column-major, `v.len()` rows).
-#[inline(always)]
-fn rank_one_update(block: &mut [f64], v: &[f64], w: &[f64]) {
-    for (col, &wj) in block.chunks_exact_mut(v.len()).zip(w) {
-        for (b, &vm) in col.iter_mut().zip(v) {
-            *b += vm * wj;
-        }
-    }
 }
 
 /// `Σ_k` of the blocks of `len` values in `blocks`, summed in block order within fixed chunks

@@ -12,15 +12,17 @@
 //! eliminated downward, blocks below it upward, and the two eliminations meet at `m`. Each chain
 //! computes its pivots as `T_k = R_k + w I` (w the weight toward the next block of the chain)
 //! with `R = s G` at an end block and `R_next = s G_next + (R_k - R_k T_k⁻¹ R_k)`; the middle
-//! pivot is `s G_m` plus what both chains pass on. This never forms `2w - w²/w`, so it keeps
-//! full precision when the weights dwarf the data (COSMIC with λ → ∞, where the middle pivot
-//! tends to `Σ_k G_k`, the time-invariant normal matrix).
+//! pivot is `s G_m` plus what both chains pass on. What a block passes on is computed as the
+//! product `w R_k T_k⁻¹` (equal, since `T_k = R_k + w I`), never as a difference: no
+//! cancellation when the weights are small against the data, and no `2w - w²/w` when they dwarf
+//! it (COSMIC with λ → ∞, where the middle pivot tends to `Σ_k G_k`, the time-invariant normal
+//! matrix).
 //!
 //! The two chains are independent (on two threads for long horizons, with the same arithmetic
 //! either way), and the core overlaps their latencies on one thread: the recursion is a chain of
-//! small dependent factorizations. Each pivot is checked positive definite by a Cholesky
-//! factorization and stored as its explicit inverse `L⁻ᵀ L⁻¹`, so that the elimination is a chain
-//! of small matrix products. The forward elimination (`z_k = T_k⁻¹ (s b_k + w z_neighbour)`) runs
+//! small dependent factorizations. Each pivot is checked positive definite by a square-root-free
+//! `L D Lᵀ` factorization and stored as its explicit inverse `L⁻ᵀ D⁻¹ L⁻¹`, so that the
+//! elimination is a chain of small matrix products. The forward elimination (`z_k = T_k⁻¹ (s b_k + w z_neighbour)`) runs
 //! inside the factorization; the back substitution (`x_k = z_k + w T_k⁻¹ x_neighbour`) follows.
 //!
 //! Three entry points share this elimination: [`solve_laplacian`] (pivots in a reusable
@@ -37,8 +39,8 @@ use crate::error::{Error, Result};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::with_dim;
 use crate::linalg::small::{
-    block_dot, cholesky_in_place, gemm_acc, gemm_into, gram_transpose, spd_inverse_from_cholesky,
-    Dim,
+    block_dot, gemm_acc, gemm_into, ldl_in_place, unit_lower_gram, unit_lower_inverse,
+    unit_lower_mul, Dim,
 };
 
 /// Storage of the solves, reused across calls (λ sweeps, refits): the pivot inverses of
@@ -231,10 +233,13 @@ pub(crate) fn solve_laplacian_tiles<T: LaplacianTiles>(
     let shape = (n, m, scale);
     let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
     let ((above, below), energy) = with_dim!(d, |dim| {
-        let run_half =
-            |half: Half, inv: &mut [f64], out: &mut [f64], tmp: &mut [f64], chain: &mut Chain| {
-                tiled_half(dim, half, tiles, (tile, m, scale), inv, out, tmp, chain)
-            };
+        let run_half = |half: Half,
+                        inv: &mut [f64],
+                        out: &mut [f64],
+                        tmp: &mut [f64],
+                        chain: &mut Chain<_>| {
+            tiled_half(dim, half, tiles, (tile, m, scale), inv, out, tmp, chain)
+        };
         twisted(
             dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
         )
@@ -327,27 +332,32 @@ fn split_blocks(data: &mut [f64], n: usize, len: usize) -> (&mut [f64], &mut [f6
 
 /// One elimination chain of the Laplacian recursion, walking toward the middle block. `r` is the
 /// current block's `R` (its Gram block plus what the eliminated blocks pass on), `passed` what
-/// the last eliminated block passes to the next one, `R - R T⁻¹ R`.
-struct Chain {
-    r: Vec<f64>,
-    t: Vec<f64>,
-    l_inv: Vec<f64>,
-    w_block: Vec<f64>,
-    passed: Vec<f64>,
+/// the last eliminated block passes to the next one, `R - R T⁻¹ R`; the blocks are fixed-size
+/// arrays for compile-time sizes ([`Dim::Block`]).
+#[derive(Clone)]
+struct Chain<B> {
+    r: B,
+    t: B,
+    l_inv: B,
+    /// `1 / D` of the pivot's `L D Lᵀ`.
+    d_inv: B,
+    w_block: B,
+    passed: B,
     /// `Σ_k y_k ⊙ T_k⁻¹ y_k` over the blocks eliminated so far, entry by entry (`d x m`): the
     /// energy of [`twisted`] is the sum of its entries. Kept per entry so that the sums are
     /// independent of each other and of the elimination chain.
     energy: Vec<f64>,
 }
 
-impl Chain {
-    fn new(dd: usize, len: usize) -> Self {
+impl<B: AsRef<[f64]> + AsMut<[f64]>> Chain<B> {
+    fn new<N: Dim<Block = B>>(dim: N, len: usize) -> Self {
         Chain {
-            r: vec![0.0; dd],
-            t: vec![0.0; dd],
-            l_inv: vec![0.0; dd],
-            w_block: vec![0.0; dd],
-            passed: vec![0.0; dd],
+            r: dim.block(),
+            t: dim.block(),
+            l_inv: dim.block(),
+            d_inv: dim.block(),
+            w_block: dim.block(),
+            passed: dim.block(),
             energy: vec![0.0; len],
         }
     }
@@ -355,19 +365,20 @@ impl Chain {
     /// Enters a block: `R = scale G + passed`, or `R = scale G` at an end block.
     #[inline(always)]
     fn enter(&mut self, gram: &[f64], scale: f64, first: bool) {
+        let r = &mut self.r.as_mut()[..gram.len()];
         if first {
-            for (r, g) in self.r.iter_mut().zip(gram) {
+            for (r, g) in r.iter_mut().zip(gram) {
                 *r = scale * g;
             }
         } else {
-            for ((r, g), p) in self.r.iter_mut().zip(gram).zip(&self.passed) {
+            for ((r, g), p) in r.iter_mut().zip(gram).zip(self.passed.as_ref()) {
                 *r = scale * g + p;
             }
         }
     }
 
     /// Eliminates the current block, whose weight toward the next block is `w`: writes the
-    /// pivot inverse `T⁻¹ = (R + w I)⁻¹` to `inverse` and `R - R T⁻¹ R` to `passed`.
+    /// pivot inverse `T⁻¹ = (R + w I)⁻¹` to `inverse` and `R - R T⁻¹ R = w R T⁻¹` to `passed`.
     #[inline(always)]
     fn eliminate<N: Dim>(
         &mut self,
@@ -378,23 +389,31 @@ impl Chain {
         let d = dim.get();
         let dd = d * d;
         // Local slices of the block length: no aliasing between them, constant lengths.
-        let r = &self.r[..dd];
-        let t = &mut self.t[..dd];
-        let l_inv = &mut self.l_inv[..dd];
-        let w_block = &mut self.w_block[..dd];
-        let passed = &mut self.passed[..dd];
+        let r = &self.r.as_ref()[..dd];
+        let t = &mut self.t.as_mut()[..dd];
+        let l_inv = &mut self.l_inv.as_mut()[..dd];
+        let w_block = &mut self.w_block.as_mut()[..dd];
+        let passed = &mut self.passed.as_mut()[..dd];
         t.copy_from_slice(r);
         for i in 0..d {
             t[i + i * d] += w;
         }
-        cholesky_in_place(t, dim)?;
-        spd_inverse_from_cholesky(t, dim, l_inv, &mut inverse[..dd]);
-        // W = L⁻¹ R, so Wᵀ W = R T⁻¹ R.
-        w_block.fill(0.0);
-        gemm_acc(w_block, l_inv, r, dim, d, 1.0);
-        gram_transpose(w_block, dim, dim, passed);
-        for (p, &ri) in passed.iter_mut().zip(r) {
-            *p = ri - *p;
+        let d_inv = &mut self.d_inv.as_mut()[..d];
+        ldl_in_place(t, dim, d_inv)?;
+        unit_lower_inverse(t, dim, l_inv);
+        unit_lower_gram(l_inv, d_inv, dim, &mut inverse[..dd]);
+        // R - R T⁻¹ R = w R T⁻¹ = (w L⁻¹ R)ᵀ D⁻¹ L⁻¹: a product, with no cancellation when w
+        // is small, and in which only the last row's D⁻¹ waits for the last pivot.
+        unit_lower_mul(l_inv, r, dim, d, w, w_block);
+        for j in 0..d {
+            for i in j..d {
+                let mut s = 0.0;
+                for k in j..d {
+                    s += d_inv[k] * (w_block[k + i * d] * l_inv[k + j * d]);
+                }
+                passed[i + j * d] = s;
+                passed[j + i * d] = s;
+            }
         }
         Ok(())
     }
@@ -443,7 +462,7 @@ fn factor_half_laplacian<'a, 'b, N: Dim>(
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
-    chain: &mut Chain,
+    chain: &mut Chain<N::Block>,
 ) -> Result<()> {
     let walk = 0..half.len;
     eliminate_walk(dim, half, input, walk, inverses, out, tmp, chain)
@@ -460,8 +479,10 @@ fn eliminate_walk<'a, 'b, N: Dim>(
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
-    chain: &mut Chain,
+    chain: &mut Chain<N::Block>,
 ) -> Result<()> {
+    // A local copy: fixed-size blocks that nothing else can alias stay in registers.
+    let mut local = chain.clone();
     let dd = dim.get() * dim.get();
     let (m, scale) = (input.m, input.scale);
     let len = dim.get() * m;
@@ -470,10 +491,10 @@ fn eliminate_walk<'a, 'b, N: Dim>(
         let global = half.offset + k;
         let inverse = &mut inverses[k * dd..(k + 1) * dd];
         match input.gram.get(global) {
-            Some(gram) => chain.enter(&gram[..dd], scale, i == 0),
-            None => chain.enter(inverse, scale, i == 0),
+            Some(gram) => local.enter(&gram[..dd], scale, i == 0),
+            None => local.enter(inverse, scale, i == 0),
         }
-        chain
+        local
             .eliminate(dim, half.coupling[k], inverse)
             .map_err(|p| not_pd(global, p))?;
         let source = input.rhs.get(global);
@@ -481,10 +502,11 @@ fn eliminate_walk<'a, 'b, N: Dim>(
         let prev = prev.map(|j| (j, half.coupling[j]));
         forward_step(dim, inverse, out, len, k, source, scale, prev, m, tmp);
         let z = &out[k * len..(k + 1) * len];
-        for ((e, &y), &z) in chain.energy.iter_mut().zip(&tmp[..len]).zip(z) {
+        for ((e, &y), &z) in local.energy.iter_mut().zip(&tmp[..len]).zip(z) {
             *e += y * z;
         }
     }
+    *chain = local;
     Ok(())
 }
 
@@ -502,10 +524,13 @@ fn factor_laplacian<'a, 'b, N: Dim>(
 ) -> Result<f64> {
     let mid = middle(n);
     let mid_blocks = (input.gram.get(mid), input.rhs.get(mid));
-    let run_half =
-        |half: Half, inverses: &mut [f64], out: &mut [f64], tmp: &mut [f64], chain: &mut Chain| {
-            factor_half_laplacian(dim, half, input, inverses, out, tmp, chain)
-        };
+    let run_half = |half: Half,
+                    inverses: &mut [f64],
+                    out: &mut [f64],
+                    tmp: &mut [f64],
+                    chain: &mut Chain<_>| {
+        factor_half_laplacian(dim, half, input, inverses, out, tmp, chain)
+    };
     let shape = (n, input.m, input.scale);
     twisted(
         dim, shape, weights, mid_blocks, run_half, inverses, out, tmp,
@@ -525,7 +550,8 @@ fn twisted<N: Dim, S: Send>(
     (n, m, scale): (usize, usize, f64),
     weights: &[f64],
     mid_blocks: (Option<&[f64]>, Option<&[f64]>),
-    run_half: impl Fn(Half, &mut [f64], &mut [f64], &mut [f64], &mut Chain) -> Result<S> + Sync,
+    run_half: impl Fn(Half, &mut [f64], &mut [f64], &mut [f64], &mut Chain<N::Block>) -> Result<S>
+        + Sync,
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
@@ -537,7 +563,7 @@ fn twisted<N: Dim, S: Send>(
     let (inv_above, inv_mid, inv_below) = split_blocks(inverses, n, dd);
     let (out_above, out_mid, out_below) = split_blocks(out, n, len);
     let (tmp_above, tmp_below) = tmp.split_at_mut(len);
-    let (mut chain_above, mut chain_below) = (Chain::new(dd, len), Chain::new(dd, len));
+    let (mut chain_above, mut chain_below) = (Chain::new(dim, len), Chain::new(dim, len));
     let (a, b) = both(
         n >= PARALLEL_MIN_BLOCKS,
         || run_half(above, inv_above, out_above, tmp_above, &mut chain_above),
@@ -549,13 +575,15 @@ fn twisted<N: Dim, S: Send>(
     let mut z: Vec<f64> = gram_mid[..dd].iter().map(|g| scale * g).collect();
     for (half, chain) in [(above, &chain_above), (below, &chain_below)] {
         if half.len > 0 {
-            for (zi, p) in z.iter_mut().zip(&chain.passed) {
+            for (zi, p) in z.iter_mut().zip(chain.passed.as_ref()) {
                 *zi += p;
             }
         }
     }
-    cholesky_in_place(&mut z, dim).map_err(|p| not_pd(mid, p))?;
-    spd_inverse_from_cholesky(&z, dim, &mut chain_above.l_inv, inv_mid);
+    let (d_inv, l_inv) = (chain_above.d_inv.as_mut(), chain_above.l_inv.as_mut());
+    ldl_in_place(&mut z, dim, d_inv).map_err(|p| not_pd(mid, p))?;
+    unit_lower_inverse(&z, dim, l_inv);
+    unit_lower_gram(l_inv, d_inv, dim, inv_mid);
     let rhs_mid = mid_blocks.1.unwrap_or(out_mid);
     for (t, &b) in tmp_above.iter_mut().zip(&rhs_mid[..len]) {
         *t = scale * b;
@@ -579,7 +607,7 @@ fn tiled_half<N: Dim, T: LaplacianTiles>(
     inverses: &mut [f64],
     out: &mut [f64],
     tmp: &mut [f64],
-    chain: &mut Chain,
+    chain: &mut Chain<N::Block>,
 ) -> Result<T::Sum> {
     let (dd, len) = (dim.get() * dim.get(), dim.get() * m);
     let mut sum = T::Sum::default();

@@ -8,24 +8,48 @@
 
 /// A matrix dimension, known at run time (`usize`) or at compile time ([`Const`]).
 pub trait Dim: Copy + Send + Sync {
+    /// Storage for one `n x n` block: a fixed-size array for compile-time sizes (which can
+    /// live in registers when it is a local), a vector otherwise.
+    type Block: AsRef<[f64]> + AsMut<[f64]> + Clone + Send;
+
     fn get(self) -> usize;
+
+    /// A zeroed [`Dim::Block`].
+    fn block(self) -> Self::Block;
 }
 
 impl Dim for usize {
+    type Block = Vec<f64>;
+
     #[inline(always)]
     fn get(self) -> usize {
         self
     }
+
+    fn block(self) -> Vec<f64> {
+        vec![0.0; self * self]
+    }
 }
+
+/// The largest compile-time dimension (`with_dim!`).
+pub const MAX_CONST_DIM: usize = 12;
 
 /// A compile-time dimension.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Const<const D: usize>;
 
 impl<const D: usize> Dim for Const<D> {
+    type Block = [f64; MAX_CONST_DIM * MAX_CONST_DIM];
+
     #[inline(always)]
     fn get(self) -> usize {
         D
+    }
+
+    #[inline(always)]
+    fn block(self) -> Self::Block {
+        const { assert!(D <= MAX_CONST_DIM) };
+        [0.0; MAX_CONST_DIM * MAX_CONST_DIM]
     }
 }
 
@@ -126,6 +150,101 @@ pub fn cholesky_in_place(a: &mut [f64], n: impl Dim) -> Result<(), usize> {
     Ok(())
 }
 
+/// In-place `A = L D Lᵀ` factorization of the symmetric `n x n` matrix `a` (only its lower
+/// triangle is read), with `L` unit lower triangular: on success the strict lower triangle holds
+/// `L`, the diagonal `D`, the strict upper triangle is zeroed, and `d_inv` holds `1 / D`. Returns
+/// `Err(j)` when the leading minor of order `j + 1` is not positive definite (`D_j` is not
+/// positive and finite). Unlike Cholesky it takes no square root, and each column's division
+/// waits only on that column's pivot: a shorter dependency chain for the block recursions.
+#[inline(always)]
+pub fn ldl_in_place(a: &mut [f64], n: impl Dim, d_inv: &mut [f64]) -> Result<(), usize> {
+    let n = n.get();
+    debug_assert!(a.len() >= n * n && d_inv.len() >= n);
+    for j in 0..n {
+        // Column j of L D (`c_ij = L_ij D_j`), kept in the upper triangle (at `(j, i)`) while
+        // later columns need it, so no term waits on a product with `D`.
+        for i in j..n {
+            let mut c = a[i + j * n];
+            for k in 0..j {
+                c -= a[i + k * n] * a[k + j * n];
+            }
+            a[i + j * n] = c;
+            a[j + i * n] = c;
+        }
+        let pivot = a[j + j * n];
+        if !(pivot > 0.0 && pivot.is_finite()) {
+            return Err(j);
+        }
+        let inv = 1.0 / pivot;
+        d_inv[j] = inv;
+        for i in j + 1..n {
+            a[i + j * n] *= inv;
+        }
+    }
+    for j in 1..n {
+        for i in 0..j {
+            a[i + j * n] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// Inverse of the unit lower-triangular matrix in the strict lower triangle of `l` into `out`
+/// (unit lower triangular, strict upper triangle zeroed): multiply-adds only.
+#[inline(always)]
+pub fn unit_lower_inverse(l: &[f64], n: impl Dim, out: &mut [f64]) {
+    let n = n.get();
+    out[..n * n].fill(0.0);
+    for c in 0..n {
+        out[c + c * n] = 1.0;
+        for i in c + 1..n {
+            let mut s = l[i + c * n];
+            for k in c + 1..i {
+                s += l[i + k * n] * out[k + c * n];
+            }
+            out[i + c * n] = -s;
+        }
+    }
+}
+
+/// `out = alpha L B` for the unit lower-triangular `L` (its strict lower triangle is read) and
+/// `B` of shape `n x m`.
+#[inline(always)]
+pub fn unit_lower_mul(l: &[f64], b: &[f64], n: impl Dim, m: usize, alpha: f64, out: &mut [f64]) {
+    let n = n.get();
+    debug_assert!(l.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
+    for c in 0..m {
+        let (bc, oc) = (&b[c * n..(c + 1) * n], &mut out[c * n..(c + 1) * n]);
+        for i in 0..n {
+            let mut s = bc[i];
+            for k in 0..i {
+                s += l[i + k * n] * bc[k];
+            }
+            oc[i] = alpha * s;
+        }
+    }
+}
+
+/// `out = Lᵀ diag(weights) L` for the unit lower-triangular `L` (its strict lower triangle is
+/// read; `out` is `n x n`, exactly symmetric): with the factors of [`ldl_in_place`] and
+/// `L = M⁻¹` from [`unit_lower_inverse`], `M⁻ᵀ D⁻¹ M⁻¹` is the inverse of the factored matrix.
+#[inline(always)]
+pub fn unit_lower_gram(l: &[f64], weights: &[f64], n: impl Dim, out: &mut [f64]) {
+    let n = n.get();
+    debug_assert!(l.len() >= n * n && weights.len() >= n && out.len() >= n * n);
+    for j in 0..n {
+        for i in j..n {
+            let lij = if i == j { 1.0 } else { l[i + j * n] };
+            let mut s = weights[i] * lij;
+            for k in i + 1..n {
+                s += l[k + i * n] * weights[k] * l[k + j * n];
+            }
+            out[i + j * n] = s;
+            out[j + i * n] = s;
+        }
+    }
+}
+
 /// Solves `L Y = B` in place (`B` is `n x m`, overwritten by `Y`) for the lower-triangular `L`.
 #[inline(always)]
 pub fn solve_lower_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
@@ -217,51 +336,6 @@ pub fn block_dot(a: &[f64], b: &[f64], n: impl Dim, m: usize) -> f64 {
     sum
 }
 
-/// Inverse of a lower-triangular `n x n` matrix into `out` (lower triangular; the strict upper
-/// triangle is zeroed). The diagonal of `L⁻¹` is `1 / l_ii`, so each of the `n` divisions is done
-/// once and the rest is multiply-adds.
-#[inline(always)]
-pub fn lower_inverse(l: &[f64], n: impl Dim, out: &mut [f64]) {
-    let n = n.get();
-    out[..n * n].fill(0.0);
-    for i in 0..n {
-        out[i + i * n] = 1.0 / l[i + i * n];
-    }
-    for c in 0..n {
-        for i in c + 1..n {
-            let mut s = 0.0;
-            for k in c..i {
-                s += l[i + k * n] * out[k + c * n];
-            }
-            out[i + c * n] = -s * out[i + i * n];
-        }
-    }
-}
-
-/// Inverse of a symmetric positive-definite matrix from its Cholesky factor: `out = L⁻ᵀ L⁻¹`
-/// (exactly symmetric). `scratch` receives `L⁻¹` (both `n x n`).
-#[inline(always)]
-pub fn spd_inverse_from_cholesky(l: &[f64], n: impl Dim, scratch: &mut [f64], out: &mut [f64]) {
-    lower_inverse(l, n, scratch);
-    gram_transpose(scratch, n, n, out);
-}
-
-/// `out = Wᵀ W` for `W` of shape `n x m` (out is `m x m`, symmetric, fully written).
-#[inline(always)]
-pub fn gram_transpose(w: &[f64], n: impl Dim, m: impl Dim, out: &mut [f64]) {
-    let (n, m) = (n.get(), m.get());
-    debug_assert!(w.len() >= n * m && out.len() >= m * m);
-    for j in 0..m {
-        let wj = &w[j * n..(j + 1) * n];
-        for i in j..m {
-            let wi = &w[i * n..(i + 1) * n];
-            let s: f64 = wi.iter().zip(wj).map(|(a, b)| a * b).sum();
-            out[i + j * m] = s;
-            out[j + i * m] = s;
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -296,21 +370,13 @@ mod tests {
     }
 
     #[test]
-    fn gemm_and_inverse_match_dense() {
+    fn gemm_acc_matches_dense() {
         let a = spd(4);
         let b = DMatrix::from_fn(4, 2, |i, j| i as f64 - 2.0 * j as f64);
         let mut out = DMatrix::from_element(4, 2, 1.0);
         gemm_acc(out.as_mut_slice(), a.as_slice(), b.as_slice(), 4, 2, -0.5);
         let expected = DMatrix::from_element(4, 2, 1.0) - &a * &b * 0.5;
         assert!((out - expected).norm() < 1e-12);
-        let mut l = a.clone();
-        cholesky_in_place(l.as_mut_slice(), 4).unwrap();
-        let (mut scratch, mut inv) = (DMatrix::zeros(4, 4), DMatrix::zeros(4, 4));
-        spd_inverse_from_cholesky(l.as_slice(), 4, scratch.as_mut_slice(), inv.as_mut_slice());
-        assert!((&a * &inv - DMatrix::identity(4, 4)).norm() < 1e-12);
-        assert_eq!(inv, inv.transpose());
-        let l_inv = DMatrix::from_column_slice(4, 4, scratch.as_slice());
-        assert!((&l * &l_inv - DMatrix::identity(4, 4)).norm() < 1e-12);
     }
 
     #[test]
@@ -325,10 +391,56 @@ mod tests {
     }
 
     #[test]
-    fn gram_transpose_matches_dense() {
-        let w = DMatrix::from_fn(4, 3, |i, j| (i as f64 - j as f64) * 0.5 + 1.0);
-        let mut out = DMatrix::zeros(3, 3);
-        gram_transpose(w.as_slice(), 4, 3, out.as_mut_slice());
-        assert!((out - w.transpose() * &w).norm() < 1e-13);
+    fn ldl_inverse_and_weighted_gram_match_dense() {
+        for n in 1..8 {
+            let a = spd(n);
+            let mut f = a.clone();
+            let mut d_inv = vec![0.0; n];
+            ldl_in_place(f.as_mut_slice(), n, &mut d_inv).unwrap();
+            let l = DMatrix::from_fn(n, n, |i, j| match i.cmp(&j) {
+                std::cmp::Ordering::Greater => f[(i, j)],
+                std::cmp::Ordering::Equal => 1.0,
+                std::cmp::Ordering::Less => 0.0,
+            });
+            let d = DMatrix::from_fn(n, n, |i, j| if i == j { f[(i, i)] } else { 0.0 });
+            assert!((&l * &d * l.transpose() - &a).norm() <= 1e-12 * a.norm());
+            assert!((0..n).all(|i| d_inv[i] == 1.0 / f[(i, i)]));
+            assert!((0..n).all(|j| (0..j).all(|i| f[(i, j)] == 0.0)));
+            let mut m = DMatrix::from_element(n, n, f64::NAN);
+            unit_lower_inverse(f.as_slice(), n, m.as_mut_slice());
+            assert!((&l * &m - DMatrix::identity(n, n)).norm() <= 1e-12);
+            let mut inv = DMatrix::zeros(n, n);
+            unit_lower_gram(m.as_slice(), &d_inv, n, inv.as_mut_slice());
+            assert!((&a * &inv - DMatrix::identity(n, n)).norm() <= 1e-11);
+            assert_eq!(inv, inv.transpose());
+            let b = DMatrix::from_fn(n, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.2));
+            let mut product = DMatrix::from_element(n, 3, f64::NAN);
+            unit_lower_mul(
+                m.as_slice(),
+                b.as_slice(),
+                n,
+                3,
+                -0.5,
+                product.as_mut_slice(),
+            );
+            let dense_m = DMatrix::from_fn(n, n, |i, j| {
+                if i > j {
+                    m[(i, j)]
+                } else if i == j {
+                    1.0
+                } else {
+                    0.0
+                }
+            });
+            assert!((&product + &dense_m * &b * 0.5).norm() <= 1e-13 * b.norm().max(1.0) * 10.0);
+        }
+    }
+
+    #[test]
+    fn ldl_reports_the_failing_pivot() {
+        let mut a = DMatrix::from_row_slice(3, 3, &[1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0]);
+        assert_eq!(ldl_in_place(a.as_mut_slice(), 3, &mut [0.0; 3]), Err(2));
+        let mut nan = DMatrix::from_element(1, 1, f64::NAN);
+        assert_eq!(ldl_in_place(nan.as_mut_slice(), 1, &mut [0.0]), Err(0));
     }
 }
