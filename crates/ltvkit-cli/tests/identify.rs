@@ -275,3 +275,59 @@ fn tuning_errors() {
         &["val.npz", "1000 steps", "500 steps of short.npz"],
     );
 }
+
+/// `--uncertainty` writes the library's standard deviations and noise covariance beside the
+/// model (which model readers still read), and is refused where it does not apply.
+#[test]
+fn cosmic_uncertainty_goes_into_the_model_file() {
+    use ltvkit::identify::{Cosmic, CovarianceMode, Noise};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "ltv", "train", "train.npz", &[]);
+    let out = ok(&ltvkit_line(
+        d,
+        "identify --method cosmic --data train.npz --lambda 1e-2 --uncertainty --covariance-mode full --out m.npz --json",
+    ));
+    let summary = json(&out);
+    let data = io::read_dataset(&d.join("train.npz")).unwrap();
+    let (fit, u) = Cosmic::new(1e-2)
+        .unwrap()
+        .fit_with_uncertainty(&data, &Noise::Estimated(CovarianceMode::Full))
+        .unwrap();
+    assert_eq!(
+        summary["uncertainty"]["degrees_of_freedom"].as_f64(),
+        u.degrees_of_freedom()
+    );
+    let model = io::read_model(&d.join("m.npz")).unwrap();
+    assert_eq!(model, fit.model);
+    let mut npz = npyz::npz::NpzArchive::open(d.join("m.npz")).unwrap();
+    let a_std = npz.by_name("a_std").unwrap().unwrap();
+    assert_eq!(a_std.shape(), &[1000, 2, 2]);
+    assert_eq!(a_std.into_vec::<f64>().unwrap(), u.a_std_row_major());
+    let b_std = npz.by_name("b_std").unwrap().unwrap();
+    assert_eq!(b_std.shape(), &[1000, 2, 1]);
+    assert_eq!(b_std.into_vec::<f64>().unwrap(), u.b_std_row_major());
+    let sigma: Vec<f64> = npz
+        .by_name("noise_cov")
+        .unwrap()
+        .unwrap()
+        .into_vec()
+        .unwrap();
+    assert_eq!(sigma, u.noise_covariance().transpose().as_slice());
+    assert!(sigma[1] != 0.0, "full mode keeps the cross-covariance");
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method lti --data train.npz --uncertainty --out l.npz",
+        ),
+        &["--uncertainty applies to cosmic only"],
+    );
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --uncertainty --covariance-mode round --out l.npz",
+        ),
+        &["round", "diagonal, full, isotropic"],
+    );
+    assert!(!d.join("l.npz").exists());
+}

@@ -302,7 +302,7 @@ impl LtvModel {
 /// Each block of `rows x cols` values transposed: row-major blocks to column-major ones, or
 /// (called with the dimensions swapped) back. A trailing partial block is left as zeros, for
 /// the length checks of the constructors to report.
-fn transpose_blocks(values: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+pub(crate) fn transpose_blocks(values: &[f64], rows: usize, cols: usize) -> Vec<f64> {
     let size = rows * cols;
     let mut out = vec![0.0; values.len()];
     if size == 0 {

@@ -8,7 +8,10 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use ltvkit::identify::{DataShape, FitSummary, Registry, TuneSummary, TunedPoint};
+use ltvkit::identify::{
+    Cosmic, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape, FitSummary, Noise, Params,
+    Registry, TuneSummary, TunedPoint,
+};
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
@@ -45,6 +48,14 @@ pub struct Args {
     /// Use only the first L trajectories of the data (e.g. 1 for a single-trajectory fit).
     #[arg(long, value_name = "L")]
     trajectories: Option<usize>,
+    /// COSMIC only: also the posterior standard deviation of every entry of A(k) and B(k),
+    /// written beside the model as `a_std`, `b_std` (and the noise covariance as `noise_cov`),
+    /// with the noise covariance estimated from the one-step residuals.
+    #[arg(long)]
+    uncertainty: bool,
+    /// Structure of the estimated noise covariance: diagonal, full or isotropic.
+    #[arg(long, value_name = "MODE", requires = "uncertainty", value_parser = covariance_mode)]
+    covariance_mode: Option<CovarianceMode>,
     /// Output model (.npz).
     #[arg(long, value_name = "MODEL.npz")]
     out: PathBuf,
@@ -59,6 +70,10 @@ fn known_method(name: &str) -> Result<String, String> {
         Ok(_) => Ok(name.to_string()),
         Err(e) => Err(e.to_string()),
     }
+}
+
+fn covariance_mode(text: &str) -> Result<CovarianceMode, String> {
+    text.parse().map_err(|e: ltvkit::Error| e.to_string())
 }
 
 /// A tuning run as the summary reports it.
@@ -123,6 +138,9 @@ pub fn run(args: Args) -> CliResult<()> {
     inputs.extend(args.tune.as_deref());
     io::check_not_an_input(&args.out, &inputs)?;
     let context = format!("identify --method {}", args.method);
+    if args.uncertainty && args.method != "cosmic" {
+        bail!("{context}: --uncertainty applies to cosmic only");
+    }
     let registry = Registry::builtin();
     let method = registry.get(&args.method).context(&context)?;
     let defaults = method.default_params();
@@ -195,13 +213,26 @@ pub fn run(args: Args) -> CliResult<()> {
             (fit, Some(tuning))
         }
     };
+    let (fit, uncertainty) = if args.uncertainty {
+        let mode = args.covariance_mode.unwrap_or_default();
+        let (fit, uncertainty) = with_uncertainty(fit, &data, mode).context(&fit_context)?;
+        (fit, Some(uncertainty))
+    } else {
+        (fit, None)
+    };
     let seconds = started.elapsed().as_secs_f64();
-    io::write_model(&args.out, &fit.model)?;
+    match &uncertainty {
+        Some(u) => io::write_model_with_uncertainty(&args.out, &fit.model, u)?,
+        None => io::write_model(&args.out, &fit.model)?,
+    }
     for warning in warnings(&fit) {
         eprintln!("warning: {warning}");
     }
     if args.json {
-        let summary = summary_json(&args, &file, &data, &fit, seconds, tuning.as_ref());
+        let mut summary = summary_json(&args, &file, &data, &fit, seconds, tuning.as_ref());
+        if let Some(u) = &uncertainty {
+            summary["uncertainty"] = uncertainty_json(u);
+        }
         print_json(&summary);
         return Ok(());
     }
@@ -228,12 +259,59 @@ pub fn run(args: Args) -> CliResult<()> {
         args.method,
         seconds * 1e3
     );
+    if let Some(u) = &uncertainty {
+        say!(
+            "uncertainty: noise covariance diagonal {} ({}), a_std and b_std written",
+            u.noise_covariance()
+                .diagonal()
+                .iter()
+                .map(|v| format!("{v:.3e}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            match u.degrees_of_freedom() {
+                Some(dof) => format!("{dof:.1} degrees of freedom"),
+                None => "given".to_string(),
+            }
+        );
+    }
     say!(
         "wrote {}: {}",
         args.out.display(),
         describe_model(&fit.model)
     );
     Ok(())
+}
+
+/// The COSMIC fit at the chosen hyperparameters again, with its posterior uncertainty.
+fn with_uncertainty(
+    fit: FitSummary,
+    data: &Dataset,
+    mode: CovarianceMode,
+) -> ltvkit::Result<(FitSummary, CosmicUncertainty)> {
+    let params: CosmicParams = serde_json::from_value(fit.params.clone())
+        .map_err(|e| ltvkit::Error::param("cosmic hyperparameters", e.to_string()))?;
+    let cosmic: Cosmic = params.check()?;
+    let (refit, uncertainty) = cosmic.fit_with_uncertainty(data, &Noise::Estimated(mode))?;
+    Ok((
+        FitSummary {
+            model: refit.model,
+            ..fit
+        },
+        uncertainty,
+    ))
+}
+
+fn uncertainty_json(u: &CosmicUncertainty) -> Value {
+    let sigma = u.noise_covariance();
+    let rows: Vec<Vec<f64>> = sigma
+        .row_iter()
+        .map(|r| r.iter().copied().collect())
+        .collect();
+    json!({
+        "noise_covariance": rows,
+        "noise_variance": u.noise_variance(),
+        "degrees_of_freedom": u.degrees_of_freedom(),
+    })
 }
 
 /// The hyperparameters given on the command line as `k=v`, or `defaults`.

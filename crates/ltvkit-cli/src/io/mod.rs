@@ -7,6 +7,7 @@ pub mod npz;
 
 use std::path::Path;
 
+use ltvkit::identify::CosmicUncertainty;
 use ltvkit::{Dataset, LtvModel};
 
 use crate::error::{CliError, CliResult};
@@ -93,4 +94,26 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
 pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
     check_model_path(path)?;
     npz::write_model(path, model)
+}
+
+/// Writes a model with COSMIC's posterior standard deviations beside it: `a_std` `(N, p, p)`,
+/// `b_std` `(N, p, q)` and the noise covariance `noise_cov` `(p, p)`.
+pub fn write_model_with_uncertainty(
+    path: &Path,
+    model: &LtvModel,
+    uncertainty: &CosmicUncertainty,
+) -> CliResult<()> {
+    check_model_path(path)?;
+    let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
+    let sigma = uncertainty.noise_covariance();
+    let extras = [
+        ("a_std", vec![n, p, p], uncertainty.a_std_row_major()),
+        ("b_std", vec![n, p, q], uncertainty.b_std_row_major()),
+        (
+            "noise_cov",
+            vec![p, p],
+            sigma.transpose().as_slice().to_vec(),
+        ),
+    ];
+    npz::write_model_with(path, model, &extras)
 }

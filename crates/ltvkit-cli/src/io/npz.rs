@@ -555,10 +555,20 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
 
 /// Writes a model archive.
 pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
+    write_model_with(path, model, &[])
+}
+
+/// As [`write_model`], plus extra float64 arrays (which model readers ignore), e.g. COSMIC's
+/// `a_std` and `b_std`.
+pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
         put(npz, "a", &[n, p, p], model.a_row_major())?;
         put(npz, "b", &[n, p, q], model.b_row_major())?;
-        put(npz, "dt", &[], [model.dt()])
+        put(npz, "dt", &[], [model.dt()])?;
+        for (name, shape, values) in extras {
+            put(npz, name, shape, values.iter().copied())?;
+        }
+        Ok(())
     })
 }

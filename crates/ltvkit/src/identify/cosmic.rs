@@ -48,8 +48,10 @@ use crate::tune::{edge, sci, LogGrid, Sci};
 
 mod bytes;
 mod step_sums;
+mod uncertainty;
 
 use step_sums::StepSums;
+pub use uncertainty::{CosmicUncertainty, CovarianceMode, Noise};
 
 /// Relative eigenvalue tolerance of the span check: an eigenvalue of the equilibrated pooled
 /// Gram matrix (unit diagonal) below `SPAN_RTOL` times the largest counts as zero, i.e. the
@@ -700,6 +702,27 @@ impl Cosmic {
             lambda: Lambda::Scalar(lambda),
         }
         .check()
+    }
+}
+
+impl Cosmic {
+    /// The fit and its posterior uncertainty ([`CosmicUncertainty`]) with the noise covariance
+    /// `noise`. The model is the one [`Method::fit`] gives, to rounding (it is solved from
+    /// stored statistics, whose factorization the uncertainty reuses).
+    pub fn fit_with_uncertainty(
+        &self,
+        data: &Dataset,
+        noise: &Noise,
+    ) -> Result<(Fit<CosmicDiagnostics>, CosmicUncertainty)> {
+        let lambda = &self.params.lambda;
+        check_size(data.horizon(), data.n_states(), data.n_inputs())?;
+        let stats = CosmicStats::from_dataset(data)?;
+        let weights = lambda.weights(stats.horizon)?;
+        stats.check_span()?;
+        let mut ws = CosmicWorkspace::default();
+        let fit = stats.solve_weights(lambda, &weights, data.dt(), &mut ws)?;
+        let uncertainty = CosmicUncertainty::new(&stats, data, &fit.model, &weights, &ws, noise)?;
+        Ok((fit, uncertainty))
     }
 }
 

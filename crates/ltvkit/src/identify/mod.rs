@@ -27,7 +27,8 @@ pub mod tvera;
 pub mod tvokid;
 
 pub use cosmic::{
-    Cosmic, CosmicCost, CosmicDiagnostics, CosmicGrid, CosmicParams, CosmicStats, Lambda,
+    Cosmic, CosmicCost, CosmicDiagnostics, CosmicGrid, CosmicParams, CosmicStats,
+    CosmicUncertainty, CovarianceMode, Lambda, Noise,
 };
 pub use lti::{Lti, LtiDiagnostics, LtiGrid, LtiParams};
 pub use registry::{AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};

@@ -716,6 +716,69 @@ fn middle_step<N: Dim>(
     gemm_into(block, inverse, tmp, dim, m);
 }
 
+impl BlockTridiagWorkspace {
+    /// The diagonal blocks of `M⁻¹` of the system last solved by [`solve_laplacian`] with this
+    /// workspace (`n` blocks of size `d`, its `weights`), into `out` (`n` blocks of `d x d`).
+    /// The middle pivot is the Schur complement of all other blocks, so its inverse is the
+    /// middle diagonal block of `M⁻¹`; outward from it, `Σ_kk = T_k⁻¹ + w² T_k⁻¹ Σ_jj T_k⁻¹`
+    /// with `j` the neighbour toward the middle and `w` their weight: the covariance recursion
+    /// of a Rauch–Tung–Striebel smoother, O(n d³). Each block is exactly symmetric.
+    ///
+    /// # Panics
+    /// When the workspace holds fewer than `n` pivots or `out.len()` is not `n * d * d`.
+    pub(crate) fn inverse_diagonal(&self, d: usize, n: usize, weights: &[f64], out: &mut [f64]) {
+        let dd = d * d;
+        assert!(self.inverses.len() >= n * dd, "pivots of the last solve");
+        assert_eq!(out.len(), n * dd, "inverse diagonal length");
+        let inverses = &self.inverses[..n * dd];
+        let (above, below) = Half::split(n, weights);
+        let (inv_above, rest) = inverses.split_at(middle(n) * dd);
+        let (inv_mid, inv_below) = rest.split_at(dd);
+        let (out_above, out_mid, out_below) = split_blocks(out, n, dd);
+        out_mid.copy_from_slice(inv_mid);
+        let mut scratch = vec![0.0; dd];
+        with_dim!(d, |dim| {
+            for (half, inv, out) in [(above, inv_above, out_above), (below, inv_below, out_below)] {
+                covariance_half(dim, half, inv, out, out_mid, &mut scratch);
+            }
+        });
+    }
+}
+
+/// [`BlockTridiagWorkspace::inverse_diagonal`] of one half, outward from the middle block's
+/// `sigma_mid`.
+fn covariance_half<N: Dim>(
+    dim: N,
+    half: Half,
+    inverses: &[f64],
+    out: &mut [f64],
+    sigma_mid: &[f64],
+    scratch: &mut [f64],
+) {
+    let (d, dd) = (dim.get(), dim.get() * dim.get());
+    for i in (0..half.len).rev() {
+        let k = half.block(i);
+        let t_inv = &inverses[k * dd..(k + 1) * dd];
+        let c = half.coupling[k];
+        let (sigma, next) = if i + 1 < half.len {
+            two_blocks(out, dd, k, half.block(i + 1))
+        } else {
+            (&mut out[k * dd..(k + 1) * dd], sigma_mid)
+        };
+        // Σ_jj T⁻¹, then T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹).
+        gemm_into(scratch, next, t_inv, dim, d);
+        sigma.copy_from_slice(t_inv);
+        gemm_acc(sigma, t_inv, scratch, dim, d, c * c);
+        for j in 0..d {
+            for i in j + 1..d {
+                let mean = 0.5 * (sigma[i + j * d] + sigma[j + i * d]);
+                sigma[i + j * d] = mean;
+                sigma[j + i * d] = mean;
+            }
+        }
+    }
+}
+
 /// Back substitution of one half, outward from the solved middle block `x_mid`:
 /// `x_k = z_k + c_k T_k⁻¹ x_next`.
 fn backward_half<N: Dim>(

@@ -115,6 +115,32 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// The diagonal blocks of the inverse against the dense inverse of the assembled matrix.
+    #[test]
+    fn inverse_diagonal_equals_the_dense_inverse(seed in any::<u64>(), d in 1usize..6, n in 1usize..25) {
+        let (gram, w) = random_problem(seed, d, n, if n > d { 1 } else { d });
+        let rhs = vec![1.0; n * d];
+        let mut ws = BlockTridiagWorkspace::default();
+        solve((d, n, 1), &flat(&gram), &rhs, 0.3, &w, &mut ws).unwrap();
+        let mut diagonal = vec![f64::NAN; n * d * d];
+        ws.inverse_diagonal(d, n, &w, &mut diagonal);
+        let matrix = assemble(&gram, &w, 0.3);
+        let sv = matrix.singular_values();
+        let tol = 1e-10_f64.max(1e2 * f64::EPSILON * sv.max() / sv.min());
+        let inverse = matrix.try_inverse().unwrap();
+        for k in 0..n {
+            let dense = inverse.view((k * d, k * d), (d, d)).clone_owned();
+            let block = DMatrix::from_column_slice(d, d, &diagonal[k * d * d..(k + 1) * d * d]);
+            let err = (&block - &dense).norm() / dense.norm();
+            prop_assert!(err < tol, "block {k} of {n}: relative error {err}");
+            prop_assert_eq!(&block, &block.transpose());
+        }
+    }
+}
+
 /// With weights 1e12 the solution is constant across blocks and equals the pooled solve
 /// `(Σ G_k)⁻¹ Σ B_k` up to O(1/w): the recursion keeps that to 1e-8.
 #[test]
@@ -209,7 +235,7 @@ fn in_place_and_reused_workspace_equal_a_fresh_solve() {
         (8, 9, 11, 6),
         (9, 2, 40, 1),
     ] {
-        let (gram, w) = random_problem(seed, d, n, d);
+        let (gram, w) = random_problem(seed, d, n, if n > d { 1 } else { d });
         let gram = flat(&gram);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let rhs = flat(
@@ -278,7 +304,7 @@ fn tiled_solve_equals_the_stored_solve() {
         (14, 9, 601, 6),
         (15, 3, 5001, 2),
     ] {
-        let (gram, w) = random_problem(seed, d, n, d);
+        let (gram, w) = random_problem(seed, d, n, if n > d { 1 } else { d });
         let gram = flat(&gram);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let rhs: Vec<f64> = (0..n * d * m)
