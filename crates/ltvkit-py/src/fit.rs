@@ -13,6 +13,7 @@ use crate::error::{raise, OrRaise};
 use crate::json::{settings, to_json, to_python};
 use crate::model::PyModel;
 use crate::threads::compute;
+use crate::uncertainty::PyUncertainty;
 
 /// A fitted model with what the method reports of the fit.
 ///
@@ -29,6 +30,8 @@ use crate::threads::compute;
 /// diagnostics : dict
 ///     The method's diagnostics: COSMIC's cost terms, the LTVModels solver's iterations and
 ///     status, the TVERA/TVOKID Hankel singular values.
+/// uncertainty : CosmicUncertainty or None
+///     COSMIC's posterior standard deviations, when asked for (``cosmic(..., uncertainty=True)``).
 #[pyclass(name = "Fit", module = "ltvkit", frozen)]
 pub struct PyFit {
     #[pyo3(get)]
@@ -41,6 +44,8 @@ pub struct PyFit {
     description: String,
     #[pyo3(get)]
     diagnostics: Py<PyAny>,
+    #[pyo3(get)]
+    uncertainty: Option<Py<PyUncertainty>>,
 }
 
 #[pymethods]
@@ -52,7 +57,17 @@ impl PyFit {
 
 impl PyFit {
     pub fn new(py: Python<'_>, method: &str, fit: FitSummary) -> PyResult<Self> {
+        Self::with_uncertainty(py, method, fit, None)
+    }
+
+    pub fn with_uncertainty(
+        py: Python<'_>,
+        method: &str,
+        fit: FitSummary,
+        uncertainty: Option<PyUncertainty>,
+    ) -> PyResult<Self> {
         Ok(PyFit {
+            uncertainty: uncertainty.map(|u| Py::new(py, u)).transpose()?,
             method: method.to_string(),
             model: Py::new(py, PyModel::new_shared(fit.model))?,
             params: to_python(py, &fit.params)?.unbind(),

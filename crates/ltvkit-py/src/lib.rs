@@ -14,6 +14,7 @@ mod model;
 mod paper;
 mod stats;
 mod threads;
+mod uncertainty;
 
 use pyo3::prelude::*;
 
@@ -33,10 +34,12 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<fit::PyTuned>()?;
     m.add_class::<lqr::PyLqr>()?;
     m.add_class::<stats::PyCosmicStats>()?;
+    m.add_class::<uncertainty::PyUncertainty>()?;
     m.add_function(wrap_pyfunction!(data::load_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::dataset_from_parts, m)?)?;
     m.add_function(wrap_pyfunction!(model::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(fit::fit, m)?)?;
+    m.add_function(wrap_pyfunction!(uncertainty::cosmic_uncertainty, m)?)?;
     m.add_function(wrap_pyfunction!(fit::tune, m)?)?;
     m.add_function(wrap_pyfunction!(fit::methods, m)?)?;
     m.add_function(wrap_pyfunction!(fit::default_params, m)?)?;

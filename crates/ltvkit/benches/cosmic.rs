@@ -1,4 +1,4 @@
-//! COSMIC timings: statistics, solve, fit (both), and a 25-value λ sweep, for p=2, q=1 and
+//! COSMIC timings: statistics, solve, fit (both), the fit with its uncertainty, and a 25-value λ sweep, for p=2, q=1 and
 //! p=6, q=3 with N in {1e3, 1e4, 1e5} steps and L in {1, 10, 100} trajectories. The counter is
 //! the number of steps N, so divan's throughput column reads as steps per second (time per step
 //! = 1 / throughput).
@@ -14,7 +14,7 @@ use std::fmt;
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
-use ltvkit::identify::cosmic::{Cosmic, CosmicStats, CosmicWorkspace, Lambda};
+use ltvkit::identify::cosmic::{Cosmic, CosmicStats, CosmicWorkspace, Lambda, Noise};
 use ltvkit::prelude::*;
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
@@ -112,6 +112,19 @@ fn fit(bencher: Bencher, case: Case) {
     bencher
         .counter(ItemsCount::new(case.steps))
         .bench(|| cosmic.fit(&data).unwrap());
+}
+
+/// [`Cosmic::fit_with_uncertainty`]: the fit from stored statistics, the diagonal blocks of the
+/// inverse from its factorization, the residuals and the noise covariance.
+#[divan::bench(args = cases(), sample_count = 20)]
+fn fit_uncertainty(bencher: Bencher, case: Case) {
+    let data = dataset(case);
+    let cosmic = Cosmic::new(1.0).unwrap();
+    bencher.counter(ItemsCount::new(case.steps)).bench(|| {
+        cosmic
+            .fit_with_uncertainty(&data, &Noise::default())
+            .unwrap()
+    });
 }
 
 /// Statistics into fresh memory, then solved inside them ([`CosmicStats::into_fit`]).

@@ -24,6 +24,7 @@ from typing import Any, Optional
 from . import _native
 from ._native import (
     CosmicStats,
+    CosmicUncertainty,
     Dataset,
     Fit,
     Lqr,
@@ -38,6 +39,7 @@ from . import paper, sid
 
 __all__ = [
     "CosmicStats",
+    "CosmicUncertainty",
     "Dataset",
     "Fit",
     "Lqr",
@@ -61,7 +63,16 @@ __all__ = [
 ]
 
 
-def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: Optional[float] = None) -> Fit:
+def cosmic(
+    x: Any,
+    u: Any = None,
+    *,
+    lambda_: Any = None,
+    dt: Optional[float] = None,
+    uncertainty: bool = False,
+    noise_cov: Any = None,
+    covariance_mode: str = "diagonal",
+) -> Fit:
     """COSMIC: the closed-form smooth LTV fit of many trajectories.
 
     Minimizes ``1/(2N) sum_k sum_l ||C(k)' v_l(k) - x_l(k+1)||^2
@@ -75,12 +86,24 @@ def cosmic(x: Any, u: Any = None, *, lambda_: Any = None, dt: Optional[float] = 
         Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1.
     dt : float, optional
         Sample time of array data (default 1); a :class:`Dataset` has its own.
+    uncertainty : bool, default False
+        Also the posterior uncertainty (``Fit.uncertainty``: ``a_std``, ``b_std``, the row
+        covariances, the noise covariance and its degrees of freedom).
+    noise_cov : float, array_like or None
+        A known noise covariance: a scalar (times the identity), the ``p`` variances or a
+        ``(p, p)`` matrix; implies ``uncertainty``. Default: estimated from the residuals.
+    covariance_mode : {"diagonal", "full", "isotropic"}
+        Structure of the estimated noise covariance.
 
     Returns
     -------
     Fit
         The model; ``diagnostics["cost"]`` holds the fidelity, regularizer, penalty and total.
     """
+    if uncertainty or noise_cov is not None:
+        return _native.cosmic_uncertainty(
+            x, u, dt=dt, lambda_=lambda_, noise_cov=noise_cov, covariance_mode=covariance_mode
+        )
     return _native.fit("cosmic", x, u, dt=dt, lambda_=lambda_)
 
 

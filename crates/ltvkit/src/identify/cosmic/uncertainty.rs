@@ -266,24 +266,42 @@ fn degrees_of_freedom(stats: &CosmicStats, row_covariance: &[f64]) -> f64 {
 /// `Σ_l Σ_k e eᵀ` of the one-step residuals of `model` on `data` (`p x p`): per trajectory in
 /// parallel, then summed in trajectory order.
 fn residual_scatter(data: &Dataset, model: &LtvModel) -> DMatrix<f64> {
-    let p = data.n_states();
-    let per_trajectory: Vec<DMatrix<f64>> = data
+    let (p, q) = (data.n_states(), data.n_inputs());
+    let per_trajectory: Vec<Vec<f64>> = data
         .trajectories()
         .par_iter()
         .map(|t| {
-            let mut scatter = DMatrix::zeros(p, p);
-            let (x, u) = (t.x(), t.u());
+            let (x, u) = (t.x().as_slice(), t.u().as_slice());
+            let mut scatter = vec![0.0; p * p];
+            let mut e = vec![0.0; p];
             for k in 0..t.len() {
-                let e = x.column(k + 1) - model.a(k) * x.column(k) - model.b(k) * u.column(k);
-                scatter.syger(1.0, &e, &e, 1.0);
+                let (a, b) = (model.a_slice(k), model.b_slice(k));
+                let (xk, uk) = (&x[k * p..(k + 1) * p], &u[k * q..(k + 1) * q]);
+                e.copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
+                for (j, &xj) in xk.iter().enumerate() {
+                    for (ei, aij) in e.iter_mut().zip(&a[j * p..(j + 1) * p]) {
+                        *ei -= aij * xj;
+                    }
+                }
+                for (j, &uj) in uk.iter().enumerate() {
+                    for (ei, bij) in e.iter_mut().zip(&b[j * p..(j + 1) * p]) {
+                        *ei -= bij * uj;
+                    }
+                }
+                for (j, &ej) in e.iter().enumerate() {
+                    for (s, &ei) in scatter[j * p..(j + 1) * p].iter_mut().zip(&e) {
+                        *s += ei * ej;
+                    }
+                }
             }
-            scatter.fill_upper_triangle_with_lower_triangle();
             scatter
         })
         .collect();
-    per_trajectory
-        .iter()
-        .fold(DMatrix::zeros(p, p), |sum, s| sum + s)
+    let mut total = DMatrix::zeros(p, p);
+    for s in &per_trajectory {
+        total += DMatrix::from_column_slice(p, p, s);
+    }
+    total
 }
 
 /// The estimate with the structure of `mode`.
