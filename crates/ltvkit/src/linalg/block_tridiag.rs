@@ -769,11 +769,11 @@ fn covariance_half<N: Dim>(
         gemm_into(scratch, next, t_inv, dim, d);
         sigma.copy_from_slice(t_inv);
         gemm_acc(sigma, t_inv, scratch, dim, d, c * c);
-        for j in 0..d {
-            for i in j + 1..d {
-                let mean = 0.5 * (sigma[i + j * d] + sigma[j + i * d]);
-                sigma[i + j * d] = mean;
-                sigma[j + i * d] = mean;
+        for col in 0..d {
+            for row in col + 1..d {
+                let mean = 0.5 * (sigma[row + col * d] + sigma[col + row * d]);
+                sigma[row + col * d] = mean;
+                sigma[col + row * d] = mean;
             }
         }
     }
