@@ -331,3 +331,102 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
     );
     assert!(!d.join("l.npz").exists());
 }
+
+/// `--lambda auto` fits at the library's L-curve corner and reports the curve; it is refused
+/// beside --tune and for other methods.
+#[test]
+fn lambda_auto_is_the_l_curve_corner() {
+    use ltvkit::identify::{Cosmic, CosmicStats};
+    use ltvkit::tune::LogGrid;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "ltv", "train", "train.npz", &[]);
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    let out = ok(&ltvkit_line(
+        d,
+        "identify --method cosmic --data train.npz --lambda auto --grid -4:4:17 --out auto.npz --json",
+    ));
+    let summary = json(&out);
+    let data = io::read_dataset(&d.join("train.npz")).unwrap();
+    let grid = LogGrid {
+        start: -4.0,
+        stop: 4.0,
+        points: 17,
+    };
+    let curve = CosmicStats::from_dataset(&data)
+        .unwrap()
+        .l_curve(&grid)
+        .unwrap();
+    assert_eq!(summary["l_curve"]["corner"], curve.corner);
+    assert_eq!(summary["hyperparameters"]["lambda"], curve.corner_lambda());
+    let model = io::read_model(&d.join("auto.npz")).unwrap();
+    let (fit, _) = Cosmic::fit_l_curve(&data, &grid).unwrap();
+    assert_eq!(model, fit.model);
+    let text = ok(&ltvkit_line(
+        d,
+        "identify --method cosmic --data train.npz --lambda auto --out a2.npz",
+    ));
+    assert!(
+        text.contains("L-curve over lambda") && text.contains("curvature"),
+        "{text}"
+    );
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method tv --data train.npz --lambda auto --out t.npz",
+        ),
+        &["--lambda auto", "cosmic only"],
+    );
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --lambda auto --tune val.npz --out t.npz",
+        ),
+        &["--lambda auto and --tune exclude each other"],
+    );
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --lambda often --out t.npz",
+        ),
+        &["expected a number or `auto`", "often"],
+    );
+    fails_with(
+        &ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --lambda auto --grid 0:1:2 --out t.npz",
+        ),
+        &["at least 3 points"],
+    );
+    assert!(!d.join("t.npz").exists());
+}
+
+/// The README's comparison: on the paper's LTV plant the L-curve picks λ = 10 and predicts the
+/// test runs at least twice as badly as validation tuning, on every seed quoted.
+#[test]
+fn the_l_curve_loses_to_validation_tuning_on_the_ltv_plant() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for seed in ["1", "2", "3", "4", "5", "42"] {
+        for split in ["train", "validation", "test"] {
+            simulate(d, "ltv", split, &format!("{split}.npz"), &["--seed", seed]);
+        }
+        let auto = json(&ok(&ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --lambda auto --out auto.npz --json",
+        )));
+        assert_eq!(auto["hyperparameters"]["lambda"], 10.0, "seed {seed}");
+        ok(&ltvkit_line(
+            d,
+            "identify --method cosmic --data train.npz --tune validation.npz --out tuned.npz",
+        ));
+        let (auto, tuned) = (
+            predict_mean(d, "auto.npz", "test.npz"),
+            predict_mean(d, "tuned.npz", "test.npz"),
+        );
+        assert!(
+            (0.09..0.111).contains(&auto) && (0.01..0.022).contains(&tuned),
+            "seed {seed}: auto {auto}, tuned {tuned}"
+        );
+    }
+}

@@ -9,6 +9,7 @@ mod data;
 mod error;
 mod fit;
 mod json;
+mod l_curve;
 mod lqr;
 mod model;
 mod paper;
@@ -40,6 +41,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(model::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(fit::fit, m)?)?;
     m.add_function(wrap_pyfunction!(uncertainty::cosmic_uncertainty, m)?)?;
+    m.add_function(wrap_pyfunction!(l_curve::cosmic_l_curve, m)?)?;
     m.add_function(wrap_pyfunction!(fit::tune, m)?)?;
     m.add_function(wrap_pyfunction!(fit::methods, m)?)?;
     m.add_function(wrap_pyfunction!(fit::default_params, m)?)?;

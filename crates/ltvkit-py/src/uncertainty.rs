@@ -123,12 +123,7 @@ pub fn cosmic_uncertainty(
     let (fit, uncertainty) =
         compute(py, || cosmic.fit_with_uncertainty(&data, &noise)).or_raise()?;
     let shape = (data.horizon(), p, data.n_inputs());
-    let summary = FitSummary {
-        params: serde_json::to_value(cosmic.params()).map_err(|e| raise(e.to_string()))?,
-        description: Cosmic::describe(cosmic.params()),
-        diagnostics: serde_json::to_value(&fit.diagnostics).map_err(|e| raise(e.to_string()))?,
-        model: fit.model,
-    };
+    let summary = FitSummary::of::<Cosmic>(cosmic.params(), fit);
     let uncertainty = PyUncertainty {
         inner: uncertainty,
         shape,

@@ -102,3 +102,4 @@ def test_known_noise_covariance_and_bad_input():
         ltvkit.cosmic(x, u, uncertainty=True, lambda_=-1.0)
     with pytest.raises(ltvkit.LtvkitError, match="entry"):
         ltvkit.cosmic(x, u, noise_cov=[[1.0, np.nan], [np.nan, 1.0]])
+

@@ -8,9 +8,10 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+use ltvkit::identify::cosmic::L_CURVE_GRID;
 use ltvkit::identify::{
-    Cosmic, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape, FitSummary, Noise, Params,
-    Registry, TuneSummary, TunedPoint,
+    Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape, FitSummary,
+    Lambda, Noise, Params, Registry, TuneSummary, TunedPoint,
 };
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
@@ -28,9 +29,10 @@ pub struct Args {
     /// Training dataset (.npz or .csv); for tvera / tvokid an ensemble with its `free` flags.
     #[arg(long, value_name = "FILE")]
     data: PathBuf,
-    /// Regularization weight λ (cosmic, tv) [default: the method's].
-    #[arg(long, value_name = "X", allow_negative_numbers = true)]
-    lambda: Option<f64>,
+    /// Regularization weight λ (cosmic, tv) [default: the method's], or `auto` (cosmic): the
+    /// corner of the L-curve over `--grid` [default -6:6:49], no validation data needed.
+    #[arg(long, value_name = "X", allow_negative_numbers = true, value_parser = lambda_arg)]
+    lambda: Option<LambdaArg>,
     /// Tune on this validation dataset (smallest mean prediction loss over the method's grid:
     /// λ for cosmic and tv, p = q for tvera, the observer order and p = q for tvokid).
     #[arg(long, value_name = "VALFILE")]
@@ -70,6 +72,22 @@ fn known_method(name: &str) -> Result<String, String> {
         Ok(_) => Ok(name.to_string()),
         Err(e) => Err(e.to_string()),
     }
+}
+
+/// `--lambda`: a number, or `auto` for the L-curve corner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum LambdaArg {
+    Value(f64),
+    Auto,
+}
+
+fn lambda_arg(text: &str) -> Result<LambdaArg, String> {
+    if text == "auto" {
+        return Ok(LambdaArg::Auto);
+    }
+    text.parse()
+        .map(LambdaArg::Value)
+        .map_err(|_| format!("expected a number or `auto`, got `{text}`"))
 }
 
 fn covariance_mode(text: &str) -> Result<CovarianceMode, String> {
@@ -145,7 +163,14 @@ pub fn run(args: Args) -> CliResult<()> {
     let method = registry.get(&args.method).context(&context)?;
     let defaults = method.default_params();
     let mut params = settings::hyperparameters(&context, &args.set, &defaults)?;
-    if let Some(lambda) = args.lambda {
+    let auto = args.lambda == Some(LambdaArg::Auto);
+    if auto && args.method != "cosmic" {
+        bail!("{context}: --lambda auto (the L-curve) applies to cosmic only");
+    }
+    if auto && args.tune.is_some() {
+        bail!("{context}: --lambda auto and --tune exclude each other (the L-curve needs no validation data)");
+    }
+    if let Some(LambdaArg::Value(lambda)) = args.lambda {
         if defaults.get("lambda").is_none() {
             bail!("{context}: --lambda does not apply to {}", args.method);
         }
@@ -157,8 +182,8 @@ pub fn run(args: Args) -> CliResult<()> {
         }
         params["lambda"] = json_number(lambda);
     }
-    if args.grid.is_some() && args.tune.is_none() {
-        bail!("{context}: --grid needs --tune VALFILE");
+    if args.grid.is_some() && args.tune.is_none() && !auto {
+        bail!("{context}: --grid needs --tune VALFILE (or --lambda auto)");
     }
     let grid = match &args.grid {
         Some(text) => settings::grid(text, &method.default_grid()).context(&context)?,
@@ -183,7 +208,24 @@ pub fn run(args: Args) -> CliResult<()> {
         need,
     )?;
     let started = Instant::now();
+    let mut l_curve = None;
     let (fit, tuning) = match &args.tune {
+        None if auto => {
+            let grid: CosmicGrid = match args.grid {
+                Some(_) => serde_json::from_value(grid.clone())
+                    .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
+                    .context(&fit_context)?,
+                None => CosmicGrid {
+                    lambda: L_CURVE_GRID,
+                },
+            };
+            let (fit, curve) = Cosmic::fit_l_curve(&data, &grid.lambda).context(&fit_context)?;
+            let chosen = CosmicParams {
+                lambda: Lambda::Scalar(curve.corner_lambda()),
+            };
+            l_curve = Some(curve);
+            (FitSummary::of::<Cosmic>(&chosen, fit), None)
+        }
         None => (method.fit(&params, &data).context(&fit_context)?, None),
         Some(valpath) => {
             if args.lambda.is_some() {
@@ -233,10 +275,32 @@ pub fn run(args: Args) -> CliResult<()> {
         if let Some(u) = &uncertainty {
             summary["uncertainty"] = uncertainty_json(u);
         }
+        if let Some(curve) = &l_curve {
+            summary["l_curve"] = serde_json::to_value(curve).unwrap_or(Value::Null);
+        }
         print_json(&summary);
         return Ok(());
     }
     say!("data:  {file} ({})", describe_dataset(&data));
+    if let Some(curve) = &l_curve {
+        say!("L-curve over lambda:");
+        say!(
+            "  {:>8}  {:>12}  {:>12}  curvature",
+            "lambda",
+            "fidelity",
+            "variation"
+        );
+        for j in 0..curve.lambda.len() {
+            let mark = if j == curve.corner { "*" } else { " " };
+            say!(
+                "{mark} {:>8.1e}  {:>12.6e}  {:>12.6e}  {:.3}",
+                curve.lambda[j],
+                curve.fidelity[j],
+                curve.variation[j],
+                curve.curvature[j]
+            );
+        }
+    }
     let chosen = match &tuning {
         Some(t) => {
             say!("tuning on {}:", t.validation);
@@ -252,6 +316,7 @@ pub fn run(args: Args) -> CliResult<()> {
             }
             fit.description.clone()
         }
+        None if l_curve.is_some() => fit.description.clone(),
         None => given(&params),
     };
     say!(

@@ -72,6 +72,7 @@ def cosmic(
     uncertainty: bool = False,
     noise_cov: Any = None,
     covariance_mode: str = "diagonal",
+    grid: Optional[dict[str, Any]] = None,
 ) -> Fit:
     """COSMIC: the closed-form smooth LTV fit of many trajectories.
 
@@ -82,8 +83,11 @@ def cosmic(
     ----------
     x, u : array_like or list of array_like
         The trajectories (see the module docs), or a :class:`Dataset` as ``x``.
-    lambda_ : float or array_like, optional
-        Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1.
+    lambda_ : float, array_like or "auto", optional
+        Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1. ``"auto"``: the
+        corner of the L-curve over ``grid`` (no validation data needed); the curve is in
+        ``diagnostics["l_curve"]`` (``lambda``, ``fidelity``, ``variation``, ``curvature``,
+        ``corner``).
     dt : float, optional
         Sample time of array data (default 1); a :class:`Dataset` has its own.
     uncertainty : bool, default False
@@ -94,12 +98,21 @@ def cosmic(
         ``(p, p)`` matrix; implies ``uncertainty``. Default: estimated from the residuals.
     covariance_mode : {"diagonal", "full", "isotropic"}
         Structure of the estimated noise covariance.
+    grid : dict, optional
+        The L-curve grid of ``lambda_="auto"``: ``{"start": -6, "stop": 6, "points": 49}``
+        (log10 bounds), the default.
 
     Returns
     -------
     Fit
         The model; ``diagnostics["cost"]`` holds the fidelity, regularizer, penalty and total.
     """
+    if isinstance(lambda_, str) and lambda_ == "auto":
+        if uncertainty or noise_cov is not None:
+            raise LtvkitError("lambda_: 'auto' and uncertainty: choose lambda_ first, then ask for the uncertainty at it")
+        return _native.cosmic_l_curve(x, u, dt=dt, grid=grid)
+    if grid is not None:
+        raise LtvkitError("grid: only with lambda_='auto' (ltvkit.tune takes a validation grid)")
     if uncertainty or noise_cov is not None:
         return _native.cosmic_uncertainty(
             x, u, dt=dt, lambda_=lambda_, noise_cov=noise_cov, covariance_mode=covariance_mode

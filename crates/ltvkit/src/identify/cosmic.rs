@@ -47,9 +47,11 @@ use crate::model::LtvModel;
 use crate::tune::{edge, sci, LogGrid, Sci};
 
 mod bytes;
+mod l_curve;
 mod step_sums;
 mod uncertainty;
 
+pub use l_curve::{curvature, LCurve, L_CURVE_GRID};
 use step_sums::StepSums;
 pub use uncertainty::{CosmicUncertainty, CovarianceMode, Noise};
 

@@ -28,7 +28,7 @@ pub mod tvokid;
 
 pub use cosmic::{
     Cosmic, CosmicCost, CosmicDiagnostics, CosmicGrid, CosmicParams, CosmicStats,
-    CosmicUncertainty, CovarianceMode, Lambda, Noise,
+    CosmicUncertainty, CovarianceMode, LCurve, Lambda, Noise,
 };
 pub use lti::{Lti, LtiDiagnostics, LtiGrid, LtiParams};
 pub use registry::{AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};
