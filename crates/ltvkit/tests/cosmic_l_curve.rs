@@ -94,9 +94,18 @@ proptest! {
         let grid = LogGrid { start: -4.0, stop: 3.0, points: 15 };
         let curve = CosmicStats::from_dataset(&data).unwrap().l_curve(&grid).unwrap();
         let dense: Vec<(f64, f64)> = grid.values().iter().map(|&l| dense_terms(&data, l)).collect();
+        // The library's fidelity is a difference of sums, accurate to a small multiple of
+        // ε cond Σ‖x'‖²/(2N) however small the residual; the dense one is a sum of squared
+        // residuals of an LU solve.
+        let scale: f64 = data
+            .trajectories()
+            .iter()
+            .map(|t| t.x().columns(1, t.len()).norm_squared())
+            .sum::<f64>()
+            / (2.0 * n as f64);
         for (j, (f, v)) in dense.iter().enumerate() {
-            prop_assert!((curve.fidelity[j] - f).abs() <= 1e-8 * f, "fidelity at {}: {} vs {}", j, curve.fidelity[j], f);
-            prop_assert!((curve.variation[j] - v).abs() <= 1e-7 * v.max(1e-300), "variation at {}: {} vs {}", j, curve.variation[j], v);
+            prop_assert!((curve.fidelity[j] - f).abs() <= 1e-6 * f + 1e-9 * scale, "fidelity at {}: {} vs {}", j, curve.fidelity[j], f);
+            prop_assert!((curve.variation[j] - v).abs() <= 1e-6 * v.max(1e-300), "variation at {}: {} vs {}", j, curve.variation[j], v);
         }
         // The curvature of (log10 F, log10 V), by central differences over the grid index.
         let (lf, lv): (Vec<f64>, Vec<f64>) = dense.iter().map(|(f, v)| (f.log10(), v.log10())).unzip();

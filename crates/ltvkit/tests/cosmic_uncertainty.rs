@@ -124,19 +124,47 @@ proptest! {
         lengths in prop::collection::vec(8usize..25, 2..6),
         log_lambda in -3.0f64..2.0,
     ) {
-        let data = noisy_data(seed, p, q, &lengths);
-        let lambda = 10f64.powf(log_lambda);
+        check_against_dense(seed, p, q, &lengths, 10f64.powf(log_lambda))?;
+    }
+}
+
+/// Sizes beyond the compile-time ones (p > 6) take the runtime-size kernels.
+#[test]
+fn runtime_sizes_equal_the_dense_computation() {
+    check_against_dense(5, 7, 4, &[9, 12, 10], 0.05).unwrap();
+}
+
+fn check_against_dense(
+    seed: u64,
+    p: usize,
+    q: usize,
+    lengths: &[usize],
+    lambda: f64,
+) -> std::result::Result<(), TestCaseError> {
+    {
+        let data = noisy_data(seed, p, q, lengths);
         let reference = dense(&data, lambda);
         let cosmic = Cosmic::new(lambda).unwrap();
-        for mode in [CovarianceMode::Diagonal, CovarianceMode::Full, CovarianceMode::Isotropic] {
-            let (fit, u) = cosmic.fit_with_uncertainty(&data, &Noise::Estimated(mode)).unwrap();
+        for mode in [
+            CovarianceMode::Diagonal,
+            CovarianceMode::Full,
+            CovarianceMode::Isotropic,
+        ] {
+            let (fit, u) = cosmic
+                .fit_with_uncertainty(&data, &Noise::Estimated(mode))
+                .unwrap();
             prop_assert_eq!(u.horizon(), data.horizon());
             for (k, dense_p) in reference.row_covariance.iter().enumerate() {
                 let err = relative(&u.row_covariance(k).clone_owned(), dense_p);
                 prop_assert!(err < 1e-9, "P({}) relative error {:e}", k, err);
             }
             let dof = u.degrees_of_freedom().unwrap();
-            prop_assert!((dof - reference.dof).abs() < 1e-9 * reference.dof, "dof {} vs {}", dof, reference.dof);
+            prop_assert!(
+                (dof - reference.dof).abs() < 1e-9 * reference.dof,
+                "dof {} vs {}",
+                dof,
+                reference.dof
+            );
             let full = &reference.scatter / reference.dof;
             let expected = match mode {
                 CovarianceMode::Full => full.clone(),
@@ -144,7 +172,12 @@ proptest! {
                 CovarianceMode::Isotropic => DMatrix::identity(p, p) * (full.trace() / p as f64),
             };
             let err = relative(u.noise_covariance(), &expected);
-            prop_assert!(err < 1e-9, "{:?} noise covariance relative error {:e}", mode, err);
+            prop_assert!(
+                err < 1e-9,
+                "{:?} noise covariance relative error {:e}",
+                mode,
+                err
+            );
             for k in 0..data.horizon() {
                 let pk = &reference.row_covariance[k];
                 for b in 0..p {
@@ -160,10 +193,17 @@ proptest! {
             }
             // The model is the plain fit's, to rounding.
             let plain = cosmic.fit(&data).unwrap().model;
-            let a_err = (0..data.horizon()).map(|k| (fit.model.a(k) - plain.a(k)).amax()).fold(0.0, f64::max);
-            prop_assert!(a_err < 1e-10, "model differs from the plain fit by {:e}", a_err);
+            let a_err = (0..data.horizon())
+                .map(|k| (fit.model.a(k) - plain.a(k)).amax())
+                .fold(0.0, f64::max);
+            prop_assert!(
+                a_err < 1e-10,
+                "model differs from the plain fit by {:e}",
+                a_err
+            );
         }
     }
+    Ok(())
 }
 
 use ltvkit::prelude::*;

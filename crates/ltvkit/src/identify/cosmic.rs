@@ -709,8 +709,8 @@ impl Cosmic {
 
 impl Cosmic {
     /// The fit and its posterior uncertainty ([`CosmicUncertainty`]) with the noise covariance
-    /// `noise`. The model is the one [`Method::fit`] gives, to rounding (it is solved from
-    /// stored statistics, whose factorization the uncertainty reuses).
+    /// `noise`: the model is bitwise the one [`Method::fit`] gives, and the uncertainty reuses
+    /// its factorization.
     pub fn fit_with_uncertainty(
         &self,
         data: &Dataset,
@@ -718,12 +718,34 @@ impl Cosmic {
     ) -> Result<(Fit<CosmicDiagnostics>, CosmicUncertainty)> {
         let lambda = &self.params.lambda;
         check_size(data.horizon(), data.n_states(), data.n_inputs())?;
-        let stats = CosmicStats::from_dataset(data)?;
-        let weights = lambda.weights(stats.horizon)?;
-        stats.check_span()?;
-        let mut ws = CosmicWorkspace::default();
-        let fit = stats.solve_weights(lambda, &weights, data.dt(), &mut ws)?;
-        let uncertainty = CosmicUncertainty::new(&stats, data, &fit.model, &weights, &ws, noise)?;
+        if let Noise::Known(sigma) = noise {
+            uncertainty::check_known(sigma, data.n_states())?;
+        }
+        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
+            fit_streamed(data, lambda)?
+        } else {
+            None
+        };
+        let Streamed {
+            fit,
+            pivots,
+            weights,
+        } = match streamed {
+            Some(streamed) => streamed,
+            None => {
+                let stats = CosmicStats::from_dataset(data)?;
+                let weights = lambda.weights(stats.horizon)?;
+                stats.check_span()?;
+                let mut ws = CosmicWorkspace::default();
+                let fit = stats.solve_weights(lambda, &weights, data.dt(), &mut ws)?;
+                Streamed {
+                    fit,
+                    pivots: ws.block.into_pivots(),
+                    weights,
+                }
+            }
+        };
+        let uncertainty = CosmicUncertainty::new(data, &fit.model, &weights, &pivots, noise)?;
         Ok((fit, uncertainty))
     }
 }
@@ -779,7 +801,7 @@ impl Method for Cosmic {
             None
         };
         match streamed {
-            Some(fit) => Ok(fit),
+            Some(streamed) => Ok(streamed.fit),
             None => CosmicStats::from_dataset(data)?.into_fit(lambda, data.dt()),
         }
     }
@@ -840,7 +862,7 @@ impl Method for Cosmic {
 /// ([`solve_laplacian_tiles`]): they never go to memory, only the per-step
 /// `Σ_l ‖x_l(k+1)‖²` for the cost. `None` when the solve fails or the pooled Gram matrix
 /// (summed along the way) does not have full rank.
-fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiagnostics>>> {
+fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Streamed>> {
     // A dataset has p >= 1 and N >= 1 (its invariants).
     let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
     let d = p + q;
@@ -865,7 +887,6 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiag
     let Ok((sums, energy)) = solved else {
         return Ok(None);
     };
-    drop(inverses);
     let mut pooled = vec![0.0; d * d];
     let mut target_sq = vec![0.0; n];
     for sum in &sums {
@@ -883,7 +904,20 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Fit<CosmicDiag
     }
     // Summed as the statistics sum theirs.
     let target = lane_sum(&target_sq);
-    fit_from_solution(&solution, p, d, data.dt(), lambda, &weights, target, energy).map(Some)
+    let fit = fit_from_solution(&solution, p, d, data.dt(), lambda, &weights, target, energy)?;
+    Ok(Some(Streamed {
+        fit,
+        pivots: inverses,
+        weights,
+    }))
+}
+
+/// A streamed fit with the pivot inverses of its factorization and its weights (for the
+/// uncertainty).
+struct Streamed {
+    fit: Fit<CosmicDiagnostics>,
+    pivots: Vec<f64>,
+    weights: Vec<f64>,
 }
 
 /// The statistics of a set of trajectories, produced a tile of steps at a time.

@@ -717,45 +717,59 @@ fn middle_step<N: Dim>(
 }
 
 impl BlockTridiagWorkspace {
-    /// The diagonal blocks of `M⁻¹` of the system last solved by [`solve_laplacian`] with this
-    /// workspace (`n` blocks of size `d`, its `weights`), into `out` (`n` blocks of `d x d`).
-    /// The middle pivot is the Schur complement of all other blocks, so its inverse is the
-    /// middle diagonal block of `M⁻¹`; outward from it, `Σ_kk = T_k⁻¹ + w² T_k⁻¹ Σ_jj T_k⁻¹`
-    /// with `j` the neighbour toward the middle and `w` their weight: the covariance recursion
-    /// of a Rauch–Tung–Striebel smoother, O(n d³). Each block is exactly symmetric.
-    ///
-    /// # Panics
-    /// When the workspace holds fewer than `n` pivots or `out.len()` is not `n * d * d`.
-    pub(crate) fn inverse_diagonal(&self, d: usize, n: usize, weights: &[f64], out: &mut [f64]) {
-        let dd = d * d;
-        assert!(self.inverses.len() >= n * dd, "pivots of the last solve");
-        assert_eq!(out.len(), n * dd, "inverse diagonal length");
-        let inverses = &self.inverses[..n * dd];
-        let (above, below) = Half::split(n, weights);
-        let (inv_above, rest) = inverses.split_at(middle(n) * dd);
-        let (inv_mid, inv_below) = rest.split_at(dd);
-        let (out_above, out_mid, out_below) = split_blocks(out, n, dd);
-        out_mid.copy_from_slice(inv_mid);
-        let mut scratch = vec![0.0; dd];
-        with_dim!(d, |dim| {
-            for (half, inv, out) in [(above, inv_above, out_above), (below, inv_below, out_below)] {
-                covariance_half(dim, half, inv, out, out_mid, &mut scratch);
-            }
-        });
+    /// The pivot inverses of the last [`solve_laplacian`] (for [`inverse_diagonal`]).
+    pub(crate) fn into_pivots(self) -> Vec<f64> {
+        self.inverses
     }
 }
 
-/// [`BlockTridiagWorkspace::inverse_diagonal`] of one half, outward from the middle block's
-/// `sigma_mid`.
+/// The diagonal blocks of `M⁻¹` of a system factored by one of the solves, from its twisted
+/// pivot inverses `pivots` (`n` blocks of size `d`) and its `weights`, into `out` (`n` blocks
+/// of `d x d`). The middle pivot is the Schur complement of all other blocks, so its inverse is
+/// the middle diagonal block of `M⁻¹`; outward from it, `Σ_kk = T_k⁻¹ + w² T_k⁻¹ Σ_jj T_k⁻¹`
+/// with `j` the neighbour toward the middle and `w` their weight: the covariance recursion of a
+/// Rauch–Tung–Striebel smoother, O(n d³), each half on its own thread for long horizons. Each
+/// block is exactly symmetric.
+///
+/// # Panics
+/// When `pivots` holds fewer than `n` blocks or `out.len()` is not `n * d * d`.
+pub(crate) fn inverse_diagonal(
+    d: usize,
+    n: usize,
+    pivots: &[f64],
+    weights: &[f64],
+    out: &mut [f64],
+) {
+    let dd = d * d;
+    assert!(pivots.len() >= n * dd, "pivots of the factorization");
+    assert_eq!(out.len(), n * dd, "inverse diagonal length");
+    let pivots = &pivots[..n * dd];
+    let (above, below) = Half::split(n, weights);
+    let (inv_above, rest) = pivots.split_at(middle(n) * dd);
+    let (inv_mid, inv_below) = rest.split_at(dd);
+    let (out_above, out_mid, out_below) = split_blocks(out, n, dd);
+    out_mid.copy_from_slice(inv_mid);
+    let sigma_mid = &*out_mid;
+    with_dim!(d, |dim| {
+        both(
+            n >= PARALLEL_MIN_BLOCKS,
+            || covariance_half(dim, above, inv_above, out_above, sigma_mid),
+            || covariance_half(dim, below, inv_below, out_below, sigma_mid),
+        )
+    });
+}
+
+/// [`inverse_diagonal`] of one half, outward from the middle block's `sigma_mid`.
 fn covariance_half<N: Dim>(
     dim: N,
     half: Half,
     inverses: &[f64],
     out: &mut [f64],
     sigma_mid: &[f64],
-    scratch: &mut [f64],
 ) {
     let (d, dd) = (dim.get(), dim.get() * dim.get());
+    let mut block = dim.block();
+    let scratch = &mut block.as_mut()[..dd];
     for i in (0..half.len).rev() {
         let k = half.block(i);
         let t_inv = &inverses[k * dd..(k + 1) * dd];

@@ -22,9 +22,12 @@ use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{CosmicStats, CosmicWorkspace};
+use super::with_states_inputs;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
+use crate::linalg::block_tridiag::inverse_diagonal;
+use crate::linalg::buffer::zeroed;
+use crate::linalg::small::Const;
 use crate::model::{transpose_blocks, LtvModel};
 
 /// The structure imposed on an estimated noise covariance.
@@ -87,53 +90,56 @@ pub struct CosmicUncertainty {
 }
 
 impl CosmicUncertainty {
-    /// The uncertainty of `model`, the COSMIC fit on `stats` (of `data`) whose solve left its
-    /// factorization in `ws`, with the weights `weights`.
+    /// The uncertainty of `model`, the COSMIC fit on `data` with the weights `weights`, whose
+    /// factorization left the pivot inverses `pivots`; a known `noise` has been checked.
     pub(super) fn new(
-        stats: &CosmicStats,
         data: &Dataset,
         model: &LtvModel,
         weights: &[f64],
-        ws: &CosmicWorkspace,
+        pivots: &[f64],
         noise: &Noise,
     ) -> Result<Self> {
-        let (n, p, q) = (stats.horizon(), stats.n_states(), stats.n_inputs());
+        let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
         let d = p + q;
-        if let Noise::Known(sigma) = noise {
-            check_known(sigma, p)?;
-        }
-        let mut row_covariance = vec![0.0; n * d * d];
-        ws.block
-            .inverse_diagonal(d, n, weights, &mut row_covariance);
+        let mut row_covariance = zeroed(n * d * d);
+        inverse_diagonal(d, n, pivots, weights, &mut row_covariance);
         // The normal matrix is the Hessian over N.
         let scale = 1.0 / n as f64;
-        row_covariance.iter_mut().for_each(|v| *v *= scale);
+        row_covariance.par_iter_mut().for_each(|v| *v *= scale);
         let (noise_covariance, degrees_of_freedom) = match noise {
             Noise::Known(sigma) => (sigma.clone(), None),
             Noise::Estimated(mode) => {
-                let dof = degrees_of_freedom(stats, &row_covariance);
-                let sigma = residual_scatter(data, model) / dof;
-                (structured(sigma, *mode), Some(dof))
+                let pass = with_states_inputs!(p, q, |pn, qn| residual_pass(
+                    (pn, qn),
+                    data,
+                    model,
+                    &row_covariance
+                ));
+                let dof = degrees_of_freedom(pass.samples, pass.hat_trace, n * d);
+                (structured(pass.scatter / dof, *mode), Some(dof))
             }
         };
         let noise_sd: Vec<f64> = (0..p)
             .map(|b| noise_covariance[(b, b)].max(0.0).sqrt())
             .collect();
-        let (mut a_std, mut b_std) = (vec![0.0; n * p * p], vec![0.0; n * p * q]);
-        for k in 0..n {
-            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
-            let row_sd = |r: usize| pk[r + r * d].max(0.0).sqrt();
-            for a in 0..p {
-                for (b, sd) in noise_sd.iter().enumerate() {
-                    a_std[k * p * p + b + a * p] = sd * row_sd(a);
-                }
+        // Column `a` of A(k) (B(k)) is row `a` (`p + a`) of C(k): sd = sd_b(Σ) sd_a(P(k)).
+        let std_of = |rows: std::ops::Range<usize>| {
+            let mut out = zeroed(n * p * rows.len());
+            if !rows.is_empty() {
+                out.par_chunks_mut(p * rows.len())
+                    .zip(row_covariance.par_chunks(d * d))
+                    .for_each(|(block, pk)| {
+                        for (a, r) in rows.clone().enumerate() {
+                            let row_sd = pk[r + r * d].max(0.0).sqrt();
+                            for (b, sd) in noise_sd.iter().enumerate() {
+                                block[b + a * p] = sd * row_sd;
+                            }
+                        }
+                    });
             }
-            for a in 0..q {
-                for (b, sd) in noise_sd.iter().enumerate() {
-                    b_std[k * p * q + b + a * p] = sd * row_sd(p + a);
-                }
-            }
-        }
+            out
+        };
+        let (a_std, b_std) = (std_of(0..p), std_of(p..d));
         Ok(CosmicUncertainty {
             p,
             q,
@@ -208,7 +214,7 @@ impl CosmicUncertainty {
 
 /// `InvalidParameter` unless `sigma` is a finite, symmetric, positive semidefinite `p x p`
 /// matrix.
-fn check_known(sigma: &DMatrix<f64>, p: usize) -> Result<()> {
+pub(super) fn check_known(sigma: &DMatrix<f64>, p: usize) -> Result<()> {
     if sigma.shape() != (p, p) {
         return Err(Error::shape(
             "noise covariance",
@@ -238,24 +244,14 @@ fn check_known(sigma: &DMatrix<f64>, p: usize) -> Result<()> {
     Ok(())
 }
 
-/// `ν = Σ_k L_k - Σ_k tr(S_k P(k))`; when that is not positive (more parameters than the data
-/// pin down), the samples less `N d`, and at least 1.
-fn degrees_of_freedom(stats: &CosmicStats, row_covariance: &[f64]) -> f64 {
-    let (n, d) = (stats.horizon(), stats.regressors());
-    let samples: usize = (0..n).map(|k| stats.count(k)).sum();
-    let hat_trace: f64 = (0..n)
-        .map(|k| {
-            let s = stats.gram_slice(k);
-            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
-            // tr(S P) of two symmetric blocks.
-            s.iter().zip(pk).map(|(a, b)| a * b).sum::<f64>()
-        })
-        .sum();
+/// `ν = samples - Σ_k tr(S_k P(k))`; when that is not positive (more parameters than the data
+/// pin down), the samples less the `parameters` (N d), and at least 1.
+fn degrees_of_freedom(samples: usize, hat_trace: f64, parameters: usize) -> f64 {
     let dof = samples as f64 - hat_trace;
     if dof > 0.0 {
         return dof;
     }
-    let fallback = samples as f64 - (n * d) as f64;
+    let fallback = samples as f64 - parameters as f64;
     if fallback > 0.0 {
         fallback
     } else {
@@ -263,46 +259,151 @@ fn degrees_of_freedom(stats: &CosmicStats, row_covariance: &[f64]) -> f64 {
     }
 }
 
-/// `Σ_l Σ_k e eᵀ` of the one-step residuals of `model` on `data` (`p x p`): per trajectory in
-/// parallel, then summed in trajectory order.
-fn residual_scatter(data: &Dataset, model: &LtvModel) -> DMatrix<f64> {
-    let (p, q) = (data.n_states(), data.n_inputs());
-    let per_trajectory: Vec<Vec<f64>> = data
-        .trajectories()
-        .par_iter()
-        .map(|t| {
-            let (x, u) = (t.x().as_slice(), t.u().as_slice());
-            let mut scatter = vec![0.0; p * p];
-            let mut e = vec![0.0; p];
-            for k in 0..t.len() {
-                let (a, b) = (model.a_slice(k), model.b_slice(k));
-                let (xk, uk) = (&x[k * p..(k + 1) * p], &u[k * q..(k + 1) * q]);
-                e.copy_from_slice(&x[(k + 1) * p..(k + 2) * p]);
-                for (j, &xj) in xk.iter().enumerate() {
-                    for (ei, aij) in e.iter_mut().zip(&a[j * p..(j + 1) * p]) {
-                        *ei -= aij * xj;
-                    }
-                }
-                for (j, &uj) in uk.iter().enumerate() {
-                    for (ei, bij) in e.iter_mut().zip(&b[j * p..(j + 1) * p]) {
-                        *ei -= bij * uj;
-                    }
-                }
-                for (j, &ej) in e.iter().enumerate() {
-                    for (s, &ei) in scatter[j * p..(j + 1) * p].iter_mut().zip(&e) {
-                        *s += ei * ej;
-                    }
-                }
-            }
-            scatter
+/// What one pass over the data gives the noise estimate.
+struct ResidualPass {
+    /// `Σ e eᵀ` of the one-step residuals (`p x p`).
+    scatter: DMatrix<f64>,
+    /// `Σ_k Σ_l v_l(k)ᵀ P(k) v_l(k) = Σ_k tr(S_k P(k))`, the hat matrix's trace.
+    hat_trace: f64,
+    samples: usize,
+}
+
+/// The residuals of `model` on `data` and the hat matrix's trace with the row covariances:
+/// in parallel over fixed chunks of steps (each step's `A`, `B`, `P` read once for all
+/// trajectories), then summed in chunk order, so the result does not depend on the thread
+/// count.
+fn residual_pass(
+    sizes: impl ResidualSums,
+    data: &Dataset,
+    model: &LtvModel,
+    row_covariance: &[f64],
+) -> ResidualPass {
+    let p = model.n_states();
+    let n = model.horizon();
+    let chunks: Vec<(Vec<f64>, f64)> = (0..n.div_ceil(STEP_CHUNK))
+        .into_par_iter()
+        .map(|chunk| {
+            let steps = chunk * STEP_CHUNK..((chunk + 1) * STEP_CHUNK).min(n);
+            sizes.add_steps(steps, data, model, row_covariance)
         })
         .collect();
-    let mut total = DMatrix::zeros(p, p);
-    for s in &per_trajectory {
-        total += DMatrix::from_column_slice(p, p, s);
+    let mut pass = ResidualPass {
+        scatter: DMatrix::zeros(p, p),
+        hat_trace: 0.0,
+        samples: data.trajectories().iter().map(|t| t.len()).sum(),
+    };
+    for (scatter, hat) in &chunks {
+        pass.scatter += DMatrix::from_column_slice(p, p, scatter);
+        pass.hat_trace += hat;
     }
-    total
+    pass
 }
+
+/// The residual pass over a range of steps, for sizes known at run time or at compile time
+/// (where the sample's vectors are fixed-size arrays that stay in registers): `Σ e eᵀ`
+/// (column-major `p x p`) and `Σ vᵀ P(k) v`.
+trait ResidualSums: Copy + Sync {
+    fn add_steps(
+        self,
+        steps: std::ops::Range<usize>,
+        data: &Dataset,
+        model: &LtvModel,
+        row_covariance: &[f64],
+    ) -> (Vec<f64>, f64);
+}
+
+impl ResidualSums for (usize, usize) {
+    fn add_steps(
+        self,
+        steps: std::ops::Range<usize>,
+        data: &Dataset,
+        model: &LtvModel,
+        row_covariance: &[f64],
+    ) -> (Vec<f64>, f64) {
+        let (p, q) = self;
+        let d = p + q;
+        let (mut scatter, mut hat) = (vec![0.0; p * p], 0.0);
+        let (mut e, mut v) = (vec![0.0; p], vec![0.0; d]);
+        for k in steps {
+            let (a, b) = (model.a(k), model.b(k));
+            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
+            for t in data.trajectories().iter().filter(|t| k < t.len()) {
+                v[..p].copy_from_slice(t.x().column(k).as_slice());
+                v[p..].copy_from_slice(t.u().column(k).as_slice());
+                for i in 0..p {
+                    e[i] = t.x()[(i, k + 1)]
+                        - (0..p).map(|j| a[(i, j)] * v[j]).sum::<f64>()
+                        - (0..q).map(|j| b[(i, j)] * v[p + j]).sum::<f64>();
+                }
+                for j in 0..p {
+                    for i in 0..p {
+                        scatter[i + j * p] += e[i] * e[j];
+                    }
+                }
+                hat += (0..d)
+                    .map(|j| v[j] * (0..d).map(|i| pk[i + j * d] * v[i]).sum::<f64>())
+                    .sum::<f64>();
+            }
+        }
+        (scatter, hat)
+    }
+}
+
+impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
+    fn add_steps(
+        self,
+        steps: std::ops::Range<usize>,
+        data: &Dataset,
+        model: &LtvModel,
+        row_covariance: &[f64],
+    ) -> (Vec<f64>, f64) {
+        let d = P + Q;
+        let mut scatter = [[0.0; P]; P];
+        let mut hat = 0.0;
+        for k in steps {
+            let (a_k, b_k) = (model.a_slice(k), model.b_slice(k));
+            let a: [[f64; P]; P] = std::array::from_fn(|j| std::array::from_fn(|i| a_k[i + j * P]));
+            let b: [[f64; P]; Q] = std::array::from_fn(|j| std::array::from_fn(|i| b_k[i + j * P]));
+            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
+            for t in data.trajectories().iter().filter(|t| k < t.len()) {
+                let xs = &t.x().as_slice()[k * P..(k + 2) * P];
+                let us = &t.u().as_slice()[k * Q..(k + 1) * Q];
+                let x: [f64; P] = std::array::from_fn(|i| xs[i]);
+                let u: [f64; Q] = std::array::from_fn(|i| us[i]);
+                let mut e: [f64; P] = std::array::from_fn(|i| xs[P + i]);
+                for j in 0..P {
+                    for i in 0..P {
+                        e[i] -= a[j][i] * x[j];
+                    }
+                }
+                for j in 0..Q {
+                    for i in 0..P {
+                        e[i] -= b[j][i] * u[j];
+                    }
+                }
+                for j in 0..P {
+                    for i in 0..P {
+                        scatter[j][i] += e[i] * e[j];
+                    }
+                }
+                let v = |i: usize| if i < P { x[i] } else { u[i - P] };
+                let mut quadratic = 0.0;
+                for j in 0..d {
+                    let mut pv = 0.0;
+                    for i in 0..d {
+                        pv += pk[i + j * d] * v(i);
+                    }
+                    quadratic += v(j) * pv;
+                }
+                hat += quadratic;
+            }
+        }
+        (scatter.iter().flatten().copied().collect(), hat)
+    }
+}
+
+/// Steps per parallel task of the residual pass.
+const STEP_CHUNK: usize = 2048;
 
 /// The estimate with the structure of `mode`.
 fn structured(sigma: DMatrix<f64>, mode: CovarianceMode) -> DMatrix<f64> {
@@ -311,5 +412,47 @@ fn structured(sigma: DMatrix<f64>, mode: CovarianceMode) -> DMatrix<f64> {
         CovarianceMode::Full => sigma,
         CovarianceMode::Diagonal => DMatrix::from_diagonal(&sigma.diagonal()),
         CovarianceMode::Isotropic => DMatrix::identity(p, p) * (sigma.trace() / p as f64),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Cosmic, CosmicStats, CosmicWorkspace, Lambda};
+    use super::*;
+    use crate::data::Trajectory;
+    use crate::linalg::block_tridiag::PARALLEL_MIN_BLOCKS;
+
+    /// A long horizon takes the streamed fit; its pivots and so its uncertainty are bitwise
+    /// those of the stored statistics' solve.
+    #[test]
+    fn the_streamed_fit_gives_the_stored_solve_uncertainty() {
+        let n = PARALLEL_MIN_BLOCKS + 37;
+        let runs = (0..3)
+            .map(|l| {
+                let value =
+                    |i: usize, k: usize| ((i * 31 + k * 17 + l * 7) % 23) as f64 / 11.5 - 1.0;
+                let u = DMatrix::from_fn(1, n, |i, k| value(i + 5, k));
+                let x = DMatrix::from_fn(2, n + 1, |i, k| value(i, k) + 0.3 * value(i + 2, k + 1));
+                Trajectory::new(x, u).unwrap()
+            })
+            .collect();
+        let data = Dataset::new(runs, 0.1, 0.0).unwrap();
+        let noise = Noise::Estimated(CovarianceMode::Full);
+        let (fit, streamed) = Cosmic::new(0.3)
+            .unwrap()
+            .fit_with_uncertainty(&data, &noise)
+            .unwrap();
+        let stats = CosmicStats::from_dataset(&data).unwrap();
+        let lambda = Lambda::Scalar(0.3);
+        let weights = lambda.weights(n).unwrap();
+        let mut ws = CosmicWorkspace::default();
+        let stored = stats
+            .solve_weights(&lambda, &weights, 0.1, &mut ws)
+            .unwrap();
+        assert_eq!(stored.model, fit.model);
+        let pivots = ws.block.into_pivots();
+        let expected =
+            CosmicUncertainty::new(&data, &stored.model, &weights, &pivots, &noise).unwrap();
+        assert_eq!(streamed, expected);
     }
 }

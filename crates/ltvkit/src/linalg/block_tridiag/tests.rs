@@ -126,7 +126,7 @@ proptest! {
         let mut ws = BlockTridiagWorkspace::default();
         solve((d, n, 1), &flat(&gram), &rhs, 0.3, &w, &mut ws).unwrap();
         let mut diagonal = vec![f64::NAN; n * d * d];
-        ws.inverse_diagonal(d, n, &w, &mut diagonal);
+        inverse_diagonal(d, n, &ws.into_pivots(), &w, &mut diagonal);
         let matrix = assemble(&gram, &w, 0.3);
         let sv = matrix.singular_values();
         let tol = 1e-10_f64.max(1e2 * f64::EPSILON * sv.max() / sv.min());
