@@ -8,7 +8,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use commands::{baseline, config, convert, identify, paper, predict, simulate, track};
+use commands::{baseline, config, convert, identify, paper, predict, simulate, track, validate};
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
@@ -32,6 +32,8 @@ enum Command {
     Baseline(baseline::Args),
     /// Open-loop trajectory prediction loss of a model on a dataset.
     Predict(predict::Args),
+    /// Residual diagnostics of a model on a dataset: whiteness and independence from the inputs.
+    Validate(validate::Args),
     /// Design LQR on a model and track the reference on the true plant.
     Track(track::Args),
     /// Convert a dataset between .npz and .csv.
@@ -72,6 +74,7 @@ fn main() -> ExitCode {
         Command::Identify(args) => identify::run(args),
         Command::Baseline(args) => baseline::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Validate(args) => validate::run(args),
         Command::Track(args) => track::run(args),
         Command::Convert(args) => convert::run(args),
     };

@@ -10,12 +10,14 @@ use pyo3::types::PyTuple;
 use pyo3::IntoPyObjectExt;
 
 use ltvkit::metrics::prediction_loss;
+use ltvkit::residuals::residual_test;
 use ltvkit::LtvModel;
 use ltvkit_cli::io;
 
 use crate::arrays::{array3, float_array, float_array_nd, matrix_from_rows, stack_rows, vector};
 use crate::data::data_arg;
 use crate::error::{raise, OrRaise};
+use crate::json::to_python;
 use crate::threads::compute;
 
 /// A discrete linear time-varying model ``x(k+1) = A(k) x(k) + B(k) u(k)``.
@@ -179,6 +181,29 @@ impl PyModel {
         } else {
             out.call_method1("__getitem__", (0,))
         }
+    }
+
+    /// The residual diagnostics of the one-step-ahead residuals on ``x``, ``u`` (or a
+    /// ``Dataset``): per state the normalized autocorrelation at lags ``0..max_lag``, the
+    /// cross-correlation with each input at lags ``0..max_lag`` (the input that many steps
+    /// before), their 99 % band ``2.58/sqrt(M)`` (``M`` residuals), ``white`` and
+    /// ``independent`` (every correlation at a nonzero lag, every cross-correlation, inside the
+    /// band), and the residuals' ``rms``.
+    #[pyo3(signature = (x, u = None, *, max_lag = None))]
+    fn residual_test<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: Option<&Bound<'py, PyAny>>,
+        max_lag: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let data = data_arg(x, u, None, None)?;
+        let model = self.inner.clone();
+        let test = compute(py, || residual_test(&model, &data, max_lag)).or_raise()?;
+        to_python(
+            py,
+            &serde_json::to_value(&test).map_err(|e| raise(e.to_string()))?,
+        )
     }
 
     /// Per-trajectory prediction RMSE of the open-loop rollout from each true ``x(0)``.

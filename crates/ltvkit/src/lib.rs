@@ -9,6 +9,7 @@ pub(crate) mod linalg;
 pub mod metrics;
 pub mod model;
 pub mod progress;
+pub mod residuals;
 pub mod tune;
 
 /// The traits and types most code needs in scope: `use ltvkit::prelude::*;`.

@@ -9,6 +9,7 @@ pub mod predict;
 pub mod settings;
 pub mod simulate;
 pub mod track;
+pub mod validate;
 
 use ltvkit::{Dataset, LtvModel};
 
@@ -56,4 +57,43 @@ pub fn describe_model(model: &LtvModel) -> String {
         model.n_inputs(),
         model.dt()
     )
+}
+
+/// The model `mfile` describes the system of the dataset `dfile` (same p, q and dt) and covers
+/// every trajectory's steps.
+pub fn check_model_covers(
+    model: &ltvkit::LtvModel,
+    data: &ltvkit::Dataset,
+    mfile: &str,
+    dfile: &str,
+) -> ltvkit_cli::error::CliResult<()> {
+    if (model.n_states(), model.n_inputs()) != (data.n_states(), data.n_inputs()) {
+        ltvkit_cli::bail!(
+            "{mfile} has p = {}, q = {} but {dfile} has p = {}, q = {}",
+            model.n_states(),
+            model.n_inputs(),
+            data.n_states(),
+            data.n_inputs()
+        );
+    }
+    if let Some((l, t)) = data
+        .trajectories()
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.len() > model.horizon())
+    {
+        ltvkit_cli::bail!(
+            "{mfile} covers {} steps but trajectory {l} of {dfile} has {}",
+            model.horizon(),
+            t.len()
+        );
+    }
+    if (model.dt() - data.dt()).abs() > 1e-9 * data.dt() {
+        ltvkit_cli::bail!(
+            "{mfile} has dt = {} but {dfile} has dt = {}",
+            model.dt(),
+            data.dt()
+        );
+    }
+    Ok(())
 }

@@ -6,10 +6,10 @@ use serde_json::json;
 
 use ltvkit::metrics::prediction_loss;
 use ltvkit_cli::error::{CliResult, Context};
+use ltvkit_cli::io;
 use ltvkit_cli::say;
-use ltvkit_cli::{bail, io};
 
-use super::{describe_dataset, describe_model, json_number, print_json};
+use super::{check_model_covers, describe_dataset, describe_model, json_number, print_json};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -28,34 +28,7 @@ pub fn run(args: Args) -> CliResult<()> {
     let model = io::read_model(&args.model)?;
     let data = io::read_dataset(&args.data)?;
     let (mfile, dfile) = (args.model.display(), args.data.display());
-    if (model.n_states(), model.n_inputs()) != (data.n_states(), data.n_inputs()) {
-        bail!(
-            "{mfile} has p = {}, q = {} but {dfile} has p = {}, q = {}",
-            model.n_states(),
-            model.n_inputs(),
-            data.n_states(),
-            data.n_inputs()
-        );
-    }
-    if let Some((l, t)) = data
-        .trajectories()
-        .iter()
-        .enumerate()
-        .find(|(_, t)| t.len() > model.horizon())
-    {
-        bail!(
-            "{mfile} covers {} steps but trajectory {l} of {dfile} has {}",
-            model.horizon(),
-            t.len()
-        );
-    }
-    if (model.dt() - data.dt()).abs() > 1e-9 * data.dt() {
-        bail!(
-            "{mfile} has dt = {} but {dfile} has dt = {}",
-            model.dt(),
-            data.dt()
-        );
-    }
+    check_model_covers(&model, &data, &mfile.to_string(), &dfile.to_string())?;
     let loss = prediction_loss(&model, &data).context(format!("predict {dfile}"))?;
     if args.json {
         print_json(&json!({

@@ -5,7 +5,7 @@
 //! hand-written. Every file is written atomically (temporary file in the same directory, then
 //! rename), so a reader never sees a half-written file.
 
-mod chart;
+pub mod chart;
 mod document;
 mod figures;
 mod findings;
