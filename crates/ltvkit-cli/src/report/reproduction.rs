@@ -345,6 +345,87 @@ fn exposure_table(e: &Explanations) -> Table {
     t
 }
 
+fn bands_table(e: &Explanations) -> Table {
+    let mut t = table(&[
+        "Entry",
+        "Share of steps inside ±2σ",
+        "Median σ",
+        "Median |estimate − truth|",
+    ]);
+    let median = |values: Vec<f64>| {
+        let mut v = values;
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    for entry in &e.bands.entries {
+        let errors = entry
+            .estimate
+            .iter()
+            .zip(&entry.truth)
+            .map(|(a, b)| (a - b).abs())
+            .collect();
+        t.rows.push(vec![
+            Cell::plain(entry.name.clone()),
+            Cell::plain(value(entry.inside)),
+            Cell::plain(value(median(entry.std.clone()))),
+            Cell::plain(value(median(errors))),
+        ]);
+    }
+    t
+}
+
+fn bands_figure(e: &Explanations, dt: f64) -> Figure {
+    let panels = e
+        .bands
+        .entries
+        .iter()
+        .map(|entry| {
+            let mut panel = Panel::new("t [s]", entry.name.clone());
+            let time = |values: Vec<f64>| -> Vec<(f64, f64)> {
+                values
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, v)| (k as f64 * dt, v))
+                    .collect()
+            };
+            let band = |sign: f64| {
+                entry
+                    .estimate
+                    .iter()
+                    .zip(&entry.std)
+                    .map(|(m, s)| m + sign * 2.0 * s)
+                    .collect()
+            };
+            panel
+                .series
+                .push(Series::new("COSMIC", time(entry.estimate.clone()), 0));
+            for (label, sign) in [("±2σ", 1.0), ("", -1.0)] {
+                let mut line = Series::new(label, time(band(sign)), 0);
+                line.stroke = Stroke::Dashed;
+                panel.series.push(line);
+            }
+            let mut truth = Series::new("linearization", time(entry.truth.clone()), 1);
+            truth.color = None;
+            panel.series.push(truth);
+            panel
+        })
+        .collect();
+    Figure {
+        group: GROUP,
+        stem: "explain_cosmic_bands".into(),
+        caption: format!(
+            "COSMIC's identified entries of A(k) and B(k) on the LTV plant (λ = {:.0e}, tuned \
+             on the validation split) with ±2σ posterior bands (noise covariance estimated \
+             from the residuals), over the plant's linearization",
+            e.bands.lambda
+        ),
+        chart: Chart {
+            title: "COSMIC's uncertainty bands on the LTV plant".into(),
+            panels,
+        },
+    }
+}
+
 fn markov_finding(e: &Explanations) -> String {
     let m = &e.markov;
     let usable = value(USABLE_ERROR);
@@ -407,6 +488,7 @@ pub fn figures(study: &Reproduction) -> Vec<Figure> {
     vec![
         severity_figure(&study.explanations.severity),
         markov_figure(&study.explanations, dt),
+        bands_figure(&study.explanations, dt),
     ]
 }
 
@@ -473,6 +555,19 @@ pub fn blocks(study: &Reproduction, figures: &[super::document::FigureRef]) -> V
         ),
         Block::Table(exposure_table(e)),
         Block::Bullets(nld_ratios(study)),
+        Block::Heading(3, "COSMIC's uncertainty".into()),
+        Block::Paragraph(format!(
+            "COSMIC's posterior bands on the LTV plant: the fit at its validation-tuned λ = \
+             {:.0e}, with the noise covariance estimated from its one-step residuals (noise \
+             variance {}), against the entries of the plant's linearization. The bands hold \
+             {} of the true entries over the horizon (2σ bands of an exact Gaussian posterior \
+             would hold about 0.95).",
+            e.bands.lambda,
+            value(e.bands.noise_variance),
+            value(e.bands.inside)
+        )),
+        Block::Table(bands_table(e)),
     ]);
+    blocks.extend(figure(2));
     blocks
 }

@@ -3,6 +3,7 @@
 //! velocity jumps do to the reconfiguring plants, why direct-Markov TVERA fails with the
 //! study's ensemble, and how often the NLD trajectories meet the disturbance.
 
+pub mod bands;
 pub mod disturbance;
 pub mod jumps;
 pub mod markov_runs;
@@ -41,6 +42,8 @@ pub struct Explanations {
     pub jumps: Vec<JumpPoint>,
     pub markov: MarkovStudy,
     pub disturbance: Vec<Exposure>,
+    /// COSMIC's ±2σ bands over the LTV plant's linearization.
+    pub bands: bands::Bands,
 }
 
 /// Runs the experiments on `config` (with `--quick`'s smaller splits, grids and sweeps when
@@ -60,7 +63,7 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
             &markov_runs::RUN_SCALES,
         )
     };
-    progress.start("explaining experiments", 5);
+    progress.start("explaining experiments", 6);
     let severity = severity::sweep(&config, severities)?;
     progress.advance();
     let mut severe = Preset::PaperSevere.config();
@@ -85,6 +88,8 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
     progress.advance();
     let disturbance = disturbance::exposure(&config)?;
     progress.advance();
+    let bands = bands::bands(&config)?;
+    progress.advance();
     progress.finish();
     Ok(Explanations {
         severity,
@@ -92,5 +97,6 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
         jumps,
         markov,
         disturbance,
+        bands,
     })
 }
