@@ -315,6 +315,21 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
         .unwrap();
     assert_eq!(sigma, u.noise_covariance().transpose().as_slice());
     assert!(sigma[1] != 0.0, "full mode keeps the cross-covariance");
+    // Tuned: the uncertainty at the chosen λ, the model the tuned fit's.
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    let tuned = json(&ok(&ltvkit_line(
+        d,
+        "identify --method cosmic --data train.npz --tune val.npz --uncertainty --out t.npz --json",
+    )));
+    let lambda = tuned["hyperparameters"]["lambda"].as_f64().unwrap();
+    let (fit, u) = Cosmic::new(lambda)
+        .unwrap()
+        .fit_with_uncertainty(&data, &Noise::Estimated(CovarianceMode::Diagonal))
+        .unwrap();
+    assert_eq!(io::read_model(&d.join("t.npz")).unwrap(), fit.model);
+    let mut npz = npyz::npz::NpzArchive::open(d.join("t.npz")).unwrap();
+    let a_std: Vec<f64> = npz.by_name("a_std").unwrap().unwrap().into_vec().unwrap();
+    assert_eq!(a_std, u.a_std_row_major());
     fails_with(
         &ltvkit_line(
             d,

@@ -37,26 +37,33 @@ use crate::threads::compute;
 #[pyclass(name = "CosmicUncertainty", module = "ltvkit", frozen)]
 pub struct PyUncertainty {
     inner: CosmicUncertainty,
-    shape: (usize, usize, usize),
+}
+
+impl PyUncertainty {
+    /// `(N, p, q)`.
+    fn shape(&self) -> (usize, usize, usize) {
+        let u = &self.inner;
+        (u.horizon(), u.n_states(), u.n_inputs())
+    }
 }
 
 #[pymethods]
 impl PyUncertainty {
     #[getter]
     fn a_std<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let (n, p, _) = self.shape;
+        let (n, p, _) = self.shape();
         array3(py, (n, p, p), self.inner.a_std_row_major())
     }
 
     #[getter]
     fn b_std<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let (n, p, q) = self.shape;
+        let (n, p, q) = self.shape();
         array3(py, (n, p, q), self.inner.b_std_row_major())
     }
 
     #[getter]
     fn row_covariance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
-        let (n, p, q) = self.shape;
+        let (n, p, q) = self.shape();
         array3(py, (n, p + q, p + q), self.inner.row_covariance_row_major())
     }
 
@@ -82,7 +89,7 @@ impl PyUncertainty {
     }
 
     fn __repr__(&self) -> String {
-        let (n, p, q) = self.shape;
+        let (n, p, q) = self.shape();
         format!(
             "CosmicUncertainty({n} steps, {p} states, {q} inputs, noise variance {:.3e})",
             self.inner.noise_variance()
@@ -122,11 +129,7 @@ pub fn cosmic_uncertainty(
     };
     let (fit, uncertainty) =
         compute(py, || cosmic.fit_with_uncertainty(&data, &noise)).or_raise()?;
-    let shape = (data.horizon(), p, data.n_inputs());
     let summary = FitSummary::of::<Cosmic>(cosmic.params(), fit);
-    let uncertainty = PyUncertainty {
-        inner: uncertainty,
-        shape,
-    };
+    let uncertainty = PyUncertainty { inner: uncertainty };
     PyFit::with_uncertainty(py, "cosmic", summary, Some(uncertainty))
 }

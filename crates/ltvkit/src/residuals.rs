@@ -63,34 +63,58 @@ pub fn chi_square_99(k: usize) -> f64 {
 
 /// The default largest lag: `min(25, N_min / 5)` for the shortest trajectory's `N_min` steps.
 pub fn default_max_lag(data: &Dataset) -> usize {
-    let shortest = data
-        .trajectories()
+    (shortest(data) / 5).min(25)
+}
+
+/// The steps of the shortest trajectory.
+fn shortest(data: &Dataset) -> usize {
+    data.trajectories()
         .iter()
         .map(|t| t.len())
         .min()
-        .unwrap_or(0);
-    (shortest / 5).min(25)
+        .unwrap_or(0)
 }
 
-/// The one-step-ahead residuals of `model` on each trajectory of `data`: `(N_l, p)` values in
-/// C order (time first), the model covering every trajectory's steps.
-pub fn one_step_residuals(model: &LtvModel, data: &Dataset) -> Result<Vec<Vec<f64>>> {
-    check_shapes(model, data)?;
-    let p = model.n_states();
-    Ok(data
-        .trajectories()
-        .iter()
-        .map(|t| {
-            let mut out = Vec::with_capacity(t.len() * p);
-            for k in 0..t.len() {
-                let e = t.x().column(k + 1)
-                    - model.a(k) * t.x().column(k)
-                    - model.b(k) * t.u().column(k);
-                out.extend(e.iter());
+/// `out = x(k+1) - A(k) x(k) - B(k) u(k)` for one sample (`y` is `x(k+1)`), without allocating.
+pub(crate) fn one_step_residual(
+    model: &LtvModel,
+    k: usize,
+    (x, u, y): (&[f64], &[f64], &[f64]),
+    out: &mut [f64],
+) {
+    let (p, q) = (model.n_states(), model.n_inputs());
+    let (a, b) = (model.a_slice(k), model.b_slice(k));
+    for (i, e) in out.iter_mut().enumerate().take(p) {
+        let ax: f64 = (0..p).map(|j| a[i + j * p] * x[j]).sum();
+        let bu: f64 = (0..q).map(|j| b[i + j * p] * u[j]).sum();
+        *e = y[i] - ax - bu;
+    }
+}
+
+/// The residuals as series: `[i][l]` is state `i`'s along trajectory `l`.
+fn residual_series(model: &LtvModel, data: &Dataset) -> Vec<Vec<Vec<f64>>> {
+    let (p, q) = (model.n_states(), model.n_inputs());
+    let mut series = vec![Vec::with_capacity(data.len()); p];
+    let mut e = vec![0.0; p];
+    for t in data.trajectories() {
+        let (xs, us) = (t.x().as_slice(), t.u().as_slice());
+        let mut per_state: Vec<Vec<f64>> = vec![Vec::with_capacity(t.len()); p];
+        for k in 0..t.len() {
+            let sample = (
+                &xs[k * p..(k + 1) * p],
+                &us[k * q..(k + 1) * q],
+                &xs[(k + 1) * p..(k + 2) * p],
+            );
+            one_step_residual(model, k, sample, &mut e);
+            for (s, &v) in per_state.iter_mut().zip(&e) {
+                s.push(v);
             }
-            out
-        })
-        .collect())
+        }
+        for (all, one) in series.iter_mut().zip(per_state) {
+            all.push(one);
+        }
+    }
+    series
 }
 
 /// The whiteness and independence test of `model`'s residuals on `data` up to lag `max_lag`
@@ -100,43 +124,30 @@ pub fn residual_test(
     data: &Dataset,
     max_lag: Option<usize>,
 ) -> Result<ResidualTest> {
-    let residuals = one_step_residuals(model, data)?;
-    let (p, q) = (model.n_states(), model.n_inputs());
-    let shortest = data
-        .trajectories()
-        .iter()
-        .map(|t| t.len())
-        .min()
-        .unwrap_or(0);
+    check_shapes(model, data)?;
+    let shortest = shortest(data);
     let max_lag = max_lag.unwrap_or_else(|| default_max_lag(data));
     if max_lag == 0 || max_lag >= shortest {
         return Err(Error::param(
             "max lag",
             format!(
-                "must be between 1 and the shortest trajectory's {} steps less one, got {max_lag}",
-                shortest
+                "must be between 1 and the shortest trajectory's {shortest} steps less one, \
+                 got {max_lag}"
             ),
         ));
     }
     let samples: usize = data.trajectories().iter().map(|t| t.len()).sum();
     let m = samples as f64;
-    // Per trajectory, the series of each residual component and each input.
-    let series = |values: &dyn Fn(usize, usize) -> f64, n: usize| -> Vec<Vec<Vec<f64>>> {
-        (0..n)
-            .map(|c| {
-                data.trajectories()
-                    .iter()
-                    .enumerate()
-                    .map(|(l, t)| (0..t.len()).map(|k| values(l * n + c, k)).collect())
-                    .collect()
-            })
-            .collect()
-    };
-    let errors = series(&|lc, k| residuals[lc / p][k * p + lc % p], p);
-    let inputs = series(
-        &|lc, k| data.trajectories()[lc / q.max(1)].u()[(lc % q.max(1), k)],
-        q,
-    );
+    let errors = residual_series(model, data);
+    // `inputs[j][l]`: input `j` along trajectory `l`.
+    let inputs: Vec<Vec<Vec<f64>>> = (0..model.n_inputs())
+        .map(|j| {
+            data.trajectories()
+                .iter()
+                .map(|t| t.u().row(j).iter().copied().collect())
+                .collect()
+        })
+        .collect();
     // R(τ) = 1/M Σ_l Σ_k a_l(k) b_l(k - τ).
     let lagged = |a: &[Vec<f64>], b: &[Vec<f64>], tau: usize| {
         let sum: f64 = a
@@ -146,6 +157,7 @@ pub fn residual_test(
             .sum();
         sum / m
     };
+    let p = model.n_states();
     let mut autocorrelation: Vec<Vec<f64>> = Vec::with_capacity(p);
     let mut cross_correlation: Vec<Vec<Vec<f64>>> = Vec::with_capacity(p);
     let mut rms = Vec::with_capacity(p);

@@ -34,6 +34,12 @@ fn noisy_data(seed: u64, p: usize, q: usize, lengths: &[usize]) -> Dataset {
     Dataset::new(runs, 0.1, 0.0).unwrap()
 }
 
+/// `v = [x(k); u(k)]`.
+fn regressor(t: &Trajectory, k: usize) -> DVector<f64> {
+    let (x, u) = (t.x().column(k), t.u().column(k));
+    DVector::from_iterator(x.len() + u.len(), x.iter().chain(u.iter()).copied())
+}
+
 /// Everything the uncertainty is made of, computed densely from the data.
 struct Dense {
     row_covariance: Vec<DMatrix<f64>>,
@@ -49,14 +55,7 @@ fn dense(data: &Dataset, lambda: f64) -> Dense {
     let mut samples = 0usize;
     for t in data.trajectories() {
         for k in 0..t.len() {
-            let v = DVector::from_iterator(
-                d,
-                t.x()
-                    .column(k)
-                    .iter()
-                    .chain(t.u().column(k).iter())
-                    .copied(),
-            );
+            let v = regressor(t, k);
             gram[k] += &v * v.transpose();
             cross[k] += &v * t.x().column(k + 1).transpose();
             samples += 1;
@@ -86,14 +85,7 @@ fn dense(data: &Dataset, lambda: f64) -> Dense {
     let mut scatter = DMatrix::zeros(p, p);
     for t in data.trajectories() {
         for k in 0..t.len() {
-            let v = DVector::from_iterator(
-                d,
-                t.x()
-                    .column(k)
-                    .iter()
-                    .chain(t.u().column(k).iter())
-                    .copied(),
-            );
+            let v = regressor(t, k);
             let ck = c.view((k * d, 0), (d, p));
             let e = t.x().column(k + 1) - ck.transpose() * v;
             scatter += &e * e.transpose();

@@ -208,7 +208,8 @@ pub fn run(args: Args) -> CliResult<()> {
         need,
     )?;
     let started = Instant::now();
-    let mut l_curve = None;
+    let mode = args.covariance_mode.unwrap_or_default();
+    let (mut l_curve, mut uncertainty) = (None, None);
     let (fit, tuning) = match &args.tune {
         None if auto => {
             let grid: CosmicGrid = match args.grid {
@@ -225,6 +226,11 @@ pub fn run(args: Args) -> CliResult<()> {
             };
             l_curve = Some(curve);
             (FitSummary::of::<Cosmic>(&chosen, fit), None)
+        }
+        None if args.uncertainty => {
+            let (fit, u) = fit_with_uncertainty(&params, &data, mode).context(&fit_context)?;
+            uncertainty = Some(u);
+            (fit, None)
         }
         None => (method.fit(&params, &data).context(&fit_context)?, None),
         Some(valpath) => {
@@ -255,13 +261,11 @@ pub fn run(args: Args) -> CliResult<()> {
             (fit, Some(tuning))
         }
     };
-    let (fit, uncertainty) = if args.uncertainty {
-        let mode = args.covariance_mode.unwrap_or_default();
-        let (fit, uncertainty) = with_uncertainty(fit, &data, mode).context(&fit_context)?;
-        (fit, Some(uncertainty))
-    } else {
-        (fit, None)
-    };
+    if args.uncertainty && uncertainty.is_none() {
+        // A tuned or L-curve fit: the uncertainty at its chosen λ (bitwise the same model).
+        let (_, u) = fit_with_uncertainty(&fit.params, &data, mode).context(&fit_context)?;
+        uncertainty = Some(u);
+    }
     let seconds = started.elapsed().as_secs_f64();
     match &uncertainty {
         Some(u) => io::write_model_with_uncertainty(&args.out, &fit.model, u)?,
@@ -347,23 +351,19 @@ pub fn run(args: Args) -> CliResult<()> {
     Ok(())
 }
 
-/// The COSMIC fit at the chosen hyperparameters again, with its posterior uncertainty.
-fn with_uncertainty(
-    fit: FitSummary,
+/// The COSMIC fit with hyperparameters `params` (JSON, defaults filled in) and its posterior
+/// uncertainty.
+fn fit_with_uncertainty(
+    params: &Value,
     data: &Dataset,
     mode: CovarianceMode,
 ) -> ltvkit::Result<(FitSummary, CosmicUncertainty)> {
-    let params: CosmicParams = serde_json::from_value(fit.params.clone())
+    let params: CosmicParams = serde_json::from_value(params.clone())
         .map_err(|e| ltvkit::Error::param("cosmic hyperparameters", e.to_string()))?;
-    let cosmic: Cosmic = params.check()?;
-    let (refit, uncertainty) = cosmic.fit_with_uncertainty(data, &Noise::Estimated(mode))?;
-    Ok((
-        FitSummary {
-            model: refit.model,
-            ..fit
-        },
-        uncertainty,
-    ))
+    let (fit, uncertainty) = params
+        .check()?
+        .fit_with_uncertainty(data, &Noise::Estimated(mode))?;
+    Ok((FitSummary::of::<Cosmic>(&params, fit), uncertainty))
 }
 
 fn uncertainty_json(u: &CosmicUncertainty) -> Value {

@@ -352,23 +352,12 @@ fn bands_table(e: &Explanations) -> Table {
         "Median σ",
         "Median |estimate − truth|",
     ]);
-    let median = |values: Vec<f64>| {
-        let mut v = values;
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
     for entry in &e.bands.entries {
-        let errors = entry
-            .estimate
-            .iter()
-            .zip(&entry.truth)
-            .map(|(a, b)| (a - b).abs())
-            .collect();
         t.rows.push(vec![
             Cell::plain(entry.name.clone()),
             Cell::plain(value(entry.inside)),
-            Cell::plain(value(median(entry.std.clone()))),
-            Cell::plain(value(median(errors))),
+            Cell::plain(value(entry.median_std)),
+            Cell::plain(value(entry.median_error)),
         ]);
     }
     t

@@ -3,6 +3,7 @@
 
 use serde::Serialize;
 
+use super::median;
 use crate::baseline::{baseline, BaselineKind};
 use crate::config::Config;
 use crate::experiment::{generate, Split};
@@ -23,6 +24,9 @@ pub struct EntryBand {
     pub truth: Vec<f64>,
     /// Share of steps with `|estimate - truth| <= 2 std`.
     pub inside: f64,
+    pub median_std: f64,
+    /// The median of `|estimate - truth|`.
+    pub median_error: f64,
 }
 
 /// The bands of every entry.
@@ -82,12 +86,16 @@ pub fn bands(config: &Config) -> Result<Bands> {
                 .iter()
                 .filter(|(e, s, t)| (e - t).abs() <= 2.0 * s)
                 .count();
+            let std: Vec<f64> = values.iter().map(|v| v.1).collect();
+            let errors: Vec<f64> = values.iter().map(|(e, _, t)| (e - t).abs()).collect();
             entries.push(EntryBand {
                 name,
                 estimate: values.iter().map(|v| v.0).collect(),
-                std: values.iter().map(|v| v.1).collect(),
+                median_std: median(&std),
+                std,
                 truth: values.iter().map(|v| v.2).collect(),
                 inside: held as f64 / n as f64,
+                median_error: median(&errors),
             });
         }
     }
@@ -104,8 +112,8 @@ pub fn bands(config: &Config) -> Result<Bands> {
 mod tests {
     use super::*;
 
-    /// On the default LTV plant the bands hold at least 95 % of every true entry (the report's
-    /// figure), and they are built from the study's tuned λ.
+    /// On the default LTV plant the bands hold at least 99 % of every true entry and 99.5 %
+    /// overall (the docs quote 0.990-1.000 and 0.997), at the study's tuned λ.
     #[test]
     fn the_bands_hold_the_linearization_on_the_ltv_plant() {
         let config = Config::default();
@@ -114,9 +122,9 @@ mod tests {
         assert!(bands.lambda > 0.0 && bands.noise_variance > 0.0);
         for entry in &bands.entries {
             assert_eq!(entry.estimate.len(), 1000);
-            assert!(entry.inside >= 0.95, "{}: {}", entry.name, entry.inside);
+            assert!(entry.inside >= 0.99, "{}: {}", entry.name, entry.inside);
             assert!(entry.std.iter().all(|s| s.is_finite() && *s > 0.0));
         }
-        assert!(bands.inside >= 0.95, "{}", bands.inside);
+        assert!(bands.inside >= 0.995, "{}", bands.inside);
     }
 }

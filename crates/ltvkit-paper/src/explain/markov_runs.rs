@@ -6,6 +6,8 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
+use super::median;
+
 use crate::config::Config;
 use crate::experiment::{generate_with, Split};
 use crate::plant::{Plant, Scenario};
@@ -113,12 +115,6 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
         points,
         full_window_error: full_window_error(config, size)?,
     })
-}
-
-fn median(values: &[f64]) -> f64 {
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    sorted[sorted.len() / 2]
 }
 
 /// The error of each step's estimate `k = 1..=N` against `truth`.

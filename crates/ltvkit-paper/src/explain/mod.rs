@@ -100,3 +100,10 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
         bands,
     })
 }
+
+/// The median of a non-empty sample (the upper one of an even count).
+fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    sorted[sorted.len() / 2]
+}

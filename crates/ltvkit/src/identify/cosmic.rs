@@ -722,7 +722,7 @@ impl Cosmic {
             uncertainty::check_known(sigma, data.n_states())?;
         }
         let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
-            fit_streamed(data, lambda)?
+            fit_streamed(data, lambda, true)?
         } else {
             None
         };
@@ -796,7 +796,7 @@ impl Method for Cosmic {
         let lambda = &self.params.lambda;
         check_size(data.horizon(), data.n_states(), data.n_inputs())?;
         let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
-            fit_streamed(data, lambda)?
+            fit_streamed(data, lambda, false)?
         } else {
             None
         };
@@ -861,8 +861,9 @@ impl Method for Cosmic {
 /// just before the block-tridiagonal elimination reaches them
 /// ([`solve_laplacian_tiles`]): they never go to memory, only the per-step
 /// `Σ_l ‖x_l(k+1)‖²` for the cost. `None` when the solve fails or the pooled Gram matrix
-/// (summed along the way) does not have full rank.
-fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Streamed>> {
+/// (summed along the way) does not have full rank. The pivots are kept when `keep_pivots`
+/// (for the uncertainty), else freed before the model is built.
+fn fit_streamed(data: &Dataset, lambda: &Lambda, keep_pivots: bool) -> Result<Option<Streamed>> {
     // A dataset has p >= 1 and N >= 1 (its invariants).
     let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
     let d = p + q;
@@ -902,6 +903,9 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Streamed>> {
     if !full_rank_in_any_order(&DMatrix::from_column_slice(d, d, &pooled), n) {
         return Ok(None);
     }
+    if !keep_pivots {
+        inverses = Vec::new();
+    }
     // Summed as the statistics sum theirs.
     let target = lane_sum(&target_sq);
     let fit = fit_from_solution(&solution, p, d, data.dt(), lambda, &weights, target, energy)?;
@@ -912,8 +916,8 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda) -> Result<Option<Streamed>> {
     }))
 }
 
-/// A streamed fit with the pivot inverses of its factorization and its weights (for the
-/// uncertainty).
+/// A streamed fit with the pivot inverses of its factorization (empty unless kept) and its
+/// weights.
 struct Streamed {
     fit: Fit<CosmicDiagnostics>,
     pivots: Vec<f64>,

@@ -759,7 +759,29 @@ pub(crate) fn inverse_diagonal(
     });
 }
 
-/// [`inverse_diagonal`] of one half, outward from the middle block's `sigma_mid`.
+/// Walks one half outward from the middle block: `step(k, block, next)` gets local block `k`
+/// of `blocks` (blocks of `len` values) and its neighbour toward the middle, already visited
+/// (`mid` for the block next to the middle).
+fn outward(
+    half: Half,
+    blocks: &mut [f64],
+    len: usize,
+    mid: &[f64],
+    mut step: impl FnMut(usize, &mut [f64], &[f64]),
+) {
+    for i in (0..half.len).rev() {
+        let k = half.block(i);
+        if i + 1 < half.len {
+            let (block, next) = two_blocks(blocks, len, k, half.block(i + 1));
+            step(k, block, next);
+        } else {
+            step(k, &mut blocks[k * len..(k + 1) * len], mid);
+        }
+    }
+}
+
+/// [`inverse_diagonal`] of one half, outward from the middle block's `sigma_mid`:
+/// `Σ_kk = T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹)`.
 fn covariance_half<N: Dim>(
     dim: N,
     half: Half,
@@ -770,16 +792,9 @@ fn covariance_half<N: Dim>(
     let (d, dd) = (dim.get(), dim.get() * dim.get());
     let mut block = dim.block();
     let scratch = &mut block.as_mut()[..dd];
-    for i in (0..half.len).rev() {
-        let k = half.block(i);
+    outward(half, out, dd, sigma_mid, |k, sigma, next| {
         let t_inv = &inverses[k * dd..(k + 1) * dd];
         let c = half.coupling[k];
-        let (sigma, next) = if i + 1 < half.len {
-            two_blocks(out, dd, k, half.block(i + 1))
-        } else {
-            (&mut out[k * dd..(k + 1) * dd], sigma_mid)
-        };
-        // Σ_jj T⁻¹, then T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹).
         gemm_into(scratch, next, t_inv, dim, d);
         sigma.copy_from_slice(t_inv);
         gemm_acc(sigma, t_inv, scratch, dim, d, c * c);
@@ -790,7 +805,7 @@ fn covariance_half<N: Dim>(
                 sigma[col + row * d] = mean;
             }
         }
-    }
+    });
 }
 
 /// Back substitution of one half, outward from the solved middle block `x_mid`:
@@ -804,18 +819,16 @@ fn backward_half<N: Dim>(
     m: usize,
 ) {
     let dd = dim.get() * dim.get();
-    let len = x_mid.len();
-    for i in (0..half.len).rev() {
-        let k = half.block(i);
-        let inverse = &inverses[k * dd..(k + 1) * dd];
-        let c = half.coupling[k];
-        if i + 1 < half.len {
-            let (x, next) = two_blocks(rhs, len, k, half.block(i + 1));
-            gemm_acc(x, inverse, next, dim, m, c);
-        } else {
-            gemm_acc(&mut rhs[k * len..(k + 1) * len], inverse, x_mid, dim, m, c);
-        }
-    }
+    outward(half, rhs, x_mid.len(), x_mid, |k, x, next| {
+        gemm_acc(
+            x,
+            &inverses[k * dd..(k + 1) * dd],
+            next,
+            dim,
+            m,
+            half.coupling[k],
+        );
+    });
 }
 
 /// The pivot inverses and the forward-eliminated right-hand side, split at the middle block,

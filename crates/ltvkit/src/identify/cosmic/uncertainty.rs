@@ -29,6 +29,7 @@ use crate::linalg::block_tridiag::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Const;
 use crate::model::{transpose_blocks, LtvModel};
+use crate::residuals::one_step_residual;
 
 /// The structure imposed on an estimated noise covariance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -150,6 +151,14 @@ impl CosmicUncertainty {
             a_std,
             b_std,
         })
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.p
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.q
     }
 
     /// Number of steps N.
@@ -325,16 +334,13 @@ impl ResidualSums for (usize, usize) {
         let (mut scatter, mut hat) = (vec![0.0; p * p], 0.0);
         let (mut e, mut v) = (vec![0.0; p], vec![0.0; d]);
         for k in steps {
-            let (a, b) = (model.a(k), model.b(k));
             let pk = &row_covariance[k * d * d..(k + 1) * d * d];
             for t in data.trajectories().iter().filter(|t| k < t.len()) {
-                v[..p].copy_from_slice(t.x().column(k).as_slice());
-                v[p..].copy_from_slice(t.u().column(k).as_slice());
-                for i in 0..p {
-                    e[i] = t.x()[(i, k + 1)]
-                        - (0..p).map(|j| a[(i, j)] * v[j]).sum::<f64>()
-                        - (0..q).map(|j| b[(i, j)] * v[p + j]).sum::<f64>();
-                }
+                let (xs, us) = (t.x().as_slice(), t.u().as_slice());
+                let (x, u) = (&xs[k * p..(k + 1) * p], &us[k * q..(k + 1) * q]);
+                one_step_residual(model, k, (x, u, &xs[(k + 1) * p..(k + 2) * p]), &mut e);
+                v[..p].copy_from_slice(x);
+                v[p..].copy_from_slice(u);
                 for j in 0..p {
                     for i in 0..p {
                         scatter[i + j * p] += e[i] * e[j];
