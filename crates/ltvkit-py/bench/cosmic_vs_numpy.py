@@ -110,7 +110,7 @@ def main():
     x, u = ltv_data(np.random.default_rng(0), n, count, 2, 1)
     print(f"COSMIC, N = {n}, L = {count}, p = 2, q = 1, lambda = {lam}; {os.cpu_count()} cores")
 
-    fit, fastest, median = timed(lambda: ltvkit.cosmic(x, u, lambda_=lam), 10)
+    fit, fastest, median = timed(lambda: ltvkit.cosmic(x, u, lambda_=lam), 30)
     print(f"  ltvkit.cosmic (numpy in, model out)  fastest {fastest * 1e3:8.2f} ms   median {median * 1e3:8.2f} ms")
     for label, check in [("numpy, per-step loop as sid's port", True), ("  the same without condition checks", False)]:
         (a, b), np_fastest, _ = timed(lambda: numpy_cosmic(x, u, lam, check), 2)

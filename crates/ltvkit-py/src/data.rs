@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyList, PyTuple};
 use rayon::prelude::*;
 
+use ltvkit::data::{DatasetView, Samples};
 use ltvkit::Dataset;
 use ltvkit_cli::io;
 
@@ -198,6 +199,42 @@ pub fn data_arg(
     }
 }
 
+/// Runs `work` on the data argument as a borrowed [`DatasetView`]: a `Dataset`'s own storage,
+/// or the numpy buffers of `x` and `u` in place (no copy), with the GIL released. Their
+/// values are left to `work` to check as it reads them ([`DatasetView::shapes_only`]).
+pub fn with_view<T: Send>(
+    x: &Bound<'_, PyAny>,
+    u: Option<&Bound<'_, PyAny>>,
+    dt: Option<f64>,
+    work: impl FnOnce(&DatasetView) -> PyResult<T> + Send,
+) -> PyResult<T> {
+    let py = x.py();
+    if let Ok(data) = x.cast::<PyDataset>() {
+        if u.is_some_and(|u| !u.is_none()) {
+            return Err(raise(
+                "u: give either a Dataset or the arrays x and u, not both",
+            ));
+        }
+        let data = dataset_as_is(data, dt, "x")?;
+        return compute(py, || work(&data.view()));
+    }
+    let Some(u) = u.filter(|u| !u.is_none()) else {
+        return Err(raise("u: missing (the inputs of the trajectories in x)"));
+    };
+    let (xs, us) = arrays(x, u)?;
+    let (xs, us) = (xs.blocks(), us.blocks());
+    let parts: Vec<_> = xs
+        .iter()
+        .zip(&us)
+        .map(|(x, u)| (x.samples(), u.samples()))
+        .collect();
+    let dt = dt.unwrap_or(1.0);
+    compute(py, || {
+        let view = DatasetView::shapes_only(parts, dt).or_raise_in("data (x, u)")?;
+        work(&view)
+    })
+}
+
 /// A `Dataset` argument's data; a `dt` beside it is refused rather than ignored.
 fn dataset_as_is(
     data: &Bound<'_, PyDataset>,
@@ -253,20 +290,8 @@ fn dataset(
     dt: f64,
     t0: f64,
 ) -> PyResult<Dataset> {
-    let xs = Trajectories::read(
-        x,
-        "x",
-        "(L, N+1, p), (N+1, p) or a list of (N_l+1, p) arrays",
-    )?;
-    let us = Trajectories::read(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
+    let (xs, us) = arrays(x, u)?;
     let (xs, us) = (xs.blocks(), us.blocks());
-    if xs.len() != us.len() {
-        return Err(raise(format!(
-            "x, u: x holds {} trajectories but u holds {}",
-            xs.len(),
-            us.len()
-        )));
-    }
     let flags = match free {
         Some(f) if !f.is_none() => {
             let flags: Vec<bool> = f
@@ -295,6 +320,26 @@ fn dataset(
     .or_raise_in("data (x, u)")
 }
 
+/// The arrays of `x` and `u`, holding as many trajectories.
+fn arrays<'py>(
+    x: &Bound<'py, PyAny>,
+    u: &Bound<'py, PyAny>,
+) -> PyResult<(Trajectories<'py>, Trajectories<'py>)> {
+    let xs = Trajectories::read(
+        x,
+        "x",
+        "(L, N+1, p), (N+1, p) or a list of (N_l+1, p) arrays",
+    )?;
+    let us = Trajectories::read(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
+    let (nx, nu) = (xs.count(), us.count());
+    if nx != nu {
+        return Err(raise(format!(
+            "x, u: x holds {nx} trajectories but u holds {nu}"
+        )));
+    }
+    Ok((xs, us))
+}
+
 /// One trajectory's values in an array read from Python: `steps` rows of `n`, time first.
 struct Block<'a> {
     values: &'a [f64],
@@ -305,6 +350,14 @@ struct Block<'a> {
 impl Block<'_> {
     fn matrix(&self) -> DMatrix<f64> {
         matrix_from_rows(self.values, self.steps, self.n)
+    }
+
+    fn samples(&self) -> Samples<'_> {
+        Samples {
+            values: self.values,
+            samples: self.steps,
+            width: self.n,
+        }
     }
 }
 
@@ -363,6 +416,15 @@ impl<'py> Trajectories<'py> {
                 "{name}: expected {layout}, got shape {}",
                 array.shape_text()
             ))),
+        }
+    }
+
+    /// The number of trajectories.
+    fn count(&self) -> usize {
+        if self.stacked {
+            self.arrays[0].shape[0]
+        } else {
+            self.arrays.len()
         }
     }
 

@@ -5,10 +5,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use serde_json::Value;
 
-use ltvkit::data::Dataset;
-use ltvkit::identify::{AnyMethod, DataShape, FitSummary, Registry};
+use ltvkit::identify::cosmic::{Cosmic, CosmicParams};
+use ltvkit::identify::{
+    params_from_json, AnyMethod, DataShape, FitSummary, Method, Params, Registry,
+};
 
-use crate::data::{data_arg, split_arg};
+use crate::data::{data_arg, split_arg, with_view};
 use crate::error::{raise, OrRaise};
 use crate::json::{settings, to_json, to_python};
 use crate::model::PyModel;
@@ -131,10 +133,32 @@ pub fn fit(
     let registry = Registry::builtin();
     let entry = registry.get(method).or_raise()?;
     let params = settings(params)?;
+    if method == Cosmic::NAME && free.is_none_or(|f| f.is_none()) {
+        return cosmic_in_place(py, entry, &params, x, u, dt);
+    }
     let data = data_arg(x, u, free, dt)?;
-    fits_in_memory(entry, &params, None, &data)?;
+    fits_in_memory(entry, &params, None, DataShape::of(&data))?;
     let summary = compute(py, || entry.fit(&params, &data)).or_raise()?;
     PyFit::new(py, method, summary)
+}
+
+/// COSMIC on the numpy buffers in place (or a `Dataset`'s storage), without the copy into a
+/// dataset: the fit of `entry.fit`, bitwise.
+fn cosmic_in_place(
+    py: Python<'_>,
+    entry: &dyn AnyMethod,
+    settings: &Value,
+    x: &Bound<'_, PyAny>,
+    u: Option<&Bound<'_, PyAny>>,
+    dt: Option<f64>,
+) -> PyResult<PyFit> {
+    let params: CosmicParams = params_from_json::<Cosmic>(settings).or_raise()?;
+    let cosmic = params.check().or_raise()?;
+    let fit = with_view(x, u, dt, |data| {
+        fits_in_memory(entry, settings, None, DataShape::of_view(data))?;
+        cosmic.fit_view(data).or_raise()
+    })?;
+    PyFit::new(py, Cosmic::NAME, FitSummary::of::<Cosmic>(&params, fit))
 }
 
 /// Refuses a fit or tuning run whose estimated working memory exceeds the limit
@@ -143,12 +167,10 @@ fn fits_in_memory(
     entry: &dyn AnyMethod,
     params: &Value,
     grid: Option<&Value>,
-    data: &Dataset,
+    shape: DataShape,
 ) -> PyResult<()> {
-    let need = entry
-        .working_bytes(params, grid, DataShape::of(data))
-        .or_raise()?;
-    let what = format!("{} on {} steps", entry.name(), data.horizon());
+    let need = entry.working_bytes(params, grid, shape).or_raise()?;
+    let what = format!("{} on {} steps", entry.name(), shape.horizon);
     ltvkit_cli::limits::check(&what, need).map_err(|e| raise(e.to_string()))
 }
 
@@ -174,7 +196,7 @@ pub fn tune(
     };
     let train = split_arg(train, "train", dt)?;
     let validation = split_arg(validation, "validation", dt)?;
-    fits_in_memory(entry, &params, Some(&grid), &train)?;
+    fits_in_memory(entry, &params, Some(&grid), DataShape::of(&train))?;
     let tuned = compute(py, || entry.tune(&params, &grid, &train, &validation)).or_raise()?;
     let points = tuned
         .points

@@ -104,6 +104,23 @@ def test_a_single_trajectory_and_a_dataset_give_the_same_fit(rng):
     assert ltvkit.cosmic([x[0]], [u[0]], lambda_=0.1, dt=0.1).model == direct.model
 
 
+@pytest.mark.parametrize("steps", [40, 5000])
+def test_arrays_fitted_in_place_equal_the_dataset_fit(rng, steps):
+    """Arrays are read where they lie (no copy): the fit is bitwise the one of a Dataset, for
+    stacked and ragged data, on the statistics path (short) and the streamed one (long)."""
+    a, b = random_system(rng, steps, 3, 2)
+    x, u = trajectories(rng, a, b, 3)
+    before = x.copy()
+    stacked = ltvkit.cosmic(x, u, lambda_=0.5, dt=0.2)
+    assert stacked.model == ltvkit.cosmic(ltvkit.Dataset(x, u, dt=0.2), lambda_=0.5).model
+    assert stacked.diagnostics == ltvkit.cosmic(ltvkit.Dataset(x, u, dt=0.2), lambda_=0.5).diagnostics
+    xs = [x[0], x[1, : steps // 2 + 1], x[2, : steps - 3]]
+    us = [u[0], u[1, : steps // 2], u[2, : steps - 4]]
+    ragged = ltvkit.cosmic(xs, us, lambda_=0.5)
+    assert ragged.model == ltvkit.cosmic(ltvkit.Dataset(xs, us), lambda_=0.5).model
+    assert np.array_equal(x, before)
+
+
 def test_recovers_a_noise_free_system(rng):
     a, b = random_system(rng, 200, 2, 1)
     x, u = trajectories(rng, a, b, 8)

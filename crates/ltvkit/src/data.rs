@@ -10,6 +10,9 @@ use nalgebra::{DMatrix, DVectorView};
 
 use crate::error::{check_positive, first_non_finite, Error, Result};
 
+mod view;
+pub use view::{DatasetView, Samples, TrajectoryView};
+
 /// One recorded run: `N + 1` state samples and the `N` inputs held between them.
 ///
 /// Invariants (checked by every constructor): `x` is `p x (N+1)` and `u` is `q x N` with
@@ -91,42 +94,86 @@ impl Trajectory {
 
     /// Checks shapes and finiteness; `index` names the trajectory in messages.
     fn validate(&self, index: usize) -> Result<()> {
-        let n = self.u.ncols();
-        if n == 0 {
-            return Err(Error::insufficient(
-                format!(
-                    "trajectory {index} has no steps (at least one input and two states needed)"
-                ),
-                1,
-                0,
-            ));
-        }
-        if self.x.ncols() != n + 1 {
-            return Err(Error::shape(
-                format!("trajectory {index} states"),
-                format!("{} samples (inputs + 1)", n + 1),
-                format!("{} samples", self.x.ncols()),
-            ));
-        }
-        if self.x.nrows() == 0 {
-            return Err(Error::shape(
-                format!("trajectory {index} states"),
-                "at least one state",
-                "0",
-            ));
-        }
-        check_finite(&self.x, index, "x")?;
-        check_finite(&self.u, index, "u")
+        check_run(
+            index,
+            Sizes {
+                states: self.x.nrows(),
+                samples: self.x.ncols(),
+                steps: self.u.ncols(),
+            },
+            self.x.as_slice(),
+            self.u.as_slice(),
+        )
+    }
+
+    /// The run as a [`TrajectoryView`] (no copy).
+    pub fn view(&self) -> TrajectoryView<'_> {
+        TrajectoryView::unchecked(
+            self.x.as_slice(),
+            self.u.as_slice(),
+            self.n_states(),
+            self.len(),
+        )
     }
 }
 
-fn check_finite(m: &DMatrix<f64>, index: usize, name: &str) -> Result<()> {
-    match first_non_finite(m.as_slice()) {
+/// The sizes of a run's samples as stored: `states` x `samples` state values and `steps`
+/// inputs.
+pub(crate) struct Sizes {
+    pub states: usize,
+    pub samples: usize,
+    pub steps: usize,
+}
+
+/// The checks of a run (its shapes shared with the views): at least one step,
+/// one more state sample than inputs, at least one state, every value finite. `x` and `u`
+/// hold the samples column by column.
+pub(crate) fn check_run(index: usize, sizes: Sizes, x: &[f64], u: &[f64]) -> Result<()> {
+    check_shapes(index, &sizes)?;
+    check_finite(x, sizes.states, index, "x")?;
+    check_finite(u, u.len() / sizes.steps, index, "u")
+}
+
+/// The shape checks of [`check_run`].
+pub(crate) fn check_shapes(index: usize, sizes: &Sizes) -> Result<()> {
+    let &Sizes {
+        states,
+        samples,
+        steps,
+    } = sizes;
+    if steps == 0 {
+        return Err(Error::insufficient(
+            format!("trajectory {index} has no steps (at least one input and two states needed)"),
+            1,
+            0,
+        ));
+    }
+    if samples != steps + 1 {
+        return Err(Error::shape(
+            format!("trajectory {index} states"),
+            format!("{} samples (inputs + 1)", steps + 1),
+            format!("{samples} samples"),
+        ));
+    }
+    if states == 0 {
+        return Err(Error::shape(
+            format!("trajectory {index} states"),
+            "at least one state",
+            "0",
+        ));
+    }
+    Ok(())
+}
+
+/// `values` hold `rows` per sample; the first non-finite one is named by trajectory, step and
+/// entry.
+pub(crate) fn check_finite(values: &[f64], rows: usize, index: usize, name: &str) -> Result<()> {
+    match first_non_finite(values) {
         Some(at) => Err(Error::NonFinite {
             what: format!(
                 "trajectory {index}, step {}, {name}{}",
-                at / m.nrows(),
-                at % m.nrows() + 1
+                at / rows,
+                at % rows + 1
             ),
         }),
         None => Ok(()),
@@ -224,6 +271,14 @@ impl Dataset {
     /// The trajectories, at least one.
     pub fn trajectories(&self) -> &[Trajectory] {
         &self.trajectories
+    }
+
+    /// The runs and sample time as a [`DatasetView`] (no copy).
+    pub fn view(&self) -> DatasetView<'_> {
+        DatasetView::unchecked(
+            self.trajectories.iter().map(Trajectory::view).collect(),
+            self.dt,
+        )
     }
 
     /// The trajectories, moved out (e.g. to rebuild the dataset with some of them changed).

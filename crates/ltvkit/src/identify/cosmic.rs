@@ -34,7 +34,7 @@ use nalgebra::{DMatrix, DMatrixView, SymmetricEigen};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Dataset, Trajectory};
+use crate::data::{Dataset, DatasetView, Trajectory, TrajectoryView};
 use crate::error::{check_positive, Error, Result};
 use crate::identify::{DataShape, Fit, Method, Params};
 use crate::linalg::block_tridiag::{
@@ -182,11 +182,13 @@ impl CosmicStats {
 
     /// Statistics of every trajectory of the dataset.
     pub fn from_dataset(data: &Dataset) -> Result<Self> {
-        if data.trajectories().is_empty() {
-            return Err(Error::insufficient("dataset has no trajectories", 1, 0));
-        }
+        CosmicStats::from_view(&data.view())
+    }
+
+    /// Statistics of every run of borrowed data.
+    pub fn from_view(data: &DatasetView) -> Result<Self> {
         let mut stats = CosmicStats::new(data.n_states(), data.n_inputs());
-        stats.accumulate_chunk(data.trajectories())?;
+        stats.accumulate_views(data.trajectories())?;
         Ok(stats)
     }
 
@@ -211,27 +213,40 @@ impl CosmicStats {
     /// Adds a chunk of trajectories (parallel over steps; the result does not depend on the
     /// thread count: every step sums its trajectories in the given order).
     pub fn accumulate_chunk(&mut self, trajectories: &[Trajectory]) -> Result<()> {
+        let views: Vec<_> = trajectories.iter().map(Trajectory::view).collect();
+        self.accumulate_views(&views)
+    }
+
+    /// [`CosmicStats::accumulate_chunk`] of borrowed runs. Their values are checked finite as
+    /// they are summed (a view may not have been scanned): on a non-finite value, or sums
+    /// beyond the float range, the error names it and these statistics are not usable.
+    fn accumulate_views(&mut self, trajectories: &[TrajectoryView]) -> Result<()> {
         if self.p == 0 {
             return Err(Error::shape("COSMIC statistics states", "at least 1", 0));
         }
         for (l, t) in trajectories.iter().enumerate() {
             self.check_trajectory(l, t)?;
         }
-        let longest = trajectories.iter().map(Trajectory::len).max().unwrap_or(0);
+        let longest = trajectories
+            .iter()
+            .map(TrajectoryView::len)
+            .max()
+            .unwrap_or(0);
         check_size(longest.max(self.horizon), self.p, self.q)?;
         let filled = self.horizon;
         self.grow(longest);
         let (p, d) = (self.p, self.d());
-        self.gram
+        let finite = self
+            .gram
             .par_chunks_mut(STEP_CHUNK * d * d)
             .zip(self.cross.par_chunks_mut(STEP_CHUNK * d * p))
             .zip(self.target_sq.par_chunks_mut(STEP_CHUNK))
             .zip(self.count.par_chunks_mut(STEP_CHUNK))
             .enumerate()
-            .for_each(|(chunk, (((gram, cross), target_sq), count))| {
+            .map(|(chunk, (((gram, cross), target_sq), count))| {
                 let first = chunk * STEP_CHUNK;
                 if first >= longest {
-                    return;
+                    return true;
                 }
                 let steps = count.len().min(longest - first);
                 let block = StepBlock {
@@ -243,10 +258,14 @@ impl CosmicStats {
                     target_sq,
                     count,
                 };
-                with_states_inputs!(p, d - p, |pn, qn| block.accumulate((pn, qn), trajectories));
-            });
+                with_states_inputs!(p, d - p, |pn, qn| block.accumulate((pn, qn), trajectories))
+            })
+            .reduce(|| true, |a, b| a && b);
         self.trajectories += trajectories.len();
         self.pooled = Derived::default();
+        if !finite {
+            return Err(non_finite(trajectories));
+        }
         Ok(())
     }
 
@@ -527,7 +546,7 @@ impl CosmicStats {
         Ok(())
     }
 
-    fn check_trajectory(&self, index: usize, t: &Trajectory) -> Result<()> {
+    fn check_trajectory(&self, index: usize, t: &TrajectoryView) -> Result<()> {
         if t.n_states() != self.p || t.n_inputs() != self.q {
             return Err(Error::shape(
                 format!("trajectory {index} (states, inputs) for COSMIC statistics"),
@@ -535,7 +554,7 @@ impl CosmicStats {
                 format!("({}, {})", t.n_states(), t.n_inputs()),
             ));
         }
-        // Shapes and finiteness are invariants of `Trajectory`.
+        // Shapes and finiteness are invariants of `TrajectoryView`.
         Ok(())
     }
 
@@ -708,6 +727,26 @@ impl Cosmic {
 }
 
 impl Cosmic {
+    /// The fit of borrowed data ([`Method::fit`] is this on [`Dataset::view`]): long horizons
+    /// (whose solve runs its two halves on two threads) do not store the statistics: each tile
+    /// of steps is accumulated just before the solve eliminates it; where that solve fails or
+    /// the span check does not pass, the statistics path decides (and names the rank). Shorter
+    /// horizons take the statistics path, whose accumulation is parallel over chunks of steps.
+    /// Bitwise the fit of [`CosmicStats::solve`].
+    pub fn fit_view(&self, data: &DatasetView) -> Result<Fit<CosmicDiagnostics>> {
+        let lambda = &self.params.lambda;
+        check_size(data.horizon(), data.n_states(), data.n_inputs())?;
+        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
+            fit_streamed(data, lambda, false)?
+        } else {
+            None
+        };
+        match streamed {
+            Some(streamed) => Ok(streamed.fit),
+            None => CosmicStats::from_view(data)?.into_fit(lambda, data.dt()),
+        }
+    }
+
     /// The fit and its posterior uncertainty ([`CosmicUncertainty`]) with the noise covariance
     /// `noise`: the model is bitwise the one [`Method::fit`] gives, and the uncertainty reuses
     /// its factorization.
@@ -722,7 +761,7 @@ impl Cosmic {
             uncertainty::check_known(sigma, data.n_states())?;
         }
         let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
-            fit_streamed(data, lambda, true)?
+            fit_streamed(&data.view(), lambda, true)?
         } else {
             None
         };
@@ -787,23 +826,9 @@ impl Method for Cosmic {
         &self.params
     }
 
-    /// Bitwise the fit of [`CosmicStats::solve`]. Long horizons (whose solve runs its two
-    /// halves on two threads) do not store the statistics: each tile of steps is accumulated
-    /// just before the solve eliminates it; where that solve fails or the span check does not
-    /// pass, the statistics path decides (and names the rank). Shorter horizons take the
-    /// statistics path, whose accumulation is parallel over chunks of steps.
+    /// [`Cosmic::fit_view`] of the dataset.
     fn fit(&self, data: &Dataset) -> Result<Fit<CosmicDiagnostics>> {
-        let lambda = &self.params.lambda;
-        check_size(data.horizon(), data.n_states(), data.n_inputs())?;
-        let streamed = if data.horizon() >= PARALLEL_MIN_BLOCKS {
-            fit_streamed(data, lambda, false)?
-        } else {
-            None
-        };
-        match streamed {
-            Some(streamed) => Ok(streamed.fit),
-            None => CosmicStats::from_dataset(data)?.into_fit(lambda, data.dt()),
-        }
+        self.fit_view(&data.view())
     }
 
     /// The per-step statistics, the block-tridiagonal factor and the model: about three
@@ -863,7 +888,11 @@ impl Method for Cosmic {
 /// `Σ_l ‖x_l(k+1)‖²` for the cost. `None` when the solve fails or the pooled Gram matrix
 /// (summed along the way) does not have full rank. The pivots are kept when `keep_pivots`
 /// (for the uncertainty), else freed before the model is built.
-fn fit_streamed(data: &Dataset, lambda: &Lambda, keep_pivots: bool) -> Result<Option<Streamed>> {
+fn fit_streamed(
+    data: &DatasetView,
+    lambda: &Lambda,
+    keep_pivots: bool,
+) -> Result<Option<Streamed>> {
     // A dataset has p >= 1 and N >= 1 (its invariants).
     let (p, q, n) = (data.n_states(), data.n_inputs(), data.horizon());
     let d = p + q;
@@ -888,6 +917,9 @@ fn fit_streamed(data: &Dataset, lambda: &Lambda, keep_pivots: bool) -> Result<Op
     let Ok((sums, energy)) = solved else {
         return Ok(None);
     };
+    if sums.iter().any(|sum| sum.non_finite) {
+        return Err(non_finite(data.trajectories()));
+    }
     let mut pooled = vec![0.0; d * d];
     let mut target_sq = vec![0.0; n];
     for sum in &sums {
@@ -928,7 +960,7 @@ struct Streamed {
 struct StatsTiles<'a> {
     p: usize,
     q: usize,
-    trajectories: &'a [Trajectory],
+    trajectories: &'a [TrajectoryView<'a>],
 }
 
 /// What [`StatsTiles`] keeps per half of the solve: the pooled Gram matrix, each tile's
@@ -936,6 +968,8 @@ struct StatsTiles<'a> {
 /// solve does not need.
 #[derive(Default)]
 struct TileSums {
+    /// Some sum of the tiles came out non-finite.
+    non_finite: bool,
     pooled_gram: Vec<f64>,
     targets: Vec<(usize, Vec<f64>)>,
     target_sq: Vec<f64>,
@@ -959,8 +993,9 @@ impl LaplacianTiles for StatsTiles<'_> {
             target_sq: &mut sums.target_sq[..steps],
             count: &mut sums.count[..steps],
         };
-        with_states_inputs!(p, d - p, |pn, qn| block
+        let finite = with_states_inputs!(p, d - p, |pn, qn| block
             .accumulate((pn, qn), self.trajectories));
+        sums.non_finite |= !finite;
         sums.targets.push((first, sums.target_sq[..steps].to_vec()));
         sums.pooled_gram.resize(d * d, 0.0);
         for block in gram.chunks_exact(d * d) {
@@ -989,12 +1024,15 @@ impl StepBlock<'_> {
     /// group of [`GROUP`] trajectories streams through once, and each step's block is summed
     /// over the group in registers (one load and store of the block per group, not per sample).
     /// Each step still sums its trajectories in their given order. The dimensions are
-    /// compile-time constants for the common sizes, so the rank-1 updates unroll.
-    fn accumulate(self, sizes: impl StepSums, trajectories: &[Trajectory]) {
+    /// compile-time constants for the common sizes, so the rank-1 updates unroll. Returns
+    /// whether the sums are finite (checked on the diagonal of each `S_k` and on `Σ ‖x'‖²`,
+    /// which are non-finite when any value summed is).
+    fn accumulate(self, sizes: impl StepSums, trajectories: &[TrajectoryView]) -> bool {
         let (p, q) = (sizes.states(), sizes.inputs());
         let d = p + q;
         let (dd, dp) = (d * d, d * p);
         let tile = (TILE_VALUES / (dd + dp)).max(4);
+        let mut finite = true;
         for tile_start in (0..self.steps).step_by(tile) {
             let tile_end = (tile_start + tile).min(self.steps);
             // Fresh zero pages are first written, not read: a read maps the shared zero page,
@@ -1006,7 +1044,7 @@ impl StepBlock<'_> {
             self.target_sq[fresh.clone()].fill(0.0);
             self.count[fresh].fill(0);
             for group in trajectories.chunks(GROUP) {
-                let longest = group.iter().map(Trajectory::len).max().unwrap_or(0);
+                let longest = group.iter().map(TrajectoryView::len).max().unwrap_or(0);
                 let covered = longest.saturating_sub(self.first).min(tile_end);
                 for i in tile_start..covered {
                     sizes.add_step(
@@ -1019,7 +1057,15 @@ impl StepBlock<'_> {
                     );
                 }
             }
+            let tile_steps = tile_start..tile_end;
+            finite &= self.target_sq[tile_steps.clone()]
+                .iter()
+                .all(|v| v.is_finite());
+            finite &= tile_steps
+                .flat_map(|i| (0..d).map(move |j| i * dd + j * (d + 1)))
+                .all(|e| self.gram[e].is_finite());
         }
+        finite
     }
 }
 
@@ -1113,6 +1159,19 @@ macro_rules! with_states_inputs {
     }};
 }
 use with_states_inputs;
+
+/// The error of statistics that came out non-finite: the first non-finite value of the runs,
+/// else sums of squares beyond the float range.
+fn non_finite(runs: &[TrajectoryView]) -> Error {
+    let first = runs
+        .iter()
+        .enumerate()
+        .find_map(|(l, run)| run.check_values(l).err());
+    first.unwrap_or_else(|| Error::NonFinite {
+        what: "COSMIC statistics: sums of squares beyond the float range (rescale the data)"
+            .to_string(),
+    })
+}
 
 /// Rank of a pooled Gram matrix `g`: the eigenvalues of `g` equilibrated to unit diagonal above
 /// [`SPAN_RTOL`] times the largest.

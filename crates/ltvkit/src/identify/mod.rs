@@ -14,7 +14,7 @@
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::data::Dataset;
+use crate::data::{Dataset, DatasetView};
 use crate::error::Result;
 use crate::model::LtvModel;
 
@@ -31,7 +31,7 @@ pub use cosmic::{
     CosmicUncertainty, CovarianceMode, LCurve, Lambda, Noise,
 };
 pub use lti::{Lti, LtiDiagnostics, LtiGrid, LtiParams};
-pub use registry::{AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};
+pub use registry::{params_from_json, AnyMethod, FitSummary, Registry, TuneSummary, TunedPoint};
 pub use tv::{DifferenceOrder, RefitParams, Tv, TvDiagnostics, TvGrid, TvParams, TvStatus};
 pub use tvera::{RealizationSummary, Tvera, TveraGrid, TveraParams};
 pub use tvokid::{Tvokid, TvokidGrid, TvokidParams};
@@ -114,6 +114,10 @@ pub struct DataShape {
 
 impl DataShape {
     pub fn of(data: &Dataset) -> Self {
+        DataShape::of_view(&data.view())
+    }
+
+    pub fn of_view(data: &DatasetView) -> Self {
         DataShape {
             n_states: data.n_states(),
             n_inputs: data.n_inputs(),

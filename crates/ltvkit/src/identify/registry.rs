@@ -91,6 +91,12 @@ fn from_json<T: DeserializeOwned>(value: &Value, what: &str) -> Result<T> {
     })
 }
 
+/// A method's hyperparameters from JSON, with the registry's errors (for callers that fit `M`
+/// directly, e.g. on a [`DatasetView`](crate::data::DatasetView)).
+pub fn params_from_json<M: Method>(value: &Value) -> Result<M::Params> {
+    from_json(value, "hyperparameters")
+}
+
 fn to_json(value: &impl serde::Serialize) -> Value {
     serde_json::to_value(value).unwrap_or(Value::Null)
 }

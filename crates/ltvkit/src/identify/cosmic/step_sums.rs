@@ -5,7 +5,7 @@
 //! give bitwise the same sums; the compile-time form keeps the block in registers (fixed-size
 //! arrays, column by column) and loads and stores it once per group.
 
-use crate::data::Trajectory;
+use crate::data::TrajectoryView;
 use crate::linalg::small::Const;
 
 /// The sizes `(p, q)` of a statistics block, known at run time or at compile time.
@@ -18,7 +18,7 @@ pub(super) trait StepSums: Copy {
     /// (`Σ ‖x'‖²`) and `count`.
     fn add_step(
         self,
-        group: &[Trajectory],
+        group: &[TrajectoryView],
         k: usize,
         gram: &mut [f64],
         cross: &mut [f64],
@@ -38,7 +38,7 @@ impl StepSums for (usize, usize) {
 
     fn add_step(
         self,
-        group: &[Trajectory],
+        group: &[TrajectoryView],
         k: usize,
         gram: &mut [f64],
         cross: &mut [f64],
@@ -48,7 +48,7 @@ impl StepSums for (usize, usize) {
         let (p, q) = self;
         let d = p + q;
         for t in group.iter().filter(|t| k < t.len()) {
-            let (x, u) = (t.x().as_slice(), t.u().as_slice());
+            let (x, u) = (t.states(), t.inputs());
             let v = |i: usize| {
                 if i < p {
                     x[k * p + i]
@@ -86,7 +86,7 @@ impl<const P: usize, const Q: usize> StepSums for (Const<P>, Const<Q>) {
     #[inline(always)]
     fn add_step(
         self,
-        group: &[Trajectory],
+        group: &[TrajectoryView],
         k: usize,
         gram: &mut [f64],
         cross: &mut [f64],
@@ -107,7 +107,7 @@ impl<const P: usize, const Q: usize> StepSums for (Const<P>, Const<Q>) {
 /// `Θ_k[i, j]`, `c_u[j][i]` is `Θ_k[P + i, j]`), stored back mirrored.
 #[inline(always)]
 fn add_step_fixed<const P: usize, const Q: usize>(
-    group: &[Trajectory],
+    group: &[TrajectoryView],
     k: usize,
     gram: &mut [f64],
     cross: &mut [f64],
@@ -193,11 +193,11 @@ fn add_step_fixed<const P: usize, const Q: usize>(
 /// slice.
 #[inline(always)]
 fn sample<const P: usize, const Q: usize>(
-    t: &Trajectory,
+    t: &TrajectoryView,
     k: usize,
 ) -> ([f64; P], [f64; P], [f64; Q]) {
-    let xs = &t.x().as_slice()[k * P..(k + 2) * P];
-    let us = &t.u().as_slice()[k * Q..(k + 1) * Q];
+    let xs = &t.states()[k * P..(k + 2) * P];
+    let us = &t.inputs()[k * Q..(k + 1) * Q];
     (
         std::array::from_fn(|i| xs[i]),
         std::array::from_fn(|i| xs[P + i]),
@@ -215,13 +215,13 @@ mod sse2 {
     };
 
     use super::sample;
-    use crate::data::Trajectory;
+    use crate::data::TrajectoryView;
 
     /// Column-major `d = 3` blocks: `gram` rows (0, 1) of columns 0..3 and `S_22`, `cross`
     /// rows (0, 1) of both columns and row 2 (`u y0`, `u y1`).
     #[inline(always)]
     pub(super) fn add_step_2_1(
-        group: &[Trajectory],
+        group: &[TrajectoryView],
         k: usize,
         gram: &mut [f64],
         cross: &mut [f64],
@@ -283,6 +283,7 @@ mod sse2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Trajectory;
     use nalgebra::DMatrix;
     use proptest::prelude::*;
 
@@ -304,11 +305,12 @@ mod tests {
     /// Every step of every block form: runtime sizes, compile-time sizes and (on x86-64) the
     /// SSE2 kernel of the paper's size give bitwise the same sums, on top of existing sums.
     fn all_forms_agree<const P: usize, const Q: usize>(lengths: &[usize], seed: u64) {
-        let group: Vec<Trajectory> = lengths
+        let runs: Vec<Trajectory> = lengths
             .iter()
             .enumerate()
             .map(|(l, &n)| trajectory(P, Q, n, seed + l as u64))
             .collect();
+        let group: Vec<TrajectoryView> = runs.iter().map(Trajectory::view).collect();
         let d = P + Q;
         let longest = lengths.iter().copied().max().unwrap_or(0);
         for k in 0..longest {
