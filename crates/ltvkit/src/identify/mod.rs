@@ -19,6 +19,7 @@ use crate::error::Result;
 use crate::model::LtvModel;
 
 pub mod cosmic;
+pub mod cosmic_io;
 pub mod lti;
 pub mod markov;
 mod registry;

@@ -1,0 +1,356 @@
+//! Output-COSMIC: COSMIC from partial observations `y(k) = H x(k)` with a known `H`
+//! (`ny x n`, `ny < n` allowed). It minimizes, over the states of every trajectory and the
+//! dynamics,
+//!
+//! `J = Σ_l Σ_k ‖y_l(k) - H x_l(k)‖²_{R⁻¹} + Σ_l Σ_k ‖x_l(k+1) - A(k) x_l(k) - B(k) u_l(k)‖²
+//!      + Σ_k λ_k ‖C(k+1) - C(k)‖²_F`
+//!
+//! When `H` has full column rank the states are the weighted least-squares `x̂ = (HᵀR⁻¹H)⁻¹
+//! HᵀR⁻¹ y` and one COSMIC fit on them is the answer. Otherwise it alternates a state step
+//! (an RTS smoother per trajectory, [`smoother`]) and a COSMIC step on the estimated states,
+//! from a constant model realized from the input-output frequency response
+//! ([`lti_init`]), until `J` changes by less than the tolerance (relative to `max(J, 1)`) or
+//! the iteration cap is reached; `J` is reported at every iteration. These are the sid
+//! toolbox's definitions (`ltv_disc_io`), so results compare one to one.
+
+use nalgebra::DMatrix;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::data::{Dataset, DatasetView, TrajectoryView};
+use crate::error::{Error, Result};
+use crate::identify::cosmic::{Cosmic, CosmicParams, Lambda};
+use crate::identify::Params;
+use crate::model::LtvModel;
+
+mod lti_init;
+mod smoother;
+
+use smoother::{smooth, Observation, SmootherWorkspace};
+
+/// The defaults of the alternation: the relative change of J that ends it, and its cap.
+pub const DEFAULT_TOLERANCE: f64 = 1e-6;
+pub const DEFAULT_MAX_ITERATIONS: usize = 50;
+
+/// The settings of an Output-COSMIC fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CosmicIoParams {
+    /// The observation matrix H (`ny x n`): its columns set the number of states.
+    pub h: DMatrix<f64>,
+    /// COSMIC's smoothness weight.
+    pub lambda: Lambda,
+    /// The measurement noise covariance R (`ny x ny`, symmetric positive definite); `None`
+    /// is the identity.
+    pub noise: Option<DMatrix<f64>>,
+    /// The alternation stops when `|J_t - J_{t-1}| / max(|J_{t-1}|, 1)` falls below this.
+    pub tolerance: f64,
+    pub max_iterations: usize,
+}
+
+impl CosmicIoParams {
+    /// The settings with the default tolerance and cap and `R = I`.
+    pub fn new(h: DMatrix<f64>, lambda: impl Into<Lambda>) -> Self {
+        CosmicIoParams {
+            h,
+            lambda: lambda.into(),
+            noise: None,
+            tolerance: DEFAULT_TOLERANCE,
+            max_iterations: DEFAULT_MAX_ITERATIONS,
+        }
+    }
+
+    /// Validates every setting that does not depend on the data.
+    pub fn check(&self) -> Result<CosmicIo> {
+        let (ny, n) = self.h.shape();
+        if ny == 0 || n == 0 {
+            return Err(Error::shape("H", "at least 1 x 1", format!("{ny} x {n}")));
+        }
+        if self.h.iter().any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { what: "H".into() });
+        }
+        self.lambda.validate()?;
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(Error::param(
+                "tolerance",
+                format!("must be finite and > 0, got {}", self.tolerance),
+            ));
+        }
+        if self.max_iterations == 0 {
+            return Err(Error::param("max_iterations", "must be at least 1"));
+        }
+        let noise = self
+            .noise
+            .clone()
+            .unwrap_or_else(|| DMatrix::identity(ny, ny));
+        if noise.shape() != (ny, ny) {
+            return Err(Error::shape(
+                "noise covariance R",
+                format!("{ny} x {ny} (H has {ny} rows)"),
+                format!("{} x {}", noise.nrows(), noise.ncols()),
+            ));
+        }
+        if noise.iter().any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "noise covariance R".into(),
+            });
+        }
+        if (&noise - noise.transpose()).amax() > 1e-12 * noise.amax() {
+            return Err(Error::param("noise covariance R", "must be symmetric"));
+        }
+        let precision =
+            noise
+                .cholesky()
+                .map(|c| c.inverse())
+                .ok_or_else(|| Error::NotPositiveDefinite {
+                    what: "noise covariance R".into(),
+                    block: 0,
+                })?;
+        let cosmic = CosmicParams {
+            lambda: self.lambda.clone(),
+        }
+        .check()?;
+        Ok(CosmicIo {
+            params: self.clone(),
+            precision,
+            cosmic,
+        })
+    }
+}
+
+/// Output-COSMIC with checked settings.
+#[derive(Debug, Clone)]
+pub struct CosmicIo {
+    params: CosmicIoParams,
+    /// R⁻¹.
+    precision: DMatrix<f64>,
+    cosmic: Cosmic,
+}
+
+/// How an Output-COSMIC fit ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CosmicIoStatus {
+    /// H has full column rank: the states are the outputs' weighted least squares and one
+    /// COSMIC fit is the answer (no iterations).
+    StatesRecovered,
+    /// The relative change of J fell below the tolerance.
+    Converged,
+    /// The iteration cap was reached first: the result is the last iterate.
+    IterationCap,
+}
+
+/// An Output-COSMIC fit: the model, the estimated states, J at every iteration and how it
+/// ended.
+#[derive(Debug, Clone)]
+pub struct CosmicIoFit {
+    pub model: LtvModel,
+    /// Per trajectory, the estimated states, `n x (N_l + 1)` (column `k` is `x̂(k)`).
+    pub states: Vec<DMatrix<f64>>,
+    /// J after each iteration (one value when the states are recovered directly).
+    pub cost: Vec<f64>,
+    pub iterations: usize,
+    pub status: CosmicIoStatus,
+    /// False when the initial realization could not be expressed in H's basis (a near-singular
+    /// basis change) and started from its own basis instead.
+    pub initialized_in_h_basis: bool,
+}
+
+impl CosmicIo {
+    pub fn params(&self) -> &CosmicIoParams {
+        &self.params
+    }
+
+    /// Fits `data`, whose "states" are the measured outputs y (`ny` per sample, H's rows).
+    pub fn fit(&self, data: &Dataset) -> Result<CosmicIoFit> {
+        let h = &self.params.h;
+        let (ny, n) = h.shape();
+        if data.n_states() != ny {
+            return Err(Error::shape(
+                "H",
+                format!(
+                    "{} rows (the outputs y have {} entries)",
+                    data.n_states(),
+                    data.n_states()
+                ),
+                format!("{ny} x {n}"),
+            ));
+        }
+        let obs = Observation {
+            gram: (h.transpose() * &self.precision * h).as_slice().to_vec(),
+            weight: (h.transpose() * &self.precision).as_slice().to_vec(),
+            n,
+            ny,
+        };
+        if full_column_rank(h) {
+            return self.recovered(data, &obs);
+        }
+        let start = lti_init::lti_initialization(data, h)?;
+        let (initialized_in_h_basis, start_model) = (start.in_h_basis, start);
+        let horizon = data.horizon();
+        let mut model = LtvModel::time_invariant(start_model.a, start_model.b, horizon, data.dt())?;
+        let mut states: Vec<Vec<f64>> = data
+            .trajectories()
+            .iter()
+            .map(|t| vec![0.0; (t.len() + 1) * n])
+            .collect();
+        let mut cost = Vec::new();
+        let mut status = CosmicIoStatus::IterationCap;
+        for iteration in 0..self.params.max_iterations {
+            smooth_all(&model, &obs, data, &mut states)?;
+            model = self.cosmic_step(data, &states, n, iteration)?;
+            let j = self.cost(data, &model, &states, &obs)?;
+            let previous = cost.last().copied();
+            cost.push(j);
+            if let Some(previous) = previous {
+                let change = (j - previous).abs() / f64::max(previous.abs(), 1.0);
+                if change < self.params.tolerance {
+                    status = CosmicIoStatus::Converged;
+                    break;
+                }
+            }
+        }
+        Ok(CosmicIoFit {
+            model,
+            states: matrices(states, n),
+            iterations: cost.len(),
+            cost,
+            status,
+            initialized_in_h_basis,
+        })
+    }
+
+    /// The full-column-rank path: `x̂ = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ y`, then one COSMIC fit.
+    fn recovered(&self, data: &Dataset, obs: &Observation) -> Result<CosmicIoFit> {
+        let (n, ny) = (obs.n, obs.ny);
+        let gram = DMatrix::from_column_slice(n, n, &obs.gram);
+        let weight = DMatrix::from_column_slice(n, ny, &obs.weight);
+        let factor = gram.cholesky().ok_or_else(|| Error::NotPositiveDefinite {
+            what: "HᵀR⁻¹H".into(),
+            block: 0,
+        })?;
+        let states: Vec<Vec<f64>> = data
+            .trajectories()
+            .iter()
+            .map(|t| factor.solve(&(&weight * t.x())).as_slice().to_vec())
+            .collect();
+        let model = self.cosmic_step(data, &states, n, 0)?;
+        let cost = vec![self.cost(data, &model, &states, obs)?];
+        Ok(CosmicIoFit {
+            model,
+            states: matrices(states, n),
+            iterations: 0,
+            cost,
+            status: CosmicIoStatus::StatesRecovered,
+            initialized_in_h_basis: true,
+        })
+    }
+
+    /// COSMIC on the estimated states (borrowed in place) and the data's inputs.
+    fn cosmic_step(
+        &self,
+        data: &Dataset,
+        states: &[Vec<f64>],
+        n: usize,
+        iteration: usize,
+    ) -> Result<LtvModel> {
+        if let Some(l) = states.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+            return Err(Error::Numerical(format!(
+                "Output-COSMIC diverged at iteration {}: the estimated states of trajectory {l} \
+                 are not finite",
+                iteration + 1
+            )));
+        }
+        let runs = data
+            .trajectories()
+            .iter()
+            .zip(states)
+            .map(|(t, x)| TrajectoryView::unchecked(x, t.u().as_slice(), n, t.len()))
+            .collect();
+        let view = DatasetView::unchecked(runs, data.dt());
+        Ok(self.cosmic.fit_view(&view)?.model)
+    }
+
+    /// J at the states and model.
+    fn cost(
+        &self,
+        data: &Dataset,
+        model: &LtvModel,
+        states: &[Vec<f64>],
+        obs: &Observation,
+    ) -> Result<f64> {
+        let (n, h) = (obs.n, &self.params.h);
+        let fidelity: f64 = data
+            .trajectories()
+            .par_iter()
+            .zip(states)
+            .map(|(t, x)| {
+                let x = DMatrix::from_column_slice(n, t.len() + 1, x);
+                let observed = t.x() - h * &x;
+                let weighted = &self.precision * &observed;
+                let observation = observed.dot(&weighted);
+                let mut dynamics = 0.0;
+                for k in 0..t.len() {
+                    let residual =
+                        x.column(k + 1) - model.a(k) * x.column(k) - model.b(k) * t.input(k);
+                    dynamics += residual.norm_squared();
+                }
+                observation + dynamics
+            })
+            .collect::<Vec<_>>()
+            .iter()
+            .sum();
+        let weights = self.params.lambda.weights(model.horizon())?;
+        let smoothness: f64 = weights
+            .iter()
+            .zip(model.variation())
+            .map(|(w, v)| w * v * v)
+            .sum();
+        let j = fidelity + smoothness;
+        if !j.is_finite() {
+            return Err(Error::Numerical(
+                "Output-COSMIC diverged: its cost is not finite".into(),
+            ));
+        }
+        Ok(j)
+    }
+}
+
+/// The state step on every trajectory (in parallel; each trajectory is independent).
+fn smooth_all(
+    model: &LtvModel,
+    obs: &Observation,
+    data: &Dataset,
+    states: &mut [Vec<f64>],
+) -> Result<()> {
+    let done: Vec<Result<()>> = data
+        .trajectories()
+        .par_iter()
+        .zip(states.par_iter_mut())
+        .enumerate()
+        .map_init(SmootherWorkspace::default, |ws, (l, (t, x))| {
+            smooth(model, obs, (t.x().as_slice(), t.u().as_slice()), l, x, ws)
+        })
+        .collect();
+    done.into_iter().collect()
+}
+
+/// Numerical full column rank, as numpy's `matrix_rank` decides it.
+fn full_column_rank(h: &DMatrix<f64>) -> bool {
+    let (rows, cols) = h.shape();
+    if rows < cols {
+        return false;
+    }
+    let sigma = h.clone().svd(false, false).singular_values;
+    let tol = sigma.max() * rows.max(cols) as f64 * f64::EPSILON;
+    sigma.iter().filter(|&&s| s > tol).count() == cols
+}
+
+fn matrices(states: Vec<Vec<f64>>, n: usize) -> Vec<DMatrix<f64>> {
+    states
+        .into_iter()
+        .map(|x| {
+            let samples = x.len() / n;
+            DMatrix::from_vec(n, samples, x)
+        })
+        .collect()
+}
