@@ -8,7 +8,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use commands::{baseline, config, convert, identify, paper, predict, simulate, track, validate};
+use commands::{
+    baseline, config, convert, cosmic_io, identify, paper, predict, simulate, track, validate,
+};
 
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
@@ -28,6 +30,8 @@ enum Command {
     Simulate(simulate::Args),
     /// Fit one model from a dataset (cosmic, tv, tvera, tvokid, lti).
     Identify(identify::Args),
+    /// Output-COSMIC: an LTV model from partial observations y = H x with a known H.
+    CosmicIo(cosmic_io::Args),
     /// Build a plant-derived model: the linearization (L-LTV) or the nominal time-invariant model.
     Baseline(baseline::Args),
     /// Open-loop trajectory prediction loss of a model on a dataset.
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Command::Config(args) => config::run(args),
         Command::Simulate(args) => simulate::run(args),
         Command::Identify(args) => identify::run(args),
+        Command::CosmicIo(args) => cosmic_io::run(args),
         Command::Baseline(args) => baseline::run(args),
         Command::Predict(args) => predict::run(args),
         Command::Validate(args) => validate::run(args),

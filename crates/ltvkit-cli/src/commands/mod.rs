@@ -3,6 +3,7 @@
 pub mod baseline;
 pub mod config;
 pub mod convert;
+pub mod cosmic_io;
 pub mod identify;
 pub mod paper;
 pub mod predict;

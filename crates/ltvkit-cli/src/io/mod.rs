@@ -76,6 +76,18 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     }
 }
 
+/// Reads a dataset of measured outputs (`.npz` with `y` in place of `x`), as Output-COSMIC
+/// takes them.
+pub fn read_outputs(path: &Path) -> CliResult<Dataset> {
+    match Format::of(path)? {
+        Format::Npz => npz::read_outputs(path),
+        Format::Csv => Err(CliError::new(format!(
+            "{}: output data (y) are read from .npz files (arrays y, u, dt)",
+            path.display()
+        ))),
+    }
+}
+
 /// Writes a dataset (`.npz` or `.csv`), atomically.
 pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
     match Format::of(path)? {

@@ -338,28 +338,41 @@ const MODEL_ARRAYS: &str = "a model with a (N, p, p), b (N, p, q) and dt";
 
 /// Reads a dataset archive; every problem is reported with the file, array and index.
 pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
+    read_samples(path, "x", DATASET_ARRAYS)
+}
+
+/// Reads a dataset of measured outputs: `y` (L, N+1, ny) in place of the states, `u`, `dt`
+/// (as Output-COSMIC takes them; the dataset's "states" are the outputs).
+pub fn read_outputs(path: &Path) -> CliResult<Dataset> {
+    read_samples(path, "y", OUTPUT_ARRAYS)
+}
+
+const OUTPUT_ARRAYS: &str = "outputs y (L, N+1, ny), inputs u (L, N, q) and dt";
+
+/// A dataset whose sampled array (`x` or `y`) is `key`; `expected` describes the file.
+fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
     let mut ar = Archive::open(path)?;
-    if !ar.has("x") && ar.has("a") && ar.has("b") {
+    if !ar.has(key) && ar.has("a") && ar.has("b") {
         return Err(CliError::new(format!(
-            "{}: missing array `x` ({}): this looks like a model file, expected {DATASET_ARRAYS}",
+            "{}: missing array `{key}` ({}): this looks like a model file, expected {expected}",
             ar.file,
             ar.found()
         )));
     }
-    let x = ar.require_f64("x", DATASET_ARRAYS)?;
-    let u = ar.require_f64("u", DATASET_ARRAYS)?;
-    let dt = ar.scalar("dt", DATASET_ARRAYS, true)?.unwrap_or_default();
-    let t0 = ar.scalar("t0", DATASET_ARRAYS, false)?.unwrap_or(0.0);
+    let x = ar.require_f64(key, expected)?;
+    let u = ar.require_f64("u", expected)?;
+    let dt = ar.scalar("dt", expected, true)?.unwrap_or_default();
+    let t0 = ar.scalar("t0", expected, false)?.unwrap_or(0.0);
     let file = ar.file.clone();
     let [l, n1, p] = x.shape[..] else {
         return Err(CliError::new(format!(
-            "{file}: array `x` has shape {}, expected 3 dimensions (L, N+1, p)",
+            "{file}: array `{key}` has shape {}, expected 3 dimensions (L, N+1, p)",
             shape_text(&x.shape)
         )));
     };
     if l == 0 || n1 < 2 || p == 0 {
         return Err(CliError::new(format!(
-            "{file}: array `x` has shape {}, expected (L, N+1, p) with L >= 1, N >= 1, p >= 1",
+            "{file}: array `{key}` has shape {}, expected (L, N+1, p) with L >= 1, N >= 1, p >= 1",
             shape_text(&x.shape)
         )));
     }
@@ -372,7 +385,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     };
     if lu != l || nu != n {
         return Err(CliError::new(format!(
-            "{file}: array `u` has shape {} but `x` has shape {}: expected ({l}, {n}, q)",
+            "{file}: array `u` has shape {} but `{key}` has shape {}: expected ({l}, {n}, q)",
             shape_text(&u.shape),
             shape_text(&x.shape)
         )));
