@@ -221,7 +221,7 @@ pub fn with_view<T: Send>(
     let Some(u) = u.filter(|u| !u.is_none()) else {
         return Err(raise("u: missing (the inputs of the trajectories in x)"));
     };
-    let (xs, us) = arrays(x, u)?;
+    let (xs, us) = arrays(x, u, "x")?;
     let (xs, us) = (xs.blocks(), us.blocks());
     let parts: Vec<_> = xs
         .iter()
@@ -290,7 +290,7 @@ fn dataset(
     dt: f64,
     t0: f64,
 ) -> PyResult<Dataset> {
-    let (xs, us) = arrays(x, u)?;
+    let (xs, us) = arrays(x, u, "x")?;
     let (xs, us) = (xs.blocks(), us.blocks());
     let flags = match free {
         Some(f) if !f.is_none() => {
@@ -321,23 +321,41 @@ fn dataset(
 }
 
 /// The arrays of `x` and `u`, holding as many trajectories.
+/// `name` is the sampled argument's name (`x`, or `y` for outputs).
 fn arrays<'py>(
     x: &Bound<'py, PyAny>,
     u: &Bound<'py, PyAny>,
+    name: &str,
 ) -> PyResult<(Trajectories<'py>, Trajectories<'py>)> {
     let xs = Trajectories::read(
         x,
-        "x",
+        name,
         "(L, N+1, p), (N+1, p) or a list of (N_l+1, p) arrays",
     )?;
     let us = Trajectories::read(u, "u", "(L, N, q), (N, q) or a list of (N_l, q) arrays")?;
     let (nx, nu) = (xs.count(), us.count());
     if nx != nu {
         return Err(raise(format!(
-            "x, u: x holds {nx} trajectories but u holds {nu}"
+            "{name}, u: {name} holds {nx} trajectories but u holds {nu}"
         )));
     }
     Ok((xs, us))
+}
+
+/// Measured outputs `y` and inputs `u` as a dataset whose "states" are the outputs (what
+/// Output-COSMIC takes); errors name `y` and `u`.
+pub fn outputs(y: &Bound<'_, PyAny>, u: &Bound<'_, PyAny>, dt: f64) -> PyResult<Dataset> {
+    let (ys, us) = arrays(y, u, "y")?;
+    let (ys, us) = (ys.blocks(), us.blocks());
+    compute(y.py(), || {
+        let parts: Vec<_> = ys
+            .par_iter()
+            .zip(&us)
+            .map(|(y, u)| (y.matrix(), u.matrix(), false))
+            .collect();
+        Dataset::from_parts(parts, dt, 0.0)
+    })
+    .or_raise_in("data (y, u)")
 }
 
 /// One trajectory's values in an array read from Python: `steps` rows of `n`, time first.

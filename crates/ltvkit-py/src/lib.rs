@@ -5,6 +5,7 @@
 //! library's errors into `LtvkitError`. No numerical code lives here.
 
 mod arrays;
+mod cosmic_io;
 mod data;
 mod error;
 mod fit;
@@ -36,12 +37,14 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<lqr::PyLqr>()?;
     m.add_class::<stats::PyCosmicStats>()?;
     m.add_class::<uncertainty::PyUncertainty>()?;
+    m.add_class::<cosmic_io::PyCosmicIoFit>()?;
     m.add_function(wrap_pyfunction!(data::load_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::dataset_from_parts, m)?)?;
     m.add_function(wrap_pyfunction!(model::load_model, m)?)?;
     m.add_function(wrap_pyfunction!(fit::fit, m)?)?;
     m.add_function(wrap_pyfunction!(uncertainty::cosmic_uncertainty, m)?)?;
     m.add_function(wrap_pyfunction!(l_curve::cosmic_l_curve, m)?)?;
+    m.add_function(wrap_pyfunction!(cosmic_io::cosmic_io, m)?)?;
     m.add_function(wrap_pyfunction!(fit::tune, m)?)?;
     m.add_function(wrap_pyfunction!(fit::methods, m)?)?;
     m.add_function(wrap_pyfunction!(fit::default_params, m)?)?;

@@ -45,7 +45,7 @@ fn reference_data() -> (Dataset, DMatrix<f64>) {
 }
 
 /// The published case (partial H, 2 of 3 states observed): A, B and J at every iteration
-/// within its tolerances (1e-2 relative; measured 6e-6 for A, 2e-5 for B, 1e-4 for J).
+/// within its tolerances (1e-2 relative; measured 6e-6 for A, 2e-5 for B, 1.1e-4 for J).
 #[test]
 fn reproduces_the_published_reference() {
     let r = reference();

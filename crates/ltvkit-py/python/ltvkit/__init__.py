@@ -23,6 +23,7 @@ from typing import Any, Optional
 
 from . import _native
 from ._native import (
+    CosmicIoFit,
     CosmicStats,
     CosmicUncertainty,
     Dataset,
@@ -38,6 +39,7 @@ from ._native import (
 from . import paper, sid
 
 __all__ = [
+    "CosmicIoFit",
     "CosmicStats",
     "CosmicUncertainty",
     "Dataset",
@@ -47,6 +49,7 @@ __all__ = [
     "Model",
     "Tuned",
     "cosmic",
+    "cosmic_io",
     "default_grid",
     "default_params",
     "load_dataset",
@@ -118,6 +121,57 @@ def cosmic(
             x, u, dt=dt, lambda_=lambda_, noise_cov=noise_cov, covariance_mode=covariance_mode
         )
     return _native.fit("cosmic", x, u, dt=dt, lambda_=lambda_)
+
+
+def cosmic_io(
+    y: Any,
+    u: Any,
+    h: Any,
+    *,
+    lambda_: Any = None,
+    noise_cov: Any = None,
+    tolerance: Optional[float] = None,
+    max_iterations: Optional[int] = None,
+    dt: float = 1.0,
+) -> CosmicIoFit:
+    """Output-COSMIC: an LTV model from partial observations ``y(k) = h x(k)`` with a known h.
+
+    Minimizes ``J = sum ||y - h x||^2_{R^-1} + sum ||x(k+1) - A(k) x(k) - B(k) u(k)||^2
+    + sum_k lambda_k ||C(k+1) - C(k)||_F^2`` over the states and the dynamics. When h has full
+    column rank the states are the weighted least squares of y and one COSMIC fit follows;
+    otherwise a constant model realized from the input-output frequency response starts an
+    alternation of an RTS smoother (states) and COSMIC (dynamics) until J settles.
+
+    Parameters
+    ----------
+    y : array_like or list of array_like
+        Outputs, ``(L, N+1, ny)``, ``(N+1, ny)`` or a list of ``(N_l+1, ny)`` arrays.
+    u : array_like or list of array_like
+        Inputs, ``(L, N, q)``, ``(N, q)`` or a list of ``(N_l, q)`` arrays.
+    h : array_like, shape (ny, n)
+        The observation matrix; its columns set the number of states n.
+    lambda_ : float or array_like, optional
+        Smoothness weight (as in :func:`cosmic`). Default 0.1.
+    noise_cov : float, array_like or None
+        The measurement noise covariance R: a scalar (times the identity), the ``ny``
+        variances or a ``(ny, ny)`` matrix. Default: the identity.
+    tolerance : float, optional
+        The alternation stops when J changes by less than this relative to ``max(J, 1)``
+        (default 1e-6).
+    max_iterations : int, optional
+        Cap on the alternation (default 50); ``status`` says whether it was reached.
+    dt : float, default 1.0
+        Sample time.
+
+    Returns
+    -------
+    CosmicIoFit
+        The model, the estimated states, J per iteration and the status.
+    """
+    return _native.cosmic_io(
+        y, u, h, lambda_=lambda_, noise_cov=noise_cov, tolerance=tolerance,
+        max_iterations=max_iterations, dt=dt,
+    )
 
 
 def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: Optional[float] = None, **settings: Any) -> Fit:

@@ -185,9 +185,8 @@ impl CosmicIo {
             return self.recovered(data, &obs);
         }
         let start = lti_init::lti_initialization(data, h)?;
-        let (initialized_in_h_basis, start_model) = (start.in_h_basis, start);
-        let horizon = data.horizon();
-        let mut model = LtvModel::time_invariant(start_model.a, start_model.b, horizon, data.dt())?;
+        let initialized_in_h_basis = start.in_h_basis;
+        let mut model = LtvModel::time_invariant(start.a, start.b, data.horizon(), data.dt())?;
         let mut states: Vec<Vec<f64>> = data
             .trajectories()
             .iter()
