@@ -32,19 +32,24 @@ fn outputs(n: usize, runs: usize) -> (Vec<f64>, Vec<f64>) {
     (y, u)
 }
 
+/// Writes [`outputs`] as an archive whose sampled array is named `key`.
+fn write_outputs(path: &std::path::Path, key: &str, n: usize, runs: usize, dt: f64) {
+    let (y, u) = outputs(n, runs);
+    let (runs, n) = (runs as u64, n as u64);
+    write_npz(
+        path,
+        &[
+            (key, Arr::F64(vec![runs, n + 1, 1], y)),
+            ("u", Arr::F64(vec![runs, n, 1], u)),
+            ("dt", Arr::F64(vec![], vec![dt])),
+        ],
+    );
+}
+
 #[test]
 fn the_model_file_is_the_librarys_fit() {
     let dir = tempfile::tempdir().unwrap();
-    let (n, runs) = (300, 4);
-    let (y, u) = outputs(n, runs);
-    write_npz(
-        &dir.path().join("y.npz"),
-        &[
-            ("y", Arr::F64(vec![runs as u64, n as u64 + 1, 1], y.clone())),
-            ("u", Arr::F64(vec![runs as u64, n as u64, 1], u.clone())),
-            ("dt", Arr::F64(vec![], vec![0.1])),
-        ],
-    );
+    write_outputs(&dir.path().join("y.npz"), "y", 300, 4, 0.1);
     let out = ok(&ltvkit(
         dir.path(),
         &[
@@ -103,23 +108,8 @@ fn the_model_file_is_the_librarys_fit() {
 #[test]
 fn bad_input_is_named_and_keeps_the_output() {
     let dir = tempfile::tempdir().unwrap();
-    let (y, u) = outputs(40, 1);
-    write_npz(
-        &dir.path().join("y.npz"),
-        &[
-            ("y", Arr::F64(vec![1, 41, 1], y.clone())),
-            ("u", Arr::F64(vec![1, 40, 1], u.clone())),
-            ("dt", Arr::F64(vec![], vec![1.0])),
-        ],
-    );
-    write_npz(
-        &dir.path().join("x.npz"),
-        &[
-            ("x", Arr::F64(vec![1, 41, 1], y)),
-            ("u", Arr::F64(vec![1, 40, 1], u)),
-            ("dt", Arr::F64(vec![], vec![1.0])),
-        ],
-    );
+    write_outputs(&dir.path().join("y.npz"), "y", 40, 1, 1.0);
+    write_outputs(&dir.path().join("x.npz"), "x", 40, 1, 1.0);
     let base = ["cosmic-io", "--data", "y.npz"];
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (vec!["--h", "1,0;0"], vec!["--h", "row 1"]),

@@ -121,6 +121,15 @@ fn ltv_runs(n: usize, count: usize, seed: u64) -> Dataset {
     Dataset::from_parts(parts, 0.1, 0.0).unwrap()
 }
 
+/// The outputs `y = H x` of the runs, with their inputs.
+fn observed(truth: &Dataset, h: &DMatrix<f64>) -> Dataset {
+    let parts = truth
+        .trajectories()
+        .iter()
+        .map(|t| (h * t.x(), t.u().clone(), false));
+    Dataset::from_parts(parts, truth.dt(), 0.0).unwrap()
+}
+
 /// With H = I the states are the data and the model is COSMIC's, bitwise.
 #[test]
 fn identity_h_is_cosmic() {
@@ -145,12 +154,7 @@ fn full_rank_h_recovers_the_states() {
     let truth = ltv_runs(200, 3, 2);
     let h = DMatrix::from_row_slice(3, 2, &[1.0, 0.0, 0.5, 1.0, -0.2, 2.0]);
     let noise = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.0, 0.3, 1.0, 0.1, 0.0, 0.1, 0.5]);
-    let parts: Vec<_> = truth
-        .trajectories()
-        .iter()
-        .map(|t| (&h * t.x(), t.u().clone(), false))
-        .collect();
-    let outputs = Dataset::from_parts(parts, 0.1, 0.0).unwrap();
+    let outputs = observed(&truth, &h);
     let params = CosmicIoParams {
         noise: Some(noise.clone()),
         ..CosmicIoParams::new(h.clone(), 0.3)
@@ -178,12 +182,7 @@ fn full_rank_h_recovers_the_states() {
 fn partial_observation_fits_and_reports_its_status() {
     let truth = ltv_runs(400, 6, 3);
     let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
-    let parts: Vec<_> = truth
-        .trajectories()
-        .iter()
-        .map(|t| (&h * t.x(), t.u().clone(), false))
-        .collect();
-    let outputs = Dataset::from_parts(parts, 0.1, 0.0).unwrap();
+    let outputs = observed(&truth, &h);
     let fit = CosmicIoParams::new(h.clone(), 1.0)
         .check()
         .unwrap()

@@ -392,32 +392,17 @@ mod tests {
         assert!((&t * &t_inv - DMatrix::identity(2, 2)).norm() < 1e-12);
     }
 
-    /// Reflected and clamped eigenvalues, computed independently from the result.
+    /// A matrix with eigenvalues 2.5, 0.5 and -0.9995 comes out with 0.4 (reflected), 0.5
+    /// (kept) and -0.999 (clamped), the eigenvectors kept; a stable one is left as it is.
     #[test]
     fn stabilization_moves_only_the_eigenvalues_outside() {
-        let a = DMatrix::from_row_slice(3, 3, &[1.5, 0.2, 0.0, 0.0, 0.5, 0.3, 0.1, 0.0, -0.2]);
-        let mut before: Vec<C64> = a.complex_eigenvalues().iter().copied().collect();
-        let after = stabilized(a).unwrap();
-        let mut got: Vec<C64> = after.complex_eigenvalues().iter().copied().collect();
-        let moved = |l: C64| {
-            let l = if l.norm() > 1.0 {
-                C64::new(1.0, 0.0) / l.conj()
-            } else {
-                l
-            };
-            if l.norm() > MAX_RADIUS {
-                l * (MAX_RADIUS / l.norm())
-            } else {
-                l
-            }
+        let v = DMatrix::from_row_slice(3, 3, &[1.0, 0.3, -0.2, 0.1, 1.0, 0.4, 0.5, -0.3, 1.0]);
+        let v_inv = v.clone().try_inverse().unwrap();
+        let with = |d: [f64; 3]| {
+            &v * DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(&d)) * &v_inv
         };
-        before.iter_mut().for_each(|l| *l = moved(*l));
-        let key = |l: &C64| (l.re * 1e9).round() as i64;
-        before.sort_by_key(key);
-        got.sort_by_key(key);
-        for (w, g) in before.iter().zip(&got) {
-            assert!((w - g).norm() < 1e-10, "{w} vs {g}");
-        }
+        let after = stabilized(with([2.5, 0.5, -0.9995])).unwrap();
+        assert!((&after - with([0.4, 0.5, -0.999])).amax() < 1e-12);
         let stable = DMatrix::from_row_slice(2, 2, &[0.5, 0.1, 0.0, 0.3]);
         assert_eq!(stabilized(stable.clone()).unwrap(), stable);
     }
