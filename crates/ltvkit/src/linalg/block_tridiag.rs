@@ -731,6 +731,10 @@ impl BlockTridiagWorkspace {
 /// Rauch–Tung–Striebel smoother, O(n d³), each half on its own thread for long horizons. Each
 /// block is exactly symmetric.
 ///
+/// Returns `tr((L ⊗ I) M⁻¹)` for the weights' path Laplacian `L`, `Σ_edges w (tr Σ_kk + tr Σ_jj
+/// - 2 tr Σ_kj)` with the off-diagonal blocks `Σ_kj = w T_k⁻¹ Σ_jj` the recursion passes
+/// through: so `tr(blockdiag(D_k) M⁻¹) = n d - ` this, with no other pass over the blocks.
+///
 /// # Panics
 /// When `pivots` holds fewer than `n` blocks or `out.len()` is not `n * d * d`.
 pub(crate) fn inverse_diagonal(
@@ -739,7 +743,7 @@ pub(crate) fn inverse_diagonal(
     pivots: &[f64],
     weights: &[f64],
     out: &mut [f64],
-) {
+) -> f64 {
     let dd = d * d;
     assert!(pivots.len() >= n * dd, "pivots of the factorization");
     assert_eq!(out.len(), n * dd, "inverse diagonal length");
@@ -750,13 +754,14 @@ pub(crate) fn inverse_diagonal(
     let (out_above, out_mid, out_below) = split_blocks(out, n, dd);
     out_mid.copy_from_slice(inv_mid);
     let sigma_mid = &*out_mid;
-    with_dim!(d, |dim| {
+    let (from_above, from_below) = with_dim!(d, |dim| {
         both(
             n >= PARALLEL_MIN_BLOCKS,
             || covariance_half(dim, above, inv_above, out_above, sigma_mid),
             || covariance_half(dim, below, inv_below, out_below, sigma_mid),
         )
     });
+    from_above + from_below
 }
 
 /// Walks one half outward from the middle block: `step(k, block, next)` gets local block `k`
@@ -781,17 +786,19 @@ fn outward(
 }
 
 /// [`inverse_diagonal`] of one half, outward from the middle block's `sigma_mid`:
-/// `Σ_kk = T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹)`.
+/// `Σ_kk = T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹)`; returns the half's edges' part of `tr((L ⊗ I) M⁻¹)`.
 fn covariance_half<N: Dim>(
     dim: N,
     half: Half,
     inverses: &[f64],
     out: &mut [f64],
     sigma_mid: &[f64],
-) {
+) -> f64 {
     let (d, dd) = (dim.get(), dim.get() * dim.get());
     let mut block = dim.block();
     let scratch = &mut block.as_mut()[..dd];
+    let trace = |m: &[f64]| (0..d).map(|i| m[i + i * d]).sum::<f64>();
+    let mut laplacian = 0.0;
     outward(half, out, dd, sigma_mid, |k, sigma, next| {
         let t_inv = &inverses[k * dd..(k + 1) * dd];
         let c = half.coupling[k];
@@ -805,7 +812,10 @@ fn covariance_half<N: Dim>(
                 sigma[col + row * d] = mean;
             }
         }
+        // tr Σ_kj = c tr(T⁻¹ Σ_jj) = c tr(scratch).
+        laplacian += c * (trace(sigma) + trace(next) - 2.0 * c * trace(scratch));
     });
+    laplacian
 }
 
 /// Back substitution of one half, outward from the solved middle block `x_mid`:

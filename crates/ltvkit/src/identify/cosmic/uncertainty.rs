@@ -18,7 +18,7 @@
 //! one: sid builds `P(k)` with the weights `λ` where its own solve (with data scaled by
 //! `1/sqrt(N)`) puts `N λ`, so its `P(k)` for `λ` is this module's for `λ / N`.
 
-use nalgebra::{DMatrix, DMatrixView};
+use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::linalg::block_tridiag::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
 use crate::linalg::small::Const;
-use crate::model::{transpose_blocks, LtvModel};
+use crate::model::LtvModel;
 use crate::residuals::one_step_residual;
 
 /// The structure imposed on an estimated noise covariance.
@@ -80,14 +80,16 @@ impl Default for Noise {
 pub struct CosmicUncertainty {
     p: usize,
     q: usize,
-    /// `P(k)`, `d x d` column-major, step after step.
-    row_covariance: Vec<f64>,
+    /// The diagonal blocks of the normal matrix's inverse, `d x d` column-major, step after
+    /// step: `P(k)` is `scale` times block `k` (the standard deviations and `P(k)` are derived
+    /// when asked for, not stored).
+    inverse_diagonal: Vec<f64>,
+    scale: f64,
     noise_covariance: DMatrix<f64>,
+    /// `sqrt(Σ_bb)`.
+    noise_sd: Vec<f64>,
     noise_estimated: bool,
     degrees_of_freedom: Option<f64>,
-    /// The standard deviations in the model's layout (column-major `p x p` and `p x q`).
-    a_std: Vec<f64>,
-    b_std: Vec<f64>,
 }
 
 impl CosmicUncertainty {
@@ -102,54 +104,34 @@ impl CosmicUncertainty {
     ) -> Result<Self> {
         let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
         let d = p + q;
+        // The diagonal blocks of the normal matrix's inverse, and with them the hat matrix's
+        // trace `Σ_k tr(S_k P(k)) = tr(blockdiag(S_k / N) M⁻¹) = N d - tr((L ⊗ I) M⁻¹)`.
         let mut row_covariance = zeroed(n * d * d);
-        inverse_diagonal(d, n, pivots, weights, &mut row_covariance);
-        // The normal matrix is the Hessian over N.
-        let scale = 1.0 / n as f64;
-        row_covariance.par_iter_mut().for_each(|v| *v *= scale);
+        let laplacian = inverse_diagonal(d, n, pivots, weights, &mut row_covariance);
+        let hat_trace = (n * d) as f64 - laplacian;
         let (noise_covariance, degrees_of_freedom) = match noise {
             Noise::Known(sigma) => (sigma.clone(), None),
             Noise::Estimated(mode) => {
-                let pass = with_states_inputs!(p, q, |pn, qn| residual_pass(
-                    (pn, qn),
-                    data,
-                    model,
-                    &row_covariance
-                ));
-                let dof = degrees_of_freedom(pass.samples, pass.hat_trace, n * d);
-                (structured(pass.scatter / dof, *mode), Some(dof))
+                let scatter =
+                    with_states_inputs!(p, q, |pn, qn| residual_scatter((pn, qn), data, model));
+                let samples = data.trajectories().iter().map(|t| t.len()).sum();
+                let dof = degrees_of_freedom(samples, hat_trace, n * d);
+                (structured(scatter / dof, *mode), Some(dof))
             }
         };
-        let noise_sd: Vec<f64> = (0..p)
+        let noise_sd = (0..p)
             .map(|b| noise_covariance[(b, b)].max(0.0).sqrt())
             .collect();
-        // Column `a` of A(k) (B(k)) is row `a` (`p + a`) of C(k): sd = sd_b(Σ) sd_a(P(k)).
-        let std_of = |rows: std::ops::Range<usize>| {
-            let mut out = zeroed(n * p * rows.len());
-            if !rows.is_empty() {
-                out.par_chunks_mut(p * rows.len())
-                    .zip(row_covariance.par_chunks(d * d))
-                    .for_each(|(block, pk)| {
-                        for (a, r) in rows.clone().enumerate() {
-                            let row_sd = pk[r + r * d].max(0.0).sqrt();
-                            for (b, sd) in noise_sd.iter().enumerate() {
-                                block[b + a * p] = sd * row_sd;
-                            }
-                        }
-                    });
-            }
-            out
-        };
-        let (a_std, b_std) = (std_of(0..p), std_of(p..d));
+        // The normal matrix is the Hessian over N.
         Ok(CosmicUncertainty {
             p,
             q,
-            row_covariance,
+            inverse_diagonal: row_covariance,
+            scale: 1.0 / n as f64,
             noise_covariance,
+            noise_sd,
             noise_estimated: matches!(noise, Noise::Estimated(_)),
             degrees_of_freedom,
-            a_std,
-            b_std,
         })
     }
 
@@ -163,13 +145,26 @@ impl CosmicUncertainty {
 
     /// Number of steps N.
     pub fn horizon(&self) -> usize {
-        self.a_std.len() / (self.p * self.p)
+        let d = self.p + self.q;
+        self.inverse_diagonal.len() / (d * d)
     }
 
     /// `P(k)` (`(p+q) x (p+q)`): `Cov(vec C(k)) = Σ ⊗ P(k)` with `C(k) = [A(k)ᵀ; B(k)ᵀ]`.
-    pub fn row_covariance(&self, k: usize) -> DMatrixView<'_, f64> {
+    pub fn row_covariance(&self, k: usize) -> DMatrix<f64> {
         let d = self.p + self.q;
-        DMatrixView::from_slice(&self.row_covariance[k * d * d..(k + 1) * d * d], d, d)
+        DMatrix::from_column_slice(d, d, self.block(k)) * self.scale
+    }
+
+    fn block(&self, k: usize) -> &[f64] {
+        let dd = (self.p + self.q) * (self.p + self.q);
+        &self.inverse_diagonal[k * dd..(k + 1) * dd]
+    }
+
+    /// `sd = sqrt(Σ_bb) sqrt(P(k)_rr)` for row `r` of `C(k)` (column `r` of `[A(k) B(k)]`).
+    fn sd(&self, k: usize, b: usize, r: usize) -> f64 {
+        let d = self.p + self.q;
+        let p_rr = self.block(k)[r + r * d] * self.scale;
+        self.noise_sd[b] * p_rr.max(0.0).sqrt()
     }
 
     /// The noise covariance `Σ` (`p x p`), given or estimated.
@@ -193,31 +188,47 @@ impl CosmicUncertainty {
     }
 
     /// The standard deviation of every entry of `A(k)`.
-    pub fn a_std(&self, k: usize) -> DMatrixView<'_, f64> {
-        let pp = self.p * self.p;
-        DMatrixView::from_slice(&self.a_std[k * pp..(k + 1) * pp], self.p, self.p)
+    pub fn a_std(&self, k: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(self.p, self.p, |b, a| self.sd(k, b, a))
     }
 
     /// The standard deviation of every entry of `B(k)`.
-    pub fn b_std(&self, k: usize) -> DMatrixView<'_, f64> {
-        let pq = self.p * self.q;
-        DMatrixView::from_slice(&self.b_std[k * pq..(k + 1) * pq], self.p, self.q)
+    pub fn b_std(&self, k: usize) -> DMatrix<f64> {
+        DMatrix::from_fn(self.p, self.q, |b, a| self.sd(k, b, self.p + a))
     }
 
     /// The standard deviations of `A` as an `(N, p, p)` array in C order.
     pub fn a_std_row_major(&self) -> Vec<f64> {
-        transpose_blocks(&self.a_std, self.p, self.p)
+        self.std_row_major(0..self.p)
     }
 
     /// The standard deviations of `B` as an `(N, p, q)` array in C order.
     pub fn b_std_row_major(&self) -> Vec<f64> {
-        transpose_blocks(&self.b_std, self.q, self.p)
+        self.std_row_major(self.p..self.p + self.q)
     }
 
-    /// All `P(k)` as an `(N, p+q, p+q)` array in C order.
+    /// Entry `(k, b, a)` is the sd of row `b` of column `columns[a]` of `[A(k) B(k)]`.
+    fn std_row_major(&self, columns: std::ops::Range<usize>) -> Vec<f64> {
+        let width = columns.len();
+        let mut out = vec![0.0; self.horizon() * self.p * width];
+        if width > 0 {
+            out.par_chunks_mut(self.p * width)
+                .enumerate()
+                .for_each(|(k, block)| {
+                    for (i, v) in block.iter_mut().enumerate() {
+                        *v = self.sd(k, i / width, columns.start + i % width);
+                    }
+                });
+        }
+        out
+    }
+
+    /// All `P(k)` as an `(N, p+q, p+q)` array in C order (each `P(k)` is symmetric).
     pub fn row_covariance_row_major(&self) -> Vec<f64> {
-        let d = self.p + self.q;
-        transpose_blocks(&self.row_covariance, d, d)
+        self.inverse_diagonal
+            .iter()
+            .map(|v| v * self.scale)
+            .collect()
     }
 }
 
@@ -268,57 +279,29 @@ fn degrees_of_freedom(samples: usize, hat_trace: f64, parameters: usize) -> f64 
     }
 }
 
-/// What one pass over the data gives the noise estimate.
-struct ResidualPass {
-    /// `Σ e eᵀ` of the one-step residuals (`p x p`).
-    scatter: DMatrix<f64>,
-    /// `Σ_k Σ_l v_l(k)ᵀ P(k) v_l(k) = Σ_k tr(S_k P(k))`, the hat matrix's trace.
-    hat_trace: f64,
-    samples: usize,
-}
-
-/// The residuals of `model` on `data` and the hat matrix's trace with the row covariances:
-/// in parallel over fixed chunks of steps (each step's `A`, `B`, `P` read once for all
-/// trajectories), then summed in chunk order, so the result does not depend on the thread
-/// count.
-fn residual_pass(
-    sizes: impl ResidualSums,
-    data: &Dataset,
-    model: &LtvModel,
-    row_covariance: &[f64],
-) -> ResidualPass {
+/// `Σ e eᵀ` (`p x p`) of the one-step residuals of `model` on `data`: in parallel over fixed
+/// chunks of steps (each step's `A`, `B` read once for all trajectories), then summed in chunk
+/// order, so the result does not depend on the thread count.
+fn residual_scatter(sizes: impl ResidualSums, data: &Dataset, model: &LtvModel) -> DMatrix<f64> {
     let p = model.n_states();
     let n = model.horizon();
-    let chunks: Vec<(Vec<f64>, f64)> = (0..n.div_ceil(STEP_CHUNK))
+    let chunks: Vec<Vec<f64>> = (0..n.div_ceil(STEP_CHUNK))
         .into_par_iter()
         .map(|chunk| {
             let steps = chunk * STEP_CHUNK..((chunk + 1) * STEP_CHUNK).min(n);
-            sizes.add_steps(steps, data, model, row_covariance)
+            sizes.add_steps(steps, data, model)
         })
         .collect();
-    let mut pass = ResidualPass {
-        scatter: DMatrix::zeros(p, p),
-        hat_trace: 0.0,
-        samples: data.trajectories().iter().map(|t| t.len()).sum(),
-    };
-    for (scatter, hat) in &chunks {
-        pass.scatter += DMatrix::from_column_slice(p, p, scatter);
-        pass.hat_trace += hat;
-    }
-    pass
+    chunks.iter().fold(DMatrix::zeros(p, p), |sum, c| {
+        sum + DMatrix::from_column_slice(p, p, c)
+    })
 }
 
-/// The residual pass over a range of steps, for sizes known at run time or at compile time
-/// (where the sample's vectors are fixed-size arrays that stay in registers): `Σ e eᵀ`
-/// (column-major `p x p`) and `Σ vᵀ P(k) v`.
+/// The residual scatter over a range of steps, for sizes known at run time or at compile time
+/// (where the sample's vectors are fixed-size arrays that stay in registers), column-major.
 trait ResidualSums: Copy + Sync {
-    fn add_steps(
-        self,
-        steps: std::ops::Range<usize>,
-        data: &Dataset,
-        model: &LtvModel,
-        row_covariance: &[f64],
-    ) -> (Vec<f64>, f64);
+    fn add_steps(self, steps: std::ops::Range<usize>, data: &Dataset, model: &LtvModel)
+        -> Vec<f64>;
 }
 
 impl ResidualSums for (usize, usize) {
@@ -327,31 +310,23 @@ impl ResidualSums for (usize, usize) {
         steps: std::ops::Range<usize>,
         data: &Dataset,
         model: &LtvModel,
-        row_covariance: &[f64],
-    ) -> (Vec<f64>, f64) {
+    ) -> Vec<f64> {
         let (p, q) = self;
-        let d = p + q;
-        let (mut scatter, mut hat) = (vec![0.0; p * p], 0.0);
-        let (mut e, mut v) = (vec![0.0; p], vec![0.0; d]);
+        let mut scatter = vec![0.0; p * p];
+        let mut e = vec![0.0; p];
         for k in steps {
-            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
             for t in data.trajectories().iter().filter(|t| k < t.len()) {
                 let (xs, us) = (t.x().as_slice(), t.u().as_slice());
                 let (x, u) = (&xs[k * p..(k + 1) * p], &us[k * q..(k + 1) * q]);
                 one_step_residual(model, k, (x, u, &xs[(k + 1) * p..(k + 2) * p]), &mut e);
-                v[..p].copy_from_slice(x);
-                v[p..].copy_from_slice(u);
                 for j in 0..p {
                     for i in 0..p {
                         scatter[i + j * p] += e[i] * e[j];
                     }
                 }
-                hat += (0..d)
-                    .map(|j| v[j] * (0..d).map(|i| pk[i + j * d] * v[i]).sum::<f64>())
-                    .sum::<f64>();
             }
         }
-        (scatter, hat)
+        scatter
     }
 }
 
@@ -361,30 +336,24 @@ impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
         steps: std::ops::Range<usize>,
         data: &Dataset,
         model: &LtvModel,
-        row_covariance: &[f64],
-    ) -> (Vec<f64>, f64) {
-        let d = P + Q;
+    ) -> Vec<f64> {
         let mut scatter = [[0.0; P]; P];
-        let mut hat = 0.0;
         for k in steps {
             let (a_k, b_k) = (model.a_slice(k), model.b_slice(k));
             let a: [[f64; P]; P] = std::array::from_fn(|j| std::array::from_fn(|i| a_k[i + j * P]));
             let b: [[f64; P]; Q] = std::array::from_fn(|j| std::array::from_fn(|i| b_k[i + j * P]));
-            let pk = &row_covariance[k * d * d..(k + 1) * d * d];
             for t in data.trajectories().iter().filter(|t| k < t.len()) {
                 let xs = &t.x().as_slice()[k * P..(k + 2) * P];
                 let us = &t.u().as_slice()[k * Q..(k + 1) * Q];
-                let x: [f64; P] = std::array::from_fn(|i| xs[i]);
-                let u: [f64; Q] = std::array::from_fn(|i| us[i]);
                 let mut e: [f64; P] = std::array::from_fn(|i| xs[P + i]);
                 for j in 0..P {
                     for i in 0..P {
-                        e[i] -= a[j][i] * x[j];
+                        e[i] -= a[j][i] * xs[j];
                     }
                 }
                 for j in 0..Q {
                     for i in 0..P {
-                        e[i] -= b[j][i] * u[j];
+                        e[i] -= b[j][i] * us[j];
                     }
                 }
                 for j in 0..P {
@@ -392,19 +361,9 @@ impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
                         scatter[j][i] += e[i] * e[j];
                     }
                 }
-                let v = |i: usize| if i < P { x[i] } else { u[i - P] };
-                let mut quadratic = 0.0;
-                for j in 0..d {
-                    let mut pv = 0.0;
-                    for i in 0..d {
-                        pv += pk[i + j * d] * v(i);
-                    }
-                    quadratic += v(j) * pv;
-                }
-                hat += quadratic;
             }
         }
-        (scatter.iter().flatten().copied().collect(), hat)
+        scatter.iter().flatten().copied().collect()
     }
 }
 

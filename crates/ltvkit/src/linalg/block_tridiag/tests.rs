@@ -126,11 +126,16 @@ proptest! {
         let mut ws = BlockTridiagWorkspace::default();
         solve((d, n, 1), &flat(&gram), &rhs, 0.3, &w, &mut ws).unwrap();
         let mut diagonal = vec![f64::NAN; n * d * d];
-        inverse_diagonal(d, n, &ws.into_pivots(), &w, &mut diagonal);
+        let laplacian = inverse_diagonal(d, n, &ws.into_pivots(), &w, &mut diagonal);
         let matrix = assemble(&gram, &w, 0.3);
         let sv = matrix.singular_values();
         let tol = 1e-10_f64.max(1e2 * f64::EPSILON * sv.max() / sv.min());
         let inverse = matrix.try_inverse().unwrap();
+        // tr((L ⊗ I) M⁻¹), with L ⊗ I the matrix of zero blocks and the same weights.
+        let zero_blocks = vec![DMatrix::zeros(d, d); n];
+        let dense_laplacian = (assemble(&zero_blocks, &w, 0.3) * &inverse).trace();
+        let err = (laplacian - dense_laplacian).abs() / dense_laplacian.abs().max(1e-300);
+        prop_assert!(err < tol, "tr((L ⊗ I) M⁻¹) {laplacian} vs {dense_laplacian}");
         for k in 0..n {
             let dense = inverse.view((k * d, k * d), (d, d)).clone_owned();
             let block = DMatrix::from_column_slice(d, d, &diagonal[k * d * d..(k + 1) * d * d]);
