@@ -7,7 +7,7 @@ use serde_json::Value;
 
 use ltvkit::identify::cosmic::{Cosmic, CosmicParams};
 use ltvkit::identify::{
-    params_from_json, AnyMethod, DataShape, FitSummary, Method, Params, Registry,
+    params_from_json, AnyMethod, DataShape, FitSummary, Method, Params, Registry, TuneSummary,
 };
 
 use crate::data::{data_arg, split_arg, with_view};
@@ -198,24 +198,30 @@ pub fn tune(
     let validation = split_arg(validation, "validation", dt)?;
     fits_in_memory(entry, &params, Some(&grid), DataShape::of(&train))?;
     let tuned = compute(py, || entry.tune(&params, &grid, &train, &validation)).or_raise()?;
-    let points = tuned
-        .points
-        .iter()
-        .map(|point| {
-            let dict = PyDict::new(py);
-            dict.set_item("params", to_python(py, &point.params)?)?;
-            dict.set_item("description", &point.description)?;
-            dict.set_item("loss", point.loss)?;
-            dict.set_item("error", point.error.as_ref().map(|e| e.to_string()))?;
-            Ok(dict.into_any())
+    PyTuned::new(py, method, tuned)
+}
+
+impl PyTuned {
+    pub fn new(py: Python<'_>, method: &str, tuned: TuneSummary) -> PyResult<Self> {
+        let points = tuned
+            .points
+            .iter()
+            .map(|point| {
+                let dict = PyDict::new(py);
+                dict.set_item("params", to_python(py, &point.params)?)?;
+                dict.set_item("description", &point.description)?;
+                dict.set_item("loss", point.loss)?;
+                dict.set_item("error", point.error.as_ref().map(|e| e.to_string()))?;
+                Ok(dict.into_any())
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(PyTuned {
+            edge: tuned.edge,
+            best: Py::new(py, PyFit::new(py, method, tuned.fit)?)?,
+            best_index: tuned.best,
+            points: pyo3::types::PyList::new(py, points)?.into_any().unbind(),
         })
-        .collect::<PyResult<Vec<_>>>()?;
-    Ok(PyTuned {
-        edge: tuned.edge,
-        best: Py::new(py, PyFit::new(py, method, tuned.fit)?)?,
-        best_index: tuned.best,
-        points: pyo3::types::PyList::new(py, points)?.into_any().unbind(),
-    })
+    }
 }
 
 /// The methods' names.

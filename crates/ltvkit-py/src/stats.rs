@@ -6,11 +6,11 @@ use std::sync::{Mutex, MutexGuard, TryLockError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyTuple};
 
-use ltvkit::identify::{Cosmic, CosmicParams, CosmicStats, FitSummary, Method, Params};
+use ltvkit::identify::{Cosmic, CosmicGrid, CosmicParams, CosmicStats, FitSummary, Method, Params};
 
-use crate::data::data_arg;
+use crate::data::{data_arg, split_arg};
 use crate::error::{raise, OrRaise};
-use crate::fit::PyFit;
+use crate::fit::{PyFit, PyTuned};
 use crate::json::to_json;
 use crate::threads::compute;
 
@@ -129,6 +129,31 @@ impl PyCosmicStats {
         let stats: &CosmicStats = &guard;
         let fit = compute(py, || stats.solve(&method.params().lambda, dt)).or_raise()?;
         PyFit::new(py, "cosmic", FitSummary::of::<Cosmic>(&params, fit))
+    }
+
+    /// λ tuned on these statistics: every λ of ``grid`` (``{"lambda": {"start", "stop",
+    /// "points"}}`` in log10, default COSMIC's grid) solved on them and scored by its
+    /// prediction loss on ``validation`` (an ``(x, u)`` tuple or a ``Dataset``), as
+    /// ``ltvkit.tune("cosmic", ...)`` does on the data.
+    #[pyo3(signature = (validation, *, grid = None, dt = None))]
+    fn tune(
+        &self,
+        py: Python<'_>,
+        validation: &Bound<'_, PyAny>,
+        grid: Option<&Bound<'_, PyAny>>,
+        dt: Option<f64>,
+    ) -> PyResult<PyTuned> {
+        let grid: CosmicGrid = match grid {
+            Some(g) if !g.is_none() => serde_json::from_value(to_json(g, "grid")?)
+                .map_err(|e| raise(format!("grid: {e}")))?,
+            _ => CosmicGrid::default(),
+        };
+        let validation = split_arg(validation, "validation", dt)?;
+        let guard = self.lock()?;
+        let stats: &CosmicStats = &guard;
+        let dt = validation.dt();
+        let tuned = compute(py, || stats.tune(&grid, &validation, dt)).or_raise()?;
+        PyTuned::new(py, "cosmic", tuned)
     }
 
     #[getter]

@@ -178,17 +178,33 @@ pub fn tune<M: Method>(
     train: &Dataset,
     validation: &Dataset,
 ) -> Result<Tuned<M::Params, M::Diagnostics>> {
-    if grid.is_empty() || grid.len() > MAX_GRID_POINTS {
+    check_grid_size(grid.len())?;
+    tune_fits(grid, M::fit_grid(grid, train), validation)
+}
+
+fn check_grid_size(points: usize) -> Result<()> {
+    if points == 0 || points > MAX_GRID_POINTS {
         return Err(Error::param(
             "tuning grid",
-            format!(
-                "has {} points, needs between 1 and the limit of {MAX_GRID_POINTS}",
-                grid.len()
-            ),
+            format!("has {points} points, needs between 1 and the limit of {MAX_GRID_POINTS}"),
         ));
     }
-    let fits = M::fit_grid(grid, train);
-    let points: Vec<GridPoint<M::Params, M::Diagnostics>> = grid
+    Ok(())
+}
+
+/// [`tune`] on fits already made, one per grid point (e.g. every λ solved on one set of
+/// statistics that were reduced from shards): scored on `validation`, the smallest mean loss
+/// chosen.
+pub fn tune_fits<P: Clone + Send + Sync, D: Send>(
+    grid: &[P],
+    fits: Vec<Result<Fit<D>>>,
+    validation: &Dataset,
+) -> Result<Tuned<P, D>> {
+    check_grid_size(grid.len())?;
+    if fits.len() != grid.len() {
+        return Err(Error::shape("tuning fits", grid.len(), fits.len()));
+    }
+    let points: Vec<GridPoint<P, D>> = grid
         .par_iter()
         .zip(fits)
         .map(|(params, fit)| GridPoint {

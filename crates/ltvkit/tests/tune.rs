@@ -269,3 +269,57 @@ fn ltvkit_test_data() -> ltvkit::Dataset {
         .collect();
     ltvkit::Dataset::new(runs, 0.1, 0.0).unwrap()
 }
+
+/// Tuning on statistics (as reduced from shards) chooses what tuning on the data chooses, with
+/// the same losses and bitwise the same model.
+#[test]
+fn cosmic_tuning_on_statistics_is_tuning_on_the_data() {
+    use ltvkit::identify::cosmic::{CosmicGrid, CosmicStats};
+    use ltvkit::identify::{Cosmic, Registry};
+    use ltvkit::tune::LogGrid;
+    let runs = |seed: u64, count: usize| {
+        let parts = (0..count).map(|l| {
+            let u = DMatrix::from_fn(1, 60, |_, k| {
+                ((k * 7 + l * 3 + seed as usize) % 11) as f64 / 5.0 - 1.0
+            });
+            let mut x = DMatrix::zeros(2, 61);
+            x[(0, 0)] = 0.3 * l as f64;
+            for k in 0..60 {
+                let w = 0.2 + 0.002 * k as f64;
+                let (p, v) = (x[(0, k)], x[(1, k)]);
+                x[(0, k + 1)] = p + 0.1 * v;
+                x[(1, k + 1)] = -w * p + 0.95 * v + 0.1 * u[(0, k)];
+            }
+            (x, u, false)
+        });
+        Dataset::from_parts(parts, 0.1, 0.0).unwrap()
+    };
+    let (train, validation) = (runs(1, 6), runs(2, 3));
+    let grid = CosmicGrid {
+        lambda: LogGrid {
+            start: -4.0,
+            stop: 2.0,
+            points: 7,
+        },
+    };
+    let on_stats = CosmicStats::from_dataset(&train)
+        .unwrap()
+        .tune(&grid, &validation, train.dt())
+        .unwrap();
+    let registry = Registry::builtin();
+    let cosmic = registry.get(Cosmic::NAME).unwrap();
+    let on_data = cosmic
+        .tune(
+            &cosmic.default_params(),
+            &serde_json::to_value(&grid).unwrap(),
+            &train,
+            &validation,
+        )
+        .unwrap();
+    assert_eq!(on_stats.best, on_data.best);
+    assert_eq!(on_stats.fit.model, on_data.fit.model);
+    let losses =
+        |t: &ltvkit::identify::TuneSummary| t.points.iter().map(|p| p.loss).collect::<Vec<_>>();
+    assert_eq!(losses(&on_stats), losses(&on_data));
+    assert_eq!(on_stats.edge, on_data.edge);
+}

@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, DatasetView, Trajectory, TrajectoryView};
 use crate::error::{check_positive, Error, Result};
-use crate::identify::{DataShape, Fit, Method, Params};
+use crate::identify::{DataShape, Fit, Method, Params, TuneSummary};
 use crate::linalg::block_tridiag::{
     solve_laplacian, solve_laplacian_in_place, solve_laplacian_tiles, BlockTridiagWorkspace,
     LaplacianSystem, LaplacianTiles,
@@ -44,7 +44,7 @@ use crate::linalg::block_tridiag::{
 use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
 use crate::model::LtvModel;
-use crate::tune::{edge, sci, LogGrid, Sci};
+use crate::tune::{edge, expand, sci, tune_fits, LogGrid, Sci};
 
 mod bytes;
 mod l_curve;
@@ -267,6 +267,16 @@ impl CosmicStats {
             return Err(non_finite(trajectories));
         }
         Ok(())
+    }
+
+    /// Tunes λ over `grid` on these statistics (every λ solved on them, in parallel), each
+    /// model scored by its prediction loss on `validation`: what `tune` does for COSMIC, for
+    /// statistics reduced from shards.
+    pub fn tune(&self, grid: &CosmicGrid, validation: &Dataset, dt: f64) -> Result<TuneSummary> {
+        let points = expand::<Cosmic>(&CosmicParams::default(), grid)?;
+        let lambdas: Vec<Lambda> = points.iter().map(|p| p.lambda.clone()).collect();
+        let tuned = tune_fits(&points, self.sweep(&lambdas, dt), validation)?;
+        Ok(TuneSummary::of::<Cosmic>(tuned, grid))
     }
 
     /// Adds the statistics of another shard (same p, q; horizons may differ).

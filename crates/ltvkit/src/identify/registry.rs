@@ -12,7 +12,7 @@ use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::identify::{cosmic, lti, tv, tvera, tvokid, DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::{expand, tune};
+use crate::tune::{expand, tune, Tuned};
 
 /// A fit as a front end reports it.
 #[derive(Debug, Clone, PartialEq)]
@@ -101,6 +101,29 @@ fn to_json(value: &impl serde::Serialize) -> Value {
     serde_json::to_value(value).unwrap_or(Value::Null)
 }
 
+impl TuneSummary {
+    /// The summary of a tuning run of `M` over `grid`.
+    pub fn of<M: Method>(tuned: Tuned<M::Params, M::Diagnostics>, grid: &M::Grid) -> Self {
+        let points = tuned
+            .points
+            .iter()
+            .map(|point| TunedPoint {
+                params: to_json(&point.params),
+                description: M::describe(&point.params),
+                loss: point.loss(),
+                error: point.outcome.as_ref().err().cloned(),
+            })
+            .collect();
+        let (best, params) = (tuned.best, tuned.params().clone());
+        TuneSummary {
+            points,
+            best,
+            edge: M::grid_edge(&params, grid),
+            fit: FitSummary::of::<M>(&params, tuned.into_fit()),
+        }
+    }
+}
+
 impl FitSummary {
     /// The summary of a fit of `M` with `params`.
     pub fn of<M: Method>(params: &M::Params, fit: Fit<M::Diagnostics>) -> Self {
@@ -143,24 +166,7 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         base.check()?;
         let grid: M::Grid = from_json(grid, "tuning grid")?;
         let tuned = tune::<M>(&expand::<M>(&base, &grid)?, train, validation)?;
-        let best = tuned.best;
-        let points = tuned
-            .points
-            .iter()
-            .map(|point| TunedPoint {
-                params: to_json(&point.params),
-                description: M::describe(&point.params),
-                loss: point.loss(),
-                error: point.outcome.as_ref().err().cloned(),
-            })
-            .collect();
-        let params = tuned.params().clone();
-        Ok(TuneSummary {
-            points,
-            best,
-            edge: M::grid_edge(&params, &grid),
-            fit: FitSummary::of::<M>(&params, tuned.into_fit()),
-        })
+        Ok(TuneSummary::of::<M>(tuned, &grid))
     }
 
     fn working_bytes(&self, params: &Value, grid: Option<&Value>, shape: DataShape) -> Result<u64> {
