@@ -311,7 +311,7 @@ fn cosmic_tuning_on_statistics_is_tuning_on_the_data() {
     let on_data = cosmic
         .tune(
             &cosmic.default_params(),
-            &serde_json::to_value(&grid).unwrap(),
+            &serde_json::to_value(grid).unwrap(),
             &train,
             &validation,
         )
