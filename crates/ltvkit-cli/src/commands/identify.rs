@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
-use ltvkit::identify::cosmic::L_CURVE_GRID;
+use ltvkit::identify::cosmic::{LCurve, L_CURVE_GRID};
 use ltvkit::identify::{
     Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape, FitSummary,
     Lambda, Noise, Params, Registry, TuneSummary, TunedPoint,
@@ -17,6 +17,8 @@ use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::say;
 use ltvkit_cli::{bail, io, limits};
+
+mod streamed;
 
 use super::settings;
 use super::{describe_dataset, describe_model, json_number, print_json};
@@ -27,8 +29,11 @@ pub struct Args {
     #[arg(long, value_parser = known_method)]
     method: String,
     /// Training dataset (.npz or .csv); for tvera / tvokid an ensemble with its `free` flags.
-    #[arg(long, value_name = "FILE")]
-    data: PathBuf,
+    /// Several files, a directory (its .npz and .csv files) or a quoted glob (`'shards/*.npz'`)
+    /// are streamed, one file at a time, into COSMIC's statistics (cosmic and lti): memory
+    /// holds one file and the statistics, whatever the total.
+    #[arg(long, value_name = "FILE", num_args = 1.., required = true)]
+    data: Vec<PathBuf>,
     /// Regularization weight λ (cosmic, tv) [default: the method's], or `auto` (cosmic): the
     /// corner of the L-curve over `--grid` [default -6:6:49], no validation data needed.
     #[arg(long, value_name = "X", allow_negative_numbers = true, value_parser = lambda_arg)]
@@ -152,10 +157,15 @@ fn check_validation(
 
 pub fn run(args: Args) -> CliResult<()> {
     io::check_model_path(&args.out)?;
-    let mut inputs = vec![args.data.as_path()];
+    let sources = io::dataset_sources(&args.data)?;
+    let mut inputs: Vec<&std::path::Path> = sources.iter().map(PathBuf::as_path).collect();
     inputs.extend(args.tune.as_deref());
     io::check_not_an_input(&args.out, &inputs)?;
     let context = format!("identify --method {}", args.method);
+    if sources.len() > 1 || args.data[0].is_dir() || sources[0] != args.data[0] {
+        return streamed::run(&args, &sources, &context);
+    }
+    let data_path = &sources[0];
     if args.uncertainty && args.method != "cosmic" {
         bail!("{context}: --uncertainty applies to cosmic only");
     }
@@ -189,8 +199,8 @@ pub fn run(args: Args) -> CliResult<()> {
         Some(text) => settings::grid(text, &method.default_grid()).context(&context)?,
         None => Value::Object(Map::new()),
     };
-    let file = args.data.display().to_string();
-    let data = select(io::read_dataset(&args.data)?, args.trajectories, &file)?;
+    let file = data_path.display().to_string();
+    let data = select(io::read_dataset(data_path)?, args.trajectories, &file)?;
     let fit_context = format!("{context} on {file}");
     let shape = DataShape::of(&data);
     let tuned_grid = args.tune.as_ref().map(|_| &grid);
@@ -275,7 +285,7 @@ pub fn run(args: Args) -> CliResult<()> {
         eprintln!("warning: {warning}");
     }
     if args.json {
-        let mut summary = summary_json(&args, &file, &data, &fit, seconds, tuning.as_ref());
+        let mut summary = summary_json(&args, &file, data.len(), &fit, seconds, tuning.as_ref());
         if let Some(u) = &uncertainty {
             summary["uncertainty"] = uncertainty_json(u);
         }
@@ -287,37 +297,11 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     say!("data:  {file} ({})", describe_dataset(&data));
     if let Some(curve) = &l_curve {
-        say!("L-curve over lambda:");
-        say!(
-            "  {:>8}  {:>12}  {:>12}  curvature",
-            "lambda",
-            "fidelity",
-            "variation"
-        );
-        for j in 0..curve.lambda.len() {
-            let mark = if j == curve.corner { "*" } else { " " };
-            say!(
-                "{mark} {:>8.1e}  {:>12.6e}  {:>12.6e}  {:.3}",
-                curve.lambda[j],
-                curve.fidelity[j],
-                curve.variation[j],
-                curve.curvature[j]
-            );
-        }
+        print_l_curve(curve);
     }
     let chosen = match &tuning {
         Some(t) => {
-            say!("tuning on {}:", t.validation);
-            say!("  {:>16}  validation loss", "hyperparameters");
-            for (i, point) in t.points.iter().enumerate() {
-                let mark = if i == t.best { "*" } else { " " };
-                let loss = match (&point.error, point.loss) {
-                    (Some(e), _) => format!("failed: {e}"),
-                    (None, l) if l.is_finite() => format!("{l:.6e}"),
-                    (None, _) => "diverged".to_string(),
-                };
-                say!("{mark} {:>16}  {loss}", point.description);
-            }
+            print_tuning(t);
             fit.description.clone()
         }
         None if l_curve.is_some() => fit.description.clone(),
@@ -402,10 +386,44 @@ fn warnings(fit: &FitSummary) -> Vec<String> {
     }
 }
 
+fn print_l_curve(curve: &LCurve) {
+    say!("L-curve over lambda:");
+    say!(
+        "  {:>8}  {:>12}  {:>12}  curvature",
+        "lambda",
+        "fidelity",
+        "variation"
+    );
+    for j in 0..curve.lambda.len() {
+        let mark = if j == curve.corner { "*" } else { " " };
+        say!(
+            "{mark} {:>8.1e}  {:>12.6e}  {:>12.6e}  {:.3}",
+            curve.lambda[j],
+            curve.fidelity[j],
+            curve.variation[j],
+            curve.curvature[j]
+        );
+    }
+}
+
+fn print_tuning(t: &Tuning) {
+    say!("tuning on {}:", t.validation);
+    say!("  {:>16}  validation loss", "hyperparameters");
+    for (i, point) in t.points.iter().enumerate() {
+        let mark = if i == t.best { "*" } else { " " };
+        let loss = match (&point.error, point.loss) {
+            (Some(e), _) => format!("failed: {e}"),
+            (None, l) if l.is_finite() => format!("{l:.6e}"),
+            (None, _) => "diverged".to_string(),
+        };
+        say!("{mark} {:>16}  {loss}", point.description);
+    }
+}
+
 fn summary_json(
     args: &Args,
     file: &str,
-    data: &Dataset,
+    trajectories: usize,
     fit: &FitSummary,
     seconds: f64,
     tuning: Option<&Tuning>,
@@ -417,7 +435,7 @@ fn summary_json(
         "diagnostics": fit.diagnostics,
         "fit_seconds": seconds,
         "data": file,
-        "trajectories": data.len(),
+        "trajectories": trajectories,
         "out": args.out.display().to_string(),
         "horizon": fit.model.horizon(),
         "n_states": fit.model.n_states(),

@@ -5,7 +5,7 @@ pub mod atomic;
 pub mod csv;
 pub mod npz;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use ltvkit::identify::CosmicUncertainty;
 use ltvkit::{Dataset, LtvModel};
@@ -128,4 +128,43 @@ pub fn write_model_with_uncertainty(
         ),
     ];
     npz::write_model_with(path, model, &extras)
+}
+
+/// The dataset files `args` name: each a file, a directory (its `.npz` and `.csv` files, by
+/// name) or a glob pattern (`shards/*.npz`, quoted for the shell), in the order given, each
+/// pattern's and directory's files sorted by name. Refuses a pattern or directory that matches
+/// no dataset file, naming it.
+pub fn dataset_sources(args: &[PathBuf]) -> CliResult<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for arg in args {
+        let text = arg.to_string_lossy();
+        let found: Vec<PathBuf> = if arg.is_dir() {
+            let entries = std::fs::read_dir(arg)
+                .map_err(|e| CliError::new(format!("{}: {e}", arg.display())))?;
+            let mut found: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_file() && Format::of(p).is_ok())
+                .collect();
+            found.sort();
+            found
+        } else if text.contains(['*', '?', '[']) {
+            let paths = glob::glob(&text)
+                .map_err(|e| CliError::new(format!("{text}: not a valid pattern ({e})")))?;
+            let mut found: Vec<PathBuf> = paths
+                .filter_map(|p| p.ok())
+                .filter(|p| p.is_file())
+                .collect();
+            found.sort();
+            found
+        } else {
+            vec![arg.clone()]
+        };
+        if found.is_empty() {
+            return Err(CliError::new(format!(
+                "{text}: no dataset files (.npz, .csv) there"
+            )));
+        }
+        files.extend(found);
+    }
+    Ok(files)
 }
