@@ -4,7 +4,7 @@ about 2.4 GB of float64) in 100 shard files, fitted three ways and timed:
 - streamed by the command line (`ltvkit identify --data DIR`: one file at a time), with its peak
   resident memory (`/usr/bin/time -v`);
 - on a Dask LocalCluster of 2 process workers (`ltvkit.dask.cosmic`);
-- in memory (every shard loaded, one `ltvkit.cosmic` on all of them), where it fits.
+- in memory (every shard loaded with numpy, one `ltvkit.cosmic` on the arrays), where it fits.
 
     python bench/scale.py --dir /tmp/ltvkit-scale        # the full size (writes 2.4 GB)
     python bench/scale.py --dir /tmp/s --trajectories 40 --steps 20000 --shards 8
@@ -88,11 +88,11 @@ def main():
 
     if not args.no_memory:
         started = time.perf_counter()
-        shards = [ltvkit.load_dataset(p) for p in paths]
-        data = ltvkit.Dataset([x for s in shards for x in s.x], [u for s in shards for u in s.u], dt=shards[0].dt)
-        del shards
+        arrays = [np.load(p) for p in paths]
+        x = np.concatenate([a["x"] for a in arrays])
+        u = np.concatenate([a["u"] for a in arrays])
         loaded = time.perf_counter() - started
-        fit = ltvkit.cosmic(data, lambda_=args.lam)
+        fit = ltvkit.cosmic(x, u, lambda_=args.lam, dt=float(arrays[0]["dt"]))
         seconds = time.perf_counter() - started
         err = np.abs(fit.model.a - reference.a).max() / np.abs(reference.a).max()
         print(f"  in memory (load all, one fit)           {seconds:7.2f} s   (loading {loaded:.2f} s; model within {err:.1e})")

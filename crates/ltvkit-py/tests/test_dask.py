@@ -55,8 +55,9 @@ def relative(got, want):
 def test_the_cluster_fit_is_the_fit_on_all_data(client, shards):
     paths, everything, _ = shards
     want = ltvkit.cosmic(everything, lambda_=0.2).model
-    for order in [paths, paths[::-1], paths[3:] + paths[:3]]:
-        got = ltvkit.dask.cosmic(order, lambda_=0.2, client=client, split_every=2).model
+    for order, per_task in [(paths, 1), (paths[::-1], 2), (paths[3:] + paths[:3], None)]:
+        got = ltvkit.dask.cosmic(order, lambda_=0.2, client=client, split_every=2,
+                                 shards_per_task=per_task).model
         assert relative(got.a, want.a) < 1e-12 and relative(got.b, want.b) < 1e-12
         assert got.dt == 0.05
     streamed = ltvkit.CosmicStats(2, 1)

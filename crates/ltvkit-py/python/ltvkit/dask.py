@@ -42,12 +42,22 @@ def _dataset(shard: Any, index: int) -> Dataset:
         raise LtvkitError(f"shard {_name(shard, index)}: {error}") from None
 
 
-def _shard_statistics(shard: Any, index: int) -> tuple[CosmicStats, float]:
-    data = _dataset(shard, index)
-    try:
-        return CosmicStats.from_data(data), data.dt
-    except Exception as error:
-        raise LtvkitError(f"shard {_name(shard, index)}: {error}") from None
+def _batch_statistics(batch: list[tuple[int, Any]]) -> tuple[CosmicStats, float]:
+    """On a worker: the statistics of a batch of shards, added one shard at a time (so the
+    worker holds one shard's data and the statistics)."""
+    total, dt = None, None
+    for index, shard in batch:
+        data = _dataset(shard, index)
+        try:
+            if total is None:
+                total, dt = CosmicStats.from_data(data), data.dt
+            else:
+                if data.dt != dt:
+                    raise LtvkitError(f"sampled at dt = {data.dt}, the shards before it at dt = {dt}")
+                total.update(data)
+        except Exception as error:
+            raise LtvkitError(f"shard {_name(shard, index)}: {error}") from None
+    return total, dt
 
 
 def _merged(*parts: tuple[CosmicStats, float]) -> tuple[CosmicStats, float]:
@@ -65,7 +75,19 @@ def _run(graph: Any, client: Any) -> Any:
     return client.compute(graph).result() if client is not None else compute(graph)[0]
 
 
-def statistics(shards: Sequence[Any], *, client: Any = None, split_every: int = 8) -> tuple[CosmicStats, float]:
+def _workers(client: Any) -> int:
+    if client is not None:
+        return max(1, sum(client.nthreads().values()))
+    return os.cpu_count() or 1
+
+
+def statistics(
+    shards: Sequence[Any],
+    *,
+    client: Any = None,
+    split_every: int = 8,
+    shards_per_task: Optional[int] = None,
+) -> tuple[CosmicStats, float]:
     """The merged COSMIC statistics of all shards and their shared sample time.
 
     Parameters
@@ -77,6 +99,9 @@ def statistics(shards: Sequence[Any], *, client: Any = None, split_every: int = 
         threads in this process).
     split_every : int, default 8
         Fan-in of the tree reduction.
+    shards_per_task : int, optional
+        Shards one task adds up before its statistics travel (they are as large as the
+        horizon, not the trajectory count). Default: about four tasks per worker thread.
 
     Returns
     -------
@@ -88,7 +113,11 @@ def statistics(shards: Sequence[Any], *, client: Any = None, split_every: int = 
         raise LtvkitError("shards: an empty list (no data)")
     if split_every < 2:
         raise LtvkitError(f"split_every: must be at least 2, got {split_every}")
-    parts = [delayed(_shard_statistics)(shard, i) for i, shard in enumerate(shards)]
+    per_task = shards_per_task or -(-len(shards) // (4 * _workers(client)))
+    if per_task < 1:
+        raise LtvkitError(f"shards_per_task: must be at least 1, got {per_task}")
+    numbered = list(enumerate(shards))
+    parts = [delayed(_batch_statistics)(numbered[i:i + per_task]) for i in range(0, len(numbered), per_task)]
     while len(parts) > 1:
         parts = [delayed(_merged)(*parts[i:i + split_every]) for i in range(0, len(parts), split_every)]
     return _run(parts[0], client)
@@ -102,6 +131,7 @@ def cosmic(
     grid: Optional[dict[str, Any]] = None,
     client: Any = None,
     split_every: int = 8,
+    shards_per_task: Optional[int] = None,
 ) -> Fit | Tuned:
     """COSMIC on all shards, the statistics reduced on the cluster and solved once.
 
@@ -119,13 +149,15 @@ def cosmic(
         Where to run (see :func:`statistics`).
     split_every : int, default 8
         Fan-in of the tree reduction.
+    shards_per_task : int, optional
+        See :func:`statistics`.
 
     Returns
     -------
     Fit or Tuned
         The fit, or with ``tune`` the tuning run (as :func:`ltvkit.tune` returns it).
     """
-    stats, dt = statistics(shards, client=client, split_every=split_every)
+    stats, dt = statistics(shards, client=client, split_every=split_every, shards_per_task=shards_per_task)
     if tune is not None:
         if lambda_ is not None:
             raise LtvkitError("lambda_: give either lambda_ or tune (which chooses it), not both")
