@@ -26,7 +26,7 @@ enum Command {
     Paper(paper::Args),
     /// Print the configuration as TOML: the defaults, or a file merged over them.
     Config(config::Args),
-    /// Simulate a dataset split of a scenario (.npz or .csv by extension).
+    /// Simulate a dataset split of a scenario (.npz, .csv or .parquet by extension).
     Simulate(simulate::Args),
     /// Fit one model from a dataset (cosmic, tv, tvera, tvokid, lti).
     Identify(identify::Args),

@@ -1,4 +1,4 @@
-//! File formats round-trip bit for bit: datasets through .npz and .csv (ragged lengths, free
+//! File formats round-trip bit for bit: datasets through .npz, .csv and .parquet (ragged lengths, free
 //! flags, extreme magnitudes, subnormals, signed zeros), models through .npz; and writes are
 //! atomic.
 
@@ -89,6 +89,14 @@ proptest! {
     fn csv_dataset_round_trip_is_bit_exact(data in dataset_strategy(false)) {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("d.csv");
+        io::write_dataset(&path, &data).unwrap();
+        assert_bitwise_equal(&data, &io::read_dataset(&path).unwrap());
+    }
+
+    #[test]
+    fn parquet_dataset_round_trip_is_bit_exact(data in dataset_strategy(false)) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.parquet");
         io::write_dataset(&path, &data).unwrap();
         assert_bitwise_equal(&data, &io::read_dataset(&path).unwrap());
     }

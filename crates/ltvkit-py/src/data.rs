@@ -108,7 +108,7 @@ impl PyDataset {
             .collect()
     }
 
-    /// Writes the dataset as .npz or .csv (by extension), atomically.
+    /// Writes the dataset as .npz, .csv or .parquet (by extension), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let data = self.inner.clone();
         compute(py, || io::write_dataset(&path, &data)).or_raise()
@@ -168,7 +168,7 @@ pub fn dataset_from_parts(
     PyDataset::new(x, u, dt, t0, Some(free))
 }
 
-/// Reads a dataset file (.npz or .csv), as the command line writes them.
+/// Reads a dataset file (.npz, .csv or .parquet), as the command line writes them.
 #[pyfunction]
 pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
     let data = compute(py, || io::read_dataset(&path)).or_raise()?;

@@ -1,4 +1,4 @@
-//! `ltvkit convert`: a dataset from .npz to .csv or back (bit-exact both ways).
+//! `ltvkit convert`: a dataset between .npz, .csv and .parquet (bit-exact every way).
 
 use std::path::PathBuf;
 
@@ -8,9 +8,9 @@ use ltvkit_cli::say;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Input dataset (.npz or .csv).
+    /// Input dataset (.npz, .csv or .parquet).
     input: PathBuf,
-    /// Output dataset (.npz or .csv); written atomically.
+    /// Output dataset (.npz, .csv or .parquet); written atomically.
     output: PathBuf,
 }
 

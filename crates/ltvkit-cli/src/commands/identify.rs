@@ -28,8 +28,8 @@ pub struct Args {
     /// The method: cosmic, tv, tvera, tvokid or lti.
     #[arg(long, value_parser = known_method)]
     method: String,
-    /// Training dataset (.npz or .csv); for tvera / tvokid an ensemble with its `free` flags.
-    /// Several files, a directory (its .npz and .csv files) or a quoted glob (`'shards/*.npz'`)
+    /// Training dataset (.npz, .csv or .parquet); for tvera / tvokid an ensemble with its `free` flags.
+    /// Several files, a directory (its .npz, .csv and .parquet files) or a quoted glob (`'shards/*.npz'`)
     /// are streamed, one file at a time, into COSMIC's statistics (cosmic and lti): memory
     /// holds one file and the statistics, whatever the total.
     #[arg(long, value_name = "FILE", num_args = 1.., required = true)]

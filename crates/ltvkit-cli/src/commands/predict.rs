@@ -16,7 +16,7 @@ pub struct Args {
     /// Model (.npz with a, b, dt).
     #[arg(long, value_name = "MODEL.npz")]
     model: PathBuf,
-    /// Dataset (.npz or .csv).
+    /// Dataset (.npz, .csv or .parquet).
     #[arg(long, value_name = "FILE")]
     data: PathBuf,
     /// Print one JSON object on stdout instead of the table.

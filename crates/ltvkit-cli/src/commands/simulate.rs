@@ -28,7 +28,7 @@ pub struct Args {
     /// TOML configuration merged over the defaults.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Output dataset, .npz or .csv.
+    /// Output dataset, .npz, .csv or .parquet.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
 }

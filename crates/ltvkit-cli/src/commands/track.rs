@@ -90,7 +90,7 @@ pub fn run(args: Args) -> CliResult<()> {
                     ("error", vec![runs.len(), n1], errors),
                 ],
             )?,
-            io::Format::Csv => io::csv::write_dataset(out, &runs)?,
+            io::Format::Csv | io::Format::Parquet => io::write_dataset(out, &runs)?,
         }
     }
     let stats = &result.stats;

@@ -18,7 +18,7 @@ pub struct Args {
     /// Model (.npz with a, b, dt).
     #[arg(long, value_name = "MODEL.npz")]
     model: PathBuf,
-    /// Dataset (.npz or .csv).
+    /// Dataset (.npz, .csv or .parquet).
     #[arg(long, value_name = "FILE")]
     data: PathBuf,
     /// Largest lag tested [default: min(25, N/5) for the shortest trajectory's N steps].

@@ -7,16 +7,15 @@
 //! when t0 = 0, as the writer computes `t = t0 + k dt`). Floats are written in Rust's shortest
 //! round-trip form, so a write/read cycle reproduces every value bit for bit.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::path::Path;
-
-use nalgebra::DMatrix;
 
 use ltvkit::Dataset;
 
 use crate::bail;
 use crate::error::{excerpt, CliError, CliResult, Context};
 use crate::io::atomic::write_atomically;
+use crate::io::long_format::{Row, Rows, EXPECTED_COLUMNS};
 
 /// Column positions of a parsed header.
 struct Columns {
@@ -29,7 +28,7 @@ struct Columns {
     width: usize,
 }
 
-const EXPECTED_HEADER: &str = "trajectory,k,t,x1..xp,u1..uq (and optionally free)";
+const EXPECTED_HEADER: &str = EXPECTED_COLUMNS;
 
 fn parse_header(file: &str, header: &csv::StringRecord) -> CliResult<Columns> {
     let mut named: HashMap<String, usize> = HashMap::new();
@@ -93,19 +92,6 @@ fn parse_header(file: &str, header: &csv::StringRecord) -> CliResult<Columns> {
     })
 }
 
-/// One trajectory's rows while it is being read.
-struct Block {
-    id: i64,
-    first_line: u64,
-    times: Vec<f64>,
-    x: Vec<f64>,
-    /// Inputs of each row; `None` for a row with empty u cells.
-    u: Vec<Option<Vec<f64>>>,
-    /// Line number of each row, for messages.
-    lines: Vec<u64>,
-    free: bool,
-}
-
 /// Reads a CSV dataset, naming the line and column of every problem.
 pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     let file = path.display().to_string();
@@ -126,10 +112,10 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
         )));
     }
     let cols = parse_header(&file, &header)?;
-    let (p, q) = (cols.x.len(), cols.u.len());
-    let mut blocks: Vec<Block> = Vec::new();
-    let mut seen: HashSet<i64> = HashSet::new();
+    let q = cols.u.len();
+    let mut rows = Rows::new(&file, "line", q);
     let mut record = csv::StringRecord::new();
+    let (mut x, mut u) = (Vec::with_capacity(cols.x.len()), Vec::with_capacity(q));
     loop {
         match reader.read_record(&mut record) {
             Ok(true) => {}
@@ -137,7 +123,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
             Err(e) => return Err(CliError::new(format!("{file}: {e}"))),
         }
         let line = record.position().map_or(0, |pos| pos.line());
-        let at = format!("{file} line {line}");
+        let at = rows.at(line);
         if record.len() == 1 && record[0].is_empty() {
             continue; // blank line
         }
@@ -163,169 +149,53 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
         })?;
         let number = |i: usize, name: &str| -> CliResult<f64> {
             let text = cell(i);
-            let v: f64 = text.parse().map_err(|_| {
+            text.parse().map_err(|_| {
                 CliError::new(format!(
                     "{at}: column `{name}` = `{}` is not a number",
                     excerpt(text)
                 ))
-            })?;
-            if !v.is_finite() {
-                bail!("{at} (trajectory {id}, k = {k}): column `{name}` is {text}, values must be finite");
-            }
-            Ok(v)
+            })
         };
-        let start_new = !matches!(blocks.last(), Some(b) if b.id == id);
-        if start_new {
-            if !seen.insert(id) {
-                bail!("{at}: trajectory {id} appears again after other trajectories (the rows of a trajectory must be contiguous)");
-            }
-            if k != 0 {
-                bail!("{at}: trajectory {id} starts at k = {k}, expected k = 0");
-            }
-            blocks.push(Block {
-                id,
-                first_line: line,
-                times: Vec::new(),
-                x: Vec::new(),
-                u: Vec::new(),
-                lines: Vec::new(),
-                free: false,
-            });
-        }
-        let block = blocks.last_mut().expect("a block was pushed above");
-        let expected_k = block.times.len() as u64;
-        if k != expected_k {
-            bail!(
-                "{at}: trajectory {id} jumps from k = {} to k = {k} (k must be contiguous: 0, 1, 2, ...)",
-                expected_k - 1
-            );
-        }
-        block.times.push(number(cols.t, "t")?);
+        let t = number(cols.t, "t")?;
+        x.clear();
         for (j, &c) in cols.x.iter().enumerate() {
-            block.x.push(number(c, &format!("x{}", j + 1))?);
+            x.push(number(c, &format!("x{}", j + 1))?);
         }
         let empty = cols.u.iter().filter(|&&c| cell(c).is_empty()).count();
-        block.u.push(if q > 0 && empty == q {
-            None
-        } else {
-            Some(
-                cols.u
-                    .iter()
-                    .enumerate()
-                    .map(|(j, &c)| {
-                        let name = format!("u{}", j + 1);
-                        if cell(c).is_empty() {
-                            bail!("{at} (trajectory {id}, k = {k}): column `{name}` is empty while other u cells are not");
-                        }
-                        number(c, &name)
-                    })
-                    .collect::<CliResult<Vec<f64>>>()?,
-            )
-        });
-        block.lines.push(line);
-        if let Some(c) = cols.free {
-            let flag = match cell(c) {
-                "0" | "false" | "False" => false,
-                "1" | "true" | "True" => true,
-                other => bail!(
-                    "{at}: column `free` = `{}`, expected 0 or 1",
-                    excerpt(other)
-                ),
-            };
-            if start_new {
-                block.free = flag;
-            } else if flag != block.free {
-                bail!("{at}: column `free` changes within trajectory {id} (it must be constant per trajectory)");
+        let missing = q > 0 && empty == q;
+        u.clear();
+        if !missing {
+            for (j, &c) in cols.u.iter().enumerate() {
+                let name = format!("u{}", j + 1);
+                if cell(c).is_empty() {
+                    bail!("{at} (trajectory {id}, k = {k}): column `{name}` is empty while other u cells are not");
+                }
+                u.push(number(c, &name)?);
             }
         }
+        let free = match cols.free.map(cell) {
+            None => None,
+            Some("0" | "false" | "False") => Some(false),
+            Some("1" | "true" | "True") => Some(true),
+            Some(other) => bail!(
+                "{at}: column `free` = `{}`, expected 0 or 1",
+                excerpt(other)
+            ),
+        };
+        let u = (!missing).then_some(u.as_slice());
+        rows.push(
+            line,
+            Row {
+                trajectory: id,
+                k,
+                t,
+                x: &x,
+                u,
+                free,
+            },
+        )?;
     }
-    if blocks.is_empty() {
-        bail!("{file}: no data rows after the header");
-    }
-    let (t0, dt) = sample_times(&file, &blocks)?;
-    let mut trajectories = Vec::with_capacity(blocks.len());
-    for b in blocks {
-        let n1 = b.times.len();
-        if n1 < 2 {
-            bail!(
-                "{file} line {}: trajectory {} has a single row; at least two (k = 0 and 1) are needed",
-                b.first_line,
-                b.id
-            );
-        }
-        let n = n1 - 1;
-        let mut u = DMatrix::zeros(q, n);
-        for (k, row) in b.u.iter().take(n).enumerate() {
-            match row {
-                Some(values) => u.column_mut(k).copy_from_slice(values),
-                None => bail!(
-                    "{file} line {} (trajectory {}, k = {k}): the u cells are empty; only the last row (k = N) of a trajectory may leave them empty",
-                    b.lines[k],
-                    b.id
-                ),
-            }
-        }
-        trajectories.push((DMatrix::from_column_slice(p, n1, &b.x), u, b.free));
-    }
-    Dataset::from_parts(trajectories, dt, t0).context(file)
-}
-
-/// Recovers `t0` and `dt` from the `t` column and checks that it is uniform, `t = t0 + k dt`.
-fn sample_times(file: &str, blocks: &[Block]) -> CliResult<(f64, f64)> {
-    let t0 = blocks[0].times[0];
-    let longest = blocks
-        .iter()
-        .max_by_key(|b| b.times.len())
-        .expect("at least one block");
-    let steps = longest.times.len() - 1;
-    if steps == 0 {
-        bail!(
-            "{file} line {}: trajectory {} has a single row; at least two (k = 0 and 1) are needed",
-            longest.first_line,
-            longest.id
-        );
-    }
-    let span = (longest.times[steps] - t0) / steps as f64;
-    let first = longest.times[1] - longest.times[0];
-    let mut candidates = vec![first, span];
-    if span > 0.0 && span.is_finite() {
-        // The neighbouring doubles of the averaged step, one of which is usually the exact dt.
-        let bits = span.to_bits();
-        for d in 1..=3 {
-            candidates.extend([
-                f64::from_bits(bits + d),
-                f64::from_bits(bits.saturating_sub(d)),
-            ]);
-        }
-    }
-    let exact = |dt: f64| {
-        blocks.iter().all(|b| {
-            b.times
-                .iter()
-                .enumerate()
-                .all(|(k, &t)| t0 + k as f64 * dt == t)
-        })
-    };
-    if let Some(&dt) = candidates.iter().find(|&&dt| dt > 0.0 && exact(dt)) {
-        return Ok((t0, dt));
-    }
-    let dt = span;
-    if !(dt > 0.0 && dt.is_finite()) {
-        bail!("{file}: column `t` does not increase (t0 = {t0}, dt estimated as {dt})");
-    }
-    for b in blocks {
-        for (k, &t) in b.times.iter().enumerate() {
-            let expected = t0 + k as f64 * dt;
-            if (t - expected).abs() > 1e-6 * dt {
-                bail!(
-                    "{file} line {} (trajectory {}, k = {k}): t = {t}, but uniform sampling from t0 = {t0} with dt = {dt} gives {expected}",
-                    b.lines[k],
-                    b.id
-                );
-            }
-        }
-    }
-    Ok((t0, dt))
+    rows.finish()
 }
 
 /// Shortest text that parses back to the same f64.

@@ -3,7 +3,9 @@
 
 pub mod atomic;
 pub mod csv;
+pub mod long_format;
 pub mod npz;
+pub mod parquet;
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +18,7 @@ use crate::error::{CliError, CliResult};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
     Npz,
+    Parquet,
     Csv,
 }
 
@@ -28,12 +31,13 @@ impl Format {
         match ext.as_deref() {
             Some("npz") => Ok(Format::Npz),
             Some("csv") => Ok(Format::Csv),
+            Some("parquet") => Ok(Format::Parquet),
             Some(other) => Err(CliError::new(format!(
-                "{}: unsupported extension `.{other}` (expected .npz or .csv)",
+                "{}: unsupported extension `.{other}` (expected .npz, .csv or .parquet)",
                 path.display()
             ))),
             None => Err(CliError::new(format!(
-                "{}: no file extension (expected .npz or .csv)",
+                "{}: no file extension (expected .npz, .csv or .parquet)",
                 path.display()
             ))),
         }
@@ -44,8 +48,8 @@ impl Format {
 pub fn check_model_path(path: &Path) -> CliResult<()> {
     match Format::of(path)? {
         Format::Npz => Ok(()),
-        Format::Csv => Err(CliError::new(format!(
-            "{}: models are stored as .npz (arrays a, b, dt), not .csv",
+        Format::Csv | Format::Parquet => Err(CliError::new(format!(
+            "{}: models are stored as .npz (arrays a, b, dt), not as a table",
             path.display()
         ))),
     }
@@ -73,6 +77,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     match Format::of(path)? {
         Format::Npz => npz::read_dataset(path),
         Format::Csv => csv::read_dataset(path),
+        Format::Parquet => parquet::read_dataset(path),
     }
 }
 
@@ -81,7 +86,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
 pub fn read_outputs(path: &Path) -> CliResult<Dataset> {
     match Format::of(path)? {
         Format::Npz => npz::read_outputs(path),
-        Format::Csv => Err(CliError::new(format!(
+        Format::Csv | Format::Parquet => Err(CliError::new(format!(
             "{}: output data (y) are read from .npz files (arrays y, u, dt)",
             path.display()
         ))),
@@ -93,6 +98,7 @@ pub fn write_dataset(path: &Path, data: &Dataset) -> CliResult<()> {
     match Format::of(path)? {
         Format::Npz => npz::write_dataset(path, data),
         Format::Csv => csv::write_dataset(path, data),
+        Format::Parquet => parquet::write_dataset(path, data),
     }
 }
 
@@ -130,7 +136,7 @@ pub fn write_model_with_uncertainty(
     npz::write_model_with(path, model, &extras)
 }
 
-/// The dataset files `args` name: each a file, a directory (its `.npz` and `.csv` files, by
+/// The dataset files `args` name: each a file, a directory (its `.npz`, `.csv` and `.parquet` files, by
 /// name) or a glob pattern (`shards/*.npz`, quoted for the shell), in the order given, each
 /// pattern's and directory's files sorted by name. Refuses a pattern or directory that matches
 /// no dataset file, naming it.
@@ -161,7 +167,7 @@ pub fn dataset_sources(args: &[PathBuf]) -> CliResult<Vec<PathBuf>> {
         };
         if found.is_empty() {
             return Err(CliError::new(format!(
-                "{text}: no dataset files (.npz, .csv) there"
+                "{text}: no dataset files (.npz, .csv, .parquet) there"
             )));
         }
         files.extend(found);
