@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{fails_keeping_output, json, ltvkit, ok, write_npz, Arr};
+use common::{fails_keeping_output, json, ltvkit_line, ok, write_npz, Arr};
 use ltvkit::identify::cosmic_io::CosmicIoParams;
 use ltvkit::nalgebra::DMatrix;
 use ltvkit_cli::io;
@@ -50,20 +50,10 @@ fn write_outputs(path: &std::path::Path, key: &str, n: usize, runs: usize, dt: f
 fn the_model_file_is_the_librarys_fit() {
     let dir = tempfile::tempdir().unwrap();
     write_outputs(&dir.path().join("y.npz"), "y", 300, 4, 0.1);
-    let out = ok(&ltvkit(
+    let fit_args = "cosmic-io --data y.npz --h 1,0 --lambda 1";
+    let out = ok(&ltvkit_line(
         dir.path(),
-        &[
-            "cosmic-io",
-            "--data",
-            "y.npz",
-            "--h",
-            "1,0",
-            "--lambda",
-            "1",
-            "--out",
-            "m.npz",
-            "--json",
-        ],
+        &format!("{fit_args} --out m.npz --json"),
     ));
     let summary = json(&out);
     let data = io::npz::read_outputs(&dir.path().join("y.npz")).unwrap();
@@ -88,19 +78,9 @@ fn the_model_file_is_the_librarys_fit() {
     for (got, want) in costs.iter().zip(&fit.cost) {
         assert!((got - want).abs() <= 1e-15 * want.abs(), "{got} vs {want}");
     }
-    let human = ok(&ltvkit(
+    let human = ok(&ltvkit_line(
         dir.path(),
-        &[
-            "cosmic-io",
-            "--data",
-            "y.npz",
-            "--h",
-            "1,0",
-            "--lambda",
-            "1",
-            "--out",
-            "m2.npz",
-        ],
+        &format!("{fit_args} --out m2.npz"),
     ));
     assert!(human.contains("iterations, J = "), "{human}");
 }

@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{fails_keeping_output, json, ltvkit, ok};
+use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit::Dataset;
 use ltvkit_cli::io;
@@ -89,29 +89,16 @@ fn streamed_files_give_the_model_of_one_file() {
         assert_eq!(a.dt(), b.dt());
     }
     // Files listed one by one, and a glob (which leaves the .csv shard out).
-    ok(&ltvkit(
+    let cosmic = "identify --method cosmic --lambda 0.3";
+    ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--lambda",
-            "0.3",
-            "--data",
-            "shards/a.npz",
-            "shards/b.npz",
-            "shards/c.csv",
-            "shards/d.npz",
-            "--out",
-            "list.npz",
-        ],
+        &format!(
+            "{cosmic} --data shards/a.npz shards/b.npz shards/c.csv shards/d.npz --out list.npz"
+        ),
     ));
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "identify", "--method", "cosmic", "--lambda", "0.3", "--data", "all.csv", "--out",
-            "one.npz",
-        ],
+        &format!("{cosmic} --data all.csv --out one.npz"),
     ));
     assert!(relative(model(d, "list.npz").a_flat(), model(d, "one.npz").a_flat()) < 1e-12);
     let all = io::read_dataset(&d.join("all.csv")).unwrap();
@@ -122,33 +109,13 @@ fn streamed_files_give_the_model_of_one_file() {
     )
     .unwrap();
     io::write_dataset(&d.join("npz_only.csv"), &npz_only).unwrap();
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--lambda",
-            "0.3",
-            "--data",
-            "shards/*.npz",
-            "--out",
-            "glob.npz",
-        ],
+        &format!("{cosmic} --data shards/*.npz --out glob.npz"),
     ));
-    ok(&ltvkit(
+    ok(&ltvkit_line(
         d,
-        &[
-            "identify",
-            "--method",
-            "cosmic",
-            "--lambda",
-            "0.3",
-            "--data",
-            "npz_only.csv",
-            "--out",
-            "one.npz",
-        ],
+        &format!("{cosmic} --data npz_only.csv --out one.npz"),
     ));
     assert!(relative(model(d, "glob.npz").a_flat(), model(d, "one.npz").a_flat()) < 1e-12);
 }
