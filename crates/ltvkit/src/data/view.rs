@@ -10,8 +10,8 @@ use crate::error::{check_positive, Error, Result};
 /// N + 1 states and `u` the N inputs, each sample contiguous (column-major `p x (N+1)`, which
 /// is also time-first row-major `(N+1, p)`, as a C-ordered numpy array stores it).
 ///
-/// Invariants (checked by [`DatasetView::new`], the only public constructor): those of a
-/// `Trajectory`.
+/// Invariants: those of a `Trajectory`, checked by [`DatasetView::new`]; a view from
+/// [`DatasetView::shapes_only`] has its shapes checked and leaves its values to the fit.
 #[derive(Debug, Clone, Copy)]
 pub struct TrajectoryView<'a> {
     x: &'a [f64],
@@ -26,8 +26,8 @@ impl<'a> TrajectoryView<'a> {
         TrajectoryView { x, u, p, steps }
     }
 
-    /// The view of one run given as `(x, u)`, its shapes checked against `p` states and `q` inputs (the
-    /// dimensions of run 0); `index` names the run in errors.
+    /// The view of one run given as `(x, u)`, its shapes checked against `p` states and `q`
+    /// inputs (the dimensions of run 0); `index` names the run in errors.
     fn checked(index: usize, x: Samples<'a>, u: Samples<'a>, p: usize, q: usize) -> Result<Self> {
         x.check(index, "states", p)?;
         u.check(index, "inputs", q)?;
