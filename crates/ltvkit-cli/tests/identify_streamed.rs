@@ -170,6 +170,22 @@ fn streamed_inputs_that_do_not_fit_are_named() {
             vec!["slow.npz", "dt = 0.2"],
         ),
         (
+            vec![
+                "--method", "cosmic", "--data", "shards", "--tune", "slow.npz",
+            ],
+            vec!["slow.npz", "dt = 0.2"],
+        ),
+        (
+            vec![
+                "--method", "cosmic", "--data", "shards", "--tune", "val.npz", "--lambda", "1",
+            ],
+            vec!["--lambda and --tune"],
+        ),
+        (
+            vec!["--method", "lti", "--data", "shards", "--tune", "val.npz"],
+            vec!["cosmic only"],
+        ),
+        (
             vec!["--method", "cosmic", "--data", "empty"],
             vec!["empty", "no dataset files"],
         ),

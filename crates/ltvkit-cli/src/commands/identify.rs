@@ -10,8 +10,8 @@ use serde_json::{json, Map, Value};
 
 use ltvkit::identify::cosmic::{LCurve, L_CURVE_GRID};
 use ltvkit::identify::{
-    Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape, FitSummary,
-    Lambda, Noise, Params, Registry, TuneSummary, TunedPoint,
+    AnyMethod, Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape,
+    FitSummary, Lambda, Noise, Params, Registry, TuneSummary, TunedPoint,
 };
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
@@ -123,36 +123,82 @@ fn select(data: Dataset, count: Option<usize>, file: &str) -> CliResult<Dataset>
 }
 
 /// The validation data must describe the same system as the training data.
+/// `train` is the training data's shape and `dt` its sample time.
 fn check_validation(
-    data: &Dataset,
+    train: DataShape,
+    dt: f64,
     validation: &Dataset,
     file: &str,
     valfile: &str,
 ) -> CliResult<()> {
-    if (data.n_states(), data.n_inputs()) != (validation.n_states(), validation.n_inputs()) {
+    if (train.n_states, train.n_inputs) != (validation.n_states(), validation.n_inputs()) {
         bail!(
             "{file} has p = {}, q = {} but {valfile} has p = {}, q = {}",
-            data.n_states(),
-            data.n_inputs(),
+            train.n_states,
+            train.n_inputs,
             validation.n_states(),
             validation.n_inputs()
         );
     }
-    if (data.dt() - validation.dt()).abs() > 1e-9 * data.dt() {
+    if (dt - validation.dt()).abs() > 1e-9 * dt {
         bail!(
-            "{file} has dt = {} but {valfile} has dt = {}",
-            data.dt(),
+            "{file} has dt = {dt} but {valfile} has dt = {}",
             validation.dt()
         );
     }
-    if validation.horizon() > data.horizon() {
+    if validation.horizon() > train.horizon {
         bail!(
             "{valfile} has trajectories of {} steps, longer than the {} steps of {file} (the model covers only the training horizon)",
             validation.horizon(),
-            data.horizon()
+            train.horizon
         );
     }
     Ok(())
+}
+
+/// What every `identify` run checks of its settings: the hyperparameters with `--lambda`
+/// folded in, the grid (an empty object when none is given) and whether λ is `auto`.
+struct Settings {
+    params: Value,
+    grid: Value,
+    auto: bool,
+}
+
+fn checked_settings(args: &Args, method: &dyn AnyMethod, context: &str) -> CliResult<Settings> {
+    let defaults = method.default_params();
+    let mut params = settings::hyperparameters(context, &args.set, &defaults)?;
+    let auto = args.lambda == Some(LambdaArg::Auto);
+    if auto && args.method != "cosmic" {
+        bail!("{context}: --lambda auto (the L-curve) applies to cosmic only");
+    }
+    if auto && args.tune.is_some() {
+        bail!("{context}: --lambda auto and --tune exclude each other (the L-curve needs no validation data)");
+    }
+    if let Some(LambdaArg::Value(lambda)) = args.lambda {
+        if defaults.get("lambda").is_none() {
+            bail!("{context}: --lambda does not apply to {}", args.method);
+        }
+        if args.tune.is_some() {
+            bail!(
+                "{context}: --lambda and --tune exclude each other (--grid sets the tuned values)"
+            );
+        }
+        if params.get("lambda").is_some() {
+            bail!("{context}: give λ once, as --lambda or --set lambda");
+        }
+        if !lambda.is_finite() {
+            bail!("{context}: invalid parameter `lambda`: must be finite and > 0, got {lambda}");
+        }
+        params["lambda"] = json_number(lambda);
+    }
+    if args.grid.is_some() && args.tune.is_none() && !auto {
+        bail!("{context}: --grid needs --tune VALFILE (or --lambda auto)");
+    }
+    let grid = match &args.grid {
+        Some(text) => settings::grid(text, &method.default_grid()).context(context)?,
+        None => Value::Object(Map::new()),
+    };
+    Ok(Settings { params, grid, auto })
 }
 
 pub fn run(args: Args) -> CliResult<()> {
@@ -171,34 +217,7 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let registry = Registry::builtin();
     let method = registry.get(&args.method).context(&context)?;
-    let defaults = method.default_params();
-    let mut params = settings::hyperparameters(&context, &args.set, &defaults)?;
-    let auto = args.lambda == Some(LambdaArg::Auto);
-    if auto && args.method != "cosmic" {
-        bail!("{context}: --lambda auto (the L-curve) applies to cosmic only");
-    }
-    if auto && args.tune.is_some() {
-        bail!("{context}: --lambda auto and --tune exclude each other (the L-curve needs no validation data)");
-    }
-    if let Some(LambdaArg::Value(lambda)) = args.lambda {
-        if defaults.get("lambda").is_none() {
-            bail!("{context}: --lambda does not apply to {}", args.method);
-        }
-        if params.get("lambda").is_some() {
-            bail!("{context}: give λ once, as --lambda or --set lambda");
-        }
-        if !lambda.is_finite() {
-            bail!("{context}: invalid parameter `lambda`: must be finite and > 0, got {lambda}");
-        }
-        params["lambda"] = json_number(lambda);
-    }
-    if args.grid.is_some() && args.tune.is_none() && !auto {
-        bail!("{context}: --grid needs --tune VALFILE (or --lambda auto)");
-    }
-    let grid = match &args.grid {
-        Some(text) => settings::grid(text, &method.default_grid()).context(&context)?,
-        None => Value::Object(Map::new()),
-    };
+    let Settings { params, grid, auto } = checked_settings(&args, method, &context)?;
     let file = data_path.display().to_string();
     let data = select(io::read_dataset(data_path)?, args.trajectories, &file)?;
     let fit_context = format!("{context} on {file}");
@@ -244,12 +263,15 @@ pub fn run(args: Args) -> CliResult<()> {
         }
         None => (method.fit(&params, &data).context(&fit_context)?, None),
         Some(valpath) => {
-            if args.lambda.is_some() {
-                bail!("{context}: --lambda and --tune exclude each other (--grid sets the tuned values)");
-            }
             let validation = io::read_dataset(valpath)?;
             let valfile = valpath.display().to_string();
-            check_validation(&data, &validation, &file, &valfile)?;
+            check_validation(
+                DataShape::of(&data),
+                data.dt(),
+                &validation,
+                &file,
+                &valfile,
+            )?;
             let tuned = method
                 .tune(&params, &grid, &data, &validation)
                 .context(&fit_context)?;

@@ -646,7 +646,7 @@ pub fn regularizer(model: &LtvModel) -> f64 {
 }
 
 /// `‖C(k) - C(k-1)‖_F²` for k = 1..N-1.
-fn step_variations(model: &LtvModel) -> Vec<f64> {
+pub(crate) fn step_variations(model: &LtvModel) -> Vec<f64> {
     let (pp, pq) = (
         model.n_states() * model.n_states(),
         model.n_states() * model.n_inputs(),

@@ -19,9 +19,10 @@ use serde::Serialize;
 
 use crate::data::{Dataset, DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
-use crate::identify::cosmic::{Cosmic, CosmicParams, Lambda};
+use crate::identify::cosmic::{step_variations, Cosmic, CosmicParams, Lambda};
 use crate::identify::Params;
 use crate::model::LtvModel;
+use crate::residuals::one_step_residual;
 
 mod lti_init;
 mod smoother;
@@ -277,23 +278,32 @@ impl CosmicIo {
         states: &[Vec<f64>],
         obs: &Observation,
     ) -> Result<f64> {
-        let (n, h) = (obs.n, &self.params.h);
+        let (n, ny) = (obs.n, obs.ny);
+        let (h, r_inv) = (self.params.h.as_slice(), self.precision.as_slice());
         let fidelity: f64 = data
             .trajectories()
             .par_iter()
             .zip(states)
             .map(|(t, x)| {
-                let x = DMatrix::from_column_slice(n, t.len() + 1, x);
-                let observed = t.x() - h * &x;
-                let weighted = &self.precision * &observed;
-                let observation = observed.dot(&weighted);
-                let mut dynamics = 0.0;
-                for k in 0..t.len() {
-                    let residual =
-                        x.column(k + 1) - model.a(k) * x.column(k) - model.b(k) * t.input(k);
-                    dynamics += residual.norm_squared();
+                let (y, u, q) = (t.x().as_slice(), t.u().as_slice(), t.n_inputs());
+                let (mut misfit, mut residual) = (vec![0.0; ny], vec![0.0; n]);
+                let mut total = 0.0;
+                for k in 0..=t.len() {
+                    // (y - H x)ᵀ R⁻¹ (y - H x).
+                    let xk = &x[k * n..(k + 1) * n];
+                    for (i, m) in misfit.iter_mut().enumerate() {
+                        *m = y[k * ny + i] - (0..n).map(|j| h[i + j * ny] * xk[j]).sum::<f64>();
+                    }
+                    for (j, &mj) in misfit.iter().enumerate() {
+                        total += mj * (0..ny).map(|i| r_inv[i + j * ny] * misfit[i]).sum::<f64>();
+                    }
+                    if k < t.len() {
+                        let step = (xk, &u[k * q..(k + 1) * q], &x[(k + 1) * n..(k + 2) * n]);
+                        one_step_residual(model, k, step, &mut residual);
+                        total += residual.iter().map(|e| e * e).sum::<f64>();
+                    }
                 }
-                observation + dynamics
+                total
             })
             .collect::<Vec<_>>()
             .iter()
@@ -301,8 +311,8 @@ impl CosmicIo {
         let weights = self.params.lambda.weights(model.horizon())?;
         let smoothness: f64 = weights
             .iter()
-            .zip(model.variation())
-            .map(|(w, v)| w * v * v)
+            .zip(step_variations(model))
+            .map(|(w, v)| w * v)
             .sum();
         let j = fidelity + smoothness;
         if !j.is_finite() {

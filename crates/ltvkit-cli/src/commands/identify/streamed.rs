@@ -9,14 +9,17 @@ use serde_json::Value;
 
 use ltvkit::identify::cosmic::{CosmicGrid, L_CURVE_GRID};
 use ltvkit::identify::{
-    params_from_json, Cosmic, CosmicParams, CosmicStats, FitSummary, Lambda, Lti, Method, Params,
-    Registry, TuneSummary,
+    params_from_json, Cosmic, CosmicParams, CosmicStats, DataShape, FitSummary, Lambda, Lti,
+    Method, Params, Registry, TuneSummary,
 };
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::{bail, io, say};
 
-use super::{print_l_curve, print_tuning, settings, summary_json, Args, LambdaArg, Tuning};
-use crate::commands::{describe_model, json_number, print_json};
+use super::{
+    check_validation, checked_settings, print_l_curve, print_tuning, summary_json, Args, Settings,
+    Tuning,
+};
+use crate::commands::{describe_model, print_json};
 
 /// The statistics of every file, their shared sample time and trajectory count.
 struct Streamed {
@@ -72,39 +75,17 @@ pub(super) fn run(args: &Args, sources: &[PathBuf], context: &str) -> CliResult<
     }
     let registry = Registry::builtin();
     let entry = registry.get(method).context(context)?;
-    let defaults = entry.default_params();
-    let mut params = settings::hyperparameters(context, &args.set, &defaults)?;
-    if let Some(LambdaArg::Value(lambda)) = args.lambda {
-        if method != "cosmic" {
-            bail!("{context}: --lambda does not apply to {method}");
-        }
-        params["lambda"] = json_number(lambda);
+    let Settings { params, grid, auto } = checked_settings(args, entry, context)?;
+    if method != "cosmic" && (args.tune.is_some() || args.grid.is_some()) {
+        bail!("{context}: --tune and --grid over streamed files apply to cosmic only");
     }
-    let auto = args.lambda == Some(LambdaArg::Auto);
-    if (auto || args.tune.is_some() || args.grid.is_some()) && method != "cosmic" {
-        bail!(
-            "{context}: --tune, --grid and --lambda auto over streamed files apply to cosmic only"
-        );
-    }
-    if auto && args.tune.is_some() {
-        bail!("{context}: --lambda auto and --tune exclude each other (the L-curve needs no validation data)");
-    }
-    if args.lambda.is_some() && args.tune.is_some() {
-        bail!("{context}: --lambda and --tune exclude each other (--grid sets the tuned values)");
-    }
-    if args.grid.is_some() && args.tune.is_none() && !auto {
-        bail!("{context}: --grid needs --tune VALFILE (or --lambda auto)");
-    }
-    let grid: CosmicGrid = match &args.grid {
-        Some(text) => {
-            serde_json::from_value(settings::grid(text, &entry.default_grid()).context(context)?)
-                .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
-                .context(context)?
-        }
-        None if auto => CosmicGrid {
+    let grid: CosmicGrid = match (&args.grid, auto) {
+        (None, true) => CosmicGrid {
             lambda: L_CURVE_GRID,
         },
-        None => CosmicGrid::default(),
+        _ => serde_json::from_value(grid)
+            .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
+            .context(context)?,
     };
     let files = format!("{} files", sources.len());
     let fit_context = format!("{context} on {files}");
@@ -128,17 +109,13 @@ pub(super) fn run(args: &Args, sources: &[PathBuf], context: &str) -> CliResult<
         (_, Some(valpath)) => {
             let validation = io::read_dataset(valpath)?;
             let valfile = valpath.display().to_string();
-            if (validation.n_states(), validation.n_inputs())
-                != (stats.n_states(), stats.n_inputs())
-            {
-                bail!(
-                    "{valfile} has p = {}, q = {} but the training files have p = {}, q = {}",
-                    validation.n_states(),
-                    validation.n_inputs(),
-                    stats.n_states(),
-                    stats.n_inputs()
-                );
-            }
+            let shape = DataShape {
+                n_states: stats.n_states(),
+                n_inputs: stats.n_inputs(),
+                horizon: stats.horizon(),
+                trajectories,
+            };
+            check_validation(shape, dt, &validation, &files, &valfile)?;
             let TuneSummary {
                 points,
                 best,
