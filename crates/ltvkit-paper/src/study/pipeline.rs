@@ -3,7 +3,7 @@
 //!
 //! Every method is tuned by the core's [`tune`] on its validation split, exactly as
 //! `ltvkit identify --tune` does. Stages run one after another (so their timings mean
-//! something); inside a stage, grid points and closed-loop runs go in parallel. Every random
+//! something); inside a stage, the scenarios, grid points and closed-loop runs go in parallel. Every random
 //! draw derives from the config's seed, so the numbers are the same for any thread count.
 
 use std::time::Instant;
@@ -22,6 +22,7 @@ use ltvkit::metrics::{position_residuals, prediction_loss};
 use ltvkit::model::LtvModel;
 use ltvkit::progress::Progress;
 use ltvkit::tune::{expand, tune, Tuned};
+use rayon::prelude::*;
 
 use super::results::*;
 
@@ -113,7 +114,7 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
     let started = Instant::now();
     progress.start("datasets", Scenario::ALL.len() as u64);
     let data = Scenario::ALL
-        .iter()
+        .par_iter()
         .map(|&scenario| {
             let d = ScenarioData {
                 scenario,
@@ -132,7 +133,6 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
 
     let mut fitted: Vec<Vec<Fitted>> = data.iter().map(|_| Vec::new()).collect();
     let mut sweeps: Vec<Vec<LambdaPoint>> = data.iter().map(|_| Vec::new()).collect();
-    let t = &config.tuning;
     for model_id in ModelId::ALL {
         if model_id.kind() == ModelKind::Baseline {
             continue;
@@ -140,55 +140,20 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
         let stage = model_id.name();
         let started = Instant::now();
         progress.start(stage, data.len() as u64);
-        for (i, d) in data.iter().enumerate() {
-            let fit_started = Instant::now();
-            let single = || d.train.take(1);
-            let mut cosmic = None;
-            let fit = match model_id {
-                ModelId::Cosmic => {
-                    let tuned = tune_on::<Cosmic>(&t.cosmic(), &d.train, &d.validation);
-                    let fit = fitted_of::<Cosmic>(model_id, &tuned, &t.cosmic());
-                    cosmic = tuned.ok();
-                    fit
-                }
-                ModelId::CosmicSingle => match single() {
-                    Ok(one) => fitted_of::<Cosmic>(
-                        model_id,
-                        &tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
-                        &t.cosmic(),
-                    ),
-                    Err(e) => Fitted::failed(model_id, e.to_string()),
-                },
-                ModelId::Tv => match single() {
-                    Ok(one) => fitted_of::<Tv>(
-                        model_id,
-                        &tune_on::<Tv>(&t.tv(), &one, &d.validation),
-                        &t.tv(),
-                    ),
-                    Err(e) => Fitted::failed(model_id, e.to_string()),
-                },
-                ModelId::Tvera => fitted_of::<Tvera>(
-                    model_id,
-                    &tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
-                    &t.tvera(),
-                ),
-                ModelId::Tvokid => fitted_of::<Tvokid>(
-                    model_id,
-                    &tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
-                    &t.tvokid(),
-                ),
-                ModelId::Lti => untuned::<Lti>(model_id, &LtiParams::default(), &d.train),
-                ModelId::Linearization | ModelId::NominalLti => unreachable!("baselines"),
-            };
-            fitted[i].push(Fitted {
-                seconds: fit_started.elapsed().as_secs_f64(),
-                ..fit
-            });
-            // The λ-sweep figure's tracking runs are part of the stage, not of the fit.
-            if let Some(tuned) = &cosmic {
-                sweeps[i] = cosmic_sweep(config, d, tuned);
+        let outcomes: Vec<(Fitted, Option<Vec<LambdaPoint>>)> = data
+            .par_iter()
+            .map(|d| {
+                let outcome = fit_method(config, model_id, d);
+                progress.advance();
+                outcome
+            })
+            .collect();
+        for ((fits, sweep), (fit, cosmic_sweep)) in fitted.iter_mut().zip(&mut sweeps).zip(outcomes)
+        {
+            fits.push(fit);
+            if let Some(points) = cosmic_sweep {
+                *sweep = points;
             }
-            progress.advance();
         }
         progress.finish();
         timed(stage, started);
@@ -214,10 +179,12 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
     let started = Instant::now();
     let total: usize = fitted.iter().map(Vec::len).sum();
     progress.start("evaluation and tracking", total as u64);
-    let mut scenarios = Vec::with_capacity(data.len());
-    for ((d, models), sweep) in data.iter().zip(fitted).zip(sweeps) {
-        scenarios.push(evaluate_scenario(config, d, models, sweep, progress)?);
-    }
+    let scenarios = data
+        .par_iter()
+        .zip(fitted)
+        .zip(sweeps)
+        .map(|((d, models), sweep)| evaluate_scenario(config, d, models, sweep, progress))
+        .collect::<Result<Vec<_>>>()?;
     progress.finish();
     timed("evaluation and tracking", started);
 
@@ -227,6 +194,61 @@ pub fn run_study(config: &Config, quick: bool, progress: &dyn Progress) -> Resul
         scenarios,
         timings,
     })
+}
+
+/// Tunes and fits one method on one scenario, timed; for COSMIC also its λ sweep for the
+/// figures (whose tracking runs are part of the stage, not of the fit).
+fn fit_method(
+    config: &Config,
+    model_id: ModelId,
+    d: &ScenarioData,
+) -> (Fitted, Option<Vec<LambdaPoint>>) {
+    let t = &config.tuning;
+    let fit_started = Instant::now();
+    let single = || d.train.take(1);
+    let mut cosmic = None;
+    let fit = match model_id {
+        ModelId::Cosmic => {
+            let tuned = tune_on::<Cosmic>(&t.cosmic(), &d.train, &d.validation);
+            let fit = fitted_of::<Cosmic>(model_id, &tuned, &t.cosmic());
+            cosmic = tuned.ok();
+            fit
+        }
+        ModelId::CosmicSingle => match single() {
+            Ok(one) => fitted_of::<Cosmic>(
+                model_id,
+                &tune_on::<Cosmic>(&t.cosmic(), &one, &d.validation),
+                &t.cosmic(),
+            ),
+            Err(e) => Fitted::failed(model_id, e.to_string()),
+        },
+        ModelId::Tv => match single() {
+            Ok(one) => fitted_of::<Tv>(
+                model_id,
+                &tune_on::<Tv>(&t.tv(), &one, &d.validation),
+                &t.tv(),
+            ),
+            Err(e) => Fitted::failed(model_id, e.to_string()),
+        },
+        ModelId::Tvera => fitted_of::<Tvera>(
+            model_id,
+            &tune_on::<Tvera>(&t.tvera(), &d.ensemble, &d.validation),
+            &t.tvera(),
+        ),
+        ModelId::Tvokid => fitted_of::<Tvokid>(
+            model_id,
+            &tune_on::<Tvokid>(&t.tvokid(), &d.ensemble, &d.validation),
+            &t.tvokid(),
+        ),
+        ModelId::Lti => untuned::<Lti>(model_id, &LtiParams::default(), &d.train),
+        ModelId::Linearization | ModelId::NominalLti => unreachable!("baselines"),
+    };
+    let fit = Fitted {
+        seconds: fit_started.elapsed().as_secs_f64(),
+        ..fit
+    };
+    let sweep = cosmic.map(|tuned| cosmic_sweep(config, d, &tuned));
+    (fit, sweep)
 }
 
 /// The core's tuning of `M` over `grid` (the method's defaults for what it does not sweep).

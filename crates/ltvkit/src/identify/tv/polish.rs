@@ -13,12 +13,13 @@
 //! The caller uses a certified point as is; otherwise it keeps the candidate with the lowest
 //! objective.
 
-use std::ops::AddAssign;
-
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
 use crate::identify::cosmic::CosmicStats;
+use crate::linalg::small::{
+    cholesky_in_place, gemm_acc, solve_lower_in_place, solve_lower_transpose_in_place,
+};
 
 pub(crate) fn consistent_with(
     stats: &CosmicStats,
@@ -100,8 +101,10 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
 /// (S̄, Θ̄ the segment sums over N, O(1) each from prefix sums), smooth while no difference
-/// vanishes: damped Newton solves it to machine precision. A difference that Newton drives to
-/// zero is removed from the support. After convergence the subgradients
+/// vanishes: damped Newton solves it to machine precision. The differences that Newton drives
+/// to zero are removed from the support together, and Newton resumes from where it stopped
+/// (ADMM's supports carry tens of spurious tiny differences; one at a time from the start, each
+/// cost a Newton solve, and the loop gave up at its change limit). After convergence the subgradients
 /// `Γ_r = Σ_{k<=r} ∇g_k / λ` of the full problem are recovered from the per-step gradients
 /// and all optimality conditions are checked to `KKT_TOL`: `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖`
 /// on the nonzero differences, `‖Γ_r‖ <= 1` on the zero ones. The worst violation of the last
@@ -153,16 +156,22 @@ pub(crate) fn newton_on_support(
         }
         seen.push(starts.clone());
         let out = match newton(&sums, &start, &starts, lambda)? {
-            Newton::Collapsed(j) => {
-                // Merge segments j and j+1 of the starting point (length-weighted mean).
-                let len = |i: usize| (starts.get(i + 1).copied().unwrap_or(n) - starts[i]) as f64;
-                let (l0, l1) = (len(j), len(j + 1));
-                let (head, tail) = start.split_at_mut((j + 1) * block);
-                for (a, b) in head[j * block..].iter_mut().zip(&tail[..block]) {
-                    *a = (*a * l0 + b * l1) / (l0 + l1);
+            Newton::Collapsed { vanished, at } => {
+                // Resume from where Newton stopped, with segments j and j+1 merged
+                // (length-weighted mean) for every vanished difference j, from the last so that
+                // the indices stay valid.
+                start = at;
+                for &j in vanished.iter().rev() {
+                    let len =
+                        |i: usize| (starts.get(i + 1).copied().unwrap_or(n) - starts[i]) as f64;
+                    let (l0, l1) = (len(j), len(j + 1));
+                    let (head, tail) = start.split_at_mut((j + 1) * block);
+                    for (a, b) in head[j * block..].iter_mut().zip(&tail[..block]) {
+                        *a = (*a * l0 + b * l1) / (l0 + l1);
+                    }
+                    start.drain((j + 1) * block..(j + 2) * block);
+                    starts.remove(j + 1);
                 }
-                start.drain((j + 1) * block..(j + 2) * block);
-                starts.remove(j + 1);
                 continue;
             }
             Newton::Converged(out) => out,
@@ -300,17 +309,15 @@ impl SegmentSums {
         }
     }
 
-    /// `(Σ_{a<=k<b} S_k / N, Σ_{a<=k<b} Θ_k / N)`.
-    fn segment(&self, a: usize, b: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-        let (d, p) = (self.d, self.p);
-        let (dd, dp) = (d * d, d * p);
-        let g = DMatrix::from_fn(d, d, |i, j| {
-            self.gram[b * dd + i + j * d] - self.gram[a * dd + i + j * d]
-        });
-        let t = DMatrix::from_fn(d, p, |i, j| {
-            self.cross[b * dp + i + j * d] - self.cross[a * dp + i + j * d]
-        });
-        (g, t)
+    /// `Σ_{a<=k<b} S_k / N` into `gram` and `Σ_{a<=k<b} Θ_k / N` into `cross`.
+    fn segment_into(&self, a: usize, b: usize, gram: &mut [f64], cross: &mut [f64]) {
+        let (dd, dp) = (self.d * self.d, self.d * self.p);
+        for (i, g) in gram.iter_mut().enumerate() {
+            *g = self.gram[b * dd + i] - self.gram[a * dd + i];
+        }
+        for (i, t) in cross.iter_mut().enumerate() {
+            *t = self.cross[b * dp + i] - self.cross[a * dp + i];
+        }
     }
 
     /// `Σ_{i>=k} tr(vᵀ S_i v) / N` for a d x p direction `v` (column-major).
@@ -343,51 +350,143 @@ impl SegmentSums {
     }
 }
 
-/// Solves the SPD block-tridiagonal system (diagonal blocks `diag`, blocks `(j+1, j)` in
-/// `lower`) by block Cholesky: O(s b³) instead of the O((s b)³) of a dense factorization.
-fn block_tridiagonal_solve(
-    diag: Vec<DMatrix<f64>>,
-    lower: &[DMatrix<f64>],
-    rhs: &DVector<f64>,
-) -> Option<DVector<f64>> {
-    let s = diag.len();
-    let b = diag.first()?.nrows();
-    let mut factors: Vec<DMatrix<f64>> = Vec::with_capacity(s);
-    let mut couplings: Vec<DMatrix<f64>> = Vec::with_capacity(s.saturating_sub(1));
-    for (j, mut dj) in diag.into_iter().enumerate() {
-        if j > 0 {
-            // F = E L⁻ᵀ, i.e. L F ᵀ = Eᵀ; then D_j -= F Fᵀ.
-            let ft = factors[j - 1].solve_lower_triangular(&lower[j - 1].transpose())?;
-            dj -= ft.transpose() * &ft;
-            couplings.push(ft);
+/// A symmetric positive-definite block-tridiagonal system of `s` blocks of size `b`, stored
+/// flat (column-major blocks) and factored in place by block Cholesky: O(s b³) instead of the
+/// O((s b)³) of a dense factorization.
+struct BlockTridiagonal {
+    b: usize,
+    /// Diagonal blocks, overwritten by the Cholesky factors `L_j`.
+    diag: Vec<f64>,
+    /// The symmetric blocks `E_j = (j+1, j)`, overwritten by the couplings `L_j⁻¹ E_j`.
+    lower: Vec<f64>,
+}
+
+impl BlockTridiagonal {
+    fn zeros(s: usize, b: usize) -> Self {
+        BlockTridiagonal {
+            b,
+            diag: vec![0.0; s * b * b],
+            lower: vec![0.0; s.saturating_sub(1) * b * b],
         }
-        factors.push(dj.cholesky()?.l());
     }
-    let mut y: Vec<DVector<f64>> = Vec::with_capacity(s);
-    for j in 0..s {
-        let mut r = rhs.rows(j * b, b).into_owned();
-        if j > 0 {
-            r -= couplings[j - 1].transpose() * &y[j - 1];
+
+    /// Factors in place; false when a pivot block is not positive definite.
+    fn factor(&mut self) -> bool {
+        let b = self.b;
+        let bb = b * b;
+        let s = self.diag.len() / bb;
+        for j in 0..s {
+            if j > 0 {
+                // F = L_{j-1}⁻¹ Eᵀ (E is symmetric: Eᵀ = E), then D_j -= Fᵀ F.
+                let (done, rest) = self.diag.split_at_mut(j * bb);
+                let l_prev = &done[(j - 1) * bb..];
+                let f = &mut self.lower[(j - 1) * bb..j * bb];
+                solve_lower_in_place(l_prev, b, f, b);
+                let dj = &mut rest[..bb];
+                for c in 0..b {
+                    for a in 0..b {
+                        let dot: f64 = (0..b).map(|k| f[k + a * b] * f[k + c * b]).sum();
+                        dj[a + c * b] -= dot;
+                    }
+                }
+            }
+            if cholesky_in_place(&mut self.diag[j * bb..(j + 1) * bb], b).is_err() {
+                return false;
+            }
         }
-        y.push(factors[j].solve_lower_triangular(&r)?);
+        true
     }
-    let mut x = DVector::<f64>::zeros(s * b);
-    for j in (0..s).rev() {
-        let mut r = y[j].clone();
-        if j + 1 < s {
-            r -= &couplings[j] * x.rows((j + 1) * b, b);
+
+    /// Overwrites `x` (the right-hand side) by the solution of the factored system.
+    fn solve_in_place(&self, x: &mut [f64]) {
+        let b = self.b;
+        let bb = b * b;
+        let s = self.diag.len() / bb;
+        for j in 0..s {
+            let (done, rest) = x.split_at_mut(j * b);
+            let xj = &mut rest[..b];
+            if j > 0 {
+                let f = &self.lower[(j - 1) * bb..j * bb];
+                let prev = &done[(j - 1) * b..];
+                for (a, v) in xj.iter_mut().enumerate() {
+                    *v -= (0..b).map(|k| f[k + a * b] * prev[k]).sum::<f64>();
+                }
+            }
+            solve_lower_in_place(&self.diag[j * bb..(j + 1) * bb], b, xj, 1);
         }
-        let xj = factors[j].tr_solve_lower_triangular(&r)?;
-        x.rows_mut(j * b, b).copy_from(&xj);
+        for j in (0..s).rev() {
+            let (head, tail) = x.split_at_mut((j + 1) * b);
+            let xj = &mut head[j * b..];
+            if j + 1 < s {
+                let f = &self.lower[j * bb..(j + 1) * bb];
+                for (k, v) in xj.iter_mut().enumerate() {
+                    *v -= (0..b).map(|a| f[k + a * b] * tail[a]).sum::<f64>();
+                }
+            }
+            solve_lower_transpose_in_place(&self.diag[j * bb..(j + 1) * bb], b, xj, 1);
+        }
     }
-    Some(x)
 }
 
 enum Newton {
     /// The segment values (s blocks of d x p).
     Converged(Vec<f64>),
-    /// Difference j (between segments j and j+1) went to zero.
-    Collapsed(usize),
+    /// The differences `vanished` (j between segments j and j+1, increasing) went to zero at
+    /// the segment values `at`.
+    Collapsed { vanished: Vec<usize>, at: Vec<f64> },
+}
+
+/// The reduced problem of the segments: their statistics (flat, column-major) and λ.
+struct Segments {
+    s: usize,
+    d: usize,
+    p: usize,
+    gram: Vec<f64>,
+    cross: Vec<f64>,
+    lambda: f64,
+}
+
+impl Segments {
+    fn block(&self) -> usize {
+        self.d * self.p
+    }
+
+    /// `‖x_{j+1} - x_j‖` for every j.
+    fn gaps(&self, x: &[f64], gaps: &mut [f64]) {
+        let block = self.block();
+        for (j, g) in gaps.iter_mut().enumerate() {
+            let (a, b) = (
+                &x[j * block..(j + 1) * block],
+                &x[(j + 1) * block..(j + 2) * block],
+            );
+            *g = b
+                .iter()
+                .zip(a)
+                .map(|(u, v)| (u - v) * (u - v))
+                .sum::<f64>()
+                .sqrt();
+        }
+    }
+
+    /// `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖`, with the gaps of `x`.
+    fn value(&self, x: &[f64], gaps: &[f64]) -> f64 {
+        let (d, block) = (self.d, self.block());
+        let mut f = 0.0;
+        for j in 0..self.s {
+            let g = &self.gram[j * d * d..(j + 1) * d * d];
+            let t = &self.cross[j * block..(j + 1) * block];
+            for (v, tc) in x[j * block..(j + 1) * block]
+                .chunks_exact(d)
+                .zip(t.chunks_exact(d))
+            {
+                for a in 0..d {
+                    let sv: f64 = (0..d).map(|b| g[a + b * d] * v[b]).sum();
+                    f += 0.5 * v[a] * sv - v[a] * tc[a];
+                }
+            }
+        }
+        f + self.lambda * gaps.iter().sum::<f64>()
+    }
 }
 
 /// Damped Newton on the reduced problem of the segments starting at `starts`, from the
@@ -395,93 +494,123 @@ enum Newton {
 fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> Option<Newton> {
     let n = sums.n;
     let (d, p) = (sums.d, sums.p);
-    let block = d * p;
+    let (dd, block) = (d * d, d * p);
     let s = starts.len();
     let dim = s * block;
-    let (gram, cross): (Vec<DMatrix<f64>>, Vec<DMatrix<f64>>) = (0..s)
-        .map(|j| sums.segment(starts[j], starts.get(j + 1).copied().unwrap_or(n)))
-        .unzip();
-    let mut x = DVector::from_column_slice(&start[..dim]);
-    let gaps = |x: &DVector<f64>| -> Vec<f64> {
-        (0..s - 1)
-            .map(|j| (x.rows((j + 1) * block, block) - x.rows(j * block, block)).norm())
-            .collect()
+    let mut problem = Segments {
+        s,
+        d,
+        p,
+        gram: vec![0.0; s * dd],
+        cross: vec![0.0; dim],
+        lambda,
     };
-    let value = |x: &DVector<f64>| -> f64 {
-        // Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖, allocation free.
-        let xs = x.as_slice();
-        let mut f = 0.0;
-        for j in 0..s {
-            let cj = &xs[j * block..(j + 1) * block];
-            for col in 0..p {
-                let v = &cj[col * d..(col + 1) * d];
-                for a in 0..d {
-                    let mut sv = 0.0;
-                    for b in 0..d {
-                        sv += gram[j][(a, b)] * v[b];
-                    }
-                    f += 0.5 * v[a] * sv - v[a] * cross[j][(a, col)];
-                }
-            }
-            if j + 1 < s {
-                let next = &xs[(j + 1) * block..(j + 2) * block];
-                let gap: f64 = next.iter().zip(cj).map(|(a, b)| (a - b) * (a - b)).sum();
-                f += lambda * gap.sqrt();
-            }
-        }
-        f
-    };
-    let smallest = |x: &DVector<f64>| -> Option<(usize, f64)> {
-        gaps(x)
-            .into_iter()
+    for j in 0..s {
+        let end = starts.get(j + 1).copied().unwrap_or(n);
+        sums.segment_into(
+            starts[j],
+            end,
+            &mut problem.gram[j * dd..(j + 1) * dd],
+            &mut problem.cross[j * block..(j + 1) * block],
+        );
+    }
+    let problem = problem;
+    let mut x = start[..dim].to_vec();
+    let mut gaps = vec![0.0; s - 1];
+    let mut trial = vec![0.0; dim];
+    let mut trial_gaps = vec![0.0; s - 1];
+    let mut grad = vec![0.0; dim];
+    let mut step = vec![0.0; dim];
+    let mut hessian = BlockTridiagonal::zeros(s, block);
+    let mut unit = vec![0.0; block];
+    let smallest = |gaps: &[f64]| -> Option<(usize, f64)> {
+        gaps.iter()
+            .copied()
             .enumerate()
             .min_by(|a, b| a.1.total_cmp(&b.1))
     };
-    let size = x.norm().max(1.0);
-    let mut f = value(&x);
+    let size = x.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
+    // The differences that vanished: all those at rounding level, else the smallest.
+    let collapsed = |x: &[f64], gaps: &[f64]| -> Option<Newton> {
+        let mut vanished: Vec<usize> = (0..gaps.len())
+            .filter(|&j| gaps[j] <= 1e-9 * size)
+            .collect();
+        if vanished.is_empty() {
+            vanished.push(smallest(gaps)?.0);
+        }
+        Some(Newton::Collapsed {
+            vanished,
+            at: x.to_vec(),
+        })
+    };
+    let gram_norms: f64 = problem
+        .gram
+        .chunks_exact(dd)
+        .map(|g| g.iter().map(|v| v * v).sum::<f64>().sqrt())
+        .sum();
+    let scale = size * (gram_norms + lambda);
+    problem.gaps(&x, &mut gaps);
+    let mut f = problem.value(&x, &gaps);
+    let bb = block * block;
     for iteration in 0..60 {
-        if let Some((j, g)) = smallest(&x) {
+        if let Some((_, g)) = smallest(&gaps) {
             if iteration > 0 && g <= 1e-9 * size {
-                return Some(Newton::Collapsed(j));
+                return collapsed(&x, &gaps);
             }
         }
-        // Gradient and the block-tridiagonal Hessian (diagonal blocks `diag`, blocks
-        // `(j+1, j)` in `lower`).
-        let mut grad = DVector::<f64>::zeros(dim);
-        let mut diag: Vec<DMatrix<f64>> = Vec::with_capacity(s);
+        // Gradient and the block-tridiagonal Hessian.
+        hessian.diag.fill(0.0);
         for j in 0..s {
-            let cj = DMatrix::from_column_slice(d, p, &x.as_slice()[j * block..(j + 1) * block]);
-            let gj = &gram[j] * &cj - &cross[j];
-            for (i, v) in gj.iter().enumerate() {
-                grad[j * block + i] += v;
-            }
-            let mut dj = DMatrix::<f64>::zeros(block, block);
+            let g = &problem.gram[j * dd..(j + 1) * dd];
+            let gj = &mut grad[j * block..(j + 1) * block];
+            gj.copy_from_slice(&problem.cross[j * block..(j + 1) * block]);
+            gj.iter_mut().for_each(|v| *v = -*v);
+            gemm_acc(gj, g, &x[j * block..(j + 1) * block], d, p, 1.0);
+            let dj = &mut hessian.diag[j * bb..(j + 1) * bb];
             for col in 0..p {
                 let o = col * d;
-                dj.view_mut((o, o), (d, d)).add_assign(&gram[j]);
+                for b in 0..d {
+                    for a in 0..d {
+                        dj[(o + a) + (o + b) * block] += g[a + b * d];
+                    }
+                }
             }
-            diag.push(dj);
         }
-        let mut lower: Vec<DMatrix<f64>> = Vec::with_capacity(s.saturating_sub(1));
         for j in 0..s - 1 {
-            let delta = x.rows((j + 1) * block, block) - x.rows(j * block, block);
-            let nd = delta.norm();
-            let u = &delta / nd;
-            let m = (DMatrix::identity(block, block) - &u * u.transpose()) * (lambda / nd);
-            for i in 0..block {
-                grad[j * block + i] -= lambda * u[i];
-                grad[(j + 1) * block + i] += lambda * u[i];
+            let nd = gaps[j];
+            let w = lambda / nd;
+            let m = &mut hessian.lower[j * bb..(j + 1) * bb];
+            let (xj, xn) = (
+                &x[j * block..(j + 1) * block],
+                &x[(j + 1) * block..(j + 2) * block],
+            );
+            for ((u, &next), &this) in unit.iter_mut().zip(xn).zip(xj) {
+                *u = (next - this) / nd;
             }
-            diag[j].add_assign(&m);
-            diag[j + 1].add_assign(&m);
-            lower.push(-m);
+            for (b, &ub) in unit.iter().enumerate() {
+                grad[j * block + b] -= lambda * ub;
+                grad[(j + 1) * block + b] += lambda * ub;
+                for (a, &ua) in unit.iter().enumerate() {
+                    let identity = if a == b { 1.0 } else { 0.0 };
+                    m[a + b * block] = (identity - ua * ub) * w;
+                }
+            }
+            for i in 0..bb {
+                let v = hessian.lower[j * bb + i];
+                hessian.diag[j * bb + i] += v;
+                hessian.diag[(j + 1) * bb + i] += v;
+                hessian.lower[j * bb + i] = -v;
+            }
         }
-        let scale = size * (gram.iter().map(|g| g.norm()).sum::<f64>() + lambda);
-        if grad.norm() <= 1e-13 * scale {
-            return Some(Newton::Converged(x.as_slice().to_vec()));
+        if grad.iter().map(|v| v * v).sum::<f64>().sqrt() <= 1e-13 * scale {
+            return Some(Newton::Converged(x));
         }
-        let step = block_tridiagonal_solve(diag, &lower, &(-&grad))?;
-        let slope = grad.dot(&step);
+        if !hessian.factor() {
+            return None;
+        }
+        step.iter_mut().zip(&grad).for_each(|(s, g)| *s = -g);
+        hessian.solve_in_place(&mut step);
+        let slope: f64 = grad.iter().zip(&step).map(|(g, s)| g * s).sum();
         if slope.is_nan() {
             return None;
         }
@@ -490,32 +619,79 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
             // above can stay out of reach on ill-conditioned segments, and the line search
             // cannot resolve the last step). This step is the linearized correction; the
             // caller's optimality check has the final word.
-            x += &step;
-            return Some(Newton::Converged(x.as_slice().to_vec()));
+            x.iter_mut().zip(&step).for_each(|(x, s)| *x += s);
+            return Some(Newton::Converged(x));
         }
         // Backtracking (Armijo); a stalled search means a difference is collapsing.
         let mut t = 1.0;
         loop {
-            let trial = &x + &step * t;
-            let ft = value(&trial);
+            for ((tr, &xv), &sv) in trial.iter_mut().zip(&x).zip(&step) {
+                *tr = xv + sv * t;
+            }
+            problem.gaps(&trial, &mut trial_gaps);
+            let ft = problem.value(&trial, &trial_gaps);
             if ft <= f + 1e-4 * t * slope {
-                x = trial;
+                std::mem::swap(&mut x, &mut trial);
+                std::mem::swap(&mut gaps, &mut trial_gaps);
                 f = ft;
                 break;
             }
             t *= 0.5;
             if t < 1e-12 {
-                return smallest(&x).map(|(j, _)| Newton::Collapsed(j));
+                return collapsed(&x, &gaps);
             }
         }
     }
-    smallest(&x).map(|(j, _)| Newton::Collapsed(j))
+    collapsed(&x, &gaps)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::data::{Dataset, Trajectory};
+
+    /// The flat block-tridiagonal solve equals a dense Cholesky solve of the assembled system,
+    /// on random SPD systems (symmetric couplings, diagonally dominated) of several shapes.
+    #[test]
+    fn block_tridiagonal_solve_matches_dense() {
+        for (s, b, seed) in [(1, 1, 1.0), (2, 3, 2.0), (5, 6, 3.0), (9, 4, 4.0)] {
+            let noise = |i: usize| ((i as f64 + seed) * 12.9898).sin() * 0.5;
+            let mut system = BlockTridiagonal::zeros(s, b);
+            let mut dense = DMatrix::<f64>::zeros(s * b, s * b);
+            for j in 0..s.saturating_sub(1) {
+                for c in 0..b {
+                    for a in c..b {
+                        let v = noise(1000 * j + 10 * a + c);
+                        system.lower[j * b * b + a + c * b] = v;
+                        system.lower[j * b * b + c + a * b] = v;
+                    }
+                }
+                let e = DMatrix::from_column_slice(b, b, &system.lower[j * b * b..(j + 1) * b * b]);
+                dense.view_mut(((j + 1) * b, j * b), (b, b)).copy_from(&e);
+                dense.view_mut((j * b, (j + 1) * b), (b, b)).copy_from(&e);
+            }
+            for j in 0..s {
+                let m = DMatrix::from_fn(b, b, |a, c| noise(7000 + 100 * j + 10 * a + c));
+                let block = &m * m.transpose() + DMatrix::identity(b, b) * (2.0 * b as f64);
+                system.diag[j * b * b..(j + 1) * b * b].copy_from_slice(block.as_slice());
+                dense.view_mut((j * b, j * b), (b, b)).copy_from(&block);
+            }
+            let rhs: Vec<f64> = (0..s * b).map(|i| noise(9000 + i)).collect();
+            let want = dense
+                .cholesky()
+                .unwrap()
+                .solve(&DMatrix::from_column_slice(s * b, 1, &rhs));
+            assert!(system.factor());
+            let mut got = rhs.clone();
+            system.solve_in_place(&mut got);
+            for (g, w) in got.iter().zip(want.iter()) {
+                assert!(
+                    (g - w).abs() <= 1e-12 * w.abs().max(1.0),
+                    "s {s} b {b}: {g} vs {w}"
+                );
+            }
+        }
+    }
 
     /// The polished sequence has differences exactly Z, and among such sequences the least
     /// data residual: perturbing its null-space part (a constant, or a line in k) increases it.
