@@ -64,41 +64,62 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
         )
     };
     progress.start("explaining experiments", 6);
-    let severity = severity::sweep(&config, severities)?;
-    progress.advance();
     let mut severe = Preset::PaperSevere.config();
     severe.seed = config.seed;
     if quick {
         severe = quick_config(&severe);
     }
-    let preset = [Scenario::InstReconfig, Scenario::Reconfig]
+    // The six experiments are independent: they run in parallel, each reporting when done.
+    fn advance<T>(progress: &dyn Progress) -> impl Fn(&T) + '_ {
+        move |_| progress.advance()
+    }
+    let ((severity, (preset, jumps)), (markov, (disturbance, bands))) = rayon::join(
+        || {
+            rayon::join(
+                || severity::sweep(&config, severities).inspect(advance(progress)),
+                || {
+                    rayon::join(
+                        || preset_probes(&severe).inspect(advance(progress)),
+                        || jumps::ablation(&config).inspect(advance(progress)),
+                    )
+                },
+            )
+        },
+        || {
+            rayon::join(
+                || markov_runs::study(&config, scales).inspect(advance(progress)),
+                || {
+                    rayon::join(
+                        || disturbance::exposure(&config).inspect(advance(progress)),
+                        || bands::bands(&config).inspect(advance(progress)),
+                    )
+                },
+            )
+        },
+    );
+    progress.finish();
+    Ok(Explanations {
+        severity: severity?,
+        preset: preset?,
+        jumps: jumps?,
+        markov: markov?,
+        disturbance: disturbance?,
+        bands: bands?,
+    })
+}
+
+/// The reconfiguring plants probed under the severe preset's configuration `severe`.
+fn preset_probes(severe: &Config) -> Result<Vec<PresetProbe>> {
+    [Scenario::InstReconfig, Scenario::Reconfig]
         .into_iter()
         .map(|scenario| {
             Ok(PresetProbe {
                 preset: Preset::PaperSevere.name().to_string(),
                 scenario,
-                probes: probe::probe(&severe, scenario, &severity::LAWS)?,
+                probes: probe::probe(severe, scenario, &severity::LAWS)?,
             })
         })
-        .collect::<Result<Vec<_>>>()?;
-    progress.advance();
-    let jumps = jumps::ablation(&config)?;
-    progress.advance();
-    let markov = markov_runs::study(&config, scales)?;
-    progress.advance();
-    let disturbance = disturbance::exposure(&config)?;
-    progress.advance();
-    let bands = bands::bands(&config)?;
-    progress.advance();
-    progress.finish();
-    Ok(Explanations {
-        severity,
-        preset,
-        jumps,
-        markov,
-        disturbance,
-        bands,
-    })
+        .collect()
 }
 
 /// The median of a non-empty sample (the upper one of an even count).

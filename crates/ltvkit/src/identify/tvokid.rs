@@ -327,9 +327,20 @@ impl Tvokid {
     pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
+        let observer = ObserverMarkov::estimate(&ensemble, self.params.observer_order)?;
+        self.realize_from(&ensemble, &observer, junction)
+    }
+
+    /// The realization from observer Markov parameters already estimated (of this observer
+    /// order, on `ensemble`, which [`Tvokid::check_data`] accepted).
+    fn realize_from(
+        &self,
+        ensemble: &Ensemble<'_>,
+        observer: &ObserverMarkov,
+        junction: Junction,
+    ) -> Result<Realization> {
         let shape = self.hankel(ensemble.outputs);
-        let markov = ObserverMarkov::estimate(&ensemble, self.params.observer_order)?
-            .system_markov(shape.max_lag())?;
+        let markov = observer.system_markov(shape.max_lag())?;
         let mut realization = realize(&markov, &ensemble.free, shape, junction)?;
         realization.summary.warnings = ensemble.warnings();
         Ok(realization)
@@ -413,6 +424,60 @@ impl Method for Tvokid {
             ));
         }
         Ok(())
+    }
+
+    /// Points that differ only in their Hankel sizes share one observer estimate (the
+    /// regression depends on the observer order alone); the groups run in parallel.
+    fn fit_grid(grid: &[TvokidParams], data: &Dataset) -> Vec<Result<Fit<RealizationSummary>>> {
+        let sizeless = |p: &TvokidParams| TvokidParams {
+            future_steps: 0,
+            past_steps: 0,
+            ..*p
+        };
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        for (i, p) in grid.iter().enumerate() {
+            match groups
+                .iter_mut()
+                .find(|g| sizeless(&grid[g[0]]) == sizeless(p))
+            {
+                Some(group) => group.push(i),
+                None => groups.push(vec![i]),
+            }
+        }
+        let ensemble = Ensemble::new(data);
+        let fitted: Vec<Vec<(usize, Result<Fit<RealizationSummary>>)>> = groups
+            .par_iter()
+            .map(|group| {
+                let mut observer: Option<Result<ObserverMarkov>> = None;
+                group
+                    .iter()
+                    .map(|&i| {
+                        let fit = (|| {
+                            let method = grid[i].check()?;
+                            let ensemble = ensemble.as_ref().map_err(Clone::clone)?;
+                            method.check_data(ensemble)?;
+                            let observer = observer.get_or_insert_with(|| {
+                                ObserverMarkov::estimate(ensemble, method.observer_order())
+                            });
+                            let observer = observer.as_ref().map_err(Clone::clone)?;
+                            method
+                                .realize_from(ensemble, observer, Junction::Transform)?
+                                .into_fit(data.horizon(), data.dt())
+                        })();
+                        (i, fit)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut results: Vec<Option<Result<Fit<RealizationSummary>>>> =
+            (0..grid.len()).map(|_| None).collect();
+        for (i, fit) in fitted.into_iter().flatten() {
+            results[i] = Some(fit);
+        }
+        results
+            .into_iter()
+            .map(|r| r.expect("every grid point is in one group"))
+            .collect()
     }
 
     fn grid(base: &TvokidParams, grid: &TvokidGrid) -> Vec<TvokidParams> {
