@@ -17,7 +17,9 @@ use npyz::npz::{NpzArchive, NpzWriter};
 use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
 use npyz::zip::CompressionMethod;
-use npyz::{DType, Deserialize, NpyFile, Order, TypeChar, TypeStr, WriterBuilder};
+use npyz::{
+    DType, Deserialize, Endianness, NpyFile, NpyHeader, Order, TypeChar, TypeStr, WriterBuilder,
+};
 
 use ltvkit::{Dataset, LtvModel};
 
@@ -90,27 +92,41 @@ impl Archive {
             ),
             entry.size().saturating_mul(3),
         )?;
-        let mut bytes = Vec::with_capacity(entry.size().min(1 << 30) as usize);
+        // Read into a buffer of the entry's size (fresh zeroed pages, not initialized again
+        // chunk by chunk as `read_to_end` does), then to the end, where the CRC is checked.
+        let mut bytes = vec![
+            0u8;
+            usize::try_from(entry.size())
+                .unwrap_or(usize::MAX)
+                .min(1 << 30)
+        ];
+        entry.read_exact(&mut bytes).map_err(|e| corrupt(&e))?;
         entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
         Ok(Some(bytes))
     }
 
-    /// Reads array `name` if present, checking its dtype with `accept`.
+    /// Reads array `name` if present, checking its dtype with `accept`. `little_endian`
+    /// decodes one element of `size_of::<T>()` little-endian bytes: given, a little-endian
+    /// C-order payload is decoded from the bytes in one pass.
     fn read<T: Deserialize + Copy>(
         &mut self,
         name: &str,
         expected: &str,
         accept: impl Fn(&TypeStr) -> bool,
+        little_endian: Option<fn(&[u8]) -> T>,
     ) -> CliResult<Option<Array<T>>> {
         let Some(bytes) = self.entry_bytes(name)? else {
             return Ok(None);
         };
         let file = &self.file;
-        let npy = NpyFile::new(bytes.as_slice()).map_err(|e| {
+        let corrupt = |e: std::io::Error| {
             CliError::new(format!(
                 "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
             ))
-        })?;
+        };
+        let mut payload: &[u8] = bytes.as_slice();
+        let header = NpyHeader::from_reader(&mut payload).map_err(corrupt)?;
+        let npy = NpyFile::with_header(header, payload);
         let dtype = npy.dtype();
         match &dtype {
             DType::Plain(ts) if accept(ts) => {}
@@ -132,11 +148,15 @@ impl Archive {
                     shape_text(&shape)
                 ))
             })?;
-        let data: Vec<T> = npy.into_vec().map_err(|e| {
-            CliError::new(format!(
-                "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
-            ))
-        })?;
+        let size = std::mem::size_of::<T>();
+        let little = matches!(&dtype, DType::Plain(ts)
+            if ts.endianness() == Endianness::Little && ts.size_field() as usize == size);
+        let data: Vec<T> = match little_endian {
+            Some(decode) if little && order == Order::C && payload.len() / size >= count => {
+                payload.chunks_exact(size).take(count).map(decode).collect()
+            }
+            _ => npy.into_vec().map_err(corrupt)?,
+        };
         if data.len() != count {
             return Err(CliError::new(format!(
                 "{file}: array `{name}` holds {} values, its shape {} needs {count}",
@@ -152,9 +172,12 @@ impl Archive {
     }
 
     fn f64_array(&mut self, name: &str) -> CliResult<Option<Array<f64>>> {
-        self.read(name, "float64", |ts| {
-            ts.type_char() == TypeChar::Float && ts.size_field() == 8
-        })
+        self.read(
+            name,
+            "float64",
+            |ts| ts.type_char() == TypeChar::Float && ts.size_field() == 8,
+            Some(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+        )
     }
 
     fn require_f64(&mut self, name: &str, what: &str) -> CliResult<Array<f64>> {
@@ -212,31 +235,31 @@ impl Archive {
         };
         let ints: Option<Array<i128>> = match (char, size) {
             (TypeChar::Bool, 1) => self
-                .read::<bool>(name, EXPECTED, |_| true)?
+                .read::<bool>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, |v| v as i128)),
             (TypeChar::Uint, 1) => self
-                .read::<u8>(name, EXPECTED, |_| true)?
+                .read::<u8>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 2) => self
-                .read::<u16>(name, EXPECTED, |_| true)?
+                .read::<u16>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 4) => self
-                .read::<u32>(name, EXPECTED, |_| true)?
+                .read::<u32>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 8) => self
-                .read::<u64>(name, EXPECTED, |_| true)?
+                .read::<u64>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 1) => self
-                .read::<i8>(name, EXPECTED, |_| true)?
+                .read::<i8>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 2) => self
-                .read::<i16>(name, EXPECTED, |_| true)?
+                .read::<i16>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 4) => self
-                .read::<i32>(name, EXPECTED, |_| true)?
+                .read::<i32>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 8) => self
-                .read::<i64>(name, EXPECTED, |_| true)?
+                .read::<i64>(name, EXPECTED, |_| true, None)?
                 .map(|a| widen(a, i128::from)),
             _ => {
                 let found =

@@ -1,0 +1,105 @@
+"""Whole-command timings of the `ltvkit` binary: the cases of the performance targets, each
+run several times, reported as the fastest and the median wall time (and, for fits, the fit
+time the command reports in its `--json` summary). Needs only the Python standard library and
+a release build (`cargo build --release`).
+
+    python crates/ltvkit-cli/bench/commands.py                  # every case, 7 runs each
+    python crates/ltvkit-cli/bench/commands.py --runs 3 --only paper tv-200
+
+Cases (the data are simulated by `ltvkit simulate` on the paper's LTV plant, seed 42):
+- cosmic-1e5: `identify --method cosmic` on 10 trajectories x 1e5 steps (a 24 MB .npz);
+- tv-200, tv-1000, tv-1e5: `identify --method tv` (default λ) on one trajectory of that length;
+- tvokid: `identify --method tvokid --set o=10,p=10,q=10` on the 40 forced + 40 free runs
+  (N = 1000) of the ensemble split;
+- paper: the whole default study, `ltvkit paper`, with its CPU time over wall time.
+"""
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[3]
+BINARY = ROOT / "target" / "release" / "ltvkit"
+
+
+def run(args, capture=True):
+    """Runs the binary; returns (wall seconds, CPU seconds of the child, stdout)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    done = subprocess.run([str(BINARY), *args], capture_output=capture, text=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        sys.exit(f"ltvkit {' '.join(args)} failed:\n{done.stderr}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, done.stdout
+
+
+def simulate(work, name, horizon, split, trajectories, free):
+    """A dataset of the LTV plant with the given horizon (seconds, dt = 0.01)."""
+    path = work / f"{name}.npz"
+    if not path.exists():
+        config = work / f"{name}.toml"
+        config.write_text(f"[plant]\nhorizon = {horizon}\n")
+        run(["simulate", "--scenario", "ltv", "--split", split, "--trajectories",
+             str(trajectories), "--free", str(free), "--config", str(config), "--out", str(path)])
+    return path
+
+
+def cases(work):
+    out = work / "model.npz"
+    cosmic = simulate(work, "cosmic-1e5", 1000.0, "train", 10, 0)
+    yield "cosmic-1e5", ["identify", "--method", "cosmic", "--data", str(cosmic), "--out", str(out)]
+    for label, horizon in [("tv-200", 2.0), ("tv-1000", 10.0), ("tv-1e5", 1000.0)]:
+        data = simulate(work, label, horizon, "train", 1, 0)
+        yield label, ["identify", "--method", "tv", "--data", str(data), "--out", str(out)]
+    ensemble = simulate(work, "ensemble", 10.0, "ensemble", 40, 40)
+    yield "tvokid", ["identify", "--method", "tvokid", "--data", str(ensemble), "--set",
+                     "o=10,p=10,q=10", "--out", str(out)]
+    yield "paper", ["paper", "--out", str(work / "report")]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=7)
+    parser.add_argument("--only", nargs="*", help="case names to run (default: all)")
+    parser.add_argument("--dir", type=Path, help="working directory (default: a temporary one)")
+    args = parser.parse_args()
+    if not BINARY.exists():
+        sys.exit(f"{BINARY} is missing: run `cargo build --release` first")
+    with tempfile.TemporaryDirectory() as tmp:
+        work = args.dir or Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        print(f"{'case':<12} {'wall fastest':>13} {'wall median':>12} {'fit fastest':>12} "
+              f"{'fit median':>11} {'CPU/wall':>9}  notes")
+        for name, command in cases(work):
+            if args.only and name not in args.only:
+                continue
+            fit_json = name != "paper"
+            walls, fits, ratios, notes = [], [], [], ""
+            for _ in range(args.runs):
+                wall, cpu, stdout = run(command + (["--json"] if fit_json else []))
+                walls.append(wall)
+                ratios.append(cpu / wall)
+                if fit_json:
+                    summary = json.loads(stdout)
+                    fits.append(summary["fit_seconds"])
+                    diagnostics = summary.get("diagnostics", {})
+                    if "iterations" in diagnostics:
+                        notes = (f"{diagnostics['status']}, {diagnostics['iterations']} "
+                                 f"iterations, objective {diagnostics['objective']:.12e}")
+            ms = lambda values, pick: f"{pick(values) * 1e3:.1f} ms" if values else "-"
+            print(f"{name:<12} {ms(walls, min):>13} {ms(walls, statistics.median):>12} "
+                  f"{ms(fits, min):>12} {ms(fits, statistics.median):>11} "
+                  f"{statistics.median(ratios):>9.2f}  {notes}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
