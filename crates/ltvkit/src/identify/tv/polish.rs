@@ -18,7 +18,8 @@ use nalgebra::DMatrix;
 use super::difference::DifferenceOrder;
 use crate::identify::cosmic::CosmicStats;
 use crate::linalg::small::{
-    cholesky_in_place, gemm_acc, solve_lower_in_place, solve_lower_transpose_in_place,
+    cholesky_in_place, gemm_acc, solve_lower_in_place, solve_lower_transpose_in_place, with_dim,
+    Dim,
 };
 
 pub(crate) fn consistent_with(
@@ -372,7 +373,11 @@ impl BlockTridiagonal {
 
     /// Factors in place; false when a pivot block is not positive definite.
     fn factor(&mut self) -> bool {
-        let b = self.b;
+        with_dim!(self.b, |b| self.factor_sized(b))
+    }
+
+    fn factor_sized(&mut self, dim: impl Dim) -> bool {
+        let b = dim.get();
         let bb = b * b;
         let s = self.diag.len() / bb;
         for j in 0..s {
@@ -381,16 +386,18 @@ impl BlockTridiagonal {
                 let (done, rest) = self.diag.split_at_mut(j * bb);
                 let l_prev = &done[(j - 1) * bb..];
                 let f = &mut self.lower[(j - 1) * bb..j * bb];
-                solve_lower_in_place(l_prev, b, f, b);
+                solve_lower_in_place(l_prev, dim, f, b);
                 let dj = &mut rest[..bb];
                 for c in 0..b {
+                    let fc = &f[c * b..(c + 1) * b];
                     for a in 0..b {
-                        let dot: f64 = (0..b).map(|k| f[k + a * b] * f[k + c * b]).sum();
+                        let fa = &f[a * b..(a + 1) * b];
+                        let dot: f64 = fa.iter().zip(fc).map(|(x, y)| x * y).sum();
                         dj[a + c * b] -= dot;
                     }
                 }
             }
-            if cholesky_in_place(&mut self.diag[j * bb..(j + 1) * bb], b).is_err() {
+            if cholesky_in_place(&mut self.diag[j * bb..(j + 1) * bb], dim).is_err() {
                 return false;
             }
         }
@@ -399,7 +406,11 @@ impl BlockTridiagonal {
 
     /// Overwrites `x` (the right-hand side) by the solution of the factored system.
     fn solve_in_place(&self, x: &mut [f64]) {
-        let b = self.b;
+        with_dim!(self.b, |b| self.solve_sized(b, x))
+    }
+
+    fn solve_sized(&self, dim: impl Dim, x: &mut [f64]) {
+        let b = dim.get();
         let bb = b * b;
         let s = self.diag.len() / bb;
         for j in 0..s {
@@ -407,23 +418,22 @@ impl BlockTridiagonal {
             let xj = &mut rest[..b];
             if j > 0 {
                 let f = &self.lower[(j - 1) * bb..j * bb];
-                let prev = &done[(j - 1) * b..];
+                let prev = &done[(j - 1) * b..j * b];
                 for (a, v) in xj.iter_mut().enumerate() {
-                    *v -= (0..b).map(|k| f[k + a * b] * prev[k]).sum::<f64>();
+                    let fa = &f[a * b..(a + 1) * b];
+                    *v -= fa.iter().zip(prev).map(|(x, y)| x * y).sum::<f64>();
                 }
             }
-            solve_lower_in_place(&self.diag[j * bb..(j + 1) * bb], b, xj, 1);
+            solve_lower_in_place(&self.diag[j * bb..(j + 1) * bb], dim, xj, 1);
         }
         for j in (0..s).rev() {
             let (head, tail) = x.split_at_mut((j + 1) * b);
             let xj = &mut head[j * b..];
             if j + 1 < s {
                 let f = &self.lower[j * bb..(j + 1) * bb];
-                for (k, v) in xj.iter_mut().enumerate() {
-                    *v -= (0..b).map(|a| f[k + a * b] * tail[a]).sum::<f64>();
-                }
+                gemm_acc(xj, f, &tail[..b], dim, 1, -1.0);
             }
-            solve_lower_transpose_in_place(&self.diag[j * bb..(j + 1) * bb], b, xj, 1);
+            solve_lower_transpose_in_place(&self.diag[j * bb..(j + 1) * bb], dim, xj, 1);
         }
     }
 }
