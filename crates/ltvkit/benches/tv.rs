@@ -1,6 +1,6 @@
-//! LTVModels ADMM: one solve on a single trajectory (N = 1000, p = 2, q = 1, tolerance 1e-6),
-//! the 17-point λ sweep of the tuning grid with warm starts (and cold, for comparison), and
-//! clarabel on the same problem as a second-order-cone program.
+//! LTVModels ADMM: one solve on a single trajectory (N = 200, 1000 and 1e5, p = 2, q = 1,
+//! tolerance 1e-6), the 17-point λ sweep of the tuning grid with warm starts (and cold, for
+//! comparison), and clarabel on the same problem as a second-order-cone program.
 //!
 //! Before the timings, `main` prints the objective accuracy of each solver against the lowest
 //! objective found (clarabel at 1e-10, or ADMM's certified optimum if lower), so that the speed
@@ -31,16 +31,33 @@ fn main() {
     divan::main();
 }
 
-/// A damped 2-state oscillator (position, velocity) whose stiffness and input gain jump at
-/// N/2, driven by white noise, with process noise 1e-2. At λ = 1e-3 the TV solution has its
-/// change at the jump (the tuning grid's interesting range is 1e-4 .. 1e-2).
+/// The N = 1000 problem.
 fn dataset() -> &'static Dataset {
     static DATA: OnceLock<Dataset> = OnceLock::new();
-    DATA.get_or_init(|| {
+    DATA.get_or_init(|| oscillator(N))
+}
+
+/// The same system over other horizons: N = 200 and N = 1e5.
+fn dataset_of(n: usize) -> &'static Dataset {
+    static SHORT: OnceLock<Dataset> = OnceLock::new();
+    static LONG: OnceLock<Dataset> = OnceLock::new();
+    match n {
+        200 => SHORT.get_or_init(|| oscillator(200)),
+        100_000 => LONG.get_or_init(|| oscillator(100_000)),
+        N => dataset(),
+        _ => panic!("no dataset of horizon {n}"),
+    }
+}
+
+/// A damped 2-state oscillator (position, velocity) whose stiffness and input gain jump at
+/// n/2, driven by white noise, with process noise 1e-2. At λ = 1e-3 the TV solution has its
+/// change at the jump (the tuning grid's interesting range is 1e-4 .. 1e-2).
+fn oscillator(n: usize) -> Dataset {
+    {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let dt = 0.05;
         let system = |k: usize| {
-            let (w, g) = if k < N / 2 { (2.0, 1.0) } else { (3.5, 0.6) };
+            let (w, g) = if k < n / 2 { (2.0, 1.0) } else { (3.5, 0.6) };
             // Symplectic Euler of x'' = -w² x - c x' + g u (c = 0.5): stable, det A = 1 - c dt.
             let c = 0.5;
             let a = DMatrix::from_row_slice(
@@ -56,10 +73,10 @@ fn dataset() -> &'static Dataset {
             let b = DMatrix::from_row_slice(2, 1, &[g * dt * dt, g * dt]);
             (a, b)
         };
-        let mut x = DMatrix::zeros(2, N + 1);
-        let u = DMatrix::from_fn(1, N, |_, _| rng.sample::<f64, _>(StandardNormal));
+        let mut x = DMatrix::zeros(2, n + 1);
+        let u = DMatrix::from_fn(1, n, |_, _| rng.sample::<f64, _>(StandardNormal));
         x[(0, 0)] = 1.0;
-        for k in 0..N {
+        for k in 0..n {
             let (a, b) = system(k);
             let next = &a * x.column(k) + &b * u.column(k);
             for i in 0..2 {
@@ -67,7 +84,7 @@ fn dataset() -> &'static Dataset {
             }
         }
         Dataset::new(vec![Trajectory::new(x, u).unwrap()], dt, 0.0).unwrap()
-    })
+    }
 }
 
 fn params(lambda: f64, tol: f64) -> TvParams {
@@ -166,7 +183,8 @@ fn clarabel_solve(s: &Socp, tol: Option<f64>) -> (Vec<DMatrix<f64>>, f64) {
     let mut solver = DefaultSolver::new(&s.p, &s.q, &s.a, &s.b, &s.cones, settings).unwrap();
     solver.solve();
     let dp = 6;
-    let c = (0..N)
+    let n = s.q.len() / (dp + 1) + 1;
+    let c = (0..n)
         .map(|k| DMatrix::from_column_slice(3, 2, &solver.solution.x[k * dp..(k + 1) * dp]))
         .collect();
     (c, solver.solution.obj_val + s.constant)
@@ -197,7 +215,16 @@ fn cpu_time_per_call(mut f: impl FnMut()) -> Option<f64> {
 }
 
 fn report() {
-    let data = dataset();
+    for n in [200, N] {
+        accuracy_and_speed(dataset_of(n));
+    }
+    sweep_report(dataset());
+}
+
+/// The objective accuracy of ADMM (at several tolerances) and clarabel against the lowest
+/// objective found, and the CPU time of each.
+fn accuracy_and_speed(data: &Dataset) {
+    let n = data.horizon();
     // The reference is the lowest objective found: clarabel at tight tolerances (independent
     // of the ADMM code) or the ADMM point whose optimality the support polish certified by the
     // subgradient conditions, whichever is lower.
@@ -212,7 +239,7 @@ fn report() {
     let f_ref = f_tight.min(f_admm);
     let rel = |f: f64| (f - f_ref).abs() / f_ref;
     eprintln!(
-        "tv bench: N = {N}, p = 2, q = 1, λ = {LAMBDA:e}; f_ref = {f_ref:.12e} (lowest found; clarabel at 1e-10 is {:.1e} above it)",
+        "tv bench: N = {n}, p = 2, q = 1, λ = {LAMBDA:e}; f_ref = {f_ref:.12e} (lowest found; clarabel at 1e-10 is {:.1e} above it)",
         rel(f_tight)
     );
     let (c_cl, _) = clarabel_solve(&socp(data, LAMBDA), None);
@@ -257,6 +284,11 @@ fn report() {
             ms(t)
         );
     }
+}
+
+/// The 17-point sweep warm-started and as independent solves.
+fn sweep_report(data: &Dataset) {
+    let ms = |t: Option<f64>| t.map_or("n/a".to_string(), |t| format!("{:.2} ms", t * 1e3));
     let grid = grid();
     let sweep_params = params(1.0, 1e-6);
     let sweep = tv::sweep(data, &grid, &sweep_params);
@@ -296,9 +328,9 @@ fn report() {
     );
 }
 
-#[divan::bench(sample_count = 20)]
-fn admm_single_trajectory(bencher: Bencher) {
-    let data = dataset();
+#[divan::bench(sample_count = 20, args = [200, 1000, 100_000])]
+fn admm_single_trajectory(bencher: Bencher, n: usize) {
+    let data = dataset_of(n);
     let tv = Tv::new(params(LAMBDA, 1e-6)).unwrap();
     bencher.bench(|| tv.fit(divan::black_box(data)).unwrap());
 }
@@ -334,9 +366,9 @@ fn admm_sweep_17_cold(bencher: Bencher) {
     });
 }
 
-#[divan::bench(sample_count = 5)]
-fn clarabel_single_trajectory(bencher: Bencher) {
-    let data = dataset();
+#[divan::bench(sample_count = 5, args = [200, 1000])]
+fn clarabel_single_trajectory(bencher: Bencher, n: usize) {
+    let data = dataset_of(n);
     let problem = socp(data, LAMBDA);
     bencher.bench(|| clarabel_solve(divan::black_box(&problem), None));
 }

@@ -194,7 +194,7 @@ fn check_grid_size(points: usize) -> Result<()> {
 
 /// [`tune`] on fits already made, one per grid point (e.g. every λ solved on one set of
 /// statistics that were reduced from shards): scored on `validation`, the smallest mean loss
-/// chosen.
+/// chosen (of losses tied to rounding, the first in grid order).
 pub fn tune_fits<P: Clone + Send + Sync, D: Send>(
     grid: &[P],
     fits: Vec<Result<Fit<D>>>,
@@ -215,17 +215,7 @@ pub fn tune_fits<P: Clone + Send + Sync, D: Send>(
             }),
         })
         .collect();
-    let mut best: Option<usize> = None;
-    for (i, point) in points.iter().enumerate() {
-        let better = match best {
-            None => point.loss().is_finite(),
-            Some(b) => point.loss() < points[b].loss(),
-        };
-        if better {
-            best = Some(i);
-        }
-    }
-    match best {
+    match best_index(points.iter().map(GridPoint::loss)) {
         Some(best) => Ok(Tuned { points, best }),
         None => Err(Error::TuningFailed {
             reasons: points
@@ -243,9 +233,44 @@ pub fn tune_fits<P: Clone + Send + Sync, D: Send>(
     }
 }
 
+/// Losses closer than this (relative) are a tie: rounding, as between the λ values beyond
+/// which a method's fit no longer changes.
+const TIE: f64 = 1e-12;
+
+/// The index of the smallest finite loss; of tied losses, the first.
+fn best_index(losses: impl Iterator<Item = f64>) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (i, loss) in losses.enumerate() {
+        let better = match best {
+            None => loss.is_finite(),
+            Some((_, b)) => loss < b - TIE * b.abs(),
+        };
+        if better {
+            best = Some((i, loss));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_best_loss_is_the_first_of_its_ties() {
+        let near = 1.0 + 1e-15;
+        assert_eq!(
+            best_index([f64::NAN, 2.0, near, 1.0, 1.5].into_iter()),
+            Some(2)
+        );
+        assert_eq!(
+            best_index([2.0, near, 1.0, near - 2e-15].into_iter()),
+            Some(1)
+        );
+        assert_eq!(best_index([2.0, 1.0, 1.0 - 1e-9].into_iter()), Some(2));
+        assert_eq!(best_index([f64::INFINITY, f64::NAN].into_iter()), None);
+        assert_eq!(best_index(std::iter::empty()), None);
+    }
 
     #[test]
     fn edges_are_the_smallest_and_largest_of_two_or_more_values() {

@@ -103,16 +103,20 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
 /// (S̄, Θ̄ the segment sums over N, O(1) each from prefix sums), smooth while no difference
 /// vanishes: damped Newton solves it to machine precision. The differences that Newton drives
-/// to zero are removed from the support together, and Newton resumes from where it stopped
-/// (ADMM's supports carry tens of spurious tiny differences; one at a time from the start, each
-/// cost a Newton solve, and the loop gave up at its change limit). After convergence the subgradients
-/// `Γ_r = Σ_{k<=r} ∇g_k / λ` of the full problem are recovered from the per-step gradients
-/// and all optimality conditions are checked to `KKT_TOL`: `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖`
-/// on the nonzero differences, `‖Γ_r‖ <= 1` on the zero ones. The worst violation of the last
-/// (a missing change) is added to the support, opened by the minimizing step along `Γ_r`.
-/// The result is returned only once it passes every check, i.e. is verifiably optimal for the
-/// full problem, with its subgradients `Γ_r` (flat blocks; `λ Γ` is the exact dual); None after `MAX_SUPPORT_CHANGES` changes, when the support cycles, or when
-/// the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
+/// to zero are removed from the support together, and Newton resumes from where it stopped.
+/// After convergence the subgradients `Γ_r = Σ_{k<=r} ∇g_k / λ` of the full problem are
+/// recovered from the per-step gradients and all optimality conditions are checked to
+/// `KKT_TOL`: `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖` on the nonzero differences, `‖Γ_r‖ <= 1` on
+/// the zero ones. The worst violation of the last (a missing change) is added to the support,
+/// opened by the minimizing step along `Γ_r`. The result is returned only once it passes every
+/// check, i.e. is verifiably optimal for the full problem, with its subgradients `Γ_r` (flat
+/// blocks; `λ Γ` is the exact dual); None after `MAX_OPENINGS` opened differences, when the
+/// support cycles, or when the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
+///
+/// Only openings are limited: removals shrink the support, so they cannot repeat without an
+/// opening in between. ADMM's supports at loose tolerances carry tens of spurious tiny
+/// differences that vanish one at a time; a limit on all changes gave up on short horizons
+/// just before the certificate, and left them to thousands of ADMM iterations.
 pub(crate) fn newton_on_support(
     stats: &CosmicStats,
     c: &[DMatrix<f64>],
@@ -120,7 +124,7 @@ pub(crate) fn newton_on_support(
     lambda: f64,
 ) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
     const MAX_SEGMENT_UNKNOWNS: usize = 600;
-    const MAX_SUPPORT_CHANGES: usize = 20;
+    const MAX_OPENINGS: usize = 20;
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
     const KKT_TOL: f64 = 1e-9;
     let n = stats.horizon();
@@ -148,7 +152,8 @@ pub(crate) fn newton_on_support(
         start[from..].iter_mut().for_each(|x| *x *= inv);
     }
     let mut seen: Vec<Vec<usize>> = Vec::new();
-    for _ in 0..MAX_SUPPORT_CHANGES {
+    let mut openings = 0;
+    loop {
         // A support seen twice before means the loop cycles (the starting points differ
         // between visits, so a second visit can still succeed): give up.
         let visits = seen.iter().filter(|v| **v == starts).count();
@@ -235,6 +240,10 @@ pub(crate) fn newton_on_support(
         match worst {
             None => return Some((sums.expand(&out, &starts), subgradients)),
             Some((norm, k, direction)) => {
+                openings += 1;
+                if openings > MAX_OPENINGS {
+                    return None;
+                }
                 // Open the new difference along Γ (the descent direction when ‖Γ‖ > 1) by
                 // shifting everything after it, which leaves the other differences unchanged.
                 // The directional derivative of f is λ (1 - ‖Γ‖) and its curvature
@@ -262,7 +271,6 @@ pub(crate) fn newton_on_support(
             }
         }
     }
-    None
 }
 
 /// Prefix sums of `S_k / N` and `Θ_k / N` (entry k holds the sum over steps `< k`), so that
