@@ -12,6 +12,10 @@ Cases (the data are simulated by `ltvkit simulate` on the paper's LTV plant, see
 - tvokid: `identify --method tvokid --set o=10,p=10,q=10` on the 40 forced + 40 free runs
   (N = 1000) of the ensemble split;
 - paper: the whole default study, `ltvkit paper`, with its CPU time over wall time.
+
+Where cvxpy (with the Clarabel solver) and numpy are installed, the TV cases up to N = 1000 are
+also solved by cvxpy + Clarabel on the same file at the same λ (the peer's time includes its
+problem construction, as its users pay it), with the relative difference of the objectives.
 """
 
 import argparse
@@ -51,6 +55,33 @@ def simulate(work, name, horizon, split, trajectories, free):
         run(["simulate", "--scenario", "ltv", "--split", split, "--trajectories",
              str(trajectories), "--free", str(free), "--config", str(config), "--out", str(path)])
     return path
+
+
+def cvxpy_tv(path, lam, runs):
+    """The LTVModels problem of one trajectory with cvxpy + Clarabel: (fastest seconds,
+    objective), or None without cvxpy."""
+    try:
+        import cvxpy as cp
+        import numpy as np
+    except ImportError:
+        return None
+    data = np.load(path)
+    x, u = data["x"][0], data["u"][0]
+    n, p = u.shape[0], x.shape[1]
+    v = np.hstack([x[:-1], u])
+    d = v.shape[1]
+    times, value = [], None
+    for _ in range(runs):
+        start = time.perf_counter()
+        c = cp.Variable((n, d * p))  # row k: C(k) (d x p) column by column
+        fit = sum(cp.sum_squares(cp.sum(cp.multiply(v, c[:, j * d:(j + 1) * d]), axis=1)
+                                 - x[1:, j]) for j in range(p))
+        penalty = cp.sum(cp.norm(c[1:] - c[:-1], 2, axis=1))
+        problem = cp.Problem(cp.Minimize(fit / (2 * n) + lam * penalty))
+        problem.solve(solver=cp.CLARABEL)
+        times.append(time.perf_counter() - start)
+        value = problem.value
+    return min(times), value
 
 
 def cases(work):
@@ -99,6 +130,16 @@ def main():
             print(f"{name:<12} {ms(walls, min):>13} {ms(walls, statistics.median):>12} "
                   f"{ms(fits, min):>12} {ms(fits, statistics.median):>11} "
                   f"{statistics.median(ratios):>9.2f}  {notes}", flush=True)
+            if name in ("tv-200", "tv-1000"):
+                lam = summary["hyperparameters"]["lambda"]
+                peer = cvxpy_tv(command[command.index("--data") + 1], lam, min(args.runs, 3))
+                if peer is not None:
+                    seconds, value = peer
+                    ours = summary["diagnostics"]["objective"]
+                    print(f"{'  cvxpy':<12} {seconds * 1e3:>10.1f} ms (fastest, Clarabel; "
+                          f"{seconds / min(walls):.0f}x the whole command) objective "
+                          f"{value:.12e}, (ltvkit - cvxpy) / cvxpy = "
+                          f"{(ours - value) / value:+.1e}", flush=True)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,9 @@
 //!
 //! Every method is tuned by the core's [`tune`] on its validation split, exactly as
 //! `ltvkit identify --tune` does. Stages run one after another (so their timings mean
-//! something); inside a stage, the scenarios, grid points and closed-loop runs go in parallel. Every random
-//! draw derives from the config's seed, so the numbers are the same for any thread count.
+//! something); inside a stage, the scenarios, grid points and closed-loop runs go in parallel
+//! (a fit's own time is then its wall time beside the other scenarios'). Every random draw
+//! derives from the config's seed, so the numbers are the same for any thread count.
 
 use std::time::Instant;
 
