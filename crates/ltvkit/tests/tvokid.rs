@@ -343,3 +343,41 @@ fn forced_runs_away_from_rest_are_a_warning() {
         "{warnings:?}"
     );
 }
+
+/// The grid's shared observer estimates give what fitting each point on its own gives, bitwise,
+/// including a point that fails its data checks.
+#[test]
+fn grid_fits_equal_independent_fits() {
+    let truth = oscillator(300);
+    let data = ensemble(&truth, 20, 12, 4.0, 1e-3, 11);
+    let grid: Vec<TvokidParams> = [(4, 2), (6, 2), (4, 3), (8, 3), (6, 2), (4, 30)]
+        .into_iter()
+        .map(|(size, observer_order)| TvokidParams {
+            future_steps: size,
+            past_steps: size,
+            observer_order,
+            ..Default::default()
+        })
+        .collect();
+    let shared = Tvokid::fit_grid(&grid, &data);
+    assert_eq!(shared.len(), grid.len());
+    for (params, shared) in grid.iter().zip(&shared) {
+        let alone = params.check().unwrap().fit(&data);
+        match (shared, &alone) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a.model, b.model, "{params:?}");
+                assert_eq!(a.diagnostics, b.diagnostics, "{params:?}");
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            _ => panic!(
+                "{params:?}: grid {:?} vs alone {:?}",
+                shared.is_ok(),
+                alone.is_ok()
+            ),
+        }
+    }
+    assert!(
+        shared[5].is_err(),
+        "observer order 30 needs more forced runs than 20"
+    );
+}

@@ -469,15 +469,9 @@ impl Method for Tvokid {
                     .collect()
             })
             .collect();
-        let mut results: Vec<Option<Result<Fit<RealizationSummary>>>> =
-            (0..grid.len()).map(|_| None).collect();
-        for (i, fit) in fitted.into_iter().flatten() {
-            results[i] = Some(fit);
-        }
-        results
-            .into_iter()
-            .map(|r| r.expect("every grid point is in one group"))
-            .collect()
+        let mut fitted: Vec<_> = fitted.into_iter().flatten().collect();
+        fitted.sort_by_key(|(i, _)| *i);
+        fitted.into_iter().map(|(_, fit)| fit).collect()
     }
 
     fn grid(base: &TvokidParams, grid: &TvokidGrid) -> Vec<TvokidParams> {

@@ -1,9 +1,8 @@
-//! Block-banded SPD factor/solve for the C-step of second-difference ADMM.
+//! Block-banded SPD factor/solve for the C-step of ADMM (first and second differences).
 //!
 //! The matrix has full d x d diagonal blocks `D_k` and scalar off-diagonal blocks `a_{k,j} I`
 //! at `(k, k-j)`, j = 1..=m (`DᵀD ⊗ I` plus a block-diagonal Gram term). It is factored once
-//! as a block Cholesky `L Lᵀ` with the same band; each solve is then O(N m d² cols). The
-//! first-difference case (m = 1) uses the shared block-tridiagonal solver instead.
+//! as a block Cholesky `L Lᵀ` with the same band; each solve is then O(N m d² cols).
 
 use nalgebra::DMatrix;
 
@@ -142,80 +141,7 @@ impl BlockBanded {
         }
     }
 
-    /// The band of first differences (m = 1): the same arithmetic as [`Self::solve_fixed`],
-    /// with one neighbour block per step.
-    fn solve_tridiagonal<const D: usize>(&self, rhs: &mut [f64], cols: usize) {
-        let n = self.n;
-        let dd = D * D;
-        let len = D * cols;
-        debug_assert_eq!(rhs.len(), n * len);
-        debug_assert_eq!(self.m, 1);
-        // Step k's blocks: L_kk⁻¹ then L_{k,k-1}.
-        let blocks = |k: usize| {
-            let at = 2 * k * dd;
-            let (inv, coupling) = self.l[at..at + 2 * dd].split_at(dd);
-            (inv, coupling)
-        };
-        let mut previous: &mut [f64] = &mut [];
-        for (k, step) in rhs.chunks_exact_mut(len).enumerate() {
-            let (inv, coupling) = blocks(k);
-            for c in 0..cols {
-                let mut t = [0.0; D];
-                t.copy_from_slice(&step[c * D..(c + 1) * D]);
-                if k > 0 {
-                    let prev = &previous[c * D..(c + 1) * D];
-                    for tt in 0..D {
-                        let pv = prev[tt];
-                        for r in 0..D {
-                            t[r] -= coupling[r + tt * D] * pv;
-                        }
-                    }
-                }
-                let y = &mut step[c * D..(c + 1) * D];
-                for r in 0..D {
-                    let mut v = 0.0;
-                    for tt in 0..=r {
-                        v += inv[r + tt * D] * t[tt];
-                    }
-                    y[r] = v;
-                }
-            }
-            previous = step;
-        }
-        let mut next: &mut [f64] = &mut [];
-        for (k, step) in rhs.chunks_exact_mut(len).enumerate().rev() {
-            let (inv, _) = blocks(k);
-            let coupling = (k + 1 < n).then(|| blocks(k + 1).1);
-            for c in 0..cols {
-                let mut t = [0.0; D];
-                t.copy_from_slice(&step[c * D..(c + 1) * D]);
-                if let Some(b) = coupling {
-                    let after = &next[c * D..(c + 1) * D];
-                    for r in 0..D {
-                        let mut sum = 0.0;
-                        for tt in 0..D {
-                            sum += b[tt + r * D] * after[tt];
-                        }
-                        t[r] -= sum;
-                    }
-                }
-                let x = &mut step[c * D..(c + 1) * D];
-                for r in 0..D {
-                    let mut v = 0.0;
-                    for tt in r..D {
-                        v += inv[tt + r * D] * t[tt];
-                    }
-                    x[r] = v;
-                }
-            }
-            next = step;
-        }
-    }
-
     fn solve_fixed<const D: usize>(&self, rhs: &mut [f64], cols: usize) {
-        if self.m == 1 {
-            return self.solve_tridiagonal::<D>(rhs, cols);
-        }
         let (n, m) = (self.n, self.m);
         let dd = D * D;
         let len = D * cols;

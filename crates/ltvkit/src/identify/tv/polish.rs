@@ -465,6 +465,31 @@ struct Segments {
 }
 
 impl Segments {
+    /// The segment sums of the segments starting at `starts`.
+    fn new(sums: &SegmentSums, starts: &[usize], lambda: f64) -> Self {
+        let (s, d, p) = (starts.len(), sums.d, sums.p);
+        let (dd, block) = (d * d, d * p);
+        let mut gram = vec![0.0; s * dd];
+        let mut cross = vec![0.0; s * block];
+        for (j, &a) in starts.iter().enumerate() {
+            let b = starts.get(j + 1).copied().unwrap_or(sums.n);
+            sums.segment_into(
+                a,
+                b,
+                &mut gram[j * dd..(j + 1) * dd],
+                &mut cross[j * block..(j + 1) * block],
+            );
+        }
+        Segments {
+            s,
+            d,
+            p,
+            gram,
+            cross,
+            lambda,
+        }
+    }
+
     fn block(&self) -> usize {
         self.d * self.p
     }
@@ -510,29 +535,11 @@ impl Segments {
 /// Damped Newton on the reduced problem of the segments starting at `starts`, from the
 /// segment values `start`.
 fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> Option<Newton> {
-    let n = sums.n;
     let (d, p) = (sums.d, sums.p);
     let (dd, block) = (d * d, d * p);
     let s = starts.len();
     let dim = s * block;
-    let mut problem = Segments {
-        s,
-        d,
-        p,
-        gram: vec![0.0; s * dd],
-        cross: vec![0.0; dim],
-        lambda,
-    };
-    for j in 0..s {
-        let end = starts.get(j + 1).copied().unwrap_or(n);
-        sums.segment_into(
-            starts[j],
-            end,
-            &mut problem.gram[j * dd..(j + 1) * dd],
-            &mut problem.cross[j * block..(j + 1) * block],
-        );
-    }
-    let problem = problem;
+    let problem = Segments::new(sums, starts, lambda);
     let mut x = start[..dim].to_vec();
     let mut gaps = vec![0.0; s - 1];
     let mut trial = vec![0.0; dim];
@@ -595,9 +602,9 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
             }
         }
         for j in 0..s - 1 {
+            // The norm's curvature M = (λ/‖Δ‖)(I - u uᵀ) on both diagonal blocks, -M between.
             let nd = gaps[j];
             let w = lambda / nd;
-            let m = &mut hessian.lower[j * bb..(j + 1) * bb];
             let (xj, xn) = (
                 &x[j * block..(j + 1) * block],
                 &x[(j + 1) * block..(j + 2) * block],
@@ -605,19 +612,18 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
             for ((u, &next), &this) in unit.iter_mut().zip(xn).zip(xj) {
                 *u = (next - this) / nd;
             }
+            let (dj, dn) = hessian.diag[j * bb..(j + 2) * bb].split_at_mut(bb);
+            let coupling = &mut hessian.lower[j * bb..(j + 1) * bb];
             for (b, &ub) in unit.iter().enumerate() {
                 grad[j * block + b] -= lambda * ub;
                 grad[(j + 1) * block + b] += lambda * ub;
                 for (a, &ua) in unit.iter().enumerate() {
                     let identity = if a == b { 1.0 } else { 0.0 };
-                    m[a + b * block] = (identity - ua * ub) * w;
+                    let m = (identity - ua * ub) * w;
+                    dj[a + b * block] += m;
+                    dn[a + b * block] += m;
+                    coupling[a + b * block] = -m;
                 }
-            }
-            for i in 0..bb {
-                let v = hessian.lower[j * bb + i];
-                hessian.diag[j * bb + i] += v;
-                hessian.diag[(j + 1) * bb + i] += v;
-                hessian.lower[j * bb + i] = -v;
             }
         }
         if grad.iter().map(|v| v * v).sum::<f64>().sqrt() <= 1e-13 * scale {
