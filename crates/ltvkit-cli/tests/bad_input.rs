@@ -81,6 +81,81 @@ fn corrupt_array_inside_a_valid_zip() {
     );
 }
 
+/// The `.npy` bytes of a float64 array.
+fn npy_f64(shape: &[u64], data: &[f64]) -> Vec<u8> {
+    use npyz::WriterBuilder;
+    let mut bytes = Vec::new();
+    let mut w = npyz::WriteOptions::<f64>::new()
+        .default_dtype()
+        .shape(shape)
+        .writer(&mut bytes)
+        .begin_nd()
+        .unwrap();
+    w.extend(data.iter().copied()).unwrap();
+    w.finish().unwrap();
+    bytes
+}
+
+/// An uncompressed archive of the given `.npy` entries (as `numpy.savez` writes them).
+fn write_stored(path: &Path, entries: &[(&str, Vec<u8>)]) {
+    let mut zip = npyz::zip::ZipWriter::new(fs::File::create(path).unwrap());
+    let stored = npyz::zip::write::FileOptions::default()
+        .compression_method(npyz::zip::CompressionMethod::Stored);
+    for (name, bytes) in entries {
+        zip.start_file(format!("{name}.npy"), stored).unwrap();
+        std::io::Write::write_all(&mut zip, bytes).unwrap();
+    }
+    zip.finish().unwrap();
+}
+
+#[test]
+fn damaged_or_short_payload_of_an_uncompressed_array() {
+    // Uncompressed float64 arrays are read straight into their values: a changed payload byte
+    // must still fail the entry's CRC, and a payload shorter than its shape must be named.
+    let dir = tempfile::tempdir().unwrap();
+    let (Arr::F64(xs, xd), Arr::F64(us, ud), Arr::F64(ds, dd)) = dataset_arrays(2, 3, 2, 1) else {
+        unreachable!("float64 arrays")
+    };
+    let (x, u, dt) = (npy_f64(&xs, &xd), npy_f64(&us, &ud), npy_f64(&ds, &dd));
+    let good = dir.path().join("good.npz");
+    write_stored(
+        &good,
+        &[("x", x.clone()), ("u", u.clone()), ("dt", dt.clone())],
+    );
+    let out = dir.path().join("good.csv");
+    ok(&ltvkit(
+        dir.path(),
+        &["convert", good.to_str().unwrap(), out.to_str().unwrap()],
+    ));
+
+    let mut damaged = fs::read(&good).unwrap();
+    let at = damaged
+        .windows(x.len())
+        .position(|w| w == x.as_slice())
+        .expect("the stored payload of x")
+        + x.len()
+        - 3;
+    damaged[at] ^= 0x40;
+    let path = dir.path().join("damaged.npz");
+    fs::write(&path, damaged).unwrap();
+    convert_fails(
+        dir.path(),
+        &path,
+        &["damaged.npz", "array `x`", "truncated or corrupt"],
+    );
+
+    let short = dir.path().join("short.npz");
+    write_stored(
+        &short,
+        &[("x", x[..x.len() - 8].to_vec()), ("u", u), ("dt", dt)],
+    );
+    convert_fails(
+        dir.path(),
+        &short,
+        &["short.npz", "array `x` holds 15 values", "needs 16"],
+    );
+}
+
 #[test]
 fn missing_arrays_and_wrong_file_kind() {
     let dir = tempfile::tempdir().unwrap();

@@ -14,6 +14,7 @@ use std::path::Path;
 
 use nalgebra::DMatrix;
 use npyz::npz::{NpzArchive, NpzWriter};
+use npyz::zip::read::ZipFile;
 use npyz::zip::result::ZipError;
 use npyz::zip::write::FileOptions;
 use npyz::zip::CompressionMethod;
@@ -25,6 +26,9 @@ use ltvkit::{Dataset, LtvModel};
 
 use crate::error::{CliError, CliResult, Context};
 use crate::io::atomic::write_atomically;
+
+/// Views a buffer of values as its bytes.
+type BytesOf<T> = fn(&mut [T]) -> &mut [u8];
 
 /// An n-d array in C (row-major) order.
 struct Array<T> {
@@ -65,69 +69,26 @@ impl Archive {
         self.names.iter().any(|n| n == name)
     }
 
-    /// The raw `.npy` bytes of array `name`, or `None` when the archive has no such array.
-    /// Reading the entry in one go keeps the per-element decoding off the zip stream.
-    fn entry_bytes(&mut self, name: &str) -> CliResult<Option<Vec<u8>>> {
-        let corrupt = |e: &dyn std::fmt::Display| {
-            CliError::new(format!(
-                "{}: array `{name}` cannot be read (truncated or corrupt: {e})",
-                self.file
-            ))
-        };
-        let mut entry = match self
-            .npz
-            .zip_archive()
-            .by_name(&npyz::npz::file_name_from_array_name(name))
-        {
-            Ok(entry) => entry,
-            Err(ZipError::FileNotFound) => return Ok(None),
-            Err(e) => return Err(corrupt(&e)),
-        };
-        // The raw bytes, the decoded values and the dataset built from them.
-        crate::limits::check(
-            &format!(
-                "{}: reading array `{name}` ({} uncompressed)",
-                self.file,
-                crate::limits::bytes_text(entry.size())
-            ),
-            entry.size().saturating_mul(3),
-        )?;
-        // Read into a buffer of the entry's size (fresh zeroed pages, not initialized again
-        // chunk by chunk as `read_to_end` does), then to the end, where the CRC is checked.
-        let mut bytes = vec![
-            0u8;
-            usize::try_from(entry.size())
-                .unwrap_or(usize::MAX)
-                .min(1 << 30)
-        ];
-        entry.read_exact(&mut bytes).map_err(|e| corrupt(&e))?;
-        entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
-        Ok(Some(bytes))
-    }
-
-    /// Reads array `name` if present, checking its dtype with `accept`. `little_endian`
-    /// decodes one element of `size_of::<T>()` little-endian bytes: given, a little-endian
-    /// C-order payload is decoded from the bytes in one pass.
-    fn read<T: Deserialize + Copy>(
+    /// Reads array `name` if present, checking its dtype with `accept`. `as_bytes` views a
+    /// buffer of `T` as its bytes: given (float64 on a little-endian machine), a little-endian
+    /// C-order payload is read straight into the values, without a decoding pass.
+    fn read<T: Deserialize + Copy + Default>(
         &mut self,
         name: &str,
         expected: &str,
         accept: impl Fn(&TypeStr) -> bool,
-        little_endian: Option<fn(&[u8]) -> T>,
+        as_bytes: Option<BytesOf<T>>,
     ) -> CliResult<Option<Array<T>>> {
-        let Some(bytes) = self.entry_bytes(name)? else {
-            return Ok(None);
-        };
         let file = &self.file;
-        let corrupt = |e: std::io::Error| {
+        let corrupt = |e: &dyn std::fmt::Display| {
             CliError::new(format!(
                 "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
             ))
         };
-        let mut payload: &[u8] = bytes.as_slice();
-        let header = NpyHeader::from_reader(&mut payload).map_err(corrupt)?;
-        let npy = NpyFile::with_header(header, payload);
-        let dtype = npy.dtype();
+        let Some((mut entry, header, payload)) = open_entry(&mut self.npz, file, name)? else {
+            return Ok(None);
+        };
+        let dtype = header.dtype();
         match &dtype {
             DType::Plain(ts) if accept(ts) => {}
             other => {
@@ -137,8 +98,8 @@ impl Archive {
                 )))
             }
         }
-        let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
-        let order = npy.order();
+        let shape: Vec<usize> = header.shape().iter().map(|&s| s as usize).collect();
+        let order = header.order();
         let count = shape
             .iter()
             .try_fold(1usize, |acc, &s| acc.checked_mul(s))
@@ -149,21 +110,32 @@ impl Archive {
                 ))
             })?;
         let size = std::mem::size_of::<T>();
-        let little = matches!(&dtype, DType::Plain(ts)
-            if ts.endianness() == Endianness::Little && ts.size_field() as usize == size);
-        let data: Vec<T> = match little_endian {
-            Some(decode) if little && order == Order::C && payload.len() / size >= count => {
-                payload.chunks_exact(size).take(count).map(decode).collect()
-            }
-            _ => npy.into_vec().map_err(corrupt)?,
-        };
-        if data.len() != count {
+        let held = usize::try_from(payload / size as u64).unwrap_or(usize::MAX);
+        if held < count {
             return Err(CliError::new(format!(
-                "{file}: array `{name}` holds {} values, its shape {} needs {count}",
-                data.len(),
+                "{file}: array `{name}` holds {held} values, its shape {} needs {count}",
                 shape_text(&shape)
             )));
         }
+        let little = matches!(&dtype, DType::Plain(ts)
+            if ts.endianness() == Endianness::Little && ts.size_field() as usize == size);
+        let data: Vec<T> = match as_bytes {
+            Some(as_bytes) if little && order == Order::C => {
+                let mut data = vec![T::default(); count];
+                entry
+                    .read_exact(as_bytes(&mut data))
+                    .map_err(|e| corrupt(&e))?;
+                data
+            }
+            _ => {
+                let mut bytes = Vec::new();
+                entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
+                let npy = NpyFile::with_header(header, bytes.as_slice());
+                npy.into_vec().map_err(|e| corrupt(&e))?
+            }
+        };
+        // To the end of the entry, where the zip reader checks the CRC.
+        std::io::copy(&mut entry, &mut std::io::sink()).map_err(|e| corrupt(&e))?;
         let data = match order {
             Order::C => data,
             Order::Fortran => fortran_to_c(&shape, &data),
@@ -176,7 +148,7 @@ impl Archive {
             name,
             "float64",
             |ts| ts.type_char() == TypeChar::Float && ts.size_field() == 8,
-            Some(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))),
+            cfg!(target_endian = "little").then_some(bytemuck::cast_slice_mut::<f64, u8>),
         )
     }
 
@@ -213,16 +185,10 @@ impl Archive {
     fn flags(&mut self, name: &str) -> CliResult<Option<Array<bool>>> {
         const EXPECTED: &str = "uint8 (or bool / another integer type)";
         let (char, size) = {
-            let Some(bytes) = self.entry_bytes(name)? else {
+            let Some((_, header, _)) = open_entry(&mut self.npz, &self.file, name)? else {
                 return Ok(None);
             };
-            let npy = NpyFile::new(bytes.as_slice()).map_err(|e| {
-                CliError::new(format!(
-                    "{}: array `{name}` cannot be read (truncated or corrupt: {e})",
-                    self.file
-                ))
-            })?;
-            match npy.dtype() {
+            match header.dtype() {
                 DType::Plain(ts) => (ts.type_char(), ts.size_field()),
                 other => {
                     return Err(CliError::new(format!(
@@ -289,6 +255,41 @@ impl Archive {
             data,
         }))
     }
+}
+
+/// The entry of array `name`, read up to its `.npy` header, with the header and the number of
+/// payload bytes after it; `None` when the archive has no such array.
+fn open_entry<'a>(
+    npz: &'a mut NpzArchive<BufReader<File>>,
+    file: &str,
+    name: &str,
+) -> CliResult<Option<(ZipFile<'a>, NpyHeader, u64)>> {
+    let corrupt = |e: &dyn std::fmt::Display| {
+        CliError::new(format!(
+            "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
+        ))
+    };
+    let mut entry = match npz
+        .zip_archive()
+        .by_name(&npyz::npz::file_name_from_array_name(name))
+    {
+        Ok(entry) => entry,
+        Err(ZipError::FileNotFound) => return Ok(None),
+        Err(e) => return Err(corrupt(&e)),
+    };
+    // The values and the dataset built from them (and, off the fast path, the raw bytes).
+    crate::limits::check(
+        &format!(
+            "{file}: reading array `{name}` ({} uncompressed)",
+            crate::limits::bytes_text(entry.size())
+        ),
+        entry.size().saturating_mul(3),
+    )?;
+    let size = entry.size();
+    let mut stream = (&mut entry).take(size);
+    let header = NpyHeader::from_reader(&mut stream).map_err(|e| corrupt(&e))?;
+    let payload = stream.limit();
+    Ok(Some((entry, header, payload)))
 }
 
 fn widen<T: Copy>(a: Array<T>, f: impl Fn(T) -> i128) -> Array<i128> {
@@ -469,37 +470,55 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
     LtvModel::from_row_major(&a.data, &b.data, p, q, dt).context(file)
 }
 
-/// Writes one float64 or uint8 array into the archive (encoded in memory first, so the zip
-/// stream sees one large write instead of one per element).
-fn put<T, W>(
-    npz: &mut NpzWriter<W>,
-    name: &str,
-    shape: &[usize],
-    values: impl IntoIterator<Item = T>,
-) -> std::io::Result<()>
-where
-    T: npyz::AutoSerialize,
-    W: Write + Seek,
-{
+/// The `.npy` bytes of a float64 array in C order: the version 1.0 header npyz writes
+/// (padded to 64 bytes), then the values little-endian, encoded in one pass.
+fn f64_npy(shape: &[usize], values: impl IntoIterator<Item = f64>) -> Vec<u8> {
+    let mut dict = String::from("{'descr': '<f8', 'fortran_order': False, 'shape': (");
+    for s in shape {
+        dict.push_str(&format!("{s}, "));
+    }
+    dict.push_str("), }");
+    const PREAMBLE: usize = 10;
+    let padding = 63 - (dict.len() + PREAMBLE) % 64;
     let count: usize = shape.iter().product();
+    let mut bytes = Vec::with_capacity(PREAMBLE + dict.len() + padding + 1 + 8 * count);
+    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
+    let header_len = u16::try_from(dict.len() + padding + 1).expect("a short shape");
+    bytes.extend_from_slice(&header_len.to_le_bytes());
+    bytes.extend_from_slice(dict.as_bytes());
+    bytes.resize(bytes.len() + padding, b' ');
+    bytes.push(b'\n');
+    for v in values {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    bytes
+}
+
+/// The `.npy` bytes of a uint8 array (npyz's encoding).
+fn u8_npy(shape: &[usize], values: impl IntoIterator<Item = u8>) -> std::io::Result<Vec<u8>> {
     let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
-    let mut bytes = Vec::with_capacity(count * std::mem::size_of::<T>() + 128);
-    let mut w = npyz::WriteOptions::<T>::new()
+    let mut bytes = Vec::new();
+    let mut w = npyz::WriteOptions::<u8>::new()
         .default_dtype()
         .shape(&shape)
         .writer(&mut bytes)
         .begin_nd()?;
     w.extend(values)?;
     w.finish()?;
+    Ok(bytes)
+}
+
+/// Stores one `.npy` entry in the archive.
+fn put<W: Write + Seek>(npz: &mut NpzWriter<W>, name: &str, npy: &[u8]) -> std::io::Result<()> {
     // A fixed timestamp (1980-01-01, the zip epoch) makes equal data give byte-identical files.
     let options = FileOptions::default()
         .compression_method(CompressionMethod::Stored)
         .last_modified_time(npyz::zip::DateTime::default())
-        .large_file(bytes.len() as u64 >= u64::from(u32::MAX) / 2);
+        .large_file(npy.len() as u64 >= u64::from(u32::MAX) / 2);
     let zip = npz.zip_writer();
     zip.start_file(npyz::npz::file_name_from_array_name(name), options)
         .map_err(std::io::Error::other)?;
-    zip.write_all(&bytes)
+    zip.write_all(npy)
 }
 
 fn write_archive<F>(path: &Path, fill: F) -> CliResult<()>
@@ -554,36 +573,21 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
     let (l, p, q) = (data.len(), data.n_states(), data.n_inputs());
     let any_free = data.trajectories().iter().any(|t| t.is_free());
     write_archive(path, |npz| {
-        put(
-            npz,
-            "x",
-            &[l, n + 1, p],
-            data.trajectories()
-                .iter()
-                .flat_map(|t| t.x().iter().copied()),
-        )?;
-        put(
-            npz,
-            "u",
-            &[l, n, q],
-            data.trajectories()
-                .iter()
-                .flat_map(|t| t.u().iter().copied()),
-        )?;
-        put(npz, "dt", &[], [data.dt()])?;
+        let trajectories = data.trajectories().iter();
+        let x = trajectories.clone().flat_map(|t| t.x().iter().copied());
+        put(npz, "x", &f64_npy(&[l, n + 1, p], x))?;
+        let u = trajectories.clone().flat_map(|t| t.u().iter().copied());
+        put(npz, "u", &f64_npy(&[l, n, q], u))?;
+        put(npz, "dt", &f64_npy(&[], [data.dt()]))?;
         if data.t0() != 0.0 {
-            put(npz, "t0", &[], [data.t0()])?;
+            put(npz, "t0", &f64_npy(&[], [data.t0()]))?;
         }
         if any_free {
-            put(
-                npz,
-                "free",
-                &[l],
-                data.trajectories().iter().map(|t| u8::from(t.is_free())),
-            )?;
+            let free = trajectories.map(|t| u8::from(t.is_free()));
+            put(npz, "free", &u8_npy(&[l], free)?)?;
         }
         for (name, shape, values) in extras {
-            put(npz, name, shape, values.iter().copied())?;
+            put(npz, name, &f64_npy(shape, values.iter().copied()))?;
         }
         Ok(())
     })
@@ -599,12 +603,68 @@ pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
 pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put(npz, "a", &[n, p, p], model.a_row_major())?;
-        put(npz, "b", &[n, p, q], model.b_row_major())?;
-        put(npz, "dt", &[], [model.dt()])?;
+        put(npz, "a", &f64_npy(&[n, p, p], model.a_row_major()))?;
+        put(npz, "b", &f64_npy(&[n, p, q], model.b_row_major()))?;
+        put(npz, "dt", &f64_npy(&[], [model.dt()]))?;
         for (name, shape, values) in extras {
-            put(npz, name, shape, values.iter().copied())?;
+            put(npz, name, &f64_npy(shape, values.iter().copied()))?;
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// npyz's own encoding of a float64 array, the reference for [`f64_npy`].
+    fn npyz_f64(shape: &[usize], values: &[f64]) -> Vec<u8> {
+        let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+        let mut bytes = Vec::new();
+        let mut w = npyz::WriteOptions::<f64>::new()
+            .default_dtype()
+            .shape(&shape)
+            .writer(&mut bytes)
+            .begin_nd()
+            .unwrap();
+        w.extend(values.iter().copied()).unwrap();
+        w.finish().unwrap();
+        bytes
+    }
+
+    #[test]
+    fn float64_arrays_are_encoded_as_npyz_encodes_them() {
+        let special = [
+            0.0,
+            -0.0,
+            1.5,
+            -2.25e-300,
+            f64::INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+        ];
+        let shapes: [&[usize]; 8] = [
+            &[],
+            &[0],
+            &[1],
+            &[7],
+            &[3, 5],
+            &[2, 3, 4],
+            &[100_000, 2, 2],
+            &[12_345_678_901, 0, 3],
+        ];
+        for shape in shapes {
+            let count: usize = shape.iter().product();
+            let values: Vec<f64> = (0..count)
+                .map(|i| special[i % special.len()] * (1.0 + i as f64))
+                .collect();
+            let ours = f64_npy(shape, values.iter().copied());
+            assert_eq!(ours, npyz_f64(shape, &values), "shape {shape:?}");
+            assert_eq!(
+                (ours.len() - 8 * count) % 64,
+                0,
+                "header of shape {shape:?}"
+            );
+        }
+    }
 }

@@ -18,7 +18,7 @@ mod lstsq;
 mod svd;
 
 pub(crate) use lstsq::StepRegression;
-pub(crate) use svd::Svd;
+pub(crate) use svd::{Svd, TruncatedSvd};
 
 /// Singular values below `RCOND · σ_max` count as zero in the least-squares and
 /// pseudo-inverse solves: it keeps noisy or rank-deficient data (observer regressors with more

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
-use crate::identify::markov::{pinv, Ensemble, MarkovParameters, Svd};
+use crate::identify::markov::{pinv, Ensemble, MarkovParameters, TruncatedSvd};
 use crate::identify::{DataShape, Fit, Method, Params};
 use crate::model::LtvModel;
 use crate::tune::edge;
@@ -392,8 +392,8 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
                             .copy_from(&markov.get(k + a, k - 1 - bcol));
                     }
                 }
-                let svd = Svd::new(hankel, k)?;
-                let (o, r_k) = svd.balanced_factors(n);
+                let svd = TruncatedSvd::new(hankel, n, k)?;
+                let (o, r_k) = svd.balanced_factors();
                 let r0 = r_k.columns(0, r).into_owned();
                 Ok((o, r0, svd.singular_values))
             },
@@ -445,8 +445,8 @@ fn free_factors(
                     .copy_from(&run.x().column(k + a));
             }
         }
-        let svd = Svd::new(&stacked, k)?;
-        let (o, x) = svd.balanced_factors(n);
+        let svd = TruncatedSvd::new(&stacked, n, k)?;
+        let (o, x) = svd.balanced_factors();
         observability.push(o);
         states.push(x);
         singular_values.push(svd.singular_values);

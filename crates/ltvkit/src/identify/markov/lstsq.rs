@@ -20,6 +20,7 @@ use nalgebra::DMatrix;
 use super::svd::Svd;
 use super::RCOND;
 use crate::error::Result;
+use crate::linalg::dot::dot;
 
 /// Workspace of one per-step least-squares problem. Fill `phi` (first `regressors` columns) and
 /// `y`, then [`StepRegression::solve`].
@@ -75,7 +76,7 @@ impl PivotedQr {
         // recomputed when cancellation has eaten most of them.
         self.norms.clear();
         self.norms
-            .extend((0..cols).map(|c| a[c * ld..(c + 1) * ld].iter().map(|x| x * x).sum::<f64>()));
+            .extend((0..cols).map(|c| dot(&a[c * ld..(c + 1) * ld], &a[c * ld..(c + 1) * ld])));
         self.reference_norms.clear();
         self.reference_norms.extend_from_slice(&self.norms);
         let (norms, reference) = (&mut self.norms, &mut self.reference_norms);
@@ -92,7 +93,7 @@ impl PivotedQr {
             // Reflector H = I - v vᵀ (2 / vᵀv) of a[j..rows, j] onto α e_1.
             let len = rows - j;
             let col = &a[j * ld + j..(j + 1) * ld];
-            let norm = col.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let norm = dot(col, col).sqrt();
             if norm == 0.0 {
                 continue;
             }
@@ -100,7 +101,7 @@ impl PivotedQr {
             let v = &mut self.scratch[..len];
             v.copy_from_slice(col);
             v[0] -= alpha;
-            let vv: f64 = v.iter().map(|x| x * x).sum();
+            let vv = dot(v, v);
             self.heads[j] = v[0];
             self.betas[j] = vv;
             a[j * ld + j] = alpha;
@@ -110,7 +111,7 @@ impl PivotedQr {
             }
             let v = &self.scratch[..len];
             let apply = |target: &mut [f64]| {
-                let s: f64 = target.iter().zip(v).map(|(t, w)| t * w).sum();
+                let s = dot(target, v);
                 let f = 2.0 * s / vv;
                 for (t, w) in target.iter_mut().zip(v) {
                     *t -= f * w;
@@ -126,7 +127,8 @@ impl PivotedQr {
                 let top = a[c * ld + j];
                 norms[c] -= top * top;
                 if norms[c] <= 1e-3 * reference[c] {
-                    norms[c] = a[c * ld + j + 1..(c + 1) * ld].iter().map(|x| x * x).sum();
+                    let tail = &a[c * ld + j + 1..(c + 1) * ld];
+                    norms[c] = dot(tail, tail);
                     reference[c] = norms[c];
                 }
             }
@@ -148,12 +150,7 @@ impl PivotedQr {
                 continue;
             }
             let tail = &a[j * ld + j + 1..(j + 1) * ld];
-            let mut s = self.heads[j] * x[j];
-            s += tail
-                .iter()
-                .zip(&x[j + 1..ld])
-                .map(|(v, t)| v * t)
-                .sum::<f64>();
+            let s = self.heads[j] * x[j] + dot(tail, &x[j + 1..ld]);
             let f = 2.0 * s / vv;
             x[j] -= f * self.heads[j];
             for (t, v) in x[j + 1..ld].iter_mut().zip(tail) {
