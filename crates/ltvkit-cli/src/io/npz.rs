@@ -30,10 +30,26 @@ use crate::io::atomic::write_atomically;
 /// Views a buffer of values as its bytes.
 type BytesOf<T> = fn(&mut [T]) -> &mut [u8];
 
-/// An n-d array in C (row-major) order.
+/// An n-d array in C (row-major) order: its values as one slab, or as one slab per index of
+/// the first axis (a dataset's trajectories, read straight into their own buffers).
 struct Array<T> {
     shape: Vec<usize>,
-    data: Vec<T>,
+    slabs: Vec<Vec<T>>,
+}
+
+impl<T> Array<T> {
+    /// All values in C order.
+    fn into_values(self) -> Vec<T> {
+        let mut slabs = self.slabs;
+        if slabs.len() == 1 {
+            return slabs.pop().unwrap_or_default();
+        }
+        slabs.into_iter().flatten().collect()
+    }
+
+    fn len(&self) -> usize {
+        self.slabs.iter().map(Vec::len).sum()
+    }
 }
 
 /// An open archive with the file name used in every message.
@@ -69,15 +85,17 @@ impl Archive {
         self.names.iter().any(|n| n == name)
     }
 
-    /// Reads array `name` if present, checking its dtype with `accept`. `as_bytes` views a
-    /// buffer of `T` as its bytes: given (float64 on a little-endian machine), a little-endian
-    /// C-order payload is read straight into the values, without a decoding pass.
+    /// Reads array `name` if present, checking its dtype with `accept`, split into one slab per
+    /// index of the first axis when `split`. `as_bytes` views a buffer of `T` as its bytes:
+    /// given (float64 on a little-endian machine), a little-endian C-order payload is read
+    /// straight into the slabs, without a decoding pass.
     fn read<T: Deserialize + Copy + Default>(
         &mut self,
         name: &str,
         expected: &str,
         accept: impl Fn(&TypeStr) -> bool,
         as_bytes: Option<BytesOf<T>>,
+        split: bool,
     ) -> CliResult<Option<Array<T>>> {
         let file = &self.file;
         let corrupt = |e: &dyn std::fmt::Display| {
@@ -119,41 +137,57 @@ impl Archive {
         }
         let little = matches!(&dtype, DType::Plain(ts)
             if ts.endianness() == Endianness::Little && ts.size_field() as usize == size);
-        let data: Vec<T> = match as_bytes {
-            Some(as_bytes) if little && order == Order::C => {
-                let mut data = vec![T::default(); count];
-                entry
-                    .read_exact(as_bytes(&mut data))
-                    .map_err(|e| corrupt(&e))?;
-                data
-            }
+        let parts = match shape.first() {
+            Some(&first) if split && first > 0 => first,
+            _ => 1,
+        };
+        let slab = count / parts;
+        let slabs: Vec<Vec<T>> = match as_bytes {
+            Some(as_bytes) if little && order == Order::C => (0..parts)
+                .map(|_| {
+                    let mut values = vec![T::default(); slab];
+                    entry
+                        .read_exact(as_bytes(&mut values))
+                        .map_err(|e| corrupt(&e))?;
+                    Ok(values)
+                })
+                .collect::<CliResult<_>>()?,
             _ => {
                 let mut bytes = Vec::new();
                 entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
                 let npy = NpyFile::with_header(header, bytes.as_slice());
-                npy.into_vec().map_err(|e| corrupt(&e))?
+                let values = npy.into_vec().map_err(|e| corrupt(&e))?;
+                let values = match order {
+                    Order::C => values,
+                    Order::Fortran => fortran_to_c(&shape, &values),
+                };
+                if parts == 1 {
+                    vec![values]
+                } else {
+                    (0..parts)
+                        .map(|i| values[i * slab..(i + 1) * slab].to_vec())
+                        .collect()
+                }
             }
         };
         // To the end of the entry, where the zip reader checks the CRC.
         std::io::copy(&mut entry, &mut std::io::sink()).map_err(|e| corrupt(&e))?;
-        let data = match order {
-            Order::C => data,
-            Order::Fortran => fortran_to_c(&shape, &data),
-        };
-        Ok(Some(Array { shape, data }))
+        Ok(Some(Array { shape, slabs }))
     }
 
-    fn f64_array(&mut self, name: &str) -> CliResult<Option<Array<f64>>> {
+    fn f64_array(&mut self, name: &str, split: bool) -> CliResult<Option<Array<f64>>> {
         self.read(
             name,
             "float64",
             |ts| ts.type_char() == TypeChar::Float && ts.size_field() == 8,
             cfg!(target_endian = "little").then_some(bytemuck::cast_slice_mut::<f64, u8>),
+            split,
         )
     }
 
-    fn require_f64(&mut self, name: &str, what: &str) -> CliResult<Array<f64>> {
-        match self.f64_array(name)? {
+    /// A float64 array that must be present (split along its first axis when `split`).
+    fn require_f64(&mut self, name: &str, what: &str, split: bool) -> CliResult<Array<f64>> {
+        match self.f64_array(name, split)? {
             Some(a) => Ok(a),
             None => Err(CliError::new(format!(
                 "{}: missing array `{name}` ({}; expected {what})",
@@ -166,13 +200,13 @@ impl Archive {
     /// A float64 scalar (shape `()` or `(1,)`).
     fn scalar(&mut self, name: &str, what: &str, required: bool) -> CliResult<Option<f64>> {
         let array = if required {
-            Some(self.require_f64(name, what)?)
+            Some(self.require_f64(name, what, false)?)
         } else {
-            self.f64_array(name)?
+            self.f64_array(name, false)?
         };
         match array {
             None => Ok(None),
-            Some(a) if a.data.len() == 1 && a.shape.len() <= 1 => Ok(Some(a.data[0])),
+            Some(a) if a.len() == 1 && a.shape.len() <= 1 => Ok(a.into_values().pop()),
             Some(a) => Err(CliError::new(format!(
                 "{}: array `{name}` has shape {}, expected a scalar",
                 self.file,
@@ -201,31 +235,31 @@ impl Archive {
         };
         let ints: Option<Array<i128>> = match (char, size) {
             (TypeChar::Bool, 1) => self
-                .read::<bool>(name, EXPECTED, |_| true, None)?
+                .read::<bool>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, |v| v as i128)),
             (TypeChar::Uint, 1) => self
-                .read::<u8>(name, EXPECTED, |_| true, None)?
+                .read::<u8>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 2) => self
-                .read::<u16>(name, EXPECTED, |_| true, None)?
+                .read::<u16>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 4) => self
-                .read::<u32>(name, EXPECTED, |_| true, None)?
+                .read::<u32>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Uint, 8) => self
-                .read::<u64>(name, EXPECTED, |_| true, None)?
+                .read::<u64>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 1) => self
-                .read::<i8>(name, EXPECTED, |_| true, None)?
+                .read::<i8>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 2) => self
-                .read::<i16>(name, EXPECTED, |_| true, None)?
+                .read::<i16>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 4) => self
-                .read::<i32>(name, EXPECTED, |_| true, None)?
+                .read::<i32>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             (TypeChar::Int, 8) => self
-                .read::<i64>(name, EXPECTED, |_| true, None)?
+                .read::<i64>(name, EXPECTED, |_| true, None, false)?
                 .map(|a| widen(a, i128::from)),
             _ => {
                 let found =
@@ -237,8 +271,10 @@ impl Archive {
             }
         };
         let Some(ints) = ints else { return Ok(None) };
-        let mut data = Vec::with_capacity(ints.data.len());
-        for (i, &v) in ints.data.iter().enumerate() {
+        let shape = ints.shape.clone();
+        let values = ints.into_values();
+        let mut data = Vec::with_capacity(values.len());
+        for (i, &v) in values.iter().enumerate() {
             match v {
                 0 => data.push(false),
                 1 => data.push(true),
@@ -251,8 +287,8 @@ impl Archive {
             }
         }
         Ok(Some(Array {
-            shape: ints.shape,
-            data,
+            shape,
+            slabs: vec![data],
         }))
     }
 }
@@ -293,9 +329,10 @@ fn open_entry<'a>(
 }
 
 fn widen<T: Copy>(a: Array<T>, f: impl Fn(T) -> i128) -> Array<i128> {
+    let shape = a.shape.clone();
     Array {
-        shape: a.shape,
-        data: a.data.into_iter().map(f).collect(),
+        shape,
+        slabs: vec![a.into_values().into_iter().map(f).collect()],
     }
 }
 
@@ -383,8 +420,8 @@ fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
             ar.found()
         )));
     }
-    let x = ar.require_f64(key, expected)?;
-    let u = ar.require_f64("u", expected)?;
+    let x = ar.require_f64(key, expected, true)?;
+    let u = ar.require_f64("u", expected, true)?;
     let dt = ar.scalar("dt", expected, true)?.unwrap_or_default();
     let t0 = ar.scalar("t0", expected, false)?.unwrap_or(0.0);
     let file = ar.file.clone();
@@ -416,7 +453,7 @@ fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
     }
     let free = match ar.flags("free")? {
         None => vec![false; l],
-        Some(f) if f.shape == [l] => f.data,
+        Some(f) if f.shape == [l] => f.into_values(),
         Some(f) => {
             return Err(CliError::new(format!(
                 "{file}: array `free` has shape {}, expected ({l},) (one flag per trajectory)",
@@ -424,13 +461,19 @@ fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
             )))
         }
     };
-    let trajectories = (0..l).map(|i| {
-        (
-            DMatrix::from_column_slice(p, n1, &x.data[i * n1 * p..(i + 1) * n1 * p]),
-            DMatrix::from_column_slice(q, n, &u.data[i * n * q..(i + 1) * n * q]),
-            free[i],
-        )
-    });
+    // C-order (L, N+1, p) slabs are the column-major p x (N+1) matrices of the trajectories.
+    let trajectories = x
+        .slabs
+        .into_iter()
+        .zip(u.slabs)
+        .zip(free)
+        .map(|((x, u), free)| {
+            (
+                DMatrix::from_vec(p, n1, x),
+                DMatrix::from_vec(q, n, u),
+                free,
+            )
+        });
     Dataset::from_parts(trajectories, dt, t0).context(file)
 }
 
@@ -444,8 +487,8 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
             ar.found()
         )));
     }
-    let a = ar.require_f64("a", MODEL_ARRAYS)?;
-    let b = ar.require_f64("b", MODEL_ARRAYS)?;
+    let a = ar.require_f64("a", MODEL_ARRAYS, false)?;
+    let b = ar.require_f64("b", MODEL_ARRAYS, false)?;
     let dt = ar.scalar("dt", MODEL_ARRAYS, true)?.unwrap_or_default();
     let file = ar.file.clone();
     let (n, p) = match a.shape[..] {
@@ -467,12 +510,12 @@ pub fn read_model(path: &Path) -> CliResult<LtvModel> {
             )))
         }
     };
-    LtvModel::from_row_major(&a.data, &b.data, p, q, dt).context(file)
+    LtvModel::from_row_major(&a.into_values(), &b.into_values(), p, q, dt).context(file)
 }
 
-/// The `.npy` bytes of a float64 array in C order: the version 1.0 header npyz writes
-/// (padded to 64 bytes), then the values little-endian, encoded in one pass.
-fn f64_npy(shape: &[usize], values: impl IntoIterator<Item = f64>) -> Vec<u8> {
+/// The `.npy` header of a float64 array in C order, as npyz writes it: version 1.0, padded
+/// with spaces and a newline to a multiple of 64 bytes.
+fn f64_header(shape: &[usize]) -> Vec<u8> {
     let mut dict = String::from("{'descr': '<f8', 'fortran_order': False, 'shape': (");
     for s in shape {
         dict.push_str(&format!("{s}, "));
@@ -480,22 +523,55 @@ fn f64_npy(shape: &[usize], values: impl IntoIterator<Item = f64>) -> Vec<u8> {
     dict.push_str("), }");
     const PREAMBLE: usize = 10;
     let padding = 63 - (dict.len() + PREAMBLE) % 64;
-    let count: usize = shape.iter().product();
-    let mut bytes = Vec::with_capacity(PREAMBLE + dict.len() + padding + 1 + 8 * count);
-    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
-    let header_len = u16::try_from(dict.len() + padding + 1).expect("a short shape");
-    bytes.extend_from_slice(&header_len.to_le_bytes());
-    bytes.extend_from_slice(dict.as_bytes());
-    bytes.resize(bytes.len() + padding, b' ');
-    bytes.push(b'\n');
-    for v in values {
-        bytes.extend_from_slice(&v.to_le_bytes());
-    }
-    bytes
+    let mut header = Vec::with_capacity(PREAMBLE + dict.len() + padding + 1);
+    header.extend_from_slice(b"\x93NUMPY\x01\x00");
+    let text_len = u16::try_from(dict.len() + padding + 1).expect("a short shape");
+    header.extend_from_slice(&text_len.to_le_bytes());
+    header.extend_from_slice(dict.as_bytes());
+    header.resize(header.len() + padding, b' ');
+    header.push(b'\n');
+    header
 }
 
-/// The `.npy` bytes of a uint8 array (npyz's encoding).
-fn u8_npy(shape: &[usize], values: impl IntoIterator<Item = u8>) -> std::io::Result<Vec<u8>> {
+/// Writes the values little-endian, through a small buffer (the archive sees large writes,
+/// and no copy of the whole array is made).
+fn write_f64_values(
+    out: &mut impl Write,
+    values: impl IntoIterator<Item = f64>,
+) -> std::io::Result<()> {
+    const CHUNK: usize = 1 << 16;
+    let mut chunk = Vec::with_capacity(CHUNK);
+    for v in values {
+        chunk.extend_from_slice(&v.to_le_bytes());
+        if chunk.len() == CHUNK {
+            out.write_all(&chunk)?;
+            chunk.clear();
+        }
+    }
+    out.write_all(&chunk)
+}
+
+/// Stores float64 array `name` (C order) in the archive.
+fn put_f64<W: Write + Seek>(
+    npz: &mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+    values: impl IntoIterator<Item = f64>,
+) -> std::io::Result<()> {
+    let header = f64_header(shape);
+    let count: usize = shape.iter().product();
+    let zip = start_entry(npz, name, header.len() + 8 * count)?;
+    zip.write_all(&header)?;
+    write_f64_values(zip, values)
+}
+
+/// Stores uint8 array `name` in the archive (npyz's encoding).
+fn put_u8<W: Write + Seek>(
+    npz: &mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+    values: impl IntoIterator<Item = u8>,
+) -> std::io::Result<()> {
     let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
     let mut bytes = Vec::new();
     let mut w = npyz::WriteOptions::<u8>::new()
@@ -505,20 +581,24 @@ fn u8_npy(shape: &[usize], values: impl IntoIterator<Item = u8>) -> std::io::Res
         .begin_nd()?;
     w.extend(values)?;
     w.finish()?;
-    Ok(bytes)
+    start_entry(npz, name, bytes.len())?.write_all(&bytes)
 }
 
-/// Stores one `.npy` entry in the archive.
-fn put<W: Write + Seek>(npz: &mut NpzWriter<W>, name: &str, npy: &[u8]) -> std::io::Result<()> {
+/// Starts the uncompressed entry of array `name`, `size` bytes long.
+fn start_entry<'a, W: Write + Seek>(
+    npz: &'a mut NpzWriter<W>,
+    name: &str,
+    size: usize,
+) -> std::io::Result<&'a mut npyz::zip::ZipWriter<W>> {
     // A fixed timestamp (1980-01-01, the zip epoch) makes equal data give byte-identical files.
     let options = FileOptions::default()
         .compression_method(CompressionMethod::Stored)
         .last_modified_time(npyz::zip::DateTime::default())
-        .large_file(npy.len() as u64 >= u64::from(u32::MAX) / 2);
+        .large_file(size as u64 >= u64::from(u32::MAX) / 2);
     let zip = npz.zip_writer();
     zip.start_file(npyz::npz::file_name_from_array_name(name), options)
         .map_err(std::io::Error::other)?;
-    zip.write_all(npy)
+    Ok(zip)
 }
 
 fn write_archive<F>(path: &Path, fill: F) -> CliResult<()>
@@ -575,19 +655,19 @@ pub fn write_dataset_with(path: &Path, data: &Dataset, extras: &[ExtraArray<'_>]
     write_archive(path, |npz| {
         let trajectories = data.trajectories().iter();
         let x = trajectories.clone().flat_map(|t| t.x().iter().copied());
-        put(npz, "x", &f64_npy(&[l, n + 1, p], x))?;
+        put_f64(npz, "x", &[l, n + 1, p], x)?;
         let u = trajectories.clone().flat_map(|t| t.u().iter().copied());
-        put(npz, "u", &f64_npy(&[l, n, q], u))?;
-        put(npz, "dt", &f64_npy(&[], [data.dt()]))?;
+        put_f64(npz, "u", &[l, n, q], u)?;
+        put_f64(npz, "dt", &[], [data.dt()])?;
         if data.t0() != 0.0 {
-            put(npz, "t0", &f64_npy(&[], [data.t0()]))?;
+            put_f64(npz, "t0", &[], [data.t0()])?;
         }
         if any_free {
             let free = trajectories.map(|t| u8::from(t.is_free()));
-            put(npz, "free", &u8_npy(&[l], free)?)?;
+            put_u8(npz, "free", &[l], free)?;
         }
         for (name, shape, values) in extras {
-            put(npz, name, &f64_npy(shape, values.iter().copied()))?;
+            put_f64(npz, name, shape, values.iter().copied())?;
         }
         Ok(())
     })
@@ -603,11 +683,11 @@ pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
 pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put(npz, "a", &f64_npy(&[n, p, p], model.a_row_major()))?;
-        put(npz, "b", &f64_npy(&[n, p, q], model.b_row_major()))?;
-        put(npz, "dt", &f64_npy(&[], [model.dt()]))?;
+        put_f64(npz, "a", &[n, p, p], model.a_row_major())?;
+        put_f64(npz, "b", &[n, p, q], model.b_row_major())?;
+        put_f64(npz, "dt", &[], [model.dt()])?;
         for (name, shape, values) in extras {
-            put(npz, name, &f64_npy(shape, values.iter().copied()))?;
+            put_f64(npz, name, shape, values.iter().copied())?;
         }
         Ok(())
     })
@@ -617,7 +697,8 @@ pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]
 mod tests {
     use super::*;
 
-    /// npyz's own encoding of a float64 array, the reference for [`f64_npy`].
+    /// npyz's own encoding of a float64 array, the reference for [`f64_header`] and
+    /// [`write_f64_values`].
     fn npyz_f64(shape: &[usize], values: &[f64]) -> Vec<u8> {
         let shape: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
         let mut bytes = Vec::new();
@@ -643,11 +724,13 @@ mod tests {
             f64::NAN,
             f64::MIN_POSITIVE,
         ];
-        let shapes: [&[usize]; 8] = [
+        // 8192 values fill the write buffer exactly.
+        let shapes: [&[usize]; 9] = [
             &[],
             &[0],
             &[1],
             &[7],
+            &[8192],
             &[3, 5],
             &[2, 3, 4],
             &[100_000, 2, 2],
@@ -658,7 +741,8 @@ mod tests {
             let values: Vec<f64> = (0..count)
                 .map(|i| special[i % special.len()] * (1.0 + i as f64))
                 .collect();
-            let ours = f64_npy(shape, values.iter().copied());
+            let mut ours = f64_header(shape);
+            write_f64_values(&mut ours, values.iter().copied()).unwrap();
             assert_eq!(ours, npyz_f64(shape, &values), "shape {shape:?}");
             assert_eq!(
                 (ours.len() - 8 * count) % 64,
