@@ -13,9 +13,14 @@ Cases (the data are simulated by `ltvkit simulate` on the paper's LTV plant, see
   (N = 1000) of the ensemble split;
 - paper: the whole default study, `ltvkit paper`, with its CPU time over wall time.
 
-Where cvxpy (with the Clarabel solver) and numpy are installed, the TV cases up to N = 1000 are
-also solved by cvxpy + Clarabel on the same file at the same λ (the peer's time includes its
-problem construction, as its users pay it), with the relative difference of the objectives.
+Peers, each where it is installed (numpy too), on the same file, timed as their users pay it:
+- cvxpy with Clarabel solves the TV cases up to N = 1000 at the same λ (problem construction
+  included), with the relative difference of the objectives;
+- the sid toolbox's Python package (`sid-toolbox`, `sid.ltv_disc`) fits COSMIC on the cosmic-1e5
+  file at the same λ, with the largest difference of the A(k) to ltvkit's;
+- systemID (PyPI `systemID`) runs TVOKID + TVERA on the ensemble with the same o, p, q and
+  order. Its package `__init__` fails to import (25.0.5), so its algorithm modules are loaded
+  under a stub package.
 """
 
 import argparse
@@ -84,6 +89,62 @@ def cvxpy_tv(path, lam, runs):
     return min(times), value
 
 
+def sid_cosmic(path, lam, model, runs):
+    """sid toolbox COSMIC on the dataset: (fastest seconds, max |A_sid - A_ltvkit|), or None."""
+    try:
+        import numpy as np
+        import sid
+    except ImportError:
+        return None
+    data = np.load(path)
+    x = np.ascontiguousarray(np.transpose(data["x"], (1, 2, 0)))  # (N+1, p, L)
+    u = np.ascontiguousarray(np.transpose(data["u"], (1, 2, 0)))  # (N, q, L)
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        result = sid.ltv_disc(x, u, lambda_=lam)
+        times.append(time.perf_counter() - start)
+    ours = np.transpose(np.load(model)["a"], (1, 2, 0))
+    return min(times), float(np.abs(result.a - ours).max())
+
+
+def systemid_tvokid(path, o, p, q, order, runs):
+    """systemID TVOKID + TVERA on the ensemble: fastest seconds, or None."""
+    try:
+        import importlib.util
+        import types
+        import numpy as np
+        spec = importlib.util.find_spec("systemID")
+    except ImportError:
+        return None
+    if spec is None:
+        return None
+    if "systemID" not in sys.modules:
+        stub = types.ModuleType("systemID")
+        stub.__path__ = list(spec.submodule_search_locations)
+        sys.modules["systemID"] = stub
+    algorithms = "systemID.core.algorithms."
+    tvokid = importlib.import_module(
+        algorithms + "time_varying_observer_kalman_identification_algorithm_with_observer")
+    tvera = importlib.import_module(algorithms + "time_varying_eigensystem_realization_algorithm")
+    data = np.load(path)
+    x, u, free = data["x"], data["u"], data["free"].astype(bool)
+    steps = u.shape[1]
+    forced_u = np.transpose(u[~free], (2, 1, 0))  # (q, N, runs)
+    forced_y = np.transpose(x[~free][:, :steps], (2, 1, 0))
+    free_y = np.transpose(x[free][:, :steps], (2, 1, 0))
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        markov = tvokid.time_varying_observer_kalman_identification_algorithm_with_observer(
+            forced_u, forced_y, o)
+        tvera.time_varying_eigensystem_realization_algorithm(
+            markov["hki"], markov["D"], order, float(data["dt"]), free_response_data=free_y,
+            p=p, q=q)
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
 def cases(work):
     out = work / "model.npz"
     cosmic = simulate(work, "cosmic-1e5", 1000.0, "train", 10, 0)
@@ -130,9 +191,26 @@ def main():
             print(f"{name:<12} {ms(walls, min):>13} {ms(walls, statistics.median):>12} "
                   f"{ms(fits, min):>12} {ms(fits, statistics.median):>11} "
                   f"{statistics.median(ratios):>9.2f}  {notes}", flush=True)
+            peers = min(args.runs, 3)
+            if name == "cosmic-1e5":
+                peer = sid_cosmic(command[command.index("--data") + 1],
+                                  summary["hyperparameters"]["lambda"],
+                                  command[command.index("--out") + 1], peers)
+                if peer is not None:
+                    seconds, gap = peer
+                    print(f"{'  sid':<12} {seconds * 1e3:>10.1f} ms (fastest, sid.ltv_disc; "
+                          f"{seconds / min(walls):.0f}x the whole command) "
+                          f"max |A_sid - A_ltvkit| = {gap:.1e}", flush=True)
+            if name == "tvokid":
+                order = summary["diagnostics"]["order"]
+                seconds = systemid_tvokid(command[command.index("--data") + 1], 10, 10, 10,
+                                          order, peers)
+                if seconds is not None:
+                    print(f"{'  systemID':<12} {seconds * 1e3:>10.1f} ms (fastest, TVOKID + "
+                          f"TVERA; {seconds / min(walls):.0f}x the whole command)", flush=True)
             if name in ("tv-200", "tv-1000"):
                 lam = summary["hyperparameters"]["lambda"]
-                peer = cvxpy_tv(command[command.index("--data") + 1], lam, min(args.runs, 3))
+                peer = cvxpy_tv(command[command.index("--data") + 1], lam, peers)
                 if peer is not None:
                     seconds, value = peer
                     ours = summary["diagnostics"]["objective"]
