@@ -192,9 +192,9 @@ def main():
                   f"{ms(fits, min):>12} {ms(fits, statistics.median):>11} "
                   f"{statistics.median(ratios):>9.2f}  {notes}", flush=True)
             peers = min(args.runs, 3)
+            data = command[command.index("--data") + 1] if fit_json else None
             if name == "cosmic-1e5":
-                peer = sid_cosmic(command[command.index("--data") + 1],
-                                  summary["hyperparameters"]["lambda"],
+                peer = sid_cosmic(data, summary["hyperparameters"]["lambda"],
                                   command[command.index("--out") + 1], peers)
                 if peer is not None:
                     seconds, gap = peer
@@ -202,15 +202,15 @@ def main():
                           f"{seconds / min(walls):.0f}x the whole command) "
                           f"max |A_sid - A_ltvkit| = {gap:.1e}", flush=True)
             if name == "tvokid":
-                order = summary["diagnostics"]["order"]
-                seconds = systemid_tvokid(command[command.index("--data") + 1], 10, 10, 10,
-                                          order, peers)
+                h = summary["hyperparameters"]
+                seconds = systemid_tvokid(data, h["observer_order"], h["future_steps"],
+                                          h["past_steps"], summary["diagnostics"]["order"], peers)
                 if seconds is not None:
                     print(f"{'  systemID':<12} {seconds * 1e3:>10.1f} ms (fastest, TVOKID + "
                           f"TVERA; {seconds / min(walls):.0f}x the whole command)", flush=True)
             if name in ("tv-200", "tv-1000"):
                 lam = summary["hyperparameters"]["lambda"]
-                peer = cvxpy_tv(command[command.index("--data") + 1], lam, peers)
+                peer = cvxpy_tv(data, lam, peers)
                 if peer is not None:
                     seconds, value = peer
                     ours = summary["diagnostics"]["objective"]

@@ -98,11 +98,7 @@ impl Archive {
         split: bool,
     ) -> CliResult<Option<Array<T>>> {
         let file = &self.file;
-        let corrupt = |e: &dyn std::fmt::Display| {
-            CliError::new(format!(
-                "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
-            ))
-        };
+        let corrupt = |e: std::io::Error| corrupt(file, name, &e);
         let Some((mut entry, header, payload)) = open_entry(&mut self.npz, file, name)? else {
             return Ok(None);
         };
@@ -146,17 +142,15 @@ impl Archive {
             Some(as_bytes) if little && order == Order::C => (0..parts)
                 .map(|_| {
                     let mut values = vec![T::default(); slab];
-                    entry
-                        .read_exact(as_bytes(&mut values))
-                        .map_err(|e| corrupt(&e))?;
+                    entry.read_exact(as_bytes(&mut values)).map_err(corrupt)?;
                     Ok(values)
                 })
                 .collect::<CliResult<_>>()?,
             _ => {
                 let mut bytes = Vec::new();
-                entry.read_to_end(&mut bytes).map_err(|e| corrupt(&e))?;
+                entry.read_to_end(&mut bytes).map_err(corrupt)?;
                 let npy = NpyFile::with_header(header, bytes.as_slice());
-                let values = npy.into_vec().map_err(|e| corrupt(&e))?;
+                let values = npy.into_vec().map_err(corrupt)?;
                 let values = match order {
                     Order::C => values,
                     Order::Fortran => fortran_to_c(&shape, &values),
@@ -171,7 +165,7 @@ impl Archive {
             }
         };
         // To the end of the entry, where the zip reader checks the CRC.
-        std::io::copy(&mut entry, &mut std::io::sink()).map_err(|e| corrupt(&e))?;
+        std::io::copy(&mut entry, &mut std::io::sink()).map_err(corrupt)?;
         Ok(Some(Array { shape, slabs }))
     }
 
@@ -300,20 +294,16 @@ fn open_entry<'a>(
     file: &str,
     name: &str,
 ) -> CliResult<Option<(ZipFile<'a>, NpyHeader, u64)>> {
-    let corrupt = |e: &dyn std::fmt::Display| {
-        CliError::new(format!(
-            "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
-        ))
-    };
     let mut entry = match npz
         .zip_archive()
         .by_name(&npyz::npz::file_name_from_array_name(name))
     {
         Ok(entry) => entry,
         Err(ZipError::FileNotFound) => return Ok(None),
-        Err(e) => return Err(corrupt(&e)),
+        Err(e) => return Err(corrupt(file, name, &e)),
     };
-    // The values and the dataset built from them (and, off the fast path, the raw bytes).
+    // At most three copies: the raw bytes (off the fast path), the values, and what is built
+    // from them.
     crate::limits::check(
         &format!(
             "{file}: reading array `{name}` ({} uncompressed)",
@@ -323,9 +313,16 @@ fn open_entry<'a>(
     )?;
     let size = entry.size();
     let mut stream = (&mut entry).take(size);
-    let header = NpyHeader::from_reader(&mut stream).map_err(|e| corrupt(&e))?;
+    let header = NpyHeader::from_reader(&mut stream).map_err(|e| corrupt(file, name, &e))?;
     let payload = stream.limit();
     Ok(Some((entry, header, payload)))
+}
+
+/// The error of an array whose entry or `.npy` bytes cannot be read.
+fn corrupt(file: &str, name: &str, e: &dyn std::fmt::Display) -> CliError {
+    CliError::new(format!(
+        "{file}: array `{name}` cannot be read (truncated or corrupt: {e})"
+    ))
 }
 
 fn widen<T: Copy>(a: Array<T>, f: impl Fn(T) -> i128) -> Array<i128> {
