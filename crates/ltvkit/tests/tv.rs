@@ -551,3 +551,46 @@ fn polish_and_check_gives_the_verified_optimum() {
         );
     }
 }
+
+/// At small λ nearly every step is a change: the polish certifies supports of hundreds of
+/// segments, opened and merged in rounds, and its certificate allows for the rounding of the
+/// subgradients' partial sums (large, cancelling terms at small λ). Checked independently
+/// (clarabel, dense subgradient check).
+#[test]
+fn small_lambda_with_a_change_at_most_steps_is_certified() {
+    for (seed, lengths, lambda) in [(131, vec![300], 1e-5), (132, vec![250], 1e-4)] {
+        let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
+        let params = TvParams {
+            lambda,
+            ..TvParams::default()
+        };
+        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+        let c = stacked(fit.penalized());
+        let changes = c.windows(2).filter(|w| w[1] != w[0]).count();
+        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
+        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+        let rel = (fit.diagnostics.objective - f_ref) / f_ref;
+        println!(
+            "seed {seed}: certified {}, {changes} changes, {} iterations, objective {rel:+.1e} vs clarabel",
+            (fit.diagnostics.status == TvStatus::Certified),
+            fit.diagnostics.iterations
+        );
+        assert!(
+            changes > lengths[0] / 2,
+            "seed {seed}: only {changes} changes"
+        );
+        assert!(
+            (fit.diagnostics.status == TvStatus::Certified),
+            "seed {seed}: no certificate"
+        );
+        assert!(
+            rel <= 1e-9,
+            "seed {seed}: objective {rel:e} above clarabel's"
+        );
+        let (stat, excess, misalign) = subgradient_check(&data, &c, lambda, DifferenceOrder::First);
+        assert!(
+            stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
+            "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
+        );
+    }
+}

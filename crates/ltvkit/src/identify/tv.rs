@@ -319,7 +319,10 @@ impl Method for Tv {
     /// ADMM's primal, split and dual copies of every step's `[A B]`, their differences, the
     /// banded factor and the refit: some thirty `(p + q)²` blocks per step.
     fn working_bytes(&self, shape: DataShape) -> u64 {
-        shape.blocks(40)
+        // ADMM's workspace, and the polish's Newton system: up to one segment per step, two
+        // blocks of `(p (p + q))²` each (and a few vectors).
+        let p = shape.n_states as u64;
+        shape.blocks(42 + 2 * p * p)
     }
 
     fn describe(params: &TvParams) -> String {

@@ -13,6 +13,8 @@
 //! The caller uses a certified point as is; otherwise it keeps the candidate with the lowest
 //! objective.
 
+use std::hash::{Hash, Hasher};
+
 use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
@@ -102,37 +104,42 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
 /// (S̄, Θ̄ the segment sums over N, O(1) each from prefix sums), smooth while no difference
-/// vanishes: damped Newton solves it to machine precision. The differences that Newton drives
-/// to zero are removed from the support together, and Newton resumes from where it stopped.
+/// vanishes: damped Newton solves it to machine precision. A difference that a Newton step
+/// drives through zero is removed from the support, and Newton resumes from where it stopped.
 /// After convergence the subgradients `Γ_r = Σ_{k<=r} ∇g_k / λ` of the full problem are
-/// recovered from the per-step gradients and all optimality conditions are checked to
-/// `KKT_TOL`: `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖` on the nonzero differences, `‖Γ_r‖ <= 1` on
-/// the zero ones. The worst violation of the last (a missing change) is added to the support,
-/// opened by the minimizing step along `Γ_r`. The result is returned only once it passes every
-/// check, i.e. is verifiably optimal for the full problem, with its subgradients `Γ_r` (flat
-/// blocks; `λ Γ` is the exact dual); None after `MAX_OPENINGS` opened differences, when the
-/// support cycles, or when the reduced problem exceeds `MAX_SEGMENT_UNKNOWNS` unknowns.
+/// recovered from the per-step gradients and all optimality conditions are checked:
+/// `Γ_{N-1} = 0`, `Γ_r = ΔC_r/‖ΔC_r‖` on the nonzero differences, `‖Γ_r‖ <= 1` on the zero
+/// ones, each to `KKT_TOL` plus the rounding of the partial sum `Γ_r` itself
+/// (`ROUNDING · Σ_{k<=r} |terms|`: at small λ the terms are large and cancel, and their
+/// rounding alone exceeds `KKT_TOL`). The largest violation of the last kind in each run of
+/// consecutive violators (a missing change) is added to the support, opened by the minimizing
+/// step along its `Γ_r`. The result is returned only once it passes every check, i.e. is
+/// verifiably optimal for the full problem to rounding, with its subgradients `Γ_r` (flat
+/// blocks; `λ Γ` is the exact dual); None after `MAX_OPENING_ROUNDS` rounds of openings, when
+/// the support cycles, or when a Newton step on the reduced problem would cost more than
+/// `MAX_NEWTON_WORK` (segments times the cube of the block size).
 ///
 /// Only openings are limited: removals shrink the support, so they cannot repeat without an
-/// opening in between. ADMM's supports at loose tolerances carry tens of spurious tiny
-/// differences that vanish one at a time; a limit on all changes gave up on short horizons
-/// just before the certificate, and left them to thousands of ADMM iterations.
+/// opening in between. ADMM's supports at loose tolerances carry hundreds of spurious tiny
+/// differences that vanish one at a time and miss as many changes, which are opened together.
 pub(crate) fn newton_on_support(
     stats: &CosmicStats,
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
 ) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
-    const MAX_SEGMENT_UNKNOWNS: usize = 600;
-    const MAX_OPENINGS: usize = 20;
+    const MAX_NEWTON_WORK: usize = 50_000_000;
+    const MAX_OPENING_ROUNDS: usize = 50;
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
     const KKT_TOL: f64 = 1e-9;
+    /// The certificate's allowance for the rounding of `Γ_r`, per unit of `Σ |terms|`.
+    const ROUNDING: f64 = 4.0 * f64::EPSILON;
     let n = stats.horizon();
     let (d, p) = (stats.regressors(), stats.n_states());
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let mut starts = support(z, block);
-    if starts.len() * block > MAX_SEGMENT_UNKNOWNS {
+    if starts.len() * block.pow(3) > MAX_NEWTON_WORK {
         return None;
     }
     let sums = SegmentSums::new(stats);
@@ -151,16 +158,22 @@ pub(crate) fn newton_on_support(
         let inv = 1.0 / (b - a) as f64;
         start[from..].iter_mut().for_each(|x| *x *= inv);
     }
-    let mut seen: Vec<Vec<usize>> = Vec::new();
-    let mut openings = 0;
+    // The supports visited, by hash (a collision only gives up early).
+    let mut seen: Vec<u64> = Vec::new();
+    let mut rounds = 0;
     loop {
         // A support seen twice before means the loop cycles (the starting points differ
         // between visits, so a second visit can still succeed): give up.
-        let visits = seen.iter().filter(|v| **v == starts).count();
-        if starts.len() * block > MAX_SEGMENT_UNKNOWNS || visits >= 2 {
+        let key = {
+            let mut h = std::hash::DefaultHasher::new();
+            starts.hash(&mut h);
+            h.finish()
+        };
+        let visits = seen.iter().filter(|&&v| v == key).count();
+        if starts.len() * block.pow(3) > MAX_NEWTON_WORK || visits >= 2 {
             return None;
         }
-        seen.push(starts.clone());
+        seen.push(key);
         let out = match newton(&sums, &start, &starts, lambda)? {
             Newton::Collapsed { vanished, at } => {
                 // Resume from where Newton stopped, with segments j and j+1 merged
@@ -185,9 +198,12 @@ pub(crate) fn newton_on_support(
         let mut gamma = vec![0.0; block];
         let mut subgradients = Vec::with_capacity((n - 1) * block);
         let mut seg = 0;
-        let mut worst: Option<(f64, usize, Vec<f64>)> = None;
+        // The largest violation of each run of consecutive violating zero differences.
+        let mut violations: Vec<(f64, usize, Vec<f64>)> = Vec::new();
+        let mut run_end = usize::MAX;
         let mut misfit: f64 = 0.0;
         let w = inv_n / lambda;
+        let mut mag = 0.0;
         for k in 0..n {
             // Γ += (S_k C_k - Θ_k) / (N λ), on the raw column-major slices.
             let ck = &out[seg * block..(seg + 1) * block];
@@ -196,18 +212,21 @@ pub(crate) fn newton_on_support(
                 let cc = &ck[col * d..(col + 1) * d];
                 for a in 0..d {
                     let mut v = -tk[a + col * d];
+                    mag += w * tk[a + col * d].abs();
                     for (b, &cb) in cc.iter().enumerate() {
                         v += sk[a + b * d] * cb;
+                        mag += w * (sk[a + b * d] * cb).abs();
                     }
                     gamma[a + col * d] += w * v;
                 }
             }
             let norm = gamma.iter().map(|g| g * g).sum::<f64>().sqrt();
+            let tol = KKT_TOL + ROUNDING * mag;
             if k + 1 < n {
                 subgradients.extend_from_slice(&gamma);
             }
             if k + 1 == n {
-                misfit = misfit.max(norm);
+                misfit = misfit.max(norm - tol);
             } else if seg + 1 < starts.len() && starts[seg + 1] == k + 1 {
                 let next = &out[(seg + 1) * block..(seg + 2) * block];
                 let size = next
@@ -222,53 +241,63 @@ pub(crate) fn newton_on_support(
                     .map(|(g, (a, b))| (g - (a - b) / size).powi(2))
                     .sum::<f64>()
                     .sqrt();
-                misfit = misfit.max(dev);
+                misfit = misfit.max(dev - tol);
                 seg += 1;
-            } else if norm > 1.0 + KKT_TOL && worst.as_ref().is_none_or(|(w, _, _)| norm > *w) {
-                worst = Some((norm, k + 1, gamma.iter().map(|g| g / norm).collect()));
+            } else if norm > 1.0 + tol {
+                let candidate = (norm, k + 1, gamma.iter().map(|g| g / norm).collect());
+                match violations.last_mut() {
+                    Some(last) if run_end == k => {
+                        if norm > last.0 {
+                            *last = candidate;
+                        }
+                    }
+                    _ => violations.push(candidate),
+                }
+                run_end = k + 1;
             }
         }
         if misfit.is_nan() {
             return None;
         }
-        if misfit > KKT_TOL {
+        if misfit > 0.0 {
             // Newton stopped short on this support: resume from where it stopped (a third
             // visit of the support gives up).
             start = out;
             continue;
         }
-        match worst {
-            None => return Some((sums.expand(&out, &starts), subgradients)),
-            Some((norm, k, direction)) => {
-                openings += 1;
-                if openings > MAX_OPENINGS {
-                    return None;
+        if violations.is_empty() {
+            return Some((sums.expand(&out, &starts), subgradients));
+        }
+        rounds += 1;
+        if rounds > MAX_OPENING_ROUNDS {
+            return None;
+        }
+        // Open each new difference along its Γ (the descent direction when ‖Γ‖ > 1) by
+        // shifting everything after it, which leaves the other differences unchanged; from the
+        // last, so that the earlier positions stay valid. The directional derivative of f is
+        // λ (1 - ‖Γ‖) and its curvature h = Σ_{i>=k} tr(vᵀ S_i v) / N: the step
+        // λ (‖Γ‖ - 1) / h minimizes the model.
+        let size = out
+            .chunks_exact(block)
+            .map(|b| b.iter().map(|v| v * v).sum::<f64>().sqrt())
+            .fold(1.0, f64::max);
+        start = out;
+        for (norm, k, direction) in violations.into_iter().rev() {
+            let h = sums.curvature_after(k, &direction);
+            let step = if h > 0.0 && h.is_finite() {
+                (lambda * (norm - 1.0) / h).max(1e-6 * size)
+            } else {
+                1e-6 * size
+            };
+            let at = starts.partition_point(|&s| s < k);
+            let copy: Vec<f64> = start[(at - 1) * block..at * block].to_vec();
+            start.splice(at * block..at * block, copy);
+            for blk in start[at * block..].chunks_exact_mut(block) {
+                for (x, v) in blk.iter_mut().zip(&direction) {
+                    *x += step * v;
                 }
-                // Open the new difference along Γ (the descent direction when ‖Γ‖ > 1) by
-                // shifting everything after it, which leaves the other differences unchanged.
-                // The directional derivative of f is λ (1 - ‖Γ‖) and its curvature
-                // h = Σ_{i>=k} tr(vᵀ S_i v) / N: the step λ (‖Γ‖ - 1) / h minimizes the model.
-                let h = sums.curvature_after(k, &direction);
-                let size = out
-                    .chunks_exact(block)
-                    .map(|b| b.iter().map(|v| v * v).sum::<f64>().sqrt())
-                    .fold(1.0, f64::max);
-                let step = if h > 0.0 && h.is_finite() {
-                    (lambda * (norm - 1.0) / h).max(1e-6 * size)
-                } else {
-                    1e-6 * size
-                };
-                let at = starts.partition_point(|&s| s < k);
-                start = out;
-                let copy: Vec<f64> = start[(at - 1) * block..at * block].to_vec();
-                start.splice(at * block..at * block, copy);
-                for blk in start[at * block..].chunks_exact_mut(block) {
-                    for (x, v) in blk.iter_mut().zip(&direction) {
-                        *x += step * v;
-                    }
-                }
-                starts.insert(at, k);
             }
+            starts.insert(at, k);
         }
     }
 }
@@ -511,6 +540,34 @@ impl Segments {
         }
     }
 
+    /// The first difference that the step from `x` along `step` drives (nearly) through zero,
+    /// with the fraction of the step where its norm is least: `‖a + t b‖` with `a = Δx_j`,
+    /// `b = Δstep_j` is least at `t = -a·b / b·b`, and the difference blocks when that is
+    /// inside the step and the norm there is below a hundredth of `‖a‖`.
+    fn blocking(&self, x: &[f64], step: &[f64]) -> Option<(usize, f64)> {
+        let block = self.block();
+        let mut first: Option<(usize, f64)> = None;
+        for j in 0..self.s - 1 {
+            let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
+            for i in j * block..(j + 1) * block {
+                let a = x[i + block] - x[i];
+                let b = step[i + block] - step[i];
+                aa += a * a;
+                ab += a * b;
+                bb += b * b;
+            }
+            if bb == 0.0 {
+                continue;
+            }
+            let t = -ab / bb;
+            let least = aa - ab * ab / bb;
+            if t > 0.0 && t < 1.0 && least <= 1e-4 * aa && first.is_none_or(|(_, f)| t < f) {
+                first = Some((j, t));
+            }
+        }
+        first
+    }
+
     /// `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖`, with the gaps of `x`.
     fn value(&self, x: &[f64], gaps: &[f64]) -> f64 {
         let (d, block) = (self.d, self.block());
@@ -533,7 +590,11 @@ impl Segments {
 }
 
 /// Damped Newton on the reduced problem of the segments starting at `starts`, from the
-/// segment values `start`.
+/// segment values `start`. It stops at a gradient below `1e-12 λ` and `1e-13` of its scale
+/// (the certificate divides the gradient by λ) or, below the resolution of f, when full steps
+/// stop reducing it.
+/// A step that drives a difference (nearly) through zero ends at that difference's least
+/// norm, collapsed: the kink there makes backtracking halve the step some twenty times.
 fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> Option<Newton> {
     let (d, p) = (sums.d, sums.p);
     let (dd, block) = (d * d, d * p);
@@ -577,6 +638,8 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
     problem.gaps(&x, &mut gaps);
     let mut f = problem.value(&x, &gaps);
     let bb = block * block;
+    // The gradient norm before the last full (unsearched) step, while taking them.
+    let mut full_step_from: Option<f64> = None;
     for iteration in 0..60 {
         if let Some((_, g)) = smallest(&gaps) {
             if iteration > 0 && g <= 1e-9 * size {
@@ -626,8 +689,18 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
                 }
             }
         }
-        if grad.iter().map(|v| v * v).sum::<f64>().sqrt() <= 1e-13 * scale {
+        let grad_norm = grad.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if grad_norm <= (1e-13 * scale).min(1e-12 * lambda) {
             return Some(Newton::Converged(x));
+        }
+        if let Some(before) = full_step_from {
+            if grad_norm > 0.5 * before {
+                // Full steps stopped reducing the gradient: it is at rounding level.
+                if grad_norm > before {
+                    std::mem::swap(&mut x, &mut trial);
+                }
+                return Some(Newton::Converged(x));
+            }
         }
         if !hessian.factor() {
             return None;
@@ -639,13 +712,17 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
             return None;
         }
         if -slope <= 1e-13 * f.abs() {
-            // The Newton decrement is at rounding level of f: converged (the gradient test
-            // above can stay out of reach on ill-conditioned segments, and the line search
-            // cannot resolve the last step). This step is the linearized correction; the
-            // caller's optimality check has the final word.
+            // The Newton decrement is at rounding level of f, where the line search cannot
+            // tell better from worse: full steps, while they halve the gradient (the caller's
+            // certificate at small λ needs it far below what f resolves).
+            trial.copy_from_slice(&x);
             x.iter_mut().zip(&step).for_each(|(x, s)| *x += s);
-            return Some(Newton::Converged(x));
+            problem.gaps(&x, &mut gaps);
+            f = problem.value(&x, &gaps);
+            full_step_from = Some(grad_norm);
+            continue;
         }
+        full_step_from = None;
         // Backtracking (Armijo); a stalled search means a difference is collapsing.
         let mut t = 1.0;
         loop {
@@ -659,6 +736,23 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
                 std::mem::swap(&mut gaps, &mut trial_gaps);
                 f = ft;
                 break;
+            }
+            if t == 1.0 {
+                if let Some((j, tb)) = problem.blocking(&x, &step) {
+                    for ((tr, &xv), &sv) in trial.iter_mut().zip(&x).zip(&step) {
+                        *tr = xv + sv * tb;
+                    }
+                    problem.gaps(&trial, &mut trial_gaps);
+                    if problem.value(&trial, &trial_gaps) < f {
+                        let vanished: Vec<usize> = (0..trial_gaps.len())
+                            .filter(|&i| i == j || trial_gaps[i] <= 1e-9 * size)
+                            .collect();
+                        return Some(Newton::Collapsed {
+                            vanished,
+                            at: trial,
+                        });
+                    }
+                }
             }
             t *= 0.5;
             if t < 1e-12 {
