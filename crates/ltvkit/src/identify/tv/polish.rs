@@ -116,19 +116,21 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// step along its `Γ_r`. The result is returned only once it passes every check, i.e. is
 /// verifiably optimal for the full problem to rounding, with its subgradients `Γ_r` (flat
 /// blocks; `λ Γ` is the exact dual); None after `MAX_OPENING_ROUNDS` rounds of openings, when
-/// the support cycles, or when a Newton step on the reduced problem would cost more than
-/// `MAX_NEWTON_WORK` (segments times the cube of the block size).
+/// the support cycles, or when the Newton iterations of the call have cost `MAX_NEWTON_WORK`
+/// (segments times the cube of the block size, summed over iterations: some 460 iterations
+/// over every step at N = 1000, p = 2, q = 1, well above what the study's plants need).
 ///
-/// Only openings are limited: removals shrink the support, so they cannot repeat without an
-/// opening in between. ADMM's supports at loose tolerances carry hundreds of spurious tiny
-/// differences that vanish one at a time and miss as many changes, which are opened together.
+/// ADMM's supports at loose tolerances carry hundreds of spurious tiny differences and miss as
+/// many changes: Newton merges every difference its step drives through zero at once, and the
+/// missing changes are opened a run at a time. If a support comes back, the loop starts over
+/// from ADMM's support merging only the first difference per step.
 pub(crate) fn newton_on_support(
     stats: &CosmicStats,
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
 ) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
-    const MAX_NEWTON_WORK: usize = 50_000_000;
+    const MAX_NEWTON_WORK: usize = 100_000_000;
     const MAX_OPENING_ROUNDS: usize = 50;
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
     const KKT_TOL: f64 = 1e-9;
@@ -139,9 +141,7 @@ pub(crate) fn newton_on_support(
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let mut starts = support(z, block);
-    if starts.len() * block.pow(3) > MAX_NEWTON_WORK {
-        return None;
-    }
+    let mut budget = MAX_NEWTON_WORK;
     let sums = SegmentSums::new(stats);
     // Newton's starting point: the segment means of the ADMM solution, then the last
     // converged point (split or merged as the support changes).
@@ -160,21 +160,31 @@ pub(crate) fn newton_on_support(
     }
     // The supports visited, by hash (a collision only gives up early).
     let mut seen: Vec<u64> = Vec::new();
+    let initial = (starts.clone(), start.clone());
     let mut rounds = 0;
+    let mut merge_all = true;
     loop {
-        // A support seen twice before means the loop cycles (the starting points differ
-        // between visits, so a second visit can still succeed): give up.
+        // A support seen again means the loop cycles: the first time, start over from ADMM's
+        // support merging one difference at a time (slower, but it has not cycled on the
+        // study's plants); a support seen twice in that mode gives up (the starting points
+        // differ between visits, so a second visit can still succeed).
         let key = {
             let mut h = std::hash::DefaultHasher::new();
             starts.hash(&mut h);
             h.finish()
         };
         let visits = seen.iter().filter(|&&v| v == key).count();
-        if starts.len() * block.pow(3) > MAX_NEWTON_WORK || visits >= 2 {
+        if visits >= 2 {
             return None;
         }
+        if visits == 1 && merge_all {
+            merge_all = false;
+            seen.clear();
+            (starts, start) = initial.clone();
+            continue;
+        }
         seen.push(key);
-        let out = match newton(&sums, &start, &starts, lambda)? {
+        let out = match newton(&sums, &start, &starts, lambda, merge_all, &mut budget)? {
             Newton::Collapsed { vanished, at } => {
                 // Resume from where Newton stopped, with segments j and j+1 merged
                 // (length-weighted mean) for every vanished difference j, from the last so that
@@ -540,13 +550,15 @@ impl Segments {
         }
     }
 
-    /// The first difference that the step from `x` along `step` drives (nearly) through zero,
-    /// with the fraction of the step where its norm is least: `‖a + t b‖` with `a = Δx_j`,
-    /// `b = Δstep_j` is least at `t = -a·b / b·b`, and the difference blocks when that is
-    /// inside the step and the norm there is below a hundredth of `‖a‖`.
-    fn blocking(&self, x: &[f64], step: &[f64]) -> Option<(usize, f64)> {
+    /// The differences that the step from `x` along `step` drives (nearly) through zero, the
+    /// first one first, with the fraction of the step where the first one's norm is least:
+    /// `‖a + t b‖` with `a = Δx_j`, `b = Δstep_j` is least at `t = -a·b / b·b`, and the
+    /// difference blocks when that is inside the step and the norm there is below a hundredth
+    /// of `‖a‖`.
+    fn blocking(&self, x: &[f64], step: &[f64]) -> Option<(f64, Vec<usize>)> {
         let block = self.block();
-        let mut first: Option<(usize, f64)> = None;
+        let mut first = (f64::INFINITY, 0);
+        let mut blockers = Vec::new();
         for j in 0..self.s - 1 {
             let (mut aa, mut ab, mut bb) = (0.0, 0.0, 0.0);
             for i in j * block..(j + 1) * block {
@@ -561,11 +573,18 @@ impl Segments {
             }
             let t = -ab / bb;
             let least = aa - ab * ab / bb;
-            if t > 0.0 && t < 1.0 && least <= 1e-4 * aa && first.is_none_or(|(_, f)| t < f) {
-                first = Some((j, t));
+            if t > 0.0 && t < 1.0 && least <= 1e-4 * aa {
+                if t < first.0 {
+                    first = (t, blockers.len());
+                }
+                blockers.push(j);
             }
         }
-        first
+        if blockers.is_empty() {
+            return None;
+        }
+        blockers.swap(0, first.1);
+        Some((first.0, blockers))
     }
 
     /// `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖`, with the gaps of `x`.
@@ -595,7 +614,14 @@ impl Segments {
 /// stop reducing it.
 /// A step that drives a difference (nearly) through zero ends at that difference's least
 /// norm, collapsed: the kink there makes backtracking halve the step some twenty times.
-fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> Option<Newton> {
+fn newton(
+    sums: &SegmentSums,
+    start: &[f64],
+    starts: &[usize],
+    lambda: f64,
+    merge_all: bool,
+    budget: &mut usize,
+) -> Option<Newton> {
     let (d, p) = (sums.d, sums.p);
     let (dd, block) = (d * d, d * p);
     let s = starts.len();
@@ -641,6 +667,11 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
     // The gradient norm before the last full (unsearched) step, while taking them.
     let mut full_step_from: Option<f64> = None;
     for iteration in 0..60 {
+        let cost = s * block.pow(3);
+        if cost > *budget {
+            return None;
+        }
+        *budget -= cost;
         if let Some((_, g)) = smallest(&gaps) {
             if iteration > 0 && g <= 1e-9 * size {
                 return collapsed(&x, &gaps);
@@ -738,15 +769,21 @@ fn newton(sums: &SegmentSums, start: &[f64], starts: &[usize], lambda: f64) -> O
                 break;
             }
             if t == 1.0 {
-                if let Some((j, tb)) = problem.blocking(&x, &step) {
+                if let Some((tb, mut blockers)) = problem.blocking(&x, &step) {
                     for ((tr, &xv), &sv) in trial.iter_mut().zip(&x).zip(&step) {
                         *tr = xv + sv * tb;
                     }
                     problem.gaps(&trial, &mut trial_gaps);
                     if problem.value(&trial, &trial_gaps) < f {
-                        let vanished: Vec<usize> = (0..trial_gaps.len())
-                            .filter(|&i| i == j || trial_gaps[i] <= 1e-9 * size)
-                            .collect();
+                        if !merge_all {
+                            blockers.truncate(1);
+                        }
+                        let mut vanished = blockers;
+                        vanished.extend(
+                            (0..trial_gaps.len()).filter(|&i| trial_gaps[i] <= 1e-9 * size),
+                        );
+                        vanished.sort_unstable();
+                        vanished.dedup();
                         return Some(Newton::Collapsed {
                             vanished,
                             at: trial,
