@@ -554,14 +554,17 @@ fn polish_and_check_gives_the_verified_optimum() {
 
 /// At small λ nearly every step is a change: the polish certifies supports of hundreds of
 /// segments, opened and merged in rounds, and its certificate allows for the rounding of the
-/// subgradients' partial sums (large, cancelling terms at small λ). Checked independently
-/// (clarabel, dense subgradient check).
+/// subgradients' partial sums (large, cancelling terms at small λ). With a tight tolerance
+/// ADMM runs long enough to fund the polish, which ends the solve far before that tolerance.
+/// Checked independently (clarabel, dense subgradient check).
 #[test]
 fn small_lambda_with_a_change_at_most_steps_is_certified() {
     for (seed, lengths, lambda) in [(131, vec![300], 1e-5), (132, vec![250], 1e-4)] {
         let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
         let params = TvParams {
             lambda,
+            eps_abs: 1e-10,
+            eps_rel: 1e-10,
             ..TvParams::default()
         };
         let fit = Tv::new(params).unwrap().fit(&data).unwrap();

@@ -116,9 +116,8 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// step along its `Γ_r`. The result is returned only once it passes every check, i.e. is
 /// verifiably optimal for the full problem to rounding, with its subgradients `Γ_r` (flat
 /// blocks; `λ Γ` is the exact dual); None after `MAX_OPENING_ROUNDS` rounds of openings, when
-/// the support cycles, or when the Newton iterations of the call have cost `MAX_NEWTON_WORK`
-/// (segments times the cube of the block size, summed over iterations: some 460 iterations
-/// over every step at N = 1000, p = 2, q = 1, well above what the study's plants need).
+/// the support cycles, or when the Newton iterations have spent `budget` (segments times the
+/// cube of the block size per iteration; what is spent is taken off `budget`).
 ///
 /// ADMM's supports at loose tolerances carry hundreds of spurious tiny differences and miss as
 /// many changes: Newton merges every difference its step drives through zero at once, and the
@@ -129,9 +128,12 @@ pub(crate) fn newton_on_support(
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
+    budget: &mut usize,
 ) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
-    const MAX_NEWTON_WORK: usize = 100_000_000;
     const MAX_OPENING_ROUNDS: usize = 50;
+    /// The polish is tried only when `budget` affords this many Newton iterations on ADMM's
+    /// support: fewer seldom certify, and the attempt would be spent for nothing.
+    const MIN_NEWTON_ITERATIONS: usize = 16;
     /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
     const KKT_TOL: f64 = 1e-9;
     /// The certificate's allowance for the rounding of `Γ_r`, per unit of `Σ |terms|`.
@@ -141,7 +143,9 @@ pub(crate) fn newton_on_support(
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let mut starts = support(z, block);
-    let mut budget = MAX_NEWTON_WORK;
+    if starts.len() * block.pow(3) * MIN_NEWTON_ITERATIONS > *budget {
+        return None;
+    }
     let sums = SegmentSums::new(stats);
     // Newton's starting point: the segment means of the ADMM solution, then the last
     // converged point (split or merged as the support changes).
@@ -184,7 +188,7 @@ pub(crate) fn newton_on_support(
             continue;
         }
         seen.push(key);
-        let out = match newton(&sums, &start, &starts, lambda, merge_all, &mut budget)? {
+        let out = match newton(&sums, &start, &starts, lambda, merge_all, budget)? {
             Newton::Collapsed { vanished, at } => {
                 // Resume from where Newton stopped, with segments j and j+1 merged
                 // (length-weighted mean) for every vanished difference j, from the last so that
