@@ -505,6 +505,37 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
     }
 }
 
+/// Fits `params` to `data` and asserts the result is certified and optimal, independently of
+/// the solver's own certificate (clarabel's objective, dense subgradient check); returns the
+/// fitted `[A B]ᵀ` per step.
+fn assert_certified_optimum(seed: u64, data: &Dataset, params: TvParams) -> Vec<DMatrix<f64>> {
+    let lambda = params.lambda;
+    let fit = Tv::new(params).unwrap().fit(data).unwrap();
+    let c = stacked(fit.penalized());
+    let (c_ref, _) = clarabel_tv(data, lambda, DifferenceOrder::First, 1e-10);
+    let f_ref = tv::objective(data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+    let rel = (fit.diagnostics.objective - f_ref) / f_ref;
+    println!(
+        "seed {seed}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
+        (fit.diagnostics.status == TvStatus::Certified),
+        fit.diagnostics.iterations
+    );
+    assert!(
+        (fit.diagnostics.status == TvStatus::Certified),
+        "seed {seed}: no certificate"
+    );
+    assert!(
+        rel <= 1e-9,
+        "seed {seed}: objective {rel:e} above clarabel's"
+    );
+    let (stat, excess, misalign) = subgradient_check(data, &c, lambda, DifferenceOrder::First);
+    assert!(
+        stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
+        "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
+    );
+    c
+}
+
 /// Polish and check: at the default tolerance ADMM stops as soon as the support polish is
 /// certified, often long before the tolerance is reached; the result is the exact optimum,
 /// verified here independently of the solver's own certificate (dense subgradient check and
@@ -522,33 +553,7 @@ fn polish_and_check_gives_the_verified_optimum() {
             lambda,
             ..TvParams::default()
         };
-        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
-        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
-        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
-        let rel = (fit.diagnostics.objective - f_ref) / f_ref;
-        println!(
-            "seed {seed}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
-            (fit.diagnostics.status == TvStatus::Certified),
-            fit.diagnostics.iterations
-        );
-        assert!(
-            (fit.diagnostics.status == TvStatus::Certified),
-            "seed {seed}: no certificate"
-        );
-        assert!(
-            rel <= 1e-9,
-            "seed {seed}: objective {rel:e} above clarabel's"
-        );
-        let (stat, excess, misalign) = subgradient_check(
-            &data,
-            &stacked(fit.penalized()),
-            lambda,
-            DifferenceOrder::First,
-        );
-        assert!(
-            stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
-            "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
-        );
+        assert_certified_optimum(seed, &data, params);
     }
 }
 
@@ -556,7 +561,6 @@ fn polish_and_check_gives_the_verified_optimum() {
 /// segments, opened and merged in rounds, and its certificate allows for the rounding of the
 /// subgradients' partial sums (large, cancelling terms at small λ). With a tight tolerance
 /// ADMM runs long enough to fund the polish, which ends the solve far before that tolerance.
-/// Checked independently (clarabel, dense subgradient check).
 #[test]
 fn small_lambda_with_a_change_at_most_steps_is_certified() {
     for (seed, lengths, lambda) in [(131, vec![300], 1e-5), (132, vec![250], 1e-4)] {
@@ -567,33 +571,11 @@ fn small_lambda_with_a_change_at_most_steps_is_certified() {
             eps_rel: 1e-10,
             ..TvParams::default()
         };
-        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
-        let c = stacked(fit.penalized());
+        let c = assert_certified_optimum(seed, &data, params);
         let changes = c.windows(2).filter(|w| w[1] != w[0]).count();
-        let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
-        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
-        let rel = (fit.diagnostics.objective - f_ref) / f_ref;
-        println!(
-            "seed {seed}: certified {}, {changes} changes, {} iterations, objective {rel:+.1e} vs clarabel",
-            (fit.diagnostics.status == TvStatus::Certified),
-            fit.diagnostics.iterations
-        );
         assert!(
             changes > lengths[0] / 2,
             "seed {seed}: only {changes} changes"
-        );
-        assert!(
-            (fit.diagnostics.status == TvStatus::Certified),
-            "seed {seed}: no certificate"
-        );
-        assert!(
-            rel <= 1e-9,
-            "seed {seed}: objective {rel:e} above clarabel's"
-        );
-        let (stat, excess, misalign) = subgradient_check(&data, &c, lambda, DifferenceOrder::First);
-        assert!(
-            stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
-            "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
         );
     }
 }

@@ -326,10 +326,9 @@ impl Method for Tv {
     }
 
     /// ADMM's primal, split and dual copies of every step's `[A B]`, their differences, the
-    /// banded factor and the refit: some thirty `(p + q)²` blocks per step.
+    /// banded factor and the refit: some thirty `(p + q)²` blocks per step; and the polish's
+    /// Newton system, up to one segment per step with two `(p (p + q))²` blocks each.
     fn working_bytes(&self, shape: DataShape) -> u64 {
-        // ADMM's workspace, and the polish's Newton system: up to one segment per step, two
-        // blocks of `(p (p + q))²` each (and a few vectors).
         let p = shape.n_states as u64;
         shape.blocks(42 + 2 * p * p)
     }
@@ -438,9 +437,11 @@ fn fit_one(
             .saturating_add(report.iterations.saturating_mul(polish_work_per_iteration));
         if first {
             // A support the polish already failed on is not retried until the last stage.
-            let support = polish::support(&state.z, stats.regressors() * stats.n_states());
+            let support = polish::support(&state.z, block);
             if last || failed_support.as_ref() != Some(&support) {
-                let available = polish_earned.min(MAX_POLISH_WORK) - polish_spent;
+                let available = polish_earned
+                    .min(MAX_POLISH_WORK)
+                    .saturating_sub(polish_spent);
                 let mut left = available;
                 certified =
                     polish::newton_on_support(stats, &state.c, &state.z, params.lambda, &mut left);

@@ -615,9 +615,10 @@ impl Segments {
 /// Damped Newton on the reduced problem of the segments starting at `starts`, from the
 /// segment values `start`. It stops at a gradient below `1e-12 λ` and `1e-13` of its scale
 /// (the certificate divides the gradient by λ) or, below the resolution of f, when full steps
-/// stop reducing it.
-/// A step that drives a difference (nearly) through zero ends at that difference's least
-/// norm, collapsed: the kink there makes backtracking halve the step some twenty times.
+/// stop reducing it. A step that drives differences (nearly) through zero ends at the first
+/// one's least norm with them collapsed (all of them when `merge_all`, else the first): the
+/// kink there makes backtracking halve the step some twenty times. Each iteration's work
+/// (segments times block³) is taken off `budget`; None once it runs out.
 fn newton(
     sums: &SegmentSums,
     start: &[f64],
