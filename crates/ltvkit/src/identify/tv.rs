@@ -50,15 +50,6 @@ use admm::{Admm, AdmmReport, AdmmSettings, AdmmState};
 /// The loose ADMM tolerance at which the verified support polish is first tried.
 const EARLY_POLISH_TOL: f64 = 1e-2;
 
-/// The most Newton work (segments times block³, summed over iterations) the polish may spend
-/// in one fit: about half a second, and some 460 Newton iterations over every step of an
-/// N = 1000, p = 2, q = 1 problem.
-const MAX_POLISH_WORK: usize = 100_000_000;
-
-/// The Newton work the polish may spend in any fit, however few ADMM iterations ran: a few
-/// milliseconds, enough for short horizons solved at a loose tolerance.
-const MIN_POLISH_WORK: usize = 500_000;
-
 /// Settings of the debiasing refit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -395,13 +386,7 @@ fn fit_one(
     // support polish is tried; only when its optimality certificate fails does ADMM resume
     // (same ρ, factorization and iterates) with a tolerance ten times tighter, down to the
     // requested one. A certified point is optimal to rounding whatever the tolerance.
-    // The polish's Newton iterations may cost, over the fit, about half of what ADMM has cost
-    // so far: an ADMM iteration costs about `N · block²` and a Newton iteration on `s`
-    // segments `s · block³` (the polish's unit), so each ADMM iteration adds `N · block² / 2`
-    // to the budget. Where ADMM converges fast the polish adds at most about half to its time;
-    // where it crawls (small λ, thousands of iterations) the polish certifies long before.
-    // `MAX_POLISH_WORK` caps the total, for long horizons where the supports are too large,
-    // and `MIN_POLISH_WORK` is there from the start.
+    // The polish's Newton work is budgeted against ADMM's ([`polish::Budget`]).
     let settings = params.settings();
     let target = settings.eps_abs.max(settings.eps_rel);
     let first = params.order == DifferenceOrder::First;
@@ -411,8 +396,7 @@ fn fit_one(
     let mut certified = None;
     let mut failed_support: Option<Vec<usize>> = None;
     let block = stats.regressors() * stats.n_states();
-    let polish_work_per_iteration = stats.horizon() * block * block / 2;
-    let (mut polish_earned, mut polish_spent) = (MIN_POLISH_WORK, 0_usize);
+    let mut budget = polish::Budget::new(stats);
     let (state, report) = loop {
         let last = !first || tier <= target;
         let mut stage = settings;
@@ -433,19 +417,18 @@ fn fit_one(
             })?;
         iterations += report.iterations;
         factorizations += report.factorizations;
-        polish_earned = polish_earned
-            .saturating_add(report.iterations.saturating_mul(polish_work_per_iteration));
+        budget.earn(report.iterations);
         if first {
             // A support the polish already failed on is not retried until the last stage.
             let support = polish::support(&state.z, block);
             if last || failed_support.as_ref() != Some(&support) {
-                let available = polish_earned
-                    .min(MAX_POLISH_WORK)
-                    .saturating_sub(polish_spent);
-                let mut left = available;
-                certified =
-                    polish::newton_on_support(stats, &state.c, &state.z, params.lambda, &mut left);
-                polish_spent += available - left;
+                certified = polish::newton_on_support(
+                    stats,
+                    &state.c,
+                    &state.z,
+                    params.lambda,
+                    &mut budget,
+                );
                 failed_support = Some(support);
             }
         }

@@ -100,6 +100,58 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
     starts
 }
 
+/// The Newton work the polish may spend in one fit, in segments times block³ per iteration
+/// (a Newton iteration's cost): about half of what ADMM has spent so far, at an ADMM
+/// iteration's cost of about `N · block²`. Where ADMM converges fast the polish adds at most
+/// about half to its time; where it crawls (small λ, thousands of iterations) the polish ends
+/// the solve long before. `MIN_WORK` is there from the start, for short horizons solved at a
+/// loose tolerance; `MAX_WORK` caps the total, for long horizons whose supports are too
+/// large to polish.
+pub(crate) struct Budget {
+    earned: usize,
+    spent: usize,
+    per_admm_iteration: usize,
+}
+
+impl Budget {
+    const MIN_WORK: usize = 500_000;
+    /// Some 460 Newton iterations over every step of an N = 1000, p = 2, q = 1 problem.
+    const MAX_WORK: usize = 100_000_000;
+
+    pub(crate) fn new(stats: &CosmicStats) -> Self {
+        let block = stats.regressors() * stats.n_states();
+        Budget {
+            earned: Self::MIN_WORK,
+            spent: 0,
+            per_admm_iteration: stats.horizon() * block * block / 2,
+        }
+    }
+
+    /// Adds the share of `iterations` more ADMM iterations.
+    pub(crate) fn earn(&mut self, iterations: usize) {
+        self.earned = self
+            .earned
+            .saturating_add(iterations.saturating_mul(self.per_admm_iteration));
+    }
+
+    fn available(&self) -> usize {
+        self.earned.min(Self::MAX_WORK).saturating_sub(self.spent)
+    }
+
+    fn affords(&self, work: usize) -> bool {
+        work <= self.available()
+    }
+
+    /// Spends `work` if it is affordable.
+    fn spend(&mut self, work: usize) -> bool {
+        let ok = self.affords(work);
+        if ok {
+            self.spent += work;
+        }
+        ok
+    }
+}
+
 /// Exact solution on the support found by ADMM (first differences), refined by a small
 /// active-set loop. With the set of nonzero differences fixed, the problem reduces to one
 /// model per segment, `Σ_j ½ tr(C_jᵀ S̄_j C_j) - tr(C_jᵀ Θ̄_j) + λ Σ_j ‖C_{j+1} - C_j‖_F`
@@ -116,8 +168,7 @@ pub(crate) fn support(z: &[f64], block: usize) -> Vec<usize> {
 /// step along its `Γ_r`. The result is returned only once it passes every check, i.e. is
 /// verifiably optimal for the full problem to rounding, with its subgradients `Γ_r` (flat
 /// blocks; `λ Γ` is the exact dual); None after `MAX_OPENING_ROUNDS` rounds of openings, when
-/// the support cycles, or when the Newton iterations have spent `budget` (segments times the
-/// cube of the block size per iteration; what is spent is taken off `budget`).
+/// the support cycles, or when the Newton iterations have spent the `budget`.
 ///
 /// ADMM's supports at loose tolerances carry hundreds of spurious tiny differences and miss as
 /// many changes: Newton merges every difference its step drives through zero at once, and the
@@ -128,7 +179,7 @@ pub(crate) fn newton_on_support(
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
-    budget: &mut usize,
+    budget: &mut Budget,
 ) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
     const MAX_OPENING_ROUNDS: usize = 50;
     /// The polish is tried only when `budget` affords this many Newton iterations on ADMM's
@@ -143,7 +194,7 @@ pub(crate) fn newton_on_support(
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let mut starts = support(z, block);
-    if starts.len() * block.pow(3) * MIN_NEWTON_ITERATIONS > *budget {
+    if !budget.affords(starts.len() * block.pow(3) * MIN_NEWTON_ITERATIONS) {
         return None;
     }
     let sums = SegmentSums::new(stats);
@@ -226,12 +277,14 @@ pub(crate) fn newton_on_support(
                 let cc = &ck[col * d..(col + 1) * d];
                 for a in 0..d {
                     let mut v = -tk[a + col * d];
-                    mag += w * tk[a + col * d].abs();
+                    let mut magnitude = v.abs();
                     for (b, &cb) in cc.iter().enumerate() {
-                        v += sk[a + b * d] * cb;
-                        mag += w * (sk[a + b * d] * cb).abs();
+                        let term = sk[a + b * d] * cb;
+                        v += term;
+                        magnitude += term.abs();
                     }
                     gamma[a + col * d] += w * v;
+                    mag += w * magnitude;
                 }
             }
             let norm = gamma.iter().map(|g| g * g).sum::<f64>().sqrt();
@@ -617,15 +670,15 @@ impl Segments {
 /// (the certificate divides the gradient by λ) or, below the resolution of f, when full steps
 /// stop reducing it. A step that drives differences (nearly) through zero ends at the first
 /// one's least norm with them collapsed (all of them when `merge_all`, else the first): the
-/// kink there makes backtracking halve the step some twenty times. Each iteration's work
-/// (segments times block³) is taken off `budget`; None once it runs out.
+/// kink there defeats backtracking. Each iteration's work is spent from `budget`; None once
+/// it runs out.
 fn newton(
     sums: &SegmentSums,
     start: &[f64],
     starts: &[usize],
     lambda: f64,
     merge_all: bool,
-    budget: &mut usize,
+    budget: &mut Budget,
 ) -> Option<Newton> {
     let (d, p) = (sums.d, sums.p);
     let (dd, block) = (d * d, d * p);
@@ -647,18 +700,16 @@ fn newton(
             .min_by(|a, b| a.1.total_cmp(&b.1))
     };
     let size = x.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0);
-    // The differences that vanished: all those at rounding level, else the smallest.
-    let collapsed = |x: &[f64], gaps: &[f64]| -> Option<Newton> {
-        let mut vanished: Vec<usize> = (0..gaps.len())
-            .filter(|&j| gaps[j] <= 1e-9 * size)
-            .collect();
+    // The differences that vanished at `x`: those given and all at rounding level, else the
+    // smallest.
+    let collapsed = |x: Vec<f64>, gaps: &[f64], mut vanished: Vec<usize>| -> Option<Newton> {
+        vanished.extend((0..gaps.len()).filter(|&j| gaps[j] <= 1e-9 * size));
+        vanished.sort_unstable();
+        vanished.dedup();
         if vanished.is_empty() {
             vanished.push(smallest(gaps)?.0);
         }
-        Some(Newton::Collapsed {
-            vanished,
-            at: x.to_vec(),
-        })
+        Some(Newton::Collapsed { vanished, at: x })
     };
     let gram_norms: f64 = problem
         .gram
@@ -671,15 +722,14 @@ fn newton(
     let bb = block * block;
     // The gradient norm before the last full (unsearched) step, while taking them.
     let mut full_step_from: Option<f64> = None;
+    let cost = s * block.pow(3);
     for iteration in 0..60 {
-        let cost = s * block.pow(3);
-        if cost > *budget {
+        if !budget.spend(cost) {
             return None;
         }
-        *budget -= cost;
         if let Some((_, g)) = smallest(&gaps) {
             if iteration > 0 && g <= 1e-9 * size {
-                return collapsed(&x, &gaps);
+                return collapsed(x, &gaps, Vec::new());
             }
         }
         // Gradient and the block-tridiagonal Hessian.
@@ -783,26 +833,17 @@ fn newton(
                         if !merge_all {
                             blockers.truncate(1);
                         }
-                        let mut vanished = blockers;
-                        vanished.extend(
-                            (0..trial_gaps.len()).filter(|&i| trial_gaps[i] <= 1e-9 * size),
-                        );
-                        vanished.sort_unstable();
-                        vanished.dedup();
-                        return Some(Newton::Collapsed {
-                            vanished,
-                            at: trial,
-                        });
+                        return collapsed(trial, &trial_gaps, blockers);
                     }
                 }
             }
             t *= 0.5;
             if t < 1e-12 {
-                return collapsed(&x, &gaps);
+                return collapsed(x, &gaps, Vec::new());
             }
         }
     }
-    collapsed(&x, &gaps)
+    collapsed(x, &gaps, Vec::new())
 }
 
 #[cfg(test)]
