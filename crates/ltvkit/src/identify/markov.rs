@@ -14,11 +14,14 @@ use rayon::prelude::*;
 use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 
+mod bidiagonal;
 mod lstsq;
 mod svd;
+mod truncated_svd;
 
 pub(crate) use lstsq::StepRegression;
-pub(crate) use svd::{Svd, TruncatedSvd};
+pub(crate) use svd::Svd;
+pub(crate) use truncated_svd::TruncatedSvd;
 
 /// Singular values below `RCOND · σ_max` count as zero in the least-squares and
 /// pseudo-inverse solves: it keeps noisy or rank-deficient data (observer regressors with more

@@ -146,9 +146,9 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(48))]
 
-        /// The smoothed states are the minimizer of the state step's objective, from one dense
-        /// solve of its normal equations, to 1e-9 relative (on trajectories long enough for
-        /// the outputs to determine the states: (N + 1) ny >= n).
+        /// The smoothed states are the minimizer of the state step's objective: they solve its
+        /// dense normal equations to a residual of 1e-12 relative (on trajectories long enough
+        /// for the outputs to determine the states: (N + 1) ny >= n).
         #[test]
         fn states_solve_the_dense_normal_equations(
             n in 1usize..5,
@@ -197,10 +197,13 @@ mod tests {
                 hessian += e.transpose() * &e;
                 rhs += e.transpose() * drive;
             }
-            let dense = hessian.lu().solve(&rhs).unwrap();
+            // Short horizons with one output can be ill-conditioned (the states barely
+            // determined), so the check is the normal equations' residual, not the distance
+            // to a dense solution that carries the same conditioning error.
             let got = DVector::from_column_slice(&states);
-            let scale = dense.amax().max(1e-300);
-            prop_assert!((got - &dense).amax() <= 1e-9 * scale, "dense {dense}");
+            let residual = (&hessian * &got - &rhs).amax();
+            let scale = hessian.amax() * got.amax() + rhs.amax();
+            prop_assert!(residual <= 1e-12 * scale, "residual {residual} against {scale}");
         }
     }
 }

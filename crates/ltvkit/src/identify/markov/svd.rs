@@ -1,14 +1,12 @@
-//! Thin singular value decomposition by one-sided Jacobi rotations (Hestenes).
+//! Thin singular value decomposition by one-sided Jacobi rotations (Hestenes), for the
+//! pseudo-inverses and least-squares solves, which need every pair.
 //!
 //! The realization needs SVDs it can trust: nalgebra 0.33's Golub–Kahan SVD returns wrong
 //! factors for some small matrices (nalgebra issue #1172; e.g. `U Σ Vᵀ ≠ M` for some 8 x 3
 //! matrices with two close singular values). One-sided Jacobi is simple, converges for every
 //! matrix, and is accurate to rounding even for tiny singular values; the matrices here are
-//! small (Hankel blocks, stacked free responses, observability blocks).
-//!
-//! A realization keeps only the leading `n` singular pairs of each Hankel block:
-//! [`TruncatedSvd`] rotates the same columns but does not accumulate the rotations, and
-//! recovers the other side of each kept pair as `M w / σ`, accurate to `ε·σ_max/σ`.
+//! small (observability blocks, regressors). The Hankel blocks, of which a realization keeps a
+//! few pairs, go to [`super::TruncatedSvd`] instead.
 
 use nalgebra::DMatrix;
 
@@ -71,63 +69,12 @@ impl Svd {
     }
 }
 
-/// The leading `n` singular pairs of `M` and all its singular values (descending):
-/// `U_n` is `rows x n`, `V_n` is `cols x n`.
-#[derive(Debug, Clone)]
-pub struct TruncatedSvd {
-    pub u: DMatrix<f64>,
-    pub singular_values: Vec<f64>,
-    pub v: DMatrix<f64>,
-}
-
-impl TruncatedSvd {
-    /// Decomposes `m` keeping `n <= min(rows, cols)` pairs; `step` names the time step in a
-    /// (rare) convergence error. The singular values and the side Jacobi orthogonalizes are
-    /// bitwise those of [`Svd::new`].
-    pub fn new(m: &DMatrix<f64>, n: usize, step: usize) -> Result<Self> {
-        debug_assert!(n <= m.nrows().min(m.ncols()));
-        // The same three shapes as `Svd::new`: the orthogonalized columns are the right
-        // vectors (tall, on `Rᵀ`; wide, on `Mᵀ`) or the left ones (on `M` itself).
-        let (columns, right) = if m.nrows() >= 2 * m.ncols() {
-            (m.clone().qr().r().transpose(), true)
-        } else if m.nrows() >= m.ncols() {
-            (m.clone(), false)
-        } else {
-            (m.transpose(), true)
-        };
-        let (kept, singular_values) = orthonormal_columns(columns, n, step)?;
-        let mut other = if right { m * &kept } else { m.tr_mul(&kept) };
-        for (i, &s) in singular_values.iter().take(n).enumerate() {
-            let inv = if s > 0.0 { 1.0 / s } else { 0.0 };
-            other.column_mut(i).scale_mut(inv);
-        }
-        let (u, v) = if right { (other, kept) } else { (kept, other) };
-        Ok(TruncatedSvd {
-            u,
-            singular_values,
-            v,
-        })
-    }
-
-    /// `(U_n Σ_n^½, Σ_n^½ V_nᵀ)`: balanced rank-n factors.
-    pub fn balanced_factors(&self) -> (DMatrix<f64>, DMatrix<f64>) {
-        let mut left = self.u.clone();
-        let mut right = self.v.transpose();
-        for i in 0..left.ncols() {
-            let s = self.singular_values[i].sqrt();
-            left.column_mut(i).scale_mut(s);
-            right.row_mut(i).scale_mut(s);
-        }
-        (left, right)
-    }
-}
-
 /// Hestenes' method on a tall matrix: rotate column pairs until all are orthogonal; the column
 /// norms are the singular values, the accumulated rotations `V`.
 fn one_sided_jacobi(mut a: DMatrix<f64>, step: usize) -> Result<Svd> {
     let (rows, cols) = a.shape();
     let mut v = DMatrix::identity(cols, cols);
-    orthogonalize(&mut a, Some(&mut v), step)?;
+    orthogonalize(&mut a, &mut v, step)?;
     let norms: Vec<f64> = (0..cols).map(|i| a.column(i).norm()).collect();
     let order = descending(&norms);
     let mut u = DMatrix::zeros(rows, cols);
@@ -148,26 +95,6 @@ fn one_sided_jacobi(mut a: DMatrix<f64>, step: usize) -> Result<Svd> {
     })
 }
 
-/// Orthogonalizes the columns of `a` without accumulating the rotations: the `n` leading
-/// normalized columns and all column norms, descending.
-fn orthonormal_columns(
-    mut a: DMatrix<f64>,
-    n: usize,
-    step: usize,
-) -> Result<(DMatrix<f64>, Vec<f64>)> {
-    orthogonalize(&mut a, None, step)?;
-    let norms: Vec<f64> = (0..a.ncols()).map(|i| a.column(i).norm()).collect();
-    let order = descending(&norms);
-    let mut kept = DMatrix::zeros(a.nrows(), n);
-    for (to, &from) in order.iter().take(n).enumerate() {
-        let s = norms[from];
-        if s > 0.0 {
-            kept.column_mut(to).copy_from(&(a.column(from) / s));
-        }
-    }
-    Ok((kept, order.iter().map(|&i| norms[i]).collect()))
-}
-
 /// Column indices by descending norm.
 fn descending(norms: &[f64]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..norms.len()).collect();
@@ -175,13 +102,9 @@ fn descending(norms: &[f64]) -> Vec<usize> {
     order
 }
 
-/// Rotates column pairs of `a` until all are orthogonal (each rotation applied to the columns
-/// of `v` too, when given).
-fn orthogonalize(
-    a: &mut DMatrix<f64>,
-    mut v: Option<&mut DMatrix<f64>>,
-    step: usize,
-) -> Result<()> {
+/// Rotates column pairs of `a` until all are orthogonal, each rotation applied to the columns
+/// of `v` too.
+fn orthogonalize(a: &mut DMatrix<f64>, v: &mut DMatrix<f64>, step: usize) -> Result<()> {
     let (rows, cols) = a.shape();
     // Orthogonality to rounding: the computed inner product carries an error of about
     // `rows·ε·‖a_i‖‖a_j‖`, so a tighter threshold could rotate forever.
@@ -220,9 +143,7 @@ fn orthogonalize(
                 let c = 1.0 / (1.0 + t * t).sqrt();
                 let s = c * t;
                 rotate(a, i, j, c, s);
-                if let Some(v) = v.as_deref_mut() {
-                    rotate(v, i, j, c, s);
-                }
+                rotate(v, i, j, c, s);
                 squares[i] = (alpha - t * gamma).max(0.0);
                 squares[j] = beta + t * gamma;
             }
@@ -326,64 +247,5 @@ mod tests {
         assert!((&p * &m * &p - &p).norm() < 1e-10 * p.norm());
         let mp = &m * &p;
         assert!((&mp - mp.transpose()).norm() < 1e-12);
-    }
-
-    /// `U diag(s) Vᵀ` with random orthonormal `U`, `V` (QR of pseudo-random matrices).
-    fn with_singular_values(rows: usize, cols: usize, s: &[f64], seed: u64) -> DMatrix<f64> {
-        let u = pseudo_random(rows, s.len(), seed).qr().q();
-        let v = pseudo_random(cols, s.len(), seed + 1).qr().q();
-        let sigma = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(s));
-        u * sigma * v.transpose()
-    }
-
-    #[test]
-    fn truncated_pairs_match_the_full_decomposition() {
-        // Tall (QR path), near-square, and wide shapes; a decay of 1e-6 with a gap after the
-        // third pair, as in a Hankel block of a third-order system with noise.
-        for (rows, cols) in [(42, 20), (22, 10), (12, 9), (9, 12), (20, 40), (6, 3)] {
-            let k = rows.min(cols);
-            let s: Vec<f64> = (0..k)
-                .map(|i| {
-                    if i < 3 {
-                        10f64.powi(-(i as i32))
-                    } else {
-                        1e-6 / (i as f64)
-                    }
-                })
-                .collect();
-            for seed in 0..20 {
-                let m = with_singular_values(rows, cols, &s, 3 * seed);
-                let full = Svd::new(&m, 0).unwrap();
-                for n in [1, 3, k] {
-                    let t = TruncatedSvd::new(&m, n, 0).unwrap();
-                    assert_eq!(t.singular_values, full.singular_values, "{rows}x{cols}");
-                    assert_eq!((t.u.shape(), t.v.shape()), ((rows, n), (cols, n)));
-                    for i in 0..n {
-                        // Same sign: the orthogonalized side is bitwise the full one.
-                        let bound = 1e-14 * full.max() / full.singular_values[i];
-                        let du = (t.u.column(i) - full.u.column(i)).norm();
-                        let dv = (t.v.column(i) - full.v.column(i)).norm();
-                        assert!(du.max(dv) < bound, "{rows}x{cols} pair {i}: {du} {dv}");
-                    }
-                }
-                // The balanced factors multiply to the rank-3 truncation.
-                let (left, right) = TruncatedSvd::new(&m, 3, 0).unwrap().balanced_factors();
-                let u3 = full.u.columns(0, 3);
-                let s3 = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&s[..3]));
-                let best = u3 * s3 * full.v.columns(0, 3).transpose();
-                assert!((left * right - best).norm() < 1e-13);
-            }
-        }
-    }
-
-    #[test]
-    fn truncated_pairs_of_a_rank_deficient_matrix_are_zero_past_the_rank() {
-        let low = pseudo_random(9, 2, 3) * pseudo_random(2, 5, 4);
-        let t = TruncatedSvd::new(&low, 4, 0).unwrap();
-        assert!(t.singular_values[2] < 1e-14 * t.singular_values[0]);
-        let (left, right) = t.balanced_factors();
-        assert!((left * right - &low).norm() < 1e-13 * low.norm());
-        let zero = TruncatedSvd::new(&DMatrix::zeros(4, 3), 2, 0).unwrap();
-        assert_eq!((zero.u.norm(), zero.v.norm()), (0.0, 0.0));
     }
 }
