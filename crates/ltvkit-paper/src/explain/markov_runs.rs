@@ -11,6 +11,7 @@ use super::median;
 use crate::config::Config;
 use crate::experiment::{generate_with, Split};
 use crate::plant::{Plant, Scenario};
+use ltvkit::data::Dataset;
 use ltvkit::error::Result;
 use ltvkit::identify::markov::MarkovParameters;
 use ltvkit::identify::tvera::{Tvera, TveraParams, DEFAULT_HANKEL_SIZE};
@@ -89,18 +90,22 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
     let plant = Plant::new(Scenario::Ltv, &config.plant)?;
     let lag = 2 * size;
     let truth = exact(&plant.linearization()?, lag)?;
+    // Runs are seeded by their index, so each smaller ensemble's forced runs are the first of
+    // the largest one's: it is simulated once.
+    let largest = base * scales.iter().copied().max().unwrap_or(1);
+    let all = generate_with(
+        config,
+        Scenario::Ltv,
+        Split::Ensemble,
+        config.seed,
+        Some(largest),
+        None,
+    )?;
     let points = scales
         .iter()
         .map(|&scale| {
             let runs = base * scale;
-            let data = generate_with(
-                config,
-                Scenario::Ltv,
-                Split::Ensemble,
-                config.seed,
-                Some(runs),
-                None,
-            )?;
+            let data = first_forced(&all, runs)?;
             let error = errors(&tvera.markov_parameters(&data)?, &truth);
             Ok(MarkovPoint {
                 runs,
@@ -115,6 +120,14 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
         points,
         full_window_error: full_window_error(config, size)?,
     })
+}
+
+/// `data`'s first `runs` forced runs and all its free ones (the Markov estimate reads the forced
+/// runs only; TVERA's checks count the free ones).
+fn first_forced(data: &Dataset, runs: usize) -> Result<Dataset> {
+    let forced = data.forced().into_iter().take(runs);
+    let trajectories = forced.chain(data.free()).cloned().collect();
+    Dataset::new(trajectories, data.dt(), data.t0())
 }
 
 /// The error of each step's estimate `k = 1..=N` against `truth`.

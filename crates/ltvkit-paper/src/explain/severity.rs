@@ -4,6 +4,7 @@
 //! springs and dampers as configured: a frame lighter than the design mass is what makes the
 //! sampled time-invariant loop over-correct. The paper's three controllers are tracked on each.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Config, Frame};
@@ -126,34 +127,40 @@ fn time_invariant_radius(config: &Config, plant: &Plant) -> Result<f64> {
         .fold(0.0, f64::max))
 }
 
-/// The sweep over `severities` on both reconfiguring plants.
+/// The sweep over `severities` on both reconfiguring plants, its points in parallel.
 pub fn sweep(config: &Config, severities: &[f64]) -> Result<Vec<SeverityPoint>> {
-    let mut points = Vec::new();
-    for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
-        for &severity in severities {
-            let c = severe(config, severity);
-            let plant = Plant::new(scenario, &c.plant)?;
-            let lightest = c
-                .plant
-                .frames
-                .iter()
-                .map(|f| f.mass)
-                .fold(f64::INFINITY, f64::min);
-            let (probes, failure) = match probe(&c, scenario, &LAWS) {
-                Ok(probes) => (probes, None),
-                Err(e) => (Vec::new(), Some(e.to_string())),
-            };
-            points.push(SeverityPoint {
-                scenario,
-                severity,
-                lightest_mass_ratio: lightest / c.plant.mass,
-                time_invariant_radius: time_invariant_radius(&c, &plant)?,
-                probes,
-                failure,
-            });
-        }
-    }
-    Ok(points)
+    let points: Vec<(Scenario, f64)> = [Scenario::InstReconfig, Scenario::Reconfig]
+        .into_iter()
+        .flat_map(|scenario| severities.iter().map(move |&s| (scenario, s)))
+        .collect();
+    points
+        .into_par_iter()
+        .map(|(scenario, severity)| point(config, scenario, severity))
+        .collect()
+}
+
+/// One plant at one severity.
+fn point(config: &Config, scenario: Scenario, severity: f64) -> Result<SeverityPoint> {
+    let c = severe(config, severity);
+    let plant = Plant::new(scenario, &c.plant)?;
+    let lightest = c
+        .plant
+        .frames
+        .iter()
+        .map(|f| f.mass)
+        .fold(f64::INFINITY, f64::min);
+    let (probes, failure) = match probe(&c, scenario, &LAWS) {
+        Ok(probes) => (probes, None),
+        Err(e) => (Vec::new(), Some(e.to_string())),
+    };
+    Ok(SeverityPoint {
+        scenario,
+        severity,
+        lightest_mass_ratio: lightest / c.plant.mass,
+        time_invariant_radius: time_invariant_radius(&c, &plant)?,
+        probes,
+        failure,
+    })
 }
 
 #[cfg(test)]

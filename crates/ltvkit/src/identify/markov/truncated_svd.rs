@@ -18,6 +18,9 @@ use crate::error::{Error, Result};
 /// Sweeps per singular value after which the iteration is declared stuck (it needs about two).
 const MAX_SWEEPS_PER_VALUE: usize = 30;
 
+/// Matrices whose largest entry lies within this factor of 1 are decomposed unscaled.
+const SAFE_RANGE: f64 = 1e100;
+
 /// The leading `n` singular pairs of `M` and all its singular values (descending):
 /// `U_n` is `rows x n`, `V_n` is `cols x n`. Pairs of zero singular values may be zero.
 #[derive(Debug, Clone)]
@@ -37,21 +40,30 @@ impl TruncatedSvd {
         let wide = rows < cols;
         let mut a = if wide { m.transpose() } else { m.clone() };
         let (tall_rows, k) = a.shape();
-        let scale = a.amax();
-        if !scale.is_finite() {
+        let largest = a.amax();
+        if !largest.is_finite() {
             return Err(Error::Numerical(format!(
                 "singular value decomposition at step {step}: the matrix has a non-finite entry"
             )));
         }
-        if scale == 0.0 {
+        if largest == 0.0 {
             return Ok(TruncatedSvd {
                 u: DMatrix::zeros(rows, n),
                 singular_values: vec![0.0; k],
                 v: DMatrix::zeros(cols, n),
             });
         }
-        // Entries of at most 1: the sweeps' squares neither overflow nor underflow early.
-        a /= scale;
+        // Entries far from 1 are brought near it by a power of two (exact), so that the
+        // sweeps' squares neither overflow nor underflow.
+        let exponent = if (SAFE_RANGE.recip()..SAFE_RANGE).contains(&largest) {
+            0
+        } else {
+            -(largest.log2().round() as i32)
+        };
+        let scale_by = |x: f64, e: i32| x * 2f64.powi(e / 2) * 2f64.powi(e - e / 2);
+        if exponent != 0 {
+            a.apply(|x| *x = scale_by(*x, exponent));
+        }
         let bidiagonal = Bidiagonalization::new(a);
         let mut sweeps = Sweeps::new(
             bidiagonal.diagonal.clone(),
@@ -78,7 +90,10 @@ impl TruncatedSvd {
             }
             bidiagonal.apply_p(v);
         }
-        let singular_values = order.iter().map(|&j| sweeps.d[j].abs() * scale).collect();
+        let singular_values = order
+            .iter()
+            .map(|&j| scale_by(sweeps.d[j].abs(), -exponent))
+            .collect();
         let (u, v) = if wide { (right, left) } else { (left, right) };
         Ok(TruncatedSvd {
             u,
@@ -111,8 +126,8 @@ struct Rotation {
 
 impl Rotation {
     /// The rotation whose transpose takes `(x, y)` to `(r, 0)`, and `r`. Below `1e-154`
-    /// (squares underflow; far below the deflation threshold of a unit-scaled matrix) it is
-    /// the identity.
+    /// (squares underflow; far below the deflation threshold of a matrix whose largest entry
+    /// is at least `1 / SAFE_RANGE`) it is the identity.
     fn zeroing(a: usize, b: usize, x: f64, y: f64) -> (Self, f64) {
         let r = (x * x + y * y).sqrt();
         let (c, s) = if r > 0.0 { (x / r, y / r) } else { (1.0, 0.0) };
@@ -137,11 +152,13 @@ struct Sweeps {
 
 impl Sweeps {
     fn new(d: Vec<f64>, e: Vec<f64>) -> Self {
+        // About two sweeps per value, each a rotation per remaining value on either side.
+        let expected = d.len() * d.len();
         Sweeps {
             d,
             e,
-            left: Vec::new(),
-            right: Vec::new(),
+            left: Vec::with_capacity(expected),
+            right: Vec::with_capacity(expected),
         }
     }
 
