@@ -432,7 +432,9 @@ fn build_document(
     blocks.extend([
         Block::Heading(2, "Timings".into()),
         Block::Paragraph(
-            "Wall-clock seconds (not deterministic; they appear only here and in run.json).".into(),
+            "Wall-clock seconds (not deterministic; they appear only here and in run.json). The \
+             explaining experiments run beside the stages and share their threads."
+                .into(),
         ),
         Block::Table(stages),
         Block::Heading(3, "Tuning and fit time per model and scenario".into()),

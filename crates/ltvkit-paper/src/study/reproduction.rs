@@ -2,7 +2,7 @@
 //! its departures from the paper.
 
 use ltvkit::error::Result;
-use ltvkit::progress::Progress;
+use ltvkit::progress::{Deferred, Progress};
 
 use crate::config::Config;
 use crate::explain::{explain, Explanations};
@@ -15,14 +15,26 @@ pub struct Reproduction {
     pub explanations: Explanations,
 }
 
-/// [`run_seeds`] for `count` seeds, then [`explain`] on the configuration's own seed.
+/// [`run_seeds`] for `count` seeds and, beside them, [`explain`] on the configuration's own
+/// seed: the two share the threads, and the experiments' progress shows once the studies are
+/// done (what is left of them by then).
 pub fn reproduce(
     config: &Config,
     quick: bool,
     count: usize,
     progress: &dyn Progress,
 ) -> Result<Reproduction> {
-    let runs = run_seeds(config, quick, count, progress)?;
-    let explanations = explain(config, quick, progress)?;
-    Ok(Reproduction { runs, explanations })
+    let beside = Deferred::new(progress);
+    let (runs, explanations) = rayon::join(
+        || {
+            let runs = run_seeds(config, quick, count, progress);
+            beside.show();
+            runs
+        },
+        || explain(config, quick, &beside),
+    );
+    Ok(Reproduction {
+        runs: runs?,
+        explanations: explanations?,
+    })
 }
