@@ -2,10 +2,11 @@
 //! doubled: how much of Table 1's loss on those plants is the jumps, which no model can
 //! predict.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::plant::Scenario;
+use crate::plant::{Plant, Scenario};
 
 use super::probe::{probe, Probe};
 use ltvkit::error::Result;
@@ -21,19 +22,24 @@ pub struct JumpPoint {
     pub probes: Vec<Probe>,
 }
 
-/// Both reconfiguring plants at every jump scale, under the configured control law.
+/// Both reconfiguring plants at every jump scale, under the configured control law, the
+/// points in parallel.
 pub fn ablation(config: &Config) -> Result<Vec<JumpPoint>> {
-    let mut points = Vec::new();
-    for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
-        for scale in JUMP_SCALES {
+    let points: Vec<(Scenario, f64)> = [Scenario::InstReconfig, Scenario::Reconfig]
+        .into_iter()
+        .flat_map(|scenario| JUMP_SCALES.map(|scale| (scenario, scale)))
+        .collect();
+    points
+        .into_par_iter()
+        .map(|(scenario, scale)| {
             let mut c = config.clone();
             c.plant.velocity_jump_std = scale * config.plant.velocity_jump_std;
-            points.push(JumpPoint {
+            let plant = Plant::new(scenario, &c.plant)?;
+            Ok(JumpPoint {
                 scenario,
                 jump_std: c.plant.velocity_jump_std,
-                probes: probe(&c, scenario, &[c.control.law])?,
-            });
-        }
-    }
-    Ok(points)
+                probes: probe(&c, &plant, &[c.control.law])?,
+            })
+        })
+        .collect()
 }

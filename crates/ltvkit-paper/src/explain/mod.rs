@@ -13,7 +13,7 @@ pub mod severity;
 use serde::Serialize;
 
 use crate::config::Config;
-use crate::plant::Scenario;
+use crate::plant::{Plant, Scenario};
 use crate::preset::Preset;
 use crate::study::quick_config;
 use ltvkit::error::Result;
@@ -116,7 +116,11 @@ fn preset_probes(severe: &Config) -> Result<Vec<PresetProbe>> {
             Ok(PresetProbe {
                 preset: Preset::PaperSevere.name().to_string(),
                 scenario,
-                probes: probe::probe(severe, scenario, &severity::LAWS)?,
+                probes: probe::probe(
+                    severe,
+                    &Plant::new(scenario, &severe.plant)?,
+                    &severity::LAWS,
+                )?,
             })
         })
         .collect()

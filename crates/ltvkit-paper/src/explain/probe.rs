@@ -6,8 +6,8 @@ use serde::Serialize;
 
 use crate::baseline::{baseline, BaselineKind};
 use crate::config::Config;
-use crate::experiment::{generate, Split};
-use crate::plant::{Plant, Scenario};
+use crate::experiment::{generate_on, Split};
+use crate::plant::Plant;
 use crate::study::ModelId;
 use crate::tracking::track;
 use ltvkit::control::TrackingLaw;
@@ -55,12 +55,14 @@ pub fn collapse_ratio(probes: &[Probe], law: TrackingLaw) -> Option<f64> {
 }
 
 /// The paper's three controllers' models (COSMIC, the linearization, the time-invariant model)
-/// on `scenario` under `config` (its seed, splits and grids).
-pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Result<Vec<Probe>> {
-    let plant = Plant::new(scenario, &config.plant)?;
-    let train = generate(config, scenario, Split::Train)?;
-    let validation = generate(config, scenario, Split::Validation)?;
-    let test = generate(config, scenario, Split::Test)?;
+/// on `plant`, built from `config.plant`, under `config` (its seed, splits and grids).
+pub fn probe(config: &Config, plant: &Plant, laws: &[TrackingLaw]) -> Result<Vec<Probe>> {
+    let split = |split| generate_on(plant, config, split, config.seed, None, None);
+    let (train, validation, test) = (
+        split(Split::Train)?,
+        split(Split::Validation)?,
+        split(Split::Test)?,
+    );
     let grid = config.tuning.cosmic();
     let cosmic = expand::<Cosmic>(&CosmicParams::default(), &grid)
         .and_then(|points| tune::<Cosmic>(&points, &train, &validation))
@@ -69,11 +71,11 @@ pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Resul
         (ModelId::Cosmic, cosmic),
         (
             ModelId::Linearization,
-            baseline(&plant, BaselineKind::Linearization),
+            baseline(plant, BaselineKind::Linearization),
         ),
         (
             ModelId::NominalLti,
-            baseline(&plant, BaselineKind::NominalLti),
+            baseline(plant, BaselineKind::NominalLti),
         ),
     ];
     models
@@ -92,7 +94,7 @@ pub fn probe(config: &Config, scenario: Scenario, laws: &[TrackingLaw]) -> Resul
                 .map(|&law| {
                     let mut control = config.control.clone();
                     control.law = law;
-                    let mean = track(&plant, &fitted, &control, config.seed)
+                    let mean = track(plant, &fitted, &control, config.seed)
                         .ok()
                         .map(|t| t.stats.mean)
                         .filter(|m| m.is_finite());

@@ -149,7 +149,7 @@ fn point(config: &Config, scenario: Scenario, severity: f64) -> Result<SeverityP
         .iter()
         .map(|f| f.mass)
         .fold(f64::INFINITY, f64::min);
-    let (probes, failure) = match probe(&c, scenario, &LAWS) {
+    let (probes, failure) = match probe(&c, &plant, &LAWS) {
         Ok(probes) => (probes, None),
         Err(e) => (Vec::new(), Some(e.to_string())),
     };
