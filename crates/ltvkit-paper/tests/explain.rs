@@ -8,6 +8,7 @@ use ltvkit_paper::explain::jumps::ablation;
 use ltvkit_paper::explain::markov_runs::study;
 use ltvkit_paper::explain::probe::{probe, Probe};
 use ltvkit_paper::explain::severity::{first_collapse, sweep, LAWS};
+use ltvkit_paper::plant::Plant;
 use ltvkit_paper::study::{quick_config, ModelId};
 use ltvkit_paper::{Config, Preset, Scenario};
 
@@ -42,7 +43,8 @@ fn without_jumps_the_piecewise_constant_plant_is_its_linearization() {
 fn the_paper_severe_preset_collapses_the_time_invariant_controller() {
     let config = quick_config(&Preset::PaperSevere.config());
     for scenario in [Scenario::InstReconfig, Scenario::Reconfig] {
-        let probes = probe(&config, scenario, &LAWS).unwrap();
+        let plant = Plant::new(scenario, &config.plant).unwrap();
+        let probes = probe(&config, &plant, &LAWS).unwrap();
         for (i, law) in LAWS.into_iter().enumerate() {
             let mean = |model| of(&probes, model).tracking_mean[i].1.unwrap();
             let (cosmic, ti) = (mean(ModelId::Cosmic), mean(ModelId::NominalLti));
