@@ -312,6 +312,17 @@ impl Ensemble<'_> {
     }
 }
 
+/// A deterministic test matrix with entries in [-0.5, 0.5), one per seed.
+#[cfg(test)]
+pub(crate) fn pseudo_random(rows: usize, cols: usize, seed: u64) -> DMatrix<f64> {
+    DMatrix::from_fn(rows, cols, |i, j| {
+        let h = ((i * 7 + j * 13) as u64)
+            .wrapping_mul(2_654_435_761)
+            .wrapping_add(seed * 97);
+        (h % 1000) as f64 / 1000.0 - 0.5
+    })
+}
+
 /// Moore–Penrose pseudo-inverse with the [`RCOND`] cut-off.
 pub(crate) fn pinv(m: &DMatrix<f64>, step: usize) -> Result<DMatrix<f64>> {
     let svd = Svd::new(m, step)?;

@@ -175,15 +175,7 @@ fn rotate(m: &mut DMatrix<f64>, i: usize, j: usize, c: f64, s: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn pseudo_random(rows: usize, cols: usize, seed: u64) -> DMatrix<f64> {
-        DMatrix::from_fn(rows, cols, |i, j| {
-            let h = ((i * 7 + j * 13) as u64)
-                .wrapping_mul(2_654_435_761)
-                .wrapping_add(seed * 97);
-            (h % 1000) as f64 / 1000.0 - 0.5
-        })
-    }
+    use crate::identify::markov::pseudo_random;
 
     fn check(m: &DMatrix<f64>) {
         let svd = Svd::new(m, 0).unwrap();

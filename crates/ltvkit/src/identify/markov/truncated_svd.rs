@@ -283,16 +283,8 @@ impl Sweeps {
 mod tests {
     use super::super::svd::Svd;
     use super::*;
+    use crate::identify::markov::pseudo_random;
     use proptest::prelude::*;
-
-    fn pseudo_random(rows: usize, cols: usize, seed: u64) -> DMatrix<f64> {
-        DMatrix::from_fn(rows, cols, |i, j| {
-            let h = ((i * 7 + j * 13) as u64)
-                .wrapping_mul(2_654_435_761)
-                .wrapping_add(seed * 97);
-            (h % 1000) as f64 / 1000.0 - 0.5
-        })
-    }
 
     /// `U diag(s) Vᵀ` with random orthonormal `U`, `V` (QR of pseudo-random matrices).
     fn with_singular_values(rows: usize, cols: usize, s: &[f64], seed: u64) -> DMatrix<f64> {
