@@ -40,16 +40,9 @@ impl Bidiagonalization {
             let (tau, beta) = reflect(h);
             diagonal.push(beta);
             left_tau.push(tau);
-            if tau != 0.0 {
-                // Columns j > i: c ← c - τ (hᵀc) h, over rows i..
-                for column in tail.chunks_exact_mut(rows) {
-                    let c = &mut column[i..];
-                    let f = tau * (c[0] + dot(&h[1..], &c[1..]));
-                    c[0] -= f;
-                    for (x, &y) in c[1..].iter_mut().zip(&h[1..]) {
-                        *x -= f * y;
-                    }
-                }
+            // Columns j > i, over rows i..
+            for column in tail.chunks_exact_mut(rows) {
+                apply(tau, h, &mut column[i..]);
             }
             if i + 1 >= k {
                 continue;
