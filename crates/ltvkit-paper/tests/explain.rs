@@ -87,3 +87,36 @@ fn tvera_markov_error_is_the_window_not_the_runs() {
     }
     assert_eq!(markov.runs_needed(), None);
 }
+
+/// The memory check of `paper` counts the explaining experiments, which run beside the
+/// studies: their estimate covers the Markov-runs ensemble they actually hold (the largest
+/// one and its largest prefix, a copy of half of it) without being far above it.
+#[test]
+fn the_memory_estimate_covers_the_largest_markov_ensemble() {
+    use ltvkit_paper::experiment::{generate_with, Split};
+    use ltvkit_paper::explain::explain_bytes;
+    use ltvkit_paper::explain::markov_runs::RUN_SCALES;
+    let config = Config::default();
+    let largest = config.splits.ensemble.forced * RUN_SCALES.iter().max().unwrap();
+    let all = generate_with(
+        &config,
+        Scenario::Ltv,
+        Split::Ensemble,
+        config.seed,
+        Some(largest),
+        None,
+    )
+    .unwrap();
+    let bytes = |runs: &[ltvkit::Trajectory]| -> u64 {
+        runs.iter()
+            .map(|t| 8 * (t.x().len() + t.u().len()) as u64)
+            .sum()
+    };
+    let held = bytes(all.trajectories()) + bytes(&all.trajectories()[..largest / 2]);
+    let estimate = explain_bytes(&config, false).unwrap();
+    assert!(estimate >= held, "{estimate} bytes estimated, {held} held");
+    assert!(
+        estimate <= 3 * held,
+        "{estimate} bytes estimated, {held} held"
+    );
+}

@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ltvkit::progress::Progress;
 use ltvkit_cli::error::{CliResult, Context};
 use ltvkit_cli::{config_file, limits};
-use ltvkit_paper::study::{quick_config, reproduce, study_bytes};
+use ltvkit_paper::study::{quick_config, reproduce, reproduction_bytes};
 use ltvkit_paper::Preset;
 
 use ltvkit_cli::report::write_study;
@@ -55,7 +55,7 @@ pub fn run(args: Args) -> CliResult<()> {
         config = quick_config(&config);
     }
     let studies_at_once = (args.seeds as usize).min(rayon::current_num_threads()) as u64;
-    let need = study_bytes(&config).and_then(|b| b.checked_mul(studies_at_once));
+    let need = reproduction_bytes(&config, args.quick, studies_at_once);
     let at_once = match studies_at_once {
         1 => "one study at a time".to_string(),
         n => format!("{n} studies at once"),

@@ -9,7 +9,7 @@ use serde::Serialize;
 use super::median;
 
 use crate::config::Config;
-use crate::experiment::{generate_with, Split};
+use crate::experiment::{dataset_bytes, generate_with, Split};
 use crate::plant::{Plant, Scenario};
 use ltvkit::data::Dataset;
 use ltvkit::error::Result;
@@ -77,6 +77,15 @@ pub fn exact(model: &LtvModel, max_lag: usize) -> Result<MarkovParameters> {
     MarkovParameters::new(p, q, max_lag, rows, vec![DMatrix::zeros(p, q); n])
 }
 
+/// Bytes [`study`] holds at its peak, roughly: its largest ensemble and the largest prefix
+/// copied from it (at most half of it), counted twice over as the study's datasets are.
+pub fn study_bytes(config: &Config, scales: &[usize]) -> Option<u64> {
+    let s = &config.splits.ensemble;
+    let largest = s.forced.max(1).checked_mul(scales.iter().copied().max()?)?;
+    let bytes = dataset_bytes(largest, s.free, config.plant.steps().ok()?).ok()?;
+    bytes.checked_mul(3)
+}
+
 /// The direct estimates for each run scale against the exact parameters.
 pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
     let base = config.splits.ensemble.forced.max(1);
@@ -105,8 +114,12 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
         .iter()
         .map(|&scale| {
             let runs = base * scale;
-            let data = first_forced(&all, runs)?;
-            let error = errors(&tvera.markov_parameters(&data)?, &truth);
+            let estimate = if runs == largest {
+                tvera.markov_parameters(&all)?
+            } else {
+                tvera.markov_parameters(&first_forced(&all, runs)?)?
+            };
+            let error = errors(&estimate, &truth);
             Ok(MarkovPoint {
                 runs,
                 median_error: median(&error),

@@ -50,19 +50,12 @@ pub struct Explanations {
 /// `quick`).
 pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<Explanations> {
     config.validate()?;
-    let (config, severities, scales): (Config, &[f64], &[usize]) = if quick {
-        (
-            quick_config(config),
-            &[0.0, 1.0, 4.0, 8.0, 10.0],
-            &[1, 2, 4],
-        )
+    let (config, severities): (Config, &[f64]) = if quick {
+        (quick_config(config), &[0.0, 1.0, 4.0, 8.0, 10.0])
     } else {
-        (
-            config.clone(),
-            &severity::SEVERITIES,
-            &markov_runs::RUN_SCALES,
-        )
+        (config.clone(), &severity::SEVERITIES)
     };
+    let scales = run_scales(quick);
     progress.start("explaining experiments", 6);
     let mut severe = Preset::PaperSevere.config();
     severe.seed = config.seed;
@@ -106,6 +99,21 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
         disturbance: disturbance?,
         bands: bands?,
     })
+}
+
+/// The forced-run multiples of the Markov-runs experiment (fewer with `--quick`).
+fn run_scales(quick: bool) -> &'static [usize] {
+    if quick {
+        &[1, 2, 4]
+    } else {
+        &markov_runs::RUN_SCALES
+    }
+}
+
+/// Bytes [`explain`] holds at its peak, roughly: the other experiments hold a study's splits
+/// at a time, far below the Markov-runs experiment's largest ensemble, which is what counts.
+pub fn explain_bytes(config: &Config, quick: bool) -> Option<u64> {
+    markov_runs::study_bytes(config, run_scales(quick))
 }
 
 /// The reconfiguring plants probed under the severe preset's configuration `severe`.

@@ -6,7 +6,7 @@ mod results;
 mod seeds;
 
 pub use pipeline::{quick_config, run_study, study_bytes};
-pub use reproduction::{reproduce, Reproduction};
+pub use reproduction::{reproduce, reproduction_bytes, Reproduction};
 pub use seeds::{run_seeds, summarize, ModelOverSeeds, OverSeeds};
 
 pub use results::*;

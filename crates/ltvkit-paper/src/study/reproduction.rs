@@ -5,14 +5,22 @@ use ltvkit::error::Result;
 use ltvkit::progress::{Deferred, Progress};
 
 use crate::config::Config;
-use crate::explain::{explain, Explanations};
-use crate::study::{run_seeds, StudyResults};
+use crate::explain::{explain, explain_bytes, Explanations};
+use crate::study::{run_seeds, study_bytes, StudyResults};
 
 /// The studies (one per seed, the configuration's first) and the explaining experiments.
 #[derive(Debug, Clone)]
 pub struct Reproduction {
     pub runs: Vec<StudyResults>,
     pub explanations: Explanations,
+}
+
+/// Bytes [`reproduce`] holds at its peak, roughly: `studies_at_once` studies
+/// ([`study_bytes`]) and, beside them, the explaining experiments ([`explain_bytes`]).
+pub fn reproduction_bytes(config: &Config, quick: bool, studies_at_once: u64) -> Option<u64> {
+    study_bytes(config)?
+        .checked_mul(studies_at_once)?
+        .checked_add(explain_bytes(config, quick)?)
 }
 
 /// [`run_seeds`] for `count` seeds and, beside them, [`explain`] on the configuration's own
