@@ -89,14 +89,22 @@ fn tvera_markov_error_is_the_window_not_the_runs() {
 }
 
 /// The memory check of `paper` counts the explaining experiments, which run beside the
-/// studies: their estimate covers the Markov-runs ensemble they actually hold (the largest
-/// one and its largest prefix, a copy of half of it) without being far above it.
+/// studies: their estimate covers what they would hold with every probe at once (the
+/// Markov-runs ensemble with its largest prefix, a copy of half of it, and each plant
+/// variant's three splits) without being far above it.
 #[test]
-fn the_memory_estimate_covers_the_largest_markov_ensemble() {
-    use ltvkit_paper::experiment::{generate_with, Split};
+fn the_memory_estimate_covers_the_explaining_experiments() {
+    use ltvkit_paper::experiment::{generate, generate_with, Split};
     use ltvkit_paper::explain::explain_bytes;
+    use ltvkit_paper::explain::jumps::JUMP_SCALES;
     use ltvkit_paper::explain::markov_runs::RUN_SCALES;
+    use ltvkit_paper::explain::severity::SEVERITIES;
     let config = Config::default();
+    let bytes = |runs: &[ltvkit::Trajectory]| -> u64 {
+        runs.iter()
+            .map(|t| 8 * (t.x().len() + t.u().len()) as u64)
+            .sum()
+    };
     let largest = config.splits.ensemble.forced * RUN_SCALES.iter().max().unwrap();
     let all = generate_with(
         &config,
@@ -107,12 +115,19 @@ fn the_memory_estimate_covers_the_largest_markov_ensemble() {
         None,
     )
     .unwrap();
-    let bytes = |runs: &[ltvkit::Trajectory]| -> u64 {
-        runs.iter()
-            .map(|t| 8 * (t.x().len() + t.u().len()) as u64)
-            .sum()
-    };
-    let held = bytes(all.trajectories()) + bytes(&all.trajectories()[..largest / 2]);
+    let markov = bytes(all.trajectories()) + bytes(&all.trajectories()[..largest / 2]);
+    let variant: u64 = [Split::Train, Split::Validation, Split::Test]
+        .into_iter()
+        .map(|split| {
+            bytes(
+                generate(&config, Scenario::Reconfig, split)
+                    .unwrap()
+                    .trajectories(),
+            )
+        })
+        .sum();
+    let variants = 2 * (SEVERITIES.len() + JUMP_SCALES.len() + 1) as u64;
+    let held = markov + variants * variant;
     let estimate = explain_bytes(&config, false).unwrap();
     assert!(estimate >= held, "{estimate} bytes estimated, {held} held");
     assert!(

@@ -50,12 +50,12 @@ pub struct Explanations {
 /// `quick`).
 pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<Explanations> {
     config.validate()?;
-    let (config, severities): (Config, &[f64]) = if quick {
-        (quick_config(config), &[0.0, 1.0, 4.0, 8.0, 10.0])
+    let config = if quick {
+        quick_config(config)
     } else {
-        (config.clone(), &severity::SEVERITIES)
+        config.clone()
     };
-    let scales = run_scales(quick);
+    let (severities, scales) = (severities(quick), run_scales(quick));
     progress.start("explaining experiments", 6);
     let mut severe = Preset::PaperSevere.config();
     severe.seed = config.seed;
@@ -101,6 +101,15 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
     })
 }
 
+/// The severities swept (fewer with `--quick`).
+fn severities(quick: bool) -> &'static [f64] {
+    if quick {
+        &[0.0, 1.0, 4.0, 8.0, 10.0]
+    } else {
+        &severity::SEVERITIES
+    }
+}
+
 /// The forced-run multiples of the Markov-runs experiment (fewer with `--quick`).
 fn run_scales(quick: bool) -> &'static [usize] {
     if quick {
@@ -110,10 +119,21 @@ fn run_scales(quick: bool) -> &'static [usize] {
     }
 }
 
-/// Bytes [`explain`] holds at its peak, roughly: the other experiments hold a study's splits
-/// at a time, far below the Markov-runs experiment's largest ensemble, which is what counts.
+/// Bytes [`explain`] holds at its peak, roughly and at most: the Markov-runs experiment's
+/// ensembles and, as if all ran at once, every probed plant variant's train, validation and
+/// test splits (twice over, as [`crate::study::study_bytes`] counts them).
 pub fn explain_bytes(config: &Config, quick: bool) -> Option<u64> {
-    markov_runs::study_bytes(config, run_scales(quick))
+    let s = &config.splits;
+    let splits = [&s.train, &s.validation, &s.test];
+    let forced = splits.iter().map(|split| split.forced).sum();
+    let free = splits.iter().map(|split| split.free).sum();
+    let steps = config.plant.steps().ok()?;
+    let probe = crate::experiment::dataset_bytes(forced, free, steps).ok()?;
+    // Both reconfiguring plants at each severity and jump scale, and under the severe preset.
+    let variants = 2 * (severities(quick).len() + jumps::JUMP_SCALES.len() + 1) as u64;
+    probe
+        .checked_mul(2 * variants)?
+        .checked_add(markov_runs::study_bytes(config, run_scales(quick))?)
 }
 
 /// The reconfiguring plants probed under the severe preset's configuration `severe`.
