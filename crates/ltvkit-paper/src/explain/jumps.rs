@@ -2,12 +2,12 @@
 //! doubled: how much of Table 1's loss on those plants is the jumps, which no model can
 //! predict.
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
 use crate::plant::{Plant, Scenario};
 
+use super::on_reconfiguring_plants;
 use super::probe::{probe, Probe};
 use ltvkit::error::Result;
 
@@ -25,21 +25,14 @@ pub struct JumpPoint {
 /// Both reconfiguring plants at every jump scale, under the configured control law, the
 /// points in parallel.
 pub fn ablation(config: &Config) -> Result<Vec<JumpPoint>> {
-    let points: Vec<(Scenario, f64)> = [Scenario::InstReconfig, Scenario::Reconfig]
-        .into_iter()
-        .flat_map(|scenario| JUMP_SCALES.map(|scale| (scenario, scale)))
-        .collect();
-    points
-        .into_par_iter()
-        .map(|(scenario, scale)| {
-            let mut c = config.clone();
-            c.plant.velocity_jump_std = scale * config.plant.velocity_jump_std;
-            let plant = Plant::new(scenario, &c.plant)?;
-            Ok(JumpPoint {
-                scenario,
-                jump_std: c.plant.velocity_jump_std,
-                probes: probe(&c, &plant, &[c.control.law])?,
-            })
+    on_reconfiguring_plants(&JUMP_SCALES, |scenario, scale| {
+        let mut c = config.clone();
+        c.plant.velocity_jump_std = scale * config.plant.velocity_jump_std;
+        let plant = Plant::new(scenario, &c.plant)?;
+        Ok(JumpPoint {
+            scenario,
+            jump_std: c.plant.velocity_jump_std,
+            probes: probe(&c, &plant, &[c.control.law])?,
         })
-        .collect()
+    })
 }

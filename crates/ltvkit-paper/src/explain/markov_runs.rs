@@ -80,10 +80,16 @@ pub fn exact(model: &LtvModel, max_lag: usize) -> Result<MarkovParameters> {
 /// Bytes [`study`] holds at its peak, roughly: its largest ensemble and the largest prefix
 /// copied from it (at most half of it), counted twice over as the study's datasets are.
 pub fn study_bytes(config: &Config, scales: &[usize]) -> Option<u64> {
-    let s = &config.splits.ensemble;
-    let largest = s.forced.max(1).checked_mul(scales.iter().copied().max()?)?;
-    let bytes = dataset_bytes(largest, s.free, config.plant.steps().ok()?).ok()?;
+    let largest = largest_runs(config, scales)?;
+    let free = config.splits.ensemble.free;
+    let bytes = dataset_bytes(largest, free, config.plant.steps().ok()?).ok()?;
     bytes.checked_mul(3)
+}
+
+/// The forced runs of the largest ensemble: the configured ones times the largest scale.
+fn largest_runs(config: &Config, scales: &[usize]) -> Option<usize> {
+    let base = config.splits.ensemble.forced.max(1);
+    base.checked_mul(scales.iter().copied().max().unwrap_or(1))
 }
 
 /// The direct estimates for each run scale against the exact parameters.
@@ -101,7 +107,9 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
     let truth = exact(&plant.linearization()?, lag)?;
     // Runs are seeded by their index, so each smaller ensemble's forced runs are the first of
     // the largest one's: it is simulated once.
-    let largest = base * scales.iter().copied().max().unwrap_or(1);
+    let largest = largest_runs(config, scales).ok_or_else(|| {
+        ltvkit::Error::param("run scales", "the largest ensemble's run count overflows")
+    })?;
     let all = generate_with(
         config,
         Scenario::Ltv,

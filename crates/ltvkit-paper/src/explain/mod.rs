@@ -10,6 +10,7 @@ pub mod markov_runs;
 pub mod probe;
 pub mod severity;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::Config;
@@ -99,6 +100,26 @@ pub fn explain(config: &Config, quick: bool, progress: &dyn Progress) -> Result<
         disturbance: disturbance?,
         bands: bands?,
     })
+}
+
+/// `point` at each of `values` on both reconfiguring plants (plant outer), the points in
+/// parallel, collected in order.
+fn on_reconfiguring_plants<T, R>(
+    values: &[T],
+    point: impl Fn(Scenario, T) -> Result<R> + Sync,
+) -> Result<Vec<R>>
+where
+    T: Copy + Send + Sync,
+    R: Send,
+{
+    let points: Vec<(Scenario, T)> = [Scenario::InstReconfig, Scenario::Reconfig]
+        .into_iter()
+        .flat_map(|scenario| values.iter().map(move |&v| (scenario, v)))
+        .collect();
+    points
+        .into_par_iter()
+        .map(|(scenario, value)| point(scenario, value))
+        .collect()
 }
 
 /// The severities swept (fewer with `--quick`).

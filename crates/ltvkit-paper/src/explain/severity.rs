@@ -4,7 +4,6 @@
 //! springs and dampers as configured: a frame lighter than the design mass is what makes the
 //! sampled time-invariant loop over-correct. The paper's three controllers are tracked on each.
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::{Config, Frame};
@@ -14,6 +13,7 @@ use crate::tracking::{reference, weights};
 use ltvkit::control::{design, TrackingLaw};
 use ltvkit::error::Result;
 
+use super::on_reconfiguring_plants;
 use super::probe::{self, probe, Probe};
 
 /// The severities swept.
@@ -129,14 +129,9 @@ fn time_invariant_radius(config: &Config, plant: &Plant) -> Result<f64> {
 
 /// The sweep over `severities` on both reconfiguring plants, its points in parallel.
 pub fn sweep(config: &Config, severities: &[f64]) -> Result<Vec<SeverityPoint>> {
-    let points: Vec<(Scenario, f64)> = [Scenario::InstReconfig, Scenario::Reconfig]
-        .into_iter()
-        .flat_map(|scenario| severities.iter().map(move |&s| (scenario, s)))
-        .collect();
-    points
-        .into_par_iter()
-        .map(|(scenario, severity)| point(config, scenario, severity))
-        .collect()
+    on_reconfiguring_plants(severities, |scenario, severity| {
+        point(config, scenario, severity)
+    })
 }
 
 /// One plant at one severity.

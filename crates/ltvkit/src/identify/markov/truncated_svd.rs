@@ -40,7 +40,14 @@ impl TruncatedSvd {
         let wide = rows < cols;
         let mut a = if wide { m.transpose() } else { m.clone() };
         let (tall_rows, k) = a.shape();
-        let largest = a.amax();
+        // NaN-propagating, unlike `amax` (whose `max` skips NaN).
+        let largest = a.iter().fold(0.0f64, |m, x| {
+            if x.is_nan() || x.abs() > m {
+                x.abs()
+            } else {
+                m
+            }
+        });
         if !largest.is_finite() {
             return Err(Error::Numerical(format!(
                 "singular value decomposition at step {step}: the matrix has a non-finite entry"
@@ -64,10 +71,10 @@ impl TruncatedSvd {
         if exponent != 0 {
             a.apply(|x| *x = scale_by(*x, exponent));
         }
-        let bidiagonal = Bidiagonalization::new(a);
+        let mut bidiagonal = Bidiagonalization::new(a);
         let mut sweeps = Sweeps::new(
-            bidiagonal.diagonal.clone(),
-            bidiagonal.super_diagonal.clone(),
+            std::mem::take(&mut bidiagonal.diagonal),
+            std::mem::take(&mut bidiagonal.super_diagonal),
         );
         sweeps.diagonalize(step)?;
         let mut order: Vec<usize> = (0..k).collect();
@@ -75,20 +82,12 @@ impl TruncatedSvd {
         let mut left = DMatrix::zeros(tall_rows, n);
         let mut right = DMatrix::zeros(k, n);
         for (t, &j) in order.iter().take(n).enumerate() {
-            let u = &mut left.column_mut(t);
-            let u = u.as_mut_slice();
-            u[j] = sweeps.d[j].signum();
-            for rotation in sweeps.left.iter().rev() {
-                rotation.apply(u);
-            }
-            bidiagonal.apply_q(u);
-            let v = &mut right.column_mut(t);
-            let v = v.as_mut_slice();
-            v[j] = 1.0;
-            for rotation in sweeps.right.iter().rev() {
-                rotation.apply(v);
-            }
-            bidiagonal.apply_p(v);
+            let mut u = left.column_mut(t);
+            rotate_unit(&sweeps.left, j, sweeps.d[j].signum(), u.as_mut_slice());
+            bidiagonal.apply_q(u.as_mut_slice());
+            let mut v = right.column_mut(t);
+            rotate_unit(&sweeps.right, j, 1.0, v.as_mut_slice());
+            bidiagonal.apply_p(v.as_mut_slice());
         }
         let singular_values = order
             .iter()
@@ -112,6 +111,14 @@ impl TruncatedSvd {
             right.row_mut(i).scale_mut(s);
         }
         (left, right)
+    }
+}
+
+/// `x ← G_1 ⋯ G_m (value e_j)` for the recorded `rotations` `G_1, …, G_m` (`x` zero on entry).
+fn rotate_unit(rotations: &[Rotation], j: usize, value: f64, x: &mut [f64]) {
+    x[j] = value;
+    for rotation in rotations.iter().rev() {
+        rotation.apply(x);
     }
 }
 
@@ -402,10 +409,14 @@ mod tests {
         }
         let mut bad = pseudo_random(4, 3, 1);
         bad[(2, 1)] = f64::NAN;
-        assert!(TruncatedSvd::new(&bad, 1, 7)
-            .unwrap_err()
-            .to_string()
-            .contains("step 7"));
+        let error = TruncatedSvd::new(&bad, 1, 7).unwrap_err().to_string();
+        assert!(
+            error.contains("step 7") && error.contains("non-finite"),
+            "{error}"
+        );
+        bad[(2, 1)] = f64::INFINITY;
+        let error = TruncatedSvd::new(&bad, 1, 7).unwrap_err().to_string();
+        assert!(error.contains("non-finite"), "{error}");
     }
 
     #[test]
