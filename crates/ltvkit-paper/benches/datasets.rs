@@ -1,9 +1,10 @@
-//! Dataset generation cost: every default split of every scenario, and one plant step.
+//! Dataset generation cost: every default split of every scenario, one plant step, and runs
+//! simulated side by side.
 
 use divan::{black_box, Bencher};
 use ltvkit_paper::config::Config;
 use ltvkit_paper::experiment::{generate, generate_on, Split};
-use ltvkit_paper::plant::{Plant, Scenario};
+use ltvkit_paper::plant::{Plant, Scenario, LANES};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -50,6 +51,31 @@ fn plant_step(bencher: Bencher, scenario: Scenario) {
             black_box(1.5),
             &mut rng,
         )
+    });
+}
+
+/// [`LANES`] runs of 1000 sample periods side by side, per scenario (divide by `LANES` x 1000
+/// for a run's step, against `plant_step`).
+#[divan::bench(args = Scenario::ALL, sample_count = 20)]
+fn simulate_lanes(bencher: Bencher, scenario: Scenario) {
+    let plant = Plant::new(scenario, &Config::default().plant).unwrap();
+    let u: Vec<Vec<f64>> = (0..LANES)
+        .map(|i| {
+            (0..plant.steps())
+                .map(|k| ((k + i) as f64 * 0.01).sin())
+                .collect()
+        })
+        .collect();
+    let commands: Vec<&[f64]> = u.iter().map(Vec::as_slice).collect();
+    bencher.bench_local(|| {
+        let mut rngs: Vec<ChaCha8Rng> = (0..LANES as u64).map(ChaCha8Rng::seed_from_u64).collect();
+        plant
+            .simulate_lanes(
+                &[[0.3, 0.1]; LANES],
+                &commands,
+                &mut rngs.iter_mut().collect::<Vec<_>>(),
+            )
+            .unwrap()
     });
 }
 

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::config::{Config, ExcitationConfig, SplitConfig, SplitsConfig};
 use crate::excite;
-use crate::plant::{Plant, Scenario};
+use crate::plant::{Plant, Scenario, LANES};
 use ltvkit::data::Dataset;
 use ltvkit::error::{Error, Result};
 
@@ -221,10 +221,14 @@ pub fn generate_on(
         split,
         seed,
     };
-    let runs = (0..forced + free)
+    let total = forced + free;
+    let runs: Vec<_> = (0..total.div_ceil(LANES))
         .into_par_iter()
-        .map(|l| job.trajectory(l, l >= forced))
-        .collect::<Vec<_>>();
+        .map(|c| job.trajectories(c * LANES, LANES.min(total - c * LANES), forced))
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     // Validated here, so that a diverging simulation is reported with its trajectory index.
     Dataset::from_parts(runs, plant.dt(), 0.0).map_err(|e| match e {
         Error::NonFinite { what } => Error::NonFinite {
@@ -237,6 +241,9 @@ pub fn generate_on(
         other => other,
     })
 }
+
+/// The `(x, u, free)` parts of one generated trajectory.
+type TrajectoryParts = (DMatrix<f64>, DMatrix<f64>, bool);
 
 /// What every trajectory of one split shares.
 struct Job<'a> {
@@ -258,8 +265,8 @@ impl Job<'_> {
         )
     }
 
-    /// The `(x, u, free)` parts of trajectory `l`.
-    fn trajectory(&self, l: usize, free: bool) -> (DMatrix<f64>, DMatrix<f64>, bool) {
+    /// The initial state and the commands of trajectory `l`.
+    fn inputs(&self, l: usize, free: bool) -> ([f64; 2], Vec<f64>) {
         let n = self.plant.steps();
         let sc = self.split_config;
         let mut rng = self.rng(l, stream::INITIAL_STATE);
@@ -289,16 +296,43 @@ impl Job<'_> {
                 &mut rng,
             )
         };
-        let states = self.plant.simulate(x0, &u, &mut self.rng(l, stream::PLANT));
-        let mut x = DMatrix::zeros(2, n + 1);
-        let mut noise = self.rng(l, stream::MEASUREMENT);
-        for (k, s) in states.iter().enumerate() {
-            for i in 0..2 {
-                let e: f64 = StandardNormal.sample(&mut noise);
-                x[(i, k)] = s[i] + sc.measurement_noise_std * e;
-            }
-        }
-        (x, DMatrix::from_row_slice(1, n, &u), free)
+        (x0, u)
+    }
+
+    /// The `(x, u, free)` parts of trajectories `first..first + count` (at most [`LANES`]),
+    /// simulated side by side.
+    fn trajectories(
+        &self,
+        first: usize,
+        count: usize,
+        forced: usize,
+    ) -> Result<Vec<TrajectoryParts>> {
+        let runs: Vec<usize> = (first..first + count).collect();
+        let (x0, u): (Vec<[f64; 2]>, Vec<Vec<f64>>) =
+            runs.iter().map(|&l| self.inputs(l, l >= forced)).unzip();
+        let mut rngs: Vec<ChaCha8Rng> = runs.iter().map(|&l| self.rng(l, stream::PLANT)).collect();
+        let states = self.plant.simulate_lanes(
+            &x0,
+            &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
+            &mut rngs.iter_mut().collect::<Vec<_>>(),
+        )?;
+        let noise_std = self.split_config.measurement_noise_std;
+        Ok(runs
+            .iter()
+            .zip(states)
+            .zip(u)
+            .map(|((&l, states), u)| {
+                let mut x = DMatrix::zeros(2, states.len());
+                let mut noise = self.rng(l, stream::MEASUREMENT);
+                for (k, s) in states.iter().enumerate() {
+                    for i in 0..2 {
+                        let e: f64 = StandardNormal.sample(&mut noise);
+                        x[(i, k)] = s[i] + noise_std * e;
+                    }
+                }
+                (x, DMatrix::from_row_slice(1, u.len(), &u), l >= forced)
+            })
+            .collect())
     }
 }
 

@@ -604,3 +604,73 @@ fn plant_is_shareable_across_threads() {
         debug.len()
     );
 }
+
+/// Runs simulated side by side are bitwise the runs simulated alone, in every scenario (the
+/// random jumps and kicks included), for every number of lanes.
+#[test]
+fn side_by_side_runs_are_bitwise_the_runs_alone() {
+    use ltvkit_paper::plant::LANES;
+    let config = Config::default();
+    for scenario in Scenario::ALL {
+        let plant = Plant::new(scenario, &config.plant).unwrap();
+        let n = plant.steps();
+        for runs in 1..=LANES {
+            let x0: Vec<[f64; 2]> = (0..runs)
+                .map(|i| [0.3 * i as f64 - 0.5, 1.0 - 0.4 * i as f64])
+                .collect();
+            let u: Vec<Vec<f64>> = (0..runs)
+                .map(|i| {
+                    (0..n)
+                        .map(|k| 8.0 * ((k * (i + 2)) as f64 * 0.013).sin())
+                        .collect()
+                })
+                .collect();
+            let mut rngs: Vec<ChaCha8Rng> = (0..runs).map(|i| rng(10 + i as u64)).collect();
+            let together = plant
+                .simulate_lanes(
+                    &x0,
+                    &u.iter().map(Vec::as_slice).collect::<Vec<_>>(),
+                    &mut rngs.iter_mut().collect::<Vec<_>>(),
+                )
+                .unwrap();
+            for i in 0..runs {
+                let alone = plant.simulate(x0[i], &u[i], &mut rng(10 + i as u64));
+                let bits = |s: &[[f64; 2]]| -> Vec<u64> {
+                    s.iter().flatten().map(|v| v.to_bits()).collect()
+                };
+                assert_eq!(
+                    bits(&together[i]),
+                    bits(&alone),
+                    "{scenario}, run {i} of {runs}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn side_by_side_runs_of_mismatched_shapes_are_errors() {
+    use ltvkit_paper::plant::LANES;
+    let plant = Plant::new(Scenario::Ltv, &Config::default().plant).unwrap();
+    let (long, short) = (vec![0.0; 10], vec![0.0; 9]);
+    let mut a = rng(1);
+    let mut b = rng(2);
+    let err = plant
+        .simulate_lanes(&[[0.0; 2]; 2], &[&long, &short], &mut [&mut a, &mut b])
+        .unwrap_err();
+    assert!(err.to_string().contains("run 1"), "{err}");
+    let err = plant
+        .simulate_lanes(&[[0.0; 2]; 2], &[&long], &mut [&mut a])
+        .unwrap_err();
+    assert!(err.to_string().contains("(2, 1, 1)"), "{err}");
+    let many = vec![[0.0; 2]; LANES + 1];
+    let commands = vec![long.as_slice(); LANES + 1];
+    let mut rngs: Vec<ChaCha8Rng> = (0..=LANES as u64).map(rng).collect();
+    let err = plant
+        .simulate_lanes(&many, &commands, &mut rngs.iter_mut().collect::<Vec<_>>())
+        .unwrap_err();
+    assert!(
+        err.to_string().contains(&format!("at most {LANES}")),
+        "{err}"
+    );
+}

@@ -36,8 +36,12 @@ pub mod integrate;
 pub mod schedule;
 pub mod smd;
 
+use integrate::Lanes;
 pub use schedule::{Parameters, Schedule};
 use smd::Coefficients;
+
+/// The most runs [`Plant::simulate_lanes`] advances side by side.
+pub const LANES: usize = 4;
 
 /// The five plants of the study; written as their command-line names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
@@ -214,6 +218,85 @@ impl Plant {
     /// RK4 with `substeps` substeps under the held input. Random draws happen only in the
     /// scenarios that need them, always in this order.
     pub fn step<R: Rng + ?Sized>(&self, k: usize, x: [f64; 2], u: f64, rng: &mut R) -> [f64; 2] {
+        let (x, force) = self.perturb(k, x, u, rng);
+        self.integrate(k, x.into(), &[force]).get(0)
+    }
+
+    /// The true states `x(0..=n)` under the commands `u(0..n)`, from `t = 0`.
+    pub fn simulate<R: Rng + ?Sized>(&self, x0: [f64; 2], u: &[f64], rng: &mut R) -> Vec<[f64; 2]> {
+        let mut states = Vec::with_capacity(u.len() + 1);
+        let mut x = x0;
+        states.push(x);
+        for (k, &uk) in u.iter().enumerate() {
+            x = self.step(k, x, uk, rng);
+            states.push(x);
+        }
+        states
+    }
+
+    /// [`Plant::simulate`] of up to [`LANES`] runs at once, run `i` from `x0[i]` under `u[i]`
+    /// with draws from `rngs[i]`; every run is bitwise what it would be alone.
+    ///
+    /// The runs share the RK4 passes, so that their independent arithmetic overlaps. All
+    /// command sequences have the length of the first.
+    pub fn simulate_lanes<R: Rng + ?Sized>(
+        &self,
+        x0: &[[f64; 2]],
+        u: &[&[f64]],
+        rngs: &mut [&mut R],
+    ) -> Result<Vec<Vec<[f64; 2]>>> {
+        let runs = x0.len();
+        if runs > LANES || u.len() != runs || rngs.len() != runs {
+            return Err(Error::shape(
+                "simulated runs (initial states, commands, generators)",
+                format!("as many of each, at most {LANES}"),
+                format!("({runs}, {}, {})", u.len(), rngs.len()),
+            ));
+        }
+        let steps = u.first().map_or(0, |u| u.len());
+        if let Some(i) = u.iter().position(|u| u.len() != steps) {
+            return Err(Error::shape(
+                format!("commands of simulated run {i}"),
+                format!("{steps} steps as run 0"),
+                format!("{} steps", u[i].len()),
+            ));
+        }
+        let mut states: Vec<Vec<[f64; 2]>> = x0
+            .iter()
+            .map(|&x| {
+                let mut s = Vec::with_capacity(steps + 1);
+                s.push(x);
+                s
+            })
+            .collect();
+        let mut x = Lanes::<LANES>::ZERO;
+        for (i, &x0) in x0.iter().enumerate() {
+            x.set(i, x0);
+        }
+        let mut force = [0.0; LANES];
+        for k in 0..steps {
+            for (i, (u, rng)) in u.iter().zip(rngs.iter_mut()).enumerate() {
+                let (xi, fi) = self.perturb(k, x.get(i), u[k], &mut **rng);
+                x.set(i, xi);
+                force[i] = fi;
+            }
+            x = self.integrate(k, x, &force);
+            for (i, s) in states.iter_mut().enumerate() {
+                s.push(x.get(i));
+            }
+        }
+        Ok(states)
+    }
+
+    /// The random perturbations of step `k` (jump, kick) applied to `x`, and the force the input
+    /// `u` exerts.
+    fn perturb<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        x: [f64; 2],
+        u: f64,
+        rng: &mut R,
+    ) -> ([f64; 2], f64) {
         let c = &self.config;
         let mut x = x;
         if self.is_frame_boundary(k) {
@@ -232,6 +315,13 @@ impl Plant {
         } else {
             u
         };
+        (x, force)
+    }
+
+    /// RK4 over sample period `k` under the held forces, every lane.
+    #[inline]
+    fn integrate<const L: usize>(&self, k: usize, x: Lanes<L>, force: &[f64; L]) -> Lanes<L> {
+        let c = &self.config;
         let h = self.substep();
         let per_step = self.nodes_per_step();
         if k < self.steps {
@@ -255,18 +345,6 @@ impl Plant {
                 c.substeps,
             )
         }
-    }
-
-    /// The true states `x(0..=n)` under the commands `u(0..n)`, from `t = 0`.
-    pub fn simulate<R: Rng + ?Sized>(&self, x0: [f64; 2], u: &[f64], rng: &mut R) -> Vec<[f64; 2]> {
-        let mut states = Vec::with_capacity(u.len() + 1);
-        let mut x = x0;
-        states.push(x);
-        for (k, &uk) in u.iter().enumerate() {
-            x = self.step(k, x, uk, rng);
-            states.push(x);
-        }
-        states
     }
 
     /// The L-LTV model: at each step the linear part with the parameters frozen at `t_k`

@@ -1,5 +1,6 @@
 //! Spring-mass-damper dynamics `m z̈ = -C_s z - c_d(ż) + ext(u)` in first-order form.
 
+use super::integrate::Lanes;
 use crate::config::PlantConfig;
 
 /// The coefficients of the state derivative at one instant, divided through by the mass once
@@ -16,15 +17,18 @@ pub struct Coefficients {
     pub gain: f64,
 }
 
-/// `ẋ = [x2, -C_s/m x1 - C_d/m x2 - C_d3/m x2³ + u/m]`, with `u` already passed through the
-/// input nonlinearity.
+/// `ẋ = [x2, -C_s/m x1 - C_d/m x2 - C_d3/m x2³ + u/m]` for every lane, with `u` already passed
+/// through the input nonlinearity.
 #[inline(always)]
-pub fn derivative(c: &Coefficients, x: [f64; 2], u: f64) -> [f64; 2] {
-    let v = x[1];
-    [
-        v,
-        -c.stiffness * x[0] - c.damping * v - c.cubic_damping * v * v * v + c.gain * u,
-    ]
+pub fn derivative<const L: usize>(c: &Coefficients, x: &Lanes<L>, u: &[f64; L]) -> Lanes<L> {
+    Lanes {
+        position: x.velocity,
+        velocity: std::array::from_fn(|i| {
+            let v = x.velocity[i];
+            -c.stiffness * x.position[i] - c.damping * v - c.cubic_damping * v * v * v
+                + c.gain * u[i]
+        }),
+    }
 }
 
 /// The symmetric saturation `sat_U(u) = clamp(u, -U, U)`.
