@@ -141,14 +141,17 @@ impl MarkovParameters {
                     let first = if k < n { 0 } else { 1 };
                     let lags = first..=window.min(k);
                     ws.reset(lags.clone().count() * r);
+                    // Column-major with one row per run, as in the observer regression.
+                    let (phi, y) = (ws.phi.as_mut_slice(), ws.y.as_mut_slice());
                     for (l, run) in forced.iter().enumerate() {
+                        let (u, x) = (run.u().as_slice(), run.x().as_slice());
                         for (slot, j) in lags.clone().enumerate() {
                             for c in 0..r {
-                                ws.phi[(l, slot * r + c)] = run.u()[(c, k - j)];
+                                phi[(slot * r + c) * runs + l] = u[(k - j) * r + c];
                             }
                         }
                         for o in 0..m {
-                            ws.y[(l, o)] = run.x()[(o, k)];
+                            y[o * runs + l] = x[k * m + o];
                         }
                     }
                     let theta = ws.solve(k)?;

@@ -385,13 +385,7 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
         .map_init(
             || DMatrix::zeros((p + 1) * m, q * r),
             |hankel, &k| {
-                for a in 0..=p {
-                    for bcol in 0..q {
-                        hankel
-                            .view_mut((a * m, bcol * r), (m, r))
-                            .copy_from(&markov.get(k + a, k - 1 - bcol));
-                    }
-                }
+                fill_hankel(hankel, markov, k, p, q);
                 let svd = TruncatedSvd::new(hankel, n, k)?;
                 let (o, r_k) = svd.balanced_factors();
                 let r0 = r_k.columns(0, r).into_owned();
@@ -410,6 +404,22 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
         out.singular_values.push(s);
     }
     Ok(out)
+}
+
+/// `H_k`, `(p + 1) m x q r`: block `(a, b)` is `h_{k+a, k-1-b}`, the row of step `k + a` at lag
+/// `a + 1 + b`. Block row `a` therefore holds the lags `a + 1 ..= a + q` of step `k + a`, which
+/// are consecutive columns of that step's stored row.
+fn fill_hankel(hankel: &mut DMatrix<f64>, markov: &MarkovParameters, k: usize, p: usize, q: usize) {
+    let (m, r) = (markov.outputs(), markov.inputs());
+    let ld = hankel.nrows();
+    let out = hankel.as_mut_slice();
+    for a in 0..=p {
+        let row = markov.row(k + a).as_slice();
+        let lags = &row[a * r * m..(a + q) * r * m];
+        for (j, column) in lags.chunks_exact(m).enumerate() {
+            out[j * ld + a * m..j * ld + (a + 1) * m].copy_from_slice(column);
+        }
+    }
 }
 
 /// Steps `0..q` from the free responses, in the free part's frames.
@@ -679,5 +689,38 @@ impl Method for Tvera {
                 ..*base
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The block copy against the definition, block by block, on distinct values.
+    #[test]
+    fn hankel_blocks_are_the_markov_parameters_of_their_lags() {
+        for (m, r, p, q) in [(2, 1, 3, 4), (1, 1, 1, 1), (3, 2, 2, 5), (2, 3, 4, 2)] {
+            let max_lag = p + q + 1;
+            let horizon = p + q + 6;
+            let rows = (0..=horizon)
+                .map(|k| DMatrix::from_fn(m, max_lag * r, |i, j| (1000 * k + 10 * j + i) as f64))
+                .collect();
+            let markov =
+                MarkovParameters::new(m, r, max_lag, rows, vec![DMatrix::zeros(m, r); horizon])
+                    .unwrap();
+            let mut hankel = DMatrix::zeros((p + 1) * m, q * r);
+            for k in q..=horizon - p {
+                fill_hankel(&mut hankel, &markov, k, p, q);
+                for a in 0..=p {
+                    for b in 0..q {
+                        assert_eq!(
+                            hankel.view((a * m, b * r), (m, r)),
+                            markov.get(k + a, k - 1 - b),
+                            "m = {m}, r = {r}, p = {p}, q = {q}, k = {k}, block ({a}, {b})"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

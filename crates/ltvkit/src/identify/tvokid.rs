@@ -104,21 +104,25 @@ impl ObserverMarkov {
                     let current = usize::from(k < n) * r;
                     let lags = o.min(k);
                     ws.reset(current + lags * (r + m));
+                    // Column-major with one row per run: regressor `c` of run `l` is at
+                    // `c * runs + l`.
+                    let (phi, y) = (ws.phi.as_mut_slice(), ws.y.as_mut_slice());
                     for (l, run) in forced.iter().enumerate() {
+                        let (u, x) = (run.u().as_slice(), run.x().as_slice());
                         for c in 0..current {
-                            ws.phi[(l, c)] = run.u()[(c, k)];
+                            phi[c * runs + l] = u[k * r + c];
                         }
                         for j in 1..=lags {
                             let base = current + (j - 1) * (r + m);
                             for c in 0..r {
-                                ws.phi[(l, base + c)] = run.u()[(c, k - j)];
+                                phi[(base + c) * runs + l] = u[(k - j) * r + c];
                             }
                             for s in 0..m {
-                                ws.phi[(l, base + r + s)] = run.x()[(s, k - j)];
+                                phi[(base + r + s) * runs + l] = x[(k - j) * m + s];
                             }
                         }
                         for s in 0..m {
-                            ws.y[(l, s)] = run.x()[(s, k)];
+                            y[s * runs + l] = x[k * m + s];
                         }
                     }
                     let theta = ws.solve(k)?;
