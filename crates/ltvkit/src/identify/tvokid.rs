@@ -195,32 +195,43 @@ impl ObserverMarkov {
                 ))
             }
         };
+        // Every block is column-major with m rows, so lag `s`'s block of a row (and of `h̄¹`)
+        // is the contiguous `block(s, r)`, and `h̄²_{k,k-t}` is `block(t, m)` of `h̄²`.
+        let block = |lag: usize, cols: usize| (lag - 1) * cols * m..lag * cols * m;
         let mut rows: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
         for k in 0..=n {
-            let bar1 = &self.input_terms[k];
-            let bar2 = &self.output_terms[k];
+            let bar1 = self.input_terms[k].as_slice();
+            let bar2 = self.output_terms[k].as_slice();
             let mut row = DMatrix::zeros(m, max_lag * r);
+            let out = row.as_mut_slice();
             for s in 1..=max_lag.min(k) {
                 let i = k - s;
-                let mut h = row.columns_mut((s - 1) * r, r);
+                let h = &mut out[block(s, r)];
                 if s <= o {
-                    h.copy_from(&bar1.columns((s - 1) * r, r));
-                    h.gemm(
-                        -1.0,
-                        &bar2.columns((s - 1) * m, m),
-                        &self.feedthrough[i],
-                        1.0,
-                    );
+                    h.copy_from_slice(&bar1[block(s, r)]);
+                    subtract_product(h, &bar2[block(s, m)], self.feedthrough[i].as_slice(), m);
                 }
                 // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
                 for t in 1..=o.min(s - 1) {
-                    let previous = rows[k - t].columns((s - t - 1) * r, r);
-                    h.gemm(-1.0, &bar2.columns((t - 1) * m, m), &previous, 1.0);
+                    let previous = &rows[k - t].as_slice()[block(s - t, r)];
+                    subtract_product(h, &bar2[block(t, m)], previous, m);
                 }
             }
             rows.push(row);
         }
         MarkovParameters::new(m, r, max_lag, rows, self.feedthrough.clone())
+    }
+}
+
+/// `h -= a b` for column-major `h` (`m x r`), `a` (`m x m`) and `b` (`m x r`), summed term by
+/// term over the inner index, as nalgebra's `gemm` does for blocks this small.
+fn subtract_product(h: &mut [f64], a: &[f64], b: &[f64], m: usize) {
+    for (h, b) in h.chunks_exact_mut(m).zip(b.chunks_exact(m)) {
+        for (a, &scale) in a.chunks_exact(m).zip(b) {
+            for (h, &a) in h.iter_mut().zip(a) {
+                *h -= a * scale;
+            }
+        }
     }
 }
 
