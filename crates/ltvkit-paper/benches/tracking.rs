@@ -1,11 +1,11 @@
-//! The paper's closed loop: four runs on the true plant with the controller designed, and the
-//! whole `track` (design, four runs in parallel, statistics).
+//! The paper's closed loop: four runs on the true plant with the controller designed, one after
+//! the other and side by side, and the whole `track` (design, the four runs, statistics).
 
 use divan::Bencher;
 use ltvkit::control::design;
 use ltvkit_paper::config::{ControlConfig, PlantConfig};
 use ltvkit_paper::plant::{Plant, Scenario};
-use ltvkit_paper::tracking::{reference as tracking_reference, run, track, weights};
+use ltvkit_paper::tracking::{reference as tracking_reference, run, run_lanes, track, weights};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -34,7 +34,23 @@ fn closed_loop_four_initial_conditions(bencher: Bencher, scenario: Scenario) {
     });
 }
 
-/// The whole `track`: LQR design plus four runs in parallel and the statistics.
+/// The same four runs side by side ([`run_lanes`], one group of lanes).
+#[divan::bench(args = [Scenario::Ltv, Scenario::Nld])]
+fn closed_loop_four_side_by_side(bencher: Bencher, scenario: Scenario) {
+    let plant = Plant::new(scenario, &PlantConfig::default()).unwrap();
+    let model = plant.linearization().unwrap();
+    let config = ControlConfig::default();
+    let r = tracking_reference(&config, plant.dt(), model.horizon());
+    let lqr = design(&model, &weights(&config, 1).unwrap(), &r).unwrap();
+    bencher.bench_local(|| {
+        let mut rngs: Vec<ChaCha8Rng> = (0..config.initial_conditions.len())
+            .map(|_| ChaCha8Rng::seed_from_u64(1))
+            .collect();
+        run_lanes(&plant, &lqr, &r, &config.initial_conditions, &mut rngs).unwrap()
+    });
+}
+
+/// The whole `track`: LQR design plus the four runs side by side and the statistics.
 #[divan::bench(args = [Scenario::Ltv, Scenario::Nld])]
 fn track_design_and_four_runs(bencher: Bencher, scenario: Scenario) {
     let plant = Plant::new(scenario, &PlantConfig::default()).unwrap();

@@ -8,8 +8,10 @@ use rayon::prelude::*;
 
 use crate::config::ControlConfig;
 use crate::experiment::{rng_for, stream, Split};
-use crate::plant::Plant;
-use ltvkit::control::{design, simulate, ClosedLoopRun, Lqr, LqrWeights, StepFn};
+use crate::plant::{Plant, LANES};
+#[cfg(doc)]
+use ltvkit::control::simulate;
+use ltvkit::control::{design, ClosedLoopRun, Lqr, LqrWeights};
 use ltvkit::error::{check_positive, Error, Result};
 use ltvkit::metrics::TrackingStats;
 use ltvkit::model::LtvModel;
@@ -72,13 +74,27 @@ impl PlantRun {
 
 /// Runs `lqr` on the true plant from `x0` for the controller's horizon, tracking `reference`
 /// (`2 x (N+1)`), with plant disturbances drawn from `rng`.
-pub fn run<R: Rng + ?Sized>(
+pub fn run<R: Rng + Send>(
     plant: &Plant,
     lqr: &Lqr,
     reference: &DMatrix<f64>,
     x0: [f64; 2],
     rng: &mut R,
 ) -> Result<PlantRun> {
+    let mut runs = run_lanes(plant, lqr, reference, &[x0], std::slice::from_mut(rng))?;
+    Ok(runs.remove(0))
+}
+
+/// [`run`] from each initial state of `x0`, run `i` drawing from `rngs[i]`: up to [`LANES`]
+/// runs advance side by side on the plant (each bitwise as it would alone), and groups of
+/// them run in parallel.
+pub fn run_lanes<R: Rng + Send>(
+    plant: &Plant,
+    lqr: &Lqr,
+    reference: &DMatrix<f64>,
+    x0: &[[f64; 2]],
+    rngs: &mut [R],
+) -> Result<Vec<PlantRun>> {
     if lqr.n_states() != 2 || lqr.n_inputs() != 1 {
         return Err(Error::shape(
             "closed-loop controller (states, inputs)",
@@ -86,12 +102,67 @@ pub fn run<R: Rng + ?Sized>(
             format!("({}, {})", lqr.n_states(), lqr.n_inputs()),
         ));
     }
-    let system = StepFn::new(2, 1, |k, x: &[f64], u: &[f64], next: &mut [f64]| {
-        next.copy_from_slice(&plant.step(k, [x[0], x[1]], u[0], rng));
-    });
-    let run = simulate(lqr, system, &x0)?;
-    let error = run.abs_error(reference, 0)?;
-    Ok(PlantRun { run, error })
+    if rngs.len() != x0.len() {
+        return Err(Error::shape(
+            "closed-loop random generators",
+            format!("one per initial state ({})", x0.len()),
+            rngs.len(),
+        ));
+    }
+    if let Some(x) = x0.iter().find(|x| x.iter().any(|v| !v.is_finite())) {
+        return Err(Error::NonFinite {
+            what: format!("closed-loop initial state {x:?}"),
+        });
+    }
+    let groups = x0
+        .par_chunks(LANES)
+        .zip(rngs.par_chunks_mut(LANES))
+        .map(|(x0, rngs)| {
+            side_by_side(plant, lqr, x0, &mut rngs.iter_mut().collect::<Vec<_>>())
+                .into_iter()
+                .map(|run| {
+                    let error = run.abs_error(reference, 0)?;
+                    Ok(PlantRun { run, error })
+                })
+                .collect::<Result<Vec<_>>>()
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(groups.into_iter().flatten().collect())
+}
+
+/// The closed loops of up to [`LANES`] runs in lockstep: at each step every run's command
+/// `u_k = -K_k x_k + f_k`, then one plant step of all of them, as [`simulate`] runs one.
+fn side_by_side<R: Rng>(
+    plant: &Plant,
+    lqr: &Lqr,
+    x0: &[[f64; 2]],
+    rngs: &mut [&mut R],
+) -> Vec<ClosedLoopRun> {
+    let n = lqr.horizon();
+    let mut runs: Vec<ClosedLoopRun> = x0
+        .iter()
+        .map(|x| {
+            let mut run = ClosedLoopRun {
+                x: DMatrix::zeros(2, n + 1),
+                u: DMatrix::zeros(1, n),
+            };
+            run.x.column_mut(0).copy_from_slice(x);
+            run
+        })
+        .collect();
+    let mut state = x0.to_vec();
+    let mut command = vec![0.0; x0.len()];
+    for k in 0..n {
+        for ((x, u), run) in state.iter().zip(command.iter_mut()).zip(runs.iter_mut()) {
+            lqr.control_into(k, x, std::slice::from_mut(u));
+            run.u[(0, k)] = *u;
+        }
+        plant.step_lanes(k, &mut state, &command, rngs);
+        for (x, run) in state.iter().zip(runs.iter_mut()) {
+            run.x.column_mut(k + 1).copy_from_slice(x);
+        }
+    }
+    runs
 }
 
 /// The closed-loop study of one model on one plant.
@@ -150,15 +221,16 @@ pub fn track(
     let weights = weights(config, model.n_inputs())?;
     let reference = reference(config, plant.dt(), model.horizon());
     let lqr = design(model, &weights, &reference)?.with_law(config.law, &reference)?;
-    let runs = config
-        .initial_conditions
-        .par_iter()
-        .enumerate()
-        .map(|(i, &x0)| {
-            let mut rng = rng_for(seed, plant.scenario(), Split::Test, i, stream::CLOSED_LOOP);
-            run(plant, &lqr, &reference, x0, &mut rng)
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let mut rngs: Vec<_> = (0..config.initial_conditions.len())
+        .map(|i| rng_for(seed, plant.scenario(), Split::Test, i, stream::CLOSED_LOOP))
+        .collect();
+    let runs = run_lanes(
+        plant,
+        &lqr,
+        &reference,
+        &config.initial_conditions,
+        &mut rngs,
+    )?;
     let all: Vec<f64> = runs
         .iter()
         .flat_map(|r| r.error[1..].iter().copied())

@@ -248,3 +248,71 @@ fn track_uses_the_documented_closed_loop_stream() {
         assert_eq!(alone, tracking.runs[i]);
     }
 }
+
+/// The closed loops run side by side are bitwise the library's closed loop of each run alone
+/// (`control::simulate` on the plant's single step), in every scenario, for more runs than
+/// lanes.
+#[test]
+fn side_by_side_closed_loops_are_the_library_closed_loop_of_each_run() {
+    use ltvkit::control::{simulate, StepFn};
+    use ltvkit_paper::tracking::run_lanes;
+    let config = ControlConfig::default();
+    let x0: Vec<[f64; 2]> = (0..7).map(|i| [i as f64 - 3.0, 0.2 * i as f64]).collect();
+    for scenario in Scenario::ALL {
+        let plant = Plant::new(scenario, &PlantConfig::default()).unwrap();
+        let model = plant.linearization().unwrap();
+        let reference = reference(&config, plant.dt(), model.horizon());
+        let lqr = design(&model, &weights(&config, 1).unwrap(), &reference)
+            .unwrap()
+            .with_law(config.law, &reference)
+            .unwrap();
+        let mut rngs: Vec<ChaCha8Rng> = (0..x0.len() as u64)
+            .map(ChaCha8Rng::seed_from_u64)
+            .collect();
+        let together = run_lanes(&plant, &lqr, &reference, &x0, &mut rngs).unwrap();
+        for (i, x) in x0.iter().enumerate() {
+            let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+            let system = StepFn::new(2, 1, |k, x: &[f64], u: &[f64], next: &mut [f64]| {
+                next.copy_from_slice(&plant.step(k, [x[0], x[1]], u[0], &mut rng));
+            });
+            let alone = simulate(&lqr, system, x).unwrap();
+            let bits = |m: &DMatrix<f64>| -> Vec<u64> { m.iter().map(|v| v.to_bits()).collect() };
+            assert_eq!(
+                bits(&together[i].run.x),
+                bits(&alone.x),
+                "{scenario}, run {i}"
+            );
+            assert_eq!(
+                bits(&together[i].run.u),
+                bits(&alone.u),
+                "{scenario}, run {i}"
+            );
+        }
+    }
+}
+
+#[test]
+fn side_by_side_closed_loops_reject_bad_inputs() {
+    use ltvkit_paper::tracking::run_lanes;
+    let plant = Plant::new(Scenario::Ltv, &PlantConfig::default()).unwrap();
+    let model = plant.linearization().unwrap();
+    let config = ControlConfig::default();
+    let reference = reference(&config, plant.dt(), model.horizon());
+    let lqr = design(&model, &weights(&config, 1).unwrap(), &reference).unwrap();
+    let mut one = vec![ChaCha8Rng::seed_from_u64(0)];
+    let err = run_lanes(&plant, &lqr, &reference, &[[0.0; 2]; 2], &mut one).unwrap_err();
+    assert!(
+        err.to_string().contains("one per initial state (2)"),
+        "{err}"
+    );
+    let mut two = vec![ChaCha8Rng::seed_from_u64(0), ChaCha8Rng::seed_from_u64(1)];
+    let err = run_lanes(
+        &plant,
+        &lqr,
+        &reference,
+        &[[0.0; 2], [f64::NAN, 1.0]],
+        &mut two,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("initial state"), "{err}");
+}

@@ -218,8 +218,40 @@ impl Plant {
     /// RK4 with `substeps` substeps under the held input. Random draws happen only in the
     /// scenarios that need them, always in this order.
     pub fn step<R: Rng + ?Sized>(&self, k: usize, x: [f64; 2], u: f64, rng: &mut R) -> [f64; 2] {
-        let (x, force) = self.perturb(k, x, u, rng);
-        self.integrate(k, x.into(), &[force]).get(0)
+        let mut x = [x];
+        self.step_lanes(k, &mut x, &[u], &mut [rng]);
+        x[0]
+    }
+
+    /// [`Plant::step`] of up to [`LANES`] runs side by side: run `i` advances `x[i]` under the
+    /// command `u[i]` with draws from `rngs[i]`, bitwise as it would alone. The runs share the
+    /// RK4 passes, so that their independent arithmetic overlaps.
+    ///
+    /// Panics unless `x`, `u` and `rngs` have one entry per run, at most [`LANES`] (the callers
+    /// check their inputs).
+    #[inline]
+    pub fn step_lanes<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        x: &mut [[f64; 2]],
+        u: &[f64],
+        rngs: &mut [&mut R],
+    ) {
+        assert!(
+            x.len() <= LANES && u.len() == x.len() && rngs.len() == x.len(),
+            "step_lanes: one state, command and generator per run, at most {LANES}"
+        );
+        let mut lanes = Lanes::<LANES>::ZERO;
+        let mut force = [0.0; LANES];
+        for (i, ((x, &u), rng)) in x.iter().zip(u).zip(rngs.iter_mut()).enumerate() {
+            let (xi, fi) = self.perturb(k, *x, u, &mut **rng);
+            lanes.set(i, xi);
+            force[i] = fi;
+        }
+        let lanes = self.integrate(k, lanes, &force);
+        for (i, x) in x.iter_mut().enumerate() {
+            *x = lanes.get(i);
+        }
     }
 
     /// The true states `x(0..=n)` under the commands `u(0..n)`, from `t = 0`.
@@ -269,20 +301,15 @@ impl Plant {
                 s
             })
             .collect();
-        let mut x = Lanes::<LANES>::ZERO;
-        for (i, &x0) in x0.iter().enumerate() {
-            x.set(i, x0);
-        }
-        let mut force = [0.0; LANES];
+        let mut x = x0.to_vec();
+        let mut command = vec![0.0; runs];
         for k in 0..steps {
-            for (i, (u, rng)) in u.iter().zip(rngs.iter_mut()).enumerate() {
-                let (xi, fi) = self.perturb(k, x.get(i), u[k], &mut **rng);
-                x.set(i, xi);
-                force[i] = fi;
+            for (c, u) in command.iter_mut().zip(u) {
+                *c = u[k];
             }
-            x = self.integrate(k, x, &force);
-            for (i, s) in states.iter_mut().enumerate() {
-                s.push(x.get(i));
+            self.step_lanes(k, &mut x, &command, rngs);
+            for (s, &x) in states.iter_mut().zip(&x) {
+                s.push(x);
             }
         }
         Ok(states)
