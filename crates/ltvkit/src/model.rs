@@ -1,7 +1,7 @@
 //! The discrete linear time-varying model `x(k+1) = A(k) x(k) + B(k) u(k)` that every method
 //! produces and every controller is designed on.
 
-use nalgebra::{DMatrix, DMatrixView, DVector, DVectorView};
+use nalgebra::{DMatrix, DMatrixView, DVectorView};
 
 use crate::data::Trajectory;
 use crate::error::{check_positive, first_non_finite, Error, Result};
@@ -277,11 +277,16 @@ impl LtvModel {
         }
         let mut x = DMatrix::zeros(p, n + 1);
         x.column_mut(0).copy_from(&x0);
-        let mut next = DVector::zeros(p);
+        let states = x.as_mut_slice();
         for k in 0..n {
-            next.gemv(1.0, &self.a(k), &x.column(k), 0.0);
-            next.gemv(1.0, &self.b(k), &u.column(k), 1.0);
-            x.column_mut(k + 1).copy_from(&next);
+            let (done, rest) = states.split_at_mut((k + 1) * p);
+            propagate(
+                self.a_slice(k),
+                &done[k * p..],
+                self.b_slice(k),
+                &u.as_slice()[k * q..(k + 1) * q],
+                &mut rest[..p],
+            );
         }
         Ok(x)
     }
@@ -296,6 +301,21 @@ impl LtvModel {
             ));
         }
         self.rollout(trajectory.state(0), trajectory.u())
+    }
+}
+
+/// `next = A x + B u` for column-major `A` (p x p) and `B` (p x q), summed term by term over
+/// A's columns, then B's: the order of nalgebra's `gemv`, which the rollouts used before.
+fn propagate(a: &[f64], x: &[f64], b: &[f64], u: &[f64], next: &mut [f64]) {
+    let p = next.len();
+    for (n, &a) in next.iter_mut().zip(&a[..p]) {
+        *n = a * x[0];
+    }
+    let terms = a[p..].chunks_exact(p).zip(&x[1..]);
+    for (column, &v) in terms.chain(b.chunks_exact(p).zip(u)) {
+        for (n, &c) in next.iter_mut().zip(column) {
+            *n += c * v;
+        }
     }
 }
 
@@ -321,6 +341,7 @@ pub(crate) fn transpose_blocks(values: &[f64], rows: usize, cols: usize) -> Vec<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::DVector;
 
     #[test]
     fn row_major_arrays_round_trip_and_match_the_blocks() {
@@ -335,6 +356,50 @@ mod tests {
         assert!(LtvModel::from_row_major(&a[1..], &b, p, q, 0.1).is_err());
         let no_inputs = LtvModel::from_row_major(&a, &[], p, 0, 0.1).unwrap();
         assert!(no_inputs.b_row_major().is_empty());
+    }
+
+    /// The rollout against a step-by-step one from nalgebra's products: the same bits as
+    /// its `gemv` (the summation order the rollout keeps), and within 1e-12 of `A x + B u`
+    /// formed as two products, on random shapes (no inputs included).
+    #[test]
+    fn rollout_matches_nalgebra_products_on_random_shapes() {
+        use crate::identify::markov::pseudo_random;
+        for (case, (p, q)) in [(1, 1), (2, 1), (3, 2), (6, 3), (4, 0), (7, 7)]
+            .into_iter()
+            .enumerate()
+        {
+            let n = 25;
+            let seed = case as u64;
+            let a: Vec<DMatrix<f64>> = (0..n)
+                .map(|k| pseudo_random(p, p, seed * 100 + k as u64) * 1.5)
+                .collect();
+            let b: Vec<DMatrix<f64>> = (0..n)
+                .map(|k| pseudo_random(p, q, seed * 100 + 50 + k as u64))
+                .collect();
+            let model = LtvModel::new(a.clone(), b.clone(), 0.1).unwrap();
+            let u = pseudo_random(q, n, seed + 7);
+            let x0 = pseudo_random(p, 1, seed + 9);
+            let x = model.rollout(x0.column(0), &u).unwrap();
+            let mut state = x0.column(0).into_owned();
+            for k in 0..n {
+                let mut next = DVector::zeros(p);
+                next.gemv(1.0, &a[k], &state, 0.0);
+                next.gemv(1.0, &b[k], &u.column(k), 1.0);
+                let products = &a[k] * &state + &b[k] * u.column(k);
+                let scale = products.amax().max(1.0);
+                assert!(
+                    (&next - &products).amax() <= 1e-12 * scale,
+                    "p = {p}, q = {q}, k = {k}"
+                );
+                let bits = |v: &[f64]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(x.column(k + 1).as_slice()),
+                    bits(next.as_slice()),
+                    "p = {p}, q = {q}, k = {k}"
+                );
+                state = next;
+            }
+        }
     }
 
     #[test]
