@@ -191,8 +191,8 @@ pub fn generate_with(
 
 /// As [`generate_with`] on an already built plant (its configuration replaces `config.plant`).
 ///
-/// Forced runs come first, then free runs; trajectories are simulated in parallel and
-/// collected in index order.
+/// Forced runs come first, then free runs; trajectories are simulated [`LANES`] side by side,
+/// the groups in parallel, and collected in index order.
 pub fn generate_on(
     plant: &Plant,
     config: &Config,

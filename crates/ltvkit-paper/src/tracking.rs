@@ -179,7 +179,7 @@ pub struct Tracking {
 }
 
 /// Designs the LQR of `config` on `model` (horizon and sample time of the model) and runs it on
-/// `plant` from every initial condition of `config`, in parallel. Initial condition `i` draws
+/// `plant` from every initial condition of `config` ([`run_lanes`]). Initial condition `i` draws
 /// its disturbances from [`rng_for`]`(seed, scenario, Test, i, CLOSED_LOOP)`, a stream no
 /// dataset uses, so the result is the same for any number of threads.
 pub fn track(

@@ -40,16 +40,6 @@ impl<const L: usize> Lanes<L> {
     }
 }
 
-/// One lane.
-impl From<[f64; 2]> for Lanes<1> {
-    fn from(x: [f64; 2]) -> Self {
-        Lanes {
-            position: [x[0]],
-            velocity: [x[1]],
-        }
-    }
-}
-
 /// `x + h/6 (k1 + 2 k2 + 2 k3 + k4)` for one lane's component.
 #[inline(always)]
 fn combine(x: f64, h: f64, k1: f64, k2: f64, k3: f64, k4: f64) -> f64 {
@@ -103,6 +93,12 @@ where
 mod tests {
     use super::*;
 
+    fn one(x: [f64; 2]) -> Lanes<1> {
+        let mut lanes = Lanes::ZERO;
+        lanes.set(0, x);
+        lanes
+    }
+
     /// `ẋ1 = x2, ẋ2 = -x1`.
     fn oscillator<const L: usize>(_: usize, x: &Lanes<L>) -> Lanes<L> {
         Lanes {
@@ -115,13 +111,7 @@ mod tests {
     fn harmonic_oscillator_is_fourth_order_accurate() {
         // From (1, 0): x(t) = (cos t, -sin t).
         let err = |substeps: usize| {
-            let x = rk4(
-                oscillator,
-                [1.0, 0.0].into(),
-                1.0 / substeps as f64,
-                substeps,
-            )
-            .get(0);
+            let x = rk4(oscillator, one([1.0, 0.0]), 1.0 / substeps as f64, substeps).get(0);
             ((x[0] - 1f64.cos()).powi(2) + (x[1] + 1f64.sin()).powi(2)).sqrt()
         };
         let (coarse, fine) = (err(10), err(20));
@@ -166,7 +156,7 @@ mod tests {
                 position: x.velocity,
                 velocity: [-x.position[0] - 0.3 * x.velocity[0].powi(3) + j as f64 * 1e-3],
             };
-            let alone = rk4(alone_f, (*x).into(), 0.05, 7).get(0);
+            let alone = rk4(alone_f, one(*x), 0.05, 7).get(0);
             assert_eq!(together.get(i).map(f64::to_bits), alone.map(f64::to_bits));
         }
     }

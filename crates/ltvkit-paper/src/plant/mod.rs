@@ -347,7 +347,7 @@ impl Plant {
 
     /// RK4 over sample period `k` under the held forces, every lane.
     #[inline]
-    fn integrate<const L: usize>(&self, k: usize, x: Lanes<L>, force: &[f64; L]) -> Lanes<L> {
+    fn integrate(&self, k: usize, x: Lanes<LANES>, force: &[f64; LANES]) -> Lanes<LANES> {
         let c = &self.config;
         let h = self.substep();
         let per_step = self.nodes_per_step();
