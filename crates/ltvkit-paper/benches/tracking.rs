@@ -2,10 +2,11 @@
 //! the other and side by side, and the whole `track` (design, the four runs, statistics).
 
 use divan::Bencher;
-use ltvkit::control::design;
+use ltvkit::control::{design, Lqr};
 use ltvkit_paper::config::{ControlConfig, PlantConfig};
 use ltvkit_paper::plant::{Plant, Scenario};
 use ltvkit_paper::tracking::{reference as tracking_reference, run, run_lanes, track, weights};
+use nalgebra::DMatrix;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -13,15 +14,21 @@ fn main() {
     divan::main();
 }
 
-/// Four closed-loop runs (the default initial conditions) on the true plant, sequentially, with
-/// the controller already designed; target <= 5 ms.
-#[divan::bench(args = [Scenario::Ltv, Scenario::Nld])]
-fn closed_loop_four_initial_conditions(bencher: Bencher, scenario: Scenario) {
+/// The plant, the default control configuration, the reference and the designed controller.
+fn designed(scenario: Scenario) -> (Plant, ControlConfig, DMatrix<f64>, Lqr) {
     let plant = Plant::new(scenario, &PlantConfig::default()).unwrap();
     let model = plant.linearization().unwrap();
     let config = ControlConfig::default();
     let r = tracking_reference(&config, plant.dt(), model.horizon());
     let lqr = design(&model, &weights(&config, 1).unwrap(), &r).unwrap();
+    (plant, config, r, lqr)
+}
+
+/// Four closed-loop runs (the default initial conditions) on the true plant, one after the
+/// other, with the controller already designed; target <= 5 ms.
+#[divan::bench(args = [Scenario::Ltv, Scenario::Nld])]
+fn closed_loop_four_initial_conditions(bencher: Bencher, scenario: Scenario) {
+    let (plant, config, r, lqr) = designed(scenario);
     bencher.bench_local(|| {
         config
             .initial_conditions
@@ -37,11 +44,7 @@ fn closed_loop_four_initial_conditions(bencher: Bencher, scenario: Scenario) {
 /// The same four runs side by side ([`run_lanes`], one group of lanes).
 #[divan::bench(args = [Scenario::Ltv, Scenario::Nld])]
 fn closed_loop_four_side_by_side(bencher: Bencher, scenario: Scenario) {
-    let plant = Plant::new(scenario, &PlantConfig::default()).unwrap();
-    let model = plant.linearization().unwrap();
-    let config = ControlConfig::default();
-    let r = tracking_reference(&config, plant.dt(), model.horizon());
-    let lqr = design(&model, &weights(&config, 1).unwrap(), &r).unwrap();
+    let (plant, config, r, lqr) = designed(scenario);
     bencher.bench_local(|| {
         let mut rngs: Vec<ChaCha8Rng> = (0..config.initial_conditions.len())
             .map(|_| ChaCha8Rng::seed_from_u64(1))
