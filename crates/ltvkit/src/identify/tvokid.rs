@@ -209,12 +209,12 @@ impl ObserverMarkov {
                 let h = &mut out[block(s, r)];
                 if s <= o {
                     h.copy_from_slice(&bar1[block(s, r)]);
-                    subtract_product(h, &bar2[block(s, m)], self.feedthrough[i].as_slice(), m);
+                    subtract_product(h, &bar2[block(s, m)], self.feedthrough[i].as_slice(), m, r);
                 }
                 // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
                 for t in 1..=o.min(s - 1) {
                     let previous = &rows[k - t].as_slice()[block(s - t, r)];
-                    subtract_product(h, &bar2[block(t, m)], previous, m);
+                    subtract_product(h, &bar2[block(t, m)], previous, m, r);
                 }
             }
             rows.push(row);
@@ -225,11 +225,13 @@ impl ObserverMarkov {
 
 /// `h -= a b` for column-major `h` (`m x r`), `a` (`m x m`) and `b` (`m x r`), summed term by
 /// term over the inner index, as nalgebra's `gemm` does for blocks this small.
-fn subtract_product(h: &mut [f64], a: &[f64], b: &[f64], m: usize) {
-    for (h, b) in h.chunks_exact_mut(m).zip(b.chunks_exact(m)) {
-        for (a, &scale) in a.chunks_exact(m).zip(b) {
-            for (h, &a) in h.iter_mut().zip(a) {
-                *h -= a * scale;
+fn subtract_product(h: &mut [f64], a: &[f64], b: &[f64], m: usize, r: usize) {
+    for c in 0..r {
+        let target = &mut h[c * m..(c + 1) * m];
+        for l in 0..m {
+            let scale = b[c * m + l];
+            for (t, &v) in target.iter_mut().zip(&a[l * m..(l + 1) * m]) {
+                *t -= v * scale;
             }
         }
     }
