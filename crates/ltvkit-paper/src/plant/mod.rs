@@ -40,7 +40,7 @@ use integrate::Lanes;
 pub use schedule::{Parameters, Schedule};
 use smd::Coefficients;
 
-/// The most runs [`Plant::simulate_lanes`] advances side by side.
+/// The most runs [`Plant::step_lanes`] advances side by side.
 pub const LANES: usize = 4;
 
 /// The five plants of the study; written as their command-line names.
