@@ -358,9 +358,10 @@ mod tests {
         assert!(no_inputs.b_row_major().is_empty());
     }
 
-    /// The rollout against a step-by-step one from nalgebra's products: the same bits as
-    /// its `gemv` (the summation order the rollout keeps), and within 1e-12 of `A x + B u`
-    /// formed as two products, on random shapes (no inputs included).
+    /// The rollout against a step-by-step one from nalgebra: the same bits as its `gemv` (the
+    /// summation order the rollout keeps), and each step within 1e-12 of `A x + B u` formed as
+    /// two products from the rollout's own previous state, on random shapes (one without
+    /// inputs).
     #[test]
     fn rollout_matches_nalgebra_products_on_random_shapes() {
         use crate::identify::markov::pseudo_random;
@@ -385,10 +386,10 @@ mod tests {
                 let mut next = DVector::zeros(p);
                 next.gemv(1.0, &a[k], &state, 0.0);
                 next.gemv(1.0, &b[k], &u.column(k), 1.0);
-                let products = &a[k] * &state + &b[k] * u.column(k);
+                let products = &a[k] * x.column(k) + &b[k] * u.column(k);
                 let scale = products.amax().max(1.0);
                 assert!(
-                    (&next - &products).amax() <= 1e-12 * scale,
+                    (x.column(k + 1) - &products).amax() <= 1e-12 * scale,
                     "p = {p}, q = {q}, k = {k}"
                 );
                 let bits = |v: &[f64]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();

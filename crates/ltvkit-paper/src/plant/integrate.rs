@@ -136,27 +136,26 @@ mod tests {
         assert!((x.position[0] - 0.5).abs() < 1e-15);
     }
 
-    #[test]
-    fn each_lane_is_bitwise_its_run_alone() {
-        // A nonlinear right-hand side, so that lanes would differ if they were mixed.
-        let f = |j: usize, x: &Lanes<3>| Lanes {
+    /// A nonlinear, time-dependent right-hand side, so that lanes would differ if mixed.
+    fn nonlinear<const L: usize>(j: usize, x: &Lanes<L>) -> Lanes<L> {
+        Lanes {
             position: x.velocity,
             velocity: std::array::from_fn(|i| {
                 -x.position[i] - 0.3 * x.velocity[i].powi(3) + j as f64 * 1e-3
             }),
-        };
+        }
+    }
+
+    #[test]
+    fn each_lane_is_bitwise_its_run_alone() {
         let start = [[0.4, -1.2], [1e-3, 2.5], [-3.0, 0.7]];
         let mut lanes = Lanes::<3>::ZERO;
         for (i, x) in start.iter().enumerate() {
             lanes.set(i, *x);
         }
-        let together = rk4(f, lanes, 0.05, 7);
+        let together = rk4(nonlinear, lanes, 0.05, 7);
         for (i, x) in start.iter().enumerate() {
-            let alone_f = |j: usize, x: &Lanes<1>| Lanes {
-                position: x.velocity,
-                velocity: [-x.position[0] - 0.3 * x.velocity[0].powi(3) + j as f64 * 1e-3],
-            };
-            let alone = rk4(alone_f, one(*x), 0.05, 7).get(0);
+            let alone = rk4(nonlinear, one(*x), 0.05, 7).get(0);
             assert_eq!(together.get(i).map(f64::to_bits), alone.map(f64::to_bits));
         }
     }

@@ -256,14 +256,8 @@ impl Plant {
 
     /// The true states `x(0..=n)` under the commands `u(0..n)`, from `t = 0`.
     pub fn simulate<R: Rng + ?Sized>(&self, x0: [f64; 2], u: &[f64], rng: &mut R) -> Vec<[f64; 2]> {
-        let mut states = Vec::with_capacity(u.len() + 1);
-        let mut x = x0;
-        states.push(x);
-        for (k, &uk) in u.iter().enumerate() {
-            x = self.step(k, x, uk, rng);
-            states.push(x);
-        }
-        states
+        let mut states = self.simulate_checked(&[x0], &[u], &mut [rng]);
+        states.swap_remove(0)
     }
 
     /// [`Plant::simulate`] of up to [`LANES`] runs at once, run `i` from `x0[i]` under `u[i]`
@@ -293,6 +287,18 @@ impl Plant {
                 format!("{} steps", u[i].len()),
             ));
         }
+        Ok(self.simulate_checked(x0, u, rngs))
+    }
+
+    /// [`Plant::simulate_lanes`] of runs already checked: at most [`LANES`], as many commands
+    /// and generators as initial states, every command sequence as long as the first.
+    fn simulate_checked<R: Rng + ?Sized>(
+        &self,
+        x0: &[[f64; 2]],
+        u: &[&[f64]],
+        rngs: &mut [&mut R],
+    ) -> Vec<Vec<[f64; 2]>> {
+        let steps = u.first().map_or(0, |u| u.len());
         let mut states: Vec<Vec<[f64; 2]>> = x0
             .iter()
             .map(|&x| {
@@ -302,7 +308,7 @@ impl Plant {
             })
             .collect();
         let mut x = x0.to_vec();
-        let mut command = vec![0.0; runs];
+        let mut command = vec![0.0; x0.len()];
         for k in 0..steps {
             for (c, u) in command.iter_mut().zip(u) {
                 *c = u[k];
@@ -312,7 +318,7 @@ impl Plant {
                 s.push(x);
             }
         }
-        Ok(states)
+        states
     }
 
     /// The random perturbations of step `k` (jump, kick) applied to `x`, and the force the input
