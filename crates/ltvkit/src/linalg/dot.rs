@@ -21,6 +21,52 @@ pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
     (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail
 }
 
+/// `yᵤ ← yᵤ - fᵤ v` for each of the `U` targets, and `dot(nextₔ, v)` (bitwise) for each of the
+/// `D` others, in one pass over `v`: a reflector applied column after column needs the next
+/// columns' products as soon as it is done with these, and independent sums overlap. Every
+/// slice is at least as long as `v`.
+#[inline(always)]
+pub(crate) fn update_and_dot<const U: usize, const D: usize>(
+    ys: [&mut [f64]; U],
+    fs: [f64; U],
+    v: &[f64],
+    nexts: [&[f64]; D],
+) -> [f64; D] {
+    let len = v.len();
+    let ys = ys.map(|y| &mut y[..len]);
+    let nexts = nexts.map(|n| &n[..len]);
+    let split = len - len % 4;
+    let mut lanes = [[0.0f64; 4]; D];
+    let mut ys = ys;
+    for start in (0..split).step_by(4) {
+        let vc = &v[start..start + 4];
+        for (y, &f) in ys.iter_mut().zip(&fs) {
+            let y = &mut y[start..start + 4];
+            for l in 0..4 {
+                y[l] -= f * vc[l];
+            }
+        }
+        for (lanes, n) in lanes.iter_mut().zip(&nexts) {
+            let n = &n[start..start + 4];
+            for l in 0..4 {
+                lanes[l] += n[l] * vc[l];
+            }
+        }
+    }
+    let v_tail = &v[split..];
+    for (y, &f) in ys.iter_mut().zip(&fs) {
+        for (y, &v) in y[split..].iter_mut().zip(v_tail) {
+            *y -= f * v;
+        }
+    }
+    let mut out = [0.0; D];
+    for ((out, lanes), n) in out.iter_mut().zip(&lanes).zip(&nexts) {
+        let tail: f64 = n[split..].iter().zip(v_tail).map(|(a, b)| a * b).sum();
+        *out = (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail;
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -34,6 +80,33 @@ mod tests {
             let y: Vec<f64> = (0..len).map(|i| ((i * 3) % 13) as f64 - 6.0).collect();
             let plain: f64 = x.iter().zip(&y).map(|(a, b)| a * b).sum();
             assert_eq!(dot(&x, &y), plain, "length {len}");
+        }
+    }
+
+    #[test]
+    fn fused_update_is_the_update_and_the_product_apart() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for len in 0..23 {
+            let v: Vec<f64> = (0..len).map(|_| next()).collect();
+            let y: Vec<f64> = (0..len).map(|_| next() * 7.0).collect();
+            let n: Vec<f64> = (0..len).map(|_| next() * 1e-3).collect();
+            let f = next();
+            let m: Vec<f64> = (0..len).map(|_| next() * 1e5).collect();
+            let g = next();
+            let (mut y1, mut y2) = (y.clone(), n.clone());
+            let [p1, p2] = update_and_dot([&mut y1, &mut y2], [f, g], &v, [&m, &y]);
+            let apart = |y: &[f64], f: f64| -> Vec<f64> {
+                y.iter().zip(&v).map(|(y, v)| y - f * v).collect()
+            };
+            assert_eq!((y1, y2), (apart(&y, f), apart(&n, g)), "length {len}");
+            assert_eq!(p1.to_bits(), dot(&m, &v).to_bits(), "length {len}");
+            assert_eq!(p2.to_bits(), dot(&y, &v).to_bits(), "length {len}");
         }
     }
 

@@ -5,4 +5,5 @@
 pub(crate) mod block_tridiag;
 pub(crate) mod buffer;
 pub(crate) mod dot;
+pub(crate) mod reflector;
 pub(crate) mod small;

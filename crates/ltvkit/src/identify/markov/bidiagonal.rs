@@ -9,6 +9,7 @@
 use nalgebra::DMatrix;
 
 use crate::linalg::dot::dot;
+use crate::linalg::reflector::reflect_columns;
 
 /// `A = Q B Pᵀ` for `rows >= cols = k`.
 pub(super) struct Bidiagonalization {
@@ -41,8 +42,13 @@ impl Bidiagonalization {
             diagonal.push(beta);
             left_tau.push(tau);
             // Columns j > i, over rows i..
-            for column in tail.chunks_exact_mut(rows) {
-                apply(tau, h, &mut column[i..]);
+            if tau != 0.0 {
+                let columns = tail.chunks_exact_mut(rows).map(|column| &mut column[i..]);
+                reflect_columns(&h[1..], 1, columns, |head, s| {
+                    let f = tau * (head[0] + s);
+                    head[0] -= f;
+                    f
+                });
             }
             if i + 1 >= k {
                 continue;

@@ -21,6 +21,7 @@ use super::svd::Svd;
 use super::RCOND;
 use crate::error::Result;
 use crate::linalg::dot::dot;
+use crate::linalg::reflector::reflect_columns;
 
 /// Workspace of one per-step least-squares problem. Fill `phi` (first `regressors` columns) and
 /// `y`, then [`StepRegression::solve`].
@@ -110,19 +111,10 @@ impl PivotedQr {
                 continue;
             }
             let v = &self.scratch[..len];
-            let apply = |target: &mut [f64]| {
-                let s = dot(target, v);
-                let f = 2.0 * s / vv;
-                for (t, w) in target.iter_mut().zip(v) {
-                    *t -= f * w;
-                }
-            };
-            for c in j + 1..cols {
-                apply(&mut a[c * ld + j..(c + 1) * ld]);
-            }
-            for c in 0..rhs_cols {
-                apply(&mut rhs[c * ld + j..(c + 1) * ld]);
-            }
+            let trailing = a[(j + 1) * ld..cols * ld].chunks_exact_mut(ld);
+            let rhs = rhs[..rhs_cols * ld].chunks_exact_mut(ld);
+            let targets = trailing.chain(rhs).map(|column| &mut column[j..]);
+            reflect_columns(v, 0, targets, |_, s| 2.0 * s / vv);
             for c in j + 1..cols {
                 let top = a[c * ld + j];
                 norms[c] -= top * top;
