@@ -2,9 +2,10 @@
 
 use serde::Serialize;
 
-use crate::data::Dataset;
+use crate::data::{Dataset, Trajectory};
 use crate::error::Result;
-use crate::model::LtvModel;
+use crate::linalg::small::{with_states_inputs, Dim};
+use crate::model::{propagate, LtvModel};
 
 /// A rollout or closed loop has diverged once a state is this many times the scale of what it
 /// is compared with (the largest magnitude of the recorded states, or of the reference; at
@@ -32,26 +33,12 @@ pub struct PredictionLoss {
 
 /// Rolls the model out open loop from each trajectory's true `x(0)` with its recorded inputs.
 pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLoss> {
-    let per_trajectory = data
-        .trajectories()
-        .iter()
-        .map(|t| {
-            let predicted = model.predict(t)?;
-            let bound = divergence_bound(t.x().as_slice());
-            let n = t.len();
-            let mut sum = 0.0;
-            // Column 0 is the true x(0); the prediction starts at column 1.
-            let p = t.n_states();
-            for (x_hat, x) in predicted.as_slice()[p..].iter().zip(&t.x().as_slice()[p..]) {
-                if x_hat.is_nan() || x_hat.abs() > bound {
-                    return Ok(f64::INFINITY);
-                }
-                sum += (x_hat - x) * (x_hat - x);
-            }
-            // Within the bound, the sum of squares is finite.
-            Ok((sum / n as f64).sqrt())
-        })
-        .collect::<Result<Vec<f64>>>()?;
+    let mut per_trajectory = Vec::with_capacity(data.len());
+    let (p, q) = (model.n_states(), model.n_inputs());
+    for group in data.trajectories().chunks(LANES) {
+        let rmse = with_states_inputs!(p, q, |pn, qn| rmse_side_by_side((pn, qn), model, group));
+        per_trajectory.extend(rmse?);
+    }
     let diverged = per_trajectory.iter().filter(|v| v.is_infinite()).count();
     let (mean, std) = mean_std(&per_trajectory);
     Ok(PredictionLoss {
@@ -60,6 +47,84 @@ pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLos
         per_trajectory,
         diverged,
     })
+}
+
+/// Trajectories whose rollouts [`prediction_loss`] runs in lockstep: one rollout is a chain of
+/// dependent steps, and independent chains side by side overlap.
+const LANES: usize = 4;
+
+/// `RMSE_l` of each trajectory of `group` (at most [`LANES`]), the rollouts in lockstep. Each
+/// rollout and its sum of squares (over steps, then states) is the one of the trajectory alone.
+fn rmse_side_by_side<P: Dim, Q: Dim>(
+    dims: (P, Q),
+    model: &LtvModel,
+    group: &[Trajectory],
+) -> Result<Vec<f64>> {
+    for t in group {
+        model.check_predictable(t)?;
+    }
+    let (p, q) = (dims.0.get(), dims.1.get());
+    let mut lanes: Vec<Lane> = group.iter().map(|t| Lane::new(t, p)).collect();
+    let longest = group.iter().map(Trajectory::len).max().unwrap_or(0);
+    let mut next = vec![0.0; p];
+    for k in 0..longest {
+        let (a, b) = (model.a_slice(k), model.b_slice(k));
+        for lane in lanes
+            .iter_mut()
+            .filter(|lane| k < lane.steps && !lane.diverged)
+        {
+            let u = &lane.inputs[k * q..(k + 1) * q];
+            propagate(dims, a, &lane.state, b, u, &mut next);
+            // Column 0 is the true x(0); the prediction starts at column 1.
+            let truth = &lane.states[(k + 1) * p..(k + 2) * p];
+            for (&x_hat, &x) in next.iter().zip(truth) {
+                if x_hat.is_nan() || x_hat.abs() > lane.bound {
+                    lane.diverged = true;
+                    break;
+                }
+                lane.sum += (x_hat - x) * (x_hat - x);
+            }
+            lane.state.copy_from_slice(&next);
+        }
+    }
+    // Within the bound, the sum of squares is finite.
+    Ok(lanes
+        .iter()
+        .map(|lane| {
+            if lane.diverged {
+                f64::INFINITY
+            } else {
+                (lane.sum / lane.steps as f64).sqrt()
+            }
+        })
+        .collect())
+}
+
+/// One rollout of [`rmse_side_by_side`]: the recorded run, the predicted state, and the sum of
+/// squared errors so far.
+struct Lane<'a> {
+    states: &'a [f64],
+    inputs: &'a [f64],
+    steps: usize,
+    bound: f64,
+    state: Vec<f64>,
+    sum: f64,
+    diverged: bool,
+}
+
+impl<'a> Lane<'a> {
+    fn new(t: &'a Trajectory, p: usize) -> Self {
+        let states = t.x().as_slice();
+        Lane {
+            states,
+            inputs: t.u().as_slice(),
+            steps: t.len(),
+            bound: divergence_bound(states),
+            state: states[..p].to_vec(),
+            sum: 0.0,
+            diverged: false,
+        }
+    }
 }
 
 /// Two-sided 97.5 % quantiles of Student's t with 1..=30 degrees of freedom (to 3 decimals).
@@ -256,6 +321,85 @@ mod tests {
         let loss = prediction_loss(&model, &data).unwrap();
         assert_eq!(loss.diverged, 1);
         assert!(loss.mean.is_infinite() && loss.std.is_infinite());
+    }
+
+    /// The RMSE of one trajectory from [`LtvModel::predict`], summed over steps, then states.
+    fn rmse_alone(model: &LtvModel, t: &Trajectory) -> f64 {
+        let predicted = model.predict(t).unwrap();
+        let bound = divergence_bound(t.x().as_slice());
+        let p = t.n_states();
+        let mut sum = 0.0;
+        for (x_hat, x) in predicted.as_slice()[p..].iter().zip(&t.x().as_slice()[p..]) {
+            if x_hat.is_nan() || x_hat.abs() > bound {
+                return f64::INFINITY;
+            }
+            sum += (x_hat - x) * (x_hat - x);
+        }
+        (sum / t.len() as f64).sqrt()
+    }
+
+    proptest::proptest! {
+        /// Side by side, each trajectory's loss is bitwise its rollout's alone: any count (full
+        /// and partial groups), shapes, mixed lengths, and unstable models that diverge in some
+        /// runs and not in others.
+        #[test]
+        fn lockstep_losses_are_each_trajectory_alone(
+            p in 1usize..5,
+            q in 0usize..3,
+            count in 1usize..10,
+            growth in proptest::prop_oneof![0.5f64..1.0, 1.2f64..1.6],
+            seed in 0u64..1000,
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let horizon = 60;
+            let a = (0..horizon)
+                .map(|_| DMatrix::from_fn(p, p, |i, j| {
+                    growth * f64::from(u8::from(i == j)) + rng.random_range(-0.2..0.2)
+                }))
+                .collect();
+            let b = (0..horizon)
+                .map(|_| DMatrix::from_fn(p, q, |_, _| rng.random_range(-1.0..1.0)))
+                .collect();
+            let model = LtvModel::new(a, b, 0.1).unwrap();
+            let trajectories: Vec<Trajectory> = (0..count)
+                .map(|_| {
+                    let n = rng.random_range(1..=horizon);
+                    let scale = if rng.random_bool(0.3) { 1e-9 } else { 1.0 };
+                    let x = DMatrix::from_fn(p, n + 1, |_, _| scale * rng.random_range(-1.0..1.0));
+                    let u = DMatrix::from_fn(q, n, |_, _| rng.random_range(-1.0..1.0));
+                    Trajectory::new(x, u).unwrap()
+                })
+                .collect();
+            let data = Dataset::new(trajectories, 0.1, 0.0).unwrap();
+            let loss = prediction_loss(&model, &data).unwrap();
+            let alone: Vec<f64> = data.trajectories().iter().map(|t| rmse_alone(&model, t)).collect();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            proptest::prop_assert_eq!(bits(&loss.per_trajectory), bits(&alone));
+            proptest::prop_assert_eq!(loss.diverged, alone.iter().filter(|v| v.is_infinite()).count());
+        }
+    }
+
+    #[test]
+    fn a_trajectory_the_model_cannot_predict_is_an_error() {
+        let model = LtvModel::time_invariant(
+            DMatrix::from_element(1, 1, 0.5),
+            DMatrix::from_element(1, 1, 1.0),
+            3,
+            0.1,
+        )
+        .unwrap();
+        let run = |n: usize| Trajectory::new(DMatrix::zeros(1, n + 1), DMatrix::zeros(1, n));
+        let data = Dataset::new(vec![run(3).unwrap(), run(4).unwrap()], 0.1, 0.0).unwrap();
+        let err = prediction_loss(&model, &data).unwrap_err().to_string();
+        assert!(
+            err.contains("at most 3 steps") && err.contains("4 steps"),
+            "{err}"
+        );
+        let wide = Trajectory::new(DMatrix::zeros(2, 3), DMatrix::zeros(1, 2)).unwrap();
+        let data = Dataset::new(vec![wide], 0.1, 0.0).unwrap();
+        let err = prediction_loss(&model, &data).unwrap_err().to_string();
+        assert!(err.contains("trajectory dimensions"), "{err}");
     }
 
     #[test]

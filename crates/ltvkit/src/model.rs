@@ -5,6 +5,7 @@ use nalgebra::{DMatrix, DMatrixView, DVectorView};
 
 use crate::data::Trajectory;
 use crate::error::{check_positive, first_non_finite, Error, Result};
+use crate::linalg::small::{with_states_inputs, Dim};
 
 /// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
 ///
@@ -268,31 +269,34 @@ impl LtvModel {
             ));
         }
         let n = u.ncols();
-        if n > self.horizon() {
-            return Err(Error::shape(
-                "rollout inputs",
-                format!("at most {} steps (model horizon)", self.horizon()),
-                format!("{n} steps"),
-            ));
-        }
+        self.check_horizon(n)?;
         let mut x = DMatrix::zeros(p, n + 1);
         x.column_mut(0).copy_from(&x0);
         let states = x.as_mut_slice();
-        for k in 0..n {
-            let (done, rest) = states.split_at_mut((k + 1) * p);
-            propagate(
-                self.a_slice(k),
-                &done[k * p..],
-                self.b_slice(k),
-                &u.as_slice()[k * q..(k + 1) * q],
-                &mut rest[..p],
-            );
-        }
+        with_states_inputs!(p, q, |pn, qn| {
+            for k in 0..n {
+                let (done, rest) = states.split_at_mut((k + 1) * p);
+                let (a, b) = (self.a_slice(k), self.b_slice(k));
+                let u = &u.as_slice()[k * q..(k + 1) * q];
+                propagate((pn, qn), a, &done[k * p..], b, u, &mut rest[..p]);
+            }
+        });
         Ok(x)
     }
 
     /// Rollout of a recorded trajectory from its true initial state with its recorded inputs.
     pub fn predict(&self, trajectory: &Trajectory) -> Result<DMatrix<f64>> {
+        self.check_dimensions(trajectory)?;
+        self.rollout(trajectory.state(0), trajectory.u())
+    }
+
+    /// The errors [`LtvModel::predict`] gives for `trajectory`, without the rollout.
+    pub(crate) fn check_predictable(&self, trajectory: &Trajectory) -> Result<()> {
+        self.check_dimensions(trajectory)?;
+        self.check_horizon(trajectory.len())
+    }
+
+    fn check_dimensions(&self, trajectory: &Trajectory) -> Result<()> {
         if trajectory.n_states() != self.n_states() || trajectory.n_inputs() != self.n_inputs() {
             return Err(Error::shape(
                 "trajectory dimensions (states, inputs)",
@@ -300,21 +304,46 @@ impl LtvModel {
                 format!("({}, {})", trajectory.n_states(), trajectory.n_inputs()),
             ));
         }
-        self.rollout(trajectory.state(0), trajectory.u())
+        Ok(())
+    }
+
+    fn check_horizon(&self, steps: usize) -> Result<()> {
+        if steps > self.horizon() {
+            return Err(Error::shape(
+                "rollout inputs",
+                format!("at most {} steps (model horizon)", self.horizon()),
+                format!("{steps} steps"),
+            ));
+        }
+        Ok(())
     }
 }
 
 /// `next = A x + B u` for column-major `A` (p x p) and `B` (p x q), summed term by term over
 /// A's columns, then B's: the order of nalgebra's `gemv`, which the rollouts used before.
-fn propagate(a: &[f64], x: &[f64], b: &[f64], u: &[f64], next: &mut [f64]) {
-    let p = next.len();
-    for (n, &a) in next.iter_mut().zip(&a[..p]) {
-        *n = a * x[0];
+/// Compile-time sizes unroll the loops.
+#[inline(always)]
+pub(crate) fn propagate<P: Dim, Q: Dim>(
+    (p, q): (P, Q),
+    a: &[f64],
+    x: &[f64],
+    b: &[f64],
+    u: &[f64],
+    next: &mut [f64],
+) {
+    let (p, q) = (p.get(), q.get());
+    let (a, x, b, u, next) = (&a[..p * p], &x[..p], &b[..p * q], &u[..q], &mut next[..p]);
+    for i in 0..p {
+        next[i] = a[i] * x[0];
     }
-    let terms = a[p..].chunks_exact(p).zip(&x[1..]);
-    for (column, &v) in terms.chain(b.chunks_exact(p).zip(u)) {
-        for (n, &c) in next.iter_mut().zip(column) {
-            *n += c * v;
+    for j in 1..p {
+        for i in 0..p {
+            next[i] += a[j * p + i] * x[j];
+        }
+    }
+    for j in 0..q {
+        for i in 0..p {
+            next[i] += b[j * p + i] * u[j];
         }
     }
 }

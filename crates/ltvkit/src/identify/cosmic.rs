@@ -43,6 +43,7 @@ use crate::linalg::block_tridiag::{
 };
 use crate::linalg::block_tridiag::{PARALLEL_MIN_BLOCKS, TILE_VALUES};
 use crate::linalg::buffer::zeroed;
+use crate::linalg::small::with_states_inputs;
 use crate::model::LtvModel;
 use crate::tune::{edge, expand, sci, tune_fits, LogGrid, Sci};
 
@@ -1082,93 +1083,6 @@ impl StepBlock<'_> {
 /// Trajectories accumulated together, step by step, in registers: few enough that their
 /// streams stay within what the hardware prefetchers follow.
 const GROUP: usize = 8;
-
-/// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
-/// and to the runtime `usize` values otherwise.
-macro_rules! with_states_inputs {
-    ($p:expr, $q:expr, |$pn:ident, $qn:ident| $body:expr) => {{
-        use $crate::linalg::small::Const;
-        match ($p, $q) {
-            (1, 1) => {
-                let ($pn, $qn) = (Const::<1>, Const::<1>);
-                $body
-            }
-            (1, 2) => {
-                let ($pn, $qn) = (Const::<1>, Const::<2>);
-                $body
-            }
-            (1, 3) => {
-                let ($pn, $qn) = (Const::<1>, Const::<3>);
-                $body
-            }
-            (2, 1) => {
-                let ($pn, $qn) = (Const::<2>, Const::<1>);
-                $body
-            }
-            (2, 2) => {
-                let ($pn, $qn) = (Const::<2>, Const::<2>);
-                $body
-            }
-            (2, 3) => {
-                let ($pn, $qn) = (Const::<2>, Const::<3>);
-                $body
-            }
-            (3, 1) => {
-                let ($pn, $qn) = (Const::<3>, Const::<1>);
-                $body
-            }
-            (3, 2) => {
-                let ($pn, $qn) = (Const::<3>, Const::<2>);
-                $body
-            }
-            (3, 3) => {
-                let ($pn, $qn) = (Const::<3>, Const::<3>);
-                $body
-            }
-            (4, 1) => {
-                let ($pn, $qn) = (Const::<4>, Const::<1>);
-                $body
-            }
-            (4, 2) => {
-                let ($pn, $qn) = (Const::<4>, Const::<2>);
-                $body
-            }
-            (4, 3) => {
-                let ($pn, $qn) = (Const::<4>, Const::<3>);
-                $body
-            }
-            (5, 1) => {
-                let ($pn, $qn) = (Const::<5>, Const::<1>);
-                $body
-            }
-            (5, 2) => {
-                let ($pn, $qn) = (Const::<5>, Const::<2>);
-                $body
-            }
-            (5, 3) => {
-                let ($pn, $qn) = (Const::<5>, Const::<3>);
-                $body
-            }
-            (6, 1) => {
-                let ($pn, $qn) = (Const::<6>, Const::<1>);
-                $body
-            }
-            (6, 2) => {
-                let ($pn, $qn) = (Const::<6>, Const::<2>);
-                $body
-            }
-            (6, 3) => {
-                let ($pn, $qn) = (Const::<6>, Const::<3>);
-                $body
-            }
-            (p, q) => {
-                let ($pn, $qn): (usize, usize) = (p, q);
-                $body
-            }
-        }
-    }};
-}
-use with_states_inputs;
 
 /// The error of statistics that came out non-finite: the first non-finite value of the runs,
 /// else sums of squares beyond the float range.

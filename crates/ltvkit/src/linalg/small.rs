@@ -116,6 +116,93 @@ macro_rules! with_dim {
 }
 pub(crate) use with_dim;
 
+/// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
+/// and to the runtime `usize` values otherwise.
+macro_rules! with_states_inputs {
+    ($p:expr, $q:expr, |$pn:ident, $qn:ident| $body:expr) => {{
+        use $crate::linalg::small::Const;
+        match ($p, $q) {
+            (1, 1) => {
+                let ($pn, $qn) = (Const::<1>, Const::<1>);
+                $body
+            }
+            (1, 2) => {
+                let ($pn, $qn) = (Const::<1>, Const::<2>);
+                $body
+            }
+            (1, 3) => {
+                let ($pn, $qn) = (Const::<1>, Const::<3>);
+                $body
+            }
+            (2, 1) => {
+                let ($pn, $qn) = (Const::<2>, Const::<1>);
+                $body
+            }
+            (2, 2) => {
+                let ($pn, $qn) = (Const::<2>, Const::<2>);
+                $body
+            }
+            (2, 3) => {
+                let ($pn, $qn) = (Const::<2>, Const::<3>);
+                $body
+            }
+            (3, 1) => {
+                let ($pn, $qn) = (Const::<3>, Const::<1>);
+                $body
+            }
+            (3, 2) => {
+                let ($pn, $qn) = (Const::<3>, Const::<2>);
+                $body
+            }
+            (3, 3) => {
+                let ($pn, $qn) = (Const::<3>, Const::<3>);
+                $body
+            }
+            (4, 1) => {
+                let ($pn, $qn) = (Const::<4>, Const::<1>);
+                $body
+            }
+            (4, 2) => {
+                let ($pn, $qn) = (Const::<4>, Const::<2>);
+                $body
+            }
+            (4, 3) => {
+                let ($pn, $qn) = (Const::<4>, Const::<3>);
+                $body
+            }
+            (5, 1) => {
+                let ($pn, $qn) = (Const::<5>, Const::<1>);
+                $body
+            }
+            (5, 2) => {
+                let ($pn, $qn) = (Const::<5>, Const::<2>);
+                $body
+            }
+            (5, 3) => {
+                let ($pn, $qn) = (Const::<5>, Const::<3>);
+                $body
+            }
+            (6, 1) => {
+                let ($pn, $qn) = (Const::<6>, Const::<1>);
+                $body
+            }
+            (6, 2) => {
+                let ($pn, $qn) = (Const::<6>, Const::<2>);
+                $body
+            }
+            (6, 3) => {
+                let ($pn, $qn) = (Const::<6>, Const::<3>);
+                $body
+            }
+            (p, q) => {
+                let ($pn, $qn): (usize, usize) = (p, q);
+                $body
+            }
+        }
+    }};
+}
+pub(crate) use with_states_inputs;
+
 /// In-place Cholesky factorization `A = L Lᵀ` of the symmetric `n x n` matrix `a` (only its lower
 /// triangle is read). On success the lower triangle holds `L` and the strict upper triangle is
 /// zeroed. Returns `Err(j)` when the leading minor of order `j + 1` is not positive definite

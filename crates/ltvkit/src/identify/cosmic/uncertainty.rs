@@ -22,11 +22,11 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::with_states_inputs;
 use crate::data::Dataset;
 use crate::error::{Error, Result};
 use crate::linalg::block_tridiag::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
+use crate::linalg::small::with_states_inputs;
 use crate::linalg::small::Const;
 use crate::model::LtvModel;
 use crate::residuals::one_step_residual;
