@@ -344,7 +344,8 @@ fn forced_runs_away_from_rest_are_a_warning() {
     );
 }
 
-/// The grid's shared observer estimates give what fitting each point on its own gives, bitwise,
+/// The grid's shared observer estimates and Markov recoveries (to the largest size's lags) give
+/// what fitting each point on its own gives, bitwise,
 /// including a point that fails its data checks.
 #[test]
 fn grid_fits_equal_independent_fits() {

@@ -345,20 +345,21 @@ impl Tvokid {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
         let observer = ObserverMarkov::estimate(&ensemble, self.params.observer_order)?;
-        self.realize_from(&ensemble, &observer, junction)
+        let markov = observer.system_markov(self.hankel(ensemble.outputs).max_lag())?;
+        self.realize_from(&ensemble, &markov, junction)
     }
 
-    /// The realization from observer Markov parameters already estimated (of this observer
-    /// order, on `ensemble`, which [`Tvokid::check_data`] accepted).
+    /// The realization from system Markov parameters already recovered (with this observer
+    /// order, on `ensemble`, which [`Tvokid::check_data`] accepted, to at least this Hankel
+    /// size's lags: a lag's parameters do not depend on how many more are recovered).
     fn realize_from(
         &self,
         ensemble: &Ensemble<'_>,
-        observer: &ObserverMarkov,
+        markov: &MarkovParameters,
         junction: Junction,
     ) -> Result<Realization> {
         let shape = self.hankel(ensemble.outputs);
-        let markov = observer.system_markov(shape.max_lag())?;
-        let mut realization = realize(&markov, &ensemble.free, shape, junction)?;
+        let mut realization = realize(markov, &ensemble.free, shape, junction)?;
         realization.summary.warnings = ensemble.warnings();
         Ok(realization)
     }
@@ -444,7 +445,8 @@ impl Method for Tvokid {
     }
 
     /// Points that differ only in their Hankel sizes share one observer estimate (the
-    /// regression depends on the observer order alone); the groups run in parallel.
+    /// regression depends on the observer order alone) and one recovery of the system Markov
+    /// parameters, to the largest size's lags; the groups run in parallel.
     fn fit_grid(grid: &[TvokidParams], data: &Dataset) -> Vec<Result<Fit<RealizationSummary>>> {
         let sizeless = |p: &TvokidParams| TvokidParams {
             future_steps: 0,
@@ -465,20 +467,36 @@ impl Method for Tvokid {
         let fitted: Vec<Vec<(usize, Result<Fit<RealizationSummary>>)>> = groups
             .par_iter()
             .map(|group| {
-                let mut observer: Option<Result<ObserverMarkov>> = None;
-                group
+                let methods: Vec<Result<Tvokid>> = group
                     .iter()
                     .map(|&i| {
+                        let method = grid[i].check()?;
+                        method.check_data(ensemble.as_ref().map_err(Clone::clone)?)?;
+                        Ok(method)
+                    })
+                    .collect();
+                // Only the points that pass their checks reach the recovery.
+                let max_lag = methods
+                    .iter()
+                    .flatten()
+                    .map(|m| m.hankel(data.n_states()).max_lag())
+                    .max()
+                    .unwrap_or(0);
+                let mut markov: Option<Result<MarkovParameters>> = None;
+                group
+                    .iter()
+                    .zip(&methods)
+                    .map(|(&i, method)| {
                         let fit = (|| {
-                            let method = grid[i].check()?;
+                            let method = method.as_ref().map_err(Clone::clone)?;
                             let ensemble = ensemble.as_ref().map_err(Clone::clone)?;
-                            method.check_data(ensemble)?;
-                            let observer = observer.get_or_insert_with(|| {
+                            let markov = markov.get_or_insert_with(|| {
                                 ObserverMarkov::estimate(ensemble, method.observer_order())
+                                    .and_then(|observer| observer.system_markov(max_lag))
                             });
-                            let observer = observer.as_ref().map_err(Clone::clone)?;
+                            let markov = markov.as_ref().map_err(Clone::clone)?;
                             method
-                                .realize_from(ensemble, observer, Junction::Transform)?
+                                .realize_from(ensemble, markov, Junction::Transform)?
                                 .into_fit(data.horizon(), data.dt())
                         })();
                         (i, fit)
