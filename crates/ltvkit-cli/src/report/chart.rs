@@ -3,7 +3,6 @@
 //! Non-finite points, and non-positive points on a logarithmic axis, cannot be drawn: they split
 //! the line (an isolated point becomes a marker) and never cause an error or a panic.
 
-use std::path::Path;
 use std::sync::OnceLock;
 
 use plotters::coord::combinators::{BindKeyPoints, IntoLogRange};
@@ -510,12 +509,38 @@ pub fn svg(chart: &Chart) -> Result<String, String> {
     Ok(out)
 }
 
-/// Renders the chart as a PNG file at `path` (the encoder picks the format from the extension,
-/// which must be `.png`).
-pub fn png(chart: &Chart, path: &Path) -> Result<(), String> {
+/// Renders the chart as PNG bytes: drawn into an RGB buffer ([`bitmap`]), encoded losslessly
+/// with fast compression and adaptive filters (a figure is written once and viewed, not
+/// archived).
+pub fn png(chart: &Chart) -> Result<Vec<u8>, String> {
+    let (pixels, width, height) = bitmap(chart)?;
+    encode_png(&pixels, width, height).map_err(|e| e.to_string())
+}
+
+/// The chart drawn into 8-bit RGB pixels, row after row, with its width and height.
+fn bitmap(chart: &Chart) -> Result<(Vec<u8>, u32, u32), String> {
     register_font()?;
-    let root = BitMapBackend::new(path, size(chart)).into_drawing_area();
-    draw_chart(root, chart, true)
+    let (width, height) = size(chart);
+    let mut pixels = vec![0u8; width as usize * height as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, (width, height)).into_drawing_area();
+        draw_chart(root, chart, true)?;
+    }
+    Ok((pixels, width, height))
+}
+
+/// `pixels` (8-bit RGB, row after row) as a PNG.
+fn encode_png(pixels: &[u8], width: u32, height: u32) -> Result<Vec<u8>, png::EncodingError> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(pixels)?;
+    writer.finish()?;
+    Ok(out)
 }
 
 /// The plotted numbers in long form: `panel,series,x,y` (panel = its y label).
@@ -617,6 +642,38 @@ mod tests {
         assert!(a < 2.0 && b > 2.0);
         let (a, b) = axis_range([0.0, 1e-3, 1e2, f64::INFINITY].into_iter(), true);
         assert!(a < 1e-3 && a > 1e-4 && b > 1e2 && b < 1e3);
+    }
+
+    /// The PNG decodes (by the `png` decoder) to exactly the pixels drawn: the encoding is
+    /// lossless, and the drawing is not blank.
+    #[test]
+    fn png_holds_the_drawn_pixels() {
+        let mut panel = Panel::new("t [s]", "y [-]");
+        panel.series.push(Series::new(
+            "wave",
+            (0..200)
+                .map(|i| (i as f64, (i as f64 / 9.0).sin()))
+                .collect(),
+            2,
+        ));
+        let chart = Chart {
+            title: "a wave".into(),
+            panels: vec![panel],
+        };
+        let (pixels, width, height) = bitmap(&chart).unwrap();
+        let bytes = png(&chart).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
+            .read_info()
+            .unwrap();
+        let mut decoded = vec![0u8; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut decoded).unwrap();
+        assert_eq!((frame.width, frame.height), (width, height));
+        assert_eq!(frame.color_type, png::ColorType::Rgb);
+        assert!(
+            decoded == pixels,
+            "decoded pixels differ from the drawn ones"
+        );
+        assert!(pixels.iter().any(|&v| v != 255), "a blank figure");
     }
 
     #[test]

@@ -81,14 +81,13 @@ fn io_error(path: &Path, source: std::io::Error) -> ReportError {
     }
 }
 
-/// A temporary sibling of `path` whose name still ends in `.{ext}` (the PNG encoder picks the
-/// format from the extension).
-fn temporary_path(path: &Path, ext: &str) -> PathBuf {
+/// A temporary sibling of `path`.
+fn temporary_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp{}.{ext}", std::process::id()))
+    path.with_file_name(format!(".{name}.tmp{}", std::process::id()))
 }
 
 /// Writes `bytes` to `path` atomically, creating the parent directory.
@@ -96,23 +95,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     if let Some(parent) = path.parent() {
         fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
     }
-    let tmp = Temporary::new(temporary_path(path, "tmp"));
+    let tmp = Temporary::new(temporary_path(path));
     fs::write(tmp.path(), bytes).map_err(|e| io_error(path, e))?;
-    fs::rename(tmp.path(), path).map_err(|e| io_error(path, e))?;
-    tmp.keep();
-    Ok(())
-}
-
-/// Renders a chart's PNG to a temporary file and renames it into place.
-fn write_png(chart: &chart::Chart, path: &Path) -> Result<(), ReportError> {
-    if let Some(parent) = path.parent() {
-        fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
-    }
-    let tmp = Temporary::new(temporary_path(path, "png"));
-    chart::png(chart, tmp.path()).map_err(|message| ReportError::Render {
-        path: path.to_path_buf(),
-        message,
-    })?;
     fs::rename(tmp.path(), path).map_err(|e| io_error(path, e))?;
     tmp.keep();
     Ok(())
@@ -135,7 +119,12 @@ fn render_figure(fig: &figures::Figure, out_dir: &Path) -> Result<RenderedFigure
         message,
     })?;
     write_atomic(&svg_path, svg.as_bytes())?;
-    write_png(&fig.chart, &out_dir.join(&png_rel))?;
+    let png_path = out_dir.join(&png_rel);
+    let png = chart::png(&fig.chart).map_err(|message| ReportError::Render {
+        path: png_path.clone(),
+        message,
+    })?;
+    write_atomic(&png_path, &png)?;
     write_atomic(
         &out_dir.join(&data_rel),
         chart::data_csv(&fig.chart).as_bytes(),
@@ -165,10 +154,12 @@ pub fn write_study(study: &Reproduction, out_dir: &Path) -> Result<ReportFiles, 
         });
     };
     fs::create_dir_all(out_dir).map_err(|e| io_error(out_dir, e))?;
-    let rendered: Vec<RenderedFigure> = reproduction::figures(study)
-        .par_iter()
-        .map(|f| render_figure(f, out_dir))
-        .collect::<Result<_, _>>()?;
+    // The reproduction's figures and the study's in one parallel batch.
+    let mut rendered = reproduction::figures(study);
+    let reproduction_figures = rendered.len();
+    rendered.extend(figures::figures(first));
+    let mut rendered = render_figures(&rendered, out_dir)?;
+    let main_figures = rendered.split_off(reproduction_figures);
     let mut extra_files: Vec<PathBuf> = rendered.iter().flat_map(|r| r.files.clone()).collect();
     let json_path = out_dir.join("explain.json");
     let json =
@@ -183,18 +174,32 @@ pub fn write_study(study: &Reproduction, out_dir: &Path) -> Result<ReportFiles, 
     }
     let figures: Vec<FigureRef> = rendered.into_iter().map(|r| r.figure).collect();
     let blocks = reproduction::blocks(study, &figures);
-    write_report_with(first, blocks, extra_files, out_dir)
+    write_report_with(first, main_figures, blocks, extra_files, out_dir)
 }
 
 /// Writes the whole report directory for `results` into `out_dir` (created if needed).
 pub fn write_report(results: &StudyResults, out_dir: &Path) -> Result<ReportFiles, ReportError> {
-    write_report_with(results, Vec::new(), Vec::new(), out_dir)
+    fs::create_dir_all(out_dir).map_err(|e| io_error(out_dir, e))?;
+    let rendered = render_figures(&figures::figures(results), out_dir)?;
+    write_report_with(results, rendered, Vec::new(), Vec::new(), out_dir)
 }
 
-/// [`write_report`] with `extra` blocks after Table 2 and `extra_files` (already written)
-/// listed in run.json.
+/// Figures are independent files: rendered in parallel, kept in report order.
+fn render_figures(
+    figures: &[figures::Figure],
+    out_dir: &Path,
+) -> Result<Vec<RenderedFigure>, ReportError> {
+    figures
+        .par_iter()
+        .map(|f| render_figure(f, out_dir))
+        .collect()
+}
+
+/// [`write_report`] with the study's figures already `rendered`, `extra` blocks after Table 2
+/// and `extra_files` (already written) listed in run.json.
 fn write_report_with(
     results: &StudyResults,
+    rendered: Vec<RenderedFigure>,
     extra: Vec<Block>,
     extra_files: Vec<PathBuf>,
     out_dir: &Path,
@@ -216,12 +221,6 @@ fn write_report_with(
         files.push(PathBuf::from(name));
     }
 
-    // Figures are independent files: render them in parallel, keep them in report order.
-    let figure_list = figures::figures(results);
-    let rendered: Vec<RenderedFigure> = figure_list
-        .par_iter()
-        .map(|f| render_figure(f, out_dir))
-        .collect::<Result<_, _>>()?;
     for r in &rendered {
         files.extend(r.files.iter().cloned());
     }
