@@ -380,23 +380,35 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
     } = shape;
     let (m, r) = (markov.outputs(), markov.inputs());
     let steps: Vec<usize> = (q..=markov.horizon() - p).collect();
-    let factors: Vec<(DMatrix<f64>, DMatrix<f64>, Vec<f64>)> = steps
-        .par_iter()
+    // Two steps at a time, their decompositions side by side.
+    let factors: Vec<Vec<(DMatrix<f64>, DMatrix<f64>, Vec<f64>)>> = steps
+        .par_chunks(2)
         .map_init(
-            || DMatrix::zeros((p + 1) * m, q * r),
-            |hankel, &k| {
-                fill_hankel(hankel, markov, k, p, q);
-                let svd = TruncatedSvd::new(hankel, n, k)?;
-                let (o, r_k) = svd.balanced_factors();
-                let r0 = r_k.columns(0, r).into_owned();
-                Ok((o, r0, svd.singular_values))
+            || [(); 2].map(|()| DMatrix::zeros((p + 1) * m, q * r)),
+            |hankels, pair| {
+                for (hankel, &k) in hankels.iter_mut().zip(pair) {
+                    fill_hankel(hankel, markov, k, p, q);
+                }
+                let svds = match *pair {
+                    [a, b] => Vec::from(TruncatedSvd::pair([&hankels[0], &hankels[1]], n, [a, b])),
+                    _ => vec![TruncatedSvd::new(&hankels[0], n, pair[0])],
+                };
+                svds.into_iter()
+                    .map(|svd| {
+                        let svd = svd?;
+                        let (o, r_k) = svd.balanced_factors();
+                        let r0 = r_k.columns(0, r).into_owned();
+                        Ok((o, r0, svd.singular_values))
+                    })
+                    .collect()
             },
         )
         .collect::<Result<_>>()?;
+    let factors = factors.into_iter().flatten();
     let mut out = ForcedFactors {
-        observability: Vec::with_capacity(factors.len()),
-        first_input_column: Vec::with_capacity(factors.len()),
-        singular_values: Vec::with_capacity(factors.len()),
+        observability: Vec::with_capacity(steps.len()),
+        first_input_column: Vec::with_capacity(steps.len()),
+        singular_values: Vec::with_capacity(steps.len()),
     };
     for (o, r0, s) in factors {
         out.observability.push(o);

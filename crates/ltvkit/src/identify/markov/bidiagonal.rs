@@ -96,6 +96,11 @@ impl Bidiagonalization {
         }
     }
 
+    /// The rows of `A`.
+    pub fn rows(&self) -> usize {
+        self.left.nrows()
+    }
+
     /// `x ← Q x` (`x` has `rows` entries).
     pub fn apply_q(&self, x: &mut [f64]) {
         let rows = self.left.nrows();

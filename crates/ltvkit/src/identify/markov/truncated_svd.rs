@@ -34,12 +34,82 @@ impl TruncatedSvd {
     /// Decomposes `m` keeping `n <= min(rows, cols)` pairs; `step` names the time step in an
     /// error (a non-finite entry, or sweeps that do not converge).
     pub fn new(m: &DMatrix<f64>, n: usize, step: usize) -> Result<Self> {
+        Decomposition::start(m, n, step)?.complete(step)
+    }
+
+    /// [`TruncatedSvd::new`] of two matrices (of the steps `steps`), bitwise each one's alone:
+    /// their QR sweeps run side by side, a step of each in turn, so that the two chains of
+    /// dependent square roots and divisions overlap.
+    pub fn pair(m: [&DMatrix<f64>; 2], n: usize, steps: [usize; 2]) -> [Result<Self>; 2] {
+        let [a, b] = [0, 1].map(|i| Decomposition::start(m[i], n, steps[i]));
+        match (a, b) {
+            (Ok(Started::Sweeping(mut a)), Ok(Started::Sweeping(mut b))) => {
+                let [done_a, done_b] =
+                    Sweeps::diagonalize_pair([&mut a.sweeps, &mut b.sweeps], steps);
+                [done_a.map(|()| a.finish()), done_b.map(|()| b.finish())]
+            }
+            (a, b) => [(a, steps[0]), (b, steps[1])]
+                .map(|(started, step)| started.and_then(|s| s.complete(step))),
+        }
+    }
+
+    /// `(U_n Σ_n^½, Σ_n^½ V_nᵀ)`: balanced rank-n factors.
+    pub fn balanced_factors(&self) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut left = self.u.clone();
+        let mut right = self.v.transpose();
+        for i in 0..left.ncols() {
+            let s = self.singular_values[i].sqrt();
+            left.column_mut(i).scale_mut(s);
+            right.row_mut(i).scale_mut(s);
+        }
+        (left, right)
+    }
+}
+
+/// A decomposition begun: done already (a zero matrix), or bidiagonalized with its sweeps due.
+enum Started {
+    Done(TruncatedSvd),
+    Sweeping(Decomposition),
+}
+
+impl Started {
+    /// The sweeps (if due) and the kept pairs.
+    fn complete(self, step: usize) -> Result<TruncatedSvd> {
+        match self {
+            Started::Done(svd) => Ok(svd),
+            Started::Sweeping(mut d) => {
+                d.sweeps.diagonalize(step)?;
+                Ok(d.finish())
+            }
+        }
+    }
+}
+
+/// What [`TruncatedSvd::new`] holds between the bidiagonalization and the kept pairs.
+struct Decomposition {
+    bidiagonal: Bidiagonalization,
+    sweeps: Sweeps,
+    /// The input was wide (decomposed as its transpose).
+    wide: bool,
+    /// The power of two the matrix was scaled by.
+    exponent: i32,
+    n: usize,
+}
+
+/// `x · 2^e`, exact (in two factors, so that neither overflows).
+fn scale_by(x: f64, e: i32) -> f64 {
+    x * 2f64.powi(e / 2) * 2f64.powi(e - e / 2)
+}
+
+impl Decomposition {
+    /// Checks, scales and bidiagonalizes `m` (see [`TruncatedSvd::new`]).
+    fn start(m: &DMatrix<f64>, n: usize, step: usize) -> Result<Started> {
         let (rows, cols) = m.shape();
         debug_assert!(n <= rows.min(cols));
         // Tall from here on: a wide matrix's pairs are its transpose's, swapped.
         let wide = rows < cols;
         let mut a = if wide { m.transpose() } else { m.clone() };
-        let (tall_rows, k) = a.shape();
+        let k = a.ncols();
         // NaN-propagating, unlike `amax` (whose `max` skips NaN).
         let largest = a.iter().fold(0.0f64, |m, x| {
             if x.is_nan() || x.abs() > m {
@@ -54,11 +124,11 @@ impl TruncatedSvd {
             )));
         }
         if largest == 0.0 {
-            return Ok(TruncatedSvd {
+            return Ok(Started::Done(TruncatedSvd {
                 u: DMatrix::zeros(rows, n),
                 singular_values: vec![0.0; k],
                 v: DMatrix::zeros(cols, n),
-            });
+            }));
         }
         // Entries far from 1 are brought near it by a power of two (exact), so that the
         // sweeps' squares neither overflow nor underflow.
@@ -67,16 +137,33 @@ impl TruncatedSvd {
         } else {
             -(largest.log2().round() as i32)
         };
-        let scale_by = |x: f64, e: i32| x * 2f64.powi(e / 2) * 2f64.powi(e - e / 2);
         if exponent != 0 {
             a.apply(|x| *x = scale_by(*x, exponent));
         }
         let mut bidiagonal = Bidiagonalization::new(a);
-        let mut sweeps = Sweeps::new(
+        let sweeps = Sweeps::new(
             std::mem::take(&mut bidiagonal.diagonal),
             std::mem::take(&mut bidiagonal.super_diagonal),
         );
-        sweeps.diagonalize(step)?;
+        Ok(Started::Sweeping(Decomposition {
+            bidiagonal,
+            sweeps,
+            wide,
+            exponent,
+            n,
+        }))
+    }
+
+    /// The kept pairs and all values, from the diagonalized sweeps.
+    fn finish(self) -> TruncatedSvd {
+        let Decomposition {
+            bidiagonal,
+            sweeps,
+            wide,
+            exponent,
+            n,
+        } = self;
+        let (tall_rows, k) = (bidiagonal.rows(), sweeps.d.len());
         let mut order: Vec<usize> = (0..k).collect();
         order.sort_by(|&x, &y| sweeps.d[y].abs().total_cmp(&sweeps.d[x].abs()));
         let mut left = DMatrix::zeros(tall_rows, n);
@@ -94,23 +181,11 @@ impl TruncatedSvd {
             .map(|&j| scale_by(sweeps.d[j].abs(), -exponent))
             .collect();
         let (u, v) = if wide { (right, left) } else { (left, right) };
-        Ok(TruncatedSvd {
+        TruncatedSvd {
             u,
             singular_values,
             v,
-        })
-    }
-
-    /// `(U_n Σ_n^½, Σ_n^½ V_nᵀ)`: balanced rank-n factors.
-    pub fn balanced_factors(&self) -> (DMatrix<f64>, DMatrix<f64>) {
-        let mut left = self.u.clone();
-        let mut right = self.v.transpose();
-        for i in 0..left.ncols() {
-            let s = self.singular_values[i].sqrt();
-            left.column_mut(i).scale_mut(s);
-            right.row_mut(i).scale_mut(s);
         }
-        (left, right)
     }
 }
 
@@ -155,28 +230,92 @@ struct Sweeps {
     e: Vec<f64>,
     left: Vec<Rotation>,
     right: Vec<Rotation>,
+    /// `ε·‖B‖` of the bidiagonal as given: entries below it are zero.
+    negligible: f64,
+    /// Sweeps left before the iteration is declared stuck.
+    budget: usize,
+}
+
+/// A QR sweep under way over the block `p..=r`: `(y, z)` is what the next right rotation
+/// zeroes.
+struct Chase {
+    p: usize,
+    r: usize,
+    y: f64,
+    z: f64,
 }
 
 impl Sweeps {
     fn new(d: Vec<f64>, e: Vec<f64>) -> Self {
+        let k = d.len();
+        let norm = (0..k)
+            .map(|i| d[i].abs() + e.get(i).map_or(0.0, |e| e.abs()))
+            .fold(0.0, f64::max);
         // About two sweeps per value, each a rotation per remaining value on either side.
-        let expected = d.len() * d.len();
+        let expected = k * k;
         Sweeps {
             d,
             e,
             left: Vec::with_capacity(expected),
             right: Vec::with_capacity(expected),
+            negligible: f64::EPSILON * norm,
+            budget: MAX_SWEEPS_PER_VALUE * k,
         }
     }
 
     /// Sweeps the lowest unreduced block until every superdiagonal entry is negligible.
     fn diagonalize(&mut self, step: usize) -> Result<()> {
+        let next = self.next_sweep(step);
+        self.diagonalize_from(next, step)
+    }
+
+    /// [`Sweeps::diagonalize`] from `next`, the sweep found due (or not) last.
+    fn diagonalize_from(&mut self, mut next: Result<Option<Chase>>, step: usize) -> Result<()> {
+        while let Some(mut chase) = next? {
+            for i in chase.p..chase.r {
+                self.sweep_step(&mut chase, i);
+            }
+            next = self.next_sweep(step);
+        }
+        Ok(())
+    }
+
+    /// [`Sweeps::diagonalize`] of two bidiagonals (of the steps `steps`): while both have a
+    /// sweep due, the two sweeps advance a step each in turn. Each one's operations are those
+    /// it does alone.
+    fn diagonalize_pair(sweeps: [&mut Sweeps; 2], steps: [usize; 2]) -> [Result<()>; 2] {
+        let [a, b] = sweeps;
+        let (mut next_a, mut next_b) = (a.next_sweep(steps[0]), b.next_sweep(steps[1]));
+        loop {
+            match (next_a, next_b) {
+                (Ok(Some(mut chase_a)), Ok(Some(mut chase_b))) => {
+                    let (pa, pb) = (chase_a.p, chase_b.p);
+                    let (len_a, len_b) = (chase_a.r - pa, chase_b.r - pb);
+                    for t in 0..len_a.max(len_b) {
+                        if t < len_a {
+                            a.sweep_step(&mut chase_a, pa + t);
+                        }
+                        if t < len_b {
+                            b.sweep_step(&mut chase_b, pb + t);
+                        }
+                    }
+                    (next_a, next_b) = (a.next_sweep(steps[0]), b.next_sweep(steps[1]));
+                }
+                (next_a, next_b) => {
+                    return [
+                        a.diagonalize_from(next_a, steps[0]),
+                        b.diagonalize_from(next_b, steps[1]),
+                    ]
+                }
+            }
+        }
+    }
+
+    /// Zeroes the negligible entries and chases out zeros on the diagonal until a QR sweep of
+    /// the lowest unreduced block is due (counted against the budget), or none is left.
+    fn next_sweep(&mut self, step: usize) -> Result<Option<Chase>> {
         let k = self.d.len();
-        let norm = (0..k)
-            .map(|i| self.d[i].abs() + self.e.get(i).map_or(0.0, |e| e.abs()))
-            .fold(0.0, f64::max);
-        let negligible = f64::EPSILON * norm;
-        let mut left = MAX_SWEEPS_PER_VALUE * k;
+        let negligible = self.negligible;
         loop {
             for i in 0..self.e.len() {
                 let e = self.e[i].abs();
@@ -186,7 +325,7 @@ impl Sweeps {
             }
             // The unreduced block p..=r: e[r-1] ≠ 0 and e[p..r] all nonzero.
             let Some(r) = (1..k).rev().find(|&r| self.e[r - 1] != 0.0) else {
-                return Ok(());
+                return Ok(None);
             };
             let p = (1..r).rev().find(|&i| self.e[i - 1] == 0.0).unwrap_or(0);
             if let Some(i) = (p..r).find(|&i| self.d[i].abs() <= negligible) {
@@ -196,21 +335,21 @@ impl Sweeps {
                 self.d[r] = 0.0;
                 self.chase_column(p, r);
             } else {
-                if left == 0 {
+                if self.budget == 0 {
                     return Err(Error::Numerical(format!(
                         "singular value decomposition did not converge at step {step}"
                     )));
                 }
-                left -= 1;
-                self.sweep(p, r);
+                self.budget -= 1;
+                return Ok(Some(self.sweep_start(p, r)));
             }
         }
     }
 
-    /// One implicit-shift QR sweep over the unreduced block `p..=r`, the shift the eigenvalue of
-    /// `BᵀB`'s trailing 2 x 2 closer to its last entry (Wilkinson's).
-    fn sweep(&mut self, p: usize, r: usize) {
-        let (d, e) = (&mut self.d, &mut self.e);
+    /// The start of one implicit-shift QR sweep over the unreduced block `p..=r`, the shift the
+    /// eigenvalue of `BᵀB`'s trailing 2 x 2 closer to its last entry (Wilkinson's).
+    fn sweep_start(&self, p: usize, r: usize) -> Chase {
+        let (d, e) = (&self.d, &self.e);
         let above = if r >= p + 2 { e[r - 2] } else { 0.0 };
         let t11 = d[r - 1] * d[r - 1] + above * above;
         let t12 = d[r - 1] * e[r - 1];
@@ -222,34 +361,44 @@ impl Sweeps {
         } else {
             t22 - t12 * t12 / (half + if half >= 0.0 { root } else { -root })
         };
-        let (mut y, mut z) = (d[p] * d[p] - shift, d[p] * e[p]);
-        for i in p..r {
-            // From the right, on columns i, i+1: zeroes the bulge at (i-1, i+1) (or starts the
-            // chase at i = p).
-            let (rot, length) = Rotation::zeroing(i, i + 1, y, z);
-            if i > p {
-                e[i - 1] = length;
-            }
-            let (c, s) = (rot.c, rot.s);
-            let (di, ei) = (d[i], e[i]);
-            d[i] = c * di + s * ei;
-            e[i] = -s * di + c * ei;
-            let bulge = s * d[i + 1];
-            d[i + 1] *= c;
-            self.right.push(rot);
-            // From the left, on rows i, i+1: zeroes the bulge at (i+1, i).
-            let (rot, length) = Rotation::zeroing(i, i + 1, d[i], bulge);
-            d[i] = length;
-            let (c, s) = (rot.c, rot.s);
-            let (ei, di1) = (e[i], d[i + 1]);
-            e[i] = c * ei + s * di1;
-            d[i + 1] = -s * ei + c * di1;
-            self.left.push(rot);
-            if i + 1 < r {
-                y = e[i];
-                z = s * e[i + 1];
-                e[i + 1] *= c;
-            }
+        Chase {
+            p,
+            r,
+            y: d[p] * d[p] - shift,
+            z: d[p] * e[p],
+        }
+    }
+
+    /// Step `i` (from `p` to `r - 1`) of the sweep `chase`: the rotations on columns, then
+    /// rows, `i` and `i + 1`, which move the bulge down by one.
+    #[inline(always)]
+    fn sweep_step(&mut self, chase: &mut Chase, i: usize) {
+        let (d, e) = (&mut self.d, &mut self.e);
+        // From the right, on columns i, i+1: zeroes the bulge at (i-1, i+1) (or starts the
+        // chase at i = p).
+        let (rot, length) = Rotation::zeroing(i, i + 1, chase.y, chase.z);
+        if i > chase.p {
+            e[i - 1] = length;
+        }
+        let (c, s) = (rot.c, rot.s);
+        let (di, ei) = (d[i], e[i]);
+        d[i] = c * di + s * ei;
+        e[i] = -s * di + c * ei;
+        let bulge = s * d[i + 1];
+        d[i + 1] *= c;
+        self.right.push(rot);
+        // From the left, on rows i, i+1: zeroes the bulge at (i+1, i).
+        let (rot, length) = Rotation::zeroing(i, i + 1, d[i], bulge);
+        d[i] = length;
+        let (c, s) = (rot.c, rot.s);
+        let (ei, di1) = (e[i], d[i + 1]);
+        e[i] = c * ei + s * di1;
+        d[i + 1] = -s * ei + c * di1;
+        self.left.push(rot);
+        if i + 1 < chase.r {
+            chase.y = e[i];
+            chase.z = s * e[i + 1];
+            e[i + 1] *= c;
         }
     }
 
@@ -457,6 +606,47 @@ mod tests {
             ]))
             * full.v.columns(0, 5).transpose();
         assert!((left * right - best).amax() < 1e-14);
+    }
+
+    /// Side by side, each decomposition is bitwise its own alone, whatever the other does: a
+    /// different shape, a zero matrix, a non-finite entry, or sweeps that end earlier or later.
+    #[test]
+    fn pairs_are_bitwise_each_decomposition_alone() {
+        let bits = |t: &TruncatedSvd| {
+            let all = t.u.iter().chain(&t.singular_values).chain(t.v.iter());
+            all.map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        let same = |pair: &Result<TruncatedSvd>, alone: &Result<TruncatedSvd>| match (pair, alone) {
+            (Ok(a), Ok(b)) => bits(a) == bits(b),
+            (Err(a), Err(b)) => a.to_string() == b.to_string(),
+            _ => false,
+        };
+        let mut bad = pseudo_random(6, 4, 9);
+        bad[(1, 2)] = f64::NAN;
+        let graded = with_singular_values(12, 7, &[1.0, 0.5, 1e-3, 1e-3, 1e-8, 1e-9, 0.0], 2);
+        let matrices = [
+            pseudo_random(42, 20, 1),
+            pseudo_random(42, 20, 2),
+            pseudo_random(22, 10, 3),
+            pseudo_random(10, 22, 4),
+            DMatrix::zeros(5, 4),
+            bad,
+            graded,
+            pseudo_random(1, 1, 5),
+        ];
+        for (i, a) in matrices.iter().enumerate() {
+            for (j, b) in matrices.iter().enumerate() {
+                let n = 1.max(
+                    a.nrows()
+                        .min(a.ncols())
+                        .min(b.nrows().min(b.ncols()))
+                        .min(3),
+                );
+                let [pa, pb] = TruncatedSvd::pair([a, b], n, [i, j]);
+                assert!(same(&pa, &TruncatedSvd::new(a, n, i)), "{i} beside {j}");
+                assert!(same(&pb, &TruncatedSvd::new(b, n, j)), "{j} beside {i}");
+            }
+        }
     }
 
     proptest! {
