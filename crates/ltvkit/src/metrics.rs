@@ -304,13 +304,7 @@ mod tests {
 
     #[test]
     fn diverged_rollout_gives_inf_not_nan() {
-        let model = LtvModel::time_invariant(
-            DMatrix::from_element(1, 1, 1e200),
-            DMatrix::from_element(1, 1, 0.0),
-            4,
-            0.1,
-        )
-        .unwrap();
+        let model = scalar_model(1e200, 0.0, 4);
         let x = DMatrix::from_row_slice(1, 5, &[1.0, 1.0, 1.0, 1.0, 1.0]);
         let data = Dataset::new(
             vec![Trajectory::new(x, DMatrix::zeros(1, 4)).unwrap()],
@@ -321,6 +315,12 @@ mod tests {
         let loss = prediction_loss(&model, &data).unwrap();
         assert_eq!(loss.diverged, 1);
         assert!(loss.mean.is_infinite() && loss.std.is_infinite());
+    }
+
+    /// `x(k+1) = a x(k) + b u(k)` over `horizon` steps.
+    fn scalar_model(a: f64, b: f64, horizon: usize) -> LtvModel {
+        let [a, b] = [a, b].map(|v| DMatrix::from_element(1, 1, v));
+        LtvModel::time_invariant(a, b, horizon, 0.1).unwrap()
     }
 
     /// The RMSE of one trajectory from [`LtvModel::predict`], summed over steps, then states.
@@ -382,13 +382,7 @@ mod tests {
 
     #[test]
     fn a_trajectory_the_model_cannot_predict_is_an_error() {
-        let model = LtvModel::time_invariant(
-            DMatrix::from_element(1, 1, 0.5),
-            DMatrix::from_element(1, 1, 1.0),
-            3,
-            0.1,
-        )
-        .unwrap();
+        let model = scalar_model(0.5, 1.0, 3);
         let run = |n: usize| Trajectory::new(DMatrix::zeros(1, n + 1), DMatrix::zeros(1, n));
         let data = Dataset::new(vec![run(3).unwrap(), run(4).unwrap()], 0.1, 0.0).unwrap();
         let err = prediction_loss(&model, &data).unwrap_err().to_string();

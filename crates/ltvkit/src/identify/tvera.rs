@@ -372,6 +372,9 @@ struct ForcedFactors {
     singular_values: Vec<Vec<f64>>,
 }
 
+/// One step's `O_k`, first block column of `R_k` and Hankel singular values.
+type StepFactors = (DMatrix<f64>, DMatrix<f64>, Vec<f64>);
+
 fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<ForcedFactors> {
     let HankelShape {
         future: p,
@@ -381,7 +384,7 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
     let (m, r) = (markov.outputs(), markov.inputs());
     let steps: Vec<usize> = (q..=markov.horizon() - p).collect();
     // Two steps at a time, their decompositions side by side.
-    let factors: Vec<Vec<(DMatrix<f64>, DMatrix<f64>, Vec<f64>)>> = steps
+    let factors: Vec<Vec<StepFactors>> = steps
         .par_chunks(2)
         .map_init(
             || [(); 2].map(|()| DMatrix::zeros((p + 1) * m, q * r)),

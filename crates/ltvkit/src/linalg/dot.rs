@@ -67,6 +67,18 @@ pub(crate) fn update_and_dot<const U: usize, const D: usize>(
     out
 }
 
+/// A xorshift stream of values uniform in [-0.5, 0.5) for the kernels' tests.
+#[cfg(test)]
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,13 +97,7 @@ mod tests {
 
     #[test]
     fn fused_update_is_the_update_and_the_product_apart() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = uniform(0x9e37_79b9_7f4a_7c15);
         for len in 0..23 {
             let v: Vec<f64> = (0..len).map(|_| next()).collect();
             let y: Vec<f64> = (0..len).map(|_| next() * 7.0).collect();
@@ -112,13 +118,7 @@ mod tests {
 
     #[test]
     fn stays_within_the_rounding_bound_on_random_data() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
         for len in [1, 3, 4, 5, 17, 64, 1001] {
             let x: Vec<f64> = (0..len).map(|_| next()).collect();
             let y: Vec<f64> = (0..len).map(|_| next() * 1e3).collect();

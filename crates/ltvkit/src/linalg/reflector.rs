@@ -45,19 +45,13 @@ pub(crate) fn reflect_columns<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linalg::dot::dot;
+    use crate::linalg::dot::{dot, uniform};
 
     /// Against the loop it replaces, one column at a time, bit for bit: every column count
     /// (pairs, an odd one out, none), lengths around the 4-wide chunks, with and without a head.
     #[test]
     fn is_bitwise_the_column_by_column_loop() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = uniform(0x2545_f491_4f6c_dd1d);
         for skip in [0, 1] {
             for len in [1, 3, 4, 5, 8, 13] {
                 for columns in 0..7 {
