@@ -509,7 +509,7 @@ pub fn svg(chart: &Chart) -> Result<String, String> {
     Ok(out)
 }
 
-/// Renders the chart as PNG bytes: drawn into an RGB buffer ([`bitmap`]), encoded losslessly
+/// Renders the chart as PNG bytes: drawn into an RGB buffer (`bitmap`), encoded losslessly
 /// with fast compression and adaptive filters (a figure is written once and viewed, not
 /// archived).
 pub fn png(chart: &Chart) -> Result<Vec<u8>, String> {

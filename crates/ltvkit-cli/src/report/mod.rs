@@ -145,7 +145,7 @@ fn render_figure(fig: &figures::Figure, out_dir: &Path) -> Result<RenderedFigure
 
 /// Writes the report of a study over one or more seeds with its explaining experiments: the
 /// first seed's report directory with the reproduction sections, `explain.json` and, with more
-/// seeds, the summary over them ([`write_seeds`]).
+/// seeds, the summary over them (`write_seeds`).
 pub fn write_study(study: &Reproduction, out_dir: &Path) -> Result<ReportFiles, ReportError> {
     let Some(first) = study.runs.first() else {
         return Err(ReportError::Render {

@@ -7,9 +7,9 @@
 //!
 //! When `H` has full column rank the states are the weighted least-squares `x̂ = (HᵀR⁻¹H)⁻¹
 //! HᵀR⁻¹ y` and one COSMIC fit on them is the answer. Otherwise it alternates a state step
-//! (an RTS smoother per trajectory, [`smoother`]) and a COSMIC step on the estimated states,
+//! (an RTS smoother per trajectory, `smoother`) and a COSMIC step on the estimated states,
 //! from a constant model realized from the input-output frequency response
-//! ([`lti_init`]), until `J` changes by less than the tolerance (relative to `max(J, 1)`) or
+//! (`lti_init`), until `J` changes by less than the tolerance (relative to `max(J, 1)`) or
 //! the iteration cap is reached; `J` is reported at every iteration. These are the sid
 //! toolbox's definitions (`ltv_disc_io`), so results compare one to one.
 
