@@ -19,9 +19,13 @@ fn through_file<T>(bytes: &[u8], ext: &str, read: impl FnOnce(&std::path::Path) 
     let _ = std::fs::remove_file(&path);
 }
 
-/// A dataset `.npz`.
+/// A dataset `.npz`, read, and mapped where its samples can be borrowed in place.
 pub fn npz_dataset(bytes: &[u8]) {
-    through_file(bytes, "npz", io::npz::read_dataset);
+    through_file(bytes, "npz", |path| {
+        let read = io::npz::read_dataset(path);
+        let mapped = io::npz::MappedDataset::open(path).map(|m| m.view().map(|v| v.len()));
+        (read.is_ok(), mapped)
+    });
 }
 
 /// A model `.npz`.

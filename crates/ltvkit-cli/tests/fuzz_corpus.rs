@@ -49,9 +49,13 @@ fn every_seed_crash_and_corpus_input_replays_without_a_panic() {
 #[test]
 fn the_valid_seeds_read() {
     let seeds = fuzz_dir().join("seeds");
-    for name in ["ensemble.npz", "train.npz"] {
+    for name in ["ensemble.npz", "train.npz", "aligned.npz"] {
         ltvkit_cli::io::read_dataset(&seeds.join("npz_dataset").join(name)).unwrap();
     }
+    // Written by ltvkit: its samples are borrowed from the mapped file.
+    let aligned = seeds.join("npz_dataset/aligned.npz");
+    let mapped = ltvkit_cli::io::npz::MappedDataset::open(&aligned).unwrap();
+    mapped.view().unwrap();
     ltvkit_cli::io::read_dataset(&seeds.join("csv_dataset/ensemble.csv")).unwrap();
     for name in ["cosmic.npz", "linearization.npz"] {
         ltvkit_cli::io::read_model(&seeds.join("npz_model").join(name)).unwrap();

@@ -445,3 +445,68 @@ fn the_l_curve_loses_to_validation_tuning_on_the_ltv_plant() {
         );
     }
 }
+
+#[test]
+fn cosmic_fits_a_mapped_archive_as_it_fits_the_same_data_read() {
+    // `simulate` writes aligned payloads, which the fit borrows from the mapped file; the same
+    // arrays written as numpy writes them (unaligned) are read into memory instead.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for (split, extra) in [("train", vec![]), ("ensemble", vec!["--free", "3"])] {
+        let aligned = format!("{split}.npz");
+        simulate(d, "ltv", split, &aligned, &extra);
+        let data = io::read_dataset(&d.join(&aligned)).unwrap();
+        let (l, n, p, q) = (data.len(), data.horizon(), data.n_states(), data.n_inputs());
+        let runs = data.trajectories();
+        let x = runs.iter().flat_map(|t| t.x().iter().copied()).collect();
+        let u = runs.iter().flat_map(|t| t.u().iter().copied()).collect();
+        let free = runs.iter().map(|t| u8::from(t.is_free())).collect();
+        let shape = |s: [usize; 3]| s.iter().map(|&v| v as u64).collect::<Vec<_>>();
+        let unaligned = format!("{split}_numpy.npz");
+        common::write_npz(
+            &d.join(&unaligned),
+            &[
+                ("x", common::Arr::F64(shape([l, n + 1, p]), x)),
+                ("u", common::Arr::F64(shape([l, n, q]), u)),
+                ("dt", common::Arr::F64(vec![], vec![data.dt()])),
+                ("free", common::Arr::U8(vec![l as u64], free)),
+            ],
+        );
+        let mut outputs = Vec::new();
+        for file in [&aligned, &unaligned] {
+            let line = format!("identify --method cosmic --data {file} --out m_{file}");
+            let said = ok(&ltvkit_line(d, &line));
+            let first = said.lines().next().unwrap_or_default().to_string();
+            assert!(
+                first.ends_with(&format!("({})", describe(&data))),
+                "{first}"
+            );
+            outputs.push(io::read_model(&d.join(format!("m_{file}"))).unwrap());
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(outputs[0].a_flat()),
+            bits(outputs[1].a_flat()),
+            "{split}"
+        );
+        assert_eq!(
+            bits(outputs[0].b_flat()),
+            bits(outputs[1].b_flat()),
+            "{split}"
+        );
+    }
+}
+
+/// The description the command prints of a dataset.
+fn describe(data: &ltvkit::Dataset) -> String {
+    let free = data.trajectories().iter().filter(|t| t.is_free()).count();
+    format!(
+        "{} trajectories ({} forced, {free} free), N = {} steps, p = {}, q = {}, dt = {}",
+        data.len(),
+        data.len() - free,
+        data.horizon(),
+        data.n_states(),
+        data.n_inputs(),
+        data.dt()
+    )
+}

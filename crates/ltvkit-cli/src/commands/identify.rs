@@ -8,10 +8,12 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+use ltvkit::data::DatasetView;
 use ltvkit::identify::cosmic::{LCurve, L_CURVE_GRID};
 use ltvkit::identify::{
-    AnyMethod, Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty, CovarianceMode, DataShape,
-    FitSummary, Lambda, Noise, Params, Registry, TuneSummary, TunedPoint,
+    params_from_json, AnyMethod, Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty,
+    CovarianceMode, DataShape, FitSummary, Lambda, Noise, Params, Registry, TuneSummary,
+    TunedPoint,
 };
 use ltvkit::Dataset;
 use ltvkit_cli::error::{CliResult, Context};
@@ -21,7 +23,7 @@ use ltvkit_cli::{bail, io, limits};
 mod streamed;
 
 use super::settings;
-use super::{describe_dataset, describe_model, json_number, print_json};
+use super::{describe_dataset, describe_model, describe_runs, json_number, print_json};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -201,6 +203,33 @@ fn checked_settings(args: &Args, method: &dyn AnyMethod, context: &str) -> CliRe
     Ok(Settings { params, grid, auto })
 }
 
+/// The training data: read into memory, or, for a plain COSMIC fit of an archive whose samples
+/// lie aligned in the file, borrowed from the mapped file where they lie.
+enum Training<'a> {
+    Read(Dataset),
+    Mapped { view: DatasetView<'a>, free: usize },
+}
+
+impl Training<'_> {
+    fn shape(&self) -> DataShape {
+        match self {
+            Training::Read(data) => DataShape::of(data),
+            Training::Mapped { view, .. } => DataShape::of_view(view),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.shape().trajectories
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Training::Read(data) => describe_dataset(data),
+            Training::Mapped { view, free } => describe_runs(view, *free),
+        }
+    }
+}
+
 pub fn run(args: Args) -> CliResult<()> {
     io::check_model_path(&args.out)?;
     let sources = io::dataset_sources(&args.data)?;
@@ -217,14 +246,30 @@ pub fn run(args: Args) -> CliResult<()> {
     }
     let registry = Registry::builtin();
     let method = registry.get(&args.method).context(&context)?;
-    let Settings { params, grid, auto } = checked_settings(&args, method, &context)?;
+    let settings = checked_settings(&args, method, &context)?;
     let file = data_path.display().to_string();
-    let data = select(io::read_dataset(data_path)?, args.trajectories, &file)?;
+    let plain_cosmic = args.method == "cosmic"
+        && args.tune.is_none()
+        && !settings.auto
+        && !args.uncertainty
+        && args.trajectories.is_none();
+    let mapped = plain_cosmic.then(|| io::map_dataset(data_path)).flatten();
+    let data = match &mapped {
+        Some(mapped) => Training::Mapped {
+            view: mapped.view().context(&file)?,
+            free: mapped.free_runs(),
+        },
+        None => Training::Read(select(
+            io::read_dataset(data_path)?,
+            args.trajectories,
+            &file,
+        )?),
+    };
     let fit_context = format!("{context} on {file}");
-    let shape = DataShape::of(&data);
-    let tuned_grid = args.tune.as_ref().map(|_| &grid);
+    let shape = data.shape();
+    let tuned_grid = args.tune.as_ref().map(|_| &settings.grid);
     let need = method
-        .working_bytes(&params, tuned_grid, shape)
+        .working_bytes(&settings.params, tuned_grid, shape)
         .context(&fit_context)?;
     limits::check(
         &format!(
@@ -237,67 +282,18 @@ pub fn run(args: Args) -> CliResult<()> {
         need,
     )?;
     let started = Instant::now();
-    let mode = args.covariance_mode.unwrap_or_default();
-    let (mut l_curve, mut uncertainty) = (None, None);
-    let (fit, tuning) = match &args.tune {
-        None if auto => {
-            let grid: CosmicGrid = match args.grid {
-                Some(_) => serde_json::from_value(grid.clone())
-                    .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
-                    .context(&fit_context)?,
-                None => CosmicGrid {
-                    lambda: L_CURVE_GRID,
-                },
-            };
-            let (fit, curve) = Cosmic::fit_l_curve(&data, &grid.lambda).context(&fit_context)?;
-            let chosen = CosmicParams {
-                lambda: Lambda::Scalar(curve.corner_lambda()),
-            };
-            l_curve = Some(curve);
-            (FitSummary::of::<Cosmic>(&chosen, fit), None)
+    let (fit, extras) = match &data {
+        Training::Mapped { view, .. } => {
+            let fit = fit_view(&settings.params, view).context(&fit_context)?;
+            (fit, Extras::default())
         }
-        None if args.uncertainty => {
-            let (fit, u) = fit_with_uncertainty(&params, &data, mode).context(&fit_context)?;
-            uncertainty = Some(u);
-            (fit, None)
-        }
-        None => (method.fit(&params, &data).context(&fit_context)?, None),
-        Some(valpath) => {
-            let validation = io::read_dataset(valpath)?;
-            let valfile = valpath.display().to_string();
-            check_validation(
-                DataShape::of(&data),
-                data.dt(),
-                &validation,
-                &file,
-                &valfile,
-            )?;
-            let tuned = method
-                .tune(&params, &grid, &data, &validation)
-                .context(&fit_context)?;
-            let TuneSummary {
-                points,
-                best,
-                fit,
-                edge,
-            } = tuned;
-            if let Some(edge) = &edge {
-                eprintln!("warning: {fit_context}: {edge}; widen the grid with --grid");
-            }
-            let tuning = Tuning {
-                validation: valfile,
-                points,
-                best,
-                edge,
-            };
-            (fit, Some(tuning))
-        }
+        Training::Read(data) => fit_read(&args, method, &settings, data, &file, &fit_context)?,
     };
-    if args.uncertainty && uncertainty.is_none() {
-        // A tuned or L-curve fit: the uncertainty at its chosen λ (bitwise the same model).
-        let (_, u) = fit_with_uncertainty(&fit.params, &data, mode).context(&fit_context)?;
-        uncertainty = Some(u);
-    }
+    let Extras {
+        tuning,
+        l_curve,
+        uncertainty,
+    } = extras;
     let seconds = started.elapsed().as_secs_f64();
     match &uncertainty {
         Some(u) => io::write_model_with_uncertainty(&args.out, &fit.model, u)?,
@@ -317,7 +313,7 @@ pub fn run(args: Args) -> CliResult<()> {
         print_json(&summary);
         return Ok(());
     }
-    say!("data:  {file} ({})", describe_dataset(&data));
+    say!("data:  {file} ({})", data.describe());
     if let Some(curve) = &l_curve {
         print_l_curve(curve);
     }
@@ -327,7 +323,7 @@ pub fn run(args: Args) -> CliResult<()> {
             fit.description.clone()
         }
         None if l_curve.is_some() => fit.description.clone(),
-        None => given(&params),
+        None => given(&settings.params),
     };
     say!(
         "fit:   {} ({chosen}) in {:.3} ms",
@@ -355,6 +351,97 @@ pub fn run(args: Args) -> CliResult<()> {
         describe_model(&fit.model)
     );
     Ok(())
+}
+
+/// What a fit reports besides its model: the tuning run, the L-curve and the uncertainty,
+/// where asked for.
+#[derive(Default)]
+struct Extras {
+    tuning: Option<Tuning>,
+    l_curve: Option<LCurve>,
+    uncertainty: Option<CosmicUncertainty>,
+}
+
+/// The fit `args` ask for, of data read into memory.
+fn fit_read(
+    args: &Args,
+    method: &dyn AnyMethod,
+    settings: &Settings,
+    data: &Dataset,
+    file: &str,
+    fit_context: &str,
+) -> CliResult<(FitSummary, Extras)> {
+    let Settings { params, grid, auto } = settings;
+    let mode = args.covariance_mode.unwrap_or_default();
+    let (mut l_curve, mut uncertainty) = (None, None);
+    let (fit, tuning) = match &args.tune {
+        None if *auto => {
+            let grid: CosmicGrid = match args.grid {
+                Some(_) => serde_json::from_value(grid.clone())
+                    .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
+                    .context(fit_context)?,
+                None => CosmicGrid {
+                    lambda: L_CURVE_GRID,
+                },
+            };
+            let (fit, curve) = Cosmic::fit_l_curve(data, &grid.lambda).context(fit_context)?;
+            let chosen = CosmicParams {
+                lambda: Lambda::Scalar(curve.corner_lambda()),
+            };
+            l_curve = Some(curve);
+            (FitSummary::of::<Cosmic>(&chosen, fit), None)
+        }
+        None if args.uncertainty => {
+            let (fit, u) = fit_with_uncertainty(params, data, mode).context(fit_context)?;
+            uncertainty = Some(u);
+            (fit, None)
+        }
+        None => (method.fit(params, data).context(fit_context)?, None),
+        Some(valpath) => {
+            let validation = io::read_dataset(valpath)?;
+            let valfile = valpath.display().to_string();
+            check_validation(DataShape::of(data), data.dt(), &validation, file, &valfile)?;
+            let tuned = method
+                .tune(params, grid, data, &validation)
+                .context(fit_context)?;
+            let TuneSummary {
+                points,
+                best,
+                fit,
+                edge,
+            } = tuned;
+            if let Some(edge) = &edge {
+                eprintln!("warning: {fit_context}: {edge}; widen the grid with --grid");
+            }
+            let tuning = Tuning {
+                validation: valfile,
+                points,
+                best,
+                edge,
+            };
+            (fit, Some(tuning))
+        }
+    };
+    if args.uncertainty && uncertainty.is_none() {
+        // A tuned or L-curve fit: the uncertainty at its chosen λ (bitwise the same model).
+        let (_, u) = fit_with_uncertainty(&fit.params, data, mode).context(fit_context)?;
+        uncertainty = Some(u);
+    }
+    Ok((
+        fit,
+        Extras {
+            tuning,
+            l_curve,
+            uncertainty,
+        },
+    ))
+}
+
+/// The plain COSMIC fit of borrowed data, as the registry's fit would give it.
+fn fit_view(params: &Value, data: &DatasetView) -> ltvkit::Result<FitSummary> {
+    let cosmic = params_from_json::<Cosmic>(params)?;
+    let fit = cosmic.check()?.fit_view(data)?;
+    Ok(FitSummary::of::<Cosmic>(&cosmic, fit))
 }
 
 /// The COSMIC fit with hyperparameters `params` (JSON, defaults filled in) and its posterior

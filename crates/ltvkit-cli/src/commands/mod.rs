@@ -12,6 +12,7 @@ pub mod simulate;
 pub mod track;
 pub mod validate;
 
+use ltvkit::data::DatasetView;
 use ltvkit::{Dataset, LtvModel};
 
 /// A JSON number, or `null` for NaN / ±inf (JSON has no such numbers).
@@ -27,16 +28,15 @@ pub fn print_json(value: &serde_json::Value) {
 /// One-line description of a dataset for human output.
 pub fn describe_dataset(data: &Dataset) -> String {
     let free = data.trajectories().iter().filter(|t| t.is_free()).count();
-    let lengths = if data.is_uniform() {
-        format!("N = {} steps", data.horizon())
-    } else {
-        let min = data
-            .trajectories()
-            .iter()
-            .map(|t| t.len())
-            .min()
-            .unwrap_or(0);
-        format!("N = {min}..{} steps", data.horizon())
+    describe_runs(&data.view(), free)
+}
+
+/// [`describe_dataset`] of borrowed runs, `free` of them free responses.
+pub fn describe_runs(data: &DatasetView, free: usize) -> String {
+    let shortest = data.trajectories().iter().map(|t| t.len()).min();
+    let lengths = match shortest {
+        Some(min) if min < data.horizon() => format!("N = {min}..{} steps", data.horizon()),
+        _ => format!("N = {} steps", data.horizon()),
     };
     let plural = if data.len() == 1 { "y" } else { "ies" };
     format!(

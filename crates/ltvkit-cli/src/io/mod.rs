@@ -72,6 +72,15 @@ pub fn check_not_an_input(out: &Path, inputs: &[&Path]) -> CliResult<()> {
     Ok(())
 }
 
+/// A `.npz` dataset mapped, its samples borrowed where they lie in the file
+/// ([`npz::MappedDataset`]); `None` for other formats and for archives that must be read.
+pub fn map_dataset(path: &Path) -> Option<npz::MappedDataset> {
+    match Format::of(path) {
+        Ok(Format::Npz) => npz::MappedDataset::open(path),
+        _ => None,
+    }
+}
+
 /// Reads a dataset (`.npz` or `.csv`).
 pub fn read_dataset(path: &Path) -> CliResult<Dataset> {
     match Format::of(path)? {

@@ -5,8 +5,9 @@
 //! when it is not 0).
 //! model: `a` float64 (N, p, p), `b` float64 (N, p, q), `dt` float64 scalar.
 //!
-//! Arrays are written uncompressed in C order (as `numpy.savez`); reading also accepts
-//! compressed archives (`numpy.savez_compressed`), Fortran order and big-endian data.
+//! Arrays are written uncompressed in C order (as `numpy.savez`), each payload 64-byte aligned in
+//! the file so that [`MappedDataset`] can borrow it; reading also accepts compressed archives
+//! (`numpy.savez_compressed`), Fortran order and big-endian data.
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
@@ -26,6 +27,9 @@ use ltvkit::{Dataset, LtvModel};
 
 use crate::error::{CliError, CliResult, Context};
 use crate::io::atomic::write_atomically;
+
+mod mapped;
+pub use mapped::MappedDataset;
 
 /// Views a buffer of values as its bytes.
 type BytesOf<T> = fn(&mut [T]) -> &mut [u8];
@@ -52,10 +56,11 @@ impl<T> Array<T> {
     }
 }
 
-/// An open archive with the file name used in every message.
-struct Archive {
+/// An open archive with the file name used in every message: read from the file, or from
+/// its bytes mapped into memory.
+struct Archive<R: Read + Seek = BufReader<File>> {
     file: String,
-    npz: NpzArchive<BufReader<File>>,
+    npz: NpzArchive<R>,
     names: Vec<String>,
 }
 
@@ -63,7 +68,13 @@ impl Archive {
     fn open(path: &Path) -> CliResult<Self> {
         let file = path.display().to_string();
         let handle = File::open(path).context(format!("{file}: cannot open"))?;
-        let npz = NpzArchive::new(BufReader::new(handle)).map_err(|e| {
+        Archive::new(file, BufReader::new(handle))
+    }
+}
+
+impl<R: Read + Seek> Archive<R> {
+    fn new(file: String, reader: R) -> CliResult<Self> {
+        let npz = NpzArchive::new(reader).map_err(|e| {
             CliError::new(format!(
                 "{file}: not a valid .npz archive (truncated or not a zip file: {e})"
             ))
@@ -289,8 +300,8 @@ impl Archive {
 
 /// The entry of array `name`, read up to its `.npy` header, with the header and the number of
 /// payload bytes after it; `None` when the archive has no such array.
-fn open_entry<'a>(
-    npz: &'a mut NpzArchive<BufReader<File>>,
+fn open_entry<'a, R: Read + Seek>(
+    npz: &'a mut NpzArchive<R>,
     file: &str,
     name: &str,
 ) -> CliResult<Option<(ZipFile<'a>, NpyHeader, u64)>> {
@@ -419,45 +430,15 @@ fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
     }
     let x = ar.require_f64(key, expected, true)?;
     let u = ar.require_f64("u", expected, true)?;
-    let dt = ar.scalar("dt", expected, true)?.unwrap_or_default();
-    let t0 = ar.scalar("t0", expected, false)?.unwrap_or(0.0);
-    let file = ar.file.clone();
-    let [l, n1, p] = x.shape[..] else {
-        return Err(CliError::new(format!(
-            "{file}: array `{key}` has shape {}, expected 3 dimensions (L, N+1, p)",
-            shape_text(&x.shape)
-        )));
-    };
-    if l == 0 || n1 < 2 || p == 0 {
-        return Err(CliError::new(format!(
-            "{file}: array `{key}` has shape {}, expected (L, N+1, p) with L >= 1, N >= 1, p >= 1",
-            shape_text(&x.shape)
-        )));
-    }
-    let n = n1 - 1;
-    let [lu, nu, q] = u.shape[..] else {
-        return Err(CliError::new(format!(
-            "{file}: array `u` has shape {}, expected 3 dimensions (L, N, q) = ({l}, {n}, q)",
-            shape_text(&u.shape)
-        )));
-    };
-    if lu != l || nu != n {
-        return Err(CliError::new(format!(
-            "{file}: array `u` has shape {} but `{key}` has shape {}: expected ({l}, {n}, q)",
-            shape_text(&u.shape),
-            shape_text(&x.shape)
-        )));
-    }
-    let free = match ar.flags("free")? {
-        None => vec![false; l],
-        Some(f) if f.shape == [l] => f.into_values(),
-        Some(f) => {
-            return Err(CliError::new(format!(
-                "{file}: array `free` has shape {}, expected ({l},) (one flag per trajectory)",
-                shape_text(&f.shape)
-            )))
-        }
-    };
+    let Layout {
+        n,
+        p,
+        q,
+        dt,
+        t0,
+        free,
+        ..
+    } = ar.layout(key, expected, &x.shape, &u.shape)?;
     // C-order (L, N+1, p) slabs are the column-major p x (N+1) matrices of the trajectories.
     let trajectories = x
         .slabs
@@ -466,12 +447,86 @@ fn read_samples(path: &Path, key: &str, expected: &str) -> CliResult<Dataset> {
         .zip(free)
         .map(|((x, u), free)| {
             (
-                DMatrix::from_vec(p, n1, x),
+                DMatrix::from_vec(p, n + 1, x),
                 DMatrix::from_vec(q, n, u),
                 free,
             )
         });
-    Dataset::from_parts(trajectories, dt, t0).context(file)
+    Dataset::from_parts(trajectories, dt, t0).context(ar.file)
+}
+
+/// What a dataset archive holds beside its samples: their sizes (L runs of N steps, p states,
+/// q inputs), the sample and start times and the free-response flags.
+struct Layout {
+    l: usize,
+    n: usize,
+    p: usize,
+    q: usize,
+    dt: f64,
+    t0: f64,
+    free: Vec<bool>,
+}
+
+impl<R: Read + Seek> Archive<R> {
+    /// The layout of a dataset whose samples `key` and inputs `u` have the given shapes: reads
+    /// `dt`, `t0` and `free` and checks them and the shapes against each other.
+    fn layout(
+        &mut self,
+        key: &str,
+        expected: &str,
+        x_shape: &[usize],
+        u_shape: &[usize],
+    ) -> CliResult<Layout> {
+        let dt = self.scalar("dt", expected, true)?.unwrap_or_default();
+        let t0 = self.scalar("t0", expected, false)?.unwrap_or(0.0);
+        let file = &self.file;
+        let [l, n1, p] = x_shape[..] else {
+            return Err(CliError::new(format!(
+                "{file}: array `{key}` has shape {}, expected 3 dimensions (L, N+1, p)",
+                shape_text(x_shape)
+            )));
+        };
+        if l == 0 || n1 < 2 || p == 0 {
+            return Err(CliError::new(format!(
+                "{file}: array `{key}` has shape {}, expected (L, N+1, p) with L >= 1, N >= 1, p >= 1",
+                shape_text(x_shape)
+            )));
+        }
+        let n = n1 - 1;
+        let [lu, nu, q] = u_shape[..] else {
+            return Err(CliError::new(format!(
+                "{file}: array `u` has shape {}, expected 3 dimensions (L, N, q) = ({l}, {n}, q)",
+                shape_text(u_shape)
+            )));
+        };
+        if lu != l || nu != n {
+            return Err(CliError::new(format!(
+                "{file}: array `u` has shape {} but `{key}` has shape {}: expected ({l}, {n}, q)",
+                shape_text(u_shape),
+                shape_text(x_shape)
+            )));
+        }
+        let free = match self.flags("free")? {
+            None => vec![false; l],
+            Some(f) if f.shape == [l] => f.into_values(),
+            Some(f) => {
+                return Err(CliError::new(format!(
+                    "{}: array `free` has shape {}, expected ({l},) (one flag per trajectory)",
+                    self.file,
+                    shape_text(&f.shape)
+                )))
+            }
+        };
+        Ok(Layout {
+            l,
+            n,
+            p,
+            q,
+            dt,
+            t0,
+            free,
+        })
+    }
 }
 
 /// Reads a model archive.
@@ -548,6 +603,16 @@ fn write_f64_values(
     out.write_all(&chunk)
 }
 
+/// Column-major `rows x cols` blocks, one after another, in C order (each block row by row):
+/// the model's `A(k)` and `B(k)` as their arrays hold them, with no transposed copy.
+fn row_major(blocks: &[f64], rows: usize, cols: usize) -> impl Iterator<Item = f64> + '_ {
+    blocks
+        .chunks_exact((rows * cols).max(1))
+        .flat_map(move |block| {
+            (0..rows).flat_map(move |i| (0..cols).map(move |j| block[j * rows + i]))
+        })
+}
+
 /// Stores float64 array `name` (C order) in the archive.
 fn put_f64<W: Write + Seek>(
     npz: &mut NpzWriter<W>,
@@ -581,7 +646,12 @@ fn put_u8<W: Write + Seek>(
     start_entry(npz, name, bytes.len())?.write_all(&bytes)
 }
 
-/// Starts the uncompressed entry of array `name`, `size` bytes long.
+/// Where every entry's `.npy` bytes start in the archives written here (padded by a zip extra
+/// field): the `.npy` header is a multiple of 64 bytes too, so each payload is 64-byte aligned
+/// in the file and a reader that maps the file can borrow the values in place.
+pub const ENTRY_ALIGNMENT: u16 = 64;
+
+/// Starts the uncompressed entry of array `name`, `size` bytes long, at [`ENTRY_ALIGNMENT`].
 fn start_entry<'a, W: Write + Seek>(
     npz: &'a mut NpzWriter<W>,
     name: &str,
@@ -593,7 +663,8 @@ fn start_entry<'a, W: Write + Seek>(
         .last_modified_time(npyz::zip::DateTime::default())
         .large_file(size as u64 >= u64::from(u32::MAX) / 2);
     let zip = npz.zip_writer();
-    zip.start_file(npyz::npz::file_name_from_array_name(name), options)
+    let name = npyz::npz::file_name_from_array_name(name);
+    zip.start_file_aligned(name, options, ENTRY_ALIGNMENT)
         .map_err(std::io::Error::other)?;
     Ok(zip)
 }
@@ -680,8 +751,8 @@ pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
 pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put_f64(npz, "a", &[n, p, p], model.a_row_major())?;
-        put_f64(npz, "b", &[n, p, q], model.b_row_major())?;
+        put_f64(npz, "a", &[n, p, p], row_major(model.a_flat(), p, p))?;
+        put_f64(npz, "b", &[n, p, q], row_major(model.b_flat(), p, q))?;
         put_f64(npz, "dt", &[], [model.dt()])?;
         for (name, shape, values) in extras {
             put_f64(npz, name, shape, values.iter().copied())?;
@@ -747,5 +818,42 @@ mod tests {
                 "header of shape {shape:?}"
             );
         }
+    }
+
+    #[test]
+    fn model_blocks_are_written_in_the_order_of_the_row_major_copies() {
+        for (n, p, q) in [(1, 1, 1), (3, 2, 1), (4, 3, 2), (2, 2, 0), (5, 1, 4)] {
+            let a: Vec<f64> = (0..n * p * p).map(|v| v as f64 + 0.5).collect();
+            let b: Vec<f64> = (0..n * p * q).map(|v| -(v as f64) - 0.25).collect();
+            let model = LtvModel::from_flat(a, b, p, q, 0.1).unwrap();
+            let a_rows: Vec<f64> = row_major(model.a_flat(), p, p).collect();
+            let b_rows: Vec<f64> = row_major(model.b_flat(), p, q).collect();
+            assert_eq!(a_rows, model.a_row_major(), "A, shape {:?}", (n, p, q));
+            assert_eq!(b_rows, model.b_row_major(), "B, shape {:?}", (n, p, q));
+        }
+    }
+
+    #[test]
+    fn every_payload_written_is_aligned_in_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("model.npz");
+        let model = LtvModel::from_flat(vec![0.5; 3 * 4], vec![1.0; 3 * 2], 2, 1, 0.1).unwrap();
+        let extras = [("cost", vec![3], vec![1.0, 2.0, 3.0])];
+        write_model_with(&path, &model, &extras).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let mut zip = npyz::zip::ZipArchive::new(std::io::Cursor::new(&bytes)).unwrap();
+        for i in 0..zip.len() {
+            let entry = zip.by_index(i).unwrap();
+            let start = entry.data_start() as usize;
+            let header_len = u16::from_le_bytes([bytes[start + 8], bytes[start + 9]]) as usize;
+            let payload = start + 10 + header_len;
+            assert_eq!(
+                payload % usize::from(ENTRY_ALIGNMENT),
+                0,
+                "{}",
+                entry.name()
+            );
+        }
+        assert_eq!(read_model(&path).unwrap(), model);
     }
 }

@@ -218,6 +218,12 @@ impl CosmicStats {
         self.accumulate_views(&views)
     }
 
+    /// [`CosmicStats::accumulate_chunk`] of borrowed runs (e.g. a file's samples where they
+    /// lie): their values are checked finite as they are summed.
+    pub fn accumulate_view(&mut self, data: &DatasetView) -> Result<()> {
+        self.accumulate_views(data.trajectories())
+    }
+
     /// [`CosmicStats::accumulate_chunk`] of borrowed runs. Their values are checked finite as
     /// they are summed (a view may not have been scanned): on a non-finite value, or sums
     /// beyond the float range, the error names it and these statistics are not usable.

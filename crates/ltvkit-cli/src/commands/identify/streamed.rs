@@ -1,6 +1,7 @@
-//! `identify` over several data files: each file is read, added to COSMIC's statistics and
-//! dropped before the next, so memory holds one file and the statistics whatever the total;
-//! the fit, the λ grid or the L-curve then run on the statistics.
+//! `identify` over several data files: each file is read (or mapped, where its samples can be
+//! borrowed in place), added to COSMIC's statistics and dropped before the next, so memory
+//! holds one file and the statistics whatever the total; the fit, the λ grid or the L-curve
+//! then run on the statistics.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -33,7 +34,15 @@ fn accumulate(sources: &[PathBuf]) -> CliResult<Streamed> {
     let mut streamed: Option<Streamed> = None;
     for path in sources {
         let file = path.display().to_string();
-        let data = io::read_dataset(path)?;
+        let mapped = io::map_dataset(path);
+        let read;
+        let data = match &mapped {
+            Some(mapped) => mapped.view().context(&file)?,
+            None => {
+                read = io::read_dataset(path)?;
+                read.view()
+            }
+        };
         let s = streamed.get_or_insert_with(|| Streamed {
             stats: CosmicStats::new(data.n_states(), data.n_inputs()),
             dt: data.dt(),
@@ -54,9 +63,7 @@ fn accumulate(sources: &[PathBuf]) -> CliResult<Streamed> {
                 s.dt
             );
         }
-        s.stats
-            .accumulate_chunk(data.trajectories())
-            .context(&file)?;
+        s.stats.accumulate_view(&data).context(&file)?;
         s.trajectories += data.len();
     }
     streamed.ok_or_else(|| ltvkit_cli::error::CliError::new("--data: no files"))
