@@ -12,6 +12,12 @@ use commands::{
     baseline, config, convert, cosmic_io, identify, paper, predict, simulate, track, validate,
 };
 
+/// As in the Python package: a command allocates and frees large buffers stage after stage,
+/// which the system allocator maps and unmaps each time (fresh pages faulted in again), while
+/// mimalloc reuses them.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// Linear time-varying system identification and LQR benchmarks.
 #[derive(Debug, Parser)]
 #[command(name = "ltvkit", version, long_about = None)]
