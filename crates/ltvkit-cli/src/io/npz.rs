@@ -585,32 +585,113 @@ fn f64_header(shape: &[usize]) -> Vec<u8> {
     header
 }
 
-/// Writes the values little-endian, through a small buffer (the archive sees large writes,
-/// and no copy of the whole array is made).
+/// Little-endian float64 values written through a small buffer: the archive sees large writes,
+/// and no copy of a whole array is made.
+struct Chunked<'w, W: Write> {
+    out: &'w mut W,
+    chunk: Vec<u8>,
+    /// Bytes of `chunk` filled.
+    filled: usize,
+}
+
+impl<'w, W: Write> Chunked<'w, W> {
+    /// Bytes per write; a multiple of 8.
+    const CHUNK: usize = 1 << 16;
+
+    fn new(out: &'w mut W) -> Self {
+        let chunk = vec![0; Self::CHUNK];
+        Chunked {
+            out,
+            chunk,
+            filled: 0,
+        }
+    }
+
+    fn push(&mut self, values: &[f64]) -> std::io::Result<()> {
+        let mut rest = values;
+        while !rest.is_empty() {
+            let room = (Self::CHUNK - self.filled) / 8;
+            let (now, later) = rest.split_at(room.min(rest.len()));
+            let free = self.chunk[self.filled..].chunks_exact_mut(8);
+            for (bytes, v) in free.zip(now) {
+                bytes.copy_from_slice(&v.to_le_bytes());
+            }
+            self.filled += 8 * now.len();
+            if self.filled == Self::CHUNK {
+                self.out.write_all(&self.chunk)?;
+                self.filled = 0;
+            }
+            rest = later;
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> std::io::Result<()> {
+        self.out.write_all(&self.chunk[..self.filled])
+    }
+}
+
+/// Writes the values little-endian.
 fn write_f64_values(
     out: &mut impl Write,
     values: impl IntoIterator<Item = f64>,
 ) -> std::io::Result<()> {
-    const CHUNK: usize = 1 << 16;
-    let mut chunk = Vec::with_capacity(CHUNK);
+    let mut chunked = Chunked::new(out);
+    let mut batch = Vec::with_capacity(BATCH);
     for v in values {
-        chunk.extend_from_slice(&v.to_le_bytes());
-        if chunk.len() == CHUNK {
-            out.write_all(&chunk)?;
-            chunk.clear();
+        batch.push(v);
+        if batch.len() == BATCH {
+            chunked.push(&batch)?;
+            batch.clear();
         }
     }
-    out.write_all(&chunk)
+    chunked.push(&batch)?;
+    chunked.finish()
 }
 
-/// Column-major `rows x cols` blocks, one after another, in C order (each block row by row):
-/// the model's `A(k)` and `B(k)` as their arrays hold them, with no transposed copy.
-fn row_major(blocks: &[f64], rows: usize, cols: usize) -> impl Iterator<Item = f64> + '_ {
-    blocks
-        .chunks_exact((rows * cols).max(1))
-        .flat_map(move |block| {
-            (0..rows).flat_map(move |i| (0..cols).map(move |j| block[j * rows + i]))
-        })
+/// Values gathered before they go to the write buffer.
+const BATCH: usize = 4096;
+
+/// Writes column-major `rows x cols` blocks, one after another, in C order (each block row by
+/// row): the model's `A(k)` and `B(k)` as its arrays hold them, with no transposed copy of
+/// the whole array.
+fn write_row_major(
+    out: &mut impl Write,
+    blocks: &[f64],
+    rows: usize,
+    cols: usize,
+) -> std::io::Result<()> {
+    let size = rows * cols;
+    if size == 0 {
+        return Ok(());
+    }
+    let mut chunked = Chunked::new(out);
+    let mut batch = vec![0.0; BATCH.max(size) / size * size];
+    for group in blocks.chunks(batch.len()) {
+        let batch = &mut batch[..group.len()];
+        for (block, rows_first) in group.chunks_exact(size).zip(batch.chunks_exact_mut(size)) {
+            for i in 0..rows {
+                for j in 0..cols {
+                    rows_first[i * cols + j] = block[j * rows + i];
+                }
+            }
+        }
+        chunked.push(batch)?;
+    }
+    chunked.finish()
+}
+
+/// Starts the entry of float64 array `name` (C order, `shape`), its `.npy` header written.
+fn start_f64<'a, W: Write + Seek>(
+    npz: &'a mut NpzWriter<W>,
+    name: &str,
+    shape: &[usize],
+) -> std::io::Result<&'a mut npyz::zip::ZipWriter<W>> {
+    let header = f64_header(shape);
+    let count: usize = shape.iter().product();
+    let zip = start_entry(npz, name, header.len() + 8 * count)?;
+    zip.write_all(&header)?;
+    Ok(zip)
 }
 
 /// Stores float64 array `name` (C order) in the archive.
@@ -620,11 +701,7 @@ fn put_f64<W: Write + Seek>(
     shape: &[usize],
     values: impl IntoIterator<Item = f64>,
 ) -> std::io::Result<()> {
-    let header = f64_header(shape);
-    let count: usize = shape.iter().product();
-    let zip = start_entry(npz, name, header.len() + 8 * count)?;
-    zip.write_all(&header)?;
-    write_f64_values(zip, values)
+    write_f64_values(start_f64(npz, name, shape)?, values)
 }
 
 /// Stores uint8 array `name` in the archive (npyz's encoding).
@@ -751,8 +828,8 @@ pub fn write_model(path: &Path, model: &LtvModel) -> CliResult<()> {
 pub fn write_model_with(path: &Path, model: &LtvModel, extras: &[ExtraArray<'_>]) -> CliResult<()> {
     let (n, p, q) = (model.horizon(), model.n_states(), model.n_inputs());
     write_archive(path, |npz| {
-        put_f64(npz, "a", &[n, p, p], row_major(model.a_flat(), p, p))?;
-        put_f64(npz, "b", &[n, p, q], row_major(model.b_flat(), p, q))?;
+        write_row_major(start_f64(npz, "a", &[n, p, p])?, model.a_flat(), p, p)?;
+        write_row_major(start_f64(npz, "b", &[n, p, q])?, model.b_flat(), p, q)?;
         put_f64(npz, "dt", &[], [model.dt()])?;
         for (name, shape, values) in extras {
             put_f64(npz, name, shape, values.iter().copied())?;
@@ -822,14 +899,27 @@ mod tests {
 
     #[test]
     fn model_blocks_are_written_in_the_order_of_the_row_major_copies() {
-        for (n, p, q) in [(1, 1, 1), (3, 2, 1), (4, 3, 2), (2, 2, 0), (5, 1, 4)] {
+        // 5000 steps of A fill the write buffer more than twice.
+        for (n, p, q) in [
+            (1, 1, 1),
+            (3, 2, 1),
+            (4, 3, 2),
+            (2, 2, 0),
+            (5, 1, 4),
+            (5000, 2, 1),
+        ] {
             let a: Vec<f64> = (0..n * p * p).map(|v| v as f64 + 0.5).collect();
             let b: Vec<f64> = (0..n * p * q).map(|v| -(v as f64) - 0.25).collect();
             let model = LtvModel::from_flat(a, b, p, q, 0.1).unwrap();
-            let a_rows: Vec<f64> = row_major(model.a_flat(), p, p).collect();
-            let b_rows: Vec<f64> = row_major(model.b_flat(), p, q).collect();
-            assert_eq!(a_rows, model.a_row_major(), "A, shape {:?}", (n, p, q));
-            assert_eq!(b_rows, model.b_row_major(), "B, shape {:?}", (n, p, q));
+            let (mut a_rows, mut b_rows) = (Vec::new(), Vec::new());
+            write_row_major(&mut a_rows, model.a_flat(), p, p).unwrap();
+            write_row_major(&mut b_rows, model.b_flat(), p, q).unwrap();
+            let mut a_copy = Vec::new();
+            write_f64_values(&mut a_copy, model.a_row_major()).unwrap();
+            let mut b_copy = Vec::new();
+            write_f64_values(&mut b_copy, model.b_row_major()).unwrap();
+            assert_eq!(a_rows, a_copy, "A, shape {:?}", (n, p, q));
+            assert_eq!(b_rows, b_copy, "B, shape {:?}", (n, p, q));
         }
     }
 

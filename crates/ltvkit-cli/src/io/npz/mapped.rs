@@ -10,7 +10,9 @@ use std::io::{Cursor, Read, Seek};
 use std::ops::Range;
 use std::path::Path;
 
-use memmap2::{Mmap, MmapOptions};
+#[cfg(target_os = "linux")]
+use memmap2::Advice;
+use memmap2::Mmap;
 use npyz::zip::CompressionMethod;
 use npyz::{DType, Endianness, NpyHeader, Order, TypeChar};
 use rayon::prelude::*;
@@ -28,10 +30,20 @@ pub struct MappedDataset {
     layout: Layout,
 }
 
-/// Where an array's values lie in the file, and its shape.
+/// Where an array's values lie in the file, its shape, and its whole entry with the CRC the
+/// archive records for it.
 struct InPlace {
     shape: Vec<usize>,
     bytes: Range<usize>,
+    entry: Range<usize>,
+    crc: u32,
+}
+
+impl InPlace {
+    /// The entry's bytes in `archive` match their CRC.
+    fn intact(&self, archive: &[u8]) -> bool {
+        crc32(&archive[self.entry.clone()]) == self.crc
+    }
 }
 
 impl MappedDataset {
@@ -41,18 +53,27 @@ impl MappedDataset {
         let file = File::open(path).ok()?;
         // SAFETY: the map is only read. Another process changing the file while it is mapped
         // would change the samples under the fit, as it would change what a reader reads.
-        let map = unsafe { MmapOptions::new().populate().map(&file) }.ok()?;
+        let map = unsafe { Mmap::map(&file) }.ok()?;
         let (x, u, layout) = {
             let mut ar = Archive::new(path.display().to_string(), Cursor::new(&map[..])).ok()?;
             let x = ar.in_place("x", &map)?;
             let u = ar.in_place("u", &map)?;
             let layout = ar.layout("x", DATASET_ARRAYS, &x.shape, &u.shape).ok()?;
-            (x.bytes, u.bytes, layout)
+            (x, u, layout)
         };
-        layout
-            .t0
-            .is_finite()
-            .then_some(MappedDataset { map, x, u, layout })
+        if !layout.t0.is_finite() {
+            return None;
+        }
+        // Every page is about to be read (the CRCs, then the fit): mapped in one call rather
+        // than fault by fault, where the kernel can (Linux 5.14 on).
+        #[cfg(target_os = "linux")]
+        let _ = map.advise(Advice::PopulateRead);
+        (x.intact(&map) && u.intact(&map)).then_some(MappedDataset {
+            map,
+            x: x.bytes,
+            u: u.bytes,
+            layout,
+        })
     }
 
     /// The runs, their shapes checked; the fit checks their values as it reads them.
@@ -83,9 +104,9 @@ impl MappedDataset {
 }
 
 impl<R: Read + Seek> Archive<R> {
-    /// The values of float64 array `name` in `bytes` (the whole archive), if they can be
-    /// borrowed in place: stored uncompressed, little-endian on a little-endian machine, in C
-    /// order, 8-byte aligned, as long as the shape says and with the entry's CRC verified.
+    /// Where the values of float64 array `name` lie in `bytes` (the whole archive), if they can
+    /// be borrowed in place: stored uncompressed, little-endian on a little-endian machine, in
+    /// C order, 8-byte aligned and as long as the shape says (the CRC is left to the caller).
     fn in_place(&mut self, name: &str, bytes: &[u8]) -> Option<InPlace> {
         let entry = self
             .npz
@@ -124,10 +145,12 @@ impl<R: Read + Seek> Archive<R> {
         if end > start + size {
             return None;
         }
-        let aligned = bytemuck::try_cast_slice::<u8, f64>(&bytes[payload..end]).is_ok();
-        (aligned && crc32(stored) == crc).then_some(InPlace {
+        bytemuck::try_cast_slice::<u8, f64>(&bytes[payload..end]).ok()?;
+        Some(InPlace {
             shape,
             bytes: payload..end,
+            entry: start..start + size,
+            crc,
         })
     }
 }
