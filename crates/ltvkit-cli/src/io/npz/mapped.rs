@@ -321,4 +321,38 @@ mod tests {
         assert!(fitted.contains("trajectory 1, step 3, x2"), "{fitted}");
         assert!(read.ends_with(&fitted), "{read} / {fitted}");
     }
+
+    proptest::proptest! {
+        /// Damaged archives (flipped bytes, cut short) never panic the mapped reader, and where
+        /// both it and the reader take one, they see the same samples.
+        #[test]
+        fn damaged_archives_are_refused_or_read_as_the_reader_reads_them(
+            flips in proptest::collection::vec((0usize..4096, 1u8..=255), 0..4),
+            cut in proptest::option::of(0usize..4096),
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("damaged.npz");
+            write_dataset(&path, &dataset(3, 12, 2, 1, true)).unwrap();
+            let mut bytes = std::fs::read(&path).unwrap();
+            for &(at, bits) in &flips {
+                let at = at % bytes.len();
+                bytes[at] ^= bits;
+            }
+            if let Some(cut) = cut {
+                bytes.truncate(cut % (bytes.len() + 1));
+            }
+            std::fs::write(&path, &bytes).unwrap();
+            let read = read_dataset(&path);
+            if let Some(mapped) = MappedDataset::open(&path) {
+                if let (Ok(view), Ok(read)) = (mapped.view(), read) {
+                    proptest::prop_assert_eq!(view.len(), read.len());
+                    for (run, t) in view.trajectories().iter().zip(read.trajectories()) {
+                        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        proptest::prop_assert_eq!(bits(run.states()), bits(t.x().as_slice()));
+                        proptest::prop_assert_eq!(bits(run.inputs()), bits(t.u().as_slice()));
+                    }
+                }
+            }
+        }
+    }
 }
