@@ -472,6 +472,14 @@ fn cosmic_fits_a_mapped_archive_as_it_fits_the_same_data_read() {
                 ("free", common::Arr::U8(vec![l as u64], free)),
             ],
         );
+        assert!(
+            io::map_dataset(&d.join(&aligned)).is_some(),
+            "{aligned} maps"
+        );
+        assert!(
+            io::map_dataset(&d.join(&unaligned)).is_none(),
+            "{unaligned} is read"
+        );
         let mut outputs = Vec::new();
         for file in [&aligned, &unaligned] {
             let line = format!("identify --method cosmic --data {file} --out m_{file}");

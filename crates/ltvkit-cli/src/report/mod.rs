@@ -195,8 +195,9 @@ fn render_figures(
         .collect()
 }
 
-/// [`write_report`] with the study's figures already `rendered`, `extra` blocks after Table 2
-/// and `extra_files` (already written) listed in run.json.
+/// [`write_report`] with the study's figures already `rendered` into `out_dir` (which exists
+/// therefore), `extra` blocks after Table 2 and `extra_files` (already written) listed in
+/// run.json.
 fn write_report_with(
     results: &StudyResults,
     rendered: Vec<RenderedFigure>,
@@ -204,7 +205,6 @@ fn write_report_with(
     extra_files: Vec<PathBuf>,
     out_dir: &Path,
 ) -> Result<ReportFiles, ReportError> {
-    fs::create_dir_all(out_dir).map_err(|e| io_error(out_dir, e))?;
     let mut files: Vec<PathBuf> = extra_files;
 
     let table1 = tables::prediction(results);

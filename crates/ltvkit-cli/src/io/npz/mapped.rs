@@ -185,7 +185,7 @@ mod tests {
     use ltvkit::Dataset;
 
     use super::*;
-    use crate::io::npz::{put_f64, read_dataset, write_archive, write_dataset};
+    use crate::io::npz::{f64_header, put_f64, read_dataset, write_archive, write_dataset};
 
     /// L runs of N steps, p states, q inputs, every third run from the second a free response
     /// when `free`; distinct values, every one exactly representable.
@@ -265,7 +265,13 @@ mod tests {
         let good = dir.path().join("good.npz");
         write_dataset(&good, &data).unwrap();
         let mut bytes = std::fs::read(&good).unwrap();
-        bytes[64 + 128 + 8] ^= 1; // the second value of `x`, the first entry's payload
+        let x_entry = npyz::zip::ZipArchive::new(Cursor::new(&bytes))
+            .unwrap()
+            .by_name("x.npy")
+            .unwrap()
+            .data_start() as usize;
+        let x_payload = x_entry + f64_header(&[3, 21, 2]).len();
+        bytes[x_payload + 8] ^= 1; // the second value of `x`
         let damaged = dir.path().join("damaged.npz");
         std::fs::write(&damaged, &bytes).unwrap();
         assert!(MappedDataset::open(&damaged).is_none(), "CRC mismatch");
