@@ -579,3 +579,22 @@ fn small_lambda_with_a_change_at_most_steps_is_certified() {
         );
     }
 }
+
+/// A cold solve over a long horizon starts with the active set from the time-invariant model
+/// and, where the optimum has few changes against the horizon, certifies it without a single
+/// ADMM iteration; the result is clarabel's optimum.
+#[test]
+fn long_horizons_with_few_changes_are_certified_without_admm() {
+    for (seed, length, lambda) in [(141, 3000, 1e-2), (142, 4000, 1e-3)] {
+        let data = jump_dataset(seed, 2, 1, &[length], 0.05);
+        let params = TvParams {
+            lambda,
+            ..TvParams::default()
+        };
+        let c = assert_certified_optimum(seed, &data, params);
+        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+        let changes = c.windows(2).filter(|w| w[1] != w[0]).count();
+        assert!(changes >= 1, "seed {seed}: the jump was not found");
+        assert_eq!(fit.diagnostics.iterations, 0, "seed {seed}: ADMM ran");
+    }
+}

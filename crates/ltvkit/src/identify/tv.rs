@@ -20,7 +20,10 @@
 //! precision whatever the tolerance, which then only bounds the uncertified fallback. Without
 //! a certificate (or for second differences) the fallback is the sequence whose differences
 //! are exactly the final Z (removing the `λ Σ ‖(DC)_r‖` of the tiny differences ADMM leaves
-//! where `Z_r = 0`), when it lowers the objective.
+//! where `Z_r = 0`), when it lowers the objective. A first-difference solve without a warm
+//! start over long horizons tries the polish's active-set loop from the time-invariant model
+//! before any ADMM: optima with few changes against the horizon are certified that way in a
+//! few O(N) rounds, where ADMM needs thousands of iterations.
 //!
 //! Options: second differences (piecewise-linear dynamics) and a debiasing least-squares refit
 //! between detected change points (module `refit`). [`sweep`] solves a λ grid with warm starts.
@@ -49,6 +52,12 @@ use admm::{Admm, AdmmReport, AdmmSettings, AdmmState};
 
 /// The loose ADMM tolerance at which the verified support polish is first tried.
 const EARLY_POLISH_TOL: f64 = 1e-2;
+
+/// A cold solve's active set from the time-invariant model may spend the Newton work of one
+/// ADMM iteration per this many steps of horizon (`polish::Budget`): nothing below 1000 steps,
+/// where ADMM takes milliseconds, 100 iterations' worth at N = 1e5, where ADMM can take
+/// thousands. Where it does not certify, ADMM follows with its own budget.
+const COLD_START_STEPS_PER_ITERATION: usize = 1000;
 
 /// Settings of the debiasing refit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -375,13 +384,26 @@ fn prepare(data: &Dataset) -> Result<CosmicStats> {
     Ok(stats)
 }
 
-fn fit_one(
-    data: &Dataset,
+/// The active set ([`polish::from_constant`]) from the time-invariant least-squares model,
+/// within its budget ([`COLD_START_STEPS_PER_ITERATION`]).
+fn from_time_invariant(stats: &CosmicStats, lambda: f64) -> Option<polish::Certified> {
+    let iterations = stats.horizon() / COLD_START_STEPS_PER_ITERATION;
+    if iterations == 0 {
+        return None;
+    }
+    let mut budget = polish::Budget::of_admm_iterations(stats, iterations);
+    let constant = stats.pooled_gram().cholesky()?.solve(&stats.pooled_cross());
+    polish::from_constant(stats, constant.as_slice(), lambda, &mut budget)
+}
+
+/// ADMM with the support polish tried along the way; the certified point, if any, with the
+/// last ADMM state and the report summed over the stages.
+fn admm_polished(
     stats: &CosmicStats,
     admm: &mut Admm<'_>,
     params: &TvParams,
     warm: Option<&AdmmState>,
-) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
+) -> Result<(AdmmState, AdmmReport, Option<polish::Certified>)> {
     // Polish and check: for first differences, ADMM runs to a loose tolerance first and the
     // support polish is tried; only when its optimality certificate fails does ADMM resume
     // (same ρ, factorization and iterates) with a tolerance ten times tighter, down to the
@@ -449,6 +471,43 @@ fn fit_one(
         iterations,
         factorizations,
         ..report
+    };
+    Ok((state, report, certified))
+}
+
+fn fit_one(
+    data: &Dataset,
+    stats: &CosmicStats,
+    admm: &mut Admm<'_>,
+    params: &TvParams,
+    warm: Option<&AdmmState>,
+) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
+    // A cold first-difference solve first tries the active set from the time-invariant model;
+    // a certified result needs no ADMM at all.
+    let cold = match (params.order, warm) {
+        (DifferenceOrder::First, None) => from_time_invariant(stats, params.lambda),
+        _ => None,
+    };
+    let (state, report, certified) = match cold {
+        Some(exact) => {
+            let rho = admm.default_rho(params.lambda);
+            let state = AdmmState {
+                c: Vec::new(),
+                z: Vec::new(),
+                y: Vec::new(),
+                rho,
+                lambda: params.lambda,
+            };
+            let report = AdmmReport {
+                iterations: 0,
+                primal: 0.0,
+                dual: 0.0,
+                rho,
+                factorizations: 0,
+            };
+            (state, report, Some(exact))
+        }
+        None => admm_polished(stats, admm, params, warm)?,
     };
     let p = data.n_states();
     let is_certified = certified.is_some();

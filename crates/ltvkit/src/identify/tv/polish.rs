@@ -24,6 +24,10 @@ use crate::linalg::small::{
     Dim,
 };
 
+/// A solution certified optimal to rounding, per step, with its subgradients `Γ_r` (flat
+/// blocks; `λ Γ` is the exact dual).
+pub(crate) type Certified = (Vec<DMatrix<f64>>, Vec<f64>);
+
 pub(crate) fn consistent_with(
     stats: &CosmicStats,
     z: &[f64],
@@ -111,6 +115,7 @@ pub(crate) struct Budget {
     earned: usize,
     spent: usize,
     per_admm_iteration: usize,
+    cap: usize,
 }
 
 impl Budget {
@@ -124,7 +129,19 @@ impl Budget {
             earned: Self::MIN_WORK,
             spent: 0,
             per_admm_iteration: stats.horizon() * block * block / 2,
+            cap: Self::MAX_WORK,
         }
+    }
+
+    /// A budget of exactly `iterations` ADMM iterations' worth (no `MIN_WORK`).
+    pub(crate) fn of_admm_iterations(stats: &CosmicStats, iterations: usize) -> Self {
+        let mut budget = Budget {
+            earned: 0,
+            cap: usize::MAX,
+            ..Budget::new(stats)
+        };
+        budget.earn(iterations);
+        budget
     }
 
     /// Adds the share of `iterations` more ADMM iterations.
@@ -135,7 +152,7 @@ impl Budget {
     }
 
     fn available(&self) -> usize {
-        self.earned.min(Self::MAX_WORK).saturating_sub(self.spent)
+        self.earned.min(self.cap).saturating_sub(self.spent)
     }
 
     fn affords(&self, work: usize) -> bool {
@@ -180,26 +197,14 @@ pub(crate) fn newton_on_support(
     z: &[f64],
     lambda: f64,
     budget: &mut Budget,
-) -> Option<(Vec<DMatrix<f64>>, Vec<f64>)> {
-    const MAX_OPENING_ROUNDS: usize = 50;
-    /// The polish is tried only when `budget` affords this many Newton iterations on ADMM's
-    /// support: fewer seldom certify, and the attempt would be spent for nothing.
-    const MIN_NEWTON_ITERATIONS: usize = 16;
-    /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
-    const KKT_TOL: f64 = 1e-9;
-    /// The certificate's allowance for the rounding of `Γ_r`, per unit of `Σ |terms|`.
-    const ROUNDING: f64 = 4.0 * f64::EPSILON;
+) -> Option<Certified> {
     let n = stats.horizon();
-    let (d, p) = (stats.regressors(), stats.n_states());
-    let block = d * p;
-    let inv_n = 1.0 / n as f64;
-    let mut starts = support(z, block);
-    if !budget.affords(starts.len() * block.pow(3) * MIN_NEWTON_ITERATIONS) {
+    let block = stats.regressors() * stats.n_states();
+    let starts = support(z, block);
+    if !affords_attempt(budget, starts.len(), block) {
         return None;
     }
-    let sums = SegmentSums::new(stats);
-    // Newton's starting point: the segment means of the ADMM solution, then the last
-    // converged point (split or merged as the support changes).
+    // Newton's starting point: the segment means of the ADMM solution.
     let mut start: Vec<f64> = Vec::with_capacity(starts.len() * block);
     for (j, &a) in starts.iter().enumerate() {
         let b = starts.get(j + 1).copied().unwrap_or(n);
@@ -213,6 +218,54 @@ pub(crate) fn newton_on_support(
         let inv = 1.0 / (b - a) as f64;
         start[from..].iter_mut().for_each(|x| *x *= inv);
     }
+    active_set(stats, starts, start, lambda, budget)
+}
+
+/// The active-set loop of [`newton_on_support`] from a single segment at `constant` (`d x p`,
+/// column-major: the time-invariant least-squares model), with no ADMM point at all: where
+/// the solution has few changes against the horizon, the changes are opened a run at a time
+/// in a few O(N) rounds, long before ADMM would have found them.
+pub(crate) fn from_constant(
+    stats: &CosmicStats,
+    constant: &[f64],
+    lambda: f64,
+    budget: &mut Budget,
+) -> Option<Certified> {
+    let block = stats.regressors() * stats.n_states();
+    if constant.len() != block || !affords_attempt(budget, 1, block) {
+        return None;
+    }
+    active_set(stats, vec![0], constant.to_vec(), lambda, budget)
+}
+
+/// An attempt is made only when `budget` affords this many Newton iterations on its first
+/// support: fewer seldom certify, and the attempt would be spent for nothing.
+fn affords_attempt(budget: &Budget, segments: usize, block: usize) -> bool {
+    const MIN_NEWTON_ITERATIONS: usize = 16;
+    budget.affords(segments * block.pow(3) * MIN_NEWTON_ITERATIONS)
+}
+
+/// The active-set loop from the segments starting at `starts` with values `start` (flat
+/// blocks, one per segment); see [`newton_on_support`].
+fn active_set(
+    stats: &CosmicStats,
+    mut starts: Vec<usize>,
+    mut start: Vec<f64>,
+    lambda: f64,
+    budget: &mut Budget,
+) -> Option<Certified> {
+    const MAX_OPENING_ROUNDS: usize = 50;
+    /// Tolerance of the optimality certificate on the (unit-ball) subgradients.
+    const KKT_TOL: f64 = 1e-9;
+    /// The certificate's allowance for the rounding of `Γ_r`, per unit of `Σ |terms|`.
+    const ROUNDING: f64 = 4.0 * f64::EPSILON;
+    let n = stats.horizon();
+    let (d, p) = (stats.regressors(), stats.n_states());
+    let block = d * p;
+    let inv_n = 1.0 / n as f64;
+    let sums = SegmentSums::new(stats);
+    // After the first round, Newton starts from the last converged point (split or merged as
+    // the support changes).
     // The supports visited, by hash (a collision only gives up early).
     let mut seen: Vec<u64> = Vec::new();
     let initial = (starts.clone(), start.clone());
@@ -260,6 +313,9 @@ pub(crate) fn newton_on_support(
             }
             Newton::Converged(out) => out,
         };
+        // Γ's running sum carries its rounding error: over long horizons a plain sum alone
+        // loses more than the tolerance.
+        let (mut running, mut running_err) = (vec![0.0; block], vec![0.0; block]);
         let mut gamma = vec![0.0; block];
         let mut subgradients = Vec::with_capacity((n - 1) * block);
         let mut seg = 0;
@@ -283,9 +339,15 @@ pub(crate) fn newton_on_support(
                         v += term;
                         magnitude += term.abs();
                     }
-                    gamma[a + col * d] += w * v;
+                    let at = a + col * d;
+                    let (sum, err) = two_sum(running[at], w * v);
+                    running[at] = sum;
+                    running_err[at] += err;
                     mag += w * magnitude;
                 }
+            }
+            for ((g, &sum), &err) in gamma.iter_mut().zip(&running).zip(&running_err) {
+                *g = sum + err;
             }
             let norm = gamma.iter().map(|g| g * g).sum::<f64>().sqrt();
             let tol = KKT_TOL + ROUNDING * mag;
@@ -375,8 +437,8 @@ struct SegmentSums {
     n: usize,
     d: usize,
     p: usize,
-    gram: Vec<f64>,
-    cross: Vec<f64>,
+    gram: PrefixSums,
+    cross: PrefixSums,
 }
 
 impl SegmentSums {
@@ -384,57 +446,33 @@ impl SegmentSums {
         let n = stats.horizon();
         let (d, p) = (stats.regressors(), stats.n_states());
         let inv_n = 1.0 / n as f64;
-        let (dd, dp) = (d * d, d * p);
-        let mut gram = vec![0.0; (n + 1) * dd];
-        let mut cross = vec![0.0; (n + 1) * dp];
-        for k in 0..n {
-            let (lo, hi) = gram.split_at_mut((k + 1) * dd);
-            for ((o, &prev), &v) in hi[..dd]
-                .iter_mut()
-                .zip(&lo[k * dd..])
-                .zip(stats.gram_slice(k))
-            {
-                *o = prev + inv_n * v;
-            }
-            let (lo, hi) = cross.split_at_mut((k + 1) * dp);
-            for ((o, &prev), &v) in hi[..dp]
-                .iter_mut()
-                .zip(&lo[k * dp..])
-                .zip(stats.cross_slice(k))
-            {
-                *o = prev + inv_n * v;
-            }
-        }
         SegmentSums {
             n,
             d,
             p,
-            gram,
-            cross,
+            gram: PrefixSums::new(n, d * d, |k| stats.gram_slice(k), inv_n),
+            cross: PrefixSums::new(n, d * p, |k| stats.cross_slice(k), inv_n),
         }
     }
 
     /// `Σ_{a<=k<b} S_k / N` into `gram` and `Σ_{a<=k<b} Θ_k / N` into `cross`.
     fn segment_into(&self, a: usize, b: usize, gram: &mut [f64], cross: &mut [f64]) {
-        let (dd, dp) = (self.d * self.d, self.d * self.p);
         for (i, g) in gram.iter_mut().enumerate() {
-            *g = self.gram[b * dd + i] - self.gram[a * dd + i];
+            *g = self.gram.between(a, b, i);
         }
         for (i, t) in cross.iter_mut().enumerate() {
-            *t = self.cross[b * dp + i] - self.cross[a * dp + i];
+            *t = self.cross.between(a, b, i);
         }
     }
 
     /// `Σ_{i>=k} tr(vᵀ S_i v) / N` for a d x p direction `v` (column-major).
     fn curvature_after(&self, k: usize, v: &[f64]) -> f64 {
         let (d, n) = (self.d, self.n);
-        let dd = d * d;
         let mut h = 0.0;
         for col in v.chunks_exact(d) {
             for a in 0..d {
                 for b in 0..d {
-                    let s = self.gram[n * dd + a + b * d] - self.gram[k * dd + a + b * d];
-                    h += col[a] * s * col[b];
+                    h += col[a] * self.gram.between(k, n, a + b * d) * col[b];
                 }
             }
         }
@@ -453,6 +491,45 @@ impl SegmentSums {
         }
         out
     }
+}
+
+/// Running sums of `width` entries per step, each carried with its rounding error (`lo`), so
+/// that a segment's sum is accurate to its own size: a plain prefix sum over 1e5 steps loses
+/// `ε` times the whole horizon's sum in every segment, more than the certificate allows.
+struct PrefixSums {
+    width: usize,
+    hi: Vec<f64>,
+    lo: Vec<f64>,
+}
+
+impl PrefixSums {
+    fn new<'a>(n: usize, width: usize, term: impl Fn(usize) -> &'a [f64], scale: f64) -> Self {
+        let mut hi = vec![0.0; (n + 1) * width];
+        let mut lo = vec![0.0; (n + 1) * width];
+        for k in 0..n {
+            for (i, &v) in term(k).iter().enumerate() {
+                let (at, next) = (k * width + i, (k + 1) * width + i);
+                let (sum, err) = two_sum(hi[at], scale * v);
+                hi[next] = sum;
+                lo[next] = lo[at] + err;
+            }
+        }
+        PrefixSums { width, hi, lo }
+    }
+
+    /// Entry `i` summed over steps `a..b`.
+    fn between(&self, a: usize, b: usize, i: usize) -> f64 {
+        let (from, to) = (a * self.width + i, b * self.width + i);
+        (self.hi[to] - self.hi[from]) + (self.lo[to] - self.lo[from])
+    }
+}
+
+/// `a + b` and its rounding error, exactly (Knuth's TwoSum).
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let sum = a + b;
+    let b_virtual = sum - a;
+    let err = (a - (sum - b_virtual)) + (b - b_virtual);
+    (sum, err)
 }
 
 /// A symmetric positive-definite block-tridiagonal system of `s` blocks of size `b`, stored
@@ -955,5 +1032,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Segment sums after a huge first term are as accurate as the segments themselves: the
+    /// terms are multiples of 2⁻¹⁰ whose exact sums are known, and a plain prefix sum (kept
+    /// beside for contrast) loses them behind the first term's rounding.
+    #[test]
+    fn segment_sums_after_a_huge_term_are_exact_to_their_own_size() {
+        let n = 100_000;
+        let term = |k: usize| {
+            if k == 0 {
+                1e15
+            } else {
+                (k % 7 + 1) as f64 / 1024.0
+            }
+        };
+        let values: Vec<[f64; 1]> = (0..n).map(|k| [term(k)]).collect();
+        let sums = PrefixSums::new(n, 1, |k| &values[k], 1.0);
+        let mut plain = vec![0.0; n + 1];
+        for k in 0..n {
+            plain[k + 1] = plain[k] + term(k);
+        }
+        let mut plain_worst: f64 = 0.0;
+        for (a, b) in [
+            (1, 2),
+            (1, n),
+            (50_000, 50_010),
+            (99_990, n),
+            (12_345, 67_890),
+        ] {
+            let exact = (a..b).map(|k| (k % 7 + 1) as f64).sum::<f64>() / 1024.0;
+            let got = sums.between(a, b, 0);
+            assert!(
+                (got - exact).abs() <= 4.0 * f64::EPSILON * exact,
+                "steps {a}..{b}: {got} against {exact}"
+            );
+            plain_worst = plain_worst.max(((plain[b] - plain[a]) - exact).abs() / exact);
+        }
+        assert!(
+            plain_worst > 1e-6,
+            "the plain sums were accurate: {plain_worst:e}"
+        );
     }
 }
