@@ -320,8 +320,7 @@ impl Method for Tv {
 
     fn fit(&self, data: &Dataset) -> Result<Fit<TvDiagnostics>> {
         let stats = prepare(data)?;
-        let mut admm = Admm::new(&stats, self.params.order, self.params.anderson);
-        let (fit, _) = fit_one(data, &stats, &mut admm, &self.params, None)?;
+        let (fit, _) = fit_one(data, &stats, &mut None, &self.params, None)?;
         Ok(fit)
     }
 
@@ -475,10 +474,12 @@ fn admm_polished(
     Ok((state, report, certified))
 }
 
-fn fit_one(
+/// One solve; `admm` is the solver's workspace, built on first use (a solve certified from
+/// the time-invariant model needs none).
+fn fit_one<'a>(
     data: &Dataset,
-    stats: &CosmicStats,
-    admm: &mut Admm<'_>,
+    stats: &'a CosmicStats,
+    admm: &mut Option<Admm<'a>>,
     params: &TvParams,
     warm: Option<&AdmmState>,
 ) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
@@ -490,7 +491,7 @@ fn fit_one(
     };
     let (state, report, certified) = match cold {
         Some(exact) => {
-            let rho = admm.default_rho(params.lambda);
+            let rho = admm::default_rho(stats, params.lambda);
             let state = AdmmState {
                 c: Vec::new(),
                 z: Vec::new(),
@@ -507,7 +508,10 @@ fn fit_one(
             };
             (state, report, Some(exact))
         }
-        None => admm_polished(stats, admm, params, warm)?,
+        None => {
+            let admm = admm.get_or_insert_with(|| Admm::new(stats, params.order, params.anderson));
+            admm_polished(stats, admm, params, warm)?
+        }
     };
     let p = data.n_states();
     let is_certified = certified.is_some();
@@ -591,7 +595,7 @@ pub fn sweep(
         Ok(s) => s,
         Err(e) => return lambdas.iter().map(|_| Err(e.clone())).collect(),
     };
-    let mut admm = Admm::new(&stats, params.order, params.anderson);
+    let mut admm = None;
     let mut order: Vec<usize> = (0..lambdas.len()).collect();
     order.sort_by(|&a, &b| lambdas[a].total_cmp(&lambdas[b]));
     let mut results: Vec<Option<Result<Fit<TvDiagnostics>>>> =

@@ -154,43 +154,13 @@ impl<'a> Admm<'a> {
         }
     }
 
-    /// The starting ρ for a cold solve. `κ = λ/ρ` is the group threshold, in the units of C,
-    /// so ρ = λ / κ with κ one hundredth of the size of the time-invariant least-squares
-    /// model: differences below about 1% of the model count as noise at first. Residual
-    /// balancing corrects it from there.
+    /// The starting ρ for a cold solve ([`default_rho`]).
     pub fn default_rho(&self, lambda: f64) -> f64 {
-        let d = self.stats.regressors();
-        let mut gram = DMatrix::zeros(d, d);
-        let mut cross = DMatrix::zeros(d, self.stats.n_states());
-        for k in 0..self.n {
-            gram += self.stats.gram(k);
-            cross += self.stats.cross(k);
-        }
-        let scale = gram
-            .cholesky()
-            .map(|ch| ch.solve(&cross).norm())
-            .unwrap_or(1.0);
-        let rho = lambda / (1e-2 * scale);
-        if rho.is_finite() && rho > 0.0 {
-            rho.min(self.max_rho())
-        } else {
-            lambda.min(self.max_rho())
-        }
+        default_rho(self.stats, lambda)
     }
 
-    /// The largest ρ used: 1e6 times the mean eigenvalue of the Gram blocks `S_k / N`. The
-    /// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
-    /// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
     fn max_rho(&self) -> f64 {
-        let d = self.stats.regressors() as f64;
-        let trace: f64 = (0..self.n).map(|k| self.stats.gram(k).trace()).sum();
-        let n = self.n as f64;
-        let mean = trace / (n * n * d);
-        if mean.is_finite() && mean > 0.0 {
-            1e6 * mean
-        } else {
-            f64::INFINITY
-        }
+        max_rho(self.stats)
     }
 
     fn factor(&mut self, rho: f64) -> Result<()> {
@@ -494,5 +464,45 @@ fn c_step_error(e: Error, rho: f64) -> Error {
             block,
         },
         other => other,
+    }
+}
+
+/// The starting ρ for a cold solve. `κ = λ/ρ` is the group threshold, in the units of C,
+/// so ρ = λ / κ with κ one hundredth of the size of the time-invariant least-squares
+/// model: differences below about 1% of the model count as noise at first. Residual
+/// balancing corrects it from there.
+pub(crate) fn default_rho(stats: &CosmicStats, lambda: f64) -> f64 {
+    let d = stats.regressors();
+    let mut gram = DMatrix::zeros(d, d);
+    let mut cross = DMatrix::zeros(d, stats.n_states());
+    for k in 0..stats.horizon() {
+        gram += stats.gram(k);
+        cross += stats.cross(k);
+    }
+    let scale = gram
+        .cholesky()
+        .map(|ch| ch.solve(&cross).norm())
+        .unwrap_or(1.0);
+    let rho = lambda / (1e-2 * scale);
+    if rho.is_finite() && rho > 0.0 {
+        rho.min(max_rho(stats))
+    } else {
+        lambda.min(max_rho(stats))
+    }
+}
+
+/// The largest ρ used: 1e6 times the mean eigenvalue of the Gram blocks `S_k / N`. The
+/// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
+/// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
+fn max_rho(stats: &CosmicStats) -> f64 {
+    let d = stats.regressors() as f64;
+    let n = stats.horizon();
+    let trace: f64 = (0..n).map(|k| stats.gram(k).trace()).sum();
+    let n = n as f64;
+    let mean = trace / (n * n * d);
+    if mean.is_finite() && mean > 0.0 {
+        1e6 * mean
+    } else {
+        f64::INFINITY
     }
 }
