@@ -1,6 +1,8 @@
 //! LTVModels ADMM: one solve on a single trajectory (N = 200, 1000 and 1e5, p = 2, q = 1,
 //! tolerance 1e-6), the 17-point λ sweep of the tuning grid with warm starts (and cold, for
-//! comparison), and clarabel on the same problem as a second-order-cone program.
+//! comparison), and clarabel on the same problem as a second-order-cone program. From 1000
+//! steps on, a cold solve first tries the active set from the time-invariant model; on these
+//! oscillators (one jump) it certifies the optimum with no ADMM iteration.
 //!
 //! Before the timings, `main` prints the objective accuracy of each solver against the lowest
 //! objective found (clarabel at 1e-10, or ADMM's certified optimum if lower), so that the speed
