@@ -246,7 +246,8 @@ fn affords_attempt(budget: &Budget, segments: usize, block: usize) -> bool {
 }
 
 /// The active-set loop from the segments starting at `starts` with values `start` (flat
-/// blocks, one per segment); see [`newton_on_support`].
+/// blocks, one per segment), then from the last converged point, split or merged as the
+/// support changes; see [`newton_on_support`].
 fn active_set(
     stats: &CosmicStats,
     mut starts: Vec<usize>,
@@ -264,16 +265,14 @@ fn active_set(
     let block = d * p;
     let inv_n = 1.0 / n as f64;
     let sums = SegmentSums::new(stats);
-    // After the first round, Newton starts from the last converged point (split or merged as
-    // the support changes).
     // The supports visited, by hash (a collision only gives up early).
     let mut seen: Vec<u64> = Vec::new();
     let initial = (starts.clone(), start.clone());
     let mut rounds = 0;
     let mut merge_all = true;
     loop {
-        // A support seen again means the loop cycles: the first time, start over from ADMM's
-        // support merging one difference at a time (slower, but it has not cycled on the
+        // A support seen again means the loop cycles: the first time, start over from the
+        // first support merging one difference at a time (slower, but it has not cycled on the
         // study's plants); a support seen twice in that mode gives up (the starting points
         // differ between visits, so a second visit can still succeed).
         let key = {
