@@ -507,8 +507,12 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
 
 /// Fits `params` to `data` and asserts the result is certified and optimal, independently of
 /// the solver's own certificate (clarabel's objective, dense subgradient check); returns the
-/// fitted `[A B]ᵀ` per step.
-fn assert_certified_optimum(seed: u64, data: &Dataset, params: TvParams) -> Vec<DMatrix<f64>> {
+/// fitted `[A B]ᵀ` per step and the ADMM iterations spent.
+fn assert_certified_optimum(
+    seed: u64,
+    data: &Dataset,
+    params: TvParams,
+) -> (Vec<DMatrix<f64>>, usize) {
     let lambda = params.lambda;
     let fit = Tv::new(params).unwrap().fit(data).unwrap();
     let c = stacked(fit.penalized());
@@ -533,7 +537,7 @@ fn assert_certified_optimum(seed: u64, data: &Dataset, params: TvParams) -> Vec<
         stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
         "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
     );
-    c
+    (c, fit.diagnostics.iterations)
 }
 
 /// Polish and check: at the default tolerance ADMM stops as soon as the support polish is
@@ -571,7 +575,7 @@ fn small_lambda_with_a_change_at_most_steps_is_certified() {
             eps_rel: 1e-10,
             ..TvParams::default()
         };
-        let c = assert_certified_optimum(seed, &data, params);
+        let (c, _) = assert_certified_optimum(seed, &data, params);
         let changes = c.windows(2).filter(|w| w[1] != w[0]).count();
         assert!(
             changes > lengths[0] / 2,
@@ -591,10 +595,9 @@ fn long_horizons_with_few_changes_are_certified_without_admm() {
             lambda,
             ..TvParams::default()
         };
-        let c = assert_certified_optimum(seed, &data, params);
-        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+        let (c, iterations) = assert_certified_optimum(seed, &data, params);
         let changes = c.windows(2).filter(|w| w[1] != w[0]).count();
         assert!(changes >= 1, "seed {seed}: the jump was not found");
-        assert_eq!(fit.diagnostics.iterations, 0, "seed {seed}: ADMM ran");
+        assert_eq!(iterations, 0, "seed {seed}: ADMM ran");
     }
 }

@@ -472,16 +472,10 @@ fn c_step_error(e: Error, rho: f64) -> Error {
 /// model: differences below about 1% of the model count as noise at first. Residual
 /// balancing corrects it from there.
 pub(crate) fn default_rho(stats: &CosmicStats, lambda: f64) -> f64 {
-    let d = stats.regressors();
-    let mut gram = DMatrix::zeros(d, d);
-    let mut cross = DMatrix::zeros(d, stats.n_states());
-    for k in 0..stats.horizon() {
-        gram += stats.gram(k);
-        cross += stats.cross(k);
-    }
-    let scale = gram
+    let scale = stats
+        .pooled_gram()
         .cholesky()
-        .map(|ch| ch.solve(&cross).norm())
+        .map(|ch| ch.solve(&stats.pooled_cross()).norm())
         .unwrap_or(1.0);
     let rho = lambda / (1e-2 * scale);
     if rho.is_finite() && rho > 0.0 {
