@@ -601,3 +601,46 @@ fn long_horizons_with_few_changes_are_certified_without_admm() {
         assert_eq!(iterations, 0, "seed {seed}: ADMM ran");
     }
 }
+
+/// In a sweep, the active set from the previous λ's support certifies neighbouring points
+/// without ADMM (a cold solve this short always runs ADMM); each such point is clarabel's
+/// optimum and meets the subgradient conditions.
+#[test]
+fn sweep_certifies_neighbours_from_the_previous_support() {
+    for (seed, length) in [(151, 300), (152, 200)] {
+        let data = jump_dataset(seed, 2, 1, &[length], 0.05);
+        let grid: Vec<f64> = (0..9).map(|i| 10f64.powf(-5.0 + 0.5 * i as f64)).collect();
+        let sweep = tv::sweep(&data, &grid, &TvParams::default());
+        let mut without_admm = 0;
+        for (&lambda, fit) in grid.iter().zip(&sweep) {
+            let fit = fit.as_ref().unwrap();
+            if fit.diagnostics.iterations > 0 {
+                continue;
+            }
+            without_admm += 1;
+            assert_eq!(fit.diagnostics.status, TvStatus::Certified, "λ {lambda:e}");
+            let c = stacked(fit.penalized());
+            let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
+            let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+            let rel = (fit.diagnostics.objective - f_ref) / f_ref;
+            assert!(
+                rel <= 1e-9,
+                "seed {seed}, λ {lambda:e}: {rel:e} above clarabel"
+            );
+            let (stat, excess, misalign) =
+                subgradient_check(&data, &c, lambda, DifferenceOrder::First);
+            assert!(
+                stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
+                "seed {seed}, λ {lambda:e}: {stat:e}, {excess:e}, {misalign:e}"
+            );
+        }
+        println!(
+            "seed {seed}: {without_admm} of {} points without ADMM",
+            grid.len()
+        );
+        assert!(
+            without_admm >= 2,
+            "seed {seed}: {without_admm} points without ADMM"
+        );
+    }
+}

@@ -59,6 +59,12 @@ const EARLY_POLISH_TOL: f64 = 1e-2;
 /// thousands. Where it does not certify, ADMM follows with its own budget.
 const COLD_START_STEPS_PER_ITERATION: usize = 1000;
 
+/// In a sweep, the active set from the previous λ's solution may spend the Newton work of
+/// this many ADMM iterations before ADMM runs: neighbouring λ often share most of their
+/// support, and a certified result needs no ADMM at all. Larger budgets are spent mostly
+/// on supports that do not certify (`benches/tuning.rs`).
+const WARM_SUPPORT_ITERATIONS: usize = 60;
+
 /// Settings of the debiasing refit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -483,10 +489,14 @@ fn fit_one<'a>(
     params: &TvParams,
     warm: Option<&AdmmState>,
 ) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
-    // A cold first-difference solve first tries the active set from the time-invariant model;
-    // a certified result needs no ADMM at all.
+    // A first-difference solve first tries the active set from the time-invariant model (cold)
+    // or from the previous λ's support (warm); a certified result needs no ADMM at all.
     let cold = match (params.order, warm) {
         (DifferenceOrder::First, None) => from_time_invariant(stats, params.lambda),
+        (DifferenceOrder::First, Some(w)) if !w.c.is_empty() => {
+            let mut budget = polish::Budget::of_admm_iterations(stats, WARM_SUPPORT_ITERATIONS);
+            polish::newton_on_support(stats, &w.c, &w.z, params.lambda, &mut budget)
+        }
         _ => None,
     };
     let (state, report, certified) = match cold {
@@ -579,8 +589,9 @@ fn fit_one<'a>(
 
 /// Fits every λ of `lambdas` (other settings from `params`), results in the order given.
 /// The grid is walked from the smallest λ up, each solve warm-started from the previous
-/// solution (its dual and ρ scaled by the λ ratio); a certified solution passes on its exact
-/// primal-dual pair (`benches/tv.rs` compares it with independent solves).
+/// solution: the active set from its support first ([`WARM_SUPPORT_ITERATIONS`]), then ADMM
+/// from its iterates (dual and ρ scaled by the λ ratio); a certified solution passes on its
+/// exact primal-dual pair (`benches/tv.rs` compares it with independent solves).
 pub fn sweep(
     data: &Dataset,
     lambdas: &[f64],
