@@ -491,7 +491,7 @@ fn fit_one<'a>(
 ) -> Result<(Fit<TvDiagnostics>, AdmmState)> {
     // A first-difference solve first tries the active set from the time-invariant model (cold)
     // or from the previous λ's support (warm); a certified result needs no ADMM at all.
-    let cold = match (params.order, warm) {
+    let direct = match (params.order, warm) {
         (DifferenceOrder::First, None) => from_time_invariant(stats, params.lambda),
         (DifferenceOrder::First, Some(w)) if !w.c.is_empty() => {
             let mut budget = polish::Budget::of_admm_iterations(stats, WARM_SUPPORT_ITERATIONS);
@@ -499,7 +499,7 @@ fn fit_one<'a>(
         }
         _ => None,
     };
-    let (state, report, certified) = match cold {
+    let (state, report, certified) = match direct {
         Some(exact) => {
             let rho = admm::default_rho(stats, params.lambda);
             let state = AdmmState {
