@@ -4,7 +4,9 @@
 
 mod tv_common;
 
-use ltvkit::identify::tv::{self, DifferenceOrder, RefitParams, Tv, TvParams, TvStatus};
+use ltvkit::identify::tv::{
+    self, DifferenceOrder, RefitParams, Tv, TvDiagnostics, TvParams, TvStatus,
+};
 use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use tv_common::*;
@@ -505,39 +507,48 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
     }
 }
 
-/// Fits `params` to `data` and asserts the result is certified and optimal, independently of
-/// the solver's own certificate (clarabel's objective, dense subgradient check); returns the
-/// fitted `[A B]ᵀ` per step and the ADMM iterations spent.
+/// Fits `params` to `data` and asserts the result is certified and optimal
+/// ([`assert_fit_is_certified_optimum`]); returns the fitted `[A B]ᵀ` per step and the ADMM
+/// iterations spent.
 fn assert_certified_optimum(
     seed: u64,
     data: &Dataset,
     params: TvParams,
 ) -> (Vec<DMatrix<f64>>, usize) {
-    let lambda = params.lambda;
     let fit = Tv::new(params).unwrap().fit(data).unwrap();
+    let c = assert_fit_is_certified_optimum(&format!("seed {seed}"), data, &fit, params.lambda);
+    (c, fit.diagnostics.iterations)
+}
+
+/// Asserts `fit` (first differences, at `lambda`) is certified and optimal, independently of
+/// the solver's own certificate (clarabel's objective, dense subgradient check); returns its
+/// `[A B]ᵀ` per step. `label` names the case in messages.
+fn assert_fit_is_certified_optimum(
+    label: &str,
+    data: &Dataset,
+    fit: &Fit<TvDiagnostics>,
+    lambda: f64,
+) -> Vec<DMatrix<f64>> {
     let c = stacked(fit.penalized());
     let (c_ref, _) = clarabel_tv(data, lambda, DifferenceOrder::First, 1e-10);
     let f_ref = tv::objective(data, &c_ref, lambda, DifferenceOrder::First).unwrap();
     let rel = (fit.diagnostics.objective - f_ref) / f_ref;
     println!(
-        "seed {seed}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
+        "{label}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
         (fit.diagnostics.status == TvStatus::Certified),
         fit.diagnostics.iterations
     );
     assert!(
         (fit.diagnostics.status == TvStatus::Certified),
-        "seed {seed}: no certificate"
+        "{label}: no certificate"
     );
-    assert!(
-        rel <= 1e-9,
-        "seed {seed}: objective {rel:e} above clarabel's"
-    );
+    assert!(rel <= 1e-9, "{label}: objective {rel:e} above clarabel's");
     let (stat, excess, misalign) = subgradient_check(data, &c, lambda, DifferenceOrder::First);
     assert!(
         stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
-        "seed {seed}: {stat:e}, {excess:e}, {misalign:e}"
+        "{label}: {stat:e}, {excess:e}, {misalign:e}"
     );
-    (c, fit.diagnostics.iterations)
+    c
 }
 
 /// Polish and check: at the default tolerance ADMM stops as soon as the support polish is
@@ -614,25 +625,11 @@ fn sweep_certifies_neighbours_from_the_previous_support() {
         let mut without_admm = 0;
         for (&lambda, fit) in grid.iter().zip(&sweep) {
             let fit = fit.as_ref().unwrap();
-            if fit.diagnostics.iterations > 0 {
-                continue;
+            if fit.diagnostics.iterations == 0 {
+                without_admm += 1;
+                let label = format!("seed {seed}, λ {lambda:e}");
+                assert_fit_is_certified_optimum(&label, &data, fit, lambda);
             }
-            without_admm += 1;
-            assert_eq!(fit.diagnostics.status, TvStatus::Certified, "λ {lambda:e}");
-            let c = stacked(fit.penalized());
-            let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
-            let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
-            let rel = (fit.diagnostics.objective - f_ref) / f_ref;
-            assert!(
-                rel <= 1e-9,
-                "seed {seed}, λ {lambda:e}: {rel:e} above clarabel"
-            );
-            let (stat, excess, misalign) =
-                subgradient_check(&data, &c, lambda, DifferenceOrder::First);
-            assert!(
-                stat <= 1e-9 && excess <= 1e-8 && misalign <= 1e-6,
-                "seed {seed}, λ {lambda:e}: {stat:e}, {excess:e}, {misalign:e}"
-            );
         }
         println!(
             "seed {seed}: {without_admm} of {} points without ADMM",

@@ -494,7 +494,7 @@ fn fit_one<'a>(
     // or from the previous λ's support (warm); a certified result needs no ADMM at all.
     let direct = match (params.order, warm) {
         (DifferenceOrder::First, None) => from_time_invariant(stats, params.lambda),
-        (DifferenceOrder::First, Some(w)) if !w.c.is_empty() => {
+        (DifferenceOrder::First, Some(w)) => {
             let mut budget = polish::Budget::of_admm_iterations(stats, WARM_SUPPORT_ITERATIONS);
             polish::newton_on_support(stats, &w.c, &w.z, params.lambda, &mut budget)
         }
