@@ -15,10 +15,12 @@ use crate::data::{Dataset, Trajectory};
 use crate::error::{Error, Result};
 
 mod bidiagonal;
+mod forced_columns;
 mod lstsq;
 mod svd;
 mod truncated_svd;
 
+pub(crate) use forced_columns::ForcedColumns;
 pub(crate) use lstsq::StepRegression;
 pub(crate) use svd::Svd;
 pub(crate) use truncated_svd::TruncatedSvd;
@@ -133,6 +135,7 @@ impl MarkovParameters {
         let (m, r, n) = (ensemble.outputs, ensemble.inputs, ensemble.horizon);
         let forced = &ensemble.forced;
         let runs = forced.len();
+        let columns = &ForcedColumns::new(forced);
         let solved: Vec<DMatrix<f64>> = (0..=n)
             .into_par_iter()
             .map_init(
@@ -142,17 +145,15 @@ impl MarkovParameters {
                     let lags = first..=window.min(k);
                     ws.reset(lags.clone().count() * r);
                     // Column-major with one row per run, as in the observer regression.
-                    let (phi, y) = (ws.phi.as_mut_slice(), ws.y.as_mut_slice());
-                    for (l, run) in forced.iter().enumerate() {
-                        let (u, x) = (run.u().as_slice(), run.x().as_slice());
-                        for (slot, j) in lags.clone().enumerate() {
-                            for c in 0..r {
-                                phi[(slot * r + c) * runs + l] = u[(k - j) * r + c];
-                            }
-                        }
-                        for o in 0..m {
-                            y[o * runs + l] = x[k * m + o];
-                        }
+                    let regressors = lags
+                        .clone()
+                        .flat_map(|j| (0..r).map(move |c| columns.input((k - j) * r + c)));
+                    let phi = ws.phi.as_mut_slice().chunks_exact_mut(runs);
+                    for (column, source) in phi.zip(regressors) {
+                        column.copy_from_slice(source);
+                    }
+                    for (s, column) in ws.y.as_mut_slice().chunks_exact_mut(runs).enumerate() {
+                        column.copy_from_slice(columns.state(k * m + s));
                     }
                     let theta = ws.solve(k)?;
                     // theta rows: lag `first + slot`, input c.

@@ -257,13 +257,21 @@ impl Realization {
                 realized,
             ));
         }
+        let steps: Vec<Result<(DMatrix<f64>, DMatrix<f64>)>> = (0..realized)
+            .into_par_iter()
+            .map(|k| {
+                let c_inv = pinv(&self.c[k], k)?;
+                let c_next = &self.c[k + 1];
+                Ok((c_next * &self.a[k] * c_inv, c_next * &self.b[k]))
+            })
+            .collect();
         let mut a = Vec::with_capacity(horizon);
         let mut b = Vec::with_capacity(horizon);
-        for k in 0..realized {
-            let c_inv = pinv(&self.c[k], k)?;
-            let c_next = &self.c[k + 1];
-            a.push(c_next * &self.a[k] * c_inv);
-            b.push(c_next * &self.b[k]);
+        // In step order, so that the error is the first step's whatever the threads.
+        for step in steps {
+            let (a_k, b_k) = step?;
+            a.push(a_k);
+            b.push(b_k);
         }
         for _ in realized..horizon {
             a.push(a[realized - 1].clone());
@@ -329,18 +337,17 @@ pub fn realize(
     b.extend(free_part.b);
     c.extend(free_part.c);
 
-    let o_q = &forced.observability[0];
-    let junction_t = pinv(&o_q.rows(0, p * m).into_owned(), q)? * &free_part.observability_q;
+    let mut upper_inverse = forced.upper_inverse.into_iter();
+    let o_q_inverse = upper_inverse.next().expect("the forced part has step q")?;
+    let junction_t = o_q_inverse * &free_part.observability_q;
     if junction == Junction::Transform {
         a[q - 1] = &junction_t * &a[q - 1];
         b[q - 1] = &junction_t * &b[q - 1];
     }
 
-    for k in q..realized {
+    for (k, upper) in (q..realized).zip(upper_inverse) {
         let j = k - q;
-        let (o_k, o_next) = (&forced.observability[j], &forced.observability[j + 1]);
-        let upper = pinv(&o_next.rows(0, p * m).into_owned(), k)?;
-        a.push(upper * o_k.rows(m, p * m));
+        a.push(upper? * forced.observability[j].rows(m, p * m));
         b.push(forced.first_input_column[j + 1].clone());
     }
     for o_k in &forced.observability {
@@ -368,12 +375,15 @@ pub fn realize(
 /// `O_k` and the first block column of `R_k` for `k = q..=N-p`, from the truncated SVD of `H_k`.
 struct ForcedFactors {
     observability: Vec<DMatrix<f64>>,
+    /// The pseudo-inverse of the first `p` block rows of `O_k`, or why it failed.
+    upper_inverse: Vec<Result<DMatrix<f64>>>,
     first_input_column: Vec<DMatrix<f64>>,
     singular_values: Vec<Vec<f64>>,
 }
 
-/// One step's `O_k`, first block column of `R_k` and Hankel singular values.
-type StepFactors = (DMatrix<f64>, DMatrix<f64>, Vec<f64>);
+/// One step's `O_k`, pseudo-inverse of its first `p` block rows, first block column of `R_k`
+/// and Hankel singular values.
+type StepFactors = (DMatrix<f64>, Result<DMatrix<f64>>, DMatrix<f64>, Vec<f64>);
 
 fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<ForcedFactors> {
     let HankelShape {
@@ -397,11 +407,13 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
                     _ => vec![TruncatedSvd::new(&hankels[0], n, pair[0])],
                 };
                 svds.into_iter()
-                    .map(|svd| {
+                    .zip(pair)
+                    .map(|(svd, &k)| {
                         let svd = svd?;
                         let (o, r_k) = svd.balanced_factors();
+                        let upper = pinv(&o.rows(0, p * m).into_owned(), k);
                         let r0 = r_k.columns(0, r).into_owned();
-                        Ok((o, r0, svd.singular_values))
+                        Ok((o, upper, r0, svd.singular_values))
                     })
                     .collect()
             },
@@ -410,11 +422,13 @@ fn forced_factors(markov: &MarkovParameters, shape: HankelShape) -> Result<Force
     let factors = factors.into_iter().flatten();
     let mut out = ForcedFactors {
         observability: Vec::with_capacity(steps.len()),
+        upper_inverse: Vec::with_capacity(steps.len()),
         first_input_column: Vec::with_capacity(steps.len()),
         singular_values: Vec::with_capacity(steps.len()),
     };
-    for (o, r0, s) in factors {
+    for (o, upper, r0, s) in factors {
         out.observability.push(o);
+        out.upper_inverse.push(upper);
         out.first_input_column.push(r0);
         out.singular_values.push(s);
     }
@@ -613,7 +627,8 @@ impl Tvera {
 
 /// Bytes of a realization from Markov parameters: per step the parameters over `lags` lags,
 /// the realized factors and `extra` more values, three times over (copies and small
-/// allocations); and the largest Hankel matrix with its SVD, three times over.
+/// allocations); the largest Hankel matrix with its SVD, three times over; and the runs
+/// regrouped once for the regressions.
 pub fn realization_bytes(shape: DataShape, hankel: HankelShape, lags: usize, extra: u64) -> u64 {
     let (m, r) = (shape.n_states as u64, shape.n_inputs as u64);
     // No fit uses more lags than the data has steps; larger settings are the method's error.
@@ -633,10 +648,15 @@ pub fn realization_bytes(shape: DataShape, hankel: HankelShape, lags: usize, ext
     .iter()
     .fold(0u64, |sum, v| sum.saturating_add(*v));
     let side = (future + 1) * m + past * r;
+    let regrouped = (shape.trajectories as u64)
+        .saturating_mul(steps)
+        .saturating_mul(m + r);
     steps
         .saturating_mul(per_step)
         .saturating_add(side.saturating_mul(side))
-        .saturating_mul(3 * 8)
+        .saturating_mul(3)
+        .saturating_add(regrouped)
+        .saturating_mul(8)
 }
 
 /// The Hankel sizes a TVERA tuning run sweeps.

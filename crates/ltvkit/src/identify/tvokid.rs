@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::Dataset;
 use crate::error::{Error, Result};
-use crate::identify::markov::{Ensemble, MarkovParameters, StepRegression};
+use crate::identify::markov::{Ensemble, ForcedColumns, MarkovParameters, StepRegression};
 use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
@@ -96,6 +96,7 @@ impl ObserverMarkov {
         let o = observer_order;
         let forced = &ensemble.forced;
         let runs = forced.len();
+        let columns = &ForcedColumns::new(forced);
         let per_step: Vec<(DMatrix<f64>, DMatrix<f64>, DMatrix<f64>)> = (0..=n)
             .into_par_iter()
             .map_init(
@@ -106,24 +107,17 @@ impl ObserverMarkov {
                     ws.reset(current + lags * (r + m));
                     // Column-major with one row per run: regressor `c` of run `l` is at
                     // `c * runs + l`.
-                    let (phi, y) = (ws.phi.as_mut_slice(), ws.y.as_mut_slice());
-                    for (l, run) in forced.iter().enumerate() {
-                        let (u, x) = (run.u().as_slice(), run.x().as_slice());
-                        for c in 0..current {
-                            phi[c * runs + l] = u[k * r + c];
-                        }
-                        for j in 1..=lags {
-                            let base = current + (j - 1) * (r + m);
-                            for c in 0..r {
-                                phi[(base + c) * runs + l] = u[(k - j) * r + c];
-                            }
-                            for s in 0..m {
-                                phi[(base + r + s) * runs + l] = x[(k - j) * m + s];
-                            }
-                        }
-                        for s in 0..m {
-                            y[s * runs + l] = x[k * m + s];
-                        }
+                    let lagged = (1..=lags).flat_map(|j| {
+                        let inputs = (0..r).map(move |c| columns.input((k - j) * r + c));
+                        inputs.chain((0..m).map(move |s| columns.state((k - j) * m + s)))
+                    });
+                    let now = (0..current).map(|c| columns.input(k * r + c));
+                    let phi = ws.phi.as_mut_slice().chunks_exact_mut(runs);
+                    for (column, source) in phi.zip(now.chain(lagged)) {
+                        column.copy_from_slice(source);
+                    }
+                    for (s, column) in ws.y.as_mut_slice().chunks_exact_mut(runs).enumerate() {
+                        column.copy_from_slice(columns.state(k * m + s));
                     }
                     let theta = ws.solve(k)?;
                     let feed = theta.rows(0, current).transpose();
@@ -196,25 +190,26 @@ impl ObserverMarkov {
             }
         };
         // Every block is column-major with m rows, so lag `s`'s block of a row (and of `h̄¹`)
-        // is the contiguous `block(s, r)`, and `h̄²_{k,k-t}` is `block(t, m)` of `h̄²`.
-        let block = |lag: usize, cols: usize| (lag - 1) * cols * m..lag * cols * m;
+        // is the contiguous block `s - 1` of `m·r` entries, and `h̄²_{k,k-t}` is block `t - 1`
+        // of `m·m` entries of `h̄²`.
+        let (h_len, bar2_len) = (m * r, m * m);
         let mut rows: Vec<DMatrix<f64>> = Vec::with_capacity(n + 1);
         for k in 0..=n {
             let bar1 = self.input_terms[k].as_slice();
             let bar2 = self.output_terms[k].as_slice();
             let mut row = DMatrix::zeros(m, max_lag * r);
-            let out = row.as_mut_slice();
-            for s in 1..=max_lag.min(k) {
-                let i = k - s;
-                let h = &mut out[block(s, r)];
+            let blocks = row.as_mut_slice().chunks_exact_mut(h_len);
+            for (h, s) in blocks.zip(1..=max_lag.min(k)) {
                 if s <= o {
-                    h.copy_from_slice(&bar1[block(s, r)]);
-                    subtract_product(h, &bar2[block(s, m)], self.feedthrough[i].as_slice(), m, r);
+                    h.copy_from_slice(&bar1[(s - 1) * h_len..s * h_len]);
+                    let bar2_s = &bar2[(s - 1) * bar2_len..s * bar2_len];
+                    subtract_product(h, bar2_s, self.feedthrough[k - s].as_slice(), m);
                 }
                 // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
-                for t in 1..=o.min(s - 1) {
-                    let previous = &rows[k - t].as_slice()[block(s - t, r)];
-                    subtract_product(h, &bar2[block(t, m)], previous, m, r);
+                let earlier = rows.iter().rev().zip(bar2.chunks_exact(bar2_len));
+                for ((previous, bar2_t), t) in earlier.zip(1..=o.min(s - 1)) {
+                    let previous = &previous.as_slice()[(s - t - 1) * h_len..(s - t) * h_len];
+                    subtract_product(h, bar2_t, previous, m);
                 }
             }
             rows.push(row);
@@ -225,12 +220,10 @@ impl ObserverMarkov {
 
 /// `h -= a b` for column-major `h` (`m x r`), `a` (`m x m`) and `b` (`m x r`), summed term by
 /// term over the inner index, as nalgebra's `gemm` does for blocks this small.
-fn subtract_product(h: &mut [f64], a: &[f64], b: &[f64], m: usize, r: usize) {
-    for c in 0..r {
-        let target = &mut h[c * m..(c + 1) * m];
-        for l in 0..m {
-            let scale = b[c * m + l];
-            for (t, &v) in target.iter_mut().zip(&a[l * m..(l + 1) * m]) {
+fn subtract_product(h: &mut [f64], a: &[f64], b: &[f64], m: usize) {
+    for (target, b) in h.chunks_exact_mut(m).zip(b.chunks_exact(m)) {
+        for (a, &scale) in a.chunks_exact(m).zip(b) {
+            for (t, &v) in target.iter_mut().zip(a) {
                 *t -= v * scale;
             }
         }
