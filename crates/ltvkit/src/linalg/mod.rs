@@ -7,3 +7,4 @@ pub(crate) mod buffer;
 pub(crate) mod dot;
 pub(crate) mod reflector;
 pub(crate) mod small;
+pub(crate) mod wide;

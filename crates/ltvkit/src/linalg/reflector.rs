@@ -6,6 +6,7 @@ use super::dot::update_and_dot;
 /// (which may update `head`), then `tail ← tail - f v`. Every operation is the one-column-at-a-time
 /// loop's, in its order; the pair being updated and the next pair's products share one pass over
 /// `v`, so their sums overlap.
+#[inline(always)]
 pub(crate) fn reflect_columns<'a>(
     v: &[f64],
     skip: usize,

@@ -10,6 +10,7 @@ use nalgebra::DMatrix;
 
 use crate::linalg::dot::dot;
 use crate::linalg::reflector::reflect_columns;
+use crate::linalg::wide::with_avx2;
 
 /// `A = Q B Pᵀ` for `rows >= cols = k`.
 pub(super) struct Bidiagonalization {
@@ -25,7 +26,16 @@ pub(super) struct Bidiagonalization {
 }
 
 impl Bidiagonalization {
-    pub fn new(mut a: DMatrix<f64>) -> Self {
+    /// Compiled for AVX2 where the CPU has it ([`with_avx2`]).
+    pub fn new(a: DMatrix<f64>) -> Self {
+        with_avx2(
+            #[inline(always)]
+            || Self::reduce(a),
+        )
+    }
+
+    #[inline(always)]
+    fn reduce(mut a: DMatrix<f64>) -> Self {
         let (rows, k) = a.shape();
         debug_assert!(rows >= k);
         let mut right = DMatrix::zeros(k, k);
@@ -192,6 +202,26 @@ mod tests {
                 let rebuilt = q * dense * p.transpose();
                 assert!((rebuilt - &a).amax() < 1e-14, "{rows}x{k} seed {seed}");
             }
+        }
+    }
+
+    proptest::proptest! {
+        /// The AVX2 build (where this CPU has AVX2) against the baseline build of the same
+        /// code, bit for bit: the bidiagonal and both sets of reflectors.
+        #[test]
+        fn avx2_build_is_bitwise_the_baseline(
+            k in 1usize..24,
+            extra in 0usize..24,
+            seed in 0u64..1000,
+        ) {
+            let a = pseudo_random(k + extra, k, seed);
+            let bits = |b: Bidiagonalization| {
+                let all = b.left.iter().chain(&b.left_tau).chain(b.right.iter()).chain(&b.right_tau);
+                let all = all.chain(&b.diagonal).chain(&b.super_diagonal);
+                all.map(|x| x.to_bits()).collect::<Vec<_>>()
+            };
+            let dispatched = bits(Bidiagonalization::new(a.clone()));
+            proptest::prop_assert_eq!(dispatched, bits(Bidiagonalization::reduce(a)));
         }
     }
 }

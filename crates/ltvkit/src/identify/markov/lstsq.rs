@@ -22,6 +22,7 @@ use super::RCOND;
 use crate::error::Result;
 use crate::linalg::dot::dot;
 use crate::linalg::reflector::reflect_columns;
+use crate::linalg::wide::with_avx2;
 
 /// Workspace of one per-step least-squares problem. Fill `phi` (first `regressors` columns) and
 /// `y`, then [`StepRegression::solve`].
@@ -54,8 +55,24 @@ struct PivotedQr {
 impl PivotedQr {
     /// Factors the `rows x cols` column-major `a` (leading dimension `rows`) in place as
     /// `A P = Q R`, applying `Qᵀ` to the `rhs_cols` columns of `rhs` on the way. Returns the
-    /// number of reflectors, `min(rows, cols)`.
+    /// number of reflectors, `min(rows, cols)`. Compiled for AVX2 where the CPU has it
+    /// ([`with_avx2`]).
     fn factor(
+        &mut self,
+        a: &mut [f64],
+        rows: usize,
+        cols: usize,
+        rhs: &mut [f64],
+        rhs_cols: usize,
+    ) -> usize {
+        with_avx2(
+            #[inline(always)]
+            || self.factor_in_place(a, rows, cols, rhs, rhs_cols),
+        )
+    }
+
+    #[inline(always)]
+    fn factor_in_place(
         &mut self,
         a: &mut [f64],
         rows: usize,
@@ -330,5 +347,32 @@ mod tests {
         let svd = Svd::new(&phi, 0).unwrap();
         let reference = svd.pseudo_inverse(1e-10 * svd.max()) * &y;
         assert!((&theta - &reference).norm() < 1e-8 * reference.norm());
+    }
+
+    proptest::proptest! {
+        /// The AVX2 build (where this CPU has AVX2) against the baseline build of the same
+        /// code, bit for bit: the factors, the transformed right-hand side and the pivots.
+        #[test]
+        fn avx2_build_is_bitwise_the_baseline(
+            rows in 1usize..48,
+            cols in 1usize..48,
+            rhs_cols in 0usize..3,
+            seed in 0u64..1000,
+        ) {
+            let a = pseudo_random(rows, cols, seed);
+            let b = pseudo_random(rows, rhs_cols.max(1), seed + 1);
+            let run = |dispatched: bool| {
+                let (mut a, mut b) = (a.as_slice().to_vec(), b.as_slice().to_vec());
+                let mut qr = PivotedQr::default();
+                let k = if dispatched {
+                    qr.factor(&mut a, rows, cols, &mut b, rhs_cols)
+                } else {
+                    qr.factor_in_place(&mut a, rows, cols, &mut b, rhs_cols)
+                };
+                let bits = a.iter().chain(&b).chain(&qr.heads).chain(&qr.betas);
+                (k, qr.permutation.clone(), bits.map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            proptest::prop_assert_eq!(run(true), run(false));
+        }
     }
 }
