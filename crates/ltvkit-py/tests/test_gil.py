@@ -42,7 +42,10 @@ def longest_stall(call):
 def test_python_threads_run_while_ltvkit_computes(rng):
     a, b = random_system(rng, 20_000, 2, 1)
     short = ltvkit.Dataset(*trajectories(rng, a, b, 4))
-    long = ltvkit.Dataset(rng.standard_normal((4, 400_001, 2)), rng.standard_normal((4, 400_000, 1)))
+    # Long enough that reducing it takes well over the 15 ms the check needs on a fast machine.
+    long = ltvkit.Dataset(
+        rng.standard_normal((24, 400_001, 2)), rng.standard_normal((24, 400_000, 1))
+    )
     stats = ltvkit.CosmicStats.from_data(long)
     stats_model = stats.solve(0.1).model
     fine = {"plant": {"substeps": 400}}
