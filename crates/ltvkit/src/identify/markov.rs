@@ -143,18 +143,10 @@ impl MarkovParameters {
                 |ws, k| {
                     let first = if k < n { 0 } else { 1 };
                     let lags = first..=window.min(k);
-                    ws.reset(lags.clone().count() * r);
-                    // Column-major with one row per run, as in the observer regression.
                     let regressors = lags
                         .clone()
                         .flat_map(|j| (0..r).map(move |c| columns.input((k - j) * r + c)));
-                    let phi = ws.phi.as_mut_slice().chunks_exact_mut(runs);
-                    for (column, source) in phi.zip(regressors) {
-                        column.copy_from_slice(source);
-                    }
-                    for (s, column) in ws.y.as_mut_slice().chunks_exact_mut(runs).enumerate() {
-                        column.copy_from_slice(columns.state(k * m + s));
-                    }
+                    ws.fill(regressors, (0..m).map(|s| columns.state(k * m + s)));
                     let theta = ws.solve(k)?;
                     // theta rows: lag `first + slot`, input c.
                     let mut row = DMatrix::zeros(m, max_lag * r + r);

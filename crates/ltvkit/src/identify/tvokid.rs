@@ -104,21 +104,14 @@ impl ObserverMarkov {
                 |ws, k| {
                     let current = usize::from(k < n) * r;
                     let lags = o.min(k);
-                    ws.reset(current + lags * (r + m));
-                    // Column-major with one row per run: regressor `c` of run `l` is at
-                    // `c * runs + l`.
+                    // The regressor order of the doc: u(k), then u(k-j), y(k-j) for each lag j.
                     let lagged = (1..=lags).flat_map(|j| {
                         let inputs = (0..r).map(move |c| columns.input((k - j) * r + c));
                         inputs.chain((0..m).map(move |s| columns.state((k - j) * m + s)))
                     });
                     let now = (0..current).map(|c| columns.input(k * r + c));
-                    let phi = ws.phi.as_mut_slice().chunks_exact_mut(runs);
-                    for (column, source) in phi.zip(now.chain(lagged)) {
-                        column.copy_from_slice(source);
-                    }
-                    for (s, column) in ws.y.as_mut_slice().chunks_exact_mut(runs).enumerate() {
-                        column.copy_from_slice(columns.state(k * m + s));
-                    }
+                    let outputs = (0..m).map(|s| columns.state(k * m + s));
+                    ws.fill(now.chain(lagged), outputs);
                     let theta = ws.solve(k)?;
                     let feed = theta.rows(0, current).transpose();
                     let mut inputs = DMatrix::zeros(m, o * r);

@@ -24,13 +24,13 @@ use crate::linalg::dot::dot;
 use crate::linalg::reflector::reflect_columns;
 use crate::linalg::wide::with_avx2;
 
-/// Workspace of one per-step least-squares problem. Fill `phi` (first `regressors` columns) and
-/// `y`, then [`StepRegression::solve`].
+/// Workspace of one per-step least-squares problem: [`StepRegression::fill`], then
+/// [`StepRegression::solve`].
 pub(crate) struct StepRegression {
-    /// `runs x max_regressors`.
-    pub(crate) phi: DMatrix<f64>,
+    /// `runs x max_regressors`, of which the first `active` columns are this step's.
+    phi: DMatrix<f64>,
     /// `runs x m`.
-    pub(crate) y: DMatrix<f64>,
+    y: DMatrix<f64>,
     active: usize,
     /// `Φ` (or `Φᵀ`), overwritten by the factorization: R on and above the diagonal, the
     /// Householder vectors below it.
@@ -55,24 +55,9 @@ struct PivotedQr {
 impl PivotedQr {
     /// Factors the `rows x cols` column-major `a` (leading dimension `rows`) in place as
     /// `A P = Q R`, applying `Qᵀ` to the `rhs_cols` columns of `rhs` on the way. Returns the
-    /// number of reflectors, `min(rows, cols)`. Compiled for AVX2 where the CPU has it
-    /// ([`with_avx2`]).
-    fn factor(
-        &mut self,
-        a: &mut [f64],
-        rows: usize,
-        cols: usize,
-        rhs: &mut [f64],
-        rhs_cols: usize,
-    ) -> usize {
-        with_avx2(
-            #[inline(always)]
-            || self.factor_in_place(a, rows, cols, rhs, rhs_cols),
-        )
-    }
-
+    /// number of reflectors, `min(rows, cols)`.
     #[inline(always)]
-    fn factor_in_place(
+    fn factor(
         &mut self,
         a: &mut [f64],
         rows: usize,
@@ -181,15 +166,39 @@ impl StepRegression {
         }
     }
 
-    /// Uses the first `regressors` columns of `phi` in the next solve.
-    pub(crate) fn reset(&mut self, regressors: usize) {
-        assert!(regressors <= self.phi.ncols(), "regressor buffer too small");
-        self.active = regressors;
+    /// This step's problem: the `regressors` columns of `Φ` and the `outputs` columns of `Y`,
+    /// each one value per run.
+    pub(crate) fn fill<'a>(
+        &mut self,
+        regressors: impl IntoIterator<Item = &'a [f64]>,
+        outputs: impl IntoIterator<Item = &'a [f64]>,
+    ) {
+        let runs = self.phi.nrows();
+        let mut columns = self.phi.as_mut_slice().chunks_exact_mut(runs);
+        self.active = 0;
+        for source in regressors {
+            let column = columns.next().expect("regressor buffer too small");
+            column.copy_from_slice(source);
+            self.active += 1;
+        }
+        let columns = self.y.as_mut_slice().chunks_exact_mut(runs);
+        for (column, source) in columns.zip(outputs) {
+            column.copy_from_slice(source);
+        }
     }
 
     /// The minimum-norm least-squares `θ` (`regressors x m`); zeros when `Φ` is zero. `step`
-    /// names the time step in a (rare) SVD convergence error.
+    /// names the time step in a (rare) SVD convergence error. Compiled for AVX2 where the CPU
+    /// has it ([`with_avx2`]).
     pub(crate) fn solve(&mut self, step: usize) -> Result<DMatrix<f64>> {
+        with_avx2(
+            #[inline(always)]
+            || self.solve_in_place(step),
+        )
+    }
+
+    #[inline(always)]
+    fn solve_in_place(&mut self, step: usize) -> Result<DMatrix<f64>> {
         let (runs, d) = (self.phi.nrows(), self.active);
         if d == 0 || self.phi.columns(0, d).iter().all(|&v| v == 0.0) {
             return Ok(DMatrix::zeros(d, self.y.ncols()));
@@ -209,6 +218,7 @@ impl StepRegression {
     }
 
     /// `Φ P = Q R`, `θ = P R⁻¹ (Qᵀ Y)[0..d]`; `None` when R is ill-conditioned.
+    #[inline(always)]
     fn overdetermined(&mut self) -> Option<DMatrix<f64>> {
         let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
         let work = &mut self.work[..runs * d];
@@ -237,6 +247,7 @@ impl StepRegression {
     }
 
     /// `Φᵀ P = Q R` (`Φᵀ` is d x runs), `θ = Q [R⁻ᵀ Pᵀ Y; 0]`; `None` when R is ill-conditioned.
+    #[inline(always)]
     fn underdetermined(&mut self) -> Option<DMatrix<f64>> {
         let (runs, d, m) = (self.phi.nrows(), self.active, self.y.ncols());
         let work = &mut self.work[..runs * d];
@@ -283,11 +294,18 @@ mod tests {
     }
 
     fn solve(phi: &DMatrix<f64>, y: &DMatrix<f64>) -> DMatrix<f64> {
+        filled(phi, y).solve(0).unwrap()
+    }
+
+    /// A workspace with room for three regressors more than `phi` has, filled with it.
+    fn filled(phi: &DMatrix<f64>, y: &DMatrix<f64>) -> StepRegression {
         let mut ws = StepRegression::new(phi.nrows(), phi.ncols() + 3, y.ncols());
-        ws.phi.columns_mut(0, phi.ncols()).copy_from(phi);
-        ws.y.copy_from(y);
-        ws.reset(phi.ncols());
-        ws.solve(0).unwrap()
+        let (runs, m) = (phi.nrows(), y.nrows());
+        ws.fill(
+            phi.as_slice().chunks_exact(runs),
+            y.as_slice().chunks_exact(m),
+        );
+        ws
     }
 
     #[test]
@@ -351,28 +369,21 @@ mod tests {
 
     proptest::proptest! {
         /// The AVX2 build (where this CPU has AVX2) against the baseline build of the same
-        /// code, bit for bit: the factors, the transformed right-hand side and the pivots.
+        /// code, bit for bit, over- and underdetermined, full rank and rank-deficient.
         #[test]
         fn avx2_build_is_bitwise_the_baseline(
-            rows in 1usize..48,
-            cols in 1usize..48,
-            rhs_cols in 0usize..3,
+            runs in 1usize..48,
+            regressors in 1usize..48,
+            rank in 1usize..48,
             seed in 0u64..1000,
         ) {
-            let a = pseudo_random(rows, cols, seed);
-            let b = pseudo_random(rows, rhs_cols.max(1), seed + 1);
-            let run = |dispatched: bool| {
-                let (mut a, mut b) = (a.as_slice().to_vec(), b.as_slice().to_vec());
-                let mut qr = PivotedQr::default();
-                let k = if dispatched {
-                    qr.factor(&mut a, rows, cols, &mut b, rhs_cols)
-                } else {
-                    qr.factor_in_place(&mut a, rows, cols, &mut b, rhs_cols)
-                };
-                let bits = a.iter().chain(&b).chain(&qr.heads).chain(&qr.betas);
-                (k, qr.permutation.clone(), bits.map(|x| x.to_bits()).collect::<Vec<_>>())
-            };
-            proptest::prop_assert_eq!(run(true), run(false));
+            let rank = rank.min(runs).min(regressors);
+            let phi = pseudo_random(runs, rank, seed) * pseudo_random(rank, regressors, seed + 1);
+            let y = pseudo_random(runs, 2, seed + 2);
+            let bits = |theta: DMatrix<f64>| theta.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let dispatched = bits(filled(&phi, &y).solve(0).unwrap());
+            let baseline = bits(filled(&phi, &y).solve_in_place(0).unwrap());
+            proptest::prop_assert_eq!(dispatched, baseline);
         }
     }
 }
