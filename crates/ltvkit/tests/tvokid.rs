@@ -39,7 +39,10 @@ fn worst(values: &[f64]) -> f64 {
 
 #[test]
 fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
-    for (case, &(n, r)) in SHAPES.iter().enumerate() {
+    // With one, four and five states too: the recursion's blocks are compiled for each m up to
+    // four and for any m beyond.
+    let shapes = SHAPES.iter().chain(&[(1, 1), (4, 1), (5, 2)]);
+    for (case, &(n, r)) in shapes.enumerate() {
         // o = ceil(n/m) = 1 with full-state outputs (the deadbeat minimum), and more lags than
         // needed (rank-deficient regressors, minimum-norm observer parameters).
         for o in [1, 3, 10] {

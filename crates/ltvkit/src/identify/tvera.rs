@@ -326,8 +326,12 @@ pub fn realize(
         }
     }
     let last_hankel = horizon - p;
-    let forced = forced_factors(markov, shape)?;
-    let free_part = free_factors(free, markov, shape)?;
+    // The free part (a few SVDs, one after another) runs beside the forced part's steps.
+    let (forced, free_part) = rayon::join(
+        || forced_factors(markov, shape),
+        || free_factors(free, markov, shape),
+    );
+    let (forced, free_part) = (forced?, free_part?);
 
     let realized = last_hankel; // steps 0..N-p: each needs O_{k+1}, so k + 1 <= N - p
     let mut a = Vec::with_capacity(realized);
