@@ -349,9 +349,17 @@ pub fn realize(
         b[q - 1] = &junction_t * &b[q - 1];
     }
 
-    for (k, upper) in (q..realized).zip(upper_inverse) {
-        let j = k - q;
-        a.push(upper? * forced.observability[j].rows(m, p * m));
+    // `Â_k` = (first p block rows of `O_{k+1}`)⁺ · (`O_k` below its first block row), for
+    // k = q + j, in parallel; the error is the first failed step's.
+    let products: Vec<Result<DMatrix<f64>>> = upper_inverse
+        .collect::<Vec<_>>()
+        .into_par_iter()
+        .zip(forced.observability.par_iter())
+        .take(realized.saturating_sub(q))
+        .map(|(upper, o_k)| Ok(upper? * o_k.rows(m, p * m)))
+        .collect();
+    for (j, product) in products.into_iter().enumerate() {
+        a.push(product?);
         b.push(forced.first_input_column[j + 1].clone());
     }
     for o_k in &forced.observability {
