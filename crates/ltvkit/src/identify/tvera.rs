@@ -358,9 +358,10 @@ pub fn realize(
         .take(realized.saturating_sub(q))
         .map(|(upper, o_k)| Ok(upper? * o_k.rows(m, p * m)))
         .collect();
-    for (j, product) in products.into_iter().enumerate() {
+    let later_inputs = forced.first_input_column.into_iter().skip(1);
+    for (product, input) in products.into_iter().zip(later_inputs) {
         a.push(product?);
-        b.push(forced.first_input_column[j + 1].clone());
+        b.push(input);
     }
     for o_k in &forced.observability {
         c.push(o_k.rows(0, m).into_owned());

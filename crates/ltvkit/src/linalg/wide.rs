@@ -2,7 +2,9 @@
 //!
 //! The kernels spell out their sums lane by lane, and Rust never fuses a multiply and an add
 //! on its own, so the AVX2 build does the same operations in the same order as the baseline
-//! (SSE2) one: the same bits, with four lanes to an instruction instead of two.
+//! (SSE2) one: the same bits. The element-wise updates run four lanes to an instruction; the
+//! four partial sums of the inner products stay two to a register (the auto-vectorizer's
+//! choice), so these kernels gain from AVX2 less than the lane count suggests.
 
 /// Runs `kernel`, compiled with AVX2 enabled where the CPU has it (the kernel and what it
 /// inlines; mark its inner loops `#[inline(always)]`).
