@@ -562,7 +562,8 @@ impl BlockTridiagonal {
         let s = self.diag.len() / bb;
         for j in 0..s {
             if j > 0 {
-                // F = L_{j-1}⁻¹ Eᵀ (E is symmetric: Eᵀ = E), then D_j -= Fᵀ F.
+                // F = L_{j-1}⁻¹ Eᵀ (E is symmetric: Eᵀ = E), then D_j -= Fᵀ F on and below the
+                // diagonal, all that the Cholesky factorization reads.
                 let (done, rest) = self.diag.split_at_mut(j * bb);
                 let l_prev = &done[(j - 1) * bb..];
                 let f = &mut self.lower[(j - 1) * bb..j * bb];
@@ -570,7 +571,7 @@ impl BlockTridiagonal {
                 let dj = &mut rest[..bb];
                 for c in 0..b {
                     let fc = &f[c * b..(c + 1) * b];
-                    for a in 0..b {
+                    for a in c..b {
                         let fa = &f[a * b..(a + 1) * b];
                         let dot: f64 = fa.iter().zip(fc).map(|(x, y)| x * y).sum();
                         dj[a + c * b] -= dot;
