@@ -341,21 +341,20 @@ pub fn realize(
     b.extend(free_part.b);
     c.extend(free_part.c);
 
-    let mut upper_inverse = forced.upper_inverse.into_iter();
-    let o_q_inverse = upper_inverse.next().expect("the forced part has step q")?;
+    let upper_inverse = forced.upper_inverse;
+    let o_q_inverse = upper_inverse[0].as_ref().map_err(Clone::clone)?;
     let junction_t = o_q_inverse * &free_part.observability_q;
     if junction == Junction::Transform {
         a[q - 1] = &junction_t * &a[q - 1];
         b[q - 1] = &junction_t * &b[q - 1];
     }
 
-    // `Â_k` = (first p block rows of `O_{k+1}`)⁺ · (`O_k` below its first block row), for
-    // k = q + j, in parallel; the error is the first failed step's.
+    // `Â_k` = (first p block rows of `O_{k+1}`)⁺ · (`O_k` below its first block row) for
+    // k = q..N-p, in parallel; the error is the first failed step's.
     let products: Vec<Result<DMatrix<f64>>> = upper_inverse
-        .collect::<Vec<_>>()
         .into_par_iter()
+        .skip(1)
         .zip(forced.observability.par_iter())
-        .take(realized.saturating_sub(q))
         .map(|(upper, o_k)| Ok(upper? * o_k.rows(m, p * m)))
         .collect();
     let later_inputs = forced.first_input_column.into_iter().skip(1);
@@ -366,7 +365,7 @@ pub fn realize(
     for o_k in &forced.observability {
         c.push(o_k.rows(0, m).into_owned());
     }
-    debug_assert_eq!(c.len(), realized + 1);
+    debug_assert_eq!((a.len(), c.len()), (realized, realized + 1));
 
     Ok(Realization {
         a,
