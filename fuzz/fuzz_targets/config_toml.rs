@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_cli::fuzzing::config_toml(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_bench::config_file::fuzz(data));

@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_cli::fuzzing::csv_dataset(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_io::fuzzing::csv_dataset(data));

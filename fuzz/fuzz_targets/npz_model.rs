@@ -1,3 +1,3 @@
 #![no_main]
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_cli::fuzzing::npz_model(data));
+libfuzzer_sys::fuzz_target!(|data: &[u8]| ltvkit_io::fuzzing::npz_model(data));

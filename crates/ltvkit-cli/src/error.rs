@@ -18,10 +18,6 @@ impl CliError {
         let text: String = message.into();
         CliError(text.split_whitespace().collect::<Vec<_>>().join(" "))
     }
-
-    pub fn message(&self) -> &str {
-        &self.0
-    }
 }
 
 impl fmt::Display for CliError {
@@ -44,7 +40,6 @@ impl<T, E: fmt::Display> Context<T> for Result<T, E> {
 }
 
 /// Shorthand for an `Err(CliError)` built with `format!`.
-#[macro_export]
 macro_rules! bail {
     ($($arg:tt)*) => {
         return Err($crate::error::CliError::new(format!($($arg)*)))
@@ -53,7 +48,6 @@ macro_rules! bail {
 
 /// `println!` that ends the process quietly when stdout is a closed pipe
 /// (`ltvkit config | head`), instead of panicking.
-#[macro_export]
 macro_rules! say {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
@@ -73,34 +67,8 @@ pub fn stdout_failed(e: std::io::Error) {
     std::process::exit(1);
 }
 
-/// The most characters of an input text (a cell, a key) an error message quotes.
-pub const QUOTED_CHARS: usize = 64;
-
-/// `text` for quoting in a message: whole when short, else its first [`QUOTED_CHARS`]
-/// characters and its length, so a huge input cell never becomes a huge error line.
-pub fn excerpt(text: &str) -> String {
-    excerpt_chars(text, QUOTED_CHARS)
-}
-
-/// [`excerpt`] with a limit of `max` characters (for a parser's message that may quote input).
-pub fn excerpt_chars(text: &str, max: usize) -> String {
-    match text.char_indices().nth(max) {
-        None => text.to_string(),
-        Some((cut, _)) => format!("{}… ({} bytes)", &text[..cut], text.len()),
-    }
-}
-
-#[cfg(test)]
-mod excerpt_tests {
-    use super::*;
-
-    #[test]
-    fn short_text_is_whole_and_long_text_is_cut_at_a_character() {
-        assert_eq!(excerpt("1.5x"), "1.5x");
-        let long = "é".repeat(10_000);
-        let shown = excerpt(&long);
-        assert!(shown.starts_with(&"é".repeat(QUOTED_CHARS)));
-        assert!(shown.ends_with("… (20000 bytes)"), "{shown}");
-        assert!(shown.chars().count() < QUOTED_CHARS + 20);
+impl From<ltvkit_io::Error> for CliError {
+    fn from(e: ltvkit_io::Error) -> Self {
+        CliError::new(e.to_string())
     }
 }

@@ -1,7 +1,9 @@
 //! `ltvkit`: identify linear time-varying models from trajectory data, design LQR on them, and
-//! benchmark the methods. A thin shell over the `ltvkit` and `ltvkit-paper` libraries: argument
+//! benchmark the methods. A thin shell over the `ltvkit` and `ltvkit-bench` libraries: argument
 //! parsing, files, printing.
 
+#[macro_use]
+mod error;
 mod commands;
 
 use std::process::ExitCode;
@@ -56,7 +58,7 @@ const INTERRUPTED: i32 = 130;
 fn main() -> ExitCode {
     // An interrupted command removes its unfinished outputs, as a failed one does.
     let _ = ctrlc::set_handler(|| {
-        ltvkit_cli::io::atomic::remove_temporaries();
+        ltvkit_io::atomic::remove_temporaries();
         eprintln!("interrupted: unfinished outputs removed");
         std::process::exit(INTERRUPTED);
     });

@@ -997,7 +997,7 @@ fn too_big_for_the_memory_limit_is_refused_up_front() {
                 "small.npz",
             ],
             "lots",
-            &["LTVKIT_MEMORY_LIMIT = `lots` is not a size"],
+            &["LTVKIT_MEMORY_LIMIT = `lots`: not a size"],
         ),
     ];
     write_small_model(&d.join("m.npz"), 1000);

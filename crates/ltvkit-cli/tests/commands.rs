@@ -8,8 +8,9 @@ use std::fs;
 use nalgebra::DMatrix;
 
 use ltvkit::LtvModel;
-use ltvkit_cli::{config_file, io};
-use ltvkit_paper::Config;
+use ltvkit_bench::config_file;
+use ltvkit_bench::Config;
+use ltvkit_io as io;
 
 use common::{ltvkit, ltvkit_env, ltvkit_line, ok, predict_json, simulate, stdout};
 

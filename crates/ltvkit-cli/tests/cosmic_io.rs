@@ -6,7 +6,7 @@ mod common;
 use common::{fails_keeping_output, json, ltvkit_line, ok, write_npz, Arr};
 use ltvkit::identify::cosmic_io::CosmicIoParams;
 use ltvkit::nalgebra::DMatrix;
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 /// Position-only runs (`y` = the first of two states) of a slowly varying oscillator.
 fn outputs(n: usize, runs: usize) -> (Vec<f64>, Vec<f64>) {

@@ -7,7 +7,7 @@ use std::fs;
 use common::{
     fails_keeping_output, fails_with, json, ltvkit, ltvkit_line, ok, predict_json, simulate,
 };
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 fn predict_mean(dir: &std::path::Path, model: &str, data: &str) -> f64 {
     predict_json(dir, model, data)["mean"].as_f64().unwrap()

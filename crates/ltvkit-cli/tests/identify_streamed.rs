@@ -8,7 +8,7 @@ use std::path::Path;
 use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit::Dataset;
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 /// `count` runs of a slowly varying oscillator; runs `3 i .. 3 i + 3` have `n - 7 i` steps (a
 /// shard's runs are of one length, as .npz holds them).

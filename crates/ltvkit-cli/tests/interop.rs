@@ -11,7 +11,7 @@ use std::process::Command;
 use nalgebra::DMatrix;
 
 use ltvkit::{Dataset, LtvModel};
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 use common::{ltvkit, ltvkit_line, ok, predict_json, simulate, u_value, x_value};
 

@@ -10,8 +10,7 @@ use nalgebra::{DMatrix, DMatrixView};
 use proptest::prelude::*;
 
 use ltvkit::{Dataset, LtvModel, Trajectory};
-use ltvkit_cli::error::CliError;
-use ltvkit_cli::io::{self, atomic::write_atomically};
+use ltvkit_io::{self as io, atomic::write_atomically};
 
 use common::{ltvkit, ok, simulate};
 
@@ -209,10 +208,10 @@ fn failed_write_keeps_the_old_file_and_leaves_no_temporary() {
     fs::write(&path, b"old").unwrap();
     let err = write_atomically(&path, |out| {
         std::io::Write::write_all(out, b"half").unwrap();
-        Err(CliError::new("simulated failure"))
+        Err(io::Error::format("test", "simulated failure"))
     })
     .unwrap_err();
-    assert_eq!(err.message(), "simulated failure");
+    assert_eq!(err.to_string(), "test: simulated failure");
     assert_eq!(fs::read(&path).unwrap(), b"old");
     assert_eq!(
         fs::read_dir(dir.path()).unwrap().count(),
@@ -220,7 +219,7 @@ fn failed_write_keeps_the_old_file_and_leaves_no_temporary() {
         "a temporary file was left"
     );
     write_atomically(&path, |out| {
-        std::io::Write::write_all(out, b"new").map_err(|e| CliError::new(e.to_string()))
+        std::io::Write::write_all(out, b"new").map_err(|e| io::Error::io("test", "write failed", e))
     })
     .unwrap();
     assert_eq!(fs::read(&path).unwrap(), b"new");

@@ -7,7 +7,7 @@ use std::fs;
 use nalgebra::DMatrix;
 
 use ltvkit::LtvModel;
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok};
 

@@ -6,7 +6,7 @@ use common::{fails_with, json, ltvkit_line, ok};
 use ltvkit::nalgebra::{DMatrix, DVector};
 use ltvkit::residuals::residual_test;
 use ltvkit::{Dataset, LtvModel, Trajectory};
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 /// Runs of a varying system with white process noise, and the system.
 fn varying(seed: u64, n: usize, runs: usize) -> (LtvModel, Dataset) {

@@ -11,10 +11,10 @@ use rayon::prelude::*;
 
 use ltvkit::data::{DatasetView, Samples};
 use ltvkit::Dataset;
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 use crate::arrays::{float_array, matrix_from_rows, rows_from_matrix, stack_rows, FloatArray};
-use crate::error::{raise, OrRaise};
+use crate::error::{file_error, raise, OrRaise};
 use crate::threads::compute;
 
 /// Trajectory data: the input of every method.
@@ -111,7 +111,7 @@ impl PyDataset {
     /// Writes the dataset as .npz, .csv or .parquet (by extension), atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let data = self.inner.clone();
-        compute(py, || io::write_dataset(&path, &data)).or_raise()
+        compute(py, || io::write_dataset(&path, &data)).map_err(file_error)
     }
 
     /// Pickled as its arrays and flags (exact: the conversions copy values).
@@ -171,7 +171,7 @@ pub fn dataset_from_parts(
 /// Reads a dataset file (.npz, .csv or .parquet), as the command line writes them.
 #[pyfunction]
 pub fn load_dataset(py: Python<'_>, path: PathBuf) -> PyResult<PyDataset> {
-    let data = compute(py, || io::read_dataset(&path)).or_raise()?;
+    let data = compute(py, || io::read_dataset(&path)).map_err(file_error)?;
     Ok(PyDataset {
         inner: Arc::new(data),
     })

@@ -171,7 +171,7 @@ fn fits_in_memory(
 ) -> PyResult<()> {
     let need = entry.working_bytes(params, grid, shape).or_raise()?;
     let what = format!("{} on {} steps", entry.name(), shape.horizon);
-    ltvkit_cli::limits::check(&what, need).map_err(|e| raise(e.to_string()))
+    ltvkit_io::limits::check(&what, need).map_err(|e| raise(e.to_string()))
 }
 
 /// Tunes `method` on `train`, scoring each grid point on `validation`, with the same code the

@@ -1,6 +1,6 @@
 //! The `ltvkit` Python package's native module: numpy arrays in, the library's results out.
 //!
-//! A thin shell over the `ltvkit` and `ltvkit-paper` libraries: it converts arrays and Python
+//! A thin shell over the `ltvkit` and `ltvkit-bench` libraries: it converts arrays and Python
 //! values, releases the GIL around every fit, tuning sweep, solve and simulation, and turns the
 //! library's errors into `LtvkitError`. No numerical code lives here.
 

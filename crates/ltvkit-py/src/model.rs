@@ -12,11 +12,11 @@ use pyo3::IntoPyObjectExt;
 use ltvkit::metrics::prediction_loss;
 use ltvkit::residuals::residual_test;
 use ltvkit::LtvModel;
-use ltvkit_cli::io;
+use ltvkit_io as io;
 
 use crate::arrays::{array3, float_array, float_array_nd, matrix_from_rows, stack_rows, vector};
 use crate::data::data_arg;
-use crate::error::{raise, OrRaise};
+use crate::error::{file_error, raise, OrRaise};
 use crate::json::to_python;
 use crate::threads::compute;
 
@@ -238,7 +238,7 @@ impl PyModel {
     /// Writes the model as .npz (arrays a, b, dt), the command line's format, atomically.
     fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
         let model = self.inner.clone();
-        compute(py, || io::write_model(&path, &model)).or_raise()
+        compute(py, || io::write_model(&path, &model)).map_err(file_error)
     }
 
     /// Pickled as its arrays (exact: the conversions copy values).
@@ -277,6 +277,6 @@ impl PyModel {
 /// Reads a model file (.npz with arrays a, b, dt), as the command line writes them.
 #[pyfunction]
 pub fn load_model(py: Python<'_>, path: PathBuf) -> PyResult<PyModel> {
-    let model = compute(py, || io::read_model(&path)).or_raise()?;
+    let model = compute(py, || io::read_model(&path)).map_err(file_error)?;
     Ok(PyModel::new_shared(model))
 }

@@ -6,16 +6,16 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 
 use ltvkit::progress::NoProgress;
-use ltvkit_cli::{config_file, report};
-use ltvkit_paper::baseline::{baseline, BaselineKind};
-use ltvkit_paper::experiment::{generate_with, Split};
-use ltvkit_paper::study::{quick_config, reproduce, summarize};
-use ltvkit_paper::tracking::track;
-use ltvkit_paper::{Config, Plant, Scenario};
+use ltvkit_bench::baseline::{baseline, BaselineKind};
+use ltvkit_bench::experiment::{generate_with, Split};
+use ltvkit_bench::study::{quick_config, reproduce, summarize};
+use ltvkit_bench::tracking::track;
+use ltvkit_bench::{config_file, report};
+use ltvkit_bench::{Config, Plant, Scenario};
 
 use crate::arrays::{rows_from_matrix, stack_rows, vector};
 use crate::data::PyDataset;
-use crate::error::{raise, OrRaise};
+use crate::error::{file_error, raise, OrRaise};
 use crate::json::{to_json, to_python};
 use crate::model::PyModel;
 use crate::threads::compute;
@@ -36,7 +36,7 @@ fn config_arg(config: Option<&Bound<'_, PyAny>>) -> PyResult<Config> {
     let path: PathBuf = config
         .extract()
         .map_err(|_| raise("config: expected None, a dict or the path of a TOML file"))?;
-    config_file::load(&path).or_raise()
+    config_file::load(&path).map_err(file_error)
 }
 
 /// A seed: an integer in [0, 2^64), else the configuration's.

@@ -70,7 +70,6 @@ def test_other_entry_points_name_their_arguments(rng):
         (lambda: ltvkit.tune("cosmic", x, (x, u)), "train: expected a Dataset or an (x, u)"),
         (lambda: ltvkit.tune("cosmic", (x, u), (x, u), grid={"lambda": {"start": 0, "stop": 1, "points": 0}}), "points"),
         (lambda: ltvkit.Dataset(x, u, free="yes"), "free"),
-        (lambda: ltvkit.load_model("/nonexistent/model.npz"), "/nonexistent/model.npz"),
         (lambda: ltvkit.paper.simulate("nope", "train"), "unknown scenario `nope`"),
         (lambda: ltvkit.paper.simulate("ltv", "train", config={"plant": {"dt": -1.0}}), "dt"),
         (lambda: ltvkit.paper.simulate("ltv", "train", config={"plantt": {}}), "plantt"),
@@ -81,6 +80,17 @@ def test_other_entry_points_name_their_arguments(rng):
         with pytest.raises(ltvkit.LtvkitError) as err:
             call()
         assert message in str(err.value), (message, str(err.value))
+
+
+def test_a_file_the_system_refuses_is_an_os_error_naming_it():
+    with pytest.raises(FileNotFoundError) as err:
+        ltvkit.load_model("/nonexistent/model.npz")
+    assert err.value.filename == "/nonexistent/model.npz"
+    assert "cannot open" in str(err.value)
+    with pytest.raises(FileNotFoundError):
+        ltvkit.load_dataset("/nonexistent/data.npz")
+    with pytest.raises(OSError):
+        ltvkit.Model(np.zeros((1, 1, 1)), np.zeros((1, 1, 1))).save("/nonexistent/dir/m.npz")
 
 
 FUZZ = textwrap.dedent(

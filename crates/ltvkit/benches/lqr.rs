@@ -1,5 +1,5 @@
 //! LQR design (N = 1000, p = 2, q = 1; target <= 100 µs). The closed loop on the paper's plants
-//! is benchmarked in the `ltvkit-paper` crate (`benches/tracking.rs`).
+//! is benchmarked in the `ltvkit-bench` crate (`benches/tracking.rs`).
 
 use divan::Bencher;
 use ltvkit::control::{design, design_with, Lqr, LqrWeights, LqrWorkspace};

@@ -1,4 +1,4 @@
-//! The core knows nothing of the paper: `ltvkit` neither depends on `ltvkit-paper` (not even
+//! The core knows nothing of the paper: `ltvkit` neither depends on `ltvkit-bench` (not even
 //! for its tests) nor names it or the paper's plants, splits and configuration anywhere in its
 //! sources. The paper's crate is one client of the core's public API.
 
@@ -21,8 +21,8 @@ fn the_core_manifest_has_no_paper_dependency() {
     let manifest =
         fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml")).unwrap();
     assert!(
-        !manifest.contains("ltvkit-paper"),
-        "crates/ltvkit/Cargo.toml depends on ltvkit-paper"
+        !manifest.contains("ltvkit-bench"),
+        "crates/ltvkit/Cargo.toml depends on ltvkit-bench"
     );
 }
 
@@ -35,7 +35,7 @@ fn no_core_source_names_the_paper_crate_or_its_modules() {
     }
     assert!(files.len() > 20, "found only {} source files", files.len());
     let forbidden = [
-        "ltvkit_paper",
+        "ltvkit_bench",
         "mod paper",
         "paper::",
         "PlantConfig",

@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::say;
-use ltvkit_cli::{config_file, io};
-use ltvkit_paper::baseline::{baseline, BaselineKind};
-use ltvkit_paper::plant::{Plant, Scenario};
+use crate::error::{CliResult, Context};
+use ltvkit_bench::baseline::{baseline, BaselineKind};
+use ltvkit_bench::config_file;
+use ltvkit_bench::plant::{Plant, Scenario};
+use ltvkit_io as io;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use ltvkit_cli::config_file;
-use ltvkit_cli::error::{CliError, CliResult};
+use crate::error::{CliError, CliResult};
+use ltvkit_bench::config_file;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -29,6 +29,6 @@ pub fn run(args: Args) -> CliResult<()> {
 fn print_text(text: &str) {
     use std::io::Write as _;
     if let Err(e) = std::io::stdout().write_all(text.as_bytes()) {
-        ltvkit_cli::error::stdout_failed(e);
+        crate::error::stdout_failed(e);
     }
 }

@@ -2,9 +2,8 @@
 
 use std::path::PathBuf;
 
-use ltvkit_cli::error::CliResult;
-use ltvkit_cli::io;
-use ltvkit_cli::say;
+use crate::error::CliResult;
+use ltvkit_io as io;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -5,13 +5,13 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::error::{CliResult, Context};
 use ltvkit::identify::cosmic::DEFAULT_LAMBDA;
 use ltvkit::identify::cosmic_io::{
     CosmicIoFit, CosmicIoParams, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE,
 };
 use ltvkit::nalgebra::DMatrix;
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::{bail, io, say};
+use ltvkit_io as io;
 
 use super::{describe_model, json_number, print_json};
 
@@ -110,9 +110,7 @@ fn parse_matrix(text: &str, flag: &str) -> CliResult<DMatrix<f64>> {
         })
         .collect::<Result<_, _>>()
         .map_err(|e| {
-            ltvkit_cli::error::CliError::new(format!(
-                "{flag} {text}: {e} (expected rows `a,b;c,d`)"
-            ))
+            crate::error::CliError::new(format!("{flag} {text}: {e} (expected rows `a,b;c,d`)"))
         })?;
     let cols = rows[0].len();
     if let Some(r) = rows.iter().position(|r| r.len() != cols) {
@@ -138,5 +136,5 @@ fn write(path: &std::path::Path, fit: &CosmicIoFit, h: &DMatrix<f64>) -> CliResu
         ("x_hat", vec![fit.states.len(), samples, n], states),
         ("cost", vec![fit.cost.len()], fit.cost.clone()),
     ];
-    io::npz::write_model_with(path, &fit.model, &extras)
+    Ok(io::npz::write_model_with(path, &fit.model, &extras)?)
 }

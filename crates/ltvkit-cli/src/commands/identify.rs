@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
+use crate::error::{CliResult, Context};
 use ltvkit::data::DatasetView;
 use ltvkit::identify::cosmic::{LCurve, L_CURVE_GRID};
 use ltvkit::identify::{
@@ -16,9 +17,8 @@ use ltvkit::identify::{
     TunedPoint,
 };
 use ltvkit::Dataset;
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::say;
-use ltvkit_cli::{bail, io, limits};
+use ltvkit_io as io;
+use ltvkit_io::limits;
 
 mod streamed;
 

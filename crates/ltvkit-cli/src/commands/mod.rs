@@ -22,7 +22,7 @@ pub fn json_number(v: f64) -> serde_json::Value {
 
 /// Prints exactly one JSON object on stdout.
 pub fn print_json(value: &serde_json::Value) {
-    ltvkit_cli::say!("{value}");
+    say!("{value}");
 }
 
 /// One-line description of a dataset for human output.
@@ -67,9 +67,9 @@ pub fn check_model_covers(
     data: &ltvkit::Dataset,
     mfile: &str,
     dfile: &str,
-) -> ltvkit_cli::error::CliResult<()> {
+) -> crate::error::CliResult<()> {
     if (model.n_states(), model.n_inputs()) != (data.n_states(), data.n_inputs()) {
-        ltvkit_cli::bail!(
+        bail!(
             "{mfile} has p = {}, q = {} but {dfile} has p = {}, q = {}",
             model.n_states(),
             model.n_inputs(),
@@ -83,14 +83,14 @@ pub fn check_model_covers(
         .enumerate()
         .find(|(_, t)| t.len() > model.horizon())
     {
-        ltvkit_cli::bail!(
+        bail!(
             "{mfile} covers {} steps but trajectory {l} of {dfile} has {}",
             model.horizon(),
             t.len()
         );
     }
     if (model.dt() - data.dt()).abs() > 1e-9 * data.dt() {
-        ltvkit_cli::bail!(
+        bail!(
             "{mfile} has dt = {} but {dfile} has dt = {}",
             model.dt(),
             data.dt()

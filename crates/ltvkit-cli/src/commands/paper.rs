@@ -7,13 +7,14 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::error::{CliResult, Context};
 use ltvkit::progress::Progress;
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::{config_file, limits};
-use ltvkit_paper::study::{quick_config, reproduce, reproduction_bytes};
-use ltvkit_paper::Preset;
+use ltvkit_bench::config_file;
+use ltvkit_bench::study::{quick_config, reproduce, reproduction_bytes};
+use ltvkit_bench::Preset;
+use ltvkit_io::limits;
 
-use ltvkit_cli::report::write_study;
+use ltvkit_bench::report::write_study;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -69,13 +70,13 @@ pub fn run(args: Args) -> CliResult<()> {
     )?;
     // Before the study, not after it: an output that cannot be a directory fails at once.
     if args.out.exists() && !args.out.is_dir() {
-        ltvkit_cli::bail!(
+        bail!(
             "paper: --out {} is a file, not a directory (the report is a directory of files)",
             args.out.display()
         );
     }
     std::fs::create_dir_all(&args.out).map_err(|e| {
-        ltvkit_cli::error::CliError::new(format!(
+        crate::error::CliError::new(format!(
             "paper: cannot create the report directory {}: {e}",
             args.out.display()
         ))
@@ -99,10 +100,10 @@ pub fn run(args: Args) -> CliResult<()> {
     let dir = args.out.display();
     for table in ["table1_prediction.md", "table2_tracking.md", "seeds.md"] {
         if let Ok(text) = std::fs::read_to_string(args.out.join(table)) {
-            ltvkit_cli::say!("{text}");
+            say!("{text}");
         }
     }
-    ltvkit_cli::say!(
+    say!(
         "wrote {} files to {dir}/ in {:.1} s; open {dir}/report.html or {dir}/report.md",
         files.files.len(),
         started.elapsed().as_secs_f64()

@@ -4,10 +4,9 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::error::{CliResult, Context};
 use ltvkit::metrics::prediction_loss;
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::io;
-use ltvkit_cli::say;
+use ltvkit_io as io;
 
 use super::{check_model_covers, describe_dataset, describe_model, json_number, print_json};
 

@@ -4,9 +4,8 @@
 
 use serde_json::{Map, Number, Value};
 
+use crate::error::{CliError, CliResult};
 use ltvkit::tune::{LogGrid, MAX_GRID_POINTS};
-use ltvkit_cli::bail;
-use ltvkit_cli::error::{CliError, CliResult};
 
 /// The `key=value` pairs of the command line (`--set a=1 --set b=2` or `--set a=1,b=2`) as a
 /// JSON object over the method's `defaults` (which tell which keys are optional sections):
@@ -193,16 +192,16 @@ mod tests {
         let err = hyperparameters("c", &["refit=false,refit.window=3".into()], &defaults);
         assert!(err
             .unwrap_err()
-            .message()
+            .to_string()
             .contains("--set refit.window=3 contradicts an earlier --set refit"));
         let err = hyperparameters("c", &["refit.window=3,refit=false".into()], &defaults);
-        assert!(err.unwrap_err().message().contains("contradicts"));
+        assert!(err.unwrap_err().to_string().contains("contradicts"));
         let both = hyperparameters("c", &["refit.window=3,refit=true".into()], &defaults);
         assert_eq!(both.unwrap(), json!({"refit": {"window": 3}}));
         let err = hyperparameters("c", &["lambda=nan".into()], &defaults);
-        assert!(err.unwrap_err().message().contains("finite number"));
+        assert!(err.unwrap_err().to_string().contains("finite number"));
         let err = hyperparameters("c", &["lambda".into()], &defaults);
-        assert!(err.unwrap_err().message().contains("key=value"));
+        assert!(err.unwrap_err().to_string().contains("key=value"));
     }
 
     #[test]
@@ -217,10 +216,13 @@ mod tests {
         );
         for bad in ["1:2", "a:2:3", "0:1:0", "4,x", "foo=1", "-6:6:25"] {
             let err = grid(bad, &defaults).unwrap_err();
-            assert!(err.message().contains(&format!("--grid `{bad}`")), "{err}");
+            assert!(
+                err.to_string().contains(&format!("--grid `{bad}`")),
+                "{err}"
+            );
         }
         // A list where a log grid is expected is an error, not three log-grid fields.
         let err = grid("1,10,100", &json!({"lambda": {}})).unwrap_err();
-        assert!(err.message().contains("a:b:n"), "{err}");
+        assert!(err.to_string().contains("a:b:n"), "{err}");
     }
 }

@@ -2,11 +2,12 @@
 
 use std::path::PathBuf;
 
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::say;
-use ltvkit_cli::{config_file, io, limits};
-use ltvkit_paper::experiment::{self, Split};
-use ltvkit_paper::plant::Scenario;
+use crate::error::{CliResult, Context};
+use ltvkit_bench::config_file;
+use ltvkit_bench::experiment::{self, Split};
+use ltvkit_bench::plant::Scenario;
+use ltvkit_io as io;
+use ltvkit_io::limits;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

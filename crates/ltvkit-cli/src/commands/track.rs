@@ -4,12 +4,12 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::error::{CliResult, Context};
 use ltvkit::Dataset;
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::say;
-use ltvkit_cli::{bail, config_file, io};
-use ltvkit_paper::plant::{Plant, Scenario};
-use ltvkit_paper::tracking::track;
+use ltvkit_bench::config_file;
+use ltvkit_bench::plant::{Plant, Scenario};
+use ltvkit_bench::tracking::track;
+use ltvkit_io as io;
 
 use super::{describe_model, json_number, print_json};
 

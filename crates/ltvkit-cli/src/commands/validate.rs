@@ -5,11 +5,10 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::error::{CliResult, Context};
 use ltvkit::residuals::{residual_test, ResidualTest};
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::io::atomic::{write_all, write_atomically};
-use ltvkit_cli::report::chart::{self, Chart, Panel, Series, Stroke};
-use ltvkit_cli::{bail, io, say};
+use ltvkit_bench::report::chart::{self, Chart, Panel, Series, Stroke};
+use ltvkit_io as io;
 
 use super::{check_model_covers, describe_dataset, describe_model, print_json};
 
@@ -153,7 +152,7 @@ fn write_figure(test: &ResidualTest, path: &std::path::Path) -> CliResult<()> {
         ),
         panels: vec![auto, cross],
     };
-    chart::register_font().map_err(ltvkit_cli::error::CliError::new)?;
-    let svg = chart::svg(&figure).map_err(ltvkit_cli::error::CliError::new)?;
-    write_atomically(path, |out| write_all(out, svg.as_bytes(), path))
+    chart::register_font().map_err(crate::error::CliError::new)?;
+    let svg = chart::svg(&figure).map_err(crate::error::CliError::new)?;
+    Ok(ltvkit_io::atomic::write_bytes(path, svg.as_bytes())?)
 }

@@ -62,7 +62,7 @@ const COLD_START_STEPS_PER_ITERATION: usize = 1000;
 /// In a sweep, the active set from the previous λ's solution may spend the Newton work of
 /// this many ADMM iterations before ADMM runs: neighbouring λ often share most of their
 /// support, and a certified result needs no ADMM at all. Larger budgets are spent mostly
-/// on supports that do not certify (the study's tuning sweep, `ltvkit-paper`'s
+/// on supports that do not certify (the study's tuning sweep, `ltvkit-bench`'s
 /// `benches/tuning.rs`).
 const WARM_SUPPORT_ITERATIONS: usize = 60;
 

@@ -8,13 +8,13 @@ use std::time::Instant;
 
 use serde_json::Value;
 
+use crate::error::{CliResult, Context};
 use ltvkit::identify::cosmic::{CosmicGrid, L_CURVE_GRID};
 use ltvkit::identify::{
     params_from_json, Cosmic, CosmicParams, CosmicStats, DataShape, FitSummary, Lambda, Lti,
     Method, Params, Registry, TuneSummary,
 };
-use ltvkit_cli::error::{CliResult, Context};
-use ltvkit_cli::{bail, io, say};
+use ltvkit_io as io;
 
 use super::{
     check_validation, checked_settings, print_l_curve, print_tuning, summary_json, Args, Settings,
@@ -66,7 +66,7 @@ fn accumulate(sources: &[PathBuf]) -> CliResult<Streamed> {
         s.stats.accumulate_view(&data).context(&file)?;
         s.trajectories += data.len();
     }
-    streamed.ok_or_else(|| ltvkit_cli::error::CliError::new("--data: no files"))
+    streamed.ok_or_else(|| crate::error::CliError::new("--data: no files"))
 }
 
 pub(super) fn run(args: &Args, sources: &[PathBuf], context: &str) -> CliResult<()> {
