@@ -21,7 +21,9 @@ fn split(scenario: Scenario, split: Split) -> Dataset {
 
 fn tune_grid<M: Method>(grid: &M::Grid, train: &Dataset, validation: &Dataset) -> usize {
     let points = expand::<M>(&M::Params::default(), grid).unwrap();
-    tune::<M>(&points, train, validation).unwrap().best
+    tune::<M>(&points, &train.view(), &validation.view())
+        .unwrap()
+        .best
 }
 
 #[divan::bench(args = Scenario::ALL, sample_count = 5)]

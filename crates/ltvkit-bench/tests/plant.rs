@@ -199,10 +199,14 @@ fn linearization_predicts_the_ltv_test_split_and_nominal_lti_does_worse() {
     let plant = Plant::new(Scenario::Ltv, &config.plant).unwrap();
     let lin = prediction_loss(
         &baseline(&plant, BaselineKind::Linearization).unwrap(),
-        &test,
+        &test.view(),
     )
     .unwrap();
-    let lti = prediction_loss(&baseline(&plant, BaselineKind::NominalLti).unwrap(), &test).unwrap();
+    let lti = prediction_loss(
+        &baseline(&plant, BaselineKind::NominalLti).unwrap(),
+        &test.view(),
+    )
+    .unwrap();
     eprintln!(
         "ltv test split: linearization loss {:.4e} ± {:.2e}, nominal-lti loss {:.4e} ± {:.2e}",
         lin.mean, lin.std, lti.mean, lti.std
@@ -218,7 +222,7 @@ fn baseline_losses_of_every_scenario_are_finite() {
         let test = experiment::generate(&config, scenario, Split::Test).unwrap();
         let plant = Plant::new(scenario, &config.plant).unwrap();
         for kind in BaselineKind::ALL {
-            let loss = prediction_loss(&baseline(&plant, kind).unwrap(), &test).unwrap();
+            let loss = prediction_loss(&baseline(&plant, kind).unwrap(), &test.view()).unwrap();
             eprintln!("{scenario:>13} {kind:>13}: test loss {:.4e}", loss.mean);
             assert!(loss.mean.is_finite() && loss.diverged == 0);
         }

@@ -2,7 +2,7 @@
 //! reports agree with recomputing them from the parts, and a failing method is recorded rather
 //! than aborting the study.
 
-use ltvkit::identify::cosmic::{CosmicStats, Lambda};
+use ltvkit::identify::{Cosmic, Method, StepStatistics};
 use ltvkit::metrics::prediction_loss;
 use ltvkit::progress::NoProgress;
 use ltvkit_bench::config::Config;
@@ -40,20 +40,24 @@ fn every_scenario_has_every_model_and_the_cosmic_row_is_reproducible() {
     let train = generate(&config, Scenario::Ltv, Split::Train).unwrap();
     let validation = generate(&config, Scenario::Ltv, Split::Validation).unwrap();
     let test = generate(&config, Scenario::Ltv, Split::Test).unwrap();
-    let stats = CosmicStats::from_dataset(&train).unwrap();
+    let stats = StepStatistics::from_view(&train.view()).unwrap();
     let best = config
         .tuning
         .cosmic_lambda
         .values()
         .into_iter()
         .map(|l| {
-            let m = stats.solve(&Lambda::Scalar(l), train.dt()).unwrap().model;
-            (prediction_loss(&m, &validation).unwrap().mean, m)
+            let m = Cosmic::new(l)
+                .unwrap()
+                .fit_statistics(&stats, train.dt())
+                .unwrap()
+                .model;
+            (prediction_loss(&m, &validation.view()).unwrap().mean, m)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .unwrap()
         .1;
-    let expected = prediction_loss(&best, &test).unwrap();
+    let expected = prediction_loss(&best, &test.view()).unwrap();
     assert_eq!(row.test_loss.as_ref().unwrap().mean, expected.mean);
     for (point, sweep) in row.tuning.iter().zip(&ltv.cosmic_sweep) {
         assert_eq!(point.validation_loss, sweep.validation_loss);

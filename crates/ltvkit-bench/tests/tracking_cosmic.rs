@@ -14,7 +14,7 @@ fn tuned_cosmic(config: &Config, scenario: Scenario) -> Tuned<CosmicParams, Cosm
     let train = generate(config, scenario, Split::Train).unwrap();
     let validation = generate(config, scenario, Split::Validation).unwrap();
     let grid = Cosmic::grid(&CosmicParams::default(), &config.tuning.cosmic());
-    tune::<Cosmic>(&grid, &train, &validation).unwrap()
+    tune::<Cosmic>(&grid, &train.view(), &validation.view()).unwrap()
 }
 
 fn compare(scenario: Scenario) -> (f64, Tracking, Tracking, Tracking) {

@@ -18,7 +18,7 @@ fn study_sweep(config: &Config, scenario: Scenario) -> Vec<ltvkit::Result<Fit<Tv
         .take(1)
         .unwrap();
     tv::sweep(
-        &train,
+        &train.view(),
         &config.tuning.tv().lambda.values(),
         &TvParams::default(),
     )

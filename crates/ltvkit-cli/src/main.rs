@@ -36,7 +36,7 @@ enum Command {
     Config(config::Args),
     /// Simulate a dataset split of a scenario (.npz, .csv or .parquet by extension).
     Simulate(simulate::Args),
-    /// Fit one model from a dataset (cosmic, tv, tvera, tvokid, lti).
+    /// Fit one model from a dataset, by any of the library's methods.
     Identify(identify::Args),
     /// Output-COSMIC: an LTV model from partial observations y = H x with a known H.
     CosmicIo(cosmic_io::Args),
@@ -75,7 +75,13 @@ fn main() -> ExitCode {
                 .lines()
                 .find(|l| !l.trim().is_empty())
                 .unwrap_or("error");
-            eprintln!("{first} (see `ltvkit --help`)");
+            // An invalid value's alternatives (a method's name, a scenario) belong to its line.
+            let choices = text
+                .lines()
+                .find_map(|l| l.trim().strip_prefix("[possible values: "))
+                .map(|v| format!(", expected one of {}", v.trim_end_matches(']')))
+                .unwrap_or_default();
+            eprintln!("{first}{choices} (see `ltvkit --help`)");
             return ExitCode::from(2);
         }
     };

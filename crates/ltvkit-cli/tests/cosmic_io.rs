@@ -61,7 +61,7 @@ fn the_model_file_is_the_librarys_fit() {
     let fit = CosmicIoParams::new(h, 1.0)
         .check()
         .unwrap()
-        .fit(&data)
+        .fit(&data.view())
         .unwrap();
     let model = io::read_model(&dir.path().join("m.npz")).unwrap();
     assert_eq!(model, fit.model);

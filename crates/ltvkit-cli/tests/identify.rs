@@ -136,7 +136,10 @@ fn identify_errors_are_one_line_and_keep_the_output() {
         ),
         (
             &["--method", "magic", "--data", "val.npz"],
-            &["unknown method `magic`"],
+            &[
+                "invalid value 'magic' for '--method",
+                "expected one of cosmic, tv",
+            ],
         ),
     ];
     for (args, needles) in cases {
@@ -280,7 +283,7 @@ fn tuning_errors() {
 /// model (which model readers still read), and is refused where it does not apply.
 #[test]
 fn cosmic_uncertainty_goes_into_the_model_file() {
-    use ltvkit::identify::{Cosmic, CovarianceMode, Noise};
+    use ltvkit::identify::{Cosmic, CovarianceMode, Method, Noise};
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     simulate(d, "ltv", "train", "train.npz", &[]);
@@ -292,7 +295,7 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
     let data = io::read_dataset(&d.join("train.npz")).unwrap();
     let (fit, u) = Cosmic::new(1e-2)
         .unwrap()
-        .fit_with_uncertainty(&data, &Noise::Estimated(CovarianceMode::Full))
+        .fit_with_uncertainty(&data.view(), &Noise::Estimated(CovarianceMode::Full))
         .unwrap();
     assert_eq!(
         summary["uncertainty"]["degrees_of_freedom"].as_f64(),
@@ -324,7 +327,7 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
     let lambda = tuned["hyperparameters"]["lambda"].as_f64().unwrap();
     let (fit, u) = Cosmic::new(lambda)
         .unwrap()
-        .fit_with_uncertainty(&data, &Noise::Estimated(CovarianceMode::Diagonal))
+        .fit_with_uncertainty(&data.view(), &Noise::Estimated(CovarianceMode::Diagonal))
         .unwrap();
     assert_eq!(io::read_model(&d.join("t.npz")).unwrap(), fit.model);
     let mut npz = npyz::npz::NpzArchive::open(d.join("t.npz")).unwrap();
@@ -335,7 +338,7 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
             d,
             "identify --method lti --data train.npz --uncertainty --out l.npz",
         ),
-        &["--uncertainty applies to cosmic only"],
+        &["lti gives no posterior uncertainty"],
     );
     fails_with(
         &ltvkit_line(
@@ -351,7 +354,8 @@ fn cosmic_uncertainty_goes_into_the_model_file() {
 /// beside --tune and for other methods.
 #[test]
 fn lambda_auto_is_the_l_curve_corner() {
-    use ltvkit::identify::{Cosmic, CosmicStats};
+    use ltvkit::identify::cosmic::l_curve;
+    use ltvkit::identify::{Cosmic, CosmicGrid, CosmicParams, Method, StepStatistics, Training};
     use ltvkit::tune::LogGrid;
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
@@ -368,14 +372,16 @@ fn lambda_auto_is_the_l_curve_corner() {
         stop: 4.0,
         points: 17,
     };
-    let curve = CosmicStats::from_dataset(&data)
-        .unwrap()
-        .l_curve(&grid)
-        .unwrap();
+    let curve = l_curve(&StepStatistics::from_view(&data.view()).unwrap(), &grid).unwrap();
     assert_eq!(summary["l_curve"]["corner"], curve.corner);
     assert_eq!(summary["hyperparameters"]["lambda"], curve.corner_lambda());
     let model = io::read_model(&d.join("auto.npz")).unwrap();
-    let (fit, _) = Cosmic::fit_l_curve(&data, &grid).unwrap();
+    let (_, fit, _) = Cosmic::fit_l_curve(
+        &CosmicParams::default(),
+        Some(&CosmicGrid { lambda: grid }),
+        Training::Data(&data.view()),
+    )
+    .unwrap();
     assert_eq!(model, fit.model);
     let text = ok(&ltvkit_line(
         d,
@@ -390,7 +396,7 @@ fn lambda_auto_is_the_l_curve_corner() {
             d,
             "identify --method tv --data train.npz --lambda auto --out t.npz",
         ),
-        &["--lambda auto", "cosmic only"],
+        &["tv has no L-curve"],
     );
     fails_with(
         &ltvkit_line(

@@ -120,26 +120,27 @@ fn streamed_files_give_the_model_of_one_file() {
     assert!(relative(model(d, "glob.npz").a_flat(), model(d, "one.npz").a_flat()) < 1e-12);
 }
 
+/// Tuning on the statistics of streamed files chooses what tuning on one file of all the runs
+/// chooses, for every method that fits from statistics.
 #[test]
 fn tuning_over_streamed_files_is_tuning_on_one_file() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     files(d);
-    let grid = ["--grid", "-4:1:6"];
-    let mut one = vec![
-        "identify", "--method", "cosmic", "--data", "all.csv", "--tune", "val.npz", "--out",
-        "one.npz", "--json",
-    ];
-    one.extend(grid);
-    let mut many = vec![
-        "identify", "--method", "cosmic", "--data", "shards", "--tune", "val.npz", "--out",
-        "many.npz", "--json",
-    ];
-    many.extend(grid);
-    let (one, many) = (json(&ok(&ltvkit(d, &one))), json(&ok(&ltvkit(d, &many))));
-    assert_eq!(one["tuning"]["best"], many["tuning"]["best"]);
-    assert_eq!(one["hyperparameters"], many["hyperparameters"]);
-    assert!(relative(model(d, "one.npz").a_flat(), model(d, "many.npz").a_flat()) < 1e-12);
+    for (method, grid) in [("cosmic", "-4:1:6"), ("lti", "0,1e-3,1")] {
+        let tuned = |data: &str, out: &str| {
+            let args = [
+                "identify", "--method", method, "--data", data, "--tune", "val.npz", "--grid",
+                grid, "--out", out, "--json",
+            ];
+            json(&ok(&ltvkit(d, &args)))
+        };
+        let (one, many) = (tuned("all.csv", "one.npz"), tuned("shards", "many.npz"));
+        assert_eq!(one["tuning"]["best"], many["tuning"]["best"], "{method}");
+        assert_eq!(one["hyperparameters"], many["hyperparameters"], "{method}");
+        let (a, b) = (model(d, "one.npz"), model(d, "many.npz"));
+        assert!(relative(a.a_flat(), b.a_flat()) < 1e-12, "{method}");
+    }
 }
 
 #[test]
@@ -182,10 +183,6 @@ fn streamed_inputs_that_do_not_fit_are_named() {
             vec!["--lambda and --tune"],
         ),
         (
-            vec!["--method", "lti", "--data", "shards", "--tune", "val.npz"],
-            vec!["cosmic only"],
-        ),
-        (
             vec!["--method", "cosmic", "--data", "empty"],
             vec!["empty", "no dataset files"],
         ),
@@ -195,7 +192,7 @@ fn streamed_inputs_that_do_not_fit_are_named() {
         ),
         (
             vec!["--method", "tv", "--data", "shards"],
-            vec!["cosmic and lti", "tv"],
+            vec!["per-step statistics, which tv does not fit from"],
         ),
         (
             vec!["--method", "cosmic", "--data", "shards", "--uncertainty"],

@@ -19,6 +19,7 @@ mod long_format;
 pub mod npz;
 #[cfg(feature = "parquet")]
 pub mod parquet;
+pub mod streamed;
 
 use std::path::{Path, PathBuf};
 

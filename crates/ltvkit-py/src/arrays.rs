@@ -174,18 +174,41 @@ pub fn vector<'py>(py: Python<'py>, values: Vec<f64>) -> Bound<'py, PyArray1<f64
 /// A square weight matrix of size `n`: a scalar (times the identity), a vector (the diagonal)
 /// or an `n x n` array.
 pub fn weight(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<DMatrix<f64>> {
-    let array = float_array(obj, name)?;
-    match array.shape.as_slice() {
-        [] => Ok(DMatrix::identity(n, n) * array.values()[0]),
-        [len] if *len == n => Ok(DMatrix::from_diagonal(
-            &nalgebra::DVector::from_column_slice(array.values()),
-        )),
-        [rows, cols] if (*rows, *cols) == (n, n) => {
-            Ok(DMatrix::from_row_slice(n, n, array.values()))
+    Weight::read(obj, name)?.matrix(n)
+}
+
+/// A weight argument read from Python, its size checked later (when the data tell it).
+pub struct Weight {
+    name: String,
+    shape: Vec<usize>,
+    values: Vec<f64>,
+}
+
+impl Weight {
+    pub fn read(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Self> {
+        let array = float_array(obj, name)?;
+        Ok(Weight {
+            name: name.to_string(),
+            shape: array.shape.clone(),
+            values: array.values().to_vec(),
+        })
+    }
+
+    /// The `n x n` matrix: a scalar times the identity, a vector as the diagonal, or the array.
+    pub fn matrix(&self, n: usize) -> PyResult<DMatrix<f64>> {
+        match self.shape.as_slice() {
+            [] => Ok(DMatrix::identity(n, n) * self.values[0]),
+            [len] if *len == n => Ok(DMatrix::from_diagonal(
+                &nalgebra::DVector::from_column_slice(&self.values),
+            )),
+            [rows, cols] if (*rows, *cols) == (n, n) => {
+                Ok(DMatrix::from_row_slice(n, n, &self.values))
+            }
+            shape => Err(raise(format!(
+                "{}: expected a scalar, a vector of {n} or a ({n}, {n}) array, got shape {}",
+                self.name,
+                shape_text(shape)
+            ))),
         }
-        _ => Err(raise(format!(
-            "{name}: expected a scalar, a vector of {n} or a ({n}, {n}) array, got shape {}",
-            array.shape_text()
-        ))),
     }
 }

@@ -97,7 +97,7 @@ pub fn cosmic_io(
     };
     let method = params.check().or_raise()?;
     let data = outputs(y, u, dt)?;
-    let fit = compute(py, || method.fit(&data)).or_raise()?;
+    let fit = compute(py, || method.fit(&data.view())).or_raise()?;
     PyCosmicIoFit::new(py, fit, data.is_uniform())
 }
 

@@ -205,14 +205,15 @@ pub fn data_arg(
 pub fn with_view<T: Send>(
     x: &Bound<'_, PyAny>,
     u: Option<&Bound<'_, PyAny>>,
+    free: Option<&Bound<'_, PyAny>>,
     dt: Option<f64>,
     work: impl FnOnce(&DatasetView) -> PyResult<T> + Send,
 ) -> PyResult<T> {
     let py = x.py();
     if let Ok(data) = x.cast::<PyDataset>() {
-        if u.is_some_and(|u| !u.is_none()) {
+        if u.is_some_and(|u| !u.is_none()) || free.is_some_and(|f| !f.is_none()) {
             return Err(raise(
-                "u: give either a Dataset or the arrays x and u, not both",
+                "u, free: give either a Dataset or the arrays x and u (with free), not both",
             ));
         }
         let data = dataset_as_is(data, dt, "x")?;
@@ -223,6 +224,7 @@ pub fn with_view<T: Send>(
     };
     let (xs, us) = arrays(x, u, "x")?;
     let (xs, us) = (xs.blocks(), us.blocks());
+    let flags = free_flags(free, xs.len())?;
     let parts: Vec<_> = xs
         .iter()
         .zip(&us)
@@ -230,9 +232,30 @@ pub fn with_view<T: Send>(
         .collect();
     let dt = dt.unwrap_or(1.0);
     compute(py, || {
-        let view = DatasetView::shapes_only(parts, dt).or_raise_in("data (x, u)")?;
+        let view = DatasetView::shapes_only(parts, dt)
+            .and_then(|view| view.with_free(&flags))
+            .or_raise_in("data (x, u)")?;
         work(&view)
     })
+}
+
+/// The `free` argument: one flag per trajectory, all false when absent.
+fn free_flags(free: Option<&Bound<'_, PyAny>>, runs: usize) -> PyResult<Vec<bool>> {
+    match free {
+        Some(f) if !f.is_none() => {
+            let flags: Vec<bool> = f
+                .extract()
+                .map_err(|_| raise("free: expected a sequence of bool, one per trajectory"))?;
+            if flags.len() != runs {
+                return Err(raise(format!(
+                    "free: {} flags for {runs} trajectories",
+                    flags.len()
+                )));
+            }
+            Ok(flags)
+        }
+        _ => Ok(vec![false; runs]),
+    }
 }
 
 /// A `Dataset` argument's data; a `dt` beside it is refused rather than ignored.
@@ -292,22 +315,7 @@ fn dataset(
 ) -> PyResult<Dataset> {
     let (xs, us) = arrays(x, u, "x")?;
     let (xs, us) = (xs.blocks(), us.blocks());
-    let flags = match free {
-        Some(f) if !f.is_none() => {
-            let flags: Vec<bool> = f
-                .extract()
-                .map_err(|_| raise("free: expected a sequence of bool, one per trajectory"))?;
-            if flags.len() != xs.len() {
-                return Err(raise(format!(
-                    "free: {} flags for {} trajectories",
-                    flags.len(),
-                    xs.len()
-                )));
-            }
-            flags
-        }
-        _ => vec![false; xs.len()],
-    };
+    let flags = free_flags(free, xs.len())?;
     compute(x.py(), || {
         let parts: Vec<_> = xs
             .par_iter()

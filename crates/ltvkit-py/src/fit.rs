@@ -5,17 +5,16 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use serde_json::Value;
 
-use ltvkit::identify::cosmic::{Cosmic, CosmicParams};
 use ltvkit::identify::{
-    params_from_json, AnyMethod, DataShape, FitSummary, Method, Params, Registry, TuneSummary,
+    AnyMethod, DataShape, FitSummary, LCurveSummary, Registry, Training, TuneSummary,
 };
 
-use crate::data::{data_arg, split_arg, with_view};
+use crate::data::{split_arg, with_view};
 use crate::error::{raise, OrRaise};
 use crate::json::{settings, to_json, to_python};
 use crate::model::PyModel;
 use crate::threads::compute;
-use crate::uncertainty::PyUncertainty;
+use crate::uncertainty::{NoiseArg, PyUncertainty};
 
 /// A fitted model with what the method reports of the fit.
 ///
@@ -118,9 +117,12 @@ impl PyTuned {
 }
 
 /// Fits `method` on the data with the keyword settings (the Python functions `cosmic`, `tv`,
-/// ... call this).
+/// ... call this): a `lambda_` of `"auto"` asks for the L-curve (over `grid`), `uncertainty`
+/// or a `noise_cov` for the posterior uncertainty, of the methods that have them. The data are
+/// read where they lie: numpy buffers in place, or a `Dataset`'s storage.
 #[pyfunction]
-#[pyo3(signature = (method, x, u = None, free = None, *, dt = None, **params))]
+#[pyo3(signature = (method, x, u = None, free = None, *, dt = None, uncertainty = false, noise_cov = None, covariance_mode = None, grid = None, **params))]
+#[allow(clippy::too_many_arguments)]
 pub fn fit(
     py: Python<'_>,
     method: &str,
@@ -128,37 +130,60 @@ pub fn fit(
     u: Option<&Bound<'_, PyAny>>,
     free: Option<&Bound<'_, PyAny>>,
     dt: Option<f64>,
+    uncertainty: bool,
+    noise_cov: Option<&Bound<'_, PyAny>>,
+    covariance_mode: Option<&str>,
+    grid: Option<&Bound<'_, PyAny>>,
     params: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyFit> {
     let registry = Registry::builtin();
     let entry = registry.get(method).or_raise()?;
-    let params = settings(params)?;
-    if method == Cosmic::NAME && free.is_none_or(|f| f.is_none()) {
-        return cosmic_in_place(py, entry, &params, x, u, dt);
+    let mut params = settings(params)?;
+    let auto = params.get("lambda").and_then(Value::as_str) == Some("auto");
+    if auto {
+        params.as_object_mut().map(|p| p.remove("lambda"));
     }
-    let data = data_arg(x, u, free, dt)?;
-    fits_in_memory(entry, &params, None, DataShape::of(&data))?;
-    let summary = compute(py, || entry.fit(&params, &data)).or_raise()?;
-    PyFit::new(py, method, summary)
-}
-
-/// COSMIC on the numpy buffers in place (or a `Dataset`'s storage), without the copy into a
-/// dataset: the fit of `entry.fit`, bitwise.
-fn cosmic_in_place(
-    py: Python<'_>,
-    entry: &dyn AnyMethod,
-    settings: &Value,
-    x: &Bound<'_, PyAny>,
-    u: Option<&Bound<'_, PyAny>>,
-    dt: Option<f64>,
-) -> PyResult<PyFit> {
-    let params: CosmicParams = params_from_json::<Cosmic>(settings).or_raise()?;
-    let cosmic = params.check().or_raise()?;
-    let fit = with_view(x, u, dt, |data| {
-        fits_in_memory(entry, settings, None, DataShape::of_view(data))?;
-        cosmic.fit_view(data).or_raise()
+    let grid = match grid {
+        Some(g) if !g.is_none() => Some(to_json(g, "grid")?),
+        _ => None,
+    };
+    let noise_cov = noise_cov.filter(|n| !n.is_none());
+    let uncertain = uncertainty || noise_cov.is_some() || covariance_mode.is_some();
+    if auto && uncertain {
+        return Err(raise("lambda_: 'auto' and uncertainty: choose lambda_ first, then ask for the uncertainty at it"));
+    }
+    if grid.is_some() && !auto {
+        return Err(raise(
+            "grid: only with lambda_='auto' (ltvkit.tune takes a validation grid)",
+        ));
+    }
+    let noise = uncertain
+        .then(|| NoiseArg::read(noise_cov, covariance_mode.unwrap_or("diagonal")))
+        .transpose()?;
+    let (summary, posterior) = with_view(x, u, free, dt, |data| {
+        fits_in_memory(entry, &params, None, DataShape::of(data))?;
+        let training = Training::Data(data);
+        match &noise {
+            Some(noise) => {
+                let noise = noise.noise(data.n_states())?;
+                let (fit, u) = entry
+                    .fit_with_uncertainty(&params, data, &noise)
+                    .or_raise()?;
+                Ok((fit, Some(u)))
+            }
+            None if auto => {
+                let LCurveSummary { mut fit, curve } = entry
+                    .fit_l_curve(&params, grid.as_ref(), training)
+                    .or_raise()?;
+                fit.diagnostics["l_curve"] =
+                    serde_json::to_value(&curve).map_err(|e| raise(e.to_string()))?;
+                Ok((fit, None))
+            }
+            None => Ok((entry.fit(&params, training).or_raise()?, None)),
+        }
     })?;
-    PyFit::new(py, Cosmic::NAME, FitSummary::of::<Cosmic>(&params, fit))
+    let posterior = posterior.map(PyUncertainty::new);
+    PyFit::with_uncertainty(py, method, summary, posterior)
 }
 
 /// Refuses a fit or tuning run whose estimated working memory exceeds the limit
@@ -196,8 +221,12 @@ pub fn tune(
     };
     let train = split_arg(train, "train", dt)?;
     let validation = split_arg(validation, "validation", dt)?;
+    let (train, validation) = (train.view(), validation.view());
     fits_in_memory(entry, &params, Some(&grid), DataShape::of(&train))?;
-    let tuned = compute(py, || entry.tune(&params, &grid, &train, &validation)).or_raise()?;
+    let tuned = compute(py, || {
+        entry.tune(&params, &grid, Training::Data(&train), &validation)
+    })
+    .or_raise()?;
     PyTuned::new(py, method, tuned)
 }
 
@@ -215,8 +244,9 @@ impl PyTuned {
                 Ok(dict.into_any())
             })
             .collect::<PyResult<Vec<_>>>()?;
+        let edges: Vec<String> = tuned.edges.iter().map(ToString::to_string).collect();
         Ok(PyTuned {
-            edge: tuned.edge,
+            edge: (!edges.is_empty()).then(|| edges.join("; ")),
             best: Py::new(py, PyFit::new(py, method, tuned.fit)?)?,
             best_index: tuned.best,
             points: pyo3::types::PyList::new(py, points)?.into_any().unbind(),
@@ -228,6 +258,12 @@ impl PyTuned {
 #[pyfunction]
 pub fn methods() -> Vec<&'static str> {
     Registry::builtin().names()
+}
+
+/// What a method fits, in one line.
+#[pyfunction]
+pub fn method_summary(method: &str) -> PyResult<&'static str> {
+    Ok(Registry::builtin().get(method).or_raise()?.summary())
 }
 
 /// A method's default hyperparameters (they work without tuning).

@@ -226,7 +226,7 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let data = data_arg(x, u, None, None)?;
         let model = self.inner.clone();
-        let loss = compute(py, || prediction_loss(&model, &data)).or_raise()?;
+        let loss = compute(py, || prediction_loss(&model, &data.view())).or_raise()?;
         let per_trajectory = loss
             .per_trajectory
             .into_iter()

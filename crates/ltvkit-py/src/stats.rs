@@ -1,46 +1,50 @@
-//! COSMIC's per-step sufficient statistics: accumulate shards anywhere, merge, solve.
+//! The per-step sufficient statistics: accumulate shards anywhere, merge, fit the methods that
+//! fit from them.
 
 use std::borrow::Cow;
 use std::sync::{Mutex, MutexGuard, TryLockError};
 
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyTuple};
+use serde_json::Value;
 
-use ltvkit::identify::{Cosmic, CosmicGrid, CosmicParams, CosmicStats, FitSummary, Method, Params};
+use ltvkit::identify::{Registry, StepStatistics, Training};
 
 use crate::data::{data_arg, split_arg};
 use crate::error::{raise, OrRaise};
 use crate::fit::{PyFit, PyTuned};
-use crate::json::to_json;
+use crate::json::{settings, to_json};
 use crate::threads::compute;
 
-/// The sufficient statistics of COSMIC's least squares, per step: they add across
-/// trajectories, so shards of a dataset can be reduced on different workers, merged, and
-/// solved for any λ without the data. Picklable; ``to_bytes`` is a stable format.
+/// The per-step sufficient statistics of the least squares of state data
+/// (``S_k = sum_l v v'``, ``Theta_k = sum_l v x'``, ``sum_l |x'|^2`` with ``v = [x; u]``): they
+/// add across trajectories, so shards of a dataset can be reduced on different workers,
+/// merged, and fitted without the data by the methods that fit from them (``cosmic`` for any
+/// λ, ``lti``). Picklable; ``to_bytes`` is a stable format.
 ///
 /// Parameters
 /// ----------
 /// n_states, n_inputs : int
 ///     The dimensions of the trajectories to come (``n_states >= 1``).
-#[pyclass(name = "CosmicStats", module = "ltvkit", frozen)]
-pub struct PyCosmicStats {
+#[pyclass(name = "StepStatistics", module = "ltvkit", frozen)]
+pub struct PyStatistics {
     /// Locked while an update or merge runs with the GIL released; other calls meanwhile raise.
-    inner: Mutex<CosmicStats>,
+    inner: Mutex<StepStatistics>,
 }
 
-impl PyCosmicStats {
-    fn of(stats: CosmicStats) -> Self {
-        PyCosmicStats {
+impl PyStatistics {
+    fn of(stats: StepStatistics) -> Self {
+        PyStatistics {
             inner: Mutex::new(stats),
         }
     }
 
     /// The statistics, or `LtvkitError` while another thread updates them.
-    fn lock(&self) -> PyResult<MutexGuard<'_, CosmicStats>> {
+    fn lock(&self) -> PyResult<MutexGuard<'_, StepStatistics>> {
         match self.inner.try_lock() {
             Ok(stats) => Ok(stats),
             Err(TryLockError::WouldBlock) => Err(raise(
-                "CosmicStats: another thread is updating these statistics",
+                "StepStatistics: another thread is updating these statistics",
             )),
             Err(TryLockError::Poisoned(poisoned)) => Ok(poisoned.into_inner()),
         }
@@ -48,7 +52,7 @@ impl PyCosmicStats {
 }
 
 #[pymethods]
-impl PyCosmicStats {
+impl PyStatistics {
     #[new]
     fn new(n_states: &Bound<'_, PyAny>, n_inputs: &Bound<'_, PyAny>) -> PyResult<Self> {
         let dimension = |obj: &Bound<'_, PyAny>, name: &str, least: usize| -> PyResult<usize> {
@@ -59,7 +63,7 @@ impl PyCosmicStats {
                 ))),
             }
         };
-        Ok(PyCosmicStats::of(CosmicStats::new(
+        Ok(PyStatistics::of(StepStatistics::new(
             dimension(n_states, "n_states", 1)?,
             dimension(n_inputs, "n_inputs", 0)?,
         )))
@@ -74,8 +78,8 @@ impl PyCosmicStats {
         u: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let data = data_arg(x, u, None, None)?;
-        let stats = compute(py, || CosmicStats::from_dataset(&data)).or_raise()?;
-        Ok(PyCosmicStats::of(stats))
+        let stats = compute(py, || StepStatistics::from_view(&data.view())).or_raise()?;
+        Ok(PyStatistics::of(stats))
     }
 
     /// Adds the trajectories ``x``, ``u`` (or a ``Dataset``).
@@ -88,16 +92,16 @@ impl PyCosmicStats {
     ) -> PyResult<()> {
         let data = data_arg(x, u, None, None)?;
         let mut guard = self.lock()?;
-        let stats: &mut CosmicStats = &mut guard;
-        compute(py, || stats.accumulate_chunk(data.trajectories())).or_raise()
+        let stats: &mut StepStatistics = &mut guard;
+        compute(py, || stats.accumulate(&data.view())).or_raise()
     }
 
     /// Adds the statistics of another shard (same states and inputs); ``s.merge(s)`` doubles
     /// them.
-    fn merge(&self, py: Python<'_>, other: &Bound<'_, PyCosmicStats>) -> PyResult<()> {
+    fn merge(&self, py: Python<'_>, other: &Bound<'_, PyStatistics>) -> PyResult<()> {
         let other = other.get();
         let (mut guard, copy);
-        let other: &CosmicStats = if std::ptr::eq(self, other) {
+        let other: &StepStatistics = if std::ptr::eq(self, other) {
             copy = self.lock()?.clone();
             guard = self.lock()?;
             &copy
@@ -109,51 +113,63 @@ impl PyCosmicStats {
         merge_into(py, &mut guard, other)
     }
 
-    /// The COSMIC fit for the smoothness weight ``lambda_`` (a float, or ``N-1`` per-step
-    /// weights; default 0.1), as ``ltvkit.cosmic`` on all the data.
-    #[pyo3(signature = (lambda_ = None, *, dt = 1.0))]
-    fn solve(
+    /// Fits ``method`` (one that fits from statistics: ``ltvkit.methods()`` tells) with the
+    /// keyword hyperparameters, as ``ltvkit.<method>`` on all the data.
+    #[pyo3(signature = (method, *, dt = 1.0, **params))]
+    fn fit(
         &self,
         py: Python<'_>,
-        lambda_: Option<&Bound<'_, PyAny>>,
+        method: &str,
         dt: f64,
+        params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyFit> {
-        let mut given = serde_json::Map::new();
-        if let Some(l) = lambda_.filter(|l| !l.is_none()) {
-            given.insert("lambda".into(), to_json(l, "lambda_")?);
-        }
-        let params: CosmicParams = serde_json::from_value(serde_json::Value::Object(given))
-            .map_err(|_| raise("lambda_: expected a float > 0 or N-1 per-step floats > 0"))?;
-        let method = params.check().or_raise()?;
+        let registry = Registry::builtin();
+        let entry = registry.get(method).or_raise()?;
+        let params = settings(params)?;
         let guard = self.lock()?;
-        let stats: &CosmicStats = &guard;
-        let fit = compute(py, || stats.solve(&method.params().lambda, dt)).or_raise()?;
-        PyFit::new(py, "cosmic", FitSummary::of::<Cosmic>(&params, fit))
+        let stats: &StepStatistics = &guard;
+        let fit = compute(py, || {
+            entry.fit(&params, Training::Statistics { stats, dt })
+        })
+        .or_raise()?;
+        PyFit::new(py, method, fit)
     }
 
-    /// λ tuned on these statistics: every λ of ``grid`` (``{"lambda": {"start", "stop",
-    /// "points"}}`` in log10, default COSMIC's grid) solved on them and scored by its
-    /// prediction loss on ``validation`` (an ``(x, u)`` tuple or a ``Dataset``), as
-    /// ``ltvkit.tune("cosmic", ...)`` does on the data.
-    #[pyo3(signature = (validation, *, grid = None, dt = None))]
+    /// ``method`` tuned on these statistics: every point of ``grid`` (default the method's)
+    /// fitted on them and scored by its prediction loss on ``validation`` (an ``(x, u)`` tuple
+    /// or a ``Dataset``), as ``ltvkit.tune(method, ...)`` does on the data.
+    #[pyo3(signature = (method, validation, *, grid = None, dt = None, **params))]
     fn tune(
         &self,
         py: Python<'_>,
+        method: &str,
         validation: &Bound<'_, PyAny>,
         grid: Option<&Bound<'_, PyAny>>,
         dt: Option<f64>,
+        params: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<PyTuned> {
-        let grid: CosmicGrid = match grid {
-            Some(g) if !g.is_none() => serde_json::from_value(to_json(g, "grid")?)
-                .map_err(|e| raise(format!("grid: {e}")))?,
-            _ => CosmicGrid::default(),
+        let registry = Registry::builtin();
+        let entry = registry.get(method).or_raise()?;
+        let params = settings(params)?;
+        let grid = match grid {
+            Some(g) if !g.is_none() => to_json(g, "grid")?,
+            _ => Value::Object(Default::default()),
         };
         let validation = split_arg(validation, "validation", dt)?;
+        let validation = validation.view();
         let guard = self.lock()?;
-        let stats: &CosmicStats = &guard;
+        let stats: &StepStatistics = &guard;
         let dt = validation.dt();
-        let tuned = compute(py, || stats.tune(&grid, &validation, dt)).or_raise()?;
-        PyTuned::new(py, "cosmic", tuned)
+        let tuned = compute(py, || {
+            entry.tune(
+                &params,
+                &grid,
+                Training::Statistics { stats, dt },
+                &validation,
+            )
+        })
+        .or_raise()?;
+        PyTuned::new(py, method, tuned)
     }
 
     #[getter]
@@ -178,7 +194,7 @@ impl PyCosmicStats {
         Ok(self.lock()?.trajectories())
     }
 
-    /// The statistics as bytes in a stable format (``CosmicStats.from_bytes`` reads them).
+    /// The statistics as bytes in a stable format (``StepStatistics.from_bytes`` reads them).
     fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
         Ok(PyBytes::new(py, &self.lock()?.to_bytes()))
     }
@@ -186,8 +202,8 @@ impl PyCosmicStats {
     /// Reads ``to_bytes`` output; corrupt bytes raise ``LtvkitError``.
     #[staticmethod]
     fn from_bytes(data: Cow<'_, [u8]>) -> PyResult<Self> {
-        Ok(PyCosmicStats::of(
-            CosmicStats::from_bytes(&data).or_raise()?,
+        Ok(PyStatistics::of(
+            StepStatistics::from_bytes(&data).or_raise()?,
         ))
     }
 
@@ -195,13 +211,13 @@ impl PyCosmicStats {
         let py = slf.py();
         let rebuild = py
             .import("ltvkit._native")?
-            .getattr("cosmic_stats_from_bytes")?;
+            .getattr("statistics_from_bytes")?;
         let bytes = slf.get().to_bytes(py)?;
         PyTuple::new(py, [rebuild, PyTuple::new(py, [bytes])?.into_any()])
     }
 
     fn __eq__(&self, other: &Bound<'_, PyAny>) -> PyResult<bool> {
-        match other.cast::<PyCosmicStats>() {
+        match other.cast::<PyStatistics>() {
             Ok(other) if std::ptr::eq(self, other.get()) => Ok(true),
             Ok(other) => Ok(*self.lock()? == *other.get().lock()?),
             Err(_) => Ok(false),
@@ -211,7 +227,7 @@ impl PyCosmicStats {
     fn __repr__(&self) -> PyResult<String> {
         let stats = self.lock()?;
         Ok(format!(
-            "CosmicStats({} trajectories, horizon {}, {} states, {} inputs)",
+            "StepStatistics({} trajectories, horizon {}, {} states, {} inputs)",
             stats.trajectories(),
             stats.horizon(),
             stats.n_states(),
@@ -220,12 +236,19 @@ impl PyCosmicStats {
     }
 }
 
-fn merge_into(py: Python<'_>, stats: &mut CosmicStats, other: &CosmicStats) -> PyResult<()> {
+fn merge_into(py: Python<'_>, stats: &mut StepStatistics, other: &StepStatistics) -> PyResult<()> {
     compute(py, || stats.merge(other)).or_raise()
 }
 
 /// Rebuilds statistics from their bytes (the pickle constructor).
 #[pyfunction]
-pub fn cosmic_stats_from_bytes(data: Cow<'_, [u8]>) -> PyResult<PyCosmicStats> {
-    PyCosmicStats::from_bytes(data)
+pub fn statistics_from_bytes(data: Cow<'_, [u8]>) -> PyResult<PyStatistics> {
+    PyStatistics::from_bytes(data)
+}
+
+/// [`statistics_from_bytes`] under the name that pickles of the package's first releases
+/// (whose class was `CosmicStats`) refer to.
+#[pyfunction]
+pub fn cosmic_stats_from_bytes(data: Cow<'_, [u8]>) -> PyResult<PyStatistics> {
+    PyStatistics::from_bytes(data)
 }

@@ -1,19 +1,12 @@
-//! COSMIC's posterior uncertainty from Python: the fit and its standard deviations.
+//! The posterior uncertainty of a fit (COSMIC's) from Python: its standard deviations.
 
 use numpy::{PyArray2, PyArray3};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
-use ltvkit::identify::{
-    Cosmic, CosmicParams, CosmicUncertainty, CovarianceMode, FitSummary, Method, Noise, Params,
-};
+use ltvkit::identify::{CosmicUncertainty, CovarianceMode, Noise};
 
-use crate::arrays::{array3, rows_from_matrix, weight};
-use crate::data::data_arg;
-use crate::error::{raise, OrRaise};
-use crate::fit::PyFit;
-use crate::json::settings;
-use crate::threads::compute;
+use crate::arrays::{array3, rows_from_matrix, Weight};
+use crate::error::raise;
 
 /// The posterior uncertainty of a COSMIC fit: ``Cov(vec C(k)) = noise_cov ⊗ P(k)`` with
 /// ``C(k) = [A(k)'; B(k)']``.
@@ -97,39 +90,38 @@ impl PyUncertainty {
     }
 }
 
-/// The COSMIC fit with its uncertainty on ``Fit.uncertainty`` (what
-/// ``ltvkit.cosmic(..., uncertainty=True)`` calls).
-#[pyfunction]
-#[pyo3(signature = (x, u = None, *, dt = None, lambda_ = None, noise_cov = None, covariance_mode = "diagonal"))]
-pub fn cosmic_uncertainty(
-    py: Python<'_>,
-    x: &Bound<'_, PyAny>,
-    u: Option<&Bound<'_, PyAny>>,
-    dt: Option<f64>,
-    lambda_: Option<&Bound<'_, PyAny>>,
-    noise_cov: Option<&Bound<'_, PyAny>>,
-    covariance_mode: &str,
-) -> PyResult<PyFit> {
-    let kwargs = PyDict::new(py);
-    if let Some(l) = lambda_ {
-        kwargs.set_item("lambda_", l)?;
+impl PyUncertainty {
+    pub fn new(inner: CosmicUncertainty) -> Self {
+        PyUncertainty { inner }
     }
-    let params: CosmicParams = serde_json::from_value(settings(Some(&kwargs))?)
-        .map_err(|e| raise(format!("lambda_: {e}")))?;
-    let cosmic: Cosmic = params.check().or_raise()?;
-    let data = data_arg(x, u, None, dt)?;
-    let p = data.n_states();
-    let noise = match noise_cov {
-        Some(sigma) if !sigma.is_none() => Noise::Known(weight(sigma, "noise_cov", p)?),
-        _ => Noise::Estimated(
-            covariance_mode
-                .parse::<CovarianceMode>()
-                .map_err(|e| raise(format!("covariance_mode: {e}")))?,
-        ),
-    };
-    let (fit, uncertainty) =
-        compute(py, || cosmic.fit_with_uncertainty(&data, &noise)).or_raise()?;
-    let summary = FitSummary::of::<Cosmic>(cosmic.params(), fit);
-    let uncertainty = PyUncertainty { inner: uncertainty };
-    PyFit::with_uncertainty(py, "cosmic", summary, Some(uncertainty))
+}
+
+/// The noise covariance argument of a fit with uncertainty: given, or estimated with a
+/// structure.
+pub enum NoiseArg {
+    Known(Weight),
+    Estimated(CovarianceMode),
+}
+
+impl NoiseArg {
+    /// `noise_cov` if given, else an estimate of the structure `covariance_mode`.
+    pub fn read(noise_cov: Option<&Bound<'_, PyAny>>, covariance_mode: &str) -> PyResult<Self> {
+        match noise_cov {
+            Some(sigma) => Ok(NoiseArg::Known(Weight::read(sigma, "noise_cov")?)),
+            None => Ok(NoiseArg::Estimated(
+                covariance_mode
+                    .parse::<CovarianceMode>()
+                    .map_err(|e| raise(format!("covariance_mode: {e}")))?,
+            )),
+        }
+    }
+
+    /// The noise of data with `p` states: a given scalar, `p` variances or a `(p, p)` matrix,
+    /// or the structure of the estimate.
+    pub fn noise(&self, p: usize) -> PyResult<Noise> {
+        match self {
+            NoiseArg::Known(sigma) => Ok(Noise::Known(sigma.matrix(p)?)),
+            NoiseArg::Estimated(mode) => Ok(Noise::Estimated(*mode)),
+        }
+    }
 }

@@ -65,7 +65,7 @@ def test_the_cluster_fit_is_the_fit_on_all_data(client, shards):
         streamed.update(ltvkit.load_dataset(path))
     in_process = ltvkit.dask.cosmic(paths, lambda_=0.2)  # threads in this process, no client
     assert relative(in_process.model.a, want.a) < 1e-12
-    assert relative(streamed.solve(0.2, dt=0.05).model.a, want.a) < 1e-12
+    assert relative(streamed.fit("cosmic", lambda_=0.2, dt=0.05).model.a, want.a) < 1e-12
 
 
 def test_tuning_and_the_loss_on_the_cluster(client, shards):

@@ -218,7 +218,7 @@ def test_what_review_found_raises_cleanly(rng):
         (lambda: ltvkit.cosmic(data, dt=0.5), "dt: x is a Dataset sampled at dt = 1"),
         (lambda: ltvkit.Model(a, b).predict(np.zeros((0, 7)), np.zeros((0, 3, 9))), "7 states and 9 inputs"),
         (lambda: ltvkit.sid.to_sid_data(np.zeros(3), np.zeros((2, 2))), "x: expected ltvkit's"),
-        (lambda: ltvkit.CosmicStats.from_data(x, u).solve("big"), "lambda_: expected a float > 0"),
+        (lambda: ltvkit.CosmicStats.from_data(x, u).fit("cosmic", lambda_="big"), "`lambda`: a number > 0"),
         (lambda: ltvkit._native.fit("cosmic", x, u, **{"lambda": 1.0, "lambda_": 2.0}), "given twice"),
     ]
     for call, message in cases:

@@ -47,7 +47,7 @@ def test_python_threads_run_while_ltvkit_computes(rng):
         rng.standard_normal((24, 400_001, 2)), rng.standard_normal((24, 400_000, 1))
     )
     stats = ltvkit.CosmicStats.from_data(long)
-    stats_model = stats.solve(0.1).model
+    stats_model = stats.fit("cosmic", lambda_=0.1).model
     fine = {"plant": {"substeps": 400}}
     plant_model = ltvkit.paper.baseline("nld", "linearization", config=fine)
     big_a, big_b = rng.standard_normal((2_000_000, 2, 2)), rng.standard_normal((2_000_000, 2, 1))
@@ -55,7 +55,7 @@ def test_python_threads_run_while_ltvkit_computes(rng):
         "fit": lambda: ltvkit.tv(short, lambda_=1e-3),
         "tune": lambda: ltvkit.tune("cosmic", short, short),
         "statistics": lambda: ltvkit.CosmicStats.from_data(long),
-        "solve": lambda: stats.solve(0.1),
+        "solve": lambda: stats.fit("cosmic", lambda_=0.1),
         "simulate": lambda: ltvkit.paper.simulate("nld", "train", trajectories=200),
         "study": lambda: ltvkit.paper.run(quick=True),
         "track": lambda: ltvkit.paper.track(plant_model, "nld", config=fine),

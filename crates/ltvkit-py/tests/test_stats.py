@@ -16,7 +16,7 @@ def test_pickle_round_trip_is_bitwise(rng):
     back = pickle.loads(pickle.dumps(stats))
     assert back == stats and back.to_bytes() == stats.to_bytes()
     assert (back.horizon, back.trajectories, back.n_states, back.n_inputs) == (40, 5, 2, 1)
-    assert back.solve(0.3).model == stats.solve(0.3).model
+    assert back.fit("cosmic", lambda_=0.3).model == stats.fit("cosmic", lambda_=0.3).model
 
 
 def test_four_merged_shards_equal_the_fit_on_all_data(rng):
@@ -28,7 +28,7 @@ def test_four_merged_shards_equal_the_fit_on_all_data(rng):
     for shard in shards:
         total.merge(shard)
     want = ltvkit.cosmic(x, u, lambda_=0.05, dt=0.1)
-    got = total.solve(0.05, dt=0.1)
+    got = total.fit("cosmic", lambda_=0.05, dt=0.1)
     for name in ["a", "b"]:
         w, g = getattr(want.model, name), getattr(got.model, name)
         assert np.abs(g - w).max() <= 1e-12 * np.abs(w).max()
@@ -41,7 +41,7 @@ def test_update_adds_trajectories(rng):
     stats = ltvkit.CosmicStats.from_data(x[:2], u[:2])
     stats.update(x[2:], u[2:])
     assert stats.trajectories == 6
-    assert np.allclose(stats.solve(1.0).model.a, ltvkit.cosmic(x, u, lambda_=1.0).model.a, rtol=1e-12, atol=1e-14)
+    assert np.allclose(stats.fit("cosmic", lambda_=1.0).model.a, ltvkit.cosmic(x, u, lambda_=1.0).model.a, rtol=1e-12, atol=1e-14)
 
 
 def test_corrupt_bytes_and_mismatched_shards_raise(rng):
@@ -49,12 +49,12 @@ def test_corrupt_bytes_and_mismatched_shards_raise(rng):
     x, u = trajectories(rng, a, b, 3)
     data = ltvkit.CosmicStats.from_data(x, u).to_bytes()
     for bad in [b"", data[:-1], b"X" + data[1:], data + b"\0" * 8]:
-        with pytest.raises(ltvkit.LtvkitError, match="COSMIC statistics bytes"):
+        with pytest.raises(ltvkit.LtvkitError, match="statistics bytes"):
             ltvkit.CosmicStats.from_bytes(bad)
     with pytest.raises(ltvkit.LtvkitError, match="states, inputs"):
         ltvkit.CosmicStats(2, 1).merge(ltvkit.CosmicStats(3, 1))
     with pytest.raises(ltvkit.LtvkitError, match="empty"):
-        ltvkit.CosmicStats(2, 1).solve(1.0)
+        ltvkit.CosmicStats(2, 1).fit("cosmic", lambda_=1.0)
 
 
 def test_a_merge_with_itself_doubles_and_a_busy_object_raises(rng):

@@ -1,4 +1,5 @@
-//! COSMIC timings: statistics, solve, fit (both), the fit with its uncertainty, and a 25-value λ sweep, for p=2, q=1 and
+//! COSMIC timings: statistics, the fit from statistics (fresh and reused storage), the fit of
+//! trajectories, the fit with its uncertainty, and a 25-value λ sweep, for p=2, q=1 and
 //! p=6, q=3 with N in {1e3, 1e4, 1e5} steps and L in {1, 10, 100} trajectories. The counter is
 //! the number of steps N, so divan's throughput column reads as steps per second (time per step
 //! = 1 / throughput).
@@ -14,7 +15,8 @@ use std::fmt;
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
-use ltvkit::identify::cosmic::{Cosmic, CosmicStats, CosmicWorkspace, Lambda, Noise};
+use ltvkit::identify::cosmic::{Cosmic, CosmicParams, CosmicWorkspace, Lambda, Noise};
+use ltvkit::identify::StepStatistics;
 use ltvkit::prelude::*;
 use ltvkit::{Dataset, Trajectory};
 use nalgebra::DMatrix;
@@ -76,31 +78,28 @@ fn dataset(case: Case) -> Dataset {
 #[divan::bench(args = cases(), sample_count = 20)]
 fn stats(bencher: Bencher, case: Case) {
     let data = dataset(case);
+    let view = data.view();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench(|| CosmicStats::from_dataset(&data).unwrap());
+        .bench(|| StepStatistics::from_view(&view).unwrap());
 }
 
 #[divan::bench(args = cases(), sample_count = 20)]
 fn solve(bencher: Bencher, case: Case) {
-    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    let stats = StepStatistics::from_view(&dataset(case).view()).unwrap();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench(|| stats.solve(&Lambda::Scalar(1.0), 0.01).unwrap());
+        .bench(|| cosmic().fit_statistics(&stats, 0.01).unwrap());
 }
 
 /// The solve with a warm [`CosmicWorkspace`] (what each step of a λ sweep costs).
 #[divan::bench(args = cases(), sample_count = 20)]
 fn solve_reuse(bencher: Bencher, case: Case) {
-    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
+    let stats = StepStatistics::from_view(&dataset(case).view()).unwrap();
     let mut ws = CosmicWorkspace::default();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench_local(|| {
-            stats
-                .solve_with(&Lambda::Scalar(1.0), 0.01, &mut ws)
-                .unwrap()
-        });
+        .bench_local(|| cosmic().fit_statistics_with(&stats, 0.01, &mut ws).unwrap());
 }
 
 /// `Cosmic::fit`: the statistics computed tile by tile inside the solve, pivots, solution and
@@ -108,10 +107,10 @@ fn solve_reuse(bencher: Bencher, case: Case) {
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit(bencher: Bencher, case: Case) {
     let data = dataset(case);
-    let cosmic = Cosmic::new(1.0).unwrap();
+    let view = data.view();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench(|| cosmic.fit(&data).unwrap());
+        .bench(|| cosmic().fit(&view).unwrap());
 }
 
 /// [`Cosmic::fit_with_uncertainty`]: the fit from stored statistics, the diagonal blocks of the
@@ -119,66 +118,46 @@ fn fit(bencher: Bencher, case: Case) {
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit_uncertainty(bencher: Bencher, case: Case) {
     let data = dataset(case);
-    let cosmic = Cosmic::new(1.0).unwrap();
+    let view = data.view();
     bencher.counter(ItemsCount::new(case.steps)).bench(|| {
-        cosmic
-            .fit_with_uncertainty(&data, &Noise::default())
+        cosmic()
+            .fit_with_uncertainty(&view, &Noise::default())
             .unwrap()
     });
 }
 
-/// Statistics into fresh memory, then solved inside them ([`CosmicStats::into_fit`]).
-#[divan::bench(args = cases(), sample_count = 20)]
-fn fit_in_place(bencher: Bencher, case: Case) {
-    let data = dataset(case);
-    bencher.counter(ItemsCount::new(case.steps)).bench(|| {
-        CosmicStats::from_dataset(&data)
-            .unwrap()
-            .into_fit(&Lambda::Scalar(1.0), 0.01)
-            .unwrap()
-    });
-}
-
-/// The fit with storage kept across calls ([`CosmicStats::clear`] and a [`CosmicWorkspace`]):
+/// The fit with storage kept across calls ([`StepStatistics::clear`] and a [`CosmicWorkspace`]):
 /// what repeated fits in one process cost once the memory is not returned to the OS and
 /// faulted in again on every call (only the returned model is fresh memory).
 #[divan::bench(args = cases(), sample_count = 20)]
 fn fit_reuse(bencher: Bencher, case: Case) {
     let data = dataset(case);
-    let mut stats = CosmicStats::new(case.p, case.q);
+    let view = data.view();
+    let mut stats = StepStatistics::new(case.p, case.q);
     let mut ws = CosmicWorkspace::default();
     bencher
         .counter(ItemsCount::new(case.steps))
         .bench_local(|| {
             stats.clear();
-            stats.accumulate_chunk(data.trajectories()).unwrap();
-            stats
-                .solve_with(&Lambda::Scalar(1.0), 0.01, &mut ws)
-                .unwrap()
+            stats.accumulate(&view).unwrap();
+            cosmic().fit_statistics_with(&stats, 0.01, &mut ws).unwrap()
         });
 }
 
 /// The default tuning grid, logspace(-6, 6, 25), on precomputed statistics.
 #[divan::bench(args = cases(), sample_count = 10)]
 fn sweep25(bencher: Bencher, case: Case) {
-    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
-    let lambdas: Vec<Lambda> = (0..25)
-        .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
+    let stats = StepStatistics::from_view(&dataset(case).view()).unwrap();
+    let grid: Vec<CosmicParams> = (0..25)
+        .map(|i| CosmicParams {
+            lambda: Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)),
+        })
         .collect();
     bencher
         .counter(ItemsCount::new(case.steps))
-        .bench(|| stats.sweep(&lambdas, 0.01));
+        .bench(|| Cosmic::fit_grid_statistics(&grid, &stats, 0.01));
 }
 
-/// The same sweep reduced on the fly ([`CosmicStats::sweep_with`]): each model is summarized
-/// (here trivially, by its horizon) and dropped, so memory is reused across λ as in tuning.
-#[divan::bench(args = cases(), sample_count = 10)]
-fn sweep25_reduced(bencher: Bencher, case: Case) {
-    let stats = CosmicStats::from_dataset(&dataset(case)).unwrap();
-    let lambdas: Vec<Lambda> = (0..25)
-        .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
-        .collect();
-    bencher
-        .counter(ItemsCount::new(case.steps))
-        .bench(|| stats.sweep_with(&lambdas, 0.01, |_, fit| fit.model.horizon()));
+fn cosmic() -> Cosmic {
+    Cosmic::new(1.0).unwrap()
 }

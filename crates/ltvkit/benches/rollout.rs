@@ -51,5 +51,5 @@ fn prediction_loss_40_runs(bencher: Bencher, (p, q): (usize, usize)) {
         })
         .collect();
     let data = Dataset::new(runs, 0.01, 0.0).unwrap();
-    bencher.bench(|| prediction_loss(&model, &data).unwrap());
+    bencher.bench(|| prediction_loss(&model, &data.view()).unwrap());
 }

@@ -231,10 +231,10 @@ fn accuracy_and_speed(data: &Dataset) {
     // of the ADMM code) or the ADMM point whose optimality the support polish certified by the
     // subgradient conditions, whichever is lower.
     let (c_tight, _) = clarabel_solve(&socp(data, LAMBDA), Some(1e-10));
-    let f_tight = tv::objective(data, &c_tight, LAMBDA, DifferenceOrder::First).unwrap();
+    let f_tight = tv::objective(&data.view(), &c_tight, LAMBDA, DifferenceOrder::First).unwrap();
     let f_admm = Tv::new(params(LAMBDA, 1e-6))
         .unwrap()
-        .fit(data)
+        .fit(&data.view())
         .unwrap()
         .diagnostics
         .objective;
@@ -245,11 +245,15 @@ fn accuracy_and_speed(data: &Dataset) {
         rel(f_tight)
     );
     let (c_cl, _) = clarabel_solve(&socp(data, LAMBDA), None);
-    let clarabel_err = rel(tv::objective(data, &c_cl, LAMBDA, DifferenceOrder::First).unwrap());
+    let clarabel_err =
+        rel(tv::objective(&data.view(), &c_cl, LAMBDA, DifferenceOrder::First).unwrap());
     eprintln!("  clarabel (default tolerances): |f - f_ref|/f_ref = {clarabel_err:.2e}");
     let mut admm_err: f64 = 0.0;
     for tol in [1e-2, 1e-3, 1e-6] {
-        let f = Tv::new(params(LAMBDA, tol)).unwrap().fit(data).unwrap();
+        let f = Tv::new(params(LAMBDA, tol))
+            .unwrap()
+            .fit(&data.view())
+            .unwrap();
         admm_err = admm_err.max(rel(f.diagnostics.objective));
         eprintln!(
             "  ADMM tol {tol:e}: {} iterations, {} factorizations, certified {}, |f - f_ref|/f_ref = {:.2e}",
@@ -275,7 +279,7 @@ fn accuracy_and_speed(data: &Dataset) {
     for tol in [1e-2, 1e-6] {
         let tv = Tv::new(params(LAMBDA, tol)).unwrap();
         let t = cpu_time_per_call(|| {
-            tv.fit(data).unwrap();
+            tv.fit(&data.view()).unwrap();
         });
         let ratio = match (cl, t) {
             (Some(c), Some(t)) => format!("{:.1}x", c / t),
@@ -293,14 +297,14 @@ fn sweep_report(data: &Dataset) {
     let ms = |t: Option<f64>| t.map_or("n/a".to_string(), |t| format!("{:.2} ms", t * 1e3));
     let grid = grid();
     let sweep_params = params(1.0, 1e-6);
-    let sweep = tv::sweep(data, &grid, &sweep_params);
+    let sweep = tv::sweep(&data.view(), &grid, &sweep_params);
     let warm: usize = sweep
         .iter()
         .map(|r| r.as_ref().unwrap().diagnostics.iterations)
         .sum();
     let cold_fits: Vec<_> = grid
         .iter()
-        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().fit(data).unwrap())
+        .map(|&l| Tv::new(params(l, 1e-6)).unwrap().fit(&data.view()).unwrap())
         .collect();
     let cold: usize = cold_fits.iter().map(|f| f.diagnostics.iterations).sum();
     let worst = sweep
@@ -312,11 +316,11 @@ fn sweep_report(data: &Dataset) {
         })
         .fold(0.0, f64::max);
     let t_warm = cpu_time_per_call(|| {
-        tv::sweep(data, &grid, &sweep_params);
+        tv::sweep(&data.view(), &grid, &sweep_params);
     });
     let t_cold = cpu_time_per_call(|| {
         for &l in &grid {
-            Tv::new(params(l, 1e-6)).unwrap().fit(data).unwrap();
+            Tv::new(params(l, 1e-6)).unwrap().fit(&data.view()).unwrap();
         }
     });
     let speedup = match (t_warm, t_cold) {
@@ -332,7 +336,7 @@ fn sweep_report(data: &Dataset) {
 
 #[divan::bench(sample_count = 20, args = [200, 1000, 100_000])]
 fn admm_single_trajectory(bencher: Bencher, n: usize) {
-    let data = dataset_of(n);
+    let data = &dataset_of(n).view();
     let tv = Tv::new(params(LAMBDA, 1e-6)).unwrap();
     bencher.bench(|| tv.fit(divan::black_box(data)).unwrap());
 }
@@ -340,14 +344,14 @@ fn admm_single_trajectory(bencher: Bencher, n: usize) {
 /// Looser tolerances (the objective error of each is printed by the report).
 #[divan::bench(sample_count = 20, args = [1e-2, 1e-3, 1e-4])]
 fn admm_single_trajectory_tol(bencher: Bencher, tol: f64) {
-    let data = dataset();
+    let data = &dataset().view();
     let tv = Tv::new(params(LAMBDA, tol)).unwrap();
     bencher.bench(|| tv.fit(divan::black_box(data)).unwrap());
 }
 
 #[divan::bench(sample_count = 10)]
 fn admm_sweep_17_warm(bencher: Bencher) {
-    let data = dataset();
+    let data = &dataset().view();
     let grid = grid();
     let p = params(1.0, 1e-6);
     bencher.bench(|| tv::sweep(divan::black_box(data), &grid, &p));
@@ -355,7 +359,7 @@ fn admm_sweep_17_warm(bencher: Bencher) {
 
 #[divan::bench(sample_count = 5)]
 fn admm_sweep_17_cold(bencher: Bencher) {
-    let data = dataset();
+    let data = &dataset().view();
     let grid = grid();
     bencher.bench(|| {
         grid.iter()

@@ -77,6 +77,7 @@ fn ensemble(forced: usize, free: usize, horizon: usize) -> Dataset {
 #[divan::bench(sample_count = 10)]
 fn tvera_80_runs_n1000(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
+    let data = data.view();
     let tvera = tvera_params().check().unwrap();
     bencher.bench(|| tvera.fit(divan::black_box(&data)).unwrap());
 }
@@ -84,6 +85,7 @@ fn tvera_80_runs_n1000(bencher: Bencher) {
 #[divan::bench(sample_count = 10)]
 fn tvokid_tvera_80_runs_n1000(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
+    let data = data.view();
     let tvokid = tvokid_params().check().unwrap();
     bencher.bench(|| tvokid.fit(divan::black_box(&data)).unwrap());
 }
@@ -91,6 +93,7 @@ fn tvokid_tvera_80_runs_n1000(bencher: Bencher) {
 #[divan::bench(sample_count = 10)]
 fn direct_markov_only(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
+    let data = data.view();
     let tvera = tvera_params().check().unwrap();
     bencher.bench(|| tvera.markov_parameters(divan::black_box(&data)).unwrap());
 }
@@ -98,6 +101,7 @@ fn direct_markov_only(bencher: Bencher) {
 #[divan::bench(sample_count = 10)]
 fn tvokid_markov_only(bencher: Bencher) {
     let data = ensemble(40, 40, 1000);
+    let data = data.view();
     let tvokid = tvokid_params().check().unwrap();
     bencher.bench(|| tvokid.markov_parameters(divan::black_box(&data)).unwrap());
 }

@@ -114,6 +114,7 @@ impl Trajectory {
             self.n_states(),
             self.len(),
         )
+        .with_free(self.free)
     }
 }
 

@@ -55,6 +55,10 @@ pub enum Error {
     /// An invalid configuration.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A method asked for what it does not do (e.g. a fit from per-step statistics of a
+    /// method that needs the trajectories): `what` says what, and why where it helps.
+    #[error("{method} {what}")]
+    Unsupported { method: String, what: String },
     /// No point of a tuning grid gave a finite validation loss; one reason per point.
     #[error("tuning: none of the {} grid points gave a finite validation loss ({})", reasons.len(), numbered(reasons))]
     TuningFailed { reasons: Vec<String> },

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use crate::data::{Dataset, Trajectory};
+use crate::data::{DatasetView, TrajectoryView};
 use crate::error::Result;
 use crate::linalg::small::{with_states_inputs, Dim};
 use crate::model::{propagate, LtvModel};
@@ -32,7 +32,7 @@ pub struct PredictionLoss {
 }
 
 /// Rolls the model out open loop from each trajectory's true `x(0)` with its recorded inputs.
-pub fn prediction_loss(model: &LtvModel, data: &Dataset) -> Result<PredictionLoss> {
+pub fn prediction_loss(model: &LtvModel, data: &DatasetView) -> Result<PredictionLoss> {
     let mut per_trajectory = Vec::with_capacity(data.len());
     let (p, q) = (model.n_states(), model.n_inputs());
     for group in data.trajectories().chunks(LANES) {
@@ -58,14 +58,14 @@ const LANES: usize = 4;
 fn rmse_side_by_side<P: Dim, Q: Dim>(
     dims: (P, Q),
     model: &LtvModel,
-    group: &[Trajectory],
+    group: &[TrajectoryView],
 ) -> Result<Vec<f64>> {
     for t in group {
         model.check_predictable(t)?;
     }
     let (p, q) = (dims.0.get(), dims.1.get());
     let mut lanes: Vec<Lane> = group.iter().map(|t| Lane::new(t, p)).collect();
-    let longest = group.iter().map(Trajectory::len).max().unwrap_or(0);
+    let longest = group.iter().map(TrajectoryView::len).max().unwrap_or(0);
     let mut next = vec![0.0; p];
     for k in 0..longest {
         let (a, b) = (model.a_slice(k), model.b_slice(k));
@@ -113,11 +113,11 @@ struct Lane<'a> {
 }
 
 impl<'a> Lane<'a> {
-    fn new(t: &'a Trajectory, p: usize) -> Self {
-        let states = t.x().as_slice();
+    fn new(t: &TrajectoryView<'a>, p: usize) -> Self {
+        let states = t.states();
         Lane {
             states,
-            inputs: t.u().as_slice(),
+            inputs: t.inputs(),
             steps: t.len(),
             bound: divergence_bound(states),
             state: states[..p].to_vec(),
@@ -165,32 +165,6 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// Relative absolute position residuals `|x̂1(k) - x1(k)| / mean_k |x1(k)|`, k = 1..N, pooled over
-/// the trajectories and sorted ascending: the sample of the residual ECDF. A trajectory whose
-/// mean absolute position is zero contributes no samples (the ratio is undefined); a diverged
-/// rollout contributes +inf samples.
-pub fn position_residuals(model: &LtvModel, data: &Dataset) -> Result<Vec<f64>> {
-    let mut samples = Vec::new();
-    for t in data.trajectories() {
-        let predicted = model.predict(t)?;
-        let n = t.len();
-        let scale = (1..=n).map(|k| t.x()[(0, k)].abs()).sum::<f64>() / n as f64;
-        if scale <= 0.0 {
-            continue;
-        }
-        samples.extend((1..=n).map(|k| {
-            let r = (predicted[(0, k)] - t.x()[(0, k)]).abs() / scale;
-            if r.is_finite() {
-                r
-            } else {
-                f64::INFINITY
-            }
-        }));
-    }
-    samples.sort_by(f64::total_cmp);
-    Ok(samples)
-}
-
 /// Empirical CDF points `(value, fraction <= value)` of a sorted sample.
 pub fn ecdf(sorted: &[f64]) -> Vec<(f64, f64)> {
     let n = sorted.len() as f64;
@@ -230,6 +204,7 @@ impl TrackingStats {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Dataset;
 
     /// `P(0 < T < t)` for Student's t with `nu` degrees of freedom, by Simpson's rule on the
     /// density (the constant `Γ((ν+1)/2) / (√(νπ) Γ(ν/2))` by its recurrence in ν).
@@ -296,7 +271,7 @@ mod tests {
             0.0,
         )
         .unwrap();
-        let loss = prediction_loss(&model, &data).unwrap();
+        let loss = prediction_loss(&model, &data.view()).unwrap();
         assert!(loss.per_trajectory[0].abs() < 1e-15);
         assert!((loss.per_trajectory[1] - 2.0).abs() < 1e-12);
         assert!((loss.mean - 1.0).abs() < 1e-12 && (loss.std - 1.0).abs() < 1e-12);
@@ -312,7 +287,7 @@ mod tests {
             0.0,
         )
         .unwrap();
-        let loss = prediction_loss(&model, &data).unwrap();
+        let loss = prediction_loss(&model, &data.view()).unwrap();
         assert_eq!(loss.diverged, 1);
         assert!(loss.mean.is_infinite() && loss.std.is_infinite());
     }
@@ -372,7 +347,7 @@ mod tests {
                 })
                 .collect();
             let data = Dataset::new(trajectories, 0.1, 0.0).unwrap();
-            let loss = prediction_loss(&model, &data).unwrap();
+            let loss = prediction_loss(&model, &data.view()).unwrap();
             let alone: Vec<f64> = data.trajectories().iter().map(|t| rmse_alone(&model, t)).collect();
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             proptest::prop_assert_eq!(bits(&loss.per_trajectory), bits(&alone));
@@ -385,14 +360,18 @@ mod tests {
         let model = scalar_model(0.5, 1.0, 3);
         let run = |n: usize| Trajectory::new(DMatrix::zeros(1, n + 1), DMatrix::zeros(1, n));
         let data = Dataset::new(vec![run(3).unwrap(), run(4).unwrap()], 0.1, 0.0).unwrap();
-        let err = prediction_loss(&model, &data).unwrap_err().to_string();
+        let err = prediction_loss(&model, &data.view())
+            .unwrap_err()
+            .to_string();
         assert!(
             err.contains("at most 3 steps") && err.contains("4 steps"),
             "{err}"
         );
         let wide = Trajectory::new(DMatrix::zeros(2, 3), DMatrix::zeros(1, 2)).unwrap();
         let data = Dataset::new(vec![wide], 0.1, 0.0).unwrap();
-        let err = prediction_loss(&model, &data).unwrap_err().to_string();
+        let err = prediction_loss(&model, &data.view())
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("trajectory dimensions"), "{err}");
     }
 

@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DMatrixView, DVectorView};
 
-use crate::data::Trajectory;
+use crate::data::{Trajectory, TrajectoryView};
 use crate::error::{check_positive, first_non_finite, Error, Result};
 use crate::linalg::small::{with_states_inputs, Dim};
 
@@ -286,22 +286,22 @@ impl LtvModel {
 
     /// Rollout of a recorded trajectory from its true initial state with its recorded inputs.
     pub fn predict(&self, trajectory: &Trajectory) -> Result<DMatrix<f64>> {
-        self.check_dimensions(trajectory)?;
+        self.check_dimensions(trajectory.n_states(), trajectory.n_inputs())?;
         self.rollout(trajectory.state(0), trajectory.u())
     }
 
     /// The errors [`LtvModel::predict`] gives for `trajectory`, without the rollout.
-    pub(crate) fn check_predictable(&self, trajectory: &Trajectory) -> Result<()> {
-        self.check_dimensions(trajectory)?;
+    pub(crate) fn check_predictable(&self, trajectory: &TrajectoryView) -> Result<()> {
+        self.check_dimensions(trajectory.n_states(), trajectory.n_inputs())?;
         self.check_horizon(trajectory.len())
     }
 
-    fn check_dimensions(&self, trajectory: &Trajectory) -> Result<()> {
-        if trajectory.n_states() != self.n_states() || trajectory.n_inputs() != self.n_inputs() {
+    fn check_dimensions(&self, n_states: usize, n_inputs: usize) -> Result<()> {
+        if n_states != self.n_states() || n_inputs != self.n_inputs() {
             return Err(Error::shape(
                 "trajectory dimensions (states, inputs)",
                 format!("({}, {}) as the model", self.n_states(), self.n_inputs()),
-                format!("({}, {})", trajectory.n_states(), trajectory.n_inputs()),
+                format!("({n_states}, {n_inputs})"),
             ));
         }
         Ok(())

@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
 use crate::identify::{Fit, Method};
 use crate::metrics::{prediction_loss, PredictionLoss};
@@ -131,38 +131,6 @@ impl<P, D> Tuned<P, D> {
     }
 }
 
-/// A number that prints in the short scientific form the reports use (`1e-6`).
-#[derive(Debug, Clone, Copy, PartialEq, PartialOrd)]
-pub struct Sci(pub f64);
-
-impl std::fmt::Display for Sci {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:.0e}", self.0)
-    }
-}
-
-/// `values` as [`Sci`].
-pub fn sci(values: &[f64]) -> Vec<Sci> {
-    values.iter().copied().map(Sci).collect()
-}
-
-/// `name = value at the lower (upper) edge of its grid` when `value` is the smallest (largest)
-/// of two or more grid `values`; see [`Method::grid_edge`].
-pub fn edge<T: PartialOrd + Copy + std::fmt::Display>(
-    name: &str,
-    value: T,
-    values: &[T],
-) -> Option<String> {
-    let below = values.iter().filter(|&&v| v < value).count();
-    let above = values.iter().filter(|&&v| v > value).count();
-    match (below, above) {
-        _ if values.len() < 2 || below + above == 0 => None,
-        (0, _) => Some(format!("{name} = {value} at the lower edge of its grid")),
-        (_, 0) => Some(format!("{name} = {value} at the upper edge of its grid")),
-        _ => None,
-    }
-}
-
 /// The points of `grid` around `base` ([`Method::grid`]) once [`Method::check_grid`] accepts it.
 pub fn expand<M: Method>(base: &M::Params, grid: &M::Grid) -> Result<Vec<M::Params>> {
     M::check_grid(grid)?;
@@ -175,8 +143,8 @@ pub fn expand<M: Method>(base: &M::Params, grid: &M::Grid) -> Result<Vec<M::Para
 /// point's failure.
 pub fn tune<M: Method>(
     grid: &[M::Params],
-    train: &Dataset,
-    validation: &Dataset,
+    train: &DatasetView,
+    validation: &DatasetView,
 ) -> Result<Tuned<M::Params, M::Diagnostics>> {
     check_grid_size(grid.len())?;
     tune_fits(grid, M::fit_grid(grid, train), validation)
@@ -198,7 +166,7 @@ fn check_grid_size(points: usize) -> Result<()> {
 pub fn tune_fits<P: Clone + Send + Sync, D: Send>(
     grid: &[P],
     fits: Vec<Result<Fit<D>>>,
-    validation: &Dataset,
+    validation: &DatasetView,
 ) -> Result<Tuned<P, D>> {
     check_grid_size(grid.len())?;
     if fits.len() != grid.len() {
@@ -270,31 +238,5 @@ mod tests {
         assert_eq!(best_index([2.0, 1.0, 1.0 - 1e-9].into_iter()), Some(2));
         assert_eq!(best_index([f64::INFINITY, f64::NAN].into_iter()), None);
         assert_eq!(best_index(std::iter::empty()), None);
-    }
-
-    #[test]
-    fn edges_are_the_smallest_and_largest_of_two_or_more_values() {
-        let values = [4, 6, 8];
-        assert_eq!(
-            edge("p", 4, &values).as_deref(),
-            Some("p = 4 at the lower edge of its grid")
-        );
-        assert_eq!(
-            edge("p", 8, &values).as_deref(),
-            Some("p = 8 at the upper edge of its grid")
-        );
-        assert_eq!(edge("p", 6, &values), None);
-        assert_eq!(edge("p", 4, &[4]), None);
-        assert_eq!(edge("p", 4, &[4, 4]), None);
-        let lambdas = sci(&LogGrid {
-            start: -6.0,
-            stop: 6.0,
-            points: 25,
-        }
-        .values());
-        assert_eq!(
-            edge("lambda", Sci(1e-6), &lambdas).as_deref(),
-            Some("lambda = 1e-6 at the lower edge of its grid")
-        );
     }
 }

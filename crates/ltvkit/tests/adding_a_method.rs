@@ -3,7 +3,8 @@
 //! from the shared statistics). Registered next to the built-in methods, it is fitted and tuned
 //! through the same registry, JSON and `tune` as they are.
 
-use ltvkit::identify::{CosmicStats, Fit, Method, Params, Registry};
+use ltvkit::data::DatasetView;
+use ltvkit::identify::{Fit, Method, Params, Registry, StepStatistics, Training};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit::prelude::*;
 use ltvkit::tune::tune;
@@ -62,13 +63,14 @@ impl Method for Windowed {
     type Diagnostics = WindowDiagnostics;
     type Grid = WindowGrid;
     const NAME: &'static str = "window";
+    const SUMMARY: &'static str = "one time-invariant (A, B) per window of steps";
 
     fn params(&self) -> &WindowParams {
         &self.0
     }
 
-    fn fit(&self, data: &Dataset) -> ltvkit::Result<Fit<WindowDiagnostics>> {
-        let stats = CosmicStats::from_dataset(data)?;
+    fn fit(&self, data: &DatasetView) -> ltvkit::Result<Fit<WindowDiagnostics>> {
+        let stats = StepStatistics::from_view(data)?;
         let (p, d, n) = (stats.n_states(), stats.regressors(), stats.horizon());
         let w = self.0.window;
         let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
@@ -149,14 +151,14 @@ fn the_method_fits_and_tunes_through_the_core() {
     let fit = WindowParams::default()
         .check()
         .unwrap()
-        .fit(&train)
+        .fit(&train.view())
         .unwrap();
     assert_eq!(fit.diagnostics.windows, 4);
     for k in [0, 49, 50, 199] {
         assert!((fit.model.a(k) - truth.a(k)).amax() < 1e-10, "step {k}");
     }
     let grid = Windowed::grid(&WindowParams::default(), &WindowGrid::default());
-    let tuned = tune::<Windowed>(&grid, &train, &validation).unwrap();
+    let tuned = tune::<Windowed>(&grid, &train.view(), &validation.view()).unwrap();
     // Windows that divide the switching period are exact; 100 straddles two regimes.
     assert!(tuned.validation().mean < 1e-10);
     assert!(tuned.points[3].loss() > 1e-3);
@@ -176,7 +178,10 @@ fn the_registered_method_is_reached_by_name_and_json() {
     assert_eq!(method.default_params(), json!({"window": 50}));
     let (truth, train) = switching(0..4);
     let (_, validation) = switching(4..6);
-    let fit = method.fit(&json!({"window": 25}), &train).unwrap();
+    let (train, validation) = (train.view(), validation.view());
+    let fit = method
+        .fit(&json!({"window": 25}), Training::Data(&train))
+        .unwrap();
     assert_eq!(fit.description, "window=25");
     assert_eq!(fit.diagnostics, json!({"windows": 8}));
     assert!((fit.model.a(120) - truth.a(120)).amax() < 1e-10);
@@ -184,7 +189,7 @@ fn the_registered_method_is_reached_by_name_and_json() {
         .tune(
             &json!({}),
             &json!({"window": [100, 50]}),
-            &train,
+            Training::Data(&train),
             &validation,
         )
         .unwrap();
@@ -192,8 +197,12 @@ fn the_registered_method_is_reached_by_name_and_json() {
         (tuned.best, tuned.fit.description.as_str()),
         (1, "window=50")
     );
-    let err = method.fit(&json!({"width": 3}), &train).unwrap_err();
+    let err = method
+        .fit(&json!({"width": 3}), Training::Data(&train))
+        .unwrap_err();
     assert!(err.to_string().contains("unknown field `width`"), "{err}");
-    let err = method.fit(&json!({"window": 0}), &train).unwrap_err();
+    let err = method
+        .fit(&json!({"window": 0}), Training::Data(&train))
+        .unwrap_err();
     assert!(err.to_string().contains("`window`"), "{err}");
 }

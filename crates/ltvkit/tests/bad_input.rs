@@ -40,7 +40,7 @@ fn anderson_memory_is_bounded_before_anything_is_allocated() {
     assert!(err.contains("`anderson`"), "{err}");
     // The sweep checks the settings before it builds the solver's workspace.
     let data = small_ensemble();
-    let fits = tv::sweep(&data, &[0.1, 1.0], &huge);
+    let fits = tv::sweep(&data.view(), &[0.1, 1.0], &huge);
     assert_eq!(fits.len(), 2);
     for fit in fits {
         assert!(message(fit).contains("`anderson`"));
@@ -60,7 +60,7 @@ fn huge_hankel_sizes_fail_the_data_checks_without_overflow() {
         past_steps: usize::MAX,
         ..TveraParams::default()
     };
-    let err = message(tvera.check().and_then(|t| t.fit(&data)));
+    let err = message(tvera.check().and_then(|t| t.fit(&data.view())));
     assert!(
         err.contains("has 5 steps") && err.contains("future_steps + past_steps + 1"),
         "{err}"
@@ -70,7 +70,7 @@ fn huge_hankel_sizes_fail_the_data_checks_without_overflow() {
         past_steps: 2,
         ..TvokidParams::default()
     };
-    let err = message(tvokid.check().and_then(|t| t.fit(&data)));
+    let err = message(tvokid.check().and_then(|t| t.fit(&data.view())));
     assert!(err.contains("future_steps + past_steps + 1"), "{err}");
 }
 
@@ -104,7 +104,7 @@ fn a_huge_refit_window_is_clamped_to_the_neighbouring_change_points() {
         }
         .check()
         .unwrap()
-        .fit(&data)
+        .fit(&data.view())
         .unwrap()
     };
     // A window wider than the data searches the same splits as one exactly as wide.

@@ -3,9 +3,10 @@
 //! system, the time-invariant limit, and the algebra of the sufficient statistics.
 
 use ltvkit::identify::cosmic::{
-    regularizer, Cosmic, CosmicParams, CosmicStats, CosmicWorkspace, Lambda,
+    regularizer, Cosmic, CosmicDiagnostics, CosmicParams, CosmicWorkspace, Lambda,
 };
 use ltvkit::identify::lti::LtiParams;
+use ltvkit::identify::StepStatistics;
 use ltvkit::prelude::*;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
@@ -14,6 +15,64 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const DT: f64 = 0.01;
+
+/// The COSMIC fit for `lambda` from `stats`.
+fn solve(
+    stats: &StepStatistics,
+    lambda: &Lambda,
+    dt: f64,
+) -> ltvkit::Result<Fit<CosmicDiagnostics>> {
+    cosmic(lambda)?.fit_statistics(stats, dt)
+}
+
+/// [`solve`] with a reused workspace.
+fn solve_with(
+    stats: &StepStatistics,
+    lambda: &Lambda,
+    dt: f64,
+    ws: &mut CosmicWorkspace,
+) -> ltvkit::Result<Fit<CosmicDiagnostics>> {
+    cosmic(lambda)?.fit_statistics_with(stats, dt, ws)
+}
+
+/// Every λ of `lambdas` solved on `stats` at once.
+fn sweep(
+    stats: &StepStatistics,
+    lambdas: &[Lambda],
+    dt: f64,
+) -> Vec<ltvkit::Result<Fit<CosmicDiagnostics>>> {
+    let grid: Vec<CosmicParams> = lambdas
+        .iter()
+        .map(|l| CosmicParams { lambda: l.clone() })
+        .collect();
+    Cosmic::fit_grid_statistics(&grid, stats, dt)
+}
+
+/// The COSMIC fit for `lambda` of the data (solved inside its statistics below 4096 steps).
+fn fit_data(data: &Dataset, lambda: &Lambda) -> ltvkit::Result<Fit<CosmicDiagnostics>> {
+    cosmic(lambda)?.fit(&data.view())
+}
+
+fn cosmic(lambda: &Lambda) -> ltvkit::Result<Cosmic> {
+    CosmicParams {
+        lambda: lambda.clone(),
+    }
+    .check()
+}
+
+/// The cost terms of `model` on `stats`.
+fn cost(
+    stats: &StepStatistics,
+    model: &LtvModel,
+    lambda: &Lambda,
+) -> ltvkit::Result<ltvkit::identify::CosmicCost> {
+    cosmic(lambda)?.cost(stats, model)
+}
+
+/// A dataset of the given runs.
+fn runs(trajectories: &[Trajectory]) -> Dataset {
+    Dataset::new(trajectories.to_vec(), DT, 0.0).unwrap()
+}
 
 fn uniform(rng: &mut ChaCha8Rng, r: usize, c: usize) -> DMatrix<f64> {
     DMatrix::from_fn(r, c, |_, _| rng.random_range(-1.0..1.0))
@@ -160,9 +219,9 @@ proptest! {
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_add(1));
         let weights = if per_step { random_weights(&mut rng, n) } else { vec![10f64.powf(rng.random_range(-2.0..1.0)); n - 1] };
         let lambda = if per_step { Lambda::PerStep(weights.clone()) } else { Lambda::Scalar(weights[0]) };
-        let stats = CosmicStats::from_dataset(&data).unwrap();
+        let stats = StepStatistics::from_view(&data.view()).unwrap();
         let samples: usize = data.trajectories().iter().map(Trajectory::len).sum();
-        let result = stats.solve(&lambda, DT);
+        let result = solve(&stats, &lambda, DT);
         if samples < d {
             prop_assert_eq!(result.unwrap_err(), Error::RankDeficient { rank: samples, needed: d, step: None });
             return Ok(());
@@ -170,9 +229,9 @@ proptest! {
         let fit = result.unwrap();
         let model = &fit.model;
         prop_assert_eq!(model.horizon(), n);
-        prop_assert_eq!(&stats.clone().into_fit(&lambda, DT).unwrap(), &fit, "in-place solve differs");
+        prop_assert_eq!(&fit_data(&data, &lambda).unwrap(), &fit, "in-place solve differs");
         // The cost terms from the solve's energy equal those evaluated on the statistics.
-        let cost = stats.cost(model, &lambda).unwrap();
+        let cost = cost(&stats, model, &lambda).unwrap();
         let got = fit.diagnostics.cost;
         let scale = (0..n).map(|k| stats.target_sq(k)).sum::<f64>() / n as f64;
         prop_assert!((got.fidelity - cost.fidelity).abs() <= 1e-12 * scale, "fidelity {} vs {}", got.fidelity, cost.fidelity);
@@ -226,7 +285,7 @@ fn simulate(rng: &mut ChaCha8Rng, model: &LtvModel, trajectories: usize) -> Data
 
 /// Largest condition number of the per-step Gram matrices S_k.
 fn worst_step_condition(data: &Dataset) -> f64 {
-    let stats = CosmicStats::from_dataset(data).unwrap();
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
     (0..stats.horizon())
         .map(|k| {
             let e = stats.gram(k).symmetric_eigen().eigenvalues;
@@ -256,7 +315,7 @@ fn noise_free_data_recovers_the_system() {
                 })
                 .find(|(_, data)| worst_step_condition(data) < 1e4)
                 .unwrap_or_else(|| panic!("no well-excited draw for p={p} q={q} L={runs}"));
-            let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap().model;
+            let model = Cosmic::new(1e-10).unwrap().fit(&data.view()).unwrap().model;
             let err = model_distance(&model, &truth);
             assert!(err < 1e-6, "p={p} q={q} L={runs}: {err:e}");
         }
@@ -264,7 +323,7 @@ fn noise_free_data_recovers_the_system() {
 }
 
 /// Autonomous data (no inputs, q = 0) are valid: the system is recovered, on the statistics
-/// path and on the streamed one (N >= 4096), bitwise as by `CosmicStats::solve`.
+/// path and on the streamed one (N >= 4096), bitwise as by `StepStatistics::solve`.
 #[test]
 fn input_free_data_recover_the_autonomous_system() {
     let mut rng = ChaCha8Rng::seed_from_u64(31);
@@ -281,21 +340,21 @@ fn input_free_data_recover_the_autonomous_system() {
         let truth = LtvModel::new(a, vec![DMatrix::zeros(2, 0); n], DT).unwrap();
         let data = simulate(&mut rng, &truth, 5);
         assert!(worst_step_condition(&data) < 1e4);
-        let model = Cosmic::new(1e-10).unwrap().fit(&data).unwrap().model;
+        let model = Cosmic::new(1e-10).unwrap().fit(&data.view()).unwrap().model;
         assert_eq!(model.n_inputs(), 0);
         let err = model_distance(&model, &truth);
         assert!(err < 1e-6, "N={n}: {err:e}");
-        let stats = CosmicStats::from_dataset(&data).unwrap();
+        let stats = StepStatistics::from_view(&data.view()).unwrap();
         assert_eq!(
             model,
-            stats.solve(&Lambda::Scalar(1e-10), DT).unwrap().model
+            solve(&stats, &Lambda::Scalar(1e-10), DT).unwrap().model
         );
     }
 }
 
 /// Near the span tolerance the streamed fit (N >= 4096), whose pooled Gram matrix is summed in
 /// another order, leaves the rank decision to the statistics path: `fit` and
-/// `CosmicStats::solve` agree on every input (u = x + ε noise, ε across the cutoff).
+/// `StepStatistics::solve` agree on every input (u = x + ε noise, ε across the cutoff).
 #[test]
 fn borderline_rank_is_decided_as_by_the_statistics() {
     let n = 5000;
@@ -308,10 +367,12 @@ fn borderline_rank_is_decided_as_by_the_statistics() {
     for eps in scan.chain([1.978594529189356e-6]) {
         let u = DMatrix::from_fn(1, n, |_, k| x[(0, k)] + eps * noise[k]);
         let data = Dataset::new(vec![Trajectory::new(x.clone(), u).unwrap()], DT, 0.0).unwrap();
-        let via_stats = CosmicStats::from_dataset(&data)
-            .unwrap()
-            .solve(&Lambda::Scalar(1.0), DT);
-        let via_fit = Cosmic::new(1.0).unwrap().fit(&data);
+        let via_stats = solve(
+            &StepStatistics::from_view(&data.view()).unwrap(),
+            &Lambda::Scalar(1.0),
+            DT,
+        );
+        let via_fit = Cosmic::new(1.0).unwrap().fit(&data.view());
         match (&via_stats, &via_fit) {
             (Ok(a), Ok(b)) => {
                 assert_eq!(a, b, "eps={eps:e}");
@@ -339,12 +400,12 @@ fn borderline_rank_is_decided_as_by_the_statistics() {
 fn huge_lambda_is_time_invariant_least_squares() {
     for (seed, p, q) in [(1, 2, 1), (2, 4, 2), (3, 1, 3)] {
         let data = random_dataset(seed, p, q, 60, 6);
-        let stats = CosmicStats::from_dataset(&data).unwrap();
-        let cosmic = stats.solve(&Lambda::Scalar(1e12), DT).unwrap().model;
+        let stats = StepStatistics::from_view(&data.view()).unwrap();
+        let cosmic = solve(&stats, &Lambda::Scalar(1e12), DT).unwrap().model;
         let lti = LtiParams::default()
             .check()
             .unwrap()
-            .solve_fit(&stats, DT)
+            .fit_statistics(&stats, DT)
             .unwrap()
             .model;
         let err = model_distance(&cosmic, &lti);
@@ -352,7 +413,7 @@ fn huge_lambda_is_time_invariant_least_squares() {
     }
 }
 
-fn stats_distance(a: &CosmicStats, b: &CosmicStats) -> f64 {
+fn stats_distance(a: &StepStatistics, b: &StepStatistics) -> f64 {
     assert_eq!(a.horizon(), b.horizon());
     assert_eq!(a.trajectories(), b.trajectories());
     let mut worst: f64 = 0.0;
@@ -369,17 +430,19 @@ fn stats_distance(a: &CosmicStats, b: &CosmicStats) -> f64 {
 #[test]
 fn merged_shards_equal_the_whole() {
     let data = random_dataset(5, 3, 2, 5000, 23);
-    let whole = CosmicStats::from_dataset(&data).unwrap();
-    let mut merged = CosmicStats::new(3, 2);
+    let whole = StepStatistics::from_view(&data.view()).unwrap();
+    let mut merged = StepStatistics::new(3, 2);
     for shard in data.trajectories().chunks(7) {
-        let mut s = CosmicStats::new(3, 2);
-        s.accumulate_chunk(shard).unwrap();
+        let mut s = StepStatistics::new(3, 2);
+        s.accumulate(&runs(shard).view()).unwrap();
         merged.merge(&s).unwrap();
     }
     assert!(stats_distance(&merged, &whole) < 1e-12);
-    let mut one_by_one = CosmicStats::new(3, 2);
+    let mut one_by_one = StepStatistics::new(3, 2);
     for t in data.trajectories().iter().rev() {
-        one_by_one.accumulate(t).unwrap();
+        one_by_one
+            .accumulate(&runs(std::slice::from_ref(t)).view())
+            .unwrap();
     }
     assert!(stats_distance(&one_by_one, &whole) < 1e-12);
     // Independent check of one step: S_k and Θ_k from the regressors.
@@ -397,11 +460,15 @@ fn merged_shards_equal_the_whole() {
 #[test]
 fn permuting_trajectories_changes_nothing() {
     let data = random_dataset(9, 2, 1, 300, 12);
-    let model = Cosmic::new(0.3).unwrap().fit(&data).unwrap().model;
+    let model = Cosmic::new(0.3).unwrap().fit(&data.view()).unwrap().model;
     let mut shuffled = data.trajectories().to_vec();
     shuffled.shuffle(&mut ChaCha8Rng::seed_from_u64(3));
     let permuted = Dataset::new(shuffled, DT, 0.0).unwrap();
-    let other = Cosmic::new(0.3).unwrap().fit(&permuted).unwrap().model;
+    let other = Cosmic::new(0.3)
+        .unwrap()
+        .fit(&permuted.view())
+        .unwrap()
+        .model;
     assert!(model_distance(&other, &model) < 1e-12);
 }
 
@@ -418,19 +485,21 @@ fn zero_input_single_trajectory_is_rank_deficient() {
         needed: 3,
         step: None,
     };
-    assert_eq!(Cosmic::new(1.0).unwrap().fit(&data).unwrap_err(), expected);
-    let stats = CosmicStats::from_dataset(&data).unwrap();
+    assert_eq!(
+        Cosmic::new(1.0).unwrap().fit(&data.view()).unwrap_err(),
+        expected
+    );
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
     assert_eq!(stats.span_rank(), 2);
-    let in_place = stats.clone().into_fit(&Lambda::Scalar(1.0), DT);
-    assert_eq!(in_place.unwrap_err(), expected);
-    for r in stats.sweep(&[Lambda::Scalar(1e-3), Lambda::Scalar(1.0)], DT) {
+
+    for r in sweep(&stats, &[Lambda::Scalar(1e-3), Lambda::Scalar(1.0)], DT) {
         assert_eq!(r.unwrap_err(), expected);
     }
     assert_eq!(
         LtiParams::default()
             .check()
             .unwrap()
-            .fit(&data)
+            .fit(&data.view())
             .unwrap_err(),
         expected
     );
@@ -446,19 +515,25 @@ fn span_check_is_scale_invariant() {
     // u is an exact combination of the states, in tiny units.
     let u = DMatrix::from_fn(1, n, |_, k| 1e-6 * (x[(0, k)] - 2.0 * x[(1, k)]));
     let data = Dataset::new(vec![Trajectory::new(x.clone(), u).unwrap()], DT, 0.0).unwrap();
-    assert_eq!(CosmicStats::from_dataset(&data).unwrap().span_rank(), 2);
+    assert_eq!(
+        StepStatistics::from_view(&data.view()).unwrap().span_rank(),
+        2
+    );
     let u = uniform(&mut rng, 1, n) * 1e-6;
     let data = Dataset::new(vec![Trajectory::new(x, u).unwrap()], DT, 0.0).unwrap();
-    assert_eq!(CosmicStats::from_dataset(&data).unwrap().span_rank(), 3);
+    assert_eq!(
+        StepStatistics::from_view(&data.view()).unwrap().span_rank(),
+        3
+    );
 }
 
 #[test]
 fn cost_terms_match_the_raw_data() {
     let data = random_dataset(21, 3, 2, 70, 5);
-    let stats = CosmicStats::from_dataset(&data).unwrap();
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
     let weights = random_weights(&mut ChaCha8Rng::seed_from_u64(2), 70);
     let lambda = Lambda::PerStep(weights.clone());
-    let model = stats.solve(&lambda, DT).unwrap().model;
+    let model = solve(&stats, &lambda, DT).unwrap().model;
     let mut rng = ChaCha8Rng::seed_from_u64(22);
     let perturbed = LtvModel::new(
         (0..model.horizon())
@@ -486,7 +561,7 @@ fn cost_terms_match_the_raw_data() {
             reg += 0.5 * s;
             pen += 0.5 * weights[k - 1] * s;
         }
-        let cost = stats.cost(m, &lambda).unwrap();
+        let cost = cost(&stats, m, &lambda).unwrap();
         assert!(
             (cost.fidelity - fid).abs() < 1e-12 * fid,
             "{} vs {fid}",
@@ -497,11 +572,11 @@ fn cost_terms_match_the_raw_data() {
         assert!((cost.penalty - pen).abs() < 1e-12 * pen);
         assert!((cost.total - fid - pen).abs() < 1e-12 * cost.total);
     }
-    let at_solution = stats.cost(&model, &lambda).unwrap().total;
-    assert!(at_solution < stats.cost(&perturbed, &lambda).unwrap().total);
+    let at_solution = cost(&stats, &model, &lambda).unwrap().total;
+    assert!(at_solution < cost(&stats, &perturbed, &lambda).unwrap().total);
     let wrong = zero_model(3, 2, 69);
     assert!(matches!(
-        stats.cost(&wrong, &lambda),
+        cost(&stats, &wrong, &lambda),
         Err(Error::Shape { .. })
     ));
 }
@@ -509,18 +584,18 @@ fn cost_terms_match_the_raw_data() {
 #[test]
 fn sweep_equals_individual_solves_in_order() {
     let data = random_dataset(31, 2, 1, 400, 4);
-    let stats = CosmicStats::from_dataset(&data).unwrap();
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
     let lambdas: Vec<Lambda> = (0..25)
         .map(|i| Lambda::Scalar(10f64.powf(-6.0 + 0.5 * i as f64)))
         .collect();
-    let sweep = stats.sweep(&lambdas, DT);
-    assert_eq!(sweep.len(), 25);
+    let swept = sweep(&stats, &lambdas, DT);
+    assert_eq!(swept.len(), 25);
     let mut last: Option<(f64, f64)> = None;
-    for (l, r) in lambdas.iter().zip(&sweep) {
+    for (l, r) in lambdas.iter().zip(&swept) {
         let fit = r.as_ref().unwrap();
-        assert_eq!(fit, &stats.solve(l, DT).unwrap());
+        assert_eq!(fit, &solve(&stats, l, DT).unwrap());
         // Regularized least squares: the data term grows and the variation shrinks with λ.
-        let cost = stats.cost(&fit.model, l).unwrap();
+        let cost = cost(&stats, &fit.model, l).unwrap();
         if let Some((fid, reg)) = last {
             assert!(
                 cost.fidelity >= fid * (1.0 - 1e-9),
@@ -533,22 +608,7 @@ fn sweep_equals_individual_solves_in_order() {
         }
         last = Some((cost.fidelity, cost.regularizer));
     }
-    let summaries = stats.sweep_with(&lambdas, DT, |l, fit| {
-        (
-            l.clone(),
-            fit.model.a(7).clone_owned(),
-            regularizer(&fit.model),
-        )
-    });
-    for ((l, r), s) in lambdas.iter().zip(&sweep).zip(&summaries) {
-        let (sl, a7, reg) = s.as_ref().unwrap();
-        let model = &r.as_ref().unwrap().model;
-        assert_eq!(
-            (sl, a7, *reg),
-            (l, &model.a(7).clone_owned(), regularizer(model))
-        );
-    }
-    let mixed = stats.sweep(&[1.0.into(), (-1.0).into(), f64::NAN.into()], DT);
+    let mixed = sweep(&stats, &[1.0.into(), (-1.0).into(), f64::NAN.into()], DT);
     assert!(mixed[0].is_ok());
     assert!(matches!(mixed[1], Err(Error::InvalidParameter { .. })));
     assert!(matches!(mixed[2], Err(Error::InvalidParameter { .. })));
@@ -564,16 +624,16 @@ fn method_contract() {
     assert_eq!(Cosmic::NAME, "cosmic");
     assert_eq!(Cosmic::describe(&params), "lambda=1e-2");
     assert_eq!(CosmicParams::default().lambda, Lambda::Scalar(0.1));
-    let fit = cosmic.fit(&data).unwrap();
-    let stats = CosmicStats::from_dataset(&data).unwrap();
-    assert_eq!(fit, stats.solve(&Lambda::Scalar(0.01), DT).unwrap());
+    let fit = cosmic.fit(&data.view()).unwrap();
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
+    assert_eq!(fit, solve(&stats, &Lambda::Scalar(0.01), DT).unwrap());
     assert_eq!(fit.model.dt(), DT);
     assert_eq!(fit.model.horizon(), 100);
     // Per-step λ through the parameters, and the serde form: a number or an array.
     let per_step: CosmicParams =
         serde_json::from_str(&format!("{{\"lambda\": {:?}}}", vec![0.01; 99])).unwrap();
     assert_eq!(
-        per_step.check().unwrap().fit(&data).unwrap().model,
+        per_step.check().unwrap().fit(&data.view()).unwrap().model,
         fit.model
     );
     let scalar: CosmicParams = serde_json::from_str("{\"lambda\": 0.01}").unwrap();
@@ -588,25 +648,21 @@ fn bad_lambda_and_shapes_are_clear_errors() {
         assert!(err.to_string().contains("lambda"), "{err}");
     }
     let data = random_dataset(51, 2, 1, 10, 2);
-    let stats = CosmicStats::from_dataset(&data).unwrap();
-    let err = stats.solve(&Lambda::PerStep(vec![1.0; 8]), DT).unwrap_err();
+    let stats = StepStatistics::from_view(&data.view()).unwrap();
+    let err = solve(&stats, &Lambda::PerStep(vec![1.0; 8]), DT).unwrap_err();
     assert!(matches!(err, Error::Shape { .. }), "{err}");
     let mut w = vec![1.0; 9];
     w[4] = 0.0;
-    let err = stats.solve(&Lambda::PerStep(w), DT).unwrap_err();
+    let err = solve(&stats, &Lambda::PerStep(w), DT).unwrap_err();
     assert!(err.to_string().contains("lambda[4]"), "{err}");
-    let err = stats.solve(&Lambda::Scalar(1.0), -1.0).unwrap_err();
+    let err = solve(&stats, &Lambda::Scalar(1.0), -1.0).unwrap_err();
     assert!(err.to_string().contains("dt"), "{err}");
-    // The consuming solve checks the same things before it overwrites anything.
-    let err = stats.clone().into_fit(&Lambda::PerStep(vec![1.0; 8]), DT);
+    // The fit solved inside the statistics checks the same things before it overwrites them.
+    let err = fit_data(&data, &Lambda::PerStep(vec![1.0; 8]));
     assert!(matches!(err.unwrap_err(), Error::Shape { .. }));
-    let err = stats.clone().into_fit(&Lambda::Scalar(f64::NAN), DT);
-    assert!(err.unwrap_err().to_string().contains("lambda"));
-    let err = stats.clone().into_fit(&Lambda::Scalar(1.0), 0.0);
-    assert!(err.unwrap_err().to_string().contains("dt"));
 
-    let mut other = CosmicStats::new(3, 1);
-    let err = other.accumulate(&data.trajectories()[0]).unwrap_err();
+    let mut other = StepStatistics::new(3, 1);
+    let err = other.accumulate(&data.view().take(1).unwrap()).unwrap_err();
     assert!(err.to_string().contains("trajectory 0"), "{err}");
     assert_eq!(
         other.horizon(),
@@ -615,7 +671,7 @@ fn bad_lambda_and_shapes_are_clear_errors() {
     );
     assert!(matches!(other.merge(&stats), Err(Error::Shape { .. })));
     assert!(matches!(
-        other.solve(&Lambda::Scalar(1.0), DT),
+        solve(&other, &Lambda::Scalar(1.0), DT),
         Err(Error::InsufficientData { .. })
     ));
     // A NaN can no longer reach the statistics: the trajectory constructor refuses it.
@@ -631,8 +687,12 @@ fn bad_lambda_and_shapes_are_clear_errors() {
 #[test]
 fn single_step_horizon_is_plain_least_squares() {
     let data = random_dataset(61, 2, 1, 1, 6);
-    let model = Cosmic::new(1.0).unwrap().fit(&data).unwrap().model;
-    let lti = LtiParams::default().check().unwrap().fit(&data).unwrap();
+    let model = Cosmic::new(1.0).unwrap().fit(&data.view()).unwrap().model;
+    let lti = LtiParams::default()
+        .check()
+        .unwrap()
+        .fit(&data.view())
+        .unwrap();
     assert!(model_distance(&model, &lti.model) < 1e-12);
 }
 
@@ -643,7 +703,8 @@ fn single_step_horizon_is_plain_least_squares() {
 fn reused_workspace_and_in_place_solves_match_fresh_solves() {
     let mut ws = CosmicWorkspace::default();
     for (seed, p, q, n) in [(1, 2, 1, 300), (2, 4, 2, 40), (3, 1, 1, 500), (4, 2, 1, 10)] {
-        let stats = CosmicStats::from_dataset(&random_dataset(seed, p, q, n, 3)).unwrap();
+        let data = random_dataset(seed, p, q, n, 3);
+        let stats = StepStatistics::from_view(&data.view()).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let per_step = Lambda::PerStep(random_weights(&mut rng, n));
         for l in [1e-4, 1.0, 1e4]
@@ -651,12 +712,12 @@ fn reused_workspace_and_in_place_solves_match_fresh_solves() {
             .into_iter()
             .chain([per_step])
         {
-            let reused = stats.solve_with(&l, DT, &mut ws).unwrap();
-            let fresh = stats.solve(&l, DT).unwrap();
+            let reused = solve_with(&stats, &l, DT, &mut ws).unwrap();
+            let fresh = solve(&stats, &l, DT).unwrap();
             assert_eq!(reused, fresh);
-            assert_eq!(stats.clone().into_fit(&l, DT).unwrap(), fresh);
+            assert_eq!(fit_data(&data, &l).unwrap(), fresh);
         }
-        assert!(stats.solve_with(&Lambda::Scalar(0.0), DT, &mut ws).is_err());
+        assert!(solve_with(&stats, &Lambda::Scalar(0.0), DT, &mut ws).is_err());
     }
 }
 
@@ -673,25 +734,20 @@ fn long_horizons_are_exact_and_thread_count_independent() {
             .build()
             .unwrap()
             .install(|| {
-                let mut stats = CosmicStats::from_dataset(&data).unwrap();
-                let fresh = stats.solve(&Lambda::Scalar(0.3), DT).unwrap();
-                let in_place = stats.clone().into_fit(&Lambda::Scalar(0.3), DT).unwrap();
-                assert_eq!(
-                    fresh, in_place,
-                    "{threads} threads: in place changed the model"
-                );
+                let mut stats = StepStatistics::from_view(&data.view()).unwrap();
+                let fresh = solve(&stats, &Lambda::Scalar(0.3), DT).unwrap();
                 // The identifier computes the statistics inside the solve at this horizon.
-                let streamed = Cosmic::new(0.3).unwrap().fit(&data).unwrap();
+                let streamed = Cosmic::new(0.3).unwrap().fit(&data.view()).unwrap();
                 assert_eq!(
                     fresh, streamed,
                     "{threads} threads: streaming changed the model"
                 );
                 // Refit through cleared statistics and a warm workspace.
                 let mut ws = CosmicWorkspace::default();
-                stats.solve_with(&Lambda::Scalar(2.0), DT, &mut ws).unwrap();
+                solve_with(&stats, &Lambda::Scalar(2.0), DT, &mut ws).unwrap();
                 stats.clear();
-                stats.accumulate_chunk(data.trajectories()).unwrap();
-                let reused = stats.solve_with(&Lambda::Scalar(0.3), DT, &mut ws).unwrap();
+                stats.accumulate(&data.view()).unwrap();
+                let reused = solve_with(&stats, &Lambda::Scalar(0.3), DT, &mut ws).unwrap();
                 assert_eq!(fresh, reused, "{threads} threads: reuse changed the model");
                 fresh
             })
@@ -722,7 +778,10 @@ fn long_rank_deficient_horizon_is_the_same_clear_error() {
         DT,
         0.0,
     );
-    let err = Cosmic::new(1.0).unwrap().fit(&data.unwrap()).unwrap_err();
+    let err = Cosmic::new(1.0)
+        .unwrap()
+        .fit(&data.unwrap().view())
+        .unwrap_err();
     assert_eq!(
         err,
         Error::RankDeficient {
@@ -738,17 +797,17 @@ fn long_rank_deficient_horizon_is_the_same_clear_error() {
 fn cleared_statistics_equal_fresh_ones() {
     let big = random_dataset(22, 2, 2, 300, 4);
     let small = random_dataset(23, 2, 2, 40, 3);
-    let mut stats = CosmicStats::from_dataset(&big).unwrap();
+    let mut stats = StepStatistics::from_view(&big.view()).unwrap();
     stats.check_span().unwrap();
     stats.clear();
     assert_eq!((stats.horizon(), stats.trajectories()), (0, 0));
-    stats.accumulate_chunk(small.trajectories()).unwrap();
-    let fresh = CosmicStats::from_dataset(&small).unwrap();
+    stats.accumulate(&small.view()).unwrap();
+    let fresh = StepStatistics::from_view(&small.view()).unwrap();
     assert_eq!(stats, fresh);
     assert_eq!(stats.pooled_gram(), fresh.pooled_gram());
     let lambda = Lambda::Scalar(0.5);
     assert_eq!(
-        stats.solve(&lambda, DT).unwrap(),
-        fresh.solve(&lambda, DT).unwrap()
+        solve(&stats, &lambda, DT).unwrap(),
+        solve(&fresh, &lambda, DT).unwrap()
     );
 }

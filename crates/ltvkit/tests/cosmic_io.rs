@@ -53,7 +53,7 @@ fn reproduces_the_published_reference() {
     let fit = CosmicIoParams::new(h, 1e5)
         .check()
         .unwrap()
-        .fit(&data)
+        .fit(&data.view())
         .unwrap();
     let tolerance = &r["tolerance"];
     let want =
@@ -137,9 +137,9 @@ fn identity_h_is_cosmic() {
     let fit = CosmicIoParams::new(DMatrix::identity(2, 2), 0.3)
         .check()
         .unwrap()
-        .fit(&data)
+        .fit(&data.view())
         .unwrap();
-    let cosmic = Cosmic::new(0.3).unwrap().fit(&data).unwrap();
+    let cosmic = Cosmic::new(0.3).unwrap().fit(&data.view()).unwrap();
     assert_eq!(fit.model, cosmic.model);
     assert_eq!(fit.status, CosmicIoStatus::StatesRecovered);
     for (x, t) in fit.states.iter().zip(data.trajectories()) {
@@ -159,7 +159,7 @@ fn full_rank_h_recovers_the_states() {
         noise: Some(noise.clone()),
         ..CosmicIoParams::new(h.clone(), 0.3)
     };
-    let fit = params.check().unwrap().fit(&outputs).unwrap();
+    let fit = params.check().unwrap().fit(&outputs.view()).unwrap();
     let precision = noise.try_inverse().unwrap();
     for (x, t) in fit.states.iter().zip(outputs.trajectories()) {
         let dense = (h.transpose() * &precision * &h)
@@ -168,7 +168,7 @@ fn full_rank_h_recovers_the_states() {
             .unwrap();
         assert!((x - &dense).amax() < 1e-10);
     }
-    let cosmic = Cosmic::new(0.3).unwrap().fit(&truth).unwrap();
+    let cosmic = Cosmic::new(0.3).unwrap().fit(&truth.view()).unwrap();
     let rel = relative(
         fit.model.a_flat().iter().copied(),
         cosmic.model.a_flat().iter().copied(),
@@ -186,7 +186,7 @@ fn partial_observation_fits_and_reports_its_status() {
     let fit = CosmicIoParams::new(h.clone(), 1.0)
         .check()
         .unwrap()
-        .fit(&outputs)
+        .fit(&outputs.view())
         .unwrap();
     assert!(fit.cost.iter().all(|j| j.is_finite()));
     assert!(fit.cost.last().unwrap() < &fit.cost[0], "{:?}", fit.cost);
@@ -200,7 +200,7 @@ fn partial_observation_fits_and_reports_its_status() {
         max_iterations: 2,
         ..CosmicIoParams::new(h, 1.0)
     };
-    let capped = capped.check().unwrap().fit(&outputs).unwrap();
+    let capped = capped.check().unwrap().fit(&outputs.view()).unwrap();
     assert_eq!(
         (capped.status, capped.iterations, capped.cost.len()),
         (CosmicIoStatus::IterationCap, 2, 2)
@@ -213,7 +213,7 @@ fn bad_settings_and_data_are_named() {
     let (data, h) = reference_data();
     let message = |params: CosmicIoParams, data: &Dataset| match params.check() {
         Err(e) => e.to_string(),
-        Ok(m) => m.fit(data).map(|_| ()).unwrap_err().to_string(),
+        Ok(m) => m.fit(&data.view()).map(|_| ()).unwrap_err().to_string(),
     };
     let base = || CosmicIoParams::new(h.clone(), 1e5);
     let cases: Vec<(CosmicIoParams, &str)> = vec![

@@ -1,7 +1,8 @@
 //! The L-curve corner against dense solves over the same grid: each point's fidelity and
 //! unweighted variation, the curvature of their logs by central differences, its maximum.
 
-use ltvkit::identify::{Cosmic, CosmicStats};
+use ltvkit::identify::cosmic::l_curve;
+use ltvkit::identify::{Cosmic, CosmicGrid, CosmicParams, Method, StepStatistics, Training};
 use ltvkit::nalgebra::{DMatrix, DVector};
 use ltvkit::tune::LogGrid;
 use ltvkit::{Dataset, Trajectory};
@@ -92,7 +93,7 @@ proptest! {
     ) {
         let data = noisy_data(seed, p, q, n, runs, noise);
         let grid = LogGrid { start: -4.0, stop: 3.0, points: 15 };
-        let curve = CosmicStats::from_dataset(&data).unwrap().l_curve(&grid).unwrap();
+        let curve = l_curve(&StepStatistics::from_view(&data.view()).unwrap(), &grid).unwrap();
         let dense: Vec<(f64, f64)> = grid.values().iter().map(|&l| dense_terms(&data, l)).collect();
         // The library's fidelity is a difference of sums, accurate to a small multiple of
         // ε cond Σ‖x'‖²/(2N) however small the residual; the dense one is a sum of squared
@@ -132,20 +133,27 @@ fn the_fit_is_at_the_corner_and_small_grids_are_refused() {
         stop: 5.0,
         points: 21,
     };
-    let (fit, curve) = Cosmic::fit_l_curve(&data, &grid).unwrap();
+    let view = data.view();
+    let (chosen, fit, curve) = Cosmic::fit_l_curve(
+        &CosmicParams::default(),
+        Some(&CosmicGrid { lambda: grid }),
+        Training::Data(&view),
+    )
+    .unwrap();
+    assert_eq!(chosen.lambda, curve.corner_lambda().into());
     assert_eq!(curve.lambda.len(), 21);
     assert!(curve.corner > 0 && curve.corner < 20);
     let at_corner = Cosmic::new(curve.corner_lambda()).unwrap();
-    use ltvkit::prelude::*;
-    assert_eq!(fit.model, at_corner.fit(&data).unwrap().model);
-    let err = CosmicStats::from_dataset(&data)
-        .unwrap()
-        .l_curve(&LogGrid {
+    assert_eq!(fit.model, at_corner.fit(&view).unwrap().model);
+    let err = l_curve(
+        &StepStatistics::from_view(&view).unwrap(),
+        &LogGrid {
             start: -1.0,
             stop: 1.0,
             points: 2,
-        })
-        .unwrap_err()
-        .to_string();
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("at least 3 points"), "{err}");
 }

@@ -143,7 +143,7 @@ fn check_against_dense(
             CovarianceMode::Isotropic,
         ] {
             let (fit, u) = cosmic
-                .fit_with_uncertainty(&data, &Noise::Estimated(mode))
+                .fit_with_uncertainty(&data.view(), &Noise::Estimated(mode))
                 .unwrap();
             prop_assert_eq!(u.horizon(), data.horizon());
             for (k, dense_p) in reference.row_covariance.iter().enumerate() {
@@ -184,7 +184,7 @@ fn check_against_dense(
                 }
             }
             // The model is the plain fit's, to rounding.
-            let plain = cosmic.fit(&data).unwrap().model;
+            let plain = cosmic.fit(&data.view()).unwrap().model;
             let a_err = (0..data.horizon())
                 .map(|k| (fit.model.a(k) - plain.a(k)).amax())
                 .fold(0.0, f64::max);
@@ -206,7 +206,7 @@ fn a_known_noise_covariance_is_used_as_given_and_bad_ones_are_named() {
     let cosmic = Cosmic::new(0.1).unwrap();
     let sigma = DMatrix::from_row_slice(2, 2, &[0.01, 0.002, 0.002, 0.04]);
     let (_, u) = cosmic
-        .fit_with_uncertainty(&data, &Noise::Known(sigma.clone()))
+        .fit_with_uncertainty(&data.view(), &Noise::Known(sigma.clone()))
         .unwrap();
     assert_eq!(u.noise_covariance(), &sigma);
     assert!(!u.noise_estimated() && u.degrees_of_freedom().is_none());
@@ -230,7 +230,7 @@ fn a_known_noise_covariance_is_used_as_given_and_bad_ones_are_named() {
     ];
     for (sigma, named) in bad {
         let err = cosmic
-            .fit_with_uncertainty(&data, &Noise::Known(sigma))
+            .fit_with_uncertainty(&data.view(), &Noise::Known(sigma))
             .unwrap_err()
             .to_string();
         assert!(

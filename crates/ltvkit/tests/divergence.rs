@@ -29,7 +29,7 @@ fn a_finite_rollout_beyond_the_bound_is_diverged() {
         0.0,
     )
     .unwrap();
-    let loss = prediction_loss(&scalar_model(2.0, 40), &data).unwrap();
+    let loss = prediction_loss(&scalar_model(2.0, 40), &data.view()).unwrap();
     assert_eq!(loss.per_trajectory[0], f64::INFINITY);
     assert_eq!(loss.per_trajectory[1], 0.0);
     assert_eq!(loss.diverged, 1);
@@ -40,7 +40,7 @@ fn a_finite_rollout_beyond_the_bound_is_diverged() {
         0.0,
     )
     .unwrap();
-    let loss = prediction_loss(&scalar_model(2.0, 15), &short).unwrap();
+    let loss = prediction_loss(&scalar_model(2.0, 15), &short.view()).unwrap();
     assert!(loss.mean.is_finite() && loss.mean > 1e3, "{}", loss.mean);
 }
 

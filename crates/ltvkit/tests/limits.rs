@@ -1,8 +1,8 @@
 //! Absurd sizes are errors before anything is allocated: statistics beyond their limit, tuning
 //! grids beyond theirs, counters that would wrap.
 
-use ltvkit::identify::cosmic::MAX_STATS_VALUES;
-use ltvkit::identify::{Cosmic, CosmicStats, Method, Registry};
+use ltvkit::identify::statistics::MAX_STATS_VALUES;
+use ltvkit::identify::{Cosmic, Method, Registry, StepStatistics, Training};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit::{Dataset, Trajectory};
 use serde_json::json;
@@ -19,17 +19,19 @@ fn statistics_beyond_the_limit_are_refused_before_allocating() {
     let wide = data(40_000, 0, 1);
     let err = Cosmic::new(0.1)
         .unwrap()
-        .fit(&wide)
+        .fit(&wide.view())
         .unwrap_err()
         .to_string();
     assert!(err.contains(&MAX_STATS_VALUES.to_string()), "{err}");
-    let err = CosmicStats::from_dataset(&wide).unwrap_err().to_string();
+    let err = StepStatistics::from_view(&wide.view())
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("data size"), "{err}");
     for method in ["lti", "tv"] {
         let err = Registry::builtin()
             .get(method)
             .unwrap()
-            .fit(&json!({}), &wide)
+            .fit(&json!({}), Training::Data(&wide.view()))
             .unwrap_err()
             .to_string();
         assert!(err.contains("data size"), "{method}: {err}");
@@ -60,7 +62,7 @@ fn tuning_grids_beyond_the_limit_are_refused_before_expanding() {
         let err = registry
             .get(method)
             .unwrap()
-            .tune(&json!({}), &grid, &d, &d)
+            .tune(&json!({}), &grid, Training::Data(&d.view()), &d.view())
             .unwrap_err()
             .to_string();
         assert!(err.contains(culprit), "{method}: {err}");
@@ -69,10 +71,10 @@ fn tuning_grids_beyond_the_limit_are_refused_before_expanding() {
 
 #[test]
 fn merged_trajectory_counts_do_not_wrap() {
-    let stats = CosmicStats::from_dataset(&data(2, 1, 5)).unwrap();
+    let stats = StepStatistics::from_view(&data(2, 1, 5).view()).unwrap();
     let mut bytes = stats.to_bytes();
     bytes[32..40].copy_from_slice(&u64::MAX.to_le_bytes()); // the trajectory count
-    let mut full = CosmicStats::from_bytes(&bytes).unwrap();
+    let mut full = StepStatistics::from_bytes(&bytes).unwrap();
     let err = full.merge(&stats).unwrap_err().to_string();
     assert!(err.contains("too many trajectories"), "{err}");
 }

@@ -1,8 +1,8 @@
 //! Time-invariant least squares against a dense least-squares solve (SVD) of the stacked raw
 //! regressors, exact recovery on noise-free LTI data, the ridge variant, and the contract.
 
-use ltvkit::identify::cosmic::CosmicStats;
 use ltvkit::identify::lti::{Lti, LtiParams};
+use ltvkit::identify::StepStatistics;
 use ltvkit::prelude::*;
 use nalgebra::DMatrix;
 use proptest::prelude::*;
@@ -59,7 +59,7 @@ proptest! {
         let (v, y) = stacked_regression(&data);
         prop_assume!(v.nrows() >= 2 * (p + q));
         let c = v.clone().svd(true, true).solve(&y, 1e-14).unwrap();
-        let model = lti(0.0).fit(&data).unwrap().model;
+        let model = lti(0.0).fit(&data.view()).unwrap().model;
         prop_assert_eq!(model.horizon(), n);
         let (a, b) = (c.rows(0, p).transpose(), c.rows(p, q).transpose());
         let scale = c.amax();
@@ -78,7 +78,7 @@ fn ridge_equals_dense_ridge_and_handles_rank_deficiency() {
     let normal = v.transpose() * &v + DMatrix::identity(5, 5) * ridge;
     let c = normal.cholesky().unwrap().solve(&(v.transpose() * &y));
     let (a, b) = lti(ridge)
-        .solve(&CosmicStats::from_dataset(&data).unwrap())
+        .solve(&StepStatistics::from_view(&data.view()).unwrap())
         .unwrap();
     assert!((a - c.rows(0, 3).transpose()).amax() < 1e-12);
     assert!((b - c.rows(3, 2).transpose()).amax() < 1e-12);
@@ -92,14 +92,14 @@ fn ridge_equals_dense_ridge_and_handles_rank_deficiency() {
     )
     .unwrap();
     assert_eq!(
-        lti(0.0).fit(&free).unwrap_err(),
+        lti(0.0).fit(&free.view()).unwrap_err(),
         Error::RankDeficient {
             rank: 2,
             needed: 3,
             step: None
         }
     );
-    let model = lti(1e-3).fit(&free).unwrap().model;
+    let model = lti(1e-3).fit(&free.view()).unwrap().model;
     assert_eq!(model.b(0).amax(), 0.0);
 }
 
@@ -117,7 +117,7 @@ fn noise_free_lti_data_is_recovered_exactly() {
         })
         .collect();
     let model = lti(0.0)
-        .fit(&Dataset::new(runs, DT, 0.0).unwrap())
+        .fit(&Dataset::new(runs, DT, 0.0).unwrap().view())
         .unwrap()
         .model;
     assert!((model.a(17) - a).amax() < 1e-12);
@@ -134,7 +134,7 @@ fn contract_and_bad_parameters() {
         let err = LtiParams { ridge: bad }.check().unwrap_err();
         assert!(err.to_string().contains("ridge"), "{err}");
     }
-    let empty = CosmicStats::new(2, 1);
+    let empty = StepStatistics::new(2, 1);
     assert!(matches!(
         l.solve(&empty),
         Err(Error::InsufficientData { .. })

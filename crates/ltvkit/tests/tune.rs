@@ -1,6 +1,7 @@
 //! Grid search with a fake method whose best point is known: the scalar model
 //! `x(k+1) = a x(k) + u(k)` fitted as "the grid value a", validated on data from `a = 0.8`.
 
+use ltvkit::data::DatasetView;
 use ltvkit::identify::{Fit, Method, Params};
 use ltvkit::tune::tune;
 use ltvkit::{Dataset, Error, LtvModel, Trajectory};
@@ -50,12 +51,13 @@ impl Method for Given {
     type Diagnostics = ();
     type Grid = GivenGrid;
     const NAME: &'static str = "given";
+    const SUMMARY: &'static str = "the grid value as the model";
 
     fn params(&self) -> &GivenParams {
         &self.0
     }
 
-    fn fit(&self, _data: &Dataset) -> ltvkit::Result<Fit<()>> {
+    fn fit(&self, _data: &DatasetView) -> ltvkit::Result<Fit<()>> {
         let a = self.0.a;
         if a < 0.0 {
             return Err(Error::InvalidParameter {
@@ -90,7 +92,7 @@ fn points(values: &[f64]) -> Vec<GivenParams> {
 /// Tunes over `values` with `validation()` as both the training (unused) and validation data.
 fn run(values: &[f64]) -> ltvkit::Result<ltvkit::tune::Tuned<GivenParams, ()>> {
     let data = validation();
-    tune::<Given>(&points(values), &data, &data)
+    tune::<Given>(&points(values), &data.view(), &data.view())
 }
 
 /// Hand rollout of the scalar system, independent of `LtvModel::rollout`.
@@ -228,24 +230,25 @@ proptest! {
 
 #[test]
 fn a_choice_on_the_grid_edge_is_reported() {
-    use ltvkit::identify::Registry;
+    use ltvkit::identify::{Registry, Training};
     use serde_json::json;
     // Noise-free data: the smallest λ of any grid predicts best.
     let data = ltvkit_test_data();
+    let data = data.view();
     let registry = Registry::builtin();
     let cosmic = registry.get("cosmic").unwrap();
     let grid = json!({"lambda": {"start": -8, "stop": -2, "points": 4}});
-    let tuned = cosmic.tune(&json!({}), &grid, &data, &data).unwrap();
+    let tuned = cosmic
+        .tune(&json!({}), &grid, Training::Data(&data), &data)
+        .unwrap();
     assert_eq!(tuned.best, 0);
-    assert_eq!(
-        tuned.edge.as_deref(),
-        Some("lambda = 1e-8 at the lower edge of its grid")
-    );
+    let edges: Vec<String> = tuned.edges.iter().map(ToString::to_string).collect();
+    assert_eq!(edges, ["lambda = 1e-8 at the lower edge of its grid"]);
     let one = json!({"lambda": {"start": -8, "stop": -8, "points": 1}});
-    assert_eq!(
-        cosmic.tune(&json!({}), &one, &data, &data).unwrap().edge,
-        None
-    );
+    let tuned = cosmic
+        .tune(&json!({}), &one, Training::Data(&data), &data)
+        .unwrap();
+    assert!(tuned.edges.is_empty());
 }
 
 /// Runs of a slowly varying 2-state system from random states under random inputs.
@@ -274,8 +277,8 @@ fn ltvkit_test_data() -> ltvkit::Dataset {
 /// the same losses and bitwise the same model.
 #[test]
 fn cosmic_tuning_on_statistics_is_tuning_on_the_data() {
-    use ltvkit::identify::cosmic::{CosmicGrid, CosmicStats};
-    use ltvkit::identify::{Cosmic, Registry};
+    use ltvkit::identify::cosmic::CosmicGrid;
+    use ltvkit::identify::{Cosmic, Registry, StepStatistics, Training};
     use ltvkit::tune::LogGrid;
     let runs = |seed: u64, count: usize| {
         let parts = (0..count).map(|l| {
@@ -302,24 +305,30 @@ fn cosmic_tuning_on_statistics_is_tuning_on_the_data() {
             points: 7,
         },
     };
-    let on_stats = CosmicStats::from_dataset(&train)
-        .unwrap()
-        .tune(&grid, &validation, train.dt())
-        .unwrap();
+    let (train, validation) = (train.view(), validation.view());
+    let stats = StepStatistics::from_view(&train).unwrap();
     let registry = Registry::builtin();
     let cosmic = registry.get(Cosmic::NAME).unwrap();
-    let on_data = cosmic
+    let grid = serde_json::to_value(grid).unwrap();
+    let params = cosmic.default_params();
+    let on_stats = cosmic
         .tune(
-            &cosmic.default_params(),
-            &serde_json::to_value(grid).unwrap(),
-            &train,
+            &params,
+            &grid,
+            Training::Statistics {
+                stats: &stats,
+                dt: train.dt(),
+            },
             &validation,
         )
+        .unwrap();
+    let on_data = cosmic
+        .tune(&params, &grid, Training::Data(&train), &validation)
         .unwrap();
     assert_eq!(on_stats.best, on_data.best);
     assert_eq!(on_stats.fit.model, on_data.fit.model);
     let losses =
         |t: &ltvkit::identify::TuneSummary| t.points.iter().map(|p| p.loss).collect::<Vec<_>>();
     assert_eq!(losses(&on_stats), losses(&on_data));
-    assert_eq!(on_stats.edge, on_data.edge);
+    assert_eq!(on_stats.edges, on_data.edges);
 }

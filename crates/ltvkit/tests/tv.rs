@@ -23,12 +23,15 @@ fn tight(lambda: f64, order: DifferenceOrder) -> TvParams {
 }
 
 fn compare_with_clarabel(data: &Dataset, lambda: f64, order: DifferenceOrder) -> (f64, f64) {
-    let fit = Tv::new(tight(lambda, order)).unwrap().fit(data).unwrap();
+    let fit = Tv::new(tight(lambda, order))
+        .unwrap()
+        .fit(&data.view())
+        .unwrap();
     let (c_ref, f_ref) = clarabel_tv(data, lambda, order, 1e-10);
     let c = stacked(fit.penalized());
     // The reference objective recomputed from the data at clarabel's point (clarabel's own
     // value includes the slack of its epigraph variables).
-    let f_ref_data = tv::objective(data, &c_ref, lambda, order).unwrap();
+    let f_ref_data = tv::objective(&data.view(), &c_ref, lambda, order).unwrap();
     assert!(
         (f_ref - f_ref_data).abs() <= 1e-6 * f_ref.abs(),
         "{f_ref} vs {f_ref_data}"
@@ -130,7 +133,10 @@ fn subgradient_conditions_hold() {
     ];
     for (seed, lengths, lambda, order) in cases {
         let data = jump_dataset(seed, 2, 1, &lengths, 0.05);
-        let fit = Tv::new(tight(lambda, order)).unwrap().fit(&data).unwrap();
+        let fit = Tv::new(tight(lambda, order))
+            .unwrap()
+            .fit(&data.view())
+            .unwrap();
         let (stat, excess, misalign) =
             subgradient_check(&data, &stacked(fit.penalized()), lambda, order);
         println!(
@@ -179,7 +185,7 @@ fn locates_a_single_jump_and_the_refit_recovers_both_systems() {
             }),
             ..tight(1e-3, DifferenceOrder::First)
         };
-        let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+        let fit = Tv::new(params).unwrap().fit(&data.view()).unwrap();
         let jumps = fit.penalized().variation();
         let (at, _) = jumps
             .iter()
@@ -243,7 +249,7 @@ fn large_lambda_gives_the_time_invariant_least_squares_model() {
         for lambda in [2.0 * lambda_max, 1e12] {
             let fit = Tv::new(tight(lambda, DifferenceOrder::First))
                 .unwrap()
-                .fit(&data)
+                .fit(&data.view())
                 .unwrap();
             for k in 0..n {
                 let err = (fit.penalized().stacked(k) - &c_ls).amax();
@@ -258,25 +264,31 @@ fn warm_started_sweep_matches_independent_solves() {
     let data = jump_dataset(61, 2, 1, &[150], 0.05);
     let grid: Vec<f64> = (0..9).map(|i| 10f64.powf(-5.0 + 0.5 * i as f64)).collect();
     let params = tight(1.0, DifferenceOrder::First);
-    let sweep = tv::sweep(&data, &grid, &params);
+    let sweep = tv::sweep(&data.view(), &grid, &params);
     assert_eq!(sweep.len(), grid.len());
     // The method's grid fit is this sweep.
     let points: Vec<TvParams> = grid
         .iter()
         .map(|&lambda| TvParams { lambda, ..params })
         .collect();
-    assert_eq!(Tv::fit_grid(&points, &data), sweep);
+    assert_eq!(Tv::fit_grid(&points, &data.view()), sweep);
     let (mut warm, mut cold) = (0, 0);
     for (&lambda, fit) in grid.iter().zip(&sweep) {
         let fit = fit.as_ref().unwrap();
         let alone = Tv::new(TvParams { lambda, ..params })
             .unwrap()
-            .fit(&data)
+            .fit(&data.view())
             .unwrap();
         let rel = (fit.diagnostics.objective - alone.diagnostics.objective).abs()
             / alone.diagnostics.objective;
         assert!(rel <= 1e-7, "λ = {lambda:e}: {rel:e}");
-        let f = tv::objective(&data, &stacked(&fit.model), lambda, DifferenceOrder::First).unwrap();
+        let f = tv::objective(
+            &data.view(),
+            &stacked(&fit.model),
+            lambda,
+            DifferenceOrder::First,
+        )
+        .unwrap();
         assert!(
             (f - fit.diagnostics.objective).abs() <= 1e-12 * f,
             "objective reported for the wrong λ"
@@ -313,7 +325,7 @@ fn bad_input_gets_clear_errors() {
     assert!(err.to_string().contains("alpha"), "{err}");
     // The sweep reports a bad λ for its own grid point only.
     let data = jump_dataset(71, 2, 1, &[40], 0.05);
-    let results = tv::sweep(&data, &[1e-2, -1.0], &TvParams::default());
+    let results = tv::sweep(&data.view(), &[1e-2, -1.0], &TvParams::default());
     assert!(results[0].is_ok());
     assert!(matches!(&results[1], Err(Error::InvalidParameter { .. })));
     // Iteration cap.
@@ -323,7 +335,7 @@ fn bad_input_gets_clear_errors() {
         ..tight(1e-2, DifferenceOrder::First)
     })
     .unwrap()
-    .fit(&data)
+    .fit(&data.view())
     .unwrap_err();
     match err {
         Error::NotConverged {
@@ -346,7 +358,7 @@ fn bad_input_gets_clear_errors() {
     let flat = Dataset::new(vec![ltvkit::Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
     let err = Tv::new(TvParams::default())
         .unwrap()
-        .fit(&flat)
+        .fit(&flat.view())
         .unwrap_err();
     assert!(
         matches!(
@@ -371,7 +383,7 @@ fn method_names_and_hyperparameters() {
     assert_eq!(Tv::NAME, "tv");
     assert_eq!(Tv::describe(tv.params()), "lambda=1e-2");
     let data = jump_dataset(81, 2, 1, &[30, 20], 0.05);
-    let model = tv.fit(&data).unwrap().model;
+    let model = tv.fit(&data.view()).unwrap().model;
     assert_eq!(model.horizon(), 30);
     assert_eq!((model.n_states(), model.n_inputs()), (2, 1));
 }
@@ -440,7 +452,7 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
         }),
         ..tight(1e-3, DifferenceOrder::Second)
     };
-    let fit = Tv::new(params).unwrap().fit(&data).unwrap();
+    let fit = Tv::new(params).unwrap().fit(&data.view()).unwrap();
     // The jump must be found exactly; an extra split inside an affine piece is harmless
     // (both parts still fit exactly), so only membership is required.
     assert!(
@@ -464,7 +476,10 @@ fn second_differences_refit_recovers_piecewise_linear_dynamics() {
 fn horizons_without_differences_are_per_step_least_squares() {
     for (n, order) in [(1, DifferenceOrder::First), (2, DifferenceOrder::Second)] {
         let data = jump_dataset(101, 2, 1, &[n; 5], 0.05);
-        let fit = Tv::new(tight(1e-2, order)).unwrap().fit(&data).unwrap();
+        let fit = Tv::new(tight(1e-2, order))
+            .unwrap()
+            .fit(&data.view())
+            .unwrap();
         let (s, t, _) = step_stats(&data);
         for k in 0..n {
             let want = s[k].clone().cholesky().unwrap().solve(&t[k]);
@@ -485,9 +500,9 @@ fn loose_tolerance_is_polished_to_the_exact_optimum() {
             eps_rel: 1e-3,
             ..TvParams::default()
         };
-        let fit = Tv::new(loose).unwrap().fit(&data).unwrap();
+        let fit = Tv::new(loose).unwrap().fit(&data.view()).unwrap();
         let (c_ref, _) = clarabel_tv(&data, lambda, DifferenceOrder::First, 1e-10);
-        let f_ref = tv::objective(&data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+        let f_ref = tv::objective(&data.view(), &c_ref, lambda, DifferenceOrder::First).unwrap();
         let rel = (fit.diagnostics.objective - f_ref) / f_ref;
         assert!(
             rel <= 1e-9,
@@ -515,7 +530,7 @@ fn assert_certified_optimum(
     data: &Dataset,
     params: TvParams,
 ) -> (Vec<DMatrix<f64>>, usize) {
-    let fit = Tv::new(params).unwrap().fit(data).unwrap();
+    let fit = Tv::new(params).unwrap().fit(&data.view()).unwrap();
     let c = assert_fit_is_certified_optimum(&format!("seed {seed}"), data, &fit, params.lambda);
     (c, fit.diagnostics.iterations)
 }
@@ -531,7 +546,7 @@ fn assert_fit_is_certified_optimum(
 ) -> Vec<DMatrix<f64>> {
     let c = stacked(fit.penalized());
     let (c_ref, _) = clarabel_tv(data, lambda, DifferenceOrder::First, 1e-10);
-    let f_ref = tv::objective(data, &c_ref, lambda, DifferenceOrder::First).unwrap();
+    let f_ref = tv::objective(&data.view(), &c_ref, lambda, DifferenceOrder::First).unwrap();
     let rel = (fit.diagnostics.objective - f_ref) / f_ref;
     println!(
         "{label}: certified {}, {} iterations, objective {rel:+.1e} vs clarabel",
@@ -621,7 +636,7 @@ fn sweep_certifies_neighbours_from_the_previous_support() {
     for (seed, length) in [(151, 300), (152, 200)] {
         let data = jump_dataset(seed, 2, 1, &[length], 0.05);
         let grid: Vec<f64> = (0..9).map(|i| 10f64.powf(-5.0 + 0.5 * i as f64)).collect();
-        let sweep = tv::sweep(&data, &grid, &TvParams::default());
+        let sweep = tv::sweep(&data.view(), &grid, &TvParams::default());
         let mut without_admm = 0;
         for (&lambda, fit) in grid.iter().zip(&sweep) {
             let fit = fit.as_ref().unwrap();

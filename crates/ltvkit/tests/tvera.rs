@@ -35,7 +35,7 @@ fn short_horizon_case(n: usize, r: usize, seed: u64) -> (LtvModel, Dataset, Tver
 fn direct_markov_parameters_are_exact_when_the_window_covers_the_past() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 10 + case as u64);
-        let markov = tvera.markov_parameters(&data).unwrap();
+        let markov = tvera.markov_parameters(&data.view()).unwrap();
         let reference = true_markov(&truth, markov.max_lag());
         let err = markov.max_relative_error(&reference, 1..=truth.horizon(), markov.max_lag());
         assert!(err < 1e-8, "n={n} r={r}: Markov relative error {err:e}");
@@ -52,7 +52,7 @@ fn realized_model_matches_the_true_system_in_physical_coordinates() {
         let Fit {
             model,
             diagnostics: summary,
-        } = tvera.fit(&data).unwrap();
+        } = tvera.fit(&data.view()).unwrap();
         let p = tvera.hankel(1).future;
         assert_eq!(model.horizon(), truth.horizon());
         assert_eq!(summary.realized_steps, truth.horizon() - p);
@@ -89,7 +89,7 @@ fn realized_model_matches_the_true_system_in_physical_coordinates() {
 fn raw_realization_has_the_true_frame_independent_eigenvalues() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 30 + case as u64);
-        let real = tvera.realize(&data, Junction::Transform).unwrap();
+        let real = tvera.realize(&data.view(), Junction::Transform).unwrap();
         let q = tvera.hankel(1).past;
         for k in 0..real.a.len() {
             let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
@@ -113,7 +113,7 @@ fn skipping_the_junction_transformation_breaks_the_model_at_the_junction() {
     for (case, &(n, r)) in SHAPES.iter().enumerate() {
         let (truth, data, tvera) = short_horizon_case(n, r, 20 + case as u64);
         let q = tvera.hankel(1).past;
-        let skipped = tvera.realize(&data, Junction::Skip).unwrap();
+        let skipped = tvera.realize(&data.view(), Junction::Skip).unwrap();
         let model = skipped.physical(truth.horizon(), truth.dt()).unwrap();
         let (ea, eb) = physical_errors(&model, &truth, skipped.a.len());
         // The step that crosses the junction is wrong; all others are still right.
@@ -158,7 +158,7 @@ fn a_short_window_on_a_long_horizon_leaves_the_older_inputs_as_noise() {
     .check()
     .unwrap();
     assert_eq!(tvera.window(), 7);
-    let markov = tvera.markov_parameters(&data).unwrap();
+    let markov = tvera.markov_parameters(&data.view()).unwrap();
     let reference = true_markov(&truth, markov.max_lag());
     let early = markov.max_relative_error(&reference, 1..=7, 6);
     let late = markov.max_relative_error(&reference, 20..=80, 6);
@@ -187,11 +187,11 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     }
     .check()
     .unwrap()
-    .fit(&data)
+    .fit(&data.view())
     .unwrap();
     assert_eq!(model.horizon(), 300);
     assert_eq!(summary.copied_steps, 10);
-    let loss = ltvkit::metrics::prediction_loss(&model, &test).unwrap();
+    let loss = ltvkit::metrics::prediction_loss(&model, &test.view()).unwrap();
     assert_eq!(loss.diverged, 0);
     assert!(loss.mean.is_finite(), "{loss:?}");
 }
@@ -204,7 +204,7 @@ fn identical_results_for_any_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| tvera.fit(&data).unwrap())
+            .install(|| tvera.fit(&data.view()).unwrap())
     };
     assert_eq!(fit_with(1), fit_with(3));
 }
@@ -281,7 +281,7 @@ fn bad_parameters_and_data_are_clear_errors() {
 
     let truth = random_system(2, 1, 12, 1);
     let data = ensemble(&truth, 30, 6, 1.0, 0.0, 2);
-    let fit = |p: TveraParams| p.check().unwrap().fit(&data);
+    let fit = |p: TveraParams| p.check().unwrap().fit(&data.view());
     expect_err(
         fit(TveraParams {
             window: Some(13),
@@ -325,7 +325,7 @@ fn bad_parameters_and_data_are_clear_errors() {
 
     let few = ensemble(&truth, 10, 6, 1.0, 0.0, 2);
     let err = expect_err(
-        params.check().unwrap().fit(&few),
+        params.check().unwrap().fit(&few.view()),
         "needs at least (w + 1)·r = 11",
     );
     assert!(matches!(
@@ -338,9 +338,15 @@ fn bad_parameters_and_data_are_clear_errors() {
     ));
 
     let no_free = ensemble(&truth, 30, 0, 1.0, 0.0, 2);
-    expect_err(params.check().unwrap().fit(&no_free), "free responses");
+    expect_err(
+        params.check().unwrap().fit(&no_free.view()),
+        "free responses",
+    );
     let only_free = ensemble(&truth, 0, 6, 1.0, 0.0, 2);
-    expect_err(params.check().unwrap().fit(&only_free), "no forced runs");
+    expect_err(
+        params.check().unwrap().fit(&only_free.view()),
+        "no forced runs",
+    );
 
     let mut runs = data.trajectories().to_vec();
     let (x, mut u, free) = runs.pop().unwrap().into_parts();
@@ -349,20 +355,23 @@ fn bad_parameters_and_data_are_clear_errors() {
     runs.push(Trajectory::new(x, u).unwrap().with_free(true));
     let bad_free = Dataset::new(runs, data.dt(), 0.0).unwrap();
     expect_err(
-        params.check().unwrap().fit(&bad_free),
+        params.check().unwrap().fit(&bad_free.view()),
         "trajectory 35 free flag",
     );
 
     let mut runs = data.trajectories().to_vec();
     runs[3] = Trajectory::new(DMatrix::zeros(2, 11), DMatrix::zeros(1, 10)).unwrap();
     let ragged = Dataset::new(runs, data.dt(), 0.0).unwrap();
-    expect_err(params.check().unwrap().fit(&ragged), "trajectory 3 length");
+    expect_err(
+        params.check().unwrap().fit(&ragged.view()),
+        "trajectory 3 length",
+    );
 }
 
 #[test]
 fn an_empty_realization_is_an_error_not_a_panic() {
     let (_, data, tvera) = short_horizon_case(2, 1, 3);
-    let mut real = tvera.realize(&data, Junction::Transform).unwrap();
+    let mut real = tvera.realize(&data.view(), Junction::Transform).unwrap();
     real.a.clear();
     let err = real.physical(14, 0.01).unwrap_err();
     assert!(err.to_string().contains("cannot cover 14 steps"), "{err}");
@@ -374,8 +383,9 @@ fn an_empty_realization_is_an_error_not_a_panic() {
 #[test]
 fn realize_validates_its_inputs() {
     let (truth, data, tvera) = short_horizon_case(2, 1, 4);
-    let markov = tvera.markov_parameters(&data).unwrap();
-    let free = data.free();
+    let markov = tvera.markov_parameters(&data.view()).unwrap();
+    let view = data.view();
+    let free: Vec<_> = view.free().copied().collect();
     let shape = tvera.hankel(2);
     let zero_q = HankelShape { past: 0, ..shape };
     let err = realize(&markov, &free, zero_q, Junction::Transform).unwrap_err();
@@ -392,14 +402,18 @@ fn realize_validates_its_inputs() {
         "{err}"
     );
     let short = ensemble(&random_system(2, 1, 5, 9), 0, 4, 1.0, 0.0, 9);
-    let err = realize(&markov, &short.free(), shape, Junction::Transform).unwrap_err();
+    let short_free: Vec<_> = short.view().free().copied().collect();
+    let err = realize(&markov, &short_free, shape, Junction::Transform).unwrap_err();
     assert!(err.to_string().contains("free response 0"), "{err}");
     // The happy path agrees with the identifier.
     let real = realize(&markov, &free, shape, Junction::Transform).unwrap();
-    assert_eq!(real, tvera.realize(&data, Junction::Transform).unwrap());
+    assert_eq!(
+        real,
+        tvera.realize(&data.view(), Junction::Transform).unwrap()
+    );
     assert_eq!(
         real.physical(truth.horizon(), truth.dt()).unwrap(),
-        tvera.fit(&data).unwrap().model
+        tvera.fit(&data.view()).unwrap().model
     );
 }
 
@@ -447,7 +461,7 @@ mod properties {
             let Fit {
         model,
         diagnostics: summary,
-    } = tvera.fit(&data).unwrap();
+    } = tvera.fit(&data.view()).unwrap();
             prop_assert_eq!(summary.realized_steps, horizon - p);
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let worst = ea.iter().chain(&eb).fold(0.0f64, |m, &v| m.max(v));

@@ -47,7 +47,7 @@ fn observer_route_recovers_markov_parameters_on_a_long_horizon() {
         // needed (rank-deficient regressors, minimum-norm observer parameters).
         for o in [1, 3, 10] {
             let (truth, data, tvokid) = long_horizon_case(n, r, o, 50 + case as u64);
-            let markov = tvokid.markov_parameters(&data).unwrap();
+            let markov = tvokid.markov_parameters(&data.view()).unwrap();
             let reference = true_markov(&truth, markov.max_lag());
             let err = markov.max_relative_error(&reference, 1..=truth.horizon(), markov.max_lag());
             assert!(
@@ -68,7 +68,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
         let Fit {
             model,
             diagnostics: summary,
-        } = tvokid.fit(&data).unwrap();
+        } = tvokid.fit(&data.view()).unwrap();
         assert_eq!(model.horizon(), truth.horizon());
         assert_eq!(summary.copied_steps, tvokid.hankel(1).future);
         let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
@@ -78,7 +78,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
             worst(&ea),
             worst(&eb)
         );
-        let real = tvokid.realize(&data, Junction::Transform).unwrap();
+        let real = tvokid.realize(&data.view(), Junction::Transform).unwrap();
         for k in 0..real.a.len() {
             let d = eigenvalue_distance(&raw_step_invariant(&real, k), &truth.a(k).clone_owned());
             assert!(d < 1e-6, "n={n} r={r} step {k}: eigenvalue distance {d:e}");
@@ -96,7 +96,7 @@ fn realized_model_matches_the_true_system_at_every_realized_step() {
 fn the_junction_transformation_matters_for_tvokid_too() {
     let (truth, data, tvokid) = long_horizon_case(3, 1, 2, 70);
     let q = tvokid.hankel(1).past;
-    let skipped = tvokid.realize(&data, Junction::Skip).unwrap();
+    let skipped = tvokid.realize(&data.view(), Junction::Skip).unwrap();
     let model = skipped.physical(truth.horizon(), truth.dt()).unwrap();
     let (ea, eb) = physical_errors(&model, &truth, skipped.a.len());
     assert!(ea[q - 1].max(eb[q - 1]) > 1e-2);
@@ -118,7 +118,7 @@ fn observer_markov_parameters_reproduce_the_outputs() {
     }
     .check()
     .unwrap();
-    let observer = tvokid.observer_markov(&data).unwrap();
+    let observer = tvokid.observer_markov(&data.view()).unwrap();
     let run = &fresh.trajectories()[0];
     for k in 1..=60 {
         let mut y = if k < 60 {
@@ -151,11 +151,11 @@ fn noisy_ensembles_give_finite_models_with_sensible_predictions() {
     }
     .check()
     .unwrap()
-    .fit(&data)
+    .fit(&data.view())
     .unwrap();
     assert_eq!(model.horizon(), 1000);
     assert_eq!(summary.copied_steps, 10);
-    let loss = ltvkit::metrics::prediction_loss(&model, &test).unwrap();
+    let loss = ltvkit::metrics::prediction_loss(&model, &test.view()).unwrap();
     assert_eq!(loss.diverged, 0);
     assert!(loss.mean.is_finite(), "{loss:?}");
 }
@@ -171,7 +171,7 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
         observer_order: 3,
     };
     let few = ensemble(&truth, 5, 4, 1.0, 0.0, 91);
-    let err = params.check().unwrap().fit(&few).unwrap_err();
+    let err = params.check().unwrap().fit(&few.view()).unwrap_err();
     assert!(matches!(err, Error::InsufficientData { .. }), "{err}");
     assert!(
         err.to_string()
@@ -180,7 +180,7 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
         "{err}"
     );
     let enough = ensemble(&truth, 6, 4, 1.0, 0.0, 91);
-    assert!(params.check().unwrap().fit(&enough).is_ok());
+    assert!(params.check().unwrap().fit(&enough.view()).is_ok());
 
     let err = TvokidParams {
         observer_order: 0,
@@ -195,7 +195,7 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     }
     .check()
     .unwrap()
-    .fit(&enough)
+    .fit(&enough.view())
     .unwrap_err();
     assert!(err.to_string().contains("longer than the data"), "{err}");
     let err = TvokidParams {
@@ -204,11 +204,11 @@ fn too_few_runs_and_bad_parameters_are_clear_errors() {
     }
     .check()
     .unwrap()
-    .fit(&enough)
+    .fit(&enough.view())
     .unwrap_err();
     assert!(err.to_string().contains("past_steps·r"), "{err}");
     let no_free = ensemble(&truth, 10, 0, 1.0, 0.0, 92);
-    let err = params.check().unwrap().fit(&no_free).unwrap_err();
+    let err = params.check().unwrap().fit(&no_free.view()).unwrap_err();
     assert!(err.to_string().contains("free responses"), "{err}");
 }
 
@@ -245,7 +245,7 @@ fn identical_results_for_any_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap()
-            .install(|| tvokid.fit(&data).unwrap())
+            .install(|| tvokid.fit(&data.view()).unwrap())
     };
     assert_eq!(fit_with(1), fit_with(4));
 }
@@ -274,7 +274,7 @@ mod properties {
             let Fit {
         model,
         diagnostics: summary,
-    } = tvokid.fit(&data).unwrap();
+    } = tvokid.fit(&data.view()).unwrap();
             let (ea, eb) = physical_errors(&model, &truth, summary.realized_steps);
             let w = worst(&ea).max(worst(&eb));
             prop_assert!(w < 1e-6, "worst relative error {:e}", w);
@@ -303,17 +303,25 @@ fn defaults_fit_a_three_state_two_input_system() {
     let data = ensemble(&truth, 70, 8, 1.0, 0.0, 301);
     let realized = horizon - 20;
     let test = ensemble(&truth.steps(0..realized).unwrap(), 6, 0, 1.0, 0.0, 302);
-    let tvokid = TvokidParams::default().check().unwrap().fit(&data).unwrap();
+    let tvokid = TvokidParams::default()
+        .check()
+        .unwrap()
+        .fit(&data.view())
+        .unwrap();
     assert_eq!(tvokid.diagnostics.order, 3);
     assert_eq!(tvokid.diagnostics.realized_steps, realized);
     assert!(tvokid.diagnostics.warnings.is_empty());
-    let tvera = TveraParams::default().check().unwrap().fit(&data).unwrap();
+    let tvera = TveraParams::default()
+        .check()
+        .unwrap()
+        .fit(&data.view())
+        .unwrap();
     assert_eq!(tvera.diagnostics.order, 3);
     for (name, model, tol) in [
         ("tvokid", &tvokid.model, 1e-9),
         ("tvera", &tvera.model, 1e-3),
     ] {
-        let loss = prediction_loss(model, &test).unwrap().mean;
+        let loss = prediction_loss(model, &test.view()).unwrap().mean;
         eprintln!("{name} with defaults: test loss {loss:e}");
         assert!(loss < tol, "{name}: {loss:e}");
     }
@@ -336,9 +344,9 @@ fn forced_runs_away_from_rest_are_a_warning() {
         past_steps: 4,
         ..TvokidParams::default()
     };
-    let clean = params.check().unwrap().fit(&data).unwrap();
+    let clean = params.check().unwrap().fit(&data.view()).unwrap();
     assert!(clean.diagnostics.warnings.is_empty());
-    let fit = params.check().unwrap().fit(&shifted).unwrap();
+    let fit = params.check().unwrap().fit(&shifted.view()).unwrap();
     let warnings = &fit.diagnostics.warnings;
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(
@@ -363,10 +371,10 @@ fn grid_fits_equal_independent_fits() {
             ..Default::default()
         })
         .collect();
-    let shared = Tvokid::fit_grid(&grid, &data);
+    let shared = Tvokid::fit_grid(&grid, &data.view());
     assert_eq!(shared.len(), grid.len());
     for (params, shared) in grid.iter().zip(&shared) {
-        let alone = params.check().unwrap().fit(&data);
+        let alone = params.check().unwrap().fit(&data.view());
         match (shared, &alone) {
             (Ok(a), Ok(b)) => {
                 assert_eq!(a.model, b.model, "{params:?}");

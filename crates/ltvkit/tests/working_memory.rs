@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ltvkit::data::Dataset;
-use ltvkit::identify::{DataShape, Registry};
+use ltvkit::identify::{DataShape, Registry, Training};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -83,6 +83,7 @@ fn every_estimate_bounds_the_peak_allocation_of_its_fit() {
     // The paper's shape among them.
     for (n, p, q) in drawn.into_iter().chain([(1000, 2, 1)]) {
         let data = ensemble(&mut rng, n, 14 * q + 8, 8, p, q);
+        let data = data.view();
         let shape = DataShape::of(&data);
         for name in registry.names() {
             let method = registry.get(name).unwrap();
@@ -96,7 +97,7 @@ fn every_estimate_bounds_the_peak_allocation_of_its_fit() {
             let estimate = method.working_bytes(&params, None, shape).unwrap();
             let base = NOW.load(Ordering::SeqCst);
             PEAK.store(base, Ordering::SeqCst);
-            let fit = pool.install(|| method.fit(&params, &data));
+            let fit = pool.install(|| method.fit(&params, Training::Data(&data)));
             let peak = (PEAK.load(Ordering::SeqCst) - base) as u64;
             assert!(fit.is_ok(), "{name} on {shape:?}: {:?}", fit.err());
             drop(fit);

@@ -9,7 +9,7 @@ use crate::config::Config;
 use crate::experiment::{generate, Split};
 use crate::plant::{Plant, Scenario};
 use ltvkit::error::Result;
-use ltvkit::identify::{Cosmic, CosmicParams, Lambda, Noise, Params};
+use ltvkit::identify::{Cosmic, CosmicParams, Lambda, Method, Noise, Params};
 use ltvkit::tune::{expand, tune};
 
 /// One entry of `A(k)` or `B(k)` along the horizon.
@@ -48,7 +48,7 @@ pub fn bands(config: &Config) -> Result<Bands> {
     let train = generate(config, Scenario::Ltv, Split::Train)?;
     let validation = generate(config, Scenario::Ltv, Split::Validation)?;
     let points = expand::<Cosmic>(&CosmicParams::default(), &config.tuning.cosmic())?;
-    let tuned = tune::<Cosmic>(&points, &train, &validation)?;
+    let tuned = tune::<Cosmic>(&points, &train.view(), &validation.view())?;
     let params = tuned.points[tuned.best].params.clone();
     let lambda = match params.lambda {
         Lambda::Scalar(l) => l,
@@ -56,7 +56,7 @@ pub fn bands(config: &Config) -> Result<Bands> {
     };
     let (fit, uncertainty) = params
         .check()?
-        .fit_with_uncertainty(&train, &Noise::default())?;
+        .fit_with_uncertainty(&train.view(), &Noise::default())?;
     let truth = baseline(&plant, BaselineKind::Linearization)?;
     let (n, p, q) = (
         fit.model.horizon().min(truth.horizon()),

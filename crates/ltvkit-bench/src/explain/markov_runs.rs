@@ -123,9 +123,9 @@ pub fn study(config: &Config, scales: &[usize]) -> Result<MarkovStudy> {
         .map(|&scale| {
             let runs = base * scale;
             let estimate = if runs == largest {
-                tvera.markov_parameters(&all)?
+                tvera.markov_parameters(&all.view())?
             } else {
-                tvera.markov_parameters(&first_forced(&all, runs)?)?
+                tvera.markov_parameters(&first_forced(&all, runs)?.view())?
             };
             let error = errors(&estimate, &truth);
             Ok(MarkovPoint {
@@ -178,7 +178,10 @@ fn full_window_error(config: &Config, size: usize) -> Result<f64> {
     })?;
     let runs = 4 * (steps + 1);
     let data = generate_with(&c, Scenario::Ltv, Split::Ensemble, c.seed, Some(runs), None)?;
-    Ok(median(&errors(&tvera.markov_parameters(&data)?, &truth)))
+    Ok(median(&errors(
+        &tvera.markov_parameters(&data.view())?,
+        &truth,
+    )))
 }
 
 #[cfg(test)]

@@ -65,7 +65,7 @@ pub fn probe(config: &Config, plant: &Plant, laws: &[TrackingLaw]) -> Result<Vec
     );
     let grid = config.tuning.cosmic();
     let cosmic = expand::<Cosmic>(&CosmicParams::default(), &grid)
-        .and_then(|points| tune::<Cosmic>(&points, &train, &validation))
+        .and_then(|points| tune::<Cosmic>(&points, &train.view(), &validation.view()))
         .map(|tuned| tuned.fit().model.clone());
     let models: [(ModelId, Result<LtvModel>); 3] = [
         (ModelId::Cosmic, cosmic),
@@ -88,7 +88,7 @@ pub fn probe(config: &Config, plant: &Plant, laws: &[TrackingLaw]) -> Result<Vec
                     tracking_mean: laws.iter().map(|&law| (law, None)).collect(),
                 });
             };
-            let loss = prediction_loss(&fitted, &test)?.mean;
+            let loss = prediction_loss(&fitted, &test.view())?.mean;
             let tracking_mean = laws
                 .iter()
                 .map(|&law| {

@@ -2,6 +2,7 @@
 
 mod pipeline;
 mod reproduction;
+mod residuals;
 mod results;
 mod seeds;
 

@@ -17,14 +17,15 @@ use crate::tracking::{reference, track};
 use ltvkit::data::Dataset;
 use ltvkit::error::Result;
 use ltvkit::identify::{
-    Cosmic, CosmicStats, Lambda, Lti, LtiParams, Method, Params, Tv, Tvera, Tvokid,
+    Cosmic, CosmicParams, Lambda, Lti, LtiParams, Method, Params, StepStatistics, Tv, Tvera, Tvokid,
 };
-use ltvkit::metrics::{position_residuals, prediction_loss};
+use ltvkit::metrics::prediction_loss;
 use ltvkit::model::LtvModel;
 use ltvkit::progress::Progress;
 use ltvkit::tune::{expand, tune, Tuned};
 use rayon::prelude::*;
 
+use super::residuals::position_residuals;
 use super::results::*;
 
 /// The configuration `--quick` runs: fewer trajectories and small grids, same plants and horizon.
@@ -260,8 +261,8 @@ fn tune_on<M: Method>(
 ) -> Result<Tuned<M::Params, M::Diagnostics>> {
     tune::<M>(
         &expand::<M>(&M::Params::default(), grid)?,
-        train,
-        validation,
+        &train.view(),
+        &validation.view(),
     )
 }
 
@@ -290,17 +291,26 @@ fn fitted_of<M: Method>(
         model_id,
         model: Ok(tuned.fit().model.clone()),
         hyperparameters,
-        grid_edge: M::grid_edge(tuned.params(), grid),
+        grid_edge: grid_edge::<M>(tuned.params(), grid),
         tuning,
         seconds: 0.0,
     }
+}
+
+/// The chosen values on an edge of the grid, in words (`o = 2 at the lower edge of its grid`).
+fn grid_edge<M: Method>(params: &M::Params, grid: &M::Grid) -> Option<String> {
+    let edges: Vec<String> = M::grid_edges(params, grid)
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    (!edges.is_empty()).then(|| edges.join("; "))
 }
 
 /// A method fitted with fixed hyperparameters (no tuning record).
 fn untuned<M: Method>(model_id: ModelId, params: &M::Params, data: &Dataset) -> Fitted {
     let model = params
         .check()
-        .and_then(|method| method.fit(data))
+        .and_then(|method| method.fit(&data.view()))
         .map(|fit| fit.model)
         .map_err(|e| e.to_string());
     Fitted {
@@ -320,7 +330,7 @@ fn cosmic_sweep(
     d: &ScenarioData,
     tuned: &Tuned<<Cosmic as Method>::Params, <Cosmic as Method>::Diagnostics>,
 ) -> Vec<LambdaPoint> {
-    let Ok(stats) = CosmicStats::from_dataset(&d.train) else {
+    let Ok(stats) = StepStatistics::from_view(&d.train.view()) else {
         return Vec::new();
     };
     tuned
@@ -329,7 +339,10 @@ fn cosmic_sweep(
         .filter_map(|point| {
             let scored = point.outcome.as_ref().ok()?;
             let model = &scored.fit.model;
-            let cost = stats.cost(model, &point.params.lambda).ok()?;
+            let cosmic = CosmicParams {
+                lambda: point.params.lambda.clone(),
+            };
+            let cost = cosmic.check().ok()?.cost(&stats, model).ok()?;
             let Lambda::Scalar(lambda) = point.params.lambda else {
                 return None;
             };
@@ -381,7 +394,7 @@ fn evaluate_scenario(
                     ModelId::Cosmic => variation_cosmic = model.variation(),
                     _ => {}
                 }
-                row.test_loss = Some(prediction_loss(&model, &d.test)?);
+                row.test_loss = Some(prediction_loss(&model, &d.test.view())?);
                 row.residuals = position_residuals(&model, &d.test)?;
                 match track(plant, &model, &config.control, config.seed) {
                     Ok(t) => {

@@ -65,7 +65,7 @@ pub fn run(args: Args) -> CliResult<()> {
     let fit = params
         .check()
         .context("cosmic-io")?
-        .fit(&data)
+        .fit(&data.view())
         .context(format!("cosmic-io on {file}"))?;
     write(&args.out, &fit, &h)?;
     let status = serde_json::to_value(fit.status).unwrap_or_default();

@@ -1,39 +1,39 @@
-//! `ltvkit identify`: fit one model from a dataset file, with fixed hyperparameters or tuned on
-//! a validation file. Every method goes through the library's registry: its hyperparameters are
-//! the JSON of `--set` and `--lambda`, its grid the JSON of `--grid`, and tuning is the same code
-//! the paper's study runs.
+//! `ltvkit identify`: fit one model from dataset files, with fixed hyperparameters, tuned on a
+//! validation file, or at the corner of the L-curve. Every method goes through the library's
+//! registry: its hyperparameters are the JSON of `--set` and `--lambda`, its grid the JSON of
+//! `--grid`, and tuning is the same code the paper's study runs. Nothing here names a method:
+//! what a method does not do (fit streamed statistics, an L-curve, an uncertainty) is the
+//! registry's error.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde_json::{json, Map, Value};
 
 use crate::error::{CliResult, Context};
 use ltvkit::data::DatasetView;
-use ltvkit::identify::cosmic::{LCurve, L_CURVE_GRID};
 use ltvkit::identify::{
-    params_from_json, AnyMethod, Cosmic, CosmicGrid, CosmicParams, CosmicUncertainty,
-    CovarianceMode, DataShape, FitSummary, Lambda, Noise, Params, Registry, TuneSummary,
-    TunedPoint,
+    AnyMethod, CosmicUncertainty, CovarianceMode, DataShape, FitSummary, LCurve, LCurveSummary,
+    Noise, Registry, Training, TuneSummary, TunedPoint,
 };
 use ltvkit::Dataset;
 use ltvkit_io as io;
 use ltvkit_io::limits;
-
-mod streamed;
+use ltvkit_io::npz::MappedDataset;
+use ltvkit_io::streamed::{statistics_of, Streamed};
 
 use super::settings;
-use super::{describe_dataset, describe_model, describe_runs, json_number, print_json};
+use super::{describe_model, describe_runs, json_number, print_json};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The method: cosmic, tv, tvera, tvokid or lti.
-    #[arg(long, value_parser = known_method)]
+    /// The identification method.
+    #[arg(long, value_parser = methods())]
     method: String,
     /// Training dataset (.npz, .csv or .parquet); for tvera / tvokid an ensemble with its `free` flags.
     /// Several files, a directory (its .npz, .csv and .parquet files) or a quoted glob (`'shards/*.npz'`)
-    /// are streamed, one file at a time, into COSMIC's statistics (cosmic and lti): memory
-    /// holds one file and the statistics, whatever the total.
+    /// are streamed, one file at a time, into the per-step statistics (for the methods that fit
+    /// from them, cosmic and lti): memory holds one file and the statistics, whatever the total.
     #[arg(long, value_name = "FILE", num_args = 1.., required = true)]
     data: Vec<PathBuf>,
     /// Regularization weight λ (cosmic, tv) [default: the method's], or `auto` (cosmic): the
@@ -57,9 +57,9 @@ pub struct Args {
     /// Use only the first L trajectories of the data (e.g. 1 for a single-trajectory fit).
     #[arg(long, value_name = "L")]
     trajectories: Option<usize>,
-    /// COSMIC only: also the posterior standard deviation of every entry of A(k) and B(k),
-    /// written beside the model as `a_std`, `b_std` (and the noise covariance as `noise_cov`),
-    /// with the noise covariance estimated from the one-step residuals.
+    /// Also the posterior standard deviation of every entry of A(k) and B(k) (cosmic), written
+    /// beside the model as `a_std`, `b_std` (and the noise covariance as `noise_cov`), with the
+    /// noise covariance estimated from the one-step residuals.
     #[arg(long)]
     uncertainty: bool,
     /// Structure of the estimated noise covariance: diagonal, full or isotropic.
@@ -73,12 +73,14 @@ pub struct Args {
     json: bool,
 }
 
-/// `name` if the registry has a method of that name.
-fn known_method(name: &str) -> Result<String, String> {
-    match Registry::builtin().get(name) {
-        Ok(_) => Ok(name.to_string()),
-        Err(e) => Err(e.to_string()),
-    }
+/// The registry's methods as the values of `--method`, each with its summary for `--help`.
+fn methods() -> clap::builder::PossibleValuesParser {
+    let registry = Registry::builtin();
+    let values: Vec<clap::builder::PossibleValue> = registry
+        .methods()
+        .map(|m| clap::builder::PossibleValue::new(m.name()).help(m.summary()))
+        .collect();
+    clap::builder::PossibleValuesParser::new(values)
 }
 
 /// `--lambda`: a number, or `auto` for the L-curve corner.
@@ -105,23 +107,9 @@ fn covariance_mode(text: &str) -> Result<CovarianceMode, String> {
 struct Tuning {
     validation: String,
     points: Vec<TunedPoint>,
-    /// Which chosen value lies on an edge of the grid.
+    /// The chosen values on an edge of the grid, in words.
     edge: Option<String>,
     best: usize,
-}
-
-fn select(data: Dataset, count: Option<usize>, file: &str) -> CliResult<Dataset> {
-    match count {
-        None => Ok(data),
-        Some(0) => bail!("--trajectories must be >= 1"),
-        Some(l) if l > data.len() => {
-            bail!(
-                "--trajectories {l}: {file} holds only {} trajectories",
-                data.len()
-            )
-        }
-        Some(l) => data.take(l).context(file),
-    }
 }
 
 /// The validation data must describe the same system as the training data.
@@ -129,7 +117,7 @@ fn select(data: Dataset, count: Option<usize>, file: &str) -> CliResult<Dataset>
 fn check_validation(
     train: DataShape,
     dt: f64,
-    validation: &Dataset,
+    validation: &DatasetView,
     file: &str,
     valfile: &str,
 ) -> CliResult<()> {
@@ -159,10 +147,10 @@ fn check_validation(
 }
 
 /// What every `identify` run checks of its settings: the hyperparameters with `--lambda`
-/// folded in, the grid (an empty object when none is given) and whether λ is `auto`.
+/// folded in, the grid (if `--grid` is given) and whether λ is `auto`.
 struct Settings {
     params: Value,
-    grid: Value,
+    grid: Option<Value>,
     auto: bool,
 }
 
@@ -170,9 +158,6 @@ fn checked_settings(args: &Args, method: &dyn AnyMethod, context: &str) -> CliRe
     let defaults = method.default_params();
     let mut params = settings::hyperparameters(context, &args.set, &defaults)?;
     let auto = args.lambda == Some(LambdaArg::Auto);
-    if auto && args.method != "cosmic" {
-        bail!("{context}: --lambda auto (the L-curve) applies to cosmic only");
-    }
     if auto && args.tune.is_some() {
         bail!("{context}: --lambda auto and --tune exclude each other (the L-curve needs no validation data)");
     }
@@ -197,77 +182,148 @@ fn checked_settings(args: &Args, method: &dyn AnyMethod, context: &str) -> CliRe
         bail!("{context}: --grid needs --tune VALFILE (or --lambda auto)");
     }
     let grid = match &args.grid {
-        Some(text) => settings::grid(text, &method.default_grid()).context(context)?,
-        None => Value::Object(Map::new()),
+        Some(text) => Some(settings::grid(text, &method.default_grid()).context(context)?),
+        None => None,
     };
     Ok(Settings { params, grid, auto })
 }
 
-/// The training data: read into memory, or, for a plain COSMIC fit of an archive whose samples
-/// lie aligned in the file, borrowed from the mapped file where they lie.
-enum Training<'a> {
+/// The training data: one file's runs (borrowed from the mapped file where they lie, else
+/// read), or the per-step statistics of several files.
+enum Source {
     Read(Dataset),
-    Mapped { view: DatasetView<'a>, free: usize },
+    Mapped(MappedDataset),
+    Streamed(Streamed),
 }
 
-impl Training<'_> {
-    fn shape(&self) -> DataShape {
-        match self {
-            Training::Read(data) => DataShape::of(data),
-            Training::Mapped { view, .. } => DataShape::of_view(view),
+/// The training data as the methods take it, with what the summary says of it.
+struct TrainingData<'a> {
+    held: Held<'a>,
+    shape: DataShape,
+    /// One line for the human output.
+    description: String,
+}
+
+/// The runs, or the statistics of streamed files.
+enum Held<'a> {
+    Runs(DatasetView<'a>),
+    Statistics(&'a Streamed),
+}
+
+impl TrainingData<'_> {
+    fn training(&self) -> Training<'_> {
+        match &self.held {
+            Held::Runs(data) => Training::Data(data),
+            Held::Statistics(s) => Training::Statistics {
+                stats: &s.stats,
+                dt: s.dt,
+            },
         }
     }
 
-    fn len(&self) -> usize {
-        self.shape().trajectories
-    }
-
-    fn describe(&self) -> String {
-        match self {
-            Training::Read(data) => describe_dataset(data),
-            Training::Mapped { view, free } => describe_runs(view, *free),
+    /// The runs, unless the files were streamed.
+    fn runs(&self) -> Option<&DatasetView<'_>> {
+        match &self.held {
+            Held::Runs(data) => Some(data),
+            Held::Statistics(_) => None,
         }
     }
+
+    fn dt(&self) -> f64 {
+        self.training().dt()
+    }
+}
+
+fn load(
+    args: &Args,
+    sources: &[PathBuf],
+    method: &dyn AnyMethod,
+    context: &str,
+) -> CliResult<Source> {
+    let streamed = sources.len() > 1 || args.data[0].is_dir() || sources[0] != args.data[0];
+    if !streamed {
+        let path = &sources[0];
+        return Ok(match io::map_dataset(path) {
+            Some(mapped) => Source::Mapped(mapped),
+            None => Source::Read(io::read_dataset(path)?),
+        });
+    }
+    if !method.fits_statistics() {
+        bail!("{context}: several data files are streamed into per-step statistics, which {} does not fit from; give one file", args.method);
+    }
+    if args.uncertainty {
+        bail!("{context}: --uncertainty needs the residuals of one data file, not several streamed ones");
+    }
+    if args.trajectories.is_some() {
+        bail!("{context}: --trajectories selects from one data file, not several streamed ones");
+    }
+    Ok(Source::Streamed(statistics_of(sources)?))
+}
+
+fn training_data<'a>(source: &'a Source, args: &Args, file: &str) -> CliResult<TrainingData<'a>> {
+    let view = match source {
+        Source::Read(data) => data.view(),
+        Source::Mapped(mapped) => mapped.view().context(file)?,
+        Source::Streamed(s) => {
+            let shape = DataShape {
+                n_states: s.stats.n_states(),
+                n_inputs: s.stats.n_inputs(),
+                horizon: s.stats.horizon(),
+                trajectories: s.trajectories,
+            };
+            let description = format!(
+                "streamed ({} trajectories, N = {} steps, p = {}, q = {}, dt = {})",
+                s.trajectories,
+                s.stats.horizon(),
+                s.stats.n_states(),
+                s.stats.n_inputs(),
+                s.dt
+            );
+            return Ok(TrainingData {
+                held: Held::Statistics(s),
+                shape,
+                description,
+            });
+        }
+    };
+    let view = match args.trajectories {
+        None => view,
+        Some(0) => bail!("--trajectories must be >= 1"),
+        Some(l) if l > view.len() => {
+            bail!(
+                "--trajectories {l}: {file} holds only {} trajectories",
+                view.len()
+            )
+        }
+        Some(l) => view.take(l).context(file)?,
+    };
+    let free = view.free().count();
+    Ok(TrainingData {
+        shape: DataShape::of(&view),
+        description: describe_runs(&view, free),
+        held: Held::Runs(view),
+    })
 }
 
 pub fn run(args: Args) -> CliResult<()> {
     io::check_model_path(&args.out)?;
     let sources = io::dataset_sources(&args.data)?;
-    let mut inputs: Vec<&std::path::Path> = sources.iter().map(PathBuf::as_path).collect();
+    let mut inputs: Vec<&Path> = sources.iter().map(PathBuf::as_path).collect();
     inputs.extend(args.tune.as_deref());
     io::check_not_an_input(&args.out, &inputs)?;
     let context = format!("identify --method {}", args.method);
-    if sources.len() > 1 || args.data[0].is_dir() || sources[0] != args.data[0] {
-        return streamed::run(&args, &sources, &context);
-    }
-    let data_path = &sources[0];
-    if args.uncertainty && args.method != "cosmic" {
-        bail!("{context}: --uncertainty applies to cosmic only");
-    }
     let registry = Registry::builtin();
     let method = registry.get(&args.method).context(&context)?;
     let settings = checked_settings(&args, method, &context)?;
-    let file = data_path.display().to_string();
-    let plain_cosmic = args.method == "cosmic"
-        && args.tune.is_none()
-        && !settings.auto
-        && !args.uncertainty
-        && args.trajectories.is_none();
-    let mapped = plain_cosmic.then(|| io::map_dataset(data_path)).flatten();
-    let data = match &mapped {
-        Some(mapped) => Training::Mapped {
-            view: mapped.view().context(&file)?,
-            free: mapped.free_runs(),
-        },
-        None => Training::Read(select(
-            io::read_dataset(data_path)?,
-            args.trajectories,
-            &file,
-        )?),
+    let file = match sources.as_slice() {
+        [one] => one.display().to_string(),
+        many => format!("{} files", many.len()),
     };
+    let source = load(&args, &sources, method, &context)?;
+    let training = training_data(&source, &args, &file)?;
     let fit_context = format!("{context} on {file}");
-    let shape = data.shape();
-    let tuned_grid = args.tune.as_ref().map(|_| &settings.grid);
+    let shape = training.shape;
+    let tuned_grid = args.tune.as_ref().and(settings.grid.as_ref());
     let need = method
         .working_bytes(&settings.params, tuned_grid, shape)
         .context(&fit_context)?;
@@ -277,23 +333,17 @@ pub fn run(args: Args) -> CliResult<()> {
             shape.horizon,
             shape.n_states,
             shape.n_inputs,
-            if tuned_grid.is_some() { ", tuning" } else { "" }
+            if args.tune.is_some() { ", tuning" } else { "" }
         ),
         need,
     )?;
     let started = Instant::now();
-    let (fit, extras) = match &data {
-        Training::Mapped { view, .. } => {
-            let fit = fit_view(&settings.params, view).context(&fit_context)?;
-            (fit, Extras::default())
-        }
-        Training::Read(data) => fit_read(&args, method, &settings, data, &file, &fit_context)?,
-    };
-    let Extras {
+    let Outcome {
+        fit,
         tuning,
         l_curve,
         uncertainty,
-    } = extras;
+    } = fit(&args, method, &settings, &training, &file, &fit_context)?;
     let seconds = started.elapsed().as_secs_f64();
     match &uncertainty {
         Some(u) => io::write_model_with_uncertainty(&args.out, &fit.model, u)?,
@@ -303,7 +353,22 @@ pub fn run(args: Args) -> CliResult<()> {
         eprintln!("warning: {warning}");
     }
     if args.json {
-        let mut summary = summary_json(&args, &file, data.len(), &fit, seconds, tuning.as_ref());
+        let mut summary = summary_json(
+            &args,
+            &file,
+            shape.trajectories,
+            &fit,
+            seconds,
+            tuning.as_ref(),
+        );
+        if sources.len() > 1 {
+            summary["files"] = Value::from(
+                sources
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>(),
+            );
+        }
         if let Some(u) = &uncertainty {
             summary["uncertainty"] = uncertainty_json(u);
         }
@@ -313,7 +378,7 @@ pub fn run(args: Args) -> CliResult<()> {
         print_json(&summary);
         return Ok(());
     }
-    say!("data:  {file} ({})", data.describe());
+    say!("data:  {file} ({})", training.description);
     if let Some(curve) = &l_curve {
         print_l_curve(curve);
     }
@@ -353,110 +418,91 @@ pub fn run(args: Args) -> CliResult<()> {
     Ok(())
 }
 
-/// What a fit reports besides its model: the tuning run, the L-curve and the uncertainty,
-/// where asked for.
-#[derive(Default)]
-struct Extras {
+/// The fit and what was asked for beside it: the tuning run, the L-curve, the uncertainty.
+struct Outcome {
+    fit: FitSummary,
     tuning: Option<Tuning>,
     l_curve: Option<LCurve>,
     uncertainty: Option<CosmicUncertainty>,
 }
 
-/// The fit `args` ask for, of data read into memory.
-fn fit_read(
+/// The fit `args` ask for.
+fn fit(
     args: &Args,
     method: &dyn AnyMethod,
     settings: &Settings,
-    data: &Dataset,
+    training: &TrainingData,
     file: &str,
     fit_context: &str,
-) -> CliResult<(FitSummary, Extras)> {
+) -> CliResult<Outcome> {
     let Settings { params, grid, auto } = settings;
-    let mode = args.covariance_mode.unwrap_or_default();
-    let (mut l_curve, mut uncertainty) = (None, None);
-    let (fit, tuning) = match &args.tune {
-        None if *auto => {
-            let grid: CosmicGrid = match args.grid {
-                Some(_) => serde_json::from_value(grid.clone())
-                    .map_err(|e| ltvkit::Error::param("--grid", e.to_string()))
-                    .context(fit_context)?,
-                None => CosmicGrid {
-                    lambda: L_CURVE_GRID,
-                },
-            };
-            let (fit, curve) = Cosmic::fit_l_curve(data, &grid.lambda).context(fit_context)?;
-            let chosen = CosmicParams {
-                lambda: Lambda::Scalar(curve.corner_lambda()),
-            };
-            l_curve = Some(curve);
-            (FitSummary::of::<Cosmic>(&chosen, fit), None)
-        }
-        None if args.uncertainty => {
-            let (fit, u) = fit_with_uncertainty(params, data, mode).context(fit_context)?;
-            uncertainty = Some(u);
-            (fit, None)
-        }
-        None => (method.fit(params, data).context(fit_context)?, None),
-        Some(valpath) => {
-            let validation = io::read_dataset(valpath)?;
-            let valfile = valpath.display().to_string();
-            check_validation(DataShape::of(data), data.dt(), &validation, file, &valfile)?;
-            let tuned = method
-                .tune(params, grid, data, &validation)
+    let noise = Noise::Estimated(args.covariance_mode.unwrap_or_default());
+    let (mut tuning, mut l_curve, mut uncertainty) = (None, None, None);
+    let fit = match (&args.tune, *auto, training.runs()) {
+        (None, true, _) => {
+            let LCurveSummary { fit, curve } = method
+                .fit_l_curve(params, grid.as_ref(), training.training())
                 .context(fit_context)?;
+            l_curve = Some(curve);
+            fit
+        }
+        (None, false, Some(data)) if args.uncertainty => {
+            let (fit, u) = method
+                .fit_with_uncertainty(params, data, &noise)
+                .context(fit_context)?;
+            uncertainty = Some(u);
+            fit
+        }
+        (None, false, _) => method
+            .fit(params, training.training())
+            .context(fit_context)?,
+        (Some(valpath), _, _) => {
+            let read = io::read_dataset(valpath)?;
+            let validation = read.view();
+            let valfile = valpath.display().to_string();
+            check_validation(training.shape, training.dt(), &validation, file, &valfile)?;
+            let grid = grid.clone().unwrap_or_else(|| Value::Object(Map::new()));
             let TuneSummary {
                 points,
                 best,
                 fit,
-                edge,
-            } = tuned;
+                edges,
+            } = method
+                .tune(params, &grid, training.training(), &validation)
+                .context(fit_context)?;
+            let edge = (!edges.is_empty()).then(|| {
+                edges
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            });
             if let Some(edge) = &edge {
                 eprintln!("warning: {fit_context}: {edge}; widen the grid with --grid");
             }
-            let tuning = Tuning {
+            tuning = Some(Tuning {
                 validation: valfile,
                 points,
                 best,
                 edge,
-            };
-            (fit, Some(tuning))
+            });
+            fit
         }
     };
-    if args.uncertainty && uncertainty.is_none() {
-        // A tuned or L-curve fit: the uncertainty at its chosen λ (bitwise the same model).
-        let (_, u) = fit_with_uncertainty(&fit.params, data, mode).context(fit_context)?;
+    if let (true, None, Some(data)) = (args.uncertainty, &uncertainty, training.runs()) {
+        // A tuned or L-curve fit: the uncertainty at its chosen hyperparameters (bitwise the
+        // same model).
+        let (_, u) = method
+            .fit_with_uncertainty(&fit.params, data, &noise)
+            .context(fit_context)?;
         uncertainty = Some(u);
     }
-    Ok((
+    Ok(Outcome {
         fit,
-        Extras {
-            tuning,
-            l_curve,
-            uncertainty,
-        },
-    ))
-}
-
-/// The plain COSMIC fit of borrowed data, as the registry's fit would give it.
-fn fit_view(params: &Value, data: &DatasetView) -> ltvkit::Result<FitSummary> {
-    let cosmic = params_from_json::<Cosmic>(params)?;
-    let fit = cosmic.check()?.fit_view(data)?;
-    Ok(FitSummary::of::<Cosmic>(&cosmic, fit))
-}
-
-/// The COSMIC fit with hyperparameters `params` (JSON, defaults filled in) and its posterior
-/// uncertainty.
-fn fit_with_uncertainty(
-    params: &Value,
-    data: &Dataset,
-    mode: CovarianceMode,
-) -> ltvkit::Result<(FitSummary, CosmicUncertainty)> {
-    let params: CosmicParams = serde_json::from_value(params.clone())
-        .map_err(|e| ltvkit::Error::param("cosmic hyperparameters", e.to_string()))?;
-    let (fit, uncertainty) = params
-        .check()?
-        .fit_with_uncertainty(data, &Noise::Estimated(mode))?;
-    Ok((FitSummary::of::<Cosmic>(&params, fit), uncertainty))
+        tuning,
+        l_curve,
+        uncertainty,
+    })
 }
 
 fn uncertainty_json(u: &CosmicUncertainty) -> Value {

@@ -28,7 +28,7 @@ pub fn run(args: Args) -> CliResult<()> {
     let data = io::read_dataset(&args.data)?;
     let (mfile, dfile) = (args.model.display(), args.data.display());
     check_model_covers(&model, &data, &mfile.to_string(), &dfile.to_string())?;
-    let loss = prediction_loss(&model, &data).context(format!("predict {dfile}"))?;
+    let loss = prediction_loss(&model, &data.view()).context(format!("predict {dfile}"))?;
     if args.json {
         print_json(&json!({
             "mean": json_number(loss.mean),

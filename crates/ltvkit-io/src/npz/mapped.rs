@@ -94,7 +94,7 @@ impl MappedDataset {
             }
         };
         let runs = (0..l).map(|i| (run(x, i, n + 1, p), run(u, i, n, q)));
-        DatasetView::shapes_only(runs, dt)
+        DatasetView::shapes_only(runs, dt)?.with_free(&self.layout.free)
     }
 
     /// How many runs are free responses.
@@ -318,9 +318,10 @@ mod tests {
         })
         .unwrap();
         let mapped = MappedDataset::open(&path).expect("aligned, so mapped");
+        use ltvkit::identify::Method;
         let fitted = ltvkit::identify::Cosmic::new(1e-3)
             .unwrap()
-            .fit_view(&mapped.view().unwrap())
+            .fit(&mapped.view().unwrap())
             .unwrap_err()
             .to_string();
         let read = read_dataset(&path).unwrap_err().to_string();

@@ -24,19 +24,22 @@ from typing import Any, Optional
 from . import _native
 from ._native import (
     CosmicIoFit,
-    CosmicStats,
     CosmicUncertainty,
     Dataset,
     Fit,
     Lqr,
     LtvkitError,
     Model,
+    StepStatistics,
     Tuned,
     load_dataset,
     load_model,
     lqr,
 )
 from . import paper, sid
+
+#: The statistics class under its first name.
+CosmicStats = StepStatistics
 
 __all__ = [
     "CosmicIoFit",
@@ -47,80 +50,99 @@ __all__ = [
     "Lqr",
     "LtvkitError",
     "Model",
+    "StepStatistics",
     "Tuned",
-    "cosmic",
     "cosmic_io",
     "default_grid",
     "default_params",
+    "fit",
     "load_dataset",
     "load_model",
     "lqr",
-    "lti",
     "methods",
     "paper",
     "sid",
     "tune",
-    "tv",
-    "tvera",
-    "tvokid",
 ]
 
 
-def cosmic(
+def fit(
+    method: str,
     x: Any,
     u: Any = None,
+    free: Any = None,
     *,
-    lambda_: Any = None,
     dt: Optional[float] = None,
     uncertainty: bool = False,
     noise_cov: Any = None,
-    covariance_mode: str = "diagonal",
+    covariance_mode: Optional[str] = None,
     grid: Optional[dict[str, Any]] = None,
+    **params: Any,
 ) -> Fit:
-    """COSMIC: the closed-form smooth LTV fit of many trajectories.
-
-    Minimizes ``1/(2N) sum_k sum_l ||C(k)' v_l(k) - x_l(k+1)||^2
-    + 1/2 sum_k lambda_k ||C(k) - C(k-1)||_F^2`` with ``v = [x; u]`` and ``C(k) = [A(k)'; B(k)']``.
+    """Fits ``method`` (one of :func:`methods`) on trajectory data; each method is also a
+    function of its own name (``ltvkit.cosmic(x, u, lambda_=0.1)``).
 
     Parameters
     ----------
+    method : str
+        The method's name.
     x, u : array_like or list of array_like
         The trajectories (see the module docs), or a :class:`Dataset` as ``x``.
-    lambda_ : float, array_like or "auto", optional
-        Smoothness weight: a float, or ``N-1`` per-step weights. Default 0.1. ``"auto"``: the
-        corner of the L-curve over ``grid`` (no validation data needed); the curve is in
-        ``diagnostics["l_curve"]`` (``lambda``, ``fidelity``, ``variation``, ``curvature``,
-        ``corner``).
+    free : sequence of bool, optional
+        Which trajectories are free responses (``u = 0`` from random initial states), for the
+        methods that use them (TVERA, TVOKID).
     dt : float, optional
         Sample time of array data (default 1); a :class:`Dataset` has its own.
     uncertainty : bool, default False
-        Also the posterior uncertainty (``Fit.uncertainty``: ``a_std``, ``b_std``, the row
-        covariances, the noise covariance and its degrees of freedom).
+        Also the posterior uncertainty of the model's entries (``Fit.uncertainty``), for the
+        methods that give one (COSMIC).
     noise_cov : float, array_like or None
-        A known noise covariance: a scalar (times the identity), the ``p`` variances or a
-        ``(p, p)`` matrix; implies ``uncertainty``. Default: estimated from the residuals.
-    covariance_mode : {"diagonal", "full", "isotropic"}
-        Structure of the estimated noise covariance.
+        A known noise covariance for the uncertainty: a scalar (times the identity), the ``p``
+        variances or a ``(p, p)`` matrix; implies ``uncertainty``. Default: estimated from the
+        one-step residuals.
+    covariance_mode : {"diagonal", "full", "isotropic"}, optional
+        Structure of the estimated noise covariance (implies ``uncertainty``).
     grid : dict, optional
-        The L-curve grid of ``lambda_="auto"``: ``{"start": -6, "stop": 6, "points": 49}``
-        (log10 bounds), the default.
+        With ``lambda_="auto"``: the grid of the L-curve, in the form of the method's tuning
+        grid (``{"lambda": {"start": -6, "stop": 6, "points": 49}}``, the default for COSMIC).
+    **params
+        The method's hyperparameters by their names (``lambda_`` for ``lambda``), as
+        :func:`default_params` lists them. ``lambda_="auto"``: λ at the corner of the L-curve,
+        no validation data needed (the curve is in ``diagnostics["l_curve"]``).
 
     Returns
     -------
     Fit
-        The model; ``diagnostics["cost"]`` holds the fidelity, regularizer, penalty and total.
+        The model, the hyperparameters, and the method's diagnostics.
     """
-    if isinstance(lambda_, str) and lambda_ == "auto":
-        if uncertainty or noise_cov is not None:
-            raise LtvkitError("lambda_: 'auto' and uncertainty: choose lambda_ first, then ask for the uncertainty at it")
-        return _native.cosmic_l_curve(x, u, dt=dt, grid=grid)
-    if grid is not None:
-        raise LtvkitError("grid: only with lambda_='auto' (ltvkit.tune takes a validation grid)")
-    if uncertainty or noise_cov is not None:
-        return _native.cosmic_uncertainty(
-            x, u, dt=dt, lambda_=lambda_, noise_cov=noise_cov, covariance_mode=covariance_mode
-        )
-    return _native.fit("cosmic", x, u, dt=dt, lambda_=lambda_)
+    return _native.fit(method, x, u, free, dt=dt, uncertainty=uncertainty, noise_cov=noise_cov,
+                       covariance_mode=covariance_mode, grid=grid, **params)
+
+
+def _method_function(name: str) -> Any:
+    """``ltvkit.<name>``: :func:`fit` of that method."""
+
+    def method(x: Any, u: Any = None, free: Any = None, **kwargs: Any) -> Fit:
+        return fit(name, x, u, free, **kwargs)
+
+    method.__name__ = method.__qualname__ = name
+    defaults = ", ".join(f"{k}={v!r}" for k, v in _native.default_params(name).items())
+    method.__doc__ = (
+        f"{_native.method_summary(name)}.\n\n"
+        f"``ltvkit.fit({name!r}, x, u, free, **kwargs)``.\n\n"
+        "Parameters\n----------\n"
+        "x, u, free, **kwargs\n"
+        "    As :func:`fit` takes them. The hyperparameters and their defaults: "
+        f"{defaults or 'none'}; the default tuning grid: {_native.default_grid(name)!r}.\n\n"
+        "Returns\n-------\nFit\n    The model and the method's diagnostics.\n"
+    )
+    return method
+
+
+for _name in _native.methods():
+    globals()[_name] = _method_function(_name)
+    __all__.append(_name)
+del _name
 
 
 def cosmic_io(
@@ -174,80 +196,6 @@ def cosmic_io(
     )
 
 
-def tv(x: Any, u: Any = None, *, lambda_: Optional[float] = None, dt: Optional[float] = None, **settings: Any) -> Fit:
-    """LTVModels: total-variation regularized LTV fit (piecewise-constant dynamics) by ADMM.
-
-    Parameters
-    ----------
-    x, u : array_like or list of array_like
-        The trajectories, or a :class:`Dataset` as ``x``.
-    lambda_ : float, optional
-        Total-variation weight.
-    dt : float, optional
-        Sample time of array data (default 1); a :class:`Dataset` has its own.
-    **settings
-        The solver's settings by their command-line names: ``order`` (``"first"`` or
-        ``"second"``), ``alpha``, ``eps_abs``, ``eps_rel``, ``max_iter``, ``rho``,
-        ``adaptive_rho``, ``adapt_interval``, ``anderson``, ``refit`` (a dict with
-        ``threshold`` and ``window``, or None).
-
-    Returns
-    -------
-    Fit
-        ``diagnostics`` holds the status, iterations, residuals and change points.
-    """
-    return _native.fit("tv", x, u, dt=dt, lambda_=lambda_, **settings)
-
-
-def tvera(x: Any, u: Any = None, free: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
-    """TVERA: the time-varying eigensystem realization from free responses and Markov parameters.
-
-    Parameters
-    ----------
-    x, u : array_like or list of array_like
-        The trajectories, or a :class:`Dataset` as ``x``.
-    free : sequence of bool
-        Which trajectories are free responses (``u = 0`` from random initial states).
-    dt : float, optional
-        Sample time of array data (default 1); a :class:`Dataset` has its own.
-    **settings
-        ``future_steps``, ``past_steps`` (Hankel block rows and columns, default 15),
-        ``order`` (default the number of states), ``window``.
-
-    Returns
-    -------
-    Fit
-        ``diagnostics`` holds the realized order and the Hankel singular values.
-    """
-    return _native.fit("tvera", x, u, free, dt=dt, **settings)
-
-
-def tvokid(x: Any, u: Any = None, free: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
-    """TVOKID/TVERA: Markov parameters from an observer (TVOKID), realized by TVERA.
-
-    Parameters
-    ----------
-    x, u : array_like or list of array_like
-        The trajectories, or a :class:`Dataset` as ``x``.
-    free : sequence of bool
-        Which trajectories are free responses.
-    dt : float, optional
-        Sample time of array data (default 1); a :class:`Dataset` has its own.
-    **settings
-        ``observer_order`` (default 2), ``future_steps``, ``past_steps`` (default 20),
-        ``order``.
-    """
-    return _native.fit("tvokid", x, u, free, dt=dt, **settings)
-
-
-def lti(x: Any, u: Any = None, *, dt: Optional[float] = None, **settings: Any) -> Fit:
-    """Time-invariant least squares: one ``(A, B)`` for all steps, repeated over the horizon.
-
-    ``settings``: ``ridge`` (default 0), a weight on ``||C||_F^2``.
-    """
-    return _native.fit("lti", x, u, dt=dt, **settings)
-
-
 def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = None, dt: Optional[float] = None, **settings: Any) -> Tuned:
     """Tunes a method's hyperparameters by the prediction loss on validation data.
 
@@ -257,17 +205,16 @@ def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = Non
     Parameters
     ----------
     method : str
-        ``cosmic``, ``tv``, ``tvera``, ``tvokid`` or ``lti``.
+        One of :func:`methods`.
     train, validation : Dataset or tuple
         ``(x, u)`` or ``(x, u, free)`` tuples, or :class:`Dataset` objects.
     grid : dict, optional
         The swept values, e.g. ``{"lambda": {"start": -6, "stop": 6, "points": 25}}``; default
         :func:`default_grid`.
     dt : float, optional
-        Sample time of array data (default 1); a :class:`Dataset` has its own.
-        Sample time of tuple data.
+        Sample time of tuple data (default 1); a :class:`Dataset` has its own.
     **settings
-        Hyperparameters that are not swept, as for the method's function.
+        Hyperparameters that are not swept, as for :func:`fit`.
 
     Returns
     -------
@@ -279,7 +226,7 @@ def tune(method: str, train: Any, validation: Any, *, grid: Optional[dict] = Non
 
 
 def methods() -> list[str]:
-    """The methods' names."""
+    """The methods' names (each is also a function of the package: ``ltvkit.cosmic``)."""
     return _native.methods()
 
 

@@ -1,7 +1,8 @@
-"""COSMIC over shards on a Dask cluster: each worker reads its shards and builds the statistics
-in Rust (the GIL released), a tree reduction merges them, and the solve (or the λ grid) runs
-once on the merged statistics. The statistics do not grow with the number of trajectories, so
-neither does anything that crosses the network.
+"""A method that fits from per-step statistics (COSMIC, LTI) over shards on a Dask cluster: each
+worker reads its shards and builds the statistics in Rust (the GIL released), a tree reduction
+merges them, and the fit (or the tuning grid) runs once on the merged statistics. The
+statistics do not grow with the number of trajectories, so neither does anything that crosses
+the network.
 
 >>> from distributed import Client, LocalCluster            # doctest: +SKIP
 >>> client = Client(LocalCluster(n_workers=2))               # doctest: +SKIP
@@ -19,9 +20,9 @@ from typing import Any, Optional, Sequence
 import numpy as np
 from dask import compute, delayed
 
-from ._native import CosmicStats, Dataset, Fit, LtvkitError, Model, Tuned, load_dataset
+from ._native import Dataset, Fit, LtvkitError, Model, StepStatistics, Tuned, load_dataset
 
-__all__ = ["cosmic", "loss", "statistics"]
+__all__ = ["cosmic", "fit", "loss", "statistics"]
 
 
 def _name(shard: Any, index: int) -> str:
@@ -42,7 +43,7 @@ def _dataset(shard: Any, index: int) -> Dataset:
         raise LtvkitError(f"shard {_name(shard, index)}: {error}") from None
 
 
-def _batch_statistics(batch: list[tuple[int, Any]]) -> tuple[CosmicStats, float]:
+def _batch_statistics(batch: list[tuple[int, Any]]) -> tuple[StepStatistics, float]:
     """On a worker: the statistics of a batch of shards, added one shard at a time (so the
     worker holds one shard's data and the statistics)."""
     total, dt = None, None
@@ -50,7 +51,7 @@ def _batch_statistics(batch: list[tuple[int, Any]]) -> tuple[CosmicStats, float]
         data = _dataset(shard, index)
         try:
             if total is None:
-                total, dt = CosmicStats.from_data(data), data.dt
+                total, dt = StepStatistics.from_data(data), data.dt
             else:
                 if data.dt != dt:
                     raise LtvkitError(f"sampled at dt = {data.dt}, the shards before it at dt = {dt}")
@@ -60,10 +61,10 @@ def _batch_statistics(batch: list[tuple[int, Any]]) -> tuple[CosmicStats, float]
     return total, dt
 
 
-def _merged(*parts: tuple[CosmicStats, float]) -> tuple[CosmicStats, float]:
+def _merged(*parts: tuple[StepStatistics, float]) -> tuple[StepStatistics, float]:
     """The sum of shards' statistics (a fresh object: the parts are left as they are)."""
     first, dt = parts[0]
-    total = CosmicStats(first.n_states, first.n_inputs)
+    total = StepStatistics(first.n_states, first.n_inputs)
     for stats, shard_dt in parts:
         if shard_dt != dt:
             raise LtvkitError(f"shards sampled at dt = {dt} and dt = {shard_dt}: one system, one dt")
@@ -87,8 +88,8 @@ def statistics(
     client: Any = None,
     split_every: int = 8,
     shards_per_task: Optional[int] = None,
-) -> tuple[CosmicStats, float]:
-    """The merged COSMIC statistics of all shards and their shared sample time.
+) -> tuple[StepStatistics, float]:
+    """The merged per-step statistics of all shards and their shared sample time.
 
     Parameters
     ----------
@@ -105,7 +106,7 @@ def statistics(
 
     Returns
     -------
-    (CosmicStats, float)
+    (StepStatistics, float)
         The statistics and dt.
     """
     shards = list(shards)
@@ -123,6 +124,54 @@ def statistics(
     return _run(parts[0], client)
 
 
+def fit(
+    method: str,
+    shards: Sequence[Any],
+    *,
+    tune: Any = None,
+    grid: Optional[dict[str, Any]] = None,
+    client: Any = None,
+    split_every: int = 8,
+    shards_per_task: Optional[int] = None,
+    **params: Any,
+) -> Fit | Tuned:
+    """``method`` (one that fits from statistics) on all shards, the statistics reduced on the
+    cluster and fitted once.
+
+    Parameters
+    ----------
+    method : str
+        The method's name (``cosmic``, ``lti``).
+    shards : sequence
+        Paths, Datasets, ``(x, u)`` tuples or ``dask.delayed`` objects computing them.
+    tune : Dataset or (x, u) tuple, optional
+        Validation data: the hyperparameters are tuned over ``grid`` on the merged statistics.
+    grid : dict, optional
+        The tuning grid, default the method's (COSMIC: ``{"lambda": {"start", "stop",
+        "points"}}`` in log10).
+    client : distributed.Client, optional
+        Where to run (see :func:`statistics`).
+    split_every : int, default 8
+        Fan-in of the tree reduction.
+    shards_per_task : int, optional
+        See :func:`statistics`.
+    **params
+        The method's hyperparameters, as :func:`ltvkit.fit` takes them; with ``tune``, those
+        not swept.
+
+    Returns
+    -------
+    Fit or Tuned
+        The fit, or with ``tune`` the tuning run (as :func:`ltvkit.tune` returns it).
+    """
+    stats, dt = statistics(shards, client=client, split_every=split_every, shards_per_task=shards_per_task)
+    if tune is not None:
+        return stats.tune(method, tune, grid=grid, dt=dt, **params)
+    if grid is not None:
+        raise LtvkitError("grid: only with tune")
+    return stats.fit(method, dt=dt, **params)
+
+
 def cosmic(
     shards: Sequence[Any],
     *,
@@ -133,38 +182,12 @@ def cosmic(
     split_every: int = 8,
     shards_per_task: Optional[int] = None,
 ) -> Fit | Tuned:
-    """COSMIC on all shards, the statistics reduced on the cluster and solved once.
-
-    Parameters
-    ----------
-    shards : sequence
-        Paths, Datasets, ``(x, u)`` tuples or ``dask.delayed`` objects computing them.
-    lambda_ : float or array_like, optional
-        The smoothness weight (default 0.1); not with ``tune``.
-    tune : Dataset or (x, u) tuple, optional
-        Validation data: λ is tuned over ``grid`` on the merged statistics instead.
-    grid : dict, optional
-        ``{"lambda": {"start", "stop", "points"}}`` (log10), default COSMIC's grid.
-    client : distributed.Client, optional
-        Where to run (see :func:`statistics`).
-    split_every : int, default 8
-        Fan-in of the tree reduction.
-    shards_per_task : int, optional
-        See :func:`statistics`.
-
-    Returns
-    -------
-    Fit or Tuned
-        The fit, or with ``tune`` the tuning run (as :func:`ltvkit.tune` returns it).
-    """
-    stats, dt = statistics(shards, client=client, split_every=split_every, shards_per_task=shards_per_task)
-    if tune is not None:
-        if lambda_ is not None:
-            raise LtvkitError("lambda_: give either lambda_ or tune (which chooses it), not both")
-        return stats.tune(tune, grid=grid, dt=dt)
-    if grid is not None:
-        raise LtvkitError("grid: only with tune")
-    return stats.solve(lambda_, dt=dt)
+    """COSMIC on all shards: :func:`fit` of ``cosmic``, with ``lambda_`` (default 0.1) or λ
+    tuned on ``tune``."""
+    if tune is not None and lambda_ is not None:
+        raise LtvkitError("lambda_: give either lambda_ or tune (which chooses it), not both")
+    return fit("cosmic", shards, tune=tune, grid=grid, client=client, split_every=split_every,
+               shards_per_task=shards_per_task, lambda_=lambda_)
 
 
 def _shard_loss(model: Model, shard: Any, index: int) -> np.ndarray:

@@ -18,12 +18,40 @@ pub struct TrajectoryView<'a> {
     u: &'a [f64],
     p: usize,
     steps: usize,
+    free: bool,
 }
 
 impl<'a> TrajectoryView<'a> {
     /// A view of samples already known to be valid.
     pub(crate) fn unchecked(x: &'a [f64], u: &'a [f64], p: usize, steps: usize) -> Self {
-        TrajectoryView { x, u, p, steps }
+        TrajectoryView {
+            x,
+            u,
+            p,
+            steps,
+            free: false,
+        }
+    }
+
+    /// Marks this run as a free response (or not), as [`Trajectory::with_free`](super::Trajectory::with_free).
+    pub(crate) fn with_free(self, free: bool) -> Self {
+        TrajectoryView { free, ..self }
+    }
+
+    /// True for a free-response run (u = 0 from a random initial state).
+    pub fn is_free(&self) -> bool {
+        self.free
+    }
+
+    /// State `x(k)`.
+    pub fn state(&self, k: usize) -> &'a [f64] {
+        &self.x[k * self.p..(k + 1) * self.p]
+    }
+
+    /// Input `u(k)`.
+    pub fn input(&self, k: usize) -> &'a [f64] {
+        let q = self.n_inputs();
+        &self.u[k * q..(k + 1) * q]
     }
 
     /// The view of one run given as `(x, u)`, its shapes checked against `p` states and `q`
@@ -194,6 +222,47 @@ impl<'a> DatasetView<'a> {
         &self.runs
     }
 
+    /// Marks the runs whose flag is set as free responses (u = 0 from a random initial state),
+    /// one flag per run.
+    pub fn with_free(mut self, free: &[bool]) -> Result<Self> {
+        if free.len() != self.runs.len() {
+            return Err(Error::shape(
+                "free",
+                format!("{} flags (one per trajectory)", self.runs.len()),
+                free.len(),
+            ));
+        }
+        for (run, &f) in self.runs.iter_mut().zip(free) {
+            *run = run.with_free(f);
+        }
+        Ok(self)
+    }
+
+    /// The forced runs, in order.
+    pub fn forced(&self) -> impl Iterator<Item = &TrajectoryView<'a>> {
+        self.runs.iter().filter(|t| !t.free)
+    }
+
+    /// The free-response runs, in order.
+    pub fn free(&self) -> impl Iterator<Item = &TrajectoryView<'a>> {
+        self.runs.iter().filter(|t| t.free)
+    }
+
+    /// The first `count` runs (at least one).
+    pub fn take(&self, count: usize) -> Result<Self> {
+        if count == 0 || count > self.runs.len() {
+            return Err(Error::insufficient(
+                format!("the first {count} of {} trajectories", self.runs.len()),
+                count.max(1),
+                self.runs.len(),
+            ));
+        }
+        Ok(DatasetView {
+            runs: self.runs[..count].to_vec(),
+            ..self.clone()
+        })
+    }
+
     pub fn dt(&self) -> f64 {
         self.dt
     }
@@ -228,8 +297,8 @@ mod tests {
 
     use super::*;
     use crate::data::{Dataset, Trajectory};
-    use crate::identify::cosmic::{Cosmic, CosmicStats};
     use crate::identify::Method;
+    use crate::identify::{Cosmic, StepStatistics};
 
     /// A run as the views take it: its states and inputs, sample after sample.
     fn samples(m: &DMatrix<f64>) -> Samples<'_> {
@@ -346,9 +415,9 @@ mod tests {
                     1.0,
                 )
                 .unwrap();
-                let fit = Cosmic::new(0.1).unwrap().fit_view(&view);
+                let fit = Cosmic::new(0.1).unwrap().fit(&view);
                 assert_eq!(message(fit), message(owned), "{steps} steps, run {run}");
-                let stats = CosmicStats::from_view(&view);
+                let stats = StepStatistics::from_view(&view);
                 assert_eq!(message(stats), message(view.check_values()));
             }
             let huge: Vec<Trajectory> = (0..2)
@@ -358,7 +427,7 @@ mod tests {
                 })
                 .collect();
             let data = Dataset::new(huge, 1.0, 0.0).unwrap();
-            let err = message(Cosmic::new(0.1).unwrap().fit(&data));
+            let err = message(Cosmic::new(0.1).unwrap().fit(&data.view()));
             assert!(err.contains("beyond the float range"), "{err}");
         }
     }
@@ -413,13 +482,13 @@ mod tests {
             )
             .unwrap();
             let cosmic = Cosmic::new(0.3).unwrap();
-            match (cosmic.fit(&data), cosmic.fit_view(&view)) {
+            match (cosmic.fit(&data.view()), cosmic.fit(&view)) {
                 (Ok(owned), Ok(borrowed)) => prop_assert_eq!(owned.model, borrowed.model),
                 (owned, borrowed) => prop_assert_eq!(message(owned), message(borrowed)),
             }
             prop_assert_eq!(
-                CosmicStats::from_dataset(&data).unwrap(),
-                CosmicStats::from_view(&view).unwrap()
+                StepStatistics::from_view(&data.view()).unwrap(),
+                StepStatistics::from_view(&view).unwrap()
             );
         }
     }

@@ -13,14 +13,14 @@
 //! the iteration cap is reached; `J` is reported at every iteration. These are the sid
 //! toolbox's definitions (`ltv_disc_io`), so results compare one to one.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::data::{Dataset, DatasetView, TrajectoryView};
+use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
 use crate::identify::cosmic::{step_variations, Cosmic, CosmicParams, Lambda};
-use crate::identify::Params;
+use crate::identify::{Method, Params};
 use crate::model::LtvModel;
 use crate::residuals::one_step_residual;
 
@@ -162,7 +162,8 @@ impl CosmicIo {
     }
 
     /// Fits `data`, whose "states" are the measured outputs y (`ny` per sample, H's rows).
-    pub fn fit(&self, data: &Dataset) -> Result<CosmicIoFit> {
+    pub fn fit(&self, data: &DatasetView) -> Result<CosmicIoFit> {
+        data.check_values()?;
         let h = &self.params.h;
         let (ny, n) = h.shape();
         if data.n_states() != ny {
@@ -220,7 +221,7 @@ impl CosmicIo {
     }
 
     /// The full-column-rank path: `x̂ = (HᵀR⁻¹H)⁻¹ HᵀR⁻¹ y`, then one COSMIC fit.
-    fn recovered(&self, data: &Dataset, obs: &Observation) -> Result<CosmicIoFit> {
+    fn recovered(&self, data: &DatasetView, obs: &Observation) -> Result<CosmicIoFit> {
         let (n, ny) = (obs.n, obs.ny);
         let gram = DMatrix::from_column_slice(n, n, &obs.gram);
         let weight = DMatrix::from_column_slice(n, ny, &obs.weight);
@@ -231,7 +232,10 @@ impl CosmicIo {
         let states: Vec<Vec<f64>> = data
             .trajectories()
             .iter()
-            .map(|t| factor.solve(&(&weight * t.x())).as_slice().to_vec())
+            .map(|t| {
+                let y = DMatrixView::from_slice(t.states(), ny, t.len() + 1);
+                factor.solve(&(&weight * y)).as_slice().to_vec()
+            })
             .collect();
         let model = self.cosmic_step(data, &states, n, 0)?;
         let cost = vec![self.cost(data, &model, &states, obs)?];
@@ -248,7 +252,7 @@ impl CosmicIo {
     /// COSMIC on the estimated states (borrowed in place) and the data's inputs.
     fn cosmic_step(
         &self,
-        data: &Dataset,
+        data: &DatasetView,
         states: &[Vec<f64>],
         n: usize,
         iteration: usize,
@@ -264,16 +268,16 @@ impl CosmicIo {
             .trajectories()
             .iter()
             .zip(states)
-            .map(|(t, x)| TrajectoryView::unchecked(x, t.u().as_slice(), n, t.len()))
+            .map(|(t, x)| TrajectoryView::unchecked(x, t.inputs(), n, t.len()))
             .collect();
         let view = DatasetView::unchecked(runs, data.dt());
-        Ok(self.cosmic.fit_view(&view)?.model)
+        Ok(self.cosmic.fit(&view)?.model)
     }
 
     /// J at the states and model.
     fn cost(
         &self,
-        data: &Dataset,
+        data: &DatasetView,
         model: &LtvModel,
         states: &[Vec<f64>],
         obs: &Observation,
@@ -285,7 +289,7 @@ impl CosmicIo {
             .par_iter()
             .zip(states)
             .map(|(t, x)| {
-                let (y, u, q) = (t.x().as_slice(), t.u().as_slice(), t.n_inputs());
+                let (y, u, q) = (t.states(), t.inputs(), t.n_inputs());
                 let (mut misfit, mut residual) = (vec![0.0; ny], vec![0.0; n]);
                 let mut total = 0.0;
                 for k in 0..=t.len() {
@@ -328,7 +332,7 @@ impl CosmicIo {
 fn smooth_all(
     model: &LtvModel,
     obs: &Observation,
-    data: &Dataset,
+    data: &DatasetView,
     states: &mut [Vec<f64>],
 ) -> Result<()> {
     let done: Vec<Result<()>> = data
@@ -337,7 +341,7 @@ fn smooth_all(
         .zip(states.par_iter_mut())
         .enumerate()
         .map_init(SmootherWorkspace::default, |ws, (l, (t, x))| {
-            smooth(model, obs, (t.x().as_slice(), t.u().as_slice()), l, x, ws)
+            smooth(model, obs, (t.states(), t.inputs()), l, x, ws)
         })
         .collect();
     done.into_iter().collect()

@@ -1,17 +1,16 @@
 //! Time-invariant least squares: one `(A, B)` fitted to every transition of every trajectory,
 //! `min Σ_k Σ_l ‖Cᵀ v_l(k) - x_l(k+1)‖²` (+ an optional ridge `ρ ‖C‖_F²`), solved from the pooled
-//! COSMIC statistics `(Σ_k S_k + ρ I) C = Σ_k Θ_k`. It is COSMIC's limit as λ → ∞ and the
+//! per-step statistics `(Σ_k S_k + ρ I) C = Σ_k Θ_k`. It is COSMIC's limit as λ → ∞ and the
 //! "Time-invariant" data-driven baseline; the model repeats `(A, B)` over the data horizon.
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
-use crate::identify::cosmic::CosmicStats;
-use crate::identify::{DataShape, Fit, Method, Params};
+use crate::identify::statistics::StepStatistics;
+use crate::identify::{DataShape, Fit, GridEdge, GridValue, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::{edge, sci, Sci};
 
 /// Time-invariant least-squares hyperparameters (unchecked).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -53,7 +52,7 @@ impl Params for LtiParams {
 /// let u = DMatrix::from_fn(1, 50, |_, k| (k as f64 * 0.9).sin());
 /// let x = truth.rollout(DMatrix::from_column_slice(2, 1, &[1.0, -1.0]).column(0), &u)?;
 /// let data = Dataset::new(vec![Trajectory::new(x, u)?], 0.1, 0.0)?;
-/// let fit = LtiParams::default().check()?.fit(&data)?;
+/// let fit = LtiParams::default().check()?.fit(&data.view())?;
 /// assert!((fit.model.a(0) - truth.a(0)).amax() < 1e-12);
 /// assert!(fit.diagnostics.fidelity < 1e-12);
 /// # Ok(())
@@ -87,7 +86,7 @@ impl Default for LtiGrid {
 
 impl Lti {
     /// `(A, B)` from accumulated statistics.
-    pub fn solve(&self, stats: &CosmicStats) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    pub fn solve(&self, stats: &StepStatistics) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
         if self.params.ridge == 0.0 {
             stats.check_span()?;
         } else if stats.horizon() == 0 {
@@ -111,17 +110,6 @@ impl Lti {
         let b = c.rows(p, d - p).transpose();
         Ok((a, b))
     }
-
-    /// The time-invariant fit over the statistics' horizon.
-    pub fn solve_fit(&self, stats: &CosmicStats, dt: f64) -> Result<Fit<LtiDiagnostics>> {
-        let (a, b) = self.solve(stats)?;
-        let model = LtvModel::time_invariant(a, b, stats.horizon(), dt)?;
-        let fidelity = stats.data_fidelity(&model)?;
-        Ok(Fit {
-            model,
-            diagnostics: LtiDiagnostics { fidelity },
-        })
-    }
 }
 
 impl Method for Lti {
@@ -129,13 +117,27 @@ impl Method for Lti {
     type Diagnostics = LtiDiagnostics;
     type Grid = LtiGrid;
     const NAME: &'static str = "lti";
+    const SUMMARY: &'static str =
+        "time-invariant least squares: one (A, B) for every step (optionally ridge-regularized)";
+    const FROM_STATISTICS: bool = true;
 
     fn params(&self) -> &LtiParams {
         &self.params
     }
 
-    fn fit(&self, data: &Dataset) -> Result<Fit<LtiDiagnostics>> {
-        self.solve_fit(&CosmicStats::from_dataset(data)?, data.dt())
+    fn fit(&self, data: &DatasetView) -> Result<Fit<LtiDiagnostics>> {
+        self.fit_statistics(&StepStatistics::from_view(data)?, data.dt())
+    }
+
+    /// The time-invariant fit over the statistics' horizon.
+    fn fit_statistics(&self, stats: &StepStatistics, dt: f64) -> Result<Fit<LtiDiagnostics>> {
+        let (a, b) = self.solve(stats)?;
+        let model = LtvModel::time_invariant(a, b, stats.horizon(), dt)?;
+        let fidelity = stats.data_fidelity(&model)?;
+        Ok(Fit {
+            model,
+            diagnostics: LtiDiagnostics { fidelity },
+        })
     }
 
     /// The per-step statistics it pools, and the model repeated over the horizon.
@@ -147,8 +149,10 @@ impl Method for Lti {
         format!("ridge={}", params.ridge)
     }
 
-    fn grid_edge(params: &LtiParams, grid: &LtiGrid) -> Option<String> {
-        edge("ridge", Sci(params.ridge), &sci(&grid.ridge))
+    fn grid_edges(params: &LtiParams, grid: &LtiGrid) -> Vec<GridEdge> {
+        GridEdge::of("ridge", params.ridge, &grid.ridge, GridValue::Weight)
+            .into_iter()
+            .collect()
     }
 
     fn grid(_base: &LtiParams, grid: &LtiGrid) -> Vec<LtiParams> {
@@ -159,13 +163,10 @@ impl Method for Lti {
     }
 
     /// One set of statistics for every ridge weight.
-    fn fit_grid(grid: &[LtiParams], data: &Dataset) -> Vec<Result<Fit<LtiDiagnostics>>> {
-        let stats = CosmicStats::from_dataset(data);
-        grid.iter()
-            .map(|params| {
-                let stats = stats.as_ref().map_err(Clone::clone)?;
-                params.check()?.solve_fit(stats, data.dt())
-            })
-            .collect()
+    fn fit_grid(grid: &[LtiParams], data: &DatasetView) -> Vec<Result<Fit<LtiDiagnostics>>> {
+        match StepStatistics::from_view(data) {
+            Ok(stats) => Self::fit_grid_statistics(grid, &stats, data.dt()),
+            Err(e) => grid.iter().map(|_| Err(e.clone())).collect(),
+        }
     }
 }

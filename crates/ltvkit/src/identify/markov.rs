@@ -11,7 +11,7 @@
 use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
 
-use crate::data::{Dataset, Trajectory};
+use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
 
 mod bidiagonal;
@@ -200,8 +200,8 @@ impl MarkovParameters {
 /// with the same number of steps N. Outputs are the recorded states.
 #[derive(Debug, Clone)]
 pub struct Ensemble<'a> {
-    pub forced: Vec<&'a Trajectory>,
-    pub free: Vec<&'a Trajectory>,
+    pub forced: Vec<TrajectoryView<'a>>,
+    pub free: Vec<TrajectoryView<'a>>,
     /// Number of steps N of every run.
     pub horizon: usize,
     /// Outputs m (the state dimension).
@@ -211,9 +211,10 @@ pub struct Ensemble<'a> {
 }
 
 impl<'a> Ensemble<'a> {
-    /// Splits the dataset; errors when there is no forced run, when the runs differ in length,
-    /// or when a run marked free has a nonzero input.
-    pub fn new(data: &'a Dataset) -> Result<Self> {
+    /// Splits the data; errors when there is no forced run, when the runs differ in length,
+    /// when a run marked free has a nonzero input, or at a non-finite value.
+    pub fn new(data: &DatasetView<'a>) -> Result<Self> {
+        data.check_values()?;
         let horizon = match data.trajectories().first() {
             Some(t) => t.len(),
             None => {
@@ -233,12 +234,7 @@ impl<'a> Ensemble<'a> {
                 ));
             }
             if t.is_free() {
-                if let Some((k, _)) = t
-                    .u()
-                    .column_iter()
-                    .enumerate()
-                    .find(|(_, col)| col.iter().any(|&v| v != 0.0))
-                {
+                if let Some(k) = (0..t.len()).find(|&k| t.input(k).iter().any(|&v| v != 0.0)) {
                     return Err(Error::param(
                         format!("trajectory {l} free flag"),
                         format!(
@@ -250,8 +246,8 @@ impl<'a> Ensemble<'a> {
             }
         }
         let ensemble = Ensemble {
-            forced: data.forced(),
-            free: data.free(),
+            forced: data.forced().copied().collect(),
+            free: data.free().copied().collect(),
             horizon,
             outputs: data.n_states(),
             inputs: data.n_inputs(),
@@ -280,10 +276,10 @@ impl Ensemble<'_> {
             .forced
             .iter()
             .map(|run| {
-                let start = run.state(0).norm();
+                let squared = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>();
+                let start = squared(run.state(0)).sqrt();
                 let n = run.len();
-                let rms =
-                    ((1..=n).map(|k| run.state(k).norm_squared()).sum::<f64>() / n as f64).sqrt();
+                let rms = ((1..=n).map(|k| squared(run.state(k))).sum::<f64>() / n as f64).sqrt();
                 if rms > 0.0 {
                     start / rms
                 } else if start > 0.0 {

@@ -1,18 +1,22 @@
-//! The methods by name, behind one object-safe face for front ends (the command line):
-//! hyperparameters and grids go in as JSON objects (the serde form of the method's `Params` and
-//! `Grid`: missing keys take the defaults, unknown keys are errors), fits and tuning records
-//! come out with their diagnostics as JSON.
+//! The methods by name, behind one object-safe face for front ends (the command line, the
+//! Python package): hyperparameters and grids go in as JSON objects (the serde form of the
+//! method's `Params` and `Grid`: missing keys take the defaults, unknown keys are errors), fits
+//! and tuning records come out with their diagnostics as JSON. A front end names no method: what
+//! a method does not do comes back as [`Error::Unsupported`].
 
 use std::marker::PhantomData;
 
 use serde::de::DeserializeOwned;
 use serde_json::Value;
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
-use crate::identify::{cosmic, lti, tv, tvera, tvokid, DataShape, Fit, Method, Params};
+use crate::identify::{
+    cosmic, lti, tv, tvera, tvokid, CosmicUncertainty, DataShape, Fit, GridEdge, LCurve, Method,
+    Noise, Params, Training,
+};
 use crate::model::LtvModel;
-use crate::tune::{expand, tune, Tuned};
+use crate::tune::{expand, tune, tune_fits, Tuned};
 
 /// A fit as a front end reports it.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,29 +46,54 @@ pub struct TuneSummary {
     pub points: Vec<TunedPoint>,
     pub best: usize,
     pub fit: FitSummary,
-    /// Which chosen value lies on an edge of the grid ([`Method::grid_edge`]), if one does.
-    pub edge: Option<String>,
+    /// The chosen values that lie on an edge of the grid ([`Method::grid_edges`]).
+    pub edges: Vec<GridEdge>,
+}
+
+/// The fit at the corner of an L-curve (its hyperparameters in `fit.params`), and the curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LCurveSummary {
+    pub fit: FitSummary,
+    pub curve: LCurve,
 }
 
 /// A method seen through JSON, so that a front end needs no code per method.
 pub trait AnyMethod: Send + Sync {
     /// The name on the command line and in files.
     fn name(&self) -> &'static str;
+    /// What the method fits, in one line ([`Method::SUMMARY`]).
+    fn summary(&self) -> &'static str;
+    /// Whether the method fits from per-step statistics ([`Method::FROM_STATISTICS`]).
+    fn fits_statistics(&self) -> bool;
     /// The default hyperparameters, every field.
     fn default_params(&self) -> Value;
     /// The default tuning grid, every field.
     fn default_grid(&self) -> Value;
     /// Fits with the hyperparameters `params` (a JSON object).
-    fn fit(&self, params: &Value, data: &Dataset) -> Result<FitSummary>;
+    fn fit(&self, params: &Value, training: Training) -> Result<FitSummary>;
     /// Tunes over `grid` (a JSON object of the method's grid), the hyperparameters not swept
     /// taken from `params`, with the same [`tune`] every caller uses.
     fn tune(
         &self,
         params: &Value,
         grid: &Value,
-        train: &Dataset,
-        validation: &Dataset,
+        training: Training,
+        validation: &DatasetView,
     ) -> Result<TuneSummary>;
+    /// The fit at the corner of the L-curve over `grid` (the method's own when `None`).
+    fn fit_l_curve(
+        &self,
+        params: &Value,
+        grid: Option<&Value>,
+        training: Training,
+    ) -> Result<LCurveSummary>;
+    /// The fit and its posterior uncertainty ([`Method::fit_with_uncertainty`]).
+    fn fit_with_uncertainty(
+        &self,
+        params: &Value,
+        data: &DatasetView,
+        noise: &Noise,
+    ) -> Result<(FitSummary, CosmicUncertainty)>;
     /// An upper estimate of the bytes a fit with `params` allocates on data of `shape`
     /// ([`Method::working_bytes`]); with a `grid`, of the whole tuning run: as many fits at once
     /// as there are worker threads, and every point's model kept.
@@ -91,12 +120,6 @@ fn from_json<T: DeserializeOwned>(value: &Value, what: &str) -> Result<T> {
     })
 }
 
-/// A method's hyperparameters from JSON, with the registry's errors (for callers that fit `M`
-/// directly, e.g. on a [`DatasetView`](crate::data::DatasetView)).
-pub fn params_from_json<M: Method>(value: &Value) -> Result<M::Params> {
-    from_json(value, "hyperparameters")
-}
-
 fn to_json(value: &impl serde::Serialize) -> Value {
     serde_json::to_value(value).unwrap_or(Value::Null)
 }
@@ -118,7 +141,7 @@ impl TuneSummary {
         TuneSummary {
             points,
             best,
-            edge: M::grid_edge(&params, grid),
+            edges: M::grid_edges(&params, grid),
             fit: FitSummary::of::<M>(&params, tuned.into_fit()),
         }
     }
@@ -141,6 +164,14 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         M::NAME
     }
 
+    fn summary(&self) -> &'static str {
+        M::SUMMARY
+    }
+
+    fn fits_statistics(&self) -> bool {
+        M::FROM_STATISTICS
+    }
+
     fn default_params(&self) -> Value {
         to_json(&M::Params::default())
     }
@@ -149,9 +180,13 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         to_json(&M::Grid::default())
     }
 
-    fn fit(&self, params: &Value, data: &Dataset) -> Result<FitSummary> {
+    fn fit(&self, params: &Value, training: Training) -> Result<FitSummary> {
         let params: M::Params = from_json(params, "hyperparameters")?;
-        let fit = params.check()?.fit(data)?;
+        let method = params.check()?;
+        let fit = match training {
+            Training::Data(data) => method.fit(data)?,
+            Training::Statistics { stats, dt } => method.fit_statistics(stats, dt)?,
+        };
         Ok(FitSummary::of::<M>(&params, fit))
     }
 
@@ -159,14 +194,48 @@ impl<M: Method + 'static> AnyMethod for Registered<M> {
         &self,
         params: &Value,
         grid: &Value,
-        train: &Dataset,
-        validation: &Dataset,
+        training: Training,
+        validation: &DatasetView,
     ) -> Result<TuneSummary> {
         let base: M::Params = from_json(params, "hyperparameters")?;
         base.check()?;
         let grid: M::Grid = from_json(grid, "tuning grid")?;
-        let tuned = tune::<M>(&expand::<M>(&base, &grid)?, train, validation)?;
+        let points = expand::<M>(&base, &grid)?;
+        let tuned = match training {
+            Training::Data(data) => tune::<M>(&points, data, validation)?,
+            Training::Statistics { stats, dt } => {
+                let fits = M::fit_grid_statistics(&points, stats, dt);
+                tune_fits(&points, fits, validation)?
+            }
+        };
         Ok(TuneSummary::of::<M>(tuned, &grid))
+    }
+
+    fn fit_l_curve(
+        &self,
+        params: &Value,
+        grid: Option<&Value>,
+        training: Training,
+    ) -> Result<LCurveSummary> {
+        let base: M::Params = from_json(params, "hyperparameters")?;
+        base.check()?;
+        let grid: Option<M::Grid> = grid.map(|g| from_json(g, "L-curve grid")).transpose()?;
+        let (chosen, fit, curve) = M::fit_l_curve(&base, grid.as_ref(), training)?;
+        Ok(LCurveSummary {
+            fit: FitSummary::of::<M>(&chosen, fit),
+            curve,
+        })
+    }
+
+    fn fit_with_uncertainty(
+        &self,
+        params: &Value,
+        data: &DatasetView,
+        noise: &Noise,
+    ) -> Result<(FitSummary, CosmicUncertainty)> {
+        let params: M::Params = from_json(params, "hyperparameters")?;
+        let (fit, uncertainty) = params.check()?.fit_with_uncertainty(data, noise)?;
+        Ok((FitSummary::of::<M>(&params, fit), uncertainty))
     }
 
     fn working_bytes(&self, params: &Value, grid: Option<&Value>, shape: DataShape) -> Result<u64> {
@@ -244,5 +313,10 @@ impl Registry {
     /// The names, in registration order.
     pub fn names(&self) -> Vec<&'static str> {
         self.methods.iter().map(|m| m.name()).collect()
+    }
+
+    /// The methods, in registration order.
+    pub fn methods(&self) -> impl Iterator<Item = &dyn AnyMethod> {
+        self.methods.iter().map(|m| m.as_ref())
     }
 }

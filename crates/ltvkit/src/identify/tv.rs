@@ -31,12 +31,12 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{check_positive, Error, Result};
-use crate::identify::cosmic::CosmicStats;
-use crate::identify::{DataShape, Fit, Method, Params};
+use crate::identify::statistics::StepStatistics;
+use crate::identify::{DataShape, Fit, GridEdge, GridValue, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::{edge, sci, LogGrid, Sci};
+use crate::tune::LogGrid;
 
 mod admm;
 mod anderson;
@@ -237,7 +237,7 @@ impl TvParams {
 /// use ltvkit::identify::tv::{Tv, TvParams, TvStatus};
 /// let truth = oscillator(200)?;
 /// let data = Dataset::new(vec![run(&truth, 0, [0.5, 0.0], true)?], 0.1, 0.0)?;
-/// let fit = TvParams { lambda: 1e-4, ..TvParams::default() }.check()?.fit(&data)?;
+/// let fit = TvParams { lambda: 1e-4, ..TvParams::default() }.check()?.fit(&data.view())?;
 /// assert_eq!(fit.model.horizon(), 200);
 /// let d = &fit.diagnostics;
 /// println!("{:?} after {} iterations, objective {:e}", d.status, d.iterations, d.objective);
@@ -320,12 +320,14 @@ impl Method for Tv {
     type Diagnostics = TvDiagnostics;
     type Grid = TvGrid;
     const NAME: &'static str = "tv";
+    const SUMMARY: &'static str =
+        "LTVModels: total-variation regularized fit, piecewise-constant [A B] (ADMM, certified polish)";
 
     fn params(&self) -> &TvParams {
         &self.params
     }
 
-    fn fit(&self, data: &Dataset) -> Result<Fit<TvDiagnostics>> {
+    fn fit(&self, data: &DatasetView) -> Result<Fit<TvDiagnostics>> {
         let stats = prepare(data)?;
         let (fit, _) = fit_one(data, &stats, &mut None, &self.params, None)?;
         Ok(fit)
@@ -350,8 +352,15 @@ impl Method for Tv {
         s
     }
 
-    fn grid_edge(params: &TvParams, grid: &TvGrid) -> Option<String> {
-        edge("lambda", Sci(params.lambda), &sci(&grid.lambda.values()))
+    fn grid_edges(params: &TvParams, grid: &TvGrid) -> Vec<GridEdge> {
+        GridEdge::of(
+            "lambda",
+            params.lambda,
+            &grid.lambda.values(),
+            GridValue::Weight,
+        )
+        .into_iter()
+        .collect()
     }
 
     fn check_grid(grid: &TvGrid) -> Result<()> {
@@ -368,7 +377,7 @@ impl Method for Tv {
 
     /// A warm-started sweep along λ ([`sweep`]) when the points differ only in λ, independent
     /// fits otherwise.
-    fn fit_grid(grid: &[TvParams], data: &Dataset) -> Vec<Result<Fit<TvDiagnostics>>> {
+    fn fit_grid(grid: &[TvParams], data: &DatasetView) -> Vec<Result<Fit<TvDiagnostics>>> {
         let Some(first) = grid.first() else {
             return Vec::new();
         };
@@ -384,15 +393,15 @@ impl Method for Tv {
 }
 
 /// The data's statistics, with the span check of every least-squares method.
-fn prepare(data: &Dataset) -> Result<CosmicStats> {
-    let stats = CosmicStats::from_dataset(data)?;
+fn prepare(data: &DatasetView) -> Result<StepStatistics> {
+    let stats = StepStatistics::from_view(data)?;
     stats.check_span()?;
     Ok(stats)
 }
 
 /// The active set ([`polish::from_constant`]) from the time-invariant least-squares model,
 /// within its budget ([`COLD_START_STEPS_PER_ITERATION`]).
-fn from_time_invariant(stats: &CosmicStats, lambda: f64) -> Option<polish::Certified> {
+fn from_time_invariant(stats: &StepStatistics, lambda: f64) -> Option<polish::Certified> {
     let iterations = stats.horizon() / COLD_START_STEPS_PER_ITERATION;
     if iterations == 0 {
         return None;
@@ -405,7 +414,7 @@ fn from_time_invariant(stats: &CosmicStats, lambda: f64) -> Option<polish::Certi
 /// ADMM with the support polish tried along the way; the certified point, if any, with the
 /// last ADMM state and the report summed over the stages.
 fn admm_polished(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     admm: &mut Admm<'_>,
     params: &TvParams,
     warm: Option<&AdmmState>,
@@ -484,8 +493,8 @@ fn admm_polished(
 /// One solve; `admm` is the solver's workspace, built on first use (a solve certified from
 /// the time-invariant model needs none).
 fn fit_one<'a>(
-    data: &Dataset,
-    stats: &'a CosmicStats,
+    data: &DatasetView,
+    stats: &'a StepStatistics,
     admm: &mut Option<Admm<'a>>,
     params: &TvParams,
     warm: Option<&AdmmState>,
@@ -594,7 +603,7 @@ fn fit_one<'a>(
 /// from its iterates (dual and ρ scaled by the λ ratio); a certified solution passes on its
 /// exact primal-dual pair (`benches/tv.rs` compares it with independent solves).
 pub fn sweep(
-    data: &Dataset,
+    data: &DatasetView,
     lambdas: &[f64],
     params: &TvParams,
 ) -> Vec<Result<Fit<TvDiagnostics>>> {
@@ -639,7 +648,7 @@ pub fn sweep(
 /// reports and tests: the data term `1/(2N) Σ ‖C(k)ᵀ v_l(k) - x_l(k+1)‖²` with N the horizon,
 /// plus `λ Σ ‖(DC)(k)‖_F` for the chosen difference order.
 pub fn objective(
-    data: &Dataset,
+    data: &DatasetView,
     c: &[DMatrix<f64>],
     lambda: f64,
     order: DifferenceOrder,
@@ -662,15 +671,16 @@ pub fn objective(
     let mut data_term = 0.0;
     for t in data.trajectories() {
         for (k, ck) in c.iter().enumerate().take(t.len()) {
+            let (x, u, next) = (t.state(k), t.input(k), t.state(k + 1));
             for j in 0..p {
                 let mut pred = 0.0;
                 for i in 0..p {
-                    pred += ck[(i, j)] * t.x()[(i, k)];
+                    pred += ck[(i, j)] * x[i];
                 }
                 for i in 0..q {
-                    pred += ck[(p + i, j)] * t.u()[(i, k)];
+                    pred += ck[(p + i, j)] * u[i];
                 }
-                let e = pred - t.x()[(j, k + 1)];
+                let e = pred - next[j];
                 data_term += e * e;
             }
         }

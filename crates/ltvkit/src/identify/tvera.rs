@@ -15,12 +15,11 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::{Dataset, Trajectory};
+use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
 use crate::identify::markov::{pinv, Ensemble, MarkovParameters, TruncatedSvd};
-use crate::identify::{DataShape, Fit, Method, Params};
+use crate::identify::{DataShape, Fit, GridEdge, GridValue, Method, Params};
 use crate::model::LtvModel;
-use crate::tune::edge;
 
 /// The default Hankel sizes: tuning on the paper's five plants picks p = q = 15 on every one.
 pub const DEFAULT_HANKEL_SIZE: usize = 15;
@@ -292,7 +291,7 @@ impl Realization {
 /// Runs TVERA on Markov parameters (lags up to `p + q` at least) and the free responses.
 pub fn realize(
     markov: &MarkovParameters,
-    free: &[&Trajectory],
+    free: &[TrajectoryView],
     shape: HankelShape,
     junction: Junction,
 ) -> Result<Realization> {
@@ -474,7 +473,7 @@ struct FreeFactors {
 }
 
 fn free_factors(
-    free: &[&Trajectory],
+    free: &[TrajectoryView],
     markov: &MarkovParameters,
     shape: HankelShape,
 ) -> Result<FreeFactors> {
@@ -490,10 +489,9 @@ fn free_factors(
     let mut singular_values = Vec::with_capacity(q + 1);
     for k in 0..=q {
         for (l, run) in free.iter().enumerate() {
-            for a in 0..p {
-                stacked
-                    .view_mut((a * m, l), (m, 1))
-                    .copy_from(&run.x().column(k + a));
+            let column = &mut stacked.as_mut_slice()[l * p * m..(l + 1) * p * m];
+            for (a, block) in column.chunks_exact_mut(m).enumerate() {
+                block.copy_from_slice(run.state(k + a));
             }
         }
         let svd = TruncatedSvd::new(&stacked, n, k)?;
@@ -553,7 +551,7 @@ fn free_factors(
 /// use ltvkit::identify::TveraParams;
 /// // A regression window over the whole horizon makes the direct Markov parameters exact.
 /// let params = TveraParams { future_steps: 4, past_steps: 4, window: Some(30), ..TveraParams::default() };
-/// let fit = params.check()?.fit(&ensemble)?;
+/// let fit = params.check()?.fit(&ensemble.view())?;
 /// assert!((fit.model.a(10) - truth.a(10)).amax() < 1e-6);
 /// // The Hankel singular values: a gap after the second says the order is 2.
 /// let s = &fit.diagnostics.hankel_singular_values[0];
@@ -618,7 +616,7 @@ impl Tvera {
     }
 
     /// The directly estimated Markov parameters (lags up to future_steps + past_steps).
-    pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
+    pub fn markov_parameters(&self, data: &DatasetView) -> Result<MarkovParameters> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
         let lag = self.hankel(ensemble.outputs).max_lag();
@@ -626,7 +624,7 @@ impl Tvera {
     }
 
     /// The raw realization (per-step frames), with or without the junction transformation.
-    pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
+    pub fn realize(&self, data: &DatasetView, junction: Junction) -> Result<Realization> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
         let shape = self.hankel(ensemble.outputs);
@@ -701,13 +699,15 @@ impl Method for Tvera {
     type Diagnostics = RealizationSummary;
     type Grid = TveraGrid;
     const NAME: &'static str = "tvera";
+    const SUMMARY: &'static str =
+        "TVERA: time-varying eigensystem realization from directly estimated Markov parameters";
 
     fn params(&self) -> &TveraParams {
         &self.params
     }
 
     /// The model in physical coordinates over the data horizon, and what the realization did.
-    fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
+    fn fit(&self, data: &DatasetView) -> Result<Fit<RealizationSummary>> {
         self.realize(data, Junction::Transform)?
             .into_fit(data.horizon(), data.dt())
     }
@@ -723,8 +723,10 @@ impl Method for Tvera {
         describe_hankel(params.future_steps, params.past_steps)
     }
 
-    fn grid_edge(params: &TveraParams, grid: &TveraGrid) -> Option<String> {
-        edge("p = q", params.future_steps, &grid.sizes)
+    fn grid_edges(params: &TveraParams, grid: &TveraGrid) -> Vec<GridEdge> {
+        GridEdge::of("p = q", params.future_steps, &grid.sizes, GridValue::Count)
+            .into_iter()
+            .collect()
     }
 
     fn grid(base: &TveraParams, grid: &TveraGrid) -> Vec<TveraParams> {

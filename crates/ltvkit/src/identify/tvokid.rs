@@ -18,14 +18,14 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
 use crate::identify::markov::{Ensemble, ForcedColumns, MarkovParameters, StepRegression};
 use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
-use crate::identify::{DataShape, Fit, Method, Params};
-use crate::tune::{edge, MAX_GRID_POINTS};
+use crate::identify::{DataShape, Fit, GridEdge, GridValue, Method, Params};
+use crate::tune::MAX_GRID_POINTS;
 
 /// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
 /// the paper's five plants: observer order 2 with Hankel sizes p = q = 20.
@@ -267,7 +267,7 @@ fn subtract_product<const M: usize>(h: &mut [f64], a: &[f64], b: &[f64], m: usiz
 /// let ensemble = Dataset::new(forced.chain(free).collect::<ltvkit::Result<_>>()?, 0.1, 0.0)?;
 /// use ltvkit::identify::TvokidParams;
 /// let params = TvokidParams { future_steps: 4, past_steps: 4, ..TvokidParams::default() };
-/// let fit = params.check()?.fit(&ensemble)?;
+/// let fit = params.check()?.fit(&ensemble.view())?;
 /// assert!((fit.model.a(50) - truth.a(50)).amax() < 1e-6);
 /// assert_eq!(fit.diagnostics.order, 2, "the order follows from the two measured states");
 /// # Ok(())
@@ -331,7 +331,7 @@ impl Tvokid {
     }
 
     /// The observer Markov parameters of the forced runs.
-    pub fn observer_markov(&self, data: &Dataset) -> Result<ObserverMarkov> {
+    pub fn observer_markov(&self, data: &DatasetView) -> Result<ObserverMarkov> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
         ObserverMarkov::estimate(&ensemble, self.params.observer_order)
@@ -339,13 +339,13 @@ impl Tvokid {
 
     /// The system Markov parameters (lags up to future_steps + past_steps) recovered from the
     /// observer ones.
-    pub fn markov_parameters(&self, data: &Dataset) -> Result<MarkovParameters> {
+    pub fn markov_parameters(&self, data: &DatasetView) -> Result<MarkovParameters> {
         self.observer_markov(data)?
             .system_markov(self.hankel(data.n_states()).max_lag())
     }
 
     /// The raw realization (per-step frames), with or without the junction transformation.
-    pub fn realize(&self, data: &Dataset, junction: Junction) -> Result<Realization> {
+    pub fn realize(&self, data: &DatasetView, junction: Junction) -> Result<Realization> {
         let ensemble = Ensemble::new(data)?;
         self.check_data(&ensemble)?;
         let observer = ObserverMarkov::estimate(&ensemble, self.params.observer_order)?;
@@ -393,13 +393,15 @@ impl Method for Tvokid {
     type Diagnostics = RealizationSummary;
     type Grid = TvokidGrid;
     const NAME: &'static str = "tvokid";
+    const SUMMARY: &'static str =
+        "TVOKID/TVERA: Markov parameters from a deadbeat observer, realized by TVERA";
 
     fn params(&self) -> &TvokidParams {
         &self.params
     }
 
     /// The model in physical coordinates over the data horizon, and what the realization did.
-    fn fit(&self, data: &Dataset) -> Result<Fit<RealizationSummary>> {
+    fn fit(&self, data: &DatasetView) -> Result<Fit<RealizationSummary>> {
         self.realize(data, Junction::Transform)?
             .into_fit(data.horizon(), data.dt())
     }
@@ -420,16 +422,19 @@ impl Method for Tvokid {
         )
     }
 
-    /// Sizes outer, observer orders inner.
-    fn grid_edge(params: &TvokidParams, grid: &TvokidGrid) -> Option<String> {
-        let edges: Vec<String> = [
-            edge("o", params.observer_order, &grid.observer_order),
-            edge("p = q", params.future_steps, &grid.sizes),
+    fn grid_edges(params: &TvokidParams, grid: &TvokidGrid) -> Vec<GridEdge> {
+        [
+            GridEdge::of(
+                "o",
+                params.observer_order,
+                &grid.observer_order,
+                GridValue::Count,
+            ),
+            GridEdge::of("p = q", params.future_steps, &grid.sizes, GridValue::Count),
         ]
         .into_iter()
         .flatten()
-        .collect();
-        (!edges.is_empty()).then(|| edges.join("; "))
+        .collect()
     }
 
     fn check_grid(grid: &TvokidGrid) -> Result<()> {
@@ -451,7 +456,7 @@ impl Method for Tvokid {
     /// Points that differ only in their Hankel sizes share one observer estimate (the
     /// regression depends on the observer order alone) and one recovery of the system Markov
     /// parameters, to the largest size's lags; the groups run in parallel.
-    fn fit_grid(grid: &[TvokidParams], data: &Dataset) -> Vec<Result<Fit<RealizationSummary>>> {
+    fn fit_grid(grid: &[TvokidParams], data: &DatasetView) -> Vec<Result<Fit<RealizationSummary>>> {
         let sizeless = |p: &TvokidParams| TvokidParams {
             future_steps: 0,
             past_steps: 0,

@@ -9,8 +9,9 @@
 
 use serde::Serialize;
 
-use super::{CosmicStats, Lambda};
+use super::{sweep_with, Lambda};
 use crate::error::{Error, Result};
+use crate::identify::statistics::StepStatistics;
 use crate::tune::LogGrid;
 
 /// The default L-curve grid: logspace(-6, 6, 49), a quarter decade apart over the validation
@@ -42,48 +43,45 @@ impl LCurve {
     }
 }
 
-impl CosmicStats {
-    /// The L-curve of `grid` on these statistics (at least 3 points).
-    pub fn l_curve(&self, grid: &LogGrid) -> Result<LCurve> {
-        grid.validate("l-curve grid")?;
-        if grid.points < 3 {
-            return Err(Error::param(
-                "l-curve grid.points",
-                format!("the curvature needs at least 3 points, got {}", grid.points),
-            ));
-        }
-        let lambda = grid.values();
-        let lambdas: Vec<Lambda> = lambda.iter().map(|&l| Lambda::Scalar(l)).collect();
-        let terms = self.sweep_with(&lambdas, 1.0, |_, fit| {
-            let cost = fit.diagnostics.cost;
-            (cost.fidelity, 2.0 * cost.regularizer)
-        });
-        let mut fidelity = Vec::with_capacity(lambda.len());
-        let mut variation = Vec::with_capacity(lambda.len());
-        for (point, terms) in terms.into_iter().enumerate() {
-            let (f, v) = terms.map_err(|e| {
-                Error::param(
-                    "l-curve grid",
-                    format!("the fit at lambda = {:e} failed: {e}", lambda[point]),
-                )
-            })?;
-            fidelity.push(f);
-            variation.push(v);
-        }
-        let curvature = curvature(&fidelity, &variation);
-        let corner =
-            curvature.iter().enumerate().fold(
-                0,
-                |best, (i, &c)| if c > curvature[best] { i } else { best },
-            );
-        Ok(LCurve {
-            lambda,
-            fidelity,
-            variation,
-            curvature,
-            corner,
-        })
+/// The L-curve of `grid` on `stats` (at least 3 points).
+pub fn l_curve(stats: &StepStatistics, grid: &LogGrid) -> Result<LCurve> {
+    grid.validate("l-curve grid")?;
+    if grid.points < 3 {
+        return Err(Error::param(
+            "l-curve grid.points",
+            format!("the curvature needs at least 3 points, got {}", grid.points),
+        ));
     }
+    let lambda = grid.values();
+    let lambdas: Vec<Lambda> = lambda.iter().map(|&l| Lambda::Scalar(l)).collect();
+    let terms = sweep_with(stats, &lambdas, 1.0, |_, fit| {
+        let cost = fit.diagnostics.cost;
+        (cost.fidelity, 2.0 * cost.regularizer)
+    });
+    let mut fidelity = Vec::with_capacity(lambda.len());
+    let mut variation = Vec::with_capacity(lambda.len());
+    for (point, terms) in terms.into_iter().enumerate() {
+        let (f, v) = terms.map_err(|e| {
+            Error::param(
+                "l-curve grid",
+                format!("the fit at lambda = {:e} failed: {e}", lambda[point]),
+            )
+        })?;
+        fidelity.push(f);
+        variation.push(v);
+    }
+    let curvature = curvature(&fidelity, &variation);
+    let corner = curvature.iter().enumerate().fold(
+        0,
+        |best, (i, &c)| if c > curvature[best] { i } else { best },
+    );
+    Ok(LCurve {
+        lambda,
+        fidelity,
+        variation,
+        curvature,
+        corner,
+    })
 }
 
 /// The curvature of `(log10 fidelity, log10 variation)` at each interior point, by central
@@ -107,17 +105,4 @@ pub fn curvature(fidelity: &[f64], variation: &[f64]) -> Vec<f64> {
         }
     }
     kappa
-}
-
-impl super::Cosmic {
-    /// The fit at the L-curve corner of `grid` on `data`, and the curve.
-    pub fn fit_l_curve(
-        data: &crate::data::Dataset,
-        grid: &LogGrid,
-    ) -> Result<(crate::identify::Fit<super::CosmicDiagnostics>, LCurve)> {
-        let stats = CosmicStats::from_dataset(data)?;
-        let curve = stats.l_curve(grid)?;
-        let fit = stats.solve(&Lambda::Scalar(curve.corner_lambda()), data.dt())?;
-        Ok((fit, curve))
-    }
 }

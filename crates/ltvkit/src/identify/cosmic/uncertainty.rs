@@ -22,7 +22,7 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
 use crate::linalg::block_tridiag::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
@@ -96,7 +96,7 @@ impl CosmicUncertainty {
     /// The uncertainty of `model`, the COSMIC fit on `data` with the weights `weights`, whose
     /// factorization left the pivot inverses `pivots`; a known `noise` has been checked.
     pub(super) fn new(
-        data: &Dataset,
+        data: &DatasetView,
         model: &LtvModel,
         weights: &[f64],
         pivots: &[f64],
@@ -282,7 +282,11 @@ fn degrees_of_freedom(samples: usize, hat_trace: f64, parameters: usize) -> f64 
 /// `Σ e eᵀ` (`p x p`) of the one-step residuals of `model` on `data`: in parallel over fixed
 /// chunks of steps (each step's `A`, `B` read once for all trajectories), then summed in chunk
 /// order, so the result does not depend on the thread count.
-fn residual_scatter(sizes: impl ResidualSums, data: &Dataset, model: &LtvModel) -> DMatrix<f64> {
+fn residual_scatter(
+    sizes: impl ResidualSums,
+    data: &DatasetView,
+    model: &LtvModel,
+) -> DMatrix<f64> {
     let p = model.n_states();
     let n = model.horizon();
     let chunks: Vec<Vec<f64>> = (0..n.div_ceil(STEP_CHUNK))
@@ -300,15 +304,19 @@ fn residual_scatter(sizes: impl ResidualSums, data: &Dataset, model: &LtvModel) 
 /// The residual scatter over a range of steps, for sizes known at run time or at compile time
 /// (where the sample's vectors are fixed-size arrays that stay in registers), column-major.
 trait ResidualSums: Copy + Sync {
-    fn add_steps(self, steps: std::ops::Range<usize>, data: &Dataset, model: &LtvModel)
-        -> Vec<f64>;
+    fn add_steps(
+        self,
+        steps: std::ops::Range<usize>,
+        data: &DatasetView,
+        model: &LtvModel,
+    ) -> Vec<f64>;
 }
 
 impl ResidualSums for (usize, usize) {
     fn add_steps(
         self,
         steps: std::ops::Range<usize>,
-        data: &Dataset,
+        data: &DatasetView,
         model: &LtvModel,
     ) -> Vec<f64> {
         let (p, q) = self;
@@ -316,7 +324,7 @@ impl ResidualSums for (usize, usize) {
         let mut e = vec![0.0; p];
         for k in steps {
             for t in data.trajectories().iter().filter(|t| k < t.len()) {
-                let (xs, us) = (t.x().as_slice(), t.u().as_slice());
+                let (xs, us) = (t.states(), t.inputs());
                 let (x, u) = (&xs[k * p..(k + 1) * p], &us[k * q..(k + 1) * q]);
                 one_step_residual(model, k, (x, u, &xs[(k + 1) * p..(k + 2) * p]), &mut e);
                 for j in 0..p {
@@ -334,7 +342,7 @@ impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
     fn add_steps(
         self,
         steps: std::ops::Range<usize>,
-        data: &Dataset,
+        data: &DatasetView,
         model: &LtvModel,
     ) -> Vec<f64> {
         let mut scatter = [[0.0; P]; P];
@@ -343,8 +351,8 @@ impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
             let a: [[f64; P]; P] = std::array::from_fn(|j| std::array::from_fn(|i| a_k[i + j * P]));
             let b: [[f64; P]; Q] = std::array::from_fn(|j| std::array::from_fn(|i| b_k[i + j * P]));
             for t in data.trajectories().iter().filter(|t| k < t.len()) {
-                let xs = &t.x().as_slice()[k * P..(k + 2) * P];
-                let us = &t.u().as_slice()[k * Q..(k + 1) * Q];
+                let xs = &t.states()[k * P..(k + 2) * P];
+                let us = &t.inputs()[k * Q..(k + 1) * Q];
                 let mut e: [f64; P] = std::array::from_fn(|i| xs[P + i]);
                 for j in 0..P {
                     for i in 0..P {
@@ -382,9 +390,10 @@ fn structured(sigma: DMatrix<f64>, mode: CovarianceMode) -> DMatrix<f64> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Cosmic, CosmicStats, CosmicWorkspace, Lambda};
+    use super::super::{solve_weights, Cosmic, CosmicWorkspace, Lambda};
     use super::*;
-    use crate::data::Trajectory;
+    use crate::data::{Dataset, Trajectory};
+    use crate::identify::{Method, StepStatistics};
     use crate::linalg::block_tridiag::PARALLEL_MIN_BLOCKS;
 
     /// A long horizon takes the streamed fit; its pivots and so its uncertainty are bitwise
@@ -402,18 +411,17 @@ mod tests {
             })
             .collect();
         let data = Dataset::new(runs, 0.1, 0.0).unwrap();
+        let data = data.view();
         let noise = Noise::Estimated(CovarianceMode::Full);
         let (fit, streamed) = Cosmic::new(0.3)
             .unwrap()
             .fit_with_uncertainty(&data, &noise)
             .unwrap();
-        let stats = CosmicStats::from_dataset(&data).unwrap();
+        let stats = StepStatistics::from_view(&data).unwrap();
         let lambda = Lambda::Scalar(0.3);
         let weights = lambda.weights(n).unwrap();
         let mut ws = CosmicWorkspace::default();
-        let stored = stats
-            .solve_weights(&lambda, &weights, 0.1, &mut ws)
-            .unwrap();
+        let stored = solve_weights(&stats, &lambda, &weights, 0.1, &mut ws).unwrap();
         assert_eq!(stored.model, fit.model);
         let pivots = ws.block.into_pivots();
         let expected =

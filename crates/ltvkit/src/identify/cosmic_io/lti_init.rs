@@ -5,7 +5,7 @@
 
 use nalgebra::{Complex, DMatrix};
 
-use crate::data::Dataset;
+use crate::data::DatasetView;
 use crate::error::{Error, Result};
 
 type C64 = Complex<f64>;
@@ -21,7 +21,7 @@ const MAX_RADIUS: f64 = 0.999;
 
 /// The constant dynamics `(A₀, B₀)` of `n = H.ncols()` states with outputs `y = H x`, from the
 /// outputs and inputs of `data` (whose "states" are the outputs y).
-pub(super) fn lti_initialization(data: &Dataset, h: &DMatrix<f64>) -> Result<LtiStart> {
+pub(super) fn lti_initialization(data: &DatasetView, h: &DMatrix<f64>) -> Result<LtiStart> {
     let n = h.ncols();
     let (ny, q) = (data.n_states(), data.n_inputs());
     if q == 0 {
@@ -62,7 +62,7 @@ struct CommonRuns<'a> {
     samples: usize,
 }
 
-fn common_runs(data: &Dataset) -> CommonRuns<'_> {
+fn common_runs<'a>(data: &DatasetView<'a>) -> CommonRuns<'a> {
     let longest = data.horizon();
     let threshold = (2 * longest).div_ceil(3);
     let kept: Vec<_> = data
@@ -75,12 +75,7 @@ fn common_runs(data: &Dataset) -> CommonRuns<'_> {
     CommonRuns {
         runs: kept
             .iter()
-            .map(|t| {
-                (
-                    &t.x().as_slice()[..samples * ny],
-                    &t.u().as_slice()[..samples * q],
-                )
-            })
+            .map(|t| (&t.states()[..samples * ny], &t.inputs()[..samples * q]))
             .collect(),
         samples,
     }

@@ -5,7 +5,7 @@
 //! different allocation; regrouped once, so that entry `i` of all runs is contiguous, a column
 //! is one copy.
 
-use crate::data::Trajectory;
+use crate::data::TrajectoryView;
 
 /// Entry `i` of every forced run's inputs (or states), side by side, for every `i`.
 pub(crate) struct ForcedColumns {
@@ -18,22 +18,24 @@ pub(crate) struct ForcedColumns {
 
 impl ForcedColumns {
     /// Regroups `forced`, runs of one shape (as an ensemble's are).
-    pub(crate) fn new(forced: &[&Trajectory]) -> Self {
+    pub(crate) fn new(forced: &[TrajectoryView]) -> Self {
         let runs = forced.len();
-        let regroup = |entries: fn(&Trajectory) -> &[f64]| {
-            let len = forced.first().map_or(0, |run| entries(run).len());
+        let regroup = |entries: &[&[f64]]| {
+            let len = entries.first().map_or(0, |e| e.len());
             let mut out = vec![0.0; len * runs];
-            for (l, run) in forced.iter().enumerate() {
-                for (column, &value) in out.chunks_exact_mut(runs).zip(entries(run)) {
+            for (l, run) in entries.iter().enumerate() {
+                for (column, &value) in out.chunks_exact_mut(runs).zip(*run) {
                     column[l] = value;
                 }
             }
             out
         };
+        let inputs: Vec<&[f64]> = forced.iter().map(TrajectoryView::inputs).collect();
+        let states: Vec<&[f64]> = forced.iter().map(TrajectoryView::states).collect();
         ForcedColumns {
             runs,
-            inputs: regroup(|run| run.u().as_slice()),
-            states: regroup(|run| run.x().as_slice()),
+            inputs: regroup(&inputs),
+            states: regroup(&states),
         }
     }
 
@@ -51,6 +53,7 @@ impl ForcedColumns {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::data::Trajectory;
     use nalgebra::DMatrix;
 
     #[test]
@@ -61,7 +64,7 @@ mod tests {
             Trajectory::new(x, u).unwrap()
         };
         let runs: Vec<Trajectory> = (0..4).map(run).collect();
-        let refs: Vec<&Trajectory> = runs.iter().collect();
+        let refs: Vec<TrajectoryView> = runs.iter().map(Trajectory::view).collect();
         let columns = ForcedColumns::new(&refs);
         for k in 0..4 {
             for c in 0..3 {

@@ -30,7 +30,7 @@ use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
 use super::kernels::{dist_sq, norm};
 use crate::error::{Error, Result};
-use crate::identify::cosmic::CosmicStats;
+use crate::identify::statistics::StepStatistics;
 
 /// The loop's settings (validated by `TvParams::check`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,7 +80,7 @@ struct CStep {
 
 /// The solver for one dataset's statistics; reusable across λ values.
 pub(crate) struct Admm<'a> {
-    stats: &'a CosmicStats,
+    stats: &'a StepStatistics,
     order: DifferenceOrder,
     n: usize,
     block: usize,
@@ -121,7 +121,7 @@ fn group_threshold(w: &[f64], block: usize, kappa: f64, z: &mut [f64], u: &mut [
 }
 
 impl<'a> Admm<'a> {
-    pub fn new(stats: &'a CosmicStats, order: DifferenceOrder, memory: usize) -> Self {
+    pub fn new(stats: &'a StepStatistics, order: DifferenceOrder, memory: usize) -> Self {
         let n = stats.horizon();
         let (d, p) = (stats.regressors(), stats.n_states());
         let block = d * p;
@@ -471,7 +471,7 @@ fn c_step_error(e: Error, rho: f64) -> Error {
 /// so ρ = λ / κ with κ one hundredth of the size of the time-invariant least-squares
 /// model: differences below about 1% of the model count as noise at first. Residual
 /// balancing corrects it from there.
-pub(crate) fn default_rho(stats: &CosmicStats, lambda: f64) -> f64 {
+pub(crate) fn default_rho(stats: &StepStatistics, lambda: f64) -> f64 {
     let scale = stats
         .pooled_gram()
         .cholesky()
@@ -488,7 +488,7 @@ pub(crate) fn default_rho(stats: &CosmicStats, lambda: f64) -> f64 {
 /// The largest ρ used: 1e6 times the mean eigenvalue of the Gram blocks `S_k / N`. The
 /// C-step factorization loses about `log10(ρ / ‖S_k/N‖)` digits, and a larger ρ only
 /// matters for λ so large that the solution is time-invariant anyway (`Z = 0`).
-fn max_rho(stats: &CosmicStats) -> f64 {
+fn max_rho(stats: &StepStatistics) -> f64 {
     let d = stats.regressors() as f64;
     let n = stats.horizon();
     let trace: f64 = (0..n).map(|k| stats.gram(k).trace()).sum();

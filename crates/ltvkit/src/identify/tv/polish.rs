@@ -18,7 +18,7 @@ use std::hash::{Hash, Hasher};
 use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
-use crate::identify::cosmic::CosmicStats;
+use crate::identify::statistics::StepStatistics;
 use crate::linalg::small::{
     cholesky_in_place, gemm_acc, solve_lower_in_place, solve_lower_transpose_in_place, with_dim,
     Dim,
@@ -29,7 +29,7 @@ use crate::linalg::small::{
 pub(crate) type Certified = (Vec<DMatrix<f64>>, Vec<f64>);
 
 pub(crate) fn consistent_with(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     z: &[f64],
     order: DifferenceOrder,
 ) -> Option<Vec<DMatrix<f64>>> {
@@ -123,7 +123,7 @@ impl Budget {
     /// Some 460 Newton iterations over every step of an N = 1000, p = 2, q = 1 problem.
     const MAX_WORK: usize = 100_000_000;
 
-    pub(crate) fn new(stats: &CosmicStats) -> Self {
+    pub(crate) fn new(stats: &StepStatistics) -> Self {
         let block = stats.regressors() * stats.n_states();
         Budget {
             earned: Self::MIN_WORK,
@@ -134,7 +134,7 @@ impl Budget {
     }
 
     /// A budget of exactly `iterations` ADMM iterations' worth (no `MIN_WORK`).
-    pub(crate) fn of_admm_iterations(stats: &CosmicStats, iterations: usize) -> Self {
+    pub(crate) fn of_admm_iterations(stats: &StepStatistics, iterations: usize) -> Self {
         let mut budget = Budget {
             earned: 0,
             cap: usize::MAX,
@@ -192,7 +192,7 @@ impl Budget {
 /// missing changes are opened a run at a time. If a support comes back, the loop starts over
 /// from ADMM's support merging only the first difference per step.
 pub(crate) fn newton_on_support(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     c: &[DMatrix<f64>],
     z: &[f64],
     lambda: f64,
@@ -226,7 +226,7 @@ pub(crate) fn newton_on_support(
 /// the solution has few changes against the horizon, the changes are opened a run at a time
 /// in a few O(N) rounds, long before ADMM would have found them.
 pub(crate) fn from_constant(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     constant: &[f64],
     lambda: f64,
     budget: &mut Budget,
@@ -249,7 +249,7 @@ fn affords_attempt(budget: &Budget, segments: usize, block: usize) -> bool {
 /// blocks, one per segment), then from the last converged point, split or merged as the
 /// support changes; see [`newton_on_support`].
 fn active_set(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     mut starts: Vec<usize>,
     mut start: Vec<f64>,
     lambda: f64,
@@ -441,7 +441,7 @@ struct SegmentSums {
 }
 
 impl SegmentSums {
-    fn new(stats: &CosmicStats) -> Self {
+    fn new(stats: &StepStatistics) -> Self {
         let n = stats.horizon();
         let (d, p) = (stats.regressors(), stats.n_states());
         let inv_n = 1.0 / n as f64;
@@ -979,7 +979,7 @@ mod tests {
         let x = DMatrix::from_fn(2, n + 1, |i, k| ((k * (i + 3)) as f64 * 0.37).sin());
         let u = DMatrix::from_fn(1, n, |_, k| ((k * 5) as f64 * 0.21).cos());
         let data = Dataset::new(vec![Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
-        let stats = CosmicStats::from_dataset(&data).unwrap();
+        let stats = StepStatistics::from_view(&data.view()).unwrap();
         for order in [DifferenceOrder::First, DifferenceOrder::Second] {
             let block = 6;
             let rows = order.rows(n);
@@ -1003,7 +1003,7 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(err < 1e-12, "{order:?}: {err}");
             let data_term = |c: &[DMatrix<f64>]| {
-                super::super::objective(&data, c, 1.0, order).unwrap()
+                super::super::objective(&data.view(), c, 1.0, order).unwrap()
                     - c.windows(order.order() + 1)
                         .map(|w| match order {
                             DifferenceOrder::First => (&w[1] - &w[0]).norm(),

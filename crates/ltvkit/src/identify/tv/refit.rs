@@ -14,7 +14,7 @@ use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
 use crate::error::{Error, Result};
-use crate::identify::cosmic::CosmicStats;
+use crate::identify::statistics::StepStatistics;
 
 /// Steps `k` where a new segment starts: clusters of consecutive differences above
 /// `threshold`, each represented by its largest difference.
@@ -49,7 +49,7 @@ struct SegmentFit {
 }
 
 fn segment_normal(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     start: usize,
     end: usize,
     degree: usize,
@@ -81,7 +81,12 @@ fn segment_normal(
     (gram, cross, target)
 }
 
-fn fit_segment(stats: &CosmicStats, start: usize, end: usize, degree: usize) -> Option<SegmentFit> {
+fn fit_segment(
+    stats: &StepStatistics,
+    start: usize,
+    end: usize,
+    degree: usize,
+) -> Option<SegmentFit> {
     let (gram, cross, target) = segment_normal(stats, start, end, degree);
     let m = gram.nrows();
     // Rank check relative to the segment's own scale, then a Cholesky solve.
@@ -103,7 +108,7 @@ fn fit_segment(stats: &CosmicStats, start: usize, end: usize, degree: usize) -> 
 /// Refits `c` piecewise between the detected change points; returns the refitted sequence
 /// and the final change points (segment starts, excluding 0).
 pub(crate) fn refit(
-    stats: &CosmicStats,
+    stats: &StepStatistics,
     c: &[DMatrix<f64>],
     order: DifferenceOrder,
     threshold: f64,

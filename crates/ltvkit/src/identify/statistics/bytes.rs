@@ -1,4 +1,4 @@
-//! A stable byte form of [`CosmicStats`], so that statistics computed on one machine (a shard
+//! A stable byte form of [`StepStatistics`], so that statistics computed on one machine (a shard
 //! of a dataset, a worker of a cluster) can be stored, sent and merged on another.
 //!
 //! Layout, all little-endian: the 8-byte magic `LTVKST01`; `p`, `q`, `horizon`, `trajectories`
@@ -6,18 +6,18 @@
 //! every `Σ_l ‖x_l(k+1)‖²` (f64) and every count (u64). Reading checks every field, so bytes
 //! from elsewhere give an error, never statistics that break a later solve.
 
-use super::CosmicStats;
+use super::StepStatistics;
 use crate::error::{Error, Result};
 
 const MAGIC: &[u8; 8] = b"LTVKST01";
 const HEADER: usize = 8 + 4 * 8;
 
 fn corrupt(reason: impl std::fmt::Display) -> Error {
-    Error::param("COSMIC statistics bytes", reason.to_string())
+    Error::param("statistics bytes", reason.to_string())
 }
 
-impl CosmicStats {
-    /// The statistics as bytes (see the module docs); [`CosmicStats::from_bytes`] reads them
+impl StepStatistics {
+    /// The statistics as bytes (see the module docs); [`StepStatistics::from_bytes`] reads them
     /// back bitwise equal.
     pub fn to_bytes(&self) -> Vec<u8> {
         let values = self.gram.len() + self.cross.len() + self.target_sq.len() + self.count.len();
@@ -35,7 +35,7 @@ impl CosmicStats {
         out
     }
 
-    /// Reads [`CosmicStats::to_bytes`] output; an error names what does not fit (magic, length,
+    /// Reads [`StepStatistics::to_bytes`] output; an error names what does not fit (magic, length,
     /// a non-finite value, a count above the number of trajectories).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         if bytes.len() < HEADER || &bytes[..8] != MAGIC {
@@ -107,7 +107,7 @@ impl CosmicStats {
                 ))),
             })
             .collect::<Result<Vec<usize>>>()?;
-        Ok(CosmicStats {
+        Ok(StepStatistics {
             p,
             q,
             horizon,
@@ -124,15 +124,17 @@ impl CosmicStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::data::Trajectory;
+    use crate::data::{Dataset, Trajectory};
+    use crate::identify::{Cosmic, Method};
     use nalgebra::DMatrix;
 
-    fn stats() -> CosmicStats {
-        let mut stats = CosmicStats::new(2, 1);
+    fn stats() -> StepStatistics {
+        let mut stats = StepStatistics::new(2, 1);
         for (l, n) in [5usize, 3, 7].into_iter().enumerate() {
             let x = DMatrix::from_fn(2, n + 1, |i, k| ((i + 2 * k + 3 * l) as f64 * 0.37).sin());
             let u = DMatrix::from_fn(1, n, |_, k| ((k + l) as f64 * 0.91).cos());
-            stats.accumulate(&Trajectory::new(x, u).unwrap()).unwrap();
+            let run = Dataset::new(vec![Trajectory::new(x, u).unwrap()], 0.1, 0.0).unwrap();
+            stats.accumulate(&run.view()).unwrap();
         }
         stats
     }
@@ -140,32 +142,35 @@ mod tests {
     #[test]
     fn round_trip_is_bitwise_and_solves_alike() {
         let stats = stats();
-        let back = CosmicStats::from_bytes(&stats.to_bytes()).unwrap();
+        let back = StepStatistics::from_bytes(&stats.to_bytes()).unwrap();
         assert_eq!(back, stats);
         assert_eq!(back.to_bytes(), stats.to_bytes());
-        let lambda = 0.5.into();
+        let cosmic = Cosmic::new(0.5).unwrap();
         assert_eq!(
-            back.solve(&lambda, 0.1).unwrap(),
-            stats.solve(&lambda, 0.1).unwrap()
+            cosmic.fit_statistics(&back, 0.1).unwrap(),
+            cosmic.fit_statistics(&stats, 0.1).unwrap()
         );
     }
 
     #[test]
     fn empty_statistics_round_trip() {
-        let stats = CosmicStats::new(3, 0);
-        assert_eq!(CosmicStats::from_bytes(&stats.to_bytes()).unwrap(), stats);
+        let stats = StepStatistics::new(3, 0);
+        assert_eq!(
+            StepStatistics::from_bytes(&stats.to_bytes()).unwrap(),
+            stats
+        );
     }
 
     #[test]
     fn every_truncation_and_a_wrong_magic_are_refused() {
         let bytes = stats().to_bytes();
         for len in 0..bytes.len() {
-            let err = CosmicStats::from_bytes(&bytes[..len]).unwrap_err();
-            assert!(err.to_string().contains("COSMIC statistics bytes"), "{err}");
+            let err = StepStatistics::from_bytes(&bytes[..len]).unwrap_err();
+            assert!(err.to_string().contains("statistics bytes"), "{err}");
         }
         let mut wrong = bytes.clone();
         wrong[0] = b'X';
-        assert!(CosmicStats::from_bytes(&wrong).is_err());
+        assert!(StepStatistics::from_bytes(&wrong).is_err());
     }
 
     #[test]
@@ -173,15 +178,15 @@ mod tests {
         let bytes = stats().to_bytes();
         let mut nan = bytes.clone();
         nan[HEADER..HEADER + 8].copy_from_slice(&f64::NAN.to_le_bytes());
-        let err = CosmicStats::from_bytes(&nan).unwrap_err().to_string();
+        let err = StepStatistics::from_bytes(&nan).unwrap_err().to_string();
         assert!(err.contains("non-finite Gram entry at step 0"), "{err}");
         let mut count = bytes.clone();
         let last = count.len() - 8;
         count[last..].copy_from_slice(&99u64.to_le_bytes());
-        let err = CosmicStats::from_bytes(&count).unwrap_err().to_string();
+        let err = StepStatistics::from_bytes(&count).unwrap_err().to_string();
         assert!(err.contains("counts 99 trajectories of 3"), "{err}");
         let mut huge = bytes;
         huge[24..32].copy_from_slice(&u64::MAX.to_le_bytes());
-        assert!(CosmicStats::from_bytes(&huge).is_err());
+        assert!(StepStatistics::from_bytes(&huge).is_err());
     }
 }

@@ -9,7 +9,7 @@ use crate::data::TrajectoryView;
 use crate::linalg::small::Const;
 
 /// The sizes `(p, q)` of a statistics block, known at run time or at compile time.
-pub(super) trait StepSums: Copy {
+pub(crate) trait StepSums: Copy {
     fn states(self) -> usize;
     fn inputs(self) -> usize;
 
