@@ -5,6 +5,7 @@ mod common;
 
 use common::{fails_keeping_output, json, ltvkit_line, ok, write_npz, Arr};
 use ltvkit::identify::cosmic_io::CosmicIoParams;
+use ltvkit::identify::{Method, Params};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit_io as io;
 
@@ -65,8 +66,11 @@ fn the_model_file_is_the_librarys_fit() {
         .unwrap();
     let model = io::read_model(&dir.path().join("m.npz")).unwrap();
     assert_eq!(model, fit.model);
-    assert_eq!(summary["iterations"], fit.iterations);
-    assert_eq!(summary["status"], serde_json::to_value(fit.status).unwrap());
+    assert_eq!(summary["iterations"], fit.diagnostics.iterations);
+    assert_eq!(
+        summary["status"],
+        serde_json::to_value(fit.diagnostics.status).unwrap()
+    );
     let costs: Vec<f64> = summary["cost"]
         .as_array()
         .unwrap()
@@ -74,8 +78,8 @@ fn the_model_file_is_the_librarys_fit() {
         .map(|v| v.as_f64().unwrap())
         .collect();
     // JSON's decimal round trip (serde_json's parser) may move the last bit.
-    assert_eq!(costs.len(), fit.cost.len());
-    for (got, want) in costs.iter().zip(&fit.cost) {
+    assert_eq!(costs.len(), fit.diagnostics.cost.len());
+    for (got, want) in costs.iter().zip(&fit.diagnostics.cost) {
         assert!((got - want).abs() <= 1e-15 * want.abs(), "{got} vs {want}");
     }
     let human = ok(&ltvkit_line(

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok, predict_json, simulate};
+use common::{fails_keeping_output, json, ltvkit, ltvkit_line, ok, predict_json, simulate, Arr};
 
 fn test_loss(dir: &std::path::Path, model: &str) -> f64 {
     predict_json(dir, model, "test.npz")["mean"]
@@ -225,4 +225,113 @@ fn realization_method_errors() {
         all.extend_from_slice(args);
         fails_keeping_output(d, &all, "model.npz", needles);
     }
+}
+
+/// The core's test-only method (registered in one line, with the `test-method` feature these
+/// tests build with) goes through `identify`, `--tune` and streamed files like any other: the
+/// command line has no code for it.
+#[test]
+fn the_test_only_method_needs_no_code_of_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "ltv", "train", "train.npz", &[]);
+    simulate(d, "ltv", "validation", "val.npz", &[]);
+    let help = ok(&ltvkit_line(d, "identify --help"));
+    assert!(
+        help.contains("window:") && help.contains("test-only"),
+        "{help}"
+    );
+    let fit = json(&ok(&ltvkit_line(
+        d,
+        "identify --method window --data train.npz --set window=100 --out w.npz --json",
+    )));
+    assert_eq!(fit["description"], "window=100");
+    assert_eq!(fit["diagnostics"]["windows"], 10);
+    assert!(predict_json(d, "w.npz", "val.npz")["mean"]
+        .as_f64()
+        .unwrap()
+        .is_finite());
+    let tuned = json(&ok(&ltvkit_line(
+        d,
+        "identify --method window --data train.npz --tune val.npz --grid 50,100,200 --out t.npz --json",
+    )));
+    let points = tuned["tuning"]["grid"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    let best = tuned["tuning"]["best"].as_u64().unwrap() as usize;
+    assert_eq!(tuned["hyperparameters"], points[best]["hyperparameters"]);
+    fails_keeping_output(
+        d,
+        &[
+            "identify",
+            "--method",
+            "window",
+            "--data",
+            "train.npz",
+            "--set",
+            "window=0",
+        ],
+        "bad.npz",
+        &["`window`", "at least 1"],
+    );
+}
+
+/// Output-COSMIC is a registry method: `identify` fits it from outputs with H as a
+/// hyperparameter (rows of text), bitwise the `cosmic-io` command's model.
+#[test]
+fn output_cosmic_fits_through_identify() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    simulate(d, "ltv", "train", "train.npz", &["--trajectories", "6"]);
+    // The same runs as outputs y, as `cosmic-io` reads them.
+    let data = ltvkit_io::read_dataset(&d.join("train.npz")).unwrap();
+    let (l, n) = (data.len() as u64, data.horizon() as u64);
+    let y: Vec<f64> = data
+        .trajectories()
+        .iter()
+        .flat_map(|t| t.x().as_slice().to_vec())
+        .collect();
+    let u: Vec<f64> = data
+        .trajectories()
+        .iter()
+        .flat_map(|t| t.u().as_slice().to_vec())
+        .collect();
+    common::write_npz(
+        &d.join("outputs.npz"),
+        &[
+            ("y", Arr::F64(vec![l, n + 1, 2], y)),
+            ("u", Arr::F64(vec![l, n, 1], u)),
+            ("dt", Arr::F64(vec![], vec![data.dt()])),
+        ],
+    );
+    ok(&ltvkit_line(
+        d,
+        "cosmic-io --data outputs.npz --h 1,0;0,1 --lambda 0.1 --out io.npz",
+    ));
+    let fit = json(&ok(&ltvkit(
+        d,
+        &[
+            "identify",
+            "--method",
+            "cosmic_io",
+            "--data",
+            "train.npz",
+            "--set",
+            "h=1 0; 0 1",
+            "--lambda",
+            "0.1",
+            "--out",
+            "id.npz",
+            "--json",
+        ],
+    )));
+    assert_eq!(fit["diagnostics"]["status"], "states_recovered");
+    assert_eq!(
+        fit["hyperparameters"]["h"],
+        serde_json::json!([[1.0, 0.0], [0.0, 1.0]])
+    );
+    let (a, b) = (
+        ltvkit_io::read_model(&d.join("io.npz")).unwrap(),
+        ltvkit_io::read_model(&d.join("id.npz")).unwrap(),
+    );
+    assert_eq!(a, b);
 }

@@ -4,8 +4,9 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use ltvkit::identify::cosmic_io::{CosmicIoFit, CosmicIoParams};
+use ltvkit::identify::cosmic_io::{CosmicIoDiagnostics, CosmicIoFit, CosmicIoParams};
 use ltvkit::identify::CosmicParams;
+use ltvkit::identify::{Method, Params};
 use ltvkit::nalgebra::DMatrix;
 
 use crate::arrays::{float_array_nd, rows_from_matrix, stack_rows, vector, weight};
@@ -105,11 +106,14 @@ impl PyCosmicIoFit {
     fn new(py: Python<'_>, fit: CosmicIoFit, uniform: bool) -> PyResult<Self> {
         let CosmicIoFit {
             model,
-            states,
-            cost,
-            iterations,
-            status,
-            initialized_in_h_basis,
+            diagnostics:
+                CosmicIoDiagnostics {
+                    states,
+                    cost,
+                    iterations,
+                    status,
+                    initialized_in_h_basis,
+                },
         } = fit;
         let states = if uniform {
             let (n, samples) = states[0].shape();

@@ -1,5 +1,7 @@
 """LTI, LTVModels, TVOKID and tuning against independent numpy computations."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -74,9 +76,34 @@ def test_tune_picks_the_smallest_validation_loss_of_a_brute_force_sweep(rng):
 
 
 def test_defaults_are_listed_and_used(rng):
-    assert ltvkit.methods() == ["cosmic", "tv", "tvera", "tvokid", "lti"]
+    assert {"cosmic", "tv", "tvera", "tvokid", "lti", "cosmic_io"} <= set(ltvkit.methods())
+    for name in ltvkit.methods():
+        assert callable(getattr(ltvkit, name)) and name in ltvkit.__all__, name
     assert ltvkit.default_params("cosmic") == {"lambda": 0.1}
     assert ltvkit.default_grid("cosmic") == {"lambda": {"start": -6.0, "stop": 6.0, "points": 25}}
     a, b = random_system(rng, 20, 2, 1)
     x, u = trajectories(rng, a, b, 3)
     assert ltvkit.cosmic(x, u).model == ltvkit.cosmic(x, u, lambda_=0.1).model
+
+
+def test_the_test_only_method_needs_no_code_of_the_package(rng):
+    """The core's test-only method (one registry entry, the `test-method` feature that CI
+    builds the package with) is a function of the package, tuned and fitted from statistics
+    like any other: nothing in the package names it."""
+    if "window" not in ltvkit.methods():
+        message = "the package was built without the test-only method (MATURIN_PEP517_ARGS=--features=test-method)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
+    a, b = random_system(rng, 120, 2, 1)
+    x, u = trajectories(rng, a, b, 6)
+    fit = ltvkit.window(x, u, window=40, dt=0.1)
+    assert fit.diagnostics == {"windows": 3}
+    v = np.concatenate([x[:, :40], u[:, :40]], axis=2).reshape(-1, 3)
+    c, *_ = np.linalg.lstsq(v, x[:, 1:41].reshape(-1, 2), rcond=None)
+    assert np.allclose(fit.model.a[0], c[:2].T, rtol=1e-9, atol=1e-12)
+    assert "test-only" in ltvkit.window.__doc__
+    tuned = ltvkit.tune("window", (x, u), (x, u), grid={"window": [30, 60]})
+    assert tuned.best.description in ("window=30", "window=60")
+    stats = ltvkit.StepStatistics.from_data(x, u)
+    assert stats.fit("window", window=40, dt=0.1).model == fit.model

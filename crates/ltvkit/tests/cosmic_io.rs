@@ -3,7 +3,7 @@
 
 use ltvkit::identify::cosmic::{Cosmic, Lambda};
 use ltvkit::identify::cosmic_io::{CosmicIoParams, CosmicIoStatus};
-use ltvkit::identify::Method;
+use ltvkit::identify::{Method, Params};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit::Dataset;
 use serde_json::Value;
@@ -77,8 +77,8 @@ fn reproduces_the_published_reference() {
         .iter()
         .map(|v| v.as_f64().unwrap())
         .collect();
-    assert_eq!(fit.cost.len(), cost.len());
-    for (t, (got, want)) in fit.cost.iter().zip(&cost).enumerate() {
+    assert_eq!(fit.diagnostics.cost.len(), cost.len());
+    for (t, (got, want)) in fit.diagnostics.cost.iter().zip(&cost).enumerate() {
         let rel = (got - want).abs() / want.abs();
         assert!(
             rel < tolerance["Cost_rel"].as_f64().unwrap(),
@@ -86,17 +86,17 @@ fn reproduces_the_published_reference() {
         );
     }
     assert_eq!(
-        (fit.status, fit.iterations),
+        (fit.diagnostics.status, fit.diagnostics.iterations),
         (CosmicIoStatus::Converged, 14)
     );
-    assert!(fit.initialized_in_h_basis);
+    assert!(fit.diagnostics.initialized_in_h_basis);
     // The states reproduce the outputs through H to the fit's accuracy.
     let h = matrix(&r["input"]["H"]);
     let y = matrix(&r["input"]["Y"]).transpose();
     assert!(
-        (&h * &fit.states[0] - &y).amax() < 0.1,
+        (&h * &fit.diagnostics.states[0] - &y).amax() < 0.1,
         "{}",
-        (&h * &fit.states[0] - &y).amax()
+        (&h * &fit.diagnostics.states[0] - &y).amax()
     );
 }
 
@@ -141,8 +141,8 @@ fn identity_h_is_cosmic() {
         .unwrap();
     let cosmic = Cosmic::new(0.3).unwrap().fit(&data.view()).unwrap();
     assert_eq!(fit.model, cosmic.model);
-    assert_eq!(fit.status, CosmicIoStatus::StatesRecovered);
-    for (x, t) in fit.states.iter().zip(data.trajectories()) {
+    assert_eq!(fit.diagnostics.status, CosmicIoStatus::StatesRecovered);
+    for (x, t) in fit.diagnostics.states.iter().zip(data.trajectories()) {
         assert_eq!(x, t.x());
     }
 }
@@ -161,7 +161,7 @@ fn full_rank_h_recovers_the_states() {
     };
     let fit = params.check().unwrap().fit(&outputs.view()).unwrap();
     let precision = noise.try_inverse().unwrap();
-    for (x, t) in fit.states.iter().zip(outputs.trajectories()) {
+    for (x, t) in fit.diagnostics.states.iter().zip(outputs.trajectories()) {
         let dense = (h.transpose() * &precision * &h)
             .lu()
             .solve(&(h.transpose() * &precision * t.x()))
@@ -188,9 +188,13 @@ fn partial_observation_fits_and_reports_its_status() {
         .unwrap()
         .fit(&outputs.view())
         .unwrap();
-    assert!(fit.cost.iter().all(|j| j.is_finite()));
-    assert!(fit.cost.last().unwrap() < &fit.cost[0], "{:?}", fit.cost);
-    for (x, t) in fit.states.iter().zip(outputs.trajectories()) {
+    assert!(fit.diagnostics.cost.iter().all(|j| j.is_finite()));
+    assert!(
+        fit.diagnostics.cost.last().unwrap() < &fit.diagnostics.cost[0],
+        "{:?}",
+        fit.diagnostics.cost
+    );
+    for (x, t) in fit.diagnostics.states.iter().zip(outputs.trajectories()) {
         let fitted = &h * x;
         let rms = ((&fitted - t.x()).norm_squared() / t.x().len() as f64).sqrt();
         let scale = (t.x().norm_squared() / t.x().len() as f64).sqrt();
@@ -202,7 +206,11 @@ fn partial_observation_fits_and_reports_its_status() {
     };
     let capped = capped.check().unwrap().fit(&outputs.view()).unwrap();
     assert_eq!(
-        (capped.status, capped.iterations, capped.cost.len()),
+        (
+            capped.diagnostics.status,
+            capped.diagnostics.iterations,
+            capped.diagnostics.cost.len()
+        ),
         (CosmicIoStatus::IterationCap, 2, 2)
     );
 }
@@ -302,4 +310,39 @@ fn bad_settings_and_data_are_named() {
     let free = Dataset::from_parts([(free.0, DMatrix::zeros(0, 40), false)], 1.0, 0.0).unwrap();
     let err = message(base(), &free);
     assert!(err.contains("needs inputs"), "{err}");
+}
+
+/// Output-COSMIC through the registry, its matrices as JSON (rows, or `"1 0; 0 1"` text), is
+/// the fit of its parameters; its diagnostics carry no states (they are as large as the data).
+#[test]
+fn the_registry_fits_output_cosmic_from_json() {
+    use ltvkit::identify::{Registry, Training};
+    use serde_json::json;
+    let truth = ltv_runs(150, 4, 7);
+    let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+    let outputs = observed(&truth, &h);
+    let direct = CosmicIoParams {
+        max_iterations: 5,
+        ..CosmicIoParams::new(h, 0.3)
+    }
+    .check()
+    .unwrap()
+    .fit(&outputs.view())
+    .unwrap();
+    let registry = Registry::builtin();
+    let method = registry.get("cosmic_io").unwrap();
+    for h in [json!([[1, 0]]), json!("1 0")] {
+        let params = json!({"h": h, "lambda": 0.3, "max_iterations": 5});
+        let fit = method
+            .fit(&params, Training::Data(&outputs.view()))
+            .unwrap();
+        assert_eq!(fit.model, direct.model);
+        assert_eq!(fit.diagnostics["iterations"], direct.diagnostics.iterations);
+        assert!(fit.diagnostics.get("states").is_none());
+        assert_eq!(fit.params["h"], json!([[1.0, 0.0]]));
+    }
+    let err = method
+        .fit(&json!({}), Training::Data(&outputs.view()))
+        .unwrap_err();
+    assert!(err.to_string().contains("`h`"), "{err}");
 }

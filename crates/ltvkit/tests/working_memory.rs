@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use ltvkit::data::Dataset;
-use ltvkit::identify::{DataShape, Registry, Training};
+use ltvkit::identify::{CosmicIo, DataShape, Method, Registry, Training, Tvera, Tvokid};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -88,11 +88,18 @@ fn every_estimate_bounds_the_peak_allocation_of_its_fit() {
         for name in registry.names() {
             let method = registry.get(name).unwrap();
             let mut params = method.default_params();
-            if name == "tvera" || name == "tvokid" {
+            if [Tvera::NAME, Tvokid::NAME].contains(&name) {
                 // The smallest Hankel matrix that can have rank p, so that the runs suffice.
                 let size = p.div_ceil(q).max(4);
                 params["future_steps"] = size.into();
                 params["past_steps"] = size.into();
+            }
+            if name == CosmicIo::NAME {
+                // Every state measured: the states are the outputs' least squares.
+                let h: Vec<Vec<f64>> = (0..p)
+                    .map(|i| (0..p).map(|j| f64::from(u8::from(i == j))).collect())
+                    .collect();
+                params["h"] = h.into();
             }
             let estimate = method.working_bytes(&params, None, shape).unwrap();
             let base = NOW.load(Ordering::SeqCst);

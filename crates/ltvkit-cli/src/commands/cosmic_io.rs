@@ -10,6 +10,7 @@ use ltvkit::identify::cosmic::DEFAULT_LAMBDA;
 use ltvkit::identify::cosmic_io::{
     CosmicIoFit, CosmicIoParams, DEFAULT_MAX_ITERATIONS, DEFAULT_TOLERANCE,
 };
+use ltvkit::identify::{Method, Params};
 use ltvkit::nalgebra::DMatrix;
 use ltvkit_io as io;
 
@@ -68,14 +69,14 @@ pub fn run(args: Args) -> CliResult<()> {
         .fit(&data.view())
         .context(format!("cosmic-io on {file}"))?;
     write(&args.out, &fit, &h)?;
-    let status = serde_json::to_value(fit.status).unwrap_or_default();
+    let status = serde_json::to_value(fit.diagnostics.status).unwrap_or_default();
     if args.json {
         print_json(&json!({
             "model": args.out.display().to_string(),
             "status": status,
-            "iterations": fit.iterations,
-            "cost": fit.cost.iter().map(|&j| json_number(j)).collect::<Vec<_>>(),
-            "initialized_in_h_basis": fit.initialized_in_h_basis,
+            "iterations": fit.diagnostics.iterations,
+            "cost": fit.diagnostics.cost.iter().map(|&j| json_number(j)).collect::<Vec<_>>(),
+            "initialized_in_h_basis": fit.diagnostics.initialized_in_h_basis,
         }));
         return Ok(());
     }
@@ -93,8 +94,8 @@ pub fn run(args: Args) -> CliResult<()> {
     say!(
         "{}: {} iterations, J = {:.6e}",
         status.as_str().unwrap_or("done"),
-        fit.iterations,
-        fit.cost.last().copied().unwrap_or(f64::NAN)
+        fit.diagnostics.iterations,
+        fit.diagnostics.cost.last().copied().unwrap_or(f64::NAN)
     );
     Ok(())
 }
@@ -126,15 +127,23 @@ fn parse_matrix(text: &str, flag: &str) -> CliResult<DMatrix<f64>> {
 fn write(path: &std::path::Path, fit: &CosmicIoFit, h: &DMatrix<f64>) -> CliResult<()> {
     let n = h.ncols();
     let samples = fit.model.horizon() + 1;
-    let mut states = vec![f64::NAN; fit.states.len() * samples * n];
-    for (l, x) in fit.states.iter().enumerate() {
+    let mut states = vec![f64::NAN; fit.diagnostics.states.len() * samples * n];
+    for (l, x) in fit.diagnostics.states.iter().enumerate() {
         let start = l * samples * n;
         states[start..start + x.len()].copy_from_slice(x.as_slice());
     }
     let extras = [
         ("h", vec![h.nrows(), n], h.transpose().as_slice().to_vec()),
-        ("x_hat", vec![fit.states.len(), samples, n], states),
-        ("cost", vec![fit.cost.len()], fit.cost.clone()),
+        (
+            "x_hat",
+            vec![fit.diagnostics.states.len(), samples, n],
+            states,
+        ),
+        (
+            "cost",
+            vec![fit.diagnostics.cost.len()],
+            fit.diagnostics.cost.clone(),
+        ),
     ];
     Ok(io::npz::write_model_with(path, &fit.model, &extras)?)
 }

@@ -139,9 +139,12 @@ def _method_function(name: str) -> Any:
     return method
 
 
+# A method with a function of its own below (cosmic_io, which returns the estimated states)
+# keeps it; every other method's function is made here.
 for _name in _native.methods():
     globals()[_name] = _method_function(_name)
-    __all__.append(_name)
+    if _name not in __all__:
+        __all__.append(_name)
 del _name
 
 

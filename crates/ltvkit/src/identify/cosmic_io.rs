@@ -15,16 +15,17 @@
 
 use nalgebra::{DMatrix, DMatrixView};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
-use crate::identify::cosmic::{step_variations, Cosmic, CosmicParams, Lambda};
-use crate::identify::{Method, Params};
+use crate::identify::cosmic::{step_variations, Cosmic, CosmicGrid, CosmicParams, Lambda};
+use crate::identify::{DataShape, Fit, GridEdge, Method, Params};
 use crate::model::LtvModel;
 use crate::residuals::one_step_residual;
 
 mod lti_init;
+mod rows;
 mod smoother;
 
 use smoother::{smooth, Observation, SmootherWorkspace};
@@ -33,19 +34,29 @@ use smoother::{smooth, Observation, SmootherWorkspace};
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
 pub const DEFAULT_MAX_ITERATIONS: usize = 50;
 
-/// The settings of an Output-COSMIC fit.
-#[derive(Debug, Clone, PartialEq)]
+/// The settings of an Output-COSMIC fit (unchecked). H has no default: the default is empty,
+/// which [`Params::check`] refuses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CosmicIoParams {
     /// The observation matrix H (`ny x n`): its columns set the number of states.
+    #[serde(with = "rows")]
     pub h: DMatrix<f64>,
     /// COSMIC's smoothness weight.
     pub lambda: Lambda,
     /// The measurement noise covariance R (`ny x ny`, symmetric positive definite); `None`
     /// is the identity.
+    #[serde(with = "rows::optional", alias = "noise_cov")]
     pub noise: Option<DMatrix<f64>>,
     /// The alternation stops when `|J_t - J_{t-1}| / max(|J_{t-1}|, 1)` falls below this.
     pub tolerance: f64,
     pub max_iterations: usize,
+}
+
+impl Default for CosmicIoParams {
+    fn default() -> Self {
+        CosmicIoParams::new(DMatrix::zeros(0, 0), CosmicParams::default().lambda)
+    }
 }
 
 impl CosmicIoParams {
@@ -59,12 +70,20 @@ impl CosmicIoParams {
             max_iterations: DEFAULT_MAX_ITERATIONS,
         }
     }
+}
+
+impl Params for CosmicIoParams {
+    type Method = CosmicIo;
 
     /// Validates every setting that does not depend on the data.
-    pub fn check(&self) -> Result<CosmicIo> {
+    fn check(&self) -> Result<CosmicIo> {
         let (ny, n) = self.h.shape();
         if ny == 0 || n == 0 {
-            return Err(Error::shape("H", "at least 1 x 1", format!("{ny} x {n}")));
+            return Err(Error::shape(
+                "H (the hyperparameter `h`)",
+                "at least 1 x 1",
+                format!("{ny} x {n}"),
+            ));
         }
         if self.h.iter().any(|v| !v.is_finite()) {
             return Err(Error::NonFinite { what: "H".into() });
@@ -140,12 +159,13 @@ pub enum CosmicIoStatus {
     IterationCap,
 }
 
-/// An Output-COSMIC fit: the model, the estimated states, J at every iteration and how it
+/// What an Output-COSMIC fit reports: the estimated states, J at every iteration and how it
 /// ended.
-#[derive(Debug, Clone)]
-pub struct CosmicIoFit {
-    pub model: LtvModel,
-    /// Per trajectory, the estimated states, `n x (N_l + 1)` (column `k` is `x̂(k)`).
+#[derive(Debug, Clone, Serialize)]
+pub struct CosmicIoDiagnostics {
+    /// Per trajectory, the estimated states, `n x (N_l + 1)` (column `k` is `x̂(k)`); as large
+    /// as the data, so not in the serde form.
+    #[serde(skip)]
     pub states: Vec<DMatrix<f64>>,
     /// J after each iteration (one value when the states are recovered directly).
     pub cost: Vec<f64>,
@@ -156,13 +176,71 @@ pub struct CosmicIoFit {
     pub initialized_in_h_basis: bool,
 }
 
-impl CosmicIo {
-    pub fn params(&self) -> &CosmicIoParams {
+/// An Output-COSMIC fit: the model and [`CosmicIoDiagnostics`].
+pub type CosmicIoFit = Fit<CosmicIoDiagnostics>;
+
+impl Method for CosmicIo {
+    type Params = CosmicIoParams;
+    type Diagnostics = CosmicIoDiagnostics;
+    type Grid = CosmicGrid;
+    const NAME: &'static str = "cosmic_io";
+    const SUMMARY: &'static str =
+        "Output-COSMIC: COSMIC from partial observations y = H x with a known H (states estimated)";
+
+    fn params(&self) -> &CosmicIoParams {
         &self.params
     }
 
     /// Fits `data`, whose "states" are the measured outputs y (`ny` per sample, H's rows).
-    pub fn fit(&self, data: &DatasetView) -> Result<CosmicIoFit> {
+    fn fit(&self, data: &DatasetView) -> Result<CosmicIoFit> {
+        self.fit_outputs(data)
+    }
+
+    /// COSMIC's on the estimated states (H's columns), the states twice over (the estimate and
+    /// the next), and the smoother's gains and covariances: about eight blocks per step.
+    fn working_bytes(&self, shape: DataShape) -> u64 {
+        let n = self.params.h.ncols();
+        let states = DataShape {
+            n_states: n,
+            ..shape
+        };
+        let estimates = (shape.trajectories as u64)
+            .saturating_mul(shape.horizon as u64 + 1)
+            .saturating_mul(n as u64)
+            .saturating_mul(16);
+        states.blocks(8).saturating_add(estimates)
+    }
+
+    fn describe(params: &CosmicIoParams) -> String {
+        Cosmic::describe(&CosmicParams {
+            lambda: params.lambda.clone(),
+        })
+    }
+
+    fn grid_edges(params: &CosmicIoParams, grid: &CosmicGrid) -> Vec<GridEdge> {
+        let cosmic = CosmicParams {
+            lambda: params.lambda.clone(),
+        };
+        Cosmic::grid_edges(&cosmic, grid)
+    }
+
+    fn check_grid(grid: &CosmicGrid) -> Result<()> {
+        Cosmic::check_grid(grid)
+    }
+
+    fn grid(base: &CosmicIoParams, grid: &CosmicGrid) -> Vec<CosmicIoParams> {
+        Cosmic::grid(&CosmicParams::default(), grid)
+            .into_iter()
+            .map(|p| CosmicIoParams {
+                lambda: p.lambda,
+                ..base.clone()
+            })
+            .collect()
+    }
+}
+
+impl CosmicIo {
+    fn fit_outputs(&self, data: &DatasetView) -> Result<CosmicIoFit> {
         data.check_values()?;
         let h = &self.params.h;
         let (ny, n) = h.shape();
@@ -210,13 +288,15 @@ impl CosmicIo {
                 }
             }
         }
-        Ok(CosmicIoFit {
+        Ok(Fit {
             model,
-            states: matrices(states, n),
-            iterations: cost.len(),
-            cost,
-            status,
-            initialized_in_h_basis,
+            diagnostics: CosmicIoDiagnostics {
+                states: matrices(states, n),
+                iterations: cost.len(),
+                cost,
+                status,
+                initialized_in_h_basis,
+            },
         })
     }
 
@@ -239,13 +319,15 @@ impl CosmicIo {
             .collect();
         let model = self.cosmic_step(data, &states, n, 0)?;
         let cost = vec![self.cost(data, &model, &states, obs)?];
-        Ok(CosmicIoFit {
+        Ok(Fit {
             model,
-            states: matrices(states, n),
-            iterations: 0,
-            cost,
-            status: CosmicIoStatus::StatesRecovered,
-            initialized_in_h_basis: true,
+            diagnostics: CosmicIoDiagnostics {
+                states: matrices(states, n),
+                iterations: 0,
+                cost,
+                status: CosmicIoStatus::StatesRecovered,
+                initialized_in_h_basis: true,
+            },
         })
     }
 

@@ -27,11 +27,14 @@ pub mod statistics;
 pub mod tv;
 pub mod tvera;
 pub mod tvokid;
+#[cfg(feature = "test-method")]
+pub mod windowed;
 
 pub use cosmic::{
     Cosmic, CosmicCost, CosmicDiagnostics, CosmicGrid, CosmicParams, CosmicUncertainty,
     CovarianceMode, LCurve, Lambda, Noise,
 };
+pub use cosmic_io::{CosmicIo, CosmicIoDiagnostics, CosmicIoParams, CosmicIoStatus};
 pub use lti::{Lti, LtiDiagnostics, LtiGrid, LtiParams};
 pub use registry::{AnyMethod, FitSummary, LCurveSummary, Registry, TuneSummary, TunedPoint};
 pub use statistics::StepStatistics;

@@ -12,8 +12,8 @@ use serde_json::Value;
 use crate::data::DatasetView;
 use crate::error::{Error, Result};
 use crate::identify::{
-    cosmic, lti, tv, tvera, tvokid, CosmicUncertainty, DataShape, Fit, GridEdge, LCurve, Method,
-    Noise, Params, Training,
+    cosmic, cosmic_io, lti, tv, tvera, tvokid, CosmicUncertainty, DataShape, Fit, GridEdge, LCurve,
+    Method, Noise, Params, Training,
 };
 use crate::model::LtvModel;
 use crate::tune::{expand, tune, tune_fits, Tuned};
@@ -282,7 +282,10 @@ impl Registry {
             .register::<tv::Tv>()
             .register::<tvera::Tvera>()
             .register::<tvokid::Tvokid>()
-            .register::<lti::Lti>();
+            .register::<lti::Lti>()
+            .register::<cosmic_io::CosmicIo>();
+        #[cfg(feature = "test-method")]
+        registry.register::<super::windowed::Windowed>();
         registry
     }
 
