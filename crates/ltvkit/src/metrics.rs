@@ -4,7 +4,7 @@ use serde::Serialize;
 
 use crate::data::{DatasetView, TrajectoryView};
 use crate::error::Result;
-use crate::linalg::small::{with_states_inputs, Dim};
+use crate::linalg::size::{with_sizes, Size};
 use crate::model::{propagate, LtvModel};
 
 /// A rollout or closed loop has diverged once a state is this many times the scale of what it
@@ -36,7 +36,7 @@ pub fn prediction_loss(model: &LtvModel, data: &DatasetView) -> Result<Predictio
     let mut per_trajectory = Vec::with_capacity(data.len());
     let (p, q) = (model.n_states(), model.n_inputs());
     for group in data.trajectories().chunks(LANES) {
-        let rmse = with_states_inputs!(p, q, |pn, qn| rmse_side_by_side((pn, qn), model, group));
+        let rmse = with_sizes!(p, q, |pn, qn| rmse_side_by_side((pn, qn), model, group));
         per_trajectory.extend(rmse?);
     }
     let diverged = per_trajectory.iter().filter(|v| v.is_infinite()).count();
@@ -55,7 +55,7 @@ const LANES: usize = 4;
 
 /// `RMSE_l` of each trajectory of `group` (at most [`LANES`]), the rollouts in lockstep. Each
 /// rollout and its sum of squares (over steps, then states) is the one of the trajectory alone.
-fn rmse_side_by_side<P: Dim, Q: Dim>(
+fn rmse_side_by_side<P: Size, Q: Size>(
     dims: (P, Q),
     model: &LtvModel,
     group: &[TrajectoryView],

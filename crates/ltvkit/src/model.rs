@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DMatrixView, DVectorView};
 
 use crate::data::{Trajectory, TrajectoryView};
 use crate::error::{check_positive, first_non_finite, Error, Result};
-use crate::linalg::small::{with_states_inputs, Dim};
+use crate::linalg::size::{with_sizes, Size};
 
 /// One `(A(k), B(k))` per step `k = 0..N-1`, and the sample time they were built for.
 ///
@@ -273,7 +273,7 @@ impl LtvModel {
         let mut x = DMatrix::zeros(p, n + 1);
         x.column_mut(0).copy_from(&x0);
         let states = x.as_mut_slice();
-        with_states_inputs!(p, q, |pn, qn| {
+        with_sizes!(p, q, |pn, qn| {
             for k in 0..n {
                 let (done, rest) = states.split_at_mut((k + 1) * p);
                 let (a, b) = (self.a_slice(k), self.b_slice(k));
@@ -323,7 +323,7 @@ impl LtvModel {
 /// A's columns, then B's: the order of nalgebra's `gemv`, which the rollouts used before.
 /// Compile-time sizes unroll the loops.
 #[inline(always)]
-pub(crate) fn propagate<P: Dim, Q: Dim>(
+pub(crate) fn propagate<P: Size, Q: Size>(
     (p, q): (P, Q),
     a: &[f64],
     x: &[f64],

@@ -26,6 +26,10 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Error, Result};
+use crate::linalg::size::{with_sizes, Size};
+use crate::linalg::small::{
+    cholesky_in_place, cholesky_solve_in_place, gemm, gemm_tn, symmetrize, NotPositive,
+};
 use crate::model::LtvModel;
 
 /// The quadratic weights: state `Q` (p x p), input `R` (q x q), terminal `H` (p x p).
@@ -295,14 +299,9 @@ pub fn design_with(
     out.s[n].gemv(1.0, &weights.h, &r_n, 0.0);
     out.c[n] = 0.5 * r_n.dot(&out.s[n]);
 
-    // Literal dimensions for the common small cases let the compiler unroll the tiny products.
-    match (p, q) {
-        (1, 1) => backward_pass(1, 1, model, weights, reference, workspace, out)?,
-        (2, 1) => backward_pass(2, 1, model, weights, reference, workspace, out)?,
-        (2, 2) => backward_pass(2, 2, model, weights, reference, workspace, out)?,
-        (4, 2) => backward_pass(4, 2, model, weights, reference, workspace, out)?,
-        _ => backward_pass(p, q, model, weights, reference, workspace, out)?,
-    }
+    with_sizes!(p, q, |pn, qn| backward_pass(
+        pn, qn, model, weights, reference, workspace, out
+    ))?;
     if let Some(k) = out.p.iter().position(|m| m.iter().any(|v| !v.is_finite())) {
         return Err(Error::NonFinite {
             what: format!("LQR cost-to-go P({k}) (the model diverges over the horizon)"),
@@ -311,19 +310,17 @@ pub fn design_with(
     Ok(())
 }
 
-/// Steps `k = N-1 .. 0` of the recursion; `P_N`, `s_N`, `c_N` are already in `out`. Always
-/// inlined so that literal `p`, `q` at the call site become compile-time loop bounds.
-#[inline(always)]
-fn backward_pass(
-    p: usize,
-    q: usize,
+/// Steps `k = N-1 .. 0` of the recursion; `P_N`, `s_N`, `c_N` are already in `out`.
+fn backward_pass<P: Size, Q: Size>(
+    pn: P,
+    qn: Q,
     model: &LtvModel,
     weights: &LqrWeights,
     reference: &DMatrix<f64>,
     workspace: &mut LqrWorkspace,
     out: &mut Lqr,
 ) -> Result<()> {
-    let n = model.horizon();
+    let (n, p) = (model.horizon(), pn.get());
     let LqrWorkspace {
         pb,
         g,
@@ -344,11 +341,11 @@ fn backward_pass(
 
         // G = R + Bᵀ P B; K = G⁻¹ (P B)ᵀ A (P is kept exactly symmetric); f = G⁻¹ Bᵀ s.
         let (p_next, s_next) = (p_next.as_slice(), s_next.as_slice());
-        mul_nn(pb.as_mut_slice(), 1.0, p_next, b, (p, p, q), 0.0);
+        gemm(pb.as_mut_slice(), 1.0, p_next, b, (pn, pn, qn), 0.0);
         g.copy_from(wr);
-        mul_tn(g.as_mut_slice(), 1.0, b, pb.as_slice(), (q, p, q), 1.0);
-        mul_tn(bts.as_mut_slice(), 1.0, b, s_next, (q, p, 1), 0.0);
-        cholesky_in_place(g.as_mut_slice(), q).map_err(|(column, pivot)| {
+        gemm_tn(g.as_mut_slice(), 1.0, b, pb.as_slice(), (qn, pn, qn), 1.0);
+        gemm_tn(bts.as_mut_slice(), 1.0, b, s_next, (qn, pn, 1), 0.0);
+        cholesky_in_place(g.as_mut_slice(), qn).map_err(|NotPositive { column, pivot }| {
             Error::NotPositiveDefinite {
                 what: format!(
                     "LQR step {k}: G = R + B(k)ᵀ P(k+1) B(k) (pivot {pivot:e} in column \
@@ -358,61 +355,73 @@ fn backward_pass(
                 block: k,
             }
         })?;
-        mul_tn(k_k.as_mut_slice(), 1.0, pb.as_slice(), a, (q, p, p), 0.0);
-        for column in k_k.as_mut_slice().chunks_exact_mut(q) {
-            cholesky_solve_in_place(g.as_slice(), q, column);
-        }
+        gemm_tn(k_k.as_mut_slice(), 1.0, pb.as_slice(), a, (qn, pn, pn), 0.0);
+        cholesky_solve_in_place(g.as_slice(), qn, k_k.as_mut_slice(), p);
         f_k.copy_from(bts);
-        cholesky_solve_in_place(g.as_slice(), q, f_k.as_mut_slice());
+        cholesky_solve_in_place(g.as_slice(), qn, f_k.as_mut_slice(), 1);
 
         // P_k = Q + Kᵀ R K + (A - B K)ᵀ P (A - B K), then symmetrized against round-off.
         acl.as_mut_slice().copy_from_slice(a);
-        mul_nn(acl.as_mut_slice(), -1.0, b, k_k.as_slice(), (p, q, p), 1.0);
-        mul_nn(
+        gemm(
+            acl.as_mut_slice(),
+            -1.0,
+            b,
+            k_k.as_slice(),
+            (pn, qn, pn),
+            1.0,
+        );
+        gemm(
             rk.as_mut_slice(),
             1.0,
             wr.as_slice(),
             k_k.as_slice(),
-            (q, q, p),
+            (qn, qn, pn),
             0.0,
         );
-        mul_nn(
+        gemm(
             pacl.as_mut_slice(),
             1.0,
             p_next,
             acl.as_slice(),
-            (p, p, p),
+            (pn, pn, pn),
             0.0,
         );
         p_k.copy_from(wq);
-        mul_tn(
+        gemm_tn(
             p_k.as_mut_slice(),
             1.0,
             k_k.as_slice(),
             rk.as_slice(),
-            (p, q, p),
+            (pn, qn, pn),
             1.0,
         );
-        mul_tn(
+        gemm_tn(
             p_k.as_mut_slice(),
             1.0,
             acl.as_slice(),
             pacl.as_slice(),
-            (p, p, p),
+            (pn, pn, pn),
             1.0,
         );
-        symmetrize(p_k.as_mut_slice(), p);
+        symmetrize(p_k.as_mut_slice(), pn);
 
         // s_k = Q r_k + (A - B K)ᵀ s_{k+1};  c_k = c_{k+1} + ½ r_kᵀ Q r_k - ½ f_kᵀ Bᵀ s_{k+1}.
         let r_k = &reference.as_slice()[k * p..(k + 1) * p];
-        mul_nn(s_k.as_mut_slice(), 1.0, wq.as_slice(), r_k, (p, p, 1), 0.0);
+        gemm(
+            s_k.as_mut_slice(),
+            1.0,
+            wq.as_slice(),
+            r_k,
+            (pn, pn, 1),
+            0.0,
+        );
         let r_q_r: f64 = r_k.iter().zip(s_k.iter()).map(|(x, y)| x * y).sum();
-        mul_tn(
+        gemm_tn(
             s_k.as_mut_slice(),
             1.0,
             acl.as_slice(),
             s_next,
-            (p, p, 1),
+            (pn, pn, 1),
             1.0,
         );
         out.c[k] = out.c[k + 1] + 0.5 * r_q_r - 0.5 * f_k.dot(bts);
@@ -449,106 +458,6 @@ fn check_shapes(model: &LtvModel, weights: &LqrWeights, reference: &DMatrix<f64>
         });
     }
     Ok(())
-}
-
-/// Lower Cholesky factor of the symmetric n x n column-major `g`, in place (upper triangle left
-/// as is). On failure returns the column and the offending pivot.
-#[inline(always)]
-fn cholesky_in_place(g: &mut [f64], n: usize) -> std::result::Result<(), (usize, f64)> {
-    for j in 0..n {
-        let diagonal = g[j + j * n];
-        let mut d = diagonal;
-        for l in 0..j {
-            d -= g[j + l * n] * g[j + l * n];
-        }
-        if !(d > f64::EPSILON * diagonal.abs() && d.is_finite()) {
-            return Err((j, d));
-        }
-        let d = d.sqrt();
-        g[j + j * n] = d;
-        for i in j + 1..n {
-            let mut v = g[i + j * n];
-            for l in 0..j {
-                v -= g[i + l * n] * g[j + l * n];
-            }
-            g[i + j * n] = v / d;
-        }
-    }
-    Ok(())
-}
-
-/// Solves `L Lᵀ x = b` in place with the factor of [`cholesky_in_place`].
-#[inline(always)]
-fn cholesky_solve_in_place(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut v = b[i];
-        for j in 0..i {
-            v -= l[i + j * n] * b[j];
-        }
-        b[i] = v / l[i + i * n];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for j in i + 1..n {
-            v -= l[j + i * n] * b[j];
-        }
-        b[i] = v / l[i + i * n];
-    }
-}
-
-/// `C = α A B + β C` on column-major slices, `A` m x l, `B` l x n (`dims` = (m, l, n)). The
-/// matrices of the recursion are tiny (p, q of a few), where these plain loops beat a general
-/// gemm's dispatch.
-#[inline(always)]
-fn mul_nn(c: &mut [f64], alpha: f64, a: &[f64], b: &[f64], dims: (usize, usize, usize), beta: f64) {
-    let (m, l, n) = dims;
-    for j in 0..n {
-        let c_j = &mut c[j * m..(j + 1) * m];
-        if beta == 0.0 {
-            c_j.fill(0.0);
-        } else if beta != 1.0 {
-            c_j.iter_mut().for_each(|v| *v *= beta);
-        }
-        for t in 0..l {
-            let scale = alpha * b[t + j * l];
-            for (c_ij, a_it) in c_j.iter_mut().zip(&a[t * m..(t + 1) * m]) {
-                *c_ij += scale * a_it;
-            }
-        }
-    }
-}
-
-/// `C = α Aᵀ B + β C` on column-major slices, `A` l x m, `B` l x n (`dims` = (m, l, n)).
-#[inline(always)]
-fn mul_tn(c: &mut [f64], alpha: f64, a: &[f64], b: &[f64], dims: (usize, usize, usize), beta: f64) {
-    let (m, l, n) = dims;
-    for j in 0..n {
-        let b_j = &b[j * l..(j + 1) * l];
-        for i in 0..m {
-            let dot: f64 = a[i * l..(i + 1) * l]
-                .iter()
-                .zip(b_j)
-                .map(|(x, y)| x * y)
-                .sum();
-            let c_ij = &mut c[i + j * m];
-            *c_ij = if beta == 0.0 {
-                alpha * dot
-            } else {
-                alpha * dot + beta * *c_ij
-            };
-        }
-    }
-}
-
-#[inline(always)]
-fn symmetrize(m: &mut [f64], n: usize) {
-    for j in 0..n {
-        for i in j + 1..n {
-            let v = 0.5 * (m[i + j * n] + m[j + i * n]);
-            m[i + j * n] = v;
-            m[j + i * n] = v;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -639,32 +548,5 @@ mod tests {
         )
         .unwrap();
         assert_eq!(out, fresh);
-    }
-    #[test]
-    fn small_kernels_match_nalgebra_products() {
-        let a = DMatrix::from_fn(3, 4, |i, j| (i as f64 + 1.0) * 0.7 - j as f64 * 0.3);
-        let b = DMatrix::from_fn(4, 2, |i, j| (i * j) as f64 * 0.5 - 1.0);
-        let c0 = DMatrix::from_fn(3, 2, |i, j| i as f64 - j as f64);
-        let mut c = c0.clone();
-        mul_nn(
-            c.as_mut_slice(),
-            2.0,
-            a.as_slice(),
-            b.as_slice(),
-            (3, 4, 2),
-            0.5,
-        );
-        assert!((c - (&a * &b * 2.0 + &c0 * 0.5)).amax() < 1e-14);
-        let at = a.transpose();
-        let mut c = c0.clone();
-        mul_tn(
-            c.as_mut_slice(),
-            -1.0,
-            at.as_slice(),
-            b.as_slice(),
-            (3, 4, 2),
-            1.0,
-        );
-        assert!((c - (&c0 - &a * &b)).amax() < 1e-14);
     }
 }

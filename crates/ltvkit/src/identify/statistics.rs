@@ -21,7 +21,7 @@ use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
 use crate::linalg::block_tridiag::TILE_VALUES;
 use crate::linalg::buffer::zeroed;
-use crate::linalg::small::with_states_inputs;
+use crate::linalg::size::with_sizes;
 use crate::model::LtvModel;
 
 mod bytes;
@@ -172,7 +172,7 @@ impl StepStatistics {
                     target_sq,
                     count,
                 };
-                with_states_inputs!(p, d - p, |pn, qn| block.accumulate((pn, qn), trajectories))
+                with_sizes!(p, d - p, |pn, qn| block.accumulate((pn, qn), trajectories))
             })
             .reduce(|| true, |a, b| a && b);
         self.trajectories += trajectories.len();

@@ -42,7 +42,6 @@ mod admm;
 mod anderson;
 mod banded;
 mod difference;
-mod kernels;
 mod polish;
 mod refit;
 

@@ -25,6 +25,8 @@ use crate::identify::tvera::{
     describe_hankel, realize, HankelShape, Junction, Realization, RealizationSummary,
 };
 use crate::identify::{DataShape, Fit, GridEdge, GridValue, Method, Params};
+use crate::linalg::size::{with_size, Size};
+use crate::linalg::small::gemm;
 use crate::tune::MAX_GRID_POINTS;
 
 /// TVOKID/TVERA hyperparameters (unchecked). The defaults are what tuning picks on four of
@@ -180,22 +182,14 @@ impl ObserverMarkov {
                 ))
             }
         };
-        // The blocks are tiny (m x m times m x r): with m known to the compiler their loops
-        // unroll; every other m runs the same code with m at run time.
-        let rows = match m {
-            1 => self.markov_rows::<1>(m, r, max_lag),
-            2 => self.markov_rows::<2>(m, r, max_lag),
-            3 => self.markov_rows::<3>(m, r, max_lag),
-            4 => self.markov_rows::<4>(m, r, max_lag),
-            _ => self.markov_rows::<0>(m, r, max_lag),
-        };
+        let rows = with_size!(m, |mn| self.markov_rows(mn, r, max_lag));
         MarkovParameters::new(m, r, max_lag, rows, self.feedthrough.clone())
     }
 
     /// The rows `[h_{k,k-1}, …, h_{k,k-max_lag}]` of [`ObserverMarkov::system_markov`] for
-    /// `k = 0..=N`, with `M = m` (or `M = 0` for any m).
-    fn markov_rows<const M: usize>(&self, m: usize, r: usize, max_lag: usize) -> Vec<DMatrix<f64>> {
-        let n = self.feedthrough.len();
+    /// `k = 0..=N`; the blocks are `m x m` times `m x r`.
+    fn markov_rows(&self, mn: impl Size, r: usize, max_lag: usize) -> Vec<DMatrix<f64>> {
+        let (n, m) = (self.feedthrough.len(), mn.get());
         let o = self.order;
         // Every block is column-major with m rows, so lag `s`'s block of a row (and of `h̄¹`)
         // is the contiguous block `s - 1` of `m·r` entries, and `h̄²_{k,k-t}` is block `t - 1`
@@ -211,33 +205,19 @@ impl ObserverMarkov {
                 if s <= o {
                     h.copy_from_slice(&bar1[(s - 1) * h_len..s * h_len]);
                     let bar2_s = &bar2[(s - 1) * bar2_len..s * bar2_len];
-                    subtract_product::<M>(h, bar2_s, self.feedthrough[k - s].as_slice(), m);
+                    let d = self.feedthrough[k - s].as_slice();
+                    gemm(h, -1.0, bar2_s, d, (mn, mn, r), 1.0);
                 }
                 // l = k - t for t = 1..min(o, s-1); h_{l,i} has lag s - t.
                 let earlier = rows.iter().rev().zip(bar2.chunks_exact(bar2_len));
                 for ((previous, bar2_t), t) in earlier.zip(1..=o.min(s - 1)) {
                     let previous = &previous.as_slice()[(s - t - 1) * h_len..(s - t) * h_len];
-                    subtract_product::<M>(h, bar2_t, previous, m);
+                    gemm(h, -1.0, bar2_t, previous, (mn, mn, r), 1.0);
                 }
             }
             rows.push(row);
         }
         rows
-    }
-}
-
-/// `h -= a b` for column-major `h` (`m x r`), `a` (`m x m`) and `b` (`m x r`), summed term by
-/// term over the inner index, as nalgebra's `gemm` does for blocks this small; `m = M` when
-/// `M > 0`.
-#[inline(always)]
-fn subtract_product<const M: usize>(h: &mut [f64], a: &[f64], b: &[f64], m: usize) {
-    let m = if M > 0 { M } else { m };
-    for (target, b) in h.chunks_exact_mut(m).zip(b.chunks_exact(m)) {
-        for (a, &scale) in a.chunks_exact(m).zip(b) {
-            for (t, &v) in target.iter_mut().zip(a) {
-                *t -= v * scale;
-            }
-        }
     }
 }
 

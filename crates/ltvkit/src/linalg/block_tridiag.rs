@@ -37,10 +37,9 @@ use std::ops::Range;
 
 use crate::error::{Error, Result};
 use crate::linalg::buffer::zeroed;
-use crate::linalg::small::with_dim;
+use crate::linalg::size::{with_size, Size};
 use crate::linalg::small::{
-    block_dot, gemm_acc, gemm_into, ldl_in_place, unit_lower_gram, unit_lower_inverse,
-    unit_lower_mul, Dim,
+    block_dot, gemm, ldl_in_place, unit_lower_gram, unit_lower_inverse, unit_lower_mul,
 };
 
 /// Storage of the solves, reused across calls (λ sweeps, refits): the pivot inverses of
@@ -140,7 +139,7 @@ where
         scale: system.scale,
         m,
     };
-    let energy = with_dim!(d, |dim| factor_laplacian(
+    let energy = with_size!(d, |dim| factor_laplacian(
         dim, n, weights, &input, inverses, out, tmp
     ))?;
     back_substitute(d, n, inverses, weights, out, m);
@@ -183,7 +182,7 @@ pub(crate) fn solve_laplacian_in_place(
         scale,
         m,
     };
-    let energy = with_dim!(d, |dim| factor_laplacian(
+    let energy = with_size!(d, |dim| factor_laplacian(
         dim, n, weights, &input, gram, rhs, tmp
     ))?;
     back_substitute(d, n, gram, weights, rhs, m);
@@ -232,7 +231,7 @@ pub(crate) fn solve_laplacian_tiles<T: LaplacianTiles>(
     let tmp = ws.blocks(len);
     let shape = (n, m, scale);
     let mid_blocks = (Some(&mid_gram[..]), Some(&mid_rhs[..]));
-    let ((above, below), energy) = with_dim!(d, |dim| {
+    let ((above, below), energy) = with_size!(d, |dim| {
         let run_half = |half: Half,
                         inv: &mut [f64],
                         out: &mut [f64],
@@ -333,7 +332,7 @@ fn split_blocks(data: &mut [f64], n: usize, len: usize) -> (&mut [f64], &mut [f6
 /// One elimination chain of the Laplacian recursion, walking toward the middle block. `r` is the
 /// current block's `R` (its Gram block plus what the eliminated blocks pass on), `passed` what
 /// the last eliminated block passes to the next one, `R - R T⁻¹ R`; the blocks are fixed-size
-/// arrays for compile-time sizes ([`Dim::Block`]).
+/// arrays for compile-time sizes ([`Size::Block`]).
 #[derive(Clone)]
 struct Chain<B> {
     r: B,
@@ -350,7 +349,7 @@ struct Chain<B> {
 }
 
 impl<B: AsRef<[f64]> + AsMut<[f64]>> Chain<B> {
-    fn new<N: Dim<Block = B>>(dim: N, len: usize) -> Self {
+    fn new<N: Size<Block = B>>(dim: N, len: usize) -> Self {
         Chain {
             r: dim.block(),
             t: dim.block(),
@@ -380,7 +379,7 @@ impl<B: AsRef<[f64]> + AsMut<[f64]>> Chain<B> {
     /// Eliminates the current block, whose weight toward the next block is `w`: writes the
     /// pivot inverse `T⁻¹ = (R + w I)⁻¹` to `inverse` and `R - R T⁻¹ R = w R T⁻¹` to `passed`.
     #[inline(always)]
-    fn eliminate<N: Dim>(
+    fn eliminate<N: Size>(
         &mut self,
         dim: N,
         w: f64,
@@ -455,7 +454,7 @@ struct Input<'s, G, B> {
 
 /// The Laplacian pivots of one half, fused with its forward elimination into `out` (the
 /// half's blocks). Leaves in `chain.passed` what the half passes on to the middle block.
-fn factor_half_laplacian<'a, 'b, N: Dim>(
+fn factor_half_laplacian<'a, 'b, N: Size>(
     dim: N,
     half: Half,
     input: &Input<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
@@ -471,7 +470,7 @@ fn factor_half_laplacian<'a, 'b, N: Dim>(
 /// Steps `walk` of one half's elimination (see [`factor_half_laplacian`]), reading the blocks
 /// they visit from `input`.
 #[allow(clippy::too_many_arguments)]
-fn eliminate_walk<'a, 'b, N: Dim>(
+fn eliminate_walk<'a, 'b, N: Size>(
     dim: N,
     half: Half,
     input: &Input<'_, impl Fn(usize) -> &'a [f64], impl Fn(usize) -> &'b [f64]>,
@@ -513,7 +512,7 @@ fn eliminate_walk<'a, 'b, N: Dim>(
 /// The twisted Laplacian factorization (`n` blocks, `weights` between them) of `input` into
 /// `inverses`, fused with the forward elimination of its right-hand side into `out`; returns the
 /// energy of [`twisted`].
-fn factor_laplacian<'a, 'b, N: Dim>(
+fn factor_laplacian<'a, 'b, N: Size>(
     dim: N,
     n: usize,
     weights: &[f64],
@@ -545,7 +544,7 @@ fn factor_laplacian<'a, 'b, N: Dim>(
 /// elimination `y` (the right-hand side eliminated down to block k), which equals
 /// `(sB)ᵀ M⁻¹ (sB) = Xᵀ (sB)` for the solution X: an LDLᵀ identity in any elimination order.
 #[allow(clippy::too_many_arguments)]
-fn twisted<N: Dim, S: Send>(
+fn twisted<N: Size, S: Send>(
     dim: N,
     (n, m, scale): (usize, usize, f64),
     weights: &[f64],
@@ -599,7 +598,7 @@ fn twisted<N: Dim, S: Send>(
 /// One half of [`solve_laplacian_tiles`]: the elimination walk in tiles of
 /// `tile` blocks, each filled by `tiles` just before the walk reaches it.
 #[allow(clippy::too_many_arguments)]
-fn tiled_half<N: Dim, T: LaplacianTiles>(
+fn tiled_half<N: Size, T: LaplacianTiles>(
     dim: N,
     half: Half,
     tiles: &T,
@@ -644,7 +643,7 @@ fn tiled_half<N: Dim, T: LaplacianTiles>(
 /// store-forwarding stall is left in the chain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn forward_step<N: Dim>(
+fn forward_step<N: Size>(
     dim: N,
     inverse: &[f64],
     rhs: &mut [f64],
@@ -680,7 +679,14 @@ fn forward_step<N: Dim>(
             }
         }
     }
-    gemm_into(&mut rhs[k * len..(k + 1) * len], inverse, tmp, dim, m);
+    gemm(
+        &mut rhs[k * len..(k + 1) * len],
+        1.0,
+        inverse,
+        tmp,
+        (dim, dim, m),
+        0.0,
+    );
 }
 
 /// Blocks `k` (mutable) and `j != k` of `len` values.
@@ -697,7 +703,7 @@ fn two_blocks(rhs: &mut [f64], len: usize, k: usize, j: usize) -> (&mut [f64], &
 
 /// Forward elimination of the middle block, whose right-hand side is in `tmp`, from the last
 /// blocks of both halves.
-fn middle_step<N: Dim>(
+fn middle_step<N: Size>(
     dim: N,
     inverse: &[f64],
     block: &mut [f64],
@@ -713,7 +719,7 @@ fn middle_step<N: Dim>(
             }
         }
     }
-    gemm_into(block, inverse, tmp, dim, m);
+    gemm(block, 1.0, inverse, tmp, (dim, dim, m), 0.0);
 }
 
 impl BlockTridiagWorkspace {
@@ -754,7 +760,7 @@ pub(crate) fn inverse_diagonal(
     let (out_above, out_mid, out_below) = split_blocks(out, n, dd);
     out_mid.copy_from_slice(inv_mid);
     let sigma_mid = &*out_mid;
-    let (from_above, from_below) = with_dim!(d, |dim| {
+    let (from_above, from_below) = with_size!(d, |dim| {
         both(
             n >= PARALLEL_MIN_BLOCKS,
             || covariance_half(dim, above, inv_above, out_above, sigma_mid),
@@ -787,7 +793,7 @@ fn outward(
 
 /// [`inverse_diagonal`] of one half, outward from the middle block's `sigma_mid`:
 /// `Σ_kk = T⁻¹ + c² T⁻¹ (Σ_jj T⁻¹)`; returns the half's edges' part of `tr((L ⊗ I) M⁻¹)`.
-fn covariance_half<N: Dim>(
+fn covariance_half<N: Size>(
     dim: N,
     half: Half,
     inverses: &[f64],
@@ -802,9 +808,9 @@ fn covariance_half<N: Dim>(
     outward(half, out, dd, sigma_mid, |k, sigma, next| {
         let t_inv = &inverses[k * dd..(k + 1) * dd];
         let c = half.coupling[k];
-        gemm_into(scratch, next, t_inv, dim, d);
+        gemm(scratch, 1.0, next, t_inv, (dim, dim, d), 0.0);
         sigma.copy_from_slice(t_inv);
-        gemm_acc(sigma, t_inv, scratch, dim, d, c * c);
+        gemm(sigma, c * c, t_inv, scratch, (dim, dim, d), 1.0);
         for col in 0..d {
             for row in col + 1..d {
                 let mean = 0.5 * (sigma[row + col * d] + sigma[col + row * d]);
@@ -820,7 +826,7 @@ fn covariance_half<N: Dim>(
 
 /// Back substitution of one half, outward from the solved middle block `x_mid`:
 /// `x_k = z_k + c_k T_k⁻¹ x_next`.
-fn backward_half<N: Dim>(
+fn backward_half<N: Size>(
     dim: N,
     half: Half,
     inverses: &[f64],
@@ -830,13 +836,13 @@ fn backward_half<N: Dim>(
 ) {
     let dd = dim.get() * dim.get();
     outward(half, rhs, x_mid.len(), x_mid, |k, x, next| {
-        gemm_acc(
+        gemm(
             x,
+            half.coupling[k],
             &inverses[k * dd..(k + 1) * dd],
             next,
-            dim,
-            m,
-            half.coupling[k],
+            (dim, dim, m),
+            1.0,
         );
     });
 }
@@ -881,7 +887,7 @@ impl<'a> Split<'a> {
     }
 
     /// Back substitution of both halves, once the middle block is solved.
-    fn backward<N: Dim>(&mut self, dim: N, m: usize) {
+    fn backward<N: Size>(&mut self, dim: N, m: usize) {
         let x_mid = &*self.rhs_mid;
         both(
             self.n >= PARALLEL_MIN_BLOCKS,
@@ -928,7 +934,7 @@ fn back_substitute(
 ) {
     if m > 0 {
         let mut split = Split::new(d, n, inverses, weights, out, m);
-        with_dim!(d, |dim| split.backward(dim, m));
+        with_size!(d, |dim| split.backward(dim, m));
     }
 }
 

@@ -1,24 +1,92 @@
-//! The inner product of the per-step factorizations (Householder QR, Jacobi rotations).
+//! Inner products and distances of vectors: the factorizations' (Householder QR, Jacobi
+//! rotations), the solvers' (ADMM's residuals, Anderson's Gram matrix) and the smoother's.
 //!
-//! Four partial sums instead of one running sum: a single sum is one chain of dependent
+//! Partial sums in lanes instead of one running sum: a single sum is one chain of dependent
 //! additions the compiler may not reorder, so it cannot use vector lanes. The result differs
-//! from the left-to-right sum by rounding only (the same error bound, `len·ε·Σ|xᵢyᵢ|`).
+//! from the left-to-right sum by rounding only (the same error bound, `len·ε·Σ|xᵢyᵢ|`), and
+//! every function sums in one fixed order, so results are deterministic. Short vectors (the
+//! columns of a factorization, tens of entries) take four lanes, which the fused update below
+//! shares; long ones (a solver's iterates, `N d p` entries) take eight, two chains per register
+//! pair, in [`long`].
 
-/// `Σ xᵢ yᵢ` over the common length.
-#[inline]
-pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
+/// `Σ f(xᵢ, yᵢ)` over the common length in `L` lanes, then the tail.
+#[inline(always)]
+fn lane_sums<const L: usize>(x: &[f64], y: &[f64], f: impl Fn(f64, f64) -> f64) -> ([f64; L], f64) {
     let len = x.len().min(y.len());
     let (x, y) = (&x[..len], &y[..len]);
-    let mut lanes = [0.0f64; 4];
-    let (xs, ys) = (x.chunks_exact(4), y.chunks_exact(4));
+    let mut lanes = [0.0f64; L];
+    let (xs, ys) = (x.chunks_exact(L), y.chunks_exact(L));
     let (x_tail, y_tail) = (xs.remainder(), ys.remainder());
     for (a, b) in xs.zip(ys) {
-        for l in 0..4 {
-            lanes[l] += a[l] * b[l];
+        for l in 0..L {
+            lanes[l] += f(a[l], b[l]);
         }
     }
-    let tail: f64 = x_tail.iter().zip(y_tail).map(|(a, b)| a * b).sum();
+    let mut tail = 0.0;
+    for (&a, &b) in x_tail.iter().zip(y_tail) {
+        tail += f(a, b);
+    }
+    (lanes, tail)
+}
+
+/// Four lanes combined pairwise, then the tail.
+#[inline(always)]
+fn combine4(lanes: &[f64; 4], tail: f64) -> f64 {
     (lanes[0] + lanes[2]) + (lanes[1] + lanes[3]) + tail
+}
+
+/// `Σ xᵢ yᵢ` over the common length (four lanes).
+#[inline]
+pub(crate) fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let (lanes, tail) = lane_sums::<4>(x, y, |a, b| a * b);
+    combine4(&lanes, tail)
+}
+
+/// The reductions of long vectors, in eight lanes summed in turn, then the tail.
+pub(crate) mod long {
+    use super::lane_sums;
+
+    fn combine(lanes: &[f64; 8], tail: f64) -> f64 {
+        lanes.iter().sum::<f64>() + tail
+    }
+
+    /// `(Σ aᵢ bᵢ, Σ aᵢ cᵢ)` in one pass over `a`.
+    #[inline]
+    pub(crate) fn dot2(a: &[f64], b: &[f64], c: &[f64]) -> (f64, f64) {
+        let len = a.len().min(b.len()).min(c.len());
+        let (a, b, c) = (&a[..len], &b[..len], &c[..len]);
+        let (mut ab, mut ac) = ([0.0f64; 8], [0.0f64; 8]);
+        let split = len - len % 8;
+        for start in (0..split).step_by(8) {
+            for l in 0..8 {
+                let x = a[start + l];
+                ab[l] += x * b[start + l];
+                ac[l] += x * c[start + l];
+            }
+        }
+        let tail = |y: &[f64]| {
+            let mut t = 0.0;
+            for (x, y) in a[split..].iter().zip(&y[split..]) {
+                t += x * y;
+            }
+            t
+        };
+        (combine(&ab, tail(b)), combine(&ac, tail(c)))
+    }
+
+    /// `Σ (aᵢ - bᵢ)²` over the common length.
+    #[inline]
+    pub(crate) fn dist_sq(a: &[f64], b: &[f64]) -> f64 {
+        let (lanes, tail) = lane_sums::<8>(a, b, |x, y| (x - y) * (x - y));
+        combine(&lanes, tail)
+    }
+
+    /// `‖a‖`.
+    #[inline]
+    pub(crate) fn norm(a: &[f64]) -> f64 {
+        let (lanes, tail) = lane_sums::<8>(a, a, |x, y| x * y);
+        combine(&lanes, tail).sqrt()
+    }
 }
 
 /// `yᵤ ← yᵤ - fᵤ v` for each of the `U` targets, and `dot(nextₔ, v)` (bitwise) for each of the
@@ -92,6 +160,26 @@ mod tests {
             let y: Vec<f64> = (0..len).map(|i| ((i * 3) % 13) as f64 - 6.0).collect();
             let plain: f64 = x.iter().zip(&y).map(|(a, b)| a * b).sum();
             assert_eq!(dot(&x, &y), plain, "length {len}");
+        }
+    }
+
+    #[test]
+    fn long_reductions_match_plain_sums() {
+        let mut next = uniform(0x51_7c_c1_b7);
+        for len in [0, 1, 7, 8, 9, 31, 100] {
+            let a: Vec<f64> = (0..len).map(|_| next()).collect();
+            let b: Vec<f64> = (0..len).map(|_| next()).collect();
+            let d: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum();
+            assert!(
+                (long::dist_sq(&a, &b) - d).abs() <= 1e-14 * d.max(1.0),
+                "{len}"
+            );
+            let n = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+            assert!((long::norm(&a) - n).abs() <= 1e-14 * n.max(1.0), "{len}");
+            let (ab, aa) = long::dot2(&a, &b, &a);
+            assert_eq!(aa.sqrt().to_bits(), long::norm(&a).to_bits(), "{len}");
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert!((ab - plain).abs() <= 1e-14 * plain.abs().max(1.0), "{len}");
         }
     }
 

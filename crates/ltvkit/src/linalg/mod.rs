@@ -6,5 +6,6 @@ pub(crate) mod block_tridiag;
 pub(crate) mod buffer;
 pub(crate) mod dot;
 pub(crate) mod reflector;
+pub(crate) mod size;
 pub(crate) mod small;
 pub(crate) mod wide;

@@ -1,224 +1,35 @@
 //! Allocation-free kernels on small dense matrices stored as flat column-major slices
-//! (`a[i + j * n]` is row `i`, column `j`). The per-step loops of the structured solvers call
-//! these millions of times on 2x2 .. 10x10 blocks, where nalgebra's heap-allocated `DMatrix`
-//! temporaries would dominate the cost.
-//!
-//! Sizes are passed as a [`Dim`]: a plain `usize`, or [`Const<D>`] which makes the size a
-//! compile-time constant after inlining, so the loops unroll. `with_dim!` turns a runtime size into `Const<1>` .. `Const<12>` (dynamic beyond).
+//! (`a[i + j * n]` is row `i`, column `j`): the factorizations, solves and products of the
+//! per-step loops (COSMIC's and TV's block solves, the LQR recursion, the smoother), which run
+//! them millions of times on 2x2 .. 10x10 blocks, where nalgebra's heap-allocated temporaries
+//! would dominate the cost. Sizes are a [`Size`]: compile-time for the small ones.
 
-/// A matrix dimension, known at run time (`usize`) or at compile time ([`Const`]).
-pub trait Dim: Copy + Send + Sync {
-    /// Storage for one `n x n` block: a fixed-size array for compile-time sizes (which can
-    /// live in registers when it is a local), a vector otherwise.
-    type Block: AsRef<[f64]> + AsMut<[f64]> + Clone + Send;
+use super::size::Size;
 
-    fn get(self) -> usize;
-
-    /// A zeroed [`Dim::Block`].
-    fn block(self) -> Self::Block;
+/// The pivot of a factorization that is not positive: the matrix is not (numerically)
+/// positive definite at its leading minor of order `column + 1`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NotPositive {
+    pub column: usize,
+    pub pivot: f64,
 }
-
-impl Dim for usize {
-    type Block = Vec<f64>;
-
-    #[inline(always)]
-    fn get(self) -> usize {
-        self
-    }
-
-    fn block(self) -> Vec<f64> {
-        vec![0.0; self * self]
-    }
-}
-
-/// The largest compile-time dimension (`with_dim!`).
-pub const MAX_CONST_DIM: usize = 12;
-
-/// A compile-time dimension.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Const<const D: usize>;
-
-impl<const D: usize> Dim for Const<D> {
-    type Block = [f64; MAX_CONST_DIM * MAX_CONST_DIM];
-
-    #[inline(always)]
-    fn get(self) -> usize {
-        D
-    }
-
-    #[inline(always)]
-    fn block(self) -> Self::Block {
-        const { assert!(D <= MAX_CONST_DIM) };
-        [0.0; MAX_CONST_DIM * MAX_CONST_DIM]
-    }
-}
-
-/// Calls `$body` with `$n` bound to `Const<d>` for `d` in 1..=12 and to `d` (a `usize`)
-/// otherwise, so that size-generic code is monomorphized for the small sizes that matter.
-macro_rules! with_dim {
-    ($d:expr, |$n:ident| $body:expr) => {{
-        use $crate::linalg::small::Const;
-        match $d {
-            1 => {
-                let $n = Const::<1>;
-                $body
-            }
-            2 => {
-                let $n = Const::<2>;
-                $body
-            }
-            3 => {
-                let $n = Const::<3>;
-                $body
-            }
-            4 => {
-                let $n = Const::<4>;
-                $body
-            }
-            5 => {
-                let $n = Const::<5>;
-                $body
-            }
-            6 => {
-                let $n = Const::<6>;
-                $body
-            }
-            7 => {
-                let $n = Const::<7>;
-                $body
-            }
-            8 => {
-                let $n = Const::<8>;
-                $body
-            }
-            9 => {
-                let $n = Const::<9>;
-                $body
-            }
-            10 => {
-                let $n = Const::<10>;
-                $body
-            }
-            11 => {
-                let $n = Const::<11>;
-                $body
-            }
-            12 => {
-                let $n = Const::<12>;
-                $body
-            }
-            other => {
-                let $n: usize = other;
-                $body
-            }
-        }
-    }};
-}
-pub(crate) use with_dim;
-
-/// Calls `$body` with `($pn, $qn)` bound to compile-time dimensions for p in 1..=6, q in 1..=3
-/// and to the runtime `usize` values otherwise.
-macro_rules! with_states_inputs {
-    ($p:expr, $q:expr, |$pn:ident, $qn:ident| $body:expr) => {{
-        use $crate::linalg::small::Const;
-        match ($p, $q) {
-            (1, 1) => {
-                let ($pn, $qn) = (Const::<1>, Const::<1>);
-                $body
-            }
-            (1, 2) => {
-                let ($pn, $qn) = (Const::<1>, Const::<2>);
-                $body
-            }
-            (1, 3) => {
-                let ($pn, $qn) = (Const::<1>, Const::<3>);
-                $body
-            }
-            (2, 1) => {
-                let ($pn, $qn) = (Const::<2>, Const::<1>);
-                $body
-            }
-            (2, 2) => {
-                let ($pn, $qn) = (Const::<2>, Const::<2>);
-                $body
-            }
-            (2, 3) => {
-                let ($pn, $qn) = (Const::<2>, Const::<3>);
-                $body
-            }
-            (3, 1) => {
-                let ($pn, $qn) = (Const::<3>, Const::<1>);
-                $body
-            }
-            (3, 2) => {
-                let ($pn, $qn) = (Const::<3>, Const::<2>);
-                $body
-            }
-            (3, 3) => {
-                let ($pn, $qn) = (Const::<3>, Const::<3>);
-                $body
-            }
-            (4, 1) => {
-                let ($pn, $qn) = (Const::<4>, Const::<1>);
-                $body
-            }
-            (4, 2) => {
-                let ($pn, $qn) = (Const::<4>, Const::<2>);
-                $body
-            }
-            (4, 3) => {
-                let ($pn, $qn) = (Const::<4>, Const::<3>);
-                $body
-            }
-            (5, 1) => {
-                let ($pn, $qn) = (Const::<5>, Const::<1>);
-                $body
-            }
-            (5, 2) => {
-                let ($pn, $qn) = (Const::<5>, Const::<2>);
-                $body
-            }
-            (5, 3) => {
-                let ($pn, $qn) = (Const::<5>, Const::<3>);
-                $body
-            }
-            (6, 1) => {
-                let ($pn, $qn) = (Const::<6>, Const::<1>);
-                $body
-            }
-            (6, 2) => {
-                let ($pn, $qn) = (Const::<6>, Const::<2>);
-                $body
-            }
-            (6, 3) => {
-                let ($pn, $qn) = (Const::<6>, Const::<3>);
-                $body
-            }
-            (p, q) => {
-                let ($pn, $qn): (usize, usize) = (p, q);
-                $body
-            }
-        }
-    }};
-}
-pub(crate) use with_states_inputs;
 
 /// In-place Cholesky factorization `A = L Lᵀ` of the symmetric `n x n` matrix `a` (only its lower
 /// triangle is read). On success the lower triangle holds `L` and the strict upper triangle is
-/// zeroed. Returns `Err(j)` when the leading minor of order `j + 1` is not positive definite
-/// (pivot `j` is not positive and finite).
+/// zeroed. A pivot must be finite and above `ε` times its diagonal entry of `A`: below that it
+/// is what cancellation left, not curvature.
 #[inline(always)]
-pub fn cholesky_in_place(a: &mut [f64], n: impl Dim) -> Result<(), usize> {
+pub fn cholesky_in_place(a: &mut [f64], n: impl Size) -> Result<(), NotPositive> {
     let n = n.get();
     debug_assert!(a.len() >= n * n);
     for j in 0..n {
-        let mut pivot = a[j + j * n];
+        let diagonal = a[j + j * n];
+        let mut pivot = diagonal;
         for k in 0..j {
-            let l = a[j + k * n];
-            pivot -= l * l;
+            pivot -= a[j + k * n] * a[j + k * n];
         }
-        if !(pivot > 0.0 && pivot.is_finite()) {
-            return Err(j);
+        if !(pivot > f64::EPSILON * diagonal.abs() && pivot.is_finite()) {
+            return Err(NotPositive { column: j, pivot });
         }
         let ljj = pivot.sqrt();
         a[j + j * n] = ljj;
@@ -244,7 +55,7 @@ pub fn cholesky_in_place(a: &mut [f64], n: impl Dim) -> Result<(), usize> {
 /// positive and finite). Unlike Cholesky it takes no square root, and each column's division
 /// waits only on that column's pivot: a shorter dependency chain for the block recursions.
 #[inline(always)]
-pub fn ldl_in_place(a: &mut [f64], n: impl Dim, d_inv: &mut [f64]) -> Result<(), usize> {
+pub fn ldl_in_place(a: &mut [f64], n: impl Size, d_inv: &mut [f64]) -> Result<(), usize> {
     let n = n.get();
     debug_assert!(a.len() >= n * n && d_inv.len() >= n);
     for j in 0..n {
@@ -279,7 +90,7 @@ pub fn ldl_in_place(a: &mut [f64], n: impl Dim, d_inv: &mut [f64]) -> Result<(),
 /// Inverse of the unit lower-triangular matrix in the strict lower triangle of `l` into `out`
 /// (unit lower triangular, strict upper triangle zeroed): multiply-adds only.
 #[inline(always)]
-pub fn unit_lower_inverse(l: &[f64], n: impl Dim, out: &mut [f64]) {
+pub fn unit_lower_inverse(l: &[f64], n: impl Size, out: &mut [f64]) {
     let n = n.get();
     out[..n * n].fill(0.0);
     for c in 0..n {
@@ -297,7 +108,7 @@ pub fn unit_lower_inverse(l: &[f64], n: impl Dim, out: &mut [f64]) {
 /// `out = alpha L B` for the unit lower-triangular `L` (its strict lower triangle is read) and
 /// `B` of shape `n x m`.
 #[inline(always)]
-pub fn unit_lower_mul(l: &[f64], b: &[f64], n: impl Dim, m: usize, alpha: f64, out: &mut [f64]) {
+pub fn unit_lower_mul(l: &[f64], b: &[f64], n: impl Size, m: usize, alpha: f64, out: &mut [f64]) {
     let n = n.get();
     debug_assert!(l.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
     for c in 0..m {
@@ -316,7 +127,7 @@ pub fn unit_lower_mul(l: &[f64], b: &[f64], n: impl Dim, m: usize, alpha: f64, o
 /// read; `out` is `n x n`, exactly symmetric): with the factors of [`ldl_in_place`] and
 /// `L = M⁻¹` from [`unit_lower_inverse`], `M⁻ᵀ D⁻¹ M⁻¹` is the inverse of the factored matrix.
 #[inline(always)]
-pub fn unit_lower_gram(l: &[f64], weights: &[f64], n: impl Dim, out: &mut [f64]) {
+pub fn unit_lower_gram(l: &[f64], weights: &[f64], n: impl Size, out: &mut [f64]) {
     let n = n.get();
     debug_assert!(l.len() >= n * n && weights.len() >= n && out.len() >= n * n);
     for j in 0..n {
@@ -334,7 +145,7 @@ pub fn unit_lower_gram(l: &[f64], weights: &[f64], n: impl Dim, out: &mut [f64])
 
 /// Solves `L Y = B` in place (`B` is `n x m`, overwritten by `Y`) for the lower-triangular `L`.
 #[inline(always)]
-pub fn solve_lower_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
+pub fn solve_lower_in_place(l: &[f64], n: impl Size, b: &mut [f64], m: usize) {
     let n = n.get();
     debug_assert!(l.len() >= n * n && b.len() >= n * m);
     for c in 0..m {
@@ -351,7 +162,7 @@ pub fn solve_lower_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
 
 /// Solves `Lᵀ X = B` in place (`B` is `n x m`) for the lower-triangular `L`.
 #[inline(always)]
-pub fn solve_lower_transpose_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
+pub fn solve_lower_transpose_in_place(l: &[f64], n: impl Size, b: &mut [f64], m: usize) {
     let n = n.get();
     debug_assert!(l.len() >= n * n && b.len() >= n * m);
     for c in 0..m {
@@ -368,51 +179,94 @@ pub fn solve_lower_transpose_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: 
 
 /// Solves `L Lᵀ X = B` in place given the Cholesky factor `L`.
 #[inline(always)]
-pub fn cholesky_solve_in_place(l: &[f64], n: impl Dim, b: &mut [f64], m: usize) {
+pub fn cholesky_solve_in_place(l: &[f64], n: impl Size, b: &mut [f64], m: usize) {
     solve_lower_in_place(l, n, b, m);
     solve_lower_transpose_in_place(l, n, b, m);
 }
 
-/// `out += alpha * A B` for `A` of shape `n x n` and `B` of shape `n x m` (column axpys, which
-/// vectorize and carry no dependency chain, unlike a triangular solve).
+/// `C = α A B + β C` for `A` of `m x l` and `B` of `l x n`, by column axpys (which vectorize and
+/// carry no dependency chain, unlike a triangular solve). With `β = 0`, `C` is written, not read.
 #[inline(always)]
-pub fn gemm_acc(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize, alpha: f64) {
-    let n = n.get();
-    debug_assert!(a.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
-    for (oc, bc) in out.chunks_exact_mut(n).zip(b.chunks_exact(n)).take(m) {
-        for (aj, &bj) in a.chunks_exact(n).zip(bc) {
-            let s = alpha * bj;
-            for (o, &x) in oc.iter_mut().zip(aj) {
+pub fn gemm<M: Size, L: Size, N: Size>(
+    c: &mut [f64],
+    alpha: f64,
+    a: &[f64],
+    b: &[f64],
+    (m, l, n): (M, L, N),
+    beta: f64,
+) {
+    let (m, l, n) = (m.get(), l.get(), n.get());
+    debug_assert!(a.len() >= m * l && b.len() >= l * n && c.len() >= m * n);
+    for (cj, bj) in c.chunks_exact_mut(m).zip(b.chunks_exact(l)).take(n) {
+        let mut terms = a.chunks_exact(m).zip(bj);
+        if beta == 0.0 {
+            match terms.next() {
+                Some((a0, &b0)) => {
+                    let s = alpha * b0;
+                    for (o, &x) in cj.iter_mut().zip(a0) {
+                        *o = x * s;
+                    }
+                }
+                None => cj.fill(0.0),
+            }
+        } else if beta != 1.0 {
+            cj.iter_mut().for_each(|v| *v *= beta);
+        }
+        for (at, &bt) in terms {
+            let s = alpha * bt;
+            for (o, &x) in cj.iter_mut().zip(at) {
                 *o += x * s;
             }
         }
     }
 }
 
-/// `out = A B` for `A` of shape `n x n` and `B` of shape `n x m`: [`gemm_acc`] onto zero
-/// (bitwise the same), without a separate zeroing pass.
+/// `C = α Aᵀ B + β C` for `A` of `l x m` and `B` of `l x n`, each entry one inner product.
 #[inline(always)]
-pub fn gemm_into(out: &mut [f64], a: &[f64], b: &[f64], n: impl Dim, m: usize) {
-    let n = n.get();
-    debug_assert!(a.len() >= n * n && b.len() >= n * m && out.len() >= n * m);
-    for (oc, bc) in out.chunks_exact_mut(n).zip(b.chunks_exact(n)).take(m) {
-        let mut columns = a.chunks_exact(n).zip(bc);
-        if let Some((a0, &b0)) = columns.next() {
-            for (o, &x) in oc.iter_mut().zip(a0) {
-                *o = x * b0;
-            }
+pub fn gemm_tn<M: Size, L: Size, N: Size>(
+    c: &mut [f64],
+    alpha: f64,
+    a: &[f64],
+    b: &[f64],
+    (m, l, n): (M, L, N),
+    beta: f64,
+) {
+    let (m, l, n) = (m.get(), l.get(), n.get());
+    debug_assert!(a.len() >= m * l && b.len() >= l * n && c.len() >= m * n);
+    for j in 0..n {
+        let b_j = &b[j * l..(j + 1) * l];
+        for i in 0..m {
+            let dot: f64 = a[i * l..(i + 1) * l]
+                .iter()
+                .zip(b_j)
+                .map(|(x, y)| x * y)
+                .sum();
+            let c_ij = &mut c[i + j * m];
+            *c_ij = if beta == 0.0 {
+                alpha * dot
+            } else {
+                alpha * dot + beta * *c_ij
+            };
         }
-        for (aj, &bj) in columns {
-            for (o, &x) in oc.iter_mut().zip(aj) {
-                *o += x * bj;
-            }
+    }
+}
+
+/// Makes the square `n x n` block exactly symmetric: each off-diagonal pair becomes its mean.
+#[inline(always)]
+pub fn symmetrize(m: &mut [f64], n: impl Size) {
+    let n = n.get();
+    for j in 0..n {
+        for i in j + 1..n {
+            let v = 0.5 * (m[i + j * n] + m[j + i * n]);
+            m[i + j * n] = v;
+            m[j + i * n] = v;
         }
     }
 }
 
 /// `Σ_ij a_ij b_ij` of two `n x m` column-major blocks.
 #[inline(always)]
-pub fn block_dot(a: &[f64], b: &[f64], n: impl Dim, m: usize) -> f64 {
+pub fn block_dot(a: &[f64], b: &[f64], n: impl Size, m: usize) -> f64 {
     let n = n.get();
     let mut sum = 0.0;
     for (ac, bc) in a.chunks_exact(n).zip(b.chunks_exact(n)).take(m) {
@@ -451,30 +305,91 @@ mod tests {
     #[test]
     fn cholesky_reports_the_failing_pivot() {
         let mut a = DMatrix::from_row_slice(3, 3, &[1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0]);
-        assert_eq!(cholesky_in_place(a.as_mut_slice(), 3), Err(2));
+        let err = cholesky_in_place(a.as_mut_slice(), 3).unwrap_err();
+        assert_eq!((err.column, err.pivot), (2, 0.0));
         let mut nan = DMatrix::from_element(1, 1, f64::NAN);
-        assert_eq!(cholesky_in_place(nan.as_mut_slice(), 1), Err(0));
+        assert_eq!(
+            cholesky_in_place(nan.as_mut_slice(), 1).unwrap_err().column,
+            0
+        );
+        // A pivot at rounding level of its diagonal entry is not curvature.
+        let e = f64::EPSILON;
+        let mut flat = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 1.0, 1.0 + e]);
+        assert_eq!(
+            cholesky_in_place(flat.as_mut_slice(), 2)
+                .unwrap_err()
+                .column,
+            1
+        );
     }
 
     #[test]
-    fn gemm_acc_matches_dense() {
-        let a = spd(4);
-        let b = DMatrix::from_fn(4, 2, |i, j| i as f64 - 2.0 * j as f64);
-        let mut out = DMatrix::from_element(4, 2, 1.0);
-        gemm_acc(out.as_mut_slice(), a.as_slice(), b.as_slice(), 4, 2, -0.5);
-        let expected = DMatrix::from_element(4, 2, 1.0) - &a * &b * 0.5;
-        assert!((out - expected).norm() < 1e-12);
-    }
-
-    #[test]
-    fn gemm_into_matches_dense() {
-        for n in 1..8 {
-            let a = spd(n);
-            let b = DMatrix::from_fn(n, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.2));
-            let mut product = DMatrix::from_element(n, 3, f64::NAN);
-            gemm_into(product.as_mut_slice(), a.as_slice(), b.as_slice(), n, 3);
-            assert!((&product - &a * &b).norm() <= 1e-13 * product.norm());
+    fn products_match_nalgebra_for_every_beta() {
+        let a = DMatrix::from_fn(3, 4, |i, j| (i as f64 + 1.0) * 0.7 - j as f64 * 0.3);
+        let b = DMatrix::from_fn(4, 2, |i, j| (i * j) as f64 * 0.5 - 1.0);
+        let c0 = DMatrix::from_fn(3, 2, |i, j| i as f64 - j as f64);
+        for (alpha, beta) in [(2.0, 0.5), (-1.0, 1.0), (1.0, 0.0), (0.3, 0.0)] {
+            let expected = &a * &b * alpha + &c0 * beta;
+            let mut c = c0.clone();
+            gemm(
+                c.as_mut_slice(),
+                alpha,
+                a.as_slice(),
+                b.as_slice(),
+                (3, 4, 2),
+                beta,
+            );
+            assert!((&c - &expected).amax() < 1e-14, "{alpha} {beta}");
+            let at = a.transpose();
+            let mut c = c0.clone();
+            gemm_tn(
+                c.as_mut_slice(),
+                alpha,
+                at.as_slice(),
+                b.as_slice(),
+                (3, 4, 2),
+                beta,
+            );
+            assert!((&c - &expected).amax() < 1e-14, "{alpha} {beta}");
         }
+        // β = 0 writes C without reading it.
+        let mut c = DMatrix::from_element(3, 2, f64::NAN);
+        gemm(
+            c.as_mut_slice(),
+            1.0,
+            a.as_slice(),
+            b.as_slice(),
+            (3, 4, 2),
+            0.0,
+        );
+        assert!((c - &a * &b).amax() < 1e-14);
+    }
+
+    #[test]
+    fn compile_time_sizes_give_the_runtime_bits() {
+        use crate::linalg::size::Fixed;
+        let a = spd(4);
+        let b = DMatrix::from_fn(4, 3, |i, j| (i as f64 + 1.0) * (j as f64 - 1.2));
+        let mut runtime = DMatrix::from_element(4, 3, 0.25);
+        let mut fixed = runtime.clone();
+        gemm(
+            runtime.as_mut_slice(),
+            -0.5,
+            a.as_slice(),
+            b.as_slice(),
+            (4, 4, 3),
+            1.0,
+        );
+        let dims = (Fixed::<4>, Fixed::<4>, 3);
+        gemm(
+            fixed.as_mut_slice(),
+            -0.5,
+            a.as_slice(),
+            b.as_slice(),
+            dims,
+            1.0,
+        );
+        assert_eq!(runtime, fixed);
     }
 
     #[test]

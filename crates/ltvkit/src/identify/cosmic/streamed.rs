@@ -14,7 +14,7 @@ use crate::identify::statistics::{
 use crate::identify::Fit;
 use crate::linalg::block_tridiag::{solve_laplacian_tiles, BlockTridiagWorkspace, LaplacianTiles};
 use crate::linalg::buffer::zeroed;
-use crate::linalg::small::with_states_inputs;
+use crate::linalg::size::with_sizes;
 
 /// The fit with the statistics of each tile of steps computed just before the elimination
 /// reaches them ([`solve_laplacian_tiles`]). `None` when the solve fails or the pooled Gram
@@ -126,7 +126,7 @@ impl LaplacianTiles for StatsTiles<'_> {
             target_sq: &mut sums.target_sq[..steps],
             count: &mut sums.count[..steps],
         };
-        let finite = with_states_inputs!(p, d - p, |pn, qn| block
+        let finite = with_sizes!(p, d - p, |pn, qn| block
             .accumulate((pn, qn), self.trajectories));
         sums.non_finite |= !finite;
         sums.targets.push((first, sums.target_sq[..steps].to_vec()));

@@ -26,8 +26,8 @@ use crate::data::DatasetView;
 use crate::error::{Error, Result};
 use crate::linalg::block_tridiag::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
-use crate::linalg::small::with_states_inputs;
-use crate::linalg::small::Const;
+use crate::linalg::size::with_sizes;
+use crate::linalg::size::Fixed;
 use crate::model::LtvModel;
 use crate::residuals::one_step_residual;
 
@@ -112,8 +112,7 @@ impl CosmicUncertainty {
         let (noise_covariance, degrees_of_freedom) = match noise {
             Noise::Known(sigma) => (sigma.clone(), None),
             Noise::Estimated(mode) => {
-                let scatter =
-                    with_states_inputs!(p, q, |pn, qn| residual_scatter((pn, qn), data, model));
+                let scatter = with_sizes!(p, q, |pn, qn| residual_scatter((pn, qn), data, model));
                 let samples = data.trajectories().iter().map(|t| t.len()).sum();
                 let dof = degrees_of_freedom(samples, hat_trace, n * d);
                 (structured(scatter / dof, *mode), Some(dof))
@@ -338,7 +337,7 @@ impl ResidualSums for (usize, usize) {
     }
 }
 
-impl<const P: usize, const Q: usize> ResidualSums for (Const<P>, Const<Q>) {
+impl<const P: usize, const Q: usize> ResidualSums for (Fixed<P>, Fixed<Q>) {
     fn add_steps(
         self,
         steps: std::ops::Range<usize>,

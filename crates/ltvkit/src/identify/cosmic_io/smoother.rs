@@ -4,7 +4,8 @@
 //! elimination and a back substitution).
 
 use crate::error::{Error, Result};
-use crate::linalg::small::{cholesky_in_place, cholesky_solve_in_place, gemm_acc};
+use crate::linalg::dot::dot;
+use crate::linalg::small::{cholesky_in_place, cholesky_solve_in_place, gemm};
 use crate::model::LtvModel;
 
 /// The weights of the observation term: `Hᵀ R⁻¹ H` (`n x n`) and `Hᵀ R⁻¹` (`n x ny`).
@@ -95,10 +96,10 @@ pub(super) fn smooth(
                 }
             }
             cholesky_solve_in_place(previous, n, &mut ws.coupling, n);
-            gemm_acc(pivot, a, &ws.coupling, n, n, -1.0);
+            gemm(pivot, -1.0, a, &ws.coupling, (n, n, n), 1.0);
             before.copy_from_slice(&solved[(k - 1) * n..]);
             cholesky_solve_in_place(previous, n, before, 1);
-            gemm_acc(rhs, a, before, n, 1, 1.0);
+            gemm(rhs, 1.0, a, before, (n, n, 1), 1.0);
         }
         cholesky_in_place(pivot, n).map_err(|_| Error::NotPositiveDefinite {
             what: format!(
@@ -121,10 +122,6 @@ pub(super) fn smooth(
         cholesky_solve_in_place(&ws.pivots[k * nn..(k + 1) * nn], n, current, 1);
     }
     Ok(())
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! arrays, column by column) and loads and stores it once per group.
 
 use crate::data::TrajectoryView;
-use crate::linalg::small::Const;
+use crate::linalg::size::Fixed;
 
 /// The sizes `(p, q)` of a statistics block, known at run time or at compile time.
 pub(crate) trait StepSums: Copy {
@@ -74,7 +74,7 @@ impl StepSums for (usize, usize) {
     }
 }
 
-impl<const P: usize, const Q: usize> StepSums for (Const<P>, Const<Q>) {
+impl<const P: usize, const Q: usize> StepSums for (Fixed<P>, Fixed<Q>) {
     fn states(self) -> usize {
         P
     }
@@ -326,7 +326,7 @@ mod tests {
             let runtime = run(&|g, c, t, n| (P, Q).add_step(&group, k, g, c, t, n));
             let fixed = run(&|g, c, t, n| add_step_fixed::<P, Q>(&group, k, g, c, t, n));
             let dispatched =
-                run(&|g, c, t, n| (Const::<P>, Const::<Q>).add_step(&group, k, g, c, t, n));
+                run(&|g, c, t, n| (Fixed::<P>, Fixed::<Q>).add_step(&group, k, g, c, t, n));
             assert_eq!(fixed, runtime, "step {k}");
             assert_eq!(dispatched, runtime, "step {k}");
         }

@@ -28,9 +28,9 @@ use nalgebra::DMatrix;
 use super::anderson::Anderson;
 use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
-use super::kernels::{dist_sq, norm};
 use crate::error::{Error, Result};
 use crate::identify::statistics::StepStatistics;
+use crate::linalg::dot::long::{dist_sq, norm};
 
 /// The loop's settings (validated by `TvParams::check`).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,7 +5,7 @@
 //! input is `T(w) - (ΔW + ΔF) γ`, `γ = argmin ‖f - ΔF γ‖²` (lightly regularized). The caller
 //! safeguards: an extrapolated point whose residual grows is rejected and the memory reset.
 
-use super::kernels::dot2;
+use crate::linalg::dot::long::dot2;
 use crate::linalg::small::{cholesky_in_place, cholesky_solve_in_place};
 
 pub(crate) struct Anderson {

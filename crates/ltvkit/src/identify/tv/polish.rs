@@ -19,9 +19,9 @@ use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
 use crate::identify::statistics::StepStatistics;
+use crate::linalg::size::{with_size, Size};
 use crate::linalg::small::{
-    cholesky_in_place, gemm_acc, solve_lower_in_place, solve_lower_transpose_in_place, with_dim,
-    Dim,
+    cholesky_in_place, gemm, solve_lower_in_place, solve_lower_transpose_in_place,
 };
 
 /// A solution certified optimal to rounding, per step, with its subgradients `Γ_r` (flat
@@ -553,10 +553,10 @@ impl BlockTridiagonal {
 
     /// Factors in place; false when a pivot block is not positive definite.
     fn factor(&mut self) -> bool {
-        with_dim!(self.b, |b| self.factor_sized(b))
+        with_size!(self.b, |b| self.factor_sized(b))
     }
 
-    fn factor_sized(&mut self, dim: impl Dim) -> bool {
+    fn factor_sized(&mut self, dim: impl Size) -> bool {
         let b = dim.get();
         let bb = b * b;
         let s = self.diag.len() / bb;
@@ -587,10 +587,10 @@ impl BlockTridiagonal {
 
     /// Overwrites `x` (the right-hand side) by the solution of the factored system.
     fn solve_in_place(&self, x: &mut [f64]) {
-        with_dim!(self.b, |b| self.solve_sized(b, x))
+        with_size!(self.b, |b| self.solve_sized(b, x))
     }
 
-    fn solve_sized(&self, dim: impl Dim, x: &mut [f64]) {
+    fn solve_sized(&self, dim: impl Size, x: &mut [f64]) {
         let b = dim.get();
         let bb = b * b;
         let s = self.diag.len() / bb;
@@ -612,7 +612,7 @@ impl BlockTridiagonal {
             let xj = &mut head[j * b..];
             if j + 1 < s {
                 let f = &self.lower[j * bb..(j + 1) * bb];
-                gemm_acc(xj, f, &tail[..b], dim, 1, -1.0);
+                gemm(xj, -1.0, f, &tail[..b], (dim, dim, 1), 1.0);
             }
             solve_lower_transpose_in_place(&self.diag[j * bb..(j + 1) * bb], dim, xj, 1);
         }
@@ -816,7 +816,7 @@ fn newton(
             let gj = &mut grad[j * block..(j + 1) * block];
             gj.copy_from_slice(&problem.cross[j * block..(j + 1) * block]);
             gj.iter_mut().for_each(|v| *v = -*v);
-            gemm_acc(gj, g, &x[j * block..(j + 1) * block], d, p, 1.0);
+            gemm(gj, 1.0, g, &x[j * block..(j + 1) * block], (d, d, p), 1.0);
             let dj = &mut hessian.diag[j * bb..(j + 1) * bb];
             for col in 0..p {
                 let o = col * d;
