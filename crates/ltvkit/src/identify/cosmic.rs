@@ -35,8 +35,8 @@ use crate::data::DatasetView;
 use crate::error::{check_positive, Error, Result};
 use crate::identify::statistics::{check_size, StepStatistics, STEP_CHUNK};
 use crate::identify::{DataShape, Fit, GridEdge, GridValue, LCurveFit, Method, Params, Training};
-use crate::linalg::block_tridiag::{
-    solve_laplacian, solve_laplacian_in_place, BlockTridiagWorkspace, LaplacianSystem,
+use crate::linalg::banded::laplacian::{
+    solve_laplacian, solve_laplacian_in_place, LaplacianSystem, LaplacianWorkspace,
     PARALLEL_MIN_BLOCKS,
 };
 use crate::linalg::buffer::zeroed;
@@ -101,7 +101,7 @@ impl Lambda {
 #[derive(Debug, Clone, Default)]
 pub struct CosmicWorkspace {
     solution: Vec<f64>,
-    block: BlockTridiagWorkspace,
+    block: LaplacianWorkspace,
 }
 
 /// The terms of the COSMIC objective at one model.
@@ -292,7 +292,7 @@ fn fit_in_place(
         cross,
         1.0 / n as f64,
         &weights,
-        &mut BlockTridiagWorkspace::default(),
+        &mut LaplacianWorkspace::default(),
     )?;
     fit_from_solution(cross, p, d, dt, lambda, &weights, target, energy)
 }

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use crate::data::{DatasetView, TrajectoryView};
 use crate::error::{Error, Result};
-use crate::linalg::block_tridiag::TILE_VALUES;
+use crate::linalg::banded::laplacian::TILE_VALUES;
 use crate::linalg::buffer::zeroed;
 use crate::linalg::size::with_sizes;
 use crate::model::LtvModel;

@@ -40,7 +40,6 @@ use crate::tune::LogGrid;
 
 mod admm;
 mod anderson;
-mod banded;
 mod difference;
 mod polish;
 mod refit;

@@ -2,7 +2,7 @@
 //! COSMIC's normal equations, and the small dense kernels (on flat column-major slices,
 //! allocation free) it is built from. Crate-private: the methods are the public face.
 
-pub(crate) mod block_tridiag;
+pub(crate) mod banded;
 pub(crate) mod buffer;
 pub(crate) mod dot;
 pub(crate) mod reflector;

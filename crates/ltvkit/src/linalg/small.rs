@@ -16,8 +16,7 @@ pub struct NotPositive {
 
 /// In-place Cholesky factorization `A = L Lᵀ` of the symmetric `n x n` matrix `a` (only its lower
 /// triangle is read). On success the lower triangle holds `L` and the strict upper triangle is
-/// zeroed. A pivot must be finite and above `ε` times its diagonal entry of `A`: below that it
-/// is what cancellation left, not curvature.
+/// zeroed; every pivot must pass [`is_positive_pivot`].
 #[inline(always)]
 pub fn cholesky_in_place(a: &mut [f64], n: impl Size) -> Result<(), NotPositive> {
     let n = n.get();
@@ -28,7 +27,7 @@ pub fn cholesky_in_place(a: &mut [f64], n: impl Size) -> Result<(), NotPositive>
         for k in 0..j {
             pivot -= a[j + k * n] * a[j + k * n];
         }
-        if !(pivot > f64::EPSILON * diagonal.abs() && pivot.is_finite()) {
+        if !is_positive_pivot(pivot, diagonal) {
             return Err(NotPositive { column: j, pivot });
         }
         let ljj = pivot.sqrt();
@@ -46,6 +45,13 @@ pub fn cholesky_in_place(a: &mut [f64], n: impl Size) -> Result<(), NotPositive>
         }
     }
     Ok(())
+}
+
+/// A Cholesky pivot must be finite and above `ε` times its diagonal entry of `A`: below that
+/// it is what cancellation left, not curvature.
+#[inline(always)]
+pub fn is_positive_pivot(pivot: f64, diagonal: f64) -> bool {
+    pivot > f64::EPSILON * diagonal.abs() && pivot.is_finite()
 }
 
 /// In-place `A = L D Lᵀ` factorization of the symmetric `n x n` matrix `a` (only its lower

@@ -12,7 +12,7 @@ use crate::identify::statistics::{
     add_into, full_rank_in_any_order, lane_sum, non_finite, StepBlock,
 };
 use crate::identify::Fit;
-use crate::linalg::block_tridiag::{solve_laplacian_tiles, BlockTridiagWorkspace, LaplacianTiles};
+use crate::linalg::banded::laplacian::{solve_laplacian_tiles, LaplacianTiles, LaplacianWorkspace};
 use crate::linalg::buffer::zeroed;
 use crate::linalg::size::with_sizes;
 
@@ -45,7 +45,7 @@ pub(super) fn fit(
         &weights,
         &mut inverses,
         &mut solution,
-        &mut BlockTridiagWorkspace::default(),
+        &mut LaplacianWorkspace::default(),
     );
     let Ok((sums, energy)) = solved else {
         return Ok(None);

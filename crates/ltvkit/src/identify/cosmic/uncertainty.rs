@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::DatasetView;
 use crate::error::{Error, Result};
-use crate::linalg::block_tridiag::inverse_diagonal;
+use crate::linalg::banded::laplacian::inverse_diagonal;
 use crate::linalg::buffer::zeroed;
 use crate::linalg::size::with_sizes;
 use crate::linalg::size::Fixed;
@@ -393,7 +393,7 @@ mod tests {
     use super::*;
     use crate::data::{Dataset, Trajectory};
     use crate::identify::{Method, StepStatistics};
-    use crate::linalg::block_tridiag::PARALLEL_MIN_BLOCKS;
+    use crate::linalg::banded::laplacian::PARALLEL_MIN_BLOCKS;
 
     /// A long horizon takes the streamed fit; its pivots and so its uncertainty are bitwise
     /// those of the stored statistics' solve.

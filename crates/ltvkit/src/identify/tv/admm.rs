@@ -26,10 +26,11 @@
 use nalgebra::DMatrix;
 
 use super::anderson::Anderson;
-use super::banded::BlockBanded;
 use super::difference::DifferenceOrder;
 use crate::error::{Error, Result};
 use crate::identify::statistics::StepStatistics;
+use crate::linalg::banded::cholesky::NotPositiveBlock;
+use crate::linalg::banded::BlockBanded;
 use crate::linalg::dot::long::{dist_sq, norm};
 
 /// The loop's settings (validated by `TvParams::check`).
@@ -170,16 +171,23 @@ impl<'a> Admm<'a> {
         let inv_n = 1.0 / self.n as f64;
         let d = self.stats.regressors();
         let band = self.order.gram_band(self.n);
-        let diag: Vec<DMatrix<f64>> = band[0]
-            .iter()
-            .enumerate()
-            .map(|(k, &deg)| self.stats.gram(k) * inv_n + DMatrix::identity(d, d) * (rho * deg))
-            .collect();
-        let off: Vec<Vec<f64>> = band[1..]
-            .iter()
-            .map(|b| b.iter().map(|&a| a * rho).collect())
-            .collect();
-        let factor = BlockBanded::new(&diag, &off).map_err(|e| c_step_error(e, rho))?;
+        let mut factor = BlockBanded::zeros(self.n, d, band.len() - 1);
+        for (k, &degree) in band[0].iter().enumerate() {
+            let diag = factor.block_mut(k, 0);
+            for (to, &g) in diag.iter_mut().zip(self.stats.gram_slice(k)) {
+                *to = g * inv_n;
+            }
+            for i in 0..d {
+                diag[i + i * d] += rho * degree;
+            }
+            for (j, coupling) in band.iter().enumerate().take(k + 1).skip(1) {
+                let off = factor.block_mut(k, j);
+                for i in 0..d {
+                    off[i + i * d] = coupling[k] * rho;
+                }
+            }
+        }
+        factor.factor_in_place().map_err(|e| c_step_error(e, rho))?;
         self.factor = Some((
             rho,
             CStep {
@@ -275,7 +283,7 @@ impl<'a> Admm<'a> {
         let cols = self.stats.n_states();
         let (_, step) = self.factor.as_mut().expect("factored before iterating");
         step.factor
-            .solve_flat_in_place(&mut self.c, cols, &mut step.scratch);
+            .solve_in_place(&mut self.c, cols, &mut step.scratch);
         // DC, T(W) and the fixed-point residual.
         let mut res_sq = 0.0;
         for (r, ((db, ob), (wb, zb))) in self
@@ -457,13 +465,13 @@ impl<'a> Admm<'a> {
     }
 }
 
-fn c_step_error(e: Error, rho: f64) -> Error {
-    match e {
-        Error::NotPositiveDefinite { what, block } => Error::NotPositiveDefinite {
-            what: format!("TV C-step matrix (S/N + ρ DᵀD, ρ = {rho:.3e}): {what}"),
-            block,
-        },
-        other => other,
+fn c_step_error(e: NotPositiveBlock, rho: f64) -> Error {
+    Error::NotPositiveDefinite {
+        what: format!(
+            "TV C-step matrix (S/N + ρ DᵀD, ρ = {rho:.3e}) at block {}, column {}",
+            e.block, e.pivot.column
+        ),
+        block: e.block,
     }
 }
 

@@ -19,10 +19,8 @@ use nalgebra::DMatrix;
 
 use super::difference::DifferenceOrder;
 use crate::identify::statistics::StepStatistics;
-use crate::linalg::size::{with_size, Size};
-use crate::linalg::small::{
-    cholesky_in_place, gemm, solve_lower_in_place, solve_lower_transpose_in_place,
-};
+use crate::linalg::banded::BlockBanded;
+use crate::linalg::small::gemm;
 
 /// A solution certified optimal to rounding, per step, with its subgradients `Γ_r` (flat
 /// blocks; `λ Γ` is the exact dual).
@@ -531,94 +529,6 @@ fn two_sum(a: f64, b: f64) -> (f64, f64) {
     (sum, err)
 }
 
-/// A symmetric positive-definite block-tridiagonal system of `s` blocks of size `b`, stored
-/// flat (column-major blocks) and factored in place by block Cholesky: O(s b³) instead of the
-/// O((s b)³) of a dense factorization.
-struct BlockTridiagonal {
-    b: usize,
-    /// Diagonal blocks, overwritten by the Cholesky factors `L_j`.
-    diag: Vec<f64>,
-    /// The symmetric blocks `E_j = (j+1, j)`, overwritten by the couplings `L_j⁻¹ E_j`.
-    lower: Vec<f64>,
-}
-
-impl BlockTridiagonal {
-    fn zeros(s: usize, b: usize) -> Self {
-        BlockTridiagonal {
-            b,
-            diag: vec![0.0; s * b * b],
-            lower: vec![0.0; s.saturating_sub(1) * b * b],
-        }
-    }
-
-    /// Factors in place; false when a pivot block is not positive definite.
-    fn factor(&mut self) -> bool {
-        with_size!(self.b, |b| self.factor_sized(b))
-    }
-
-    fn factor_sized(&mut self, dim: impl Size) -> bool {
-        let b = dim.get();
-        let bb = b * b;
-        let s = self.diag.len() / bb;
-        for j in 0..s {
-            if j > 0 {
-                // F = L_{j-1}⁻¹ Eᵀ (E is symmetric: Eᵀ = E), then D_j -= Fᵀ F on and below the
-                // diagonal, all that the Cholesky factorization reads.
-                let (done, rest) = self.diag.split_at_mut(j * bb);
-                let l_prev = &done[(j - 1) * bb..];
-                let f = &mut self.lower[(j - 1) * bb..j * bb];
-                solve_lower_in_place(l_prev, dim, f, b);
-                let dj = &mut rest[..bb];
-                for c in 0..b {
-                    let fc = &f[c * b..(c + 1) * b];
-                    for a in c..b {
-                        let fa = &f[a * b..(a + 1) * b];
-                        let dot: f64 = fa.iter().zip(fc).map(|(x, y)| x * y).sum();
-                        dj[a + c * b] -= dot;
-                    }
-                }
-            }
-            if cholesky_in_place(&mut self.diag[j * bb..(j + 1) * bb], dim).is_err() {
-                return false;
-            }
-        }
-        true
-    }
-
-    /// Overwrites `x` (the right-hand side) by the solution of the factored system.
-    fn solve_in_place(&self, x: &mut [f64]) {
-        with_size!(self.b, |b| self.solve_sized(b, x))
-    }
-
-    fn solve_sized(&self, dim: impl Size, x: &mut [f64]) {
-        let b = dim.get();
-        let bb = b * b;
-        let s = self.diag.len() / bb;
-        for j in 0..s {
-            let (done, rest) = x.split_at_mut(j * b);
-            let xj = &mut rest[..b];
-            if j > 0 {
-                let f = &self.lower[(j - 1) * bb..j * bb];
-                let prev = &done[(j - 1) * b..j * b];
-                for (a, v) in xj.iter_mut().enumerate() {
-                    let fa = &f[a * b..(a + 1) * b];
-                    *v -= fa.iter().zip(prev).map(|(x, y)| x * y).sum::<f64>();
-                }
-            }
-            solve_lower_in_place(&self.diag[j * bb..(j + 1) * bb], dim, xj, 1);
-        }
-        for j in (0..s).rev() {
-            let (head, tail) = x.split_at_mut((j + 1) * b);
-            let xj = &mut head[j * b..];
-            if j + 1 < s {
-                let f = &self.lower[j * bb..(j + 1) * bb];
-                gemm(xj, -1.0, f, &tail[..b], (dim, dim, 1), 1.0);
-            }
-            solve_lower_transpose_in_place(&self.diag[j * bb..(j + 1) * bb], dim, xj, 1);
-        }
-    }
-}
-
 enum Newton {
     /// The segment values (s blocks of d x p).
     Converged(Vec<f64>),
@@ -768,7 +678,8 @@ fn newton(
     let mut trial_gaps = vec![0.0; s - 1];
     let mut grad = vec![0.0; dim];
     let mut step = vec![0.0; dim];
-    let mut hessian = BlockTridiagonal::zeros(s, block);
+    let mut hessian = BlockBanded::zeros(s, block, 1);
+    let mut scratch = vec![0.0; block];
     let mut unit = vec![0.0; block];
     let smallest = |gaps: &[f64]| -> Option<(usize, f64)> {
         gaps.iter()
@@ -796,7 +707,6 @@ fn newton(
     let scale = size * (gram_norms + lambda);
     problem.gaps(&x, &mut gaps);
     let mut f = problem.value(&x, &gaps);
-    let bb = block * block;
     // The gradient norm before the last full (unsearched) step, while taking them.
     let mut full_step_from: Option<f64> = None;
     let cost = s * block.pow(3);
@@ -810,14 +720,14 @@ fn newton(
             }
         }
         // Gradient and the block-tridiagonal Hessian.
-        hessian.diag.fill(0.0);
         for j in 0..s {
             let g = &problem.gram[j * dd..(j + 1) * dd];
             let gj = &mut grad[j * block..(j + 1) * block];
             gj.copy_from_slice(&problem.cross[j * block..(j + 1) * block]);
             gj.iter_mut().for_each(|v| *v = -*v);
             gemm(gj, 1.0, g, &x[j * block..(j + 1) * block], (d, d, p), 1.0);
-            let dj = &mut hessian.diag[j * bb..(j + 1) * bb];
+            let dj = hessian.block_mut(j, 0);
+            dj.fill(0.0);
             for col in 0..p {
                 let o = col * d;
                 for b in 0..d {
@@ -838,17 +748,26 @@ fn newton(
             for ((u, &next), &this) in unit.iter_mut().zip(xn).zip(xj) {
                 *u = (next - this) / nd;
             }
-            let (dj, dn) = hessian.diag[j * bb..(j + 2) * bb].split_at_mut(bb);
-            let coupling = &mut hessian.lower[j * bb..(j + 1) * bb];
             for (b, &ub) in unit.iter().enumerate() {
                 grad[j * block + b] -= lambda * ub;
                 grad[(j + 1) * block + b] += lambda * ub;
-                for (a, &ua) in unit.iter().enumerate() {
-                    let identity = if a == b { 1.0 } else { 0.0 };
-                    let m = (identity - ua * ub) * w;
-                    dj[a + b * block] += m;
-                    dn[a + b * block] += m;
-                    coupling[a + b * block] = -m;
+            }
+            let curvature = |a: usize, b: usize| {
+                let identity = if a == b { 1.0 } else { 0.0 };
+                (identity - unit[a] * unit[b]) * w
+            };
+            for k in [j, j + 1] {
+                let diag = hessian.block_mut(k, 0);
+                for b in 0..block {
+                    for a in 0..block {
+                        diag[a + b * block] += curvature(a, b);
+                    }
+                }
+            }
+            let coupling = hessian.block_mut(j + 1, 1);
+            for b in 0..block {
+                for a in 0..block {
+                    coupling[a + b * block] = -curvature(a, b);
                 }
             }
         }
@@ -865,11 +784,11 @@ fn newton(
                 return Some(Newton::Converged(x));
             }
         }
-        if !hessian.factor() {
+        if hessian.factor_in_place().is_err() {
             return None;
         }
         step.iter_mut().zip(&grad).for_each(|(s, g)| *s = -g);
-        hessian.solve_in_place(&mut step);
+        hessian.solve_in_place(&mut step, 1, &mut scratch);
         let slope: f64 = grad.iter().zip(&step).map(|(g, s)| g * s).sum();
         if slope.is_nan() {
             return None;
@@ -927,49 +846,6 @@ fn newton(
 mod tests {
     use super::*;
     use crate::data::{Dataset, Trajectory};
-
-    /// The flat block-tridiagonal solve equals a dense Cholesky solve of the assembled system,
-    /// on random SPD systems (symmetric couplings, diagonally dominated) of several shapes.
-    #[test]
-    fn block_tridiagonal_solve_matches_dense() {
-        for (s, b, seed) in [(1, 1, 1.0), (2, 3, 2.0), (5, 6, 3.0), (9, 4, 4.0)] {
-            let noise = |i: usize| ((i as f64 + seed) * 12.9898).sin() * 0.5;
-            let mut system = BlockTridiagonal::zeros(s, b);
-            let mut dense = DMatrix::<f64>::zeros(s * b, s * b);
-            for j in 0..s.saturating_sub(1) {
-                for c in 0..b {
-                    for a in c..b {
-                        let v = noise(1000 * j + 10 * a + c);
-                        system.lower[j * b * b + a + c * b] = v;
-                        system.lower[j * b * b + c + a * b] = v;
-                    }
-                }
-                let e = DMatrix::from_column_slice(b, b, &system.lower[j * b * b..(j + 1) * b * b]);
-                dense.view_mut(((j + 1) * b, j * b), (b, b)).copy_from(&e);
-                dense.view_mut((j * b, (j + 1) * b), (b, b)).copy_from(&e);
-            }
-            for j in 0..s {
-                let m = DMatrix::from_fn(b, b, |a, c| noise(7000 + 100 * j + 10 * a + c));
-                let block = &m * m.transpose() + DMatrix::identity(b, b) * (2.0 * b as f64);
-                system.diag[j * b * b..(j + 1) * b * b].copy_from_slice(block.as_slice());
-                dense.view_mut((j * b, j * b), (b, b)).copy_from(&block);
-            }
-            let rhs: Vec<f64> = (0..s * b).map(|i| noise(9000 + i)).collect();
-            let want = dense
-                .cholesky()
-                .unwrap()
-                .solve(&DMatrix::from_column_slice(s * b, 1, &rhs));
-            assert!(system.factor());
-            let mut got = rhs.clone();
-            system.solve_in_place(&mut got);
-            for (g, w) in got.iter().zip(want.iter()) {
-                assert!(
-                    (g - w).abs() <= 1e-12 * w.abs().max(1.0),
-                    "s {s} b {b}: {g} vs {w}"
-                );
-            }
-        }
-    }
 
     /// The polished sequence has differences exactly Z, and among such sequences the least
     /// data residual: perturbing its null-space part (a constant, or a line in k) increases it.

@@ -45,12 +45,12 @@ use crate::linalg::small::{
 /// Storage of the solves, reused across calls (λ sweeps, refits): the pivot inverses of
 /// [`solve_laplacian`] (`N d²` values) and two `d x m` scratch blocks (one per half).
 #[derive(Debug, Clone, Default)]
-pub(crate) struct BlockTridiagWorkspace {
+pub(crate) struct LaplacianWorkspace {
     inverses: Vec<f64>,
     blocks: Vec<f64>,
 }
 
-impl BlockTridiagWorkspace {
+impl LaplacianWorkspace {
     /// Ensures room for two `d x m` blocks of `len` values (allocates only when it grows).
     fn blocks(&mut self, len: usize) -> &mut [f64] {
         if self.blocks.len() < 2 * len {
@@ -108,7 +108,7 @@ pub(crate) struct LaplacianSystem<'w, G, B> {
 pub(crate) fn solve_laplacian<'a, 'b, G, B>(
     system: &LaplacianSystem<'_, G, B>,
     out: &mut [f64],
-    ws: &mut BlockTridiagWorkspace,
+    ws: &mut LaplacianWorkspace,
 ) -> Result<f64>
 where
     G: Fn(usize) -> &'a [f64] + Sync,
@@ -127,7 +127,7 @@ where
         // The old pivots need no copy.
         ws.inverses = zeroed(n * d * d);
     }
-    let BlockTridiagWorkspace { inverses, blocks } = ws;
+    let LaplacianWorkspace { inverses, blocks } = ws;
     if blocks.len() < 2 * d * m {
         blocks.resize(2 * d * m, 0.0);
     }
@@ -166,7 +166,7 @@ pub(crate) fn solve_laplacian_in_place(
     rhs: &mut [f64],
     scale: f64,
     weights: &[f64],
-    ws: &mut BlockTridiagWorkspace,
+    ws: &mut LaplacianWorkspace,
 ) -> Result<f64> {
     check_laplacian(d, n, weights)?;
     assert_eq!(gram.len(), n * d * d, "block-tridiagonal flat Gram length");
@@ -210,7 +210,7 @@ pub(crate) fn solve_laplacian_tiles<T: LaplacianTiles>(
     weights: &[f64],
     inverses: &mut [f64],
     out: &mut [f64],
-    ws: &mut BlockTridiagWorkspace,
+    ws: &mut LaplacianWorkspace,
 ) -> Result<([T::Sum; 3], f64)> {
     check_laplacian(d, n, weights)?;
     assert_eq!(
@@ -722,7 +722,7 @@ fn middle_step<N: Size>(
     gemm(block, 1.0, inverse, tmp, (dim, dim, m), 0.0);
 }
 
-impl BlockTridiagWorkspace {
+impl LaplacianWorkspace {
     /// The pivot inverses of the last [`solve_laplacian`] (for [`inverse_diagonal`]).
     pub(crate) fn into_pivots(self) -> Vec<f64> {
         self.inverses

@@ -58,7 +58,7 @@ fn solve(
     rhs: &[f64],
     scale: f64,
     w: &[f64],
-    ws: &mut BlockTridiagWorkspace,
+    ws: &mut LaplacianWorkspace,
 ) -> Result<Vec<f64>> {
     let system = LaplacianSystem {
         d,
@@ -123,7 +123,7 @@ proptest! {
     fn inverse_diagonal_equals_the_dense_inverse(seed in any::<u64>(), d in 1usize..6, n in 1usize..25) {
         let (gram, w) = random_problem(seed, d, n, if n > d { 1 } else { d });
         let rhs = vec![1.0; n * d];
-        let mut ws = BlockTridiagWorkspace::default();
+        let mut ws = LaplacianWorkspace::default();
         solve((d, n, 1), &flat(&gram), &rhs, 0.3, &w, &mut ws).unwrap();
         let mut diagonal = vec![f64::NAN; n * d * d];
         let laplacian = inverse_diagonal(d, n, &ws.into_pivots(), &w, &mut diagonal);
@@ -231,7 +231,7 @@ fn not_positive_definite_names_the_block() {
 /// a workspace reused across sizes and after a failed solve gives the bits of a fresh one.
 #[test]
 fn in_place_and_reused_workspace_equal_a_fresh_solve() {
-    let mut reused = BlockTridiagWorkspace::default();
+    let mut reused = LaplacianWorkspace::default();
     for (seed, d, n, m) in [
         (4, 3, 1, 2),
         (5, 2, 2, 1),
